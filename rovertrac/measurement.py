@@ -1,0 +1,63 @@
+"""What the controller may know about the rover: measured joint and base states.
+
+A :class:`Measurement` is built by the plant's sensor API (ideal plant or MuJoCo twin) and is
+the *only* input of the controller besides the desired trajectory. Angles [rad], rates
+[rad/s], positions [m], velocities [m/s]; world frame is REP-103 (x forward at start, y left,
+z up), yaw positive counter-clockwise. Wheel arrays are ordered FL FR CL CR RL RR.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _ro(a, shape) -> np.ndarray:
+    arr = np.array(a, dtype=float).reshape(shape)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Measurement:
+    t: float  # [s] time stamp of the sample
+    base_xy: np.ndarray  # (2,) [m] body-frame origin (middle of the centre axle) in the world
+    yaw: float  # [rad] body yaw θ
+    base_vel_xy: np.ndarray  # (2,) [m/s] velocity of the body origin, world frame
+    yaw_rate: float  # [rad/s]
+    wheel_angle: np.ndarray  # (6,) [rad] spin angle ψ per wheel, FL..RR, positive rolling forward
+    wheel_rate: np.ndarray  # (6,) [rad/s]
+    steer_angle: np.ndarray  # (2,) [rad] steering δ of FL (port, δp) and FR (starboard, δs)
+    steer_rate: np.ndarray  # (2,) [rad/s]
+    gyro: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) [rad/s] body frame
+    accel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) [m/s^2] body frame, specific force
+
+    def __post_init__(self) -> None:
+        for name, shape in (("base_xy", (2,)), ("base_vel_xy", (2,)), ("wheel_angle", (6,)), ("wheel_rate", (6,)),
+                            ("steer_angle", (2,)), ("steer_rate", (2,)), ("gyro", (3,)), ("accel", (3,))):
+            object.__setattr__(self, name, _ro(getattr(self, name), shape))
+        object.__setattr__(self, "t", float(self.t))
+        object.__setattr__(self, "yaw", float(self.yaw))
+        object.__setattr__(self, "yaw_rate", float(self.yaw_rate))
+
+    def qhat(self) -> np.ndarray:
+        """q̂ (3.32) = [xb yb θ ψs δs ψ1 ψ2 ψ3 ψ4 ψp δp] from the measured values."""
+        w = self.wheel_angle
+        return np.array([self.base_xy[0], self.base_xy[1], self.yaw, w[1], self.steer_angle[1],
+                         w[2], w[3], w[4], w[5], w[0], self.steer_angle[0]])
+
+    def qhat_dot(self) -> np.ndarray:
+        """dq̂/dt from the measured rates (same order as :meth:`qhat`)."""
+        w = self.wheel_rate
+        return np.array([self.base_vel_xy[0], self.base_vel_xy[1], self.yaw_rate, w[1], self.steer_rate[1],
+                         w[2], w[3], w[4], w[5], w[0], self.steer_rate[0]])
+
+    @classmethod
+    def from_qhat(cls, t: float, qhat: np.ndarray, qhat_dot: np.ndarray, **extra) -> "Measurement":
+        """Inverse of :meth:`qhat` / :meth:`qhat_dot` (for the ideal plant)."""
+        q, qd = np.asarray(qhat, float), np.asarray(qhat_dot, float)
+        order = [9, 3, 5, 6, 7, 8]  # FL FR CL CR RL RR in q̂
+        return cls(t=t, base_xy=q[:2], yaw=q[2], base_vel_xy=qd[:2], yaw_rate=qd[2],
+                   wheel_angle=q[order], wheel_rate=qd[order], steer_angle=q[[10, 4]],
+                   steer_rate=qd[[10, 4]], **extra)

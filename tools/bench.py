@@ -1,0 +1,48 @@
+#!/usr/bin/env python3
+"""Benchmarks of rovertrac (not timed tests).
+
+``python tools/bench.py --json`` prints one JSON object. Each area contributes its keys from
+a module ``tools/bench_<area>.py`` exposing ``run(quick: bool) -> dict``; this script merges
+them. Pin to one core for comparable numbers: ``taskset -c 0 python tools/bench.py --json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import sys
+
+AREAS = ("core", "traction", "twin", "sil")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", action="store_true", help="print only the JSON object")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
+    ap.add_argument("--only", choices=AREAS, action="append", help="run only these areas")
+    args = ap.parse_args(argv)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    out: dict = {}
+    for area in args.only or AREAS:
+        try:
+            mod = importlib.import_module(f"bench_{area}")
+        except ModuleNotFoundError as e:
+            if e.name == f"bench_{area}":
+                continue
+            raise
+        res = mod.run(quick=args.quick)
+        for k, v in res.items():
+            if isinstance(v, dict) and isinstance(out.get(k), dict):
+                out[k].update(v)
+            else:
+                out[k] = v
+        if not args.json:
+            print(f"[{area}] done", file=sys.stderr)
+    print(json.dumps(out, indent=2, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
