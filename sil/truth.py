@@ -1,0 +1,29 @@
+"""Ground truth a plant reports next to its sensors (never read by the controller)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Per-wheel contact truth at time ``t``; wheel arrays are ordered FL FR CL CR RL RR.
+
+    ``force_wheel[i] = [long, lat, normal]`` [N] is the force of the ground on wheel i in the
+    wheel's own frame: ``long`` along the rolling direction (forward positive), ``lat`` along the
+    wheel axle to the wheel's left, ``normal`` along the contact normal (up positive).
+    ``force_wheel_filtered`` is the same after the plant's stated low-pass filter (equal to the
+    raw force when no filter is set). ``slip_vel[i] = [long, lat]`` [m/s] is the contact-point
+    velocity in the same axes.
+    """
+
+    t: float  # [s]
+    force_wheel: np.ndarray  # (6, 3) [N]
+    force_wheel_filtered: np.ndarray  # (6, 3) [N]
+    slip_vel: np.ndarray  # (6, 2) [m/s]
+    in_contact: np.ndarray  # (6,) bool
+    base_pose: np.ndarray  # (4,) [m, m, m, rad]: x, y, z, yaw of the body origin
+    extra: dict[str, Any] = field(default_factory=dict)  # plant-specific (e.g. ideal plant's λ)
