@@ -1,0 +1,285 @@
+"""The 7-coordinate tracking model Q1 (thesis §3.2, §3.4, (3.41)-(3.45)).
+
+All holonomic constraints are integrated (Ackermann (3.34) and the wheel-angle relations
+(3.41)), leaving
+
+* ``q = [xb yb ψs ψ1 ψ2 ψp δp]`` (7,) on Q1 (indices ``Q_*`` below),
+* five nonholonomic constraints ``A(q) q̇ = 0`` with ``A = E Â(ιQ(q)) J`` (3.4), (3.44),
+* quasi-velocities ``η = [ψ̇p, δ̇p]`` (2,) with ``q̇ = N(q) η`` (3.45).
+
+The reduced dynamics (3.8) are ``Mr η̇ + Cr η = Br τ`` (planar: gr = 0). They are gathered
+by :func:`q1_dynamics` in a frozen :class:`Q1Dynamics`.
+
+The yaw of Q1 is ``θ = Rw/(2c) (ψ2 − ψ1)`` (3.41). :func:`q1_state_from_measurement`
+builds q so that this holds with the *measured* yaw by default (see its docstring).
+
+Pure functions of (parameters, state); arrays are returned new.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rovertrac.measurement import Measurement
+from rovertrac.model.full import ackermann, constraint_matrix, coriolis_matrix, input_matrix, mass_matrix
+from rovertrac.params import RoverParams
+
+__all__ = [
+    "NQ",
+    "Q_X", "Q_Y", "Q_PSI_S", "Q_PSI_1", "Q_PSI_2", "Q_PSI_P", "Q_DELTA_P",
+    "E_MATRIX",
+    "theta_of",
+    "inclusion",
+    "inclusion_jacobian",
+    "inclusion_jacobian_dot",
+    "constraint_matrix_hat_dot",
+    "constraint_matrix_q1",
+    "constraint_matrix_q1_dot",
+    "null_basis",
+    "null_basis_dot",
+    "null_basis_hat",
+    "null_basis_hat_dot",
+    "Q1Dynamics",
+    "q1_dynamics",
+    "q1_state_from_measurement",
+]
+
+NQ = 7
+Q_X, Q_Y, Q_PSI_S, Q_PSI_1, Q_PSI_2, Q_PSI_P, Q_DELTA_P = range(NQ)
+
+# (3.44): E = [O5x1 I5x5 O5x3] keeps rows 2..6 of Â (lateral FL, lateral centre, long FL FR CL).
+E_MATRIX = np.hstack([np.zeros((5, 1)), np.eye(5), np.zeros((5, 3))])
+E_MATRIX.setflags(write=False)
+
+
+def theta_of(p: RoverParams, q: np.ndarray) -> float:
+    """Yaw θ [rad] on Q1: ``Rw/(2c) (ψ2 − ψ1)`` (3.41)."""
+    g = p.geometry
+    return g.Rw / (2.0 * g.c) * (q[Q_PSI_2] - q[Q_PSI_1])  # (3.41)
+
+
+def inclusion(p: RoverParams, q: np.ndarray) -> np.ndarray:
+    """ιQ(q) (3.42): q̂ (11,) from q (7,)."""
+    q = np.asarray(q, dtype=float)
+    fa, _, _ = ackermann(p, q[Q_DELTA_P])
+    return np.array([q[0], q[1], theta_of(p, q), q[2], fa, q[3], q[4], q[3], q[4], q[5], q[6]])  # (3.42)
+
+
+def inclusion_jacobian(p: RoverParams, q: np.ndarray) -> np.ndarray:
+    """J = ∂ιQ/∂q (11x7) (3.43)."""
+    g = p.geometry
+    _, dfa, _ = ackermann(p, float(q[Q_DELTA_P]))
+    J = np.zeros((11, NQ))
+    for r, col in ((0, 0), (1, 1), (3, 2), (5, 3), (6, 4), (7, 3), (8, 4), (9, 5), (10, 6)):
+        J[r, col] = 1.0  # (3.43)
+    J[2, 3] = -g.Rw / (2.0 * g.c)  # J3,4 (3.43)
+    J[2, 4] = g.Rw / (2.0 * g.c)  # J3,5 = -J3,4 (3.43)
+    J[4, 6] = dfa  # J5,7 = dfA/dδp (3.43)
+    return J
+
+
+def inclusion_jacobian_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+    """J̇ = Σ_j ∂J/∂q_j q̇_j (3.5), 11x7. Only J5,7 = fA'(δp) varies."""
+    _, _, d2fa = ackermann(p, float(q[Q_DELTA_P]))
+    Jd = np.zeros((11, NQ))
+    Jd[4, 6] = d2fa * float(q_dot[Q_DELTA_P])
+    return Jd
+
+
+def constraint_matrix_hat_dot(p: RoverParams, qhat: np.ndarray, qhat_dot: np.ndarray) -> np.ndarray:
+    """d/dt Â(q̂) along q̂̇ (9x11), the time derivative of (3.33)."""
+    g = p.geometry
+    L, c = g.L, g.c
+    th, ds, dp = qhat[2], qhat[4], qhat[10]
+    thd, dsd, dpd = qhat_dot[2], qhat_dot[4], qhat_dot[10]
+    _, _, d2fa = ackermann(p, dp)
+    Ad = np.zeros((9, 11))
+    Ad[0, 10] = -d2fa * dpd
+    a, ad = dp + th, dpd + thd
+    Ad[1, :3] = (-math.cos(a) * ad, -math.sin(a) * ad, (-L * math.sin(dp) + c * math.cos(dp)) * dpd)
+    Ad[2, :2] = (-math.cos(th) * thd, -math.sin(th) * thd)
+    Ad[3, :3] = (-math.sin(a) * ad, math.cos(a) * ad, (L * math.cos(dp) + c * math.sin(dp)) * dpd)
+    b, bd = ds + th, dsd + thd
+    Ad[4, :3] = (-math.sin(b) * bd, math.cos(b) * bd, (L * math.cos(ds) - c * math.sin(ds)) * dsd)
+    for row in range(5, 9):
+        Ad[row, :2] = (-math.sin(th) * thd, math.cos(th) * thd)
+    return Ad
+
+
+def constraint_matrix_q1(p: RoverParams, q: np.ndarray) -> np.ndarray:
+    """A(q) = E Â(ιQ(q)) J(q) (5x7) (3.4), (3.44)."""
+    return E_MATRIX @ constraint_matrix(p, inclusion(p, q)) @ inclusion_jacobian(p, q)  # (3.4)
+
+
+def constraint_matrix_q1_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+    """Ȧ = E (d/dt Â · J + Â J̇) (5x7) along q̇."""
+    J = inclusion_jacobian(p, q)
+    qh, qhd = inclusion(p, q), J @ np.asarray(q_dot, float)
+    return E_MATRIX @ (constraint_matrix_hat_dot(p, qh, qhd) @ J
+                       + constraint_matrix(p, qh) @ inclusion_jacobian_dot(p, q, q_dot))
+
+
+def _n41(p: RoverParams, dp: float) -> tuple[float, float]:
+    """N̂4,1 of (3.36) (= ψ̇s/ψ̇p) and its derivative in δp."""
+    g = p.geometry
+    k = 2.0 * g.c / g.L
+    ds, dfa, _ = ackermann(p, dp)
+    sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
+    n41 = sp * (k * cs + ss) + cp * cs  # N̂4,1 (3.36)
+    dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
+    return n41, dn41
+
+
+def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
+    """N(q) (7x2) (3.45): q̇ = N η, η = [ψ̇p, δ̇p]; θ from (3.41)."""
+    g = p.geometry
+    L, c, Rw = g.L, g.c, g.Rw
+    th, dp = theta_of(p, q), float(q[Q_DELTA_P])
+    sp, cp = math.sin(dp), math.cos(dp)
+    a = Rw / L * (L * cp + c * sp)
+    n41, _ = _n41(p, dp)
+    N = np.zeros((NQ, 2))
+    N[0, 0] = a * math.cos(th)  # (3.45)
+    N[1, 0] = a * math.sin(th)
+    N[2, 0] = n41
+    N[3, 0] = cp
+    N[4, 0] = 2.0 * c / L * sp + cp
+    N[5, 0] = 1.0
+    N[6, 1] = 1.0
+    return N
+
+
+def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+    """Ṅ = Σ_j ∂N/∂q_j q̇_j (3.7), 7x2. N depends on θ (through ψ1, ψ2) and δp."""
+    g = p.geometry
+    L, c, Rw = g.L, g.c, g.Rw
+    th, dp = theta_of(p, q), float(q[Q_DELTA_P])
+    thd = Rw / (2.0 * c) * (q_dot[Q_PSI_2] - q_dot[Q_PSI_1])
+    dpd = float(q_dot[Q_DELTA_P])
+    sp, cp = math.sin(dp), math.cos(dp)
+    a = Rw / L * (L * cp + c * sp)
+    da = Rw / L * (-L * sp + c * cp)
+    _, dn41 = _n41(p, dp)
+    Nd = np.zeros((NQ, 2))
+    Nd[0, 0] = da * dpd * math.cos(th) - a * math.sin(th) * thd
+    Nd[1, 0] = da * dpd * math.sin(th) + a * math.cos(th) * thd
+    Nd[2, 0] = dn41 * dpd
+    Nd[3, 0] = -sp * dpd
+    Nd[4, 0] = (2.0 * c / L * cp - sp) * dpd
+    return Nd
+
+
+def null_basis_hat(p: RoverParams, q: np.ndarray) -> np.ndarray:
+    """N̂ = J N (11x2): a basis of ker Â(ιQ(q)) (equals (3.36) on Q1)."""
+    return inclusion_jacobian(p, q) @ null_basis(p, q)
+
+
+def null_basis_hat_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
+    """d/dt (J N) = J̇ N + J Ṅ (11x2)."""
+    return (inclusion_jacobian_dot(p, q, q_dot) @ null_basis(p, q)
+            + inclusion_jacobian(p, q) @ null_basis_dot(p, q, q_dot))
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Q1Dynamics:
+    """Every term of the reduced model (3.6)-(3.8) at one state (read-only arrays).
+
+    Attributes
+    ----------
+    q : (7,) coordinates; eta : (2,) quasi-velocities [rad/s]; q_dot : (7,) = N η.
+    qhat, qhat_dot : (11,) the state on Q̂ via ιQ and J.
+    J, J_dot : (11, 7) inclusion Jacobian (3.43) and its derivative.
+    A : (5, 7) constraint matrix (3.4); N, N_dot : (7, 2) (3.45) and (3.7).
+    M : (7, 7) = Jᵀ M̂ J; C : (7, 7) = Jᵀ (M̂ J̇ + Ĉ J) (3.6).
+    Mr : (2, 2) [kg m²] = Nᵀ M N; Cr : (2, 2) = Nᵀ (M Ṅ + C N); Cr_eta : (2,) [N m] = Cr η (3.8).
+    B : (7, s) = Jᵀ B̂; Br : (2, s) = Nᵀ B (3.8), s = n_inputs (8: (3.35), 7: Remark 5.8).
+    """
+
+    n_inputs: int
+    q: np.ndarray
+    eta: np.ndarray
+    q_dot: np.ndarray
+    qhat: np.ndarray
+    qhat_dot: np.ndarray
+    J: np.ndarray
+    J_dot: np.ndarray
+    A: np.ndarray
+    N: np.ndarray
+    N_dot: np.ndarray
+    M: np.ndarray
+    C: np.ndarray
+    Mr: np.ndarray
+    Cr: np.ndarray
+    Cr_eta: np.ndarray
+    B: np.ndarray
+    Br: np.ndarray
+
+
+def q1_dynamics(p: RoverParams, q: np.ndarray, eta: np.ndarray, n_inputs: int = 7) -> Q1Dynamics:
+    """The reduced model (3.8) of Q1 at (q, η), by the matrix definitions of §3.2.
+
+    Parameters
+    ----------
+    p : parameters; q : (7,) coordinates; eta : (2,) [ψ̇p, δ̇p] [rad/s];
+    n_inputs : 8 (Ch. 4, both steering torques, (3.35)) or 7 (Remark 5.8).
+    """
+    q = np.array(q, dtype=float).reshape(NQ)
+    eta = np.array(eta, dtype=float).reshape(2)
+    N = null_basis(p, q)
+    qd = N @ eta  # (3.6)
+    J = inclusion_jacobian(p, q)
+    Jd = inclusion_jacobian_dot(p, q, qd)
+    qh = inclusion(p, q)
+    qhd = J @ qd  # (3.5)
+    Mh = mass_matrix(p, qh[2])
+    Ch = coriolis_matrix(p, qh[2], qhd)
+    M = J.T @ Mh @ J  # (3.6)
+    C = J.T @ (Mh @ Jd + Ch @ J)  # (3.6)
+    Nd = null_basis_dot(p, q, qd)
+    Mr = N.T @ M @ N  # (3.8)
+    Cr = N.T @ (M @ Nd + C @ N)  # (3.8)
+    B = J.T @ input_matrix(n_inputs)  # (3.6)
+    Br = N.T @ B  # (3.8)
+    A = E_MATRIX @ constraint_matrix(p, qh) @ J  # (3.4)
+    return Q1Dynamics(n_inputs=int(n_inputs), q=_ro(q), eta=_ro(eta), q_dot=_ro(qd), qhat=_ro(qh), qhat_dot=_ro(qhd),
+                      J=_ro(J), J_dot=_ro(Jd), A=_ro(A), N=_ro(N), N_dot=_ro(Nd), M=_ro(M), C=_ro(C), Mr=_ro(Mr),
+                      Cr=_ro(Cr), Cr_eta=_ro(Cr @ eta), B=_ro(B), Br=_ro(Br))
+
+
+def q1_state_from_measurement(p: RoverParams, meas: Measurement, theta_source: str = "yaw") -> tuple[np.ndarray, np.ndarray]:
+    """(q (7,), η (2,)) of Q1 from a :class:`~rovertrac.measurement.Measurement`.
+
+    ``η = [ψ̇p, δ̇p]`` are the measured port-front wheel and steering rates (§3.4).
+
+    θ is not a coordinate of Q1; it follows from (3.41), ``θ = Rw/(2c)(ψ2 − ψ1)``.
+
+    * ``theta_source="yaw"`` (default): ψ1, ψ2 are shifted symmetrically, keeping their
+      measured mean (ψ1 + ψ2 is unobservable, Prop. 3.6, and enters no control term), so
+      that (3.41) gives exactly the measured yaw. Without slip this equals the wheel-angle
+      value (tests/test_model_tracking.py::test_measurement_theta_sources_agree_without_slip);
+      with slip, wheel odometry drifts while the body yaw stays correct, and the output y
+      (3.46) is about the real body.
+    * ``theta_source="wheels"``: the thesis' Q1 as printed: q from the measured wheel
+      angles, θ from (3.41).
+    """
+    w = meas.wheel_angle  # FL FR CL CR RL RR
+    psi1, psi2 = float(w[2]), float(w[3])
+    if theta_source == "yaw":
+        g = p.geometry
+        mean = 0.5 * (psi1 + psi2)
+        half = g.c / g.Rw * meas.yaw  # (3.41) solved for ψ2 − ψ1, halved
+        psi1, psi2 = mean - half, mean + half
+    elif theta_source != "wheels":
+        raise ValueError(f"theta_source must be 'yaw' or 'wheels', got {theta_source!r}")
+    q = np.array([meas.base_xy[0], meas.base_xy[1], w[1], psi1, psi2, w[0], meas.steer_angle[0]])
+    eta = np.array([meas.wheel_rate[0], meas.steer_rate[0]])
+    return q, eta
