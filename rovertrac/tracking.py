@@ -1,0 +1,385 @@
+"""Output-tracking laws of thesis Ch. 4 and Ch. 5: PID, optimal PID (OPID), optimal robust
+sliding mode (ORS).
+
+Sign conventions (thesis (4.10)-(4.14), (3.30))
+------------------------------------------------
+* The tracking error is ``e = y - y_d`` [m] (2,), ``y`` the look-ahead output (3.46).
+* After input-output linearisation (3.23) the nominal error dynamics is the double integrator
+  ``ë = v`` with ``v := u - ÿ_d`` [m/s^2]; the uncertain one is (4.13)
+  ``ë = Λ⁻¹ (v + σ_e)``, ``Λ = I + F Mr⁻¹ ΔMr F⁻¹``.
+* Every law here returns ``v = v_eq + v_s`` split into its two parts (4.14); the controller
+  forms ``u = ÿ_d + v_eq + v_s`` and feeds ``u`` to (3.23).
+* ``v_eq = -(K_I ∫e + K_p e + K_d ė)`` (4.23): positive gains stabilise.
+* The sliding variable is ``s = ė + K_d e + K_p ∫e + K_I ∫∫e`` (4.26); ``v_s = -β sat(s/κ)``
+  (4.39), componentwise, so ``v_s`` pushes ``s`` towards 0.
+
+Gains
+-----
+* ``pid``: the Ch. 5 PID, ``K_p = 48, K_I = 64, K_d = 12`` (Table 5.1; triple pole at -4 rad/s).
+* ``opid`` and ``ors``: the optimal gains (4.24) of the finite-horizon LQR with split boundary
+  values (Problem 4.1, Appendix B), :func:`optimal_manifold_gains`.
+
+Everything is a pure function of (law, state, inputs); :class:`TrackingLaw` and
+:class:`LawState` are frozen. ``TrackingLaw.step`` uses plain float arithmetic (the gains are
+2x2) so that a call costs a few microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from rovertrac.params import RoverParams
+
+__all__ = [
+    "lqr_hamiltonian_matrix",
+    "OptimalManifold",
+    "solve_optimal_manifold",
+    "optimal_manifold_gains",
+    "det_BLf12",
+    "LawState",
+    "TrackingLaw",
+    "LAW_KINDS",
+]
+
+LAW_KINDS = ("pid", "opid", "ors")
+_SQRT2 = math.sqrt(2.0)
+
+
+def _weight(W: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    """A 2x2 symmetric positive definite weight from a (2,) diagonal or a (2, 2) matrix."""
+    W = np.array(W, dtype=float)
+    if W.shape == (2,):
+        W = np.diag(W)
+    if W.shape != (2, 2) or not np.all(np.isfinite(W)):
+        raise ValueError(f"{name}: needs a (2,) diagonal or a (2, 2) matrix of finite numbers, got shape {W.shape}")
+    if not np.allclose(W, W.T, rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(W).max()))):
+        raise ValueError(f"{name}: must be symmetric")
+    if np.linalg.eigvalsh(W).min() <= 0.0:
+        raise ValueError(f"{name}: must be positive definite")
+    return W
+
+
+def lqr_hamiltonian_matrix(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray) -> np.ndarray:
+    """The constant matrix A_L (12 x 12) of the state/co-state equations (4.20), Appendix B.
+
+    State ``x_ep = [y_e; p]`` with ``y_e = [∫e; e; ė]`` (4.15) and the co-state ``p`` (6,).
+    With ``A = A_c³``, ``B = B_c³`` (chain of three integrators, 2 channels) and
+    ``Q = blkdiag(0, K_e, 0)``: ``ẏ_e = A y_e - B K_v⁻¹ Bᵀ p`` (4.15), (4.19) and
+    ``ṗ = -Q y_e - Aᵀ p`` (4.18). For diagonal ``K_v``, ``K_e`` this is exactly the
+    element list of Appendix B (checked in tests/test_tracking.py).
+
+    Parameters
+    ----------
+    Kv, Ke : (2,) diagonal or (2, 2) symmetric positive definite weights of (4.16).
+    """
+    Kv = _weight(Kv, "Kv")
+    Ke = _weight(Ke, "Ke")
+    A = np.zeros((6, 6))
+    A[0:2, 2:4] = np.eye(2)  # d/dt ∫e = e
+    A[2:4, 4:6] = np.eye(2)  # d/dt e = ė
+    B = np.zeros((6, 2))
+    B[4:6, :] = np.eye(2)  # d/dt ė = v_eq
+    Q = np.zeros((6, 6))
+    Q[2:4, 2:4] = Ke  # (4.16): only e is weighted
+    AL = np.zeros((12, 12))
+    AL[:6, :6] = A
+    AL[:6, 6:] = -B @ np.linalg.solve(Kv, B.T)  # (4.19) substituted in (4.15)
+    AL[6:, :6] = -Q  # (4.18)
+    AL[6:, 6:] = -A.T  # (4.18)
+    return AL
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalManifold:
+    """Solution of Problem 4.1 (finite-horizon LQR with ``y_e(t_f) = 0``).
+
+    Attributes
+    ----------
+    AL : (12, 12) A_L of (4.20).
+    BLf : (12, 12) state transition matrix ``exp(A_L t_f)`` (4.21)-(4.22).
+    gains : (2, 6) ``[K_I K_p K_d]`` of (4.24), columns ordered like ``y_e = [∫e; e; ė]``.
+    det_BLf12 : det of the upper-right 6x6 block of BLf (Appendix B).
+    tf : [s] convergence time.
+    """
+
+    AL: np.ndarray
+    BLf: np.ndarray
+    gains: np.ndarray
+    det_BLf12: float
+    tf: float
+    Kv: np.ndarray = field(repr=False)
+
+    @property
+    def K_I(self) -> np.ndarray:
+        return self.gains[:, 0:2].copy()
+
+    @property
+    def K_p(self) -> np.ndarray:
+        return self.gains[:, 2:4].copy()
+
+    @property
+    def K_d(self) -> np.ndarray:
+        return self.gains[:, 4:6].copy()
+
+    def costate0(self, ye0: np.ndarray) -> np.ndarray:
+        """Initial co-state ``p(0) = -B_Lf12⁻¹ B_Lf11 y_e(0)`` that meets ``y_e(t_f) = 0`` (4.21)-(4.22)."""
+        ye0 = np.asarray(ye0, dtype=float)
+        return -np.linalg.solve(self.BLf[:6, 6:], self.BLf[:6, :6] @ ye0)
+
+    def open_loop(self, ye0: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The optimal (time-varying) solution of Problem 4.1 from ``y_e(0) = ye0``.
+
+        Parameters
+        ----------
+        ye0 : (6,) initial ``[∫e; e; ė]``.
+        t : (k,) times [s] in ``[0, t_f]``.
+
+        Returns
+        -------
+        ye : (k, 6) optimal error state ``y_e*(t)`` (``y_e*(t_f) = 0``).
+        v : (k, 2) optimal input ``v_eq*(t) = -K_v⁻¹ [0 I] p*(t)`` (4.19) [m/s^2].
+        """
+        ye0 = np.asarray(ye0, dtype=float)
+        x0 = np.concatenate([ye0, self.costate0(ye0)])
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        X = np.array([scipy.linalg.expm(self.AL * tk) @ x0 for tk in t])  # (4.21)
+        v = -np.linalg.solve(self.Kv, X[:, 10:12].T).T  # (4.19)
+        return X[:, :6], v
+
+
+def solve_optimal_manifold(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray, tf: float) -> OptimalManifold:
+    """Solve Problem 4.1 by the state transition matrix (4.20)-(4.24).
+
+    Parameters
+    ----------
+    Kv, Ke : (2,) diagonal or (2, 2) SPD weights of (4.16).
+    tf : [s] the prescribed convergence time, > 0.
+    """
+    if not (math.isfinite(tf) and tf > 0.0):
+        raise ValueError(f"tf: must be a finite number > 0, got {tf!r}")
+    Kvm = _weight(Kv, "Kv")
+    AL = lqr_hamiltonian_matrix(Kvm, Ke)
+    BLf = scipy.linalg.expm(AL * tf)  # (4.21), (4.22)
+    B11, B12 = BLf[:6, :6], BLf[:6, 6:]
+    det12 = float(np.linalg.det(B12))
+    sel = np.zeros((2, 6))
+    sel[:, 4:6] = np.eye(2)  # [O_2x4 I_2]
+    gains = -np.linalg.solve(Kvm, sel) @ np.linalg.solve(B12, B11)  # (4.24)
+    return OptimalManifold(AL=AL, BLf=BLf, gains=gains, det_BLf12=det12, tf=float(tf), Kv=Kvm)
+
+
+def optimal_manifold_gains(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray, tf: float) -> np.ndarray:
+    """``[K_I K_p K_d]`` (2, 6) of (4.24); for ``K_v = K_e = I``, ``t_f = 10 s`` about
+    ``diag 0.139, 1.196, 1.553`` (thesis prints the truncated 0.14, 1.19, 1.55)."""
+    return solve_optimal_manifold(Kv, Ke, tf).gains
+
+
+def det_BLf12(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray, tf: float) -> float:
+    """det of the block B_Lf12 of (4.22); about 1.547e12 for ``K_v = K_e = I``, ``t_f = 10 s`` (Appendix B)."""
+    return solve_optimal_manifold(Kv, Ke, tf).det_BLf12
+
+
+# ---- the laws ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class LawState:
+    """Integral terms of a tracking law at the current sample time.
+
+    Attributes
+    ----------
+    int_e : (2,) tuple ``∫e dt`` [m s].
+    int2_e : (2,) tuple ``∫∫e dt dt`` [m s^2].
+    """
+
+    int_e: tuple[float, float]
+    int2_e: tuple[float, float]
+
+    def as_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(∫e, ∫∫e) as new (2,) arrays."""
+        return np.array(self.int_e), np.array(self.int2_e)
+
+
+def _m2(M: np.ndarray) -> tuple[float, float, float, float]:
+    M = np.asarray(M, dtype=float)
+    return (float(M[0, 0]), float(M[0, 1]), float(M[1, 0]), float(M[1, 1]))
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingLaw:
+    """One output-tracking law: ``pid``, ``opid`` or ``ors``.
+
+    Build it with :meth:`from_params`. Gains are stored as 2x2 row-major float tuples.
+
+    Attributes
+    ----------
+    kind : "pid" | "opid" | "ors".
+    KI, Kp, Kd : 2x2 gains (row-major tuples) of ``v_eq = -(K_I ∫e + K_p e + K_d ė)`` (4.23).
+    eps1, eps2 : uncertainty bounds ε1 < 1/(1+√2) (Assumption 4.4), ε2 (Assumption 4.5).
+    beta0 : [m/s^2] β0 > 0 of (4.29).
+    kappa : boundary-layer width κ > 0 of (4.39) [m/s] (the unit of s).
+    start_on_manifold : if True, :meth:`initial_state` sets ``∫e(0)`` so that ``s(0) = 0``
+        (Remark 4.4). The thesis uses it for both OPID and ORS runs (§4.5.1).
+    """
+
+    kind: str
+    KI: tuple[float, float, float, float]
+    Kp: tuple[float, float, float, float]
+    Kd: tuple[float, float, float, float]
+    eps1: float = 0.0
+    eps2: float = 0.0
+    beta0: float = 0.0
+    kappa: float = 1.0
+    start_on_manifold: bool = False
+
+    def __post_init__(self) -> None:
+        if self.kind not in LAW_KINDS:
+            raise ValueError(f"kind: unknown tracking law {self.kind!r} (known: {', '.join(LAW_KINDS)})")
+        for n in ("KI", "Kp", "Kd"):
+            object.__setattr__(self, n, _m2(np.reshape(np.asarray(getattr(self, n), dtype=float), (2, 2))))
+        if self.kind == "ors":
+            if not (0.0 <= self.eps1 < 1.0 / (1.0 + _SQRT2)):
+                raise ValueError(f"eps1: ORS needs 0 <= eps1 < 1/(1+sqrt 2) (Assumption 4.4), got {self.eps1}")
+            if not (self.eps2 >= 0.0 and self.beta0 > 0.0 and self.kappa > 0.0):
+                raise ValueError("eps2 >= 0, beta0 > 0 and kappa > 0 are required for ORS ((4.29), (4.39))")
+        if self.start_on_manifold:
+            kp = self.Kp
+            if abs(kp[0] * kp[3] - kp[1] * kp[2]) <= 1e-12:
+                raise ValueError("Kp: must be invertible to start on the manifold (Remark 4.4)")
+
+    # -- construction -----------------------------------------------------------------
+    @classmethod
+    def from_params(
+        cls,
+        params: RoverParams,
+        kind: Literal["pid", "opid", "ors"],
+        start_on_manifold: bool | None = None,
+    ) -> "TrackingLaw":
+        """The law of ``kind`` with the gains of ``params.control``.
+
+        Parameters
+        ----------
+        params : the parameter set; uses ``control.{Kp, KI, Kd}`` (pid) or
+            ``control.{Kv, Ke, tf}`` (opid, ors, via (4.24)) and
+            ``control.{eps1, eps2, beta0, kappa}`` (ors).
+        kind : "pid" | "opid" | "ors".
+        start_on_manifold : default False for pid, True for opid and ors (Remark 4.4, §4.5.1).
+        """
+        c = params.control
+        if kind not in LAW_KINDS:
+            raise ValueError(f"kind: unknown tracking law {kind!r} (known: {', '.join(LAW_KINDS)})")
+        if start_on_manifold is None:
+            start_on_manifold = kind != "pid"
+        if kind == "pid":
+            eye = np.eye(2)
+            return cls(kind="pid", KI=c.KI * eye, Kp=c.Kp * eye, Kd=c.Kd * eye, start_on_manifold=start_on_manifold)
+        sol = solve_optimal_manifold(c.Kv, c.Ke, c.tf)  # (4.24)
+        return cls(
+            kind=kind,
+            KI=sol.K_I,
+            Kp=sol.K_p,
+            Kd=sol.K_d,
+            eps1=c.eps1,
+            eps2=c.eps2,
+            beta0=c.beta0,
+            kappa=c.kappa,
+            start_on_manifold=start_on_manifold,
+        )
+
+    @property
+    def gains(self) -> np.ndarray:
+        """(2, 6) ``[K_I K_p K_d]``."""
+        return np.hstack([np.reshape(self.KI, (2, 2)), np.reshape(self.Kp, (2, 2)), np.reshape(self.Kd, (2, 2))])
+
+    # -- state ------------------------------------------------------------------------
+    def initial_state(self, e0: np.ndarray, e_dot0: np.ndarray) -> LawState:
+        """Integral terms at the start.
+
+        With ``start_on_manifold`` (Remark 4.4): ``∫∫e(0) = 0`` and
+        ``∫e(0) = -K_p⁻¹ (ė(0) + K_d e(0))`` so that ``s(0) = 0`` in (4.26). Otherwise both are 0.
+
+        Parameters
+        ----------
+        e0 : (2,) [m] initial ``y - y_d``. e_dot0 : (2,) [m/s] its rate.
+        """
+        e1, e2 = float(e0[0]), float(e0[1])
+        d1, d2 = float(e_dot0[0]), float(e_dot0[1])
+        if not self.start_on_manifold:
+            return LawState((0.0, 0.0), (0.0, 0.0))
+        kd, kp = self.Kd, self.Kp
+        r1 = -(d1 + kd[0] * e1 + kd[1] * e2)  # Kp ∫e = -(ė + Kd e), (4.26) with s = 0
+        r2 = -(d2 + kd[2] * e1 + kd[3] * e2)
+        det = kp[0] * kp[3] - kp[1] * kp[2]
+        i1 = (kp[3] * r1 - kp[1] * r2) / det
+        i2 = (-kp[2] * r1 + kp[0] * r2) / det
+        return LawState((i1, i2), (0.0, 0.0))
+
+    def sliding_variable(self, lstate: LawState, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
+        """``s = ė + K_d e + K_p ∫e + K_I ∫∫e`` (4.26), (2,) [m/s]."""
+        return np.array(self._s(lstate, float(e[0]), float(e[1]), float(e_dot[0]), float(e_dot[1])))
+
+    def _s(self, ls: LawState, e1: float, e2: float, d1: float, d2: float) -> tuple[float, float]:
+        kd, kp, ki = self.Kd, self.Kp, self.KI
+        a1, a2 = ls.int_e
+        b1, b2 = ls.int2_e
+        s1 = d1 + kd[0] * e1 + kd[1] * e2 + kp[0] * a1 + kp[1] * a2 + ki[0] * b1 + ki[1] * b2  # (4.26)
+        s2 = d2 + kd[2] * e1 + kd[3] * e2 + kp[2] * a1 + kp[3] * a2 + ki[2] * b1 + ki[3] * b2
+        return s1, s2
+
+    def beta(self, v_eq: np.ndarray) -> float:
+        """Switching gain β (4.46) for a given ``v_eq`` (2,): ``α/(1 - √2 k0) + β0`` [m/s^2].
+
+        ``α = ((√2 + ε1)(‖v_eq‖ + ε2) + ‖v_eq‖)/(1 - ε1)`` (4.27), ``k0 = ε1/(1 - ε1)`` (4.28);
+        ‖·‖ is the Euclidean (Frobenius) norm, the one for which ‖I₂‖ = √2 as used in the
+        proof of Theorem 4.1 (Remark 4.1's "square" would break property (i) there).
+        """
+        return self._beta(math.hypot(float(v_eq[0]), float(v_eq[1])))
+
+    def _beta(self, nv: float) -> float:
+        e1 = self.eps1
+        alpha = ((_SQRT2 + e1) * (nv + self.eps2) + nv) / (1.0 - e1)  # (4.27)
+        k0 = e1 / (1.0 - e1)  # (4.28)
+        return alpha / (1.0 - _SQRT2 * k0) + self.beta0  # (4.46), equality in (4.29)
+
+    def step(self, lstate: LawState, e: np.ndarray, e_dot: np.ndarray, dt: float) -> tuple[LawState, np.ndarray, np.ndarray]:
+        """One control step.
+
+        Uses the integral terms held in ``lstate`` (values at the current sample), then advances
+        them over ``dt`` with ``e`` held constant (exact for a zero-order hold):
+        ``∫∫e += dt ∫e + dt²/2 e``, ``∫e += dt e``.
+
+        Parameters
+        ----------
+        lstate : current integral terms.
+        e : (2,) [m] ``y - y_d``. e_dot : (2,) [m/s] ``ẏ - ẏ_d``.
+        dt : [s] time to the next call (> 0).
+
+        Returns
+        -------
+        lstate : the integral terms at the next sample.
+        v_eq : (2,) [m/s^2] (4.23).
+        v_s : (2,) [m/s^2] (4.39) for ORS, zeros otherwise. ``v = v_eq + v_s`` (4.14).
+        """
+        e1, e2 = float(e[0]), float(e[1])
+        d1, d2 = float(e_dot[0]), float(e_dot[1])
+        a1, a2 = lstate.int_e
+        b1, b2 = lstate.int2_e
+        ki, kp, kd = self.KI, self.Kp, self.Kd
+        ve1 = -(ki[0] * a1 + ki[1] * a2 + kp[0] * e1 + kp[1] * e2 + kd[0] * d1 + kd[1] * d2)  # (4.23)
+        ve2 = -(ki[2] * a1 + ki[3] * a2 + kp[2] * e1 + kp[3] * e2 + kd[2] * d1 + kd[3] * d2)
+        if self.kind == "ors":
+            s1, s2 = self._s(lstate, e1, e2, d1, d2)  # (4.26)
+            beta = self._beta(math.hypot(ve1, ve2))  # (4.46)
+            k = self.kappa
+            vs1 = -beta * (s1 / k if -k < s1 < k else (1.0 if s1 >= k else -1.0))  # (4.39)
+            vs2 = -beta * (s2 / k if -k < s2 < k else (1.0 if s2 >= k else -1.0))
+        else:
+            vs1 = vs2 = 0.0
+        h = float(dt)
+        nxt = LawState((a1 + h * e1, a2 + h * e2), (b1 + h * a1 + 0.5 * h * h * e1, b2 + h * a2 + 0.5 * h * h * e2))
+        return nxt, np.array((ve1, ve2)), np.array((vs1, vs2))
