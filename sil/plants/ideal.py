@@ -1,0 +1,356 @@
+"""The ideal plant: the exact constrained rover dynamics, no slip by construction.
+
+The state is ``x = (q̂ (11,), η (2,))`` with ``q̂̇ = N̂(q̂) η`` ((3.36); ``N̂`` depends on θ
+and δp only) and η from the projected equations of motion (3.2) → (3.8)::
+
+    N̂ᵀ M̂t N̂ η̇ = N̂ᵀ (B̂ τ + Q_ext − h − M̂t Ṅ̂ η),     h = Ĉ q̂̇ + Δh,
+
+where ``M̂t = M̂ + ΔM̂`` and ``Δh``, ``Q_ext`` carry the Ch. 4 uncertainties (4.41)-(4.45)
+(each switchable, :class:`IdealUncertainty`). Integrating q̂ (not q of Q1) keeps the
+integration constants of the holonomic constraints (3.37)-(3.40) free, so any q̂0 that
+satisfies Ackermann (3.34) is a valid start. Fixed-step RK4 at ``dt`` with the torque held.
+
+Uncertainty model (amplitudes in :class:`rovertrac.params.Uncertainty`, Table 4.1). The
+inertial forces of the added masses are derived exactly from their kinematics (point mass m
+at a body-frame point r: generalised force ``m Jᵥᵀ a + ṁ Jᵥᵀ v``, Lagrange with the thesis'
+time-varying masses), which departs from the printed (4.42)-(4.43) in three places:
+
+* unbalanced port-centre wheel: mass ``mu(t)`` at body point ``(Ru cos ψ1, c, −Ru sin ψ1)``;
+  the kinetic energy gives ΔM̂1,6 = −mu Ru cosθ sinψ1, ΔM̂2,6 = −mu Ru sinθ sinψ1 and
+  ΔM̂3,6 = c mu Ru sinψ1 (printed: −mu Ru sinψ1, 0, c mu Ru cosθ sinψ1 — the cos θ sits in
+  the wrong entry), plus the small moment-arm terms of the offset ``Ru cos ψ1``;
+  gravity (4.44) ``−mu gu Ru cos ψ1`` on ψ1 as printed;
+* payload ``ml`` at ``(xl(t), yl(t))`` with ``Izl(t)``: its relative velocity and
+  acceleration in the body frame enter exactly (the print models them by ∂ΔM̂/∂ρ ρ̇ only);
+* rear lateral friction: force ``−ϖr sgn(θ̇)`` along Ĵd (4.45), as printed (default); note
+  that it pushes the rear axle the way it slides, ``rear_lateral_dissipative=True`` flips it.
+
+tests/test_ideal_plant.py checks M̂t against the kinetic energy and the DAE residual.
+
+Multipliers and forces (:meth:`IdealPlant.truth`): ``extra["lambda_hat"]`` (9,) are the
+multipliers of Â (3.33) in its row order [Ackermann, lateral FL, lateral centre, long FL
+FR CL CR RL RR], solved from the full 11-coordinate system (3.2) at the current state and
+held torque: ``λ̂ = (Â Âᵀ)⁻¹ Â (M̂t q̂̈ + h − B̂ τ − Q_ext)``. A longitudinal multiplier is
+the ground force on that wheel along its rolling direction [N] (row ``[cos, sin, arm, −Rw]``
+is the virtual work of such a force at the contact point); the FL lateral multiplier is the
+lateral force on FL. Splits (the rigid model is statically indeterminate there):
+
+* the centre lateral multiplier (one constraint for both parallel centre wheels, Remark 3.6)
+  is split equally between CL and CR;
+* FR's lateral constraint is dependent (Remark 3.6) and not in Â, so FR's lateral force is
+  reported as 0 (all front lateral force on FL, as Â implies);
+* the rear wheels have no lateral constraint: their lateral force is the Ch. 4 friction
+  disturbance (split equally), else 0.
+
+Normal forces are not modelled by a planar plant: ``force_wheel[:, 2]`` is NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rovertrac.measurement import Measurement
+from rovertrac.model import full
+from rovertrac.params import RoverParams
+from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
+from sil.truth import Truth
+
+__all__ = ["IdealUncertainty", "IdealPlant", "uncertain_terms"]
+
+
+@dataclass(frozen=True)
+class IdealUncertainty:
+    """Switches for the Ch. 4 effects (4.41)-(4.45); amplitudes come from ``params.uncertainty``."""
+
+    payload: bool = False  # moving payload ml, (xl, yl)(t), Izl(t)
+    unbalanced_wheel: bool = False  # mass mu(t) at radius Ru on the port centre wheel
+    rear_lateral: bool = False  # lateral friction −ϖr sgn(θ̇) on the rear wheels (4.45)
+    # The printed force −ϖr sgn(θ̇) along Ĵd (4.45) points the way the rear axle slides
+    # (its lateral velocity is −L0 θ̇), so it injects power; True uses +ϖr sgn(θ̇), a force
+    # that opposes the sliding (tests/test_ideal_plant.py::test_rear_lateral_friction_sign).
+    rear_lateral_dissipative: bool = False
+
+    @classmethod
+    def all(cls) -> "IdealUncertainty":
+        return cls(True, True, True)
+
+    @property
+    def any(self) -> bool:
+        return self.payload or self.unbalanced_wheel or self.rear_lateral
+
+
+def _point_mass(m, mdot, r, rd_t, rdd_t, Jr, Jrd_qd, th, thd, qd, z=None):
+    """Generalised mass and bias of a point mass at body-frame point r(q̂, t).
+
+    Parameters
+    ----------
+    m, mdot : [kg], [kg/s] mass and its rate.
+    r : (2,) body-frame position [m]; rd_t, rdd_t : (2,) its explicit-time velocity and
+        acceleration (payload motion); Jr : (2, 11) ∂ṙ/∂q̂̇ (wheel-fixed mass); Jrd_qd : (2,)
+        (d/dt Jr) q̂̇. So ṙ = Jr q̂̇ + rd_t and r̈ = Jr q̂̈ + Jrd_qd + rdd_t.
+    th, thd : yaw and yaw rate; qd : (11,) q̂̇.
+    z : optional (Jz (11,), z̈ bias) of a vertical motion z(q̂) with ż = Jz q̂̇.
+
+    Returns
+    -------
+    (ΔM (11, 11), Δh (11,)) with the inertial force ΔM q̂̈ + Δh = m Jᵥᵀ a + ṁ Jᵥᵀ v, where
+    v = v_b + θ̇ R S r + R ṙ and a = a_b + θ̈ R S r − θ̇² R r + 2 θ̇ R S ṙ + R r̈.
+    """
+    c, s = math.cos(th), math.sin(th)
+    R = np.array([[c, -s], [s, c]])
+    J = R @ Jr
+    J[0, 0] += 1.0
+    J[1, 1] += 1.0
+    J[:, 2] += R @ np.array([-r[1], r[0]])
+    rd = Jr @ qd + rd_t
+    v = J @ qd + R @ rd_t
+    a_b = -thd * thd * (R @ r) + 2.0 * thd * (R @ np.array([-rd[1], rd[0]])) + R @ (rdd_t + Jrd_qd)
+    dM = m * (J.T @ J)
+    dh = m * (J.T @ a_b) + mdot * (J.T @ v)
+    if z is not None:
+        Jz, az_b = z
+        dM += m * np.outer(Jz, Jz)
+        dh += m * Jz * az_b + mdot * Jz * (Jz @ qd)
+    return dM, dh
+
+
+def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.ndarray, qhat_dot: np.ndarray):
+    """(ΔM̂ (11, 11), Δh (11,), Q_ext (11,)) of the Ch. 4 uncertainties at time t [s].
+
+    Inertial force of the added bodies: ΔM̂ q̂̈ + Δh; external generalised force Q_ext
+    (gravity on the unbalanced mass (4.44), rear friction (4.45)).
+    """
+    u, g = p.uncertainty, p.geometry
+    dM = np.zeros((11, 11))
+    dh = np.zeros(11)
+    Q = np.zeros(11)
+    th, thd = float(qhat[2]), float(qhat_dot[2])
+    if unc.payload:
+        w = u.w_payload
+        r = np.array([u.xl_amp * math.cos(w * t), u.yl_amp * math.sin(w * t)])
+        rd = np.array([-u.xl_amp * w * math.sin(w * t), u.yl_amp * w * math.cos(w * t)])
+        rdd = -w * w * r
+        m1, h1 = _point_mass(u.ml, 0.0, r, rd, rdd, np.zeros((2, 11)), np.zeros(2), th, thd, qhat_dot)
+        Iz = u.Izl0 - u.Izl_amp * math.cos(u.w_Izl * t)
+        Izd = u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
+        m1[2, 2] += Iz
+        h1[2] += Izd * thd  # d/dt(Izl θ̇) = Izl θ̈ + İzl θ̇ (Table 4.1 İzl)
+        dM += m1
+        dh += h1
+    if unc.unbalanced_wheel:
+        mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
+        mud = u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
+        psi, psid = float(qhat[5]), float(qhat_dot[5])
+        sp, cp = math.sin(psi), math.cos(psi)
+        Ru = u.Ru
+        r = np.array([Ru * cp, g.c])
+        Jr = np.zeros((2, 11))
+        Jr[0, 5] = -Ru * sp  # body-frame x velocity of the mass per ψ̇1
+        Jrd_qd = np.array([-Ru * cp * psid * psid, 0.0])  # d/dt(Jr) q̂̇
+        Jz = np.zeros(11)
+        Jz[5] = -Ru * cp  # z = −Ru sin ψ1
+        az_b = Ru * sp * psid * psid
+        m2, h2 = _point_mass(mu, mud, r, np.zeros(2), np.zeros(2), Jr, Jrd_qd, th, thd, qhat_dot, z=(Jz, az_b))
+        dM += m2
+        dh += h2
+        Q[5] += mu * p.inertia.gu * Ru * cp  # −Δĝ (4.44)
+    if unc.rear_lateral and thd != 0.0:
+        force = -u.rear_lateral_N * math.copysign(1.0, thd)  # −ϖr sgn(θ̇) (4.45) as printed
+        if unc.rear_lateral_dissipative:
+            force = -force
+        Q[0] += -math.sin(th) * force  # Ĵd (4.45)
+        Q[1] += math.cos(th) * force
+        Q[2] += -g.L0 * force
+    return dM, dh, Q
+
+
+def _null_hat(p: RoverParams, th: float, dp: float, eta: np.ndarray):
+    """(N̂ (11, 2) (3.36), Ṅ̂ η (11,)) at yaw θ and δp, δs = fA(δp)."""
+    g = p.geometry
+    L, c, Rw, k = g.L, g.c, g.Rw, 2.0 * g.c / g.L
+    ds, dfa, d2fa = full.ackermann(p, dp)
+    sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
+    st, ct = math.sin(th), math.cos(th)
+    a = Rw / L * (L * cp + c * sp)
+    da = Rw / L * (-L * sp + c * cp)
+    n41 = sp * (k * cs + ss) + cp * cs
+    dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
+    N = np.zeros((11, 2))
+    N[:, 0] = (a * ct, a * st, Rw / L * sp, n41, 0.0, cp, k * sp + cp, cp, k * sp + cp, 1.0, 0.0)  # (3.36)
+    N[4, 1] = dfa
+    N[10, 1] = 1.0
+    e0, e1 = float(eta[0]), float(eta[1])
+    thd = Rw / L * sp * e0
+    nu = np.array([(da * e1 * ct - a * st * thd) * e0, (da * e1 * st + a * ct * thd) * e0, Rw / L * cp * e1 * e0,
+                   dn41 * e1 * e0, d2fa * e1 * e1, -sp * e1 * e0, (k * cp - sp) * e1 * e0, -sp * e1 * e0,
+                   (k * cp - sp) * e1 * e0, 0.0, 0.0])
+    return N, nu
+
+
+class IdealPlant:
+    """Exact constrained plant (plant contract of docs/architecture.md).
+
+    Parameters
+    ----------
+    params : rover parameters.
+    dt : [s] physics step (RK4, torque held over the step).
+    n_inputs : 8 (Ch. 4: both steering torques act) or 7 (Remark 5.8: τ_steer[FR] is ignored;
+        Ackermann holds exactly either way).
+    uncertainty : which Ch. 4 effects act (default none).
+    qhat0 : (11,) initial q̂ (3.32); default zeros. δs is set to fA(δp).
+    eta0 : (2,) initial [ψ̇p, δ̇p] [rad/s]; default zeros.
+    """
+
+    def __init__(self, params: RoverParams, dt: float = 1e-3, n_inputs: int = 7,
+                 uncertainty: IdealUncertainty = IdealUncertainty(), qhat0: np.ndarray | None = None,
+                 eta0: np.ndarray | None = None) -> None:
+        if n_inputs not in (7, 8):
+            raise ValueError(f"n_inputs must be 7 or 8, got {n_inputs}")
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be > 0, got {dt}")
+        self.params = params
+        self.dt = float(dt)
+        self.n_inputs = int(n_inputs)
+        self.uncertainty = uncertainty
+        self._qhat0 = None if qhat0 is None else np.array(qhat0, dtype=float).reshape(11)
+        self._eta0 = np.zeros(2) if eta0 is None else np.array(eta0, dtype=float).reshape(2)
+        self._B = full.input_matrix(8)
+        self.reset()
+
+    # ---- state ---------------------------------------------------------------------------
+    def reset(self, qhat0: np.ndarray | None = None, eta0: np.ndarray | None = None) -> None:
+        """Back to t = 0 at qhat0 (else the constructor's)."""
+        q = self._qhat0 if qhat0 is None else np.array(qhat0, dtype=float).reshape(11)
+        q = np.zeros(11) if q is None else q.copy()
+        q[4] = full.ackermann(self.params, q[10])[0]  # (3.34)
+        self._q = q
+        self._eta = (self._eta0 if eta0 is None else np.array(eta0, dtype=float).reshape(2)).copy()
+        self.t = 0.0
+        self._tau8 = np.zeros(8)
+        self.steps = 0
+
+    @property
+    def qhat(self) -> np.ndarray:
+        return self._q.copy()
+
+    @property
+    def eta(self) -> np.ndarray:
+        return self._eta.copy()
+
+    @property
+    def qhat_dot(self) -> np.ndarray:
+        N, _ = _null_hat(self.params, self._q[2], self._q[10], self._eta)
+        return N @ self._eta
+
+    def kinetic_energy(self) -> float:
+        """[J] of the nominal rover (body + wheels), ½ q̂̇ᵀ M̂ q̂̇."""
+        return full.kinetic_energy(self.params, self._q, self.qhat_dot)
+
+    # ---- dynamics ------------------------------------------------------------------------
+    def _tau8_from(self, tau_wheels, tau_steer) -> np.ndarray:
+        tw = np.asarray(tau_wheels, dtype=float).reshape(6)
+        ts = np.asarray(tau_steer, dtype=float).reshape(2)
+        tau8 = np.empty(8)
+        tau8[TAU8_OF_WHEEL] = tw
+        tau8[7] = ts[0]  # τδp (FL)
+        tau8[1] = ts[1] if self.n_inputs == 8 else 0.0  # τδs (FR), only with 8 inputs
+        return tau8
+
+    def _accel(self, t: float, qh: np.ndarray, eta: np.ndarray, tau8: np.ndarray):
+        """(q̂̇, η̇, q̂̈, M̂t, h, Q) at a state."""
+        p = self.params
+        N, nu = _null_hat(p, qh[2], qh[10], eta)
+        qd = N @ eta
+        M = full.mass_matrix(p, qh[2])
+        h = full.coriolis_matrix(p, qh[2], qd) @ qd
+        Q = self._B @ tau8
+        if self.uncertainty.any:
+            dM, dh, Qx = uncertain_terms(p, self.uncertainty, t, qh, qd)
+            M = M + dM
+            h = h + dh
+            Q = Q + Qx
+        rhs = N.T @ (Q - h - M @ nu)
+        eta_dot = np.linalg.solve(N.T @ M @ N, rhs)  # (3.8) / (4.2)
+        qdd = N @ eta_dot + nu  # (3.7)
+        return qd, eta_dot, qdd, M, h, Q
+
+    def step(self, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
+        """Advance one RK4 step of dt with the torques held. tau_wheels (6,) FL..RR [N m];
+        tau_steer (2,) [FL, FR] [N m] (FR ignored with 7 inputs)."""
+        tau8 = self._tau8_from(tau_wheels, tau_steer)
+        self._tau8 = tau8
+        dt, t, q, e = self.dt, self.t, self._q, self._eta
+        f = self._accel
+        k1q, k1e, *_ = f(t, q, e, tau8)
+        k2q, k2e, *_ = f(t + dt / 2, q + dt / 2 * k1q, e + dt / 2 * k1e, tau8)
+        k3q, k3e, *_ = f(t + dt / 2, q + dt / 2 * k2q, e + dt / 2 * k2e, tau8)
+        k4q, k4e, *_ = f(t + dt, q + dt * k3q, e + dt * k3e, tau8)
+        q = q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        q[4] = full.ackermann(self.params, q[10])[0]  # keep (3.34) exact against round-off
+        self._q = q
+        self._eta = e + dt / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
+        self.steps += 1
+        self.t = self.steps * dt
+
+    # ---- outputs -------------------------------------------------------------------------
+    def sensors(self) -> Measurement:
+        """A perfect Measurement of the current state (gyro = [0, 0, θ̇]; accel = specific
+        force in the body frame, planar acceleration plus gu up)."""
+        qd, _, qdd, *_ = self._accel(self.t, self._q, self._eta, self._tau8)
+        th = self._q[2]
+        c, s = math.cos(th), math.sin(th)
+        acc_body = np.array([c * qdd[0] + s * qdd[1], -s * qdd[0] + c * qdd[1], self.params.inertia.gu])
+        return Measurement.from_qhat(self.t, self._q, qd, gyro=np.array([0.0, 0.0, qd[2]]), accel=acc_body)
+
+    def multipliers(self) -> np.ndarray:
+        """λ̂ (9,) in Â row order at the current state and held torque (see module docstring)."""
+        _, _, qdd, M, h, Q = self._accel(self.t, self._q, self._eta, self._tau8)
+        A = full.constraint_matrix(self.params, self._q)
+        return np.linalg.solve(A @ A.T, A @ (M @ qdd + h - Q))  # (3.2)
+
+    def dae_residual(self) -> np.ndarray:
+        """M̂t q̂̈ + h − B̂ τ − Q_ext − Âᵀ λ̂ (11,) [N, N m]: zero for the exact solution (3.2)."""
+        _, _, qdd, M, h, Q = self._accel(self.t, self._q, self._eta, self._tau8)
+        A = full.constraint_matrix(self.params, self._q)
+        return M @ qdd + h - Q - A.T @ self.multipliers()
+
+    def truth(self) -> Truth:
+        """Per-wheel forces from λ̂ (module docstring), slip velocities, pose."""
+        p, q = self.params, self._q
+        lam = self.multipliers()
+        F = np.zeros((6, 3))
+        F[:, 2] = np.nan  # normal forces are not modelled by a planar plant
+        F[:, 0] = lam[3:9]  # longitudinal: FL FR CL CR RL RR (Â rows 4-9)
+        F[0, 1] = lam[1]  # lateral FL
+        F[2, 1] = F[3, 1] = 0.5 * lam[2]  # centre lateral multiplier split equally
+        th, thd = q[2], self.qhat_dot[2]
+        if self.uncertainty.rear_lateral and thd != 0.0:
+            sgn = -1.0 if self.uncertainty.rear_lateral_dissipative else 1.0
+            F[4, 1] = F[5, 1] = 0.5 * sgn * (-p.uncertainty.rear_lateral_N * math.copysign(1.0, thd))
+        slip = self._slip_velocities()
+        pose = np.array([q[0], q[1], p.geometry.Rw, th])
+        return Truth(t=self.t, force_wheel=F, force_wheel_filtered=F.copy(), slip_vel=slip,
+                     in_contact=np.ones(6, dtype=bool), base_pose=pose,
+                     extra={"lambda_hat": lam, "ackermann_torque": float(lam[0]), "qhat": q.copy(),
+                            "eta": self._eta.copy(), "dae_residual_max": float(np.max(np.abs(self.dae_residual())))})
+
+    def _slip_velocities(self) -> np.ndarray:
+        """(6, 2) [m/s] contact-point velocity [long, lat] in each wheel's frame."""
+        g = self.params.geometry
+        q, qd = self._q, self.qhat_dot
+        th = q[2]
+        c, s = math.cos(th), math.sin(th)
+        vbx, vby = c * qd[0] + s * qd[1], -s * qd[0] + c * qd[1]
+        w = qd[2]
+        xy = g.wheel_xy()
+        steer = np.array([q[10], q[4], 0, 0, 0, 0])
+        spin = qd[[9, 3, 5, 6, 7, 8]]
+        out = np.zeros((6, 2))
+        for i in range(6):
+            vx, vy = vbx - w * xy[i, 1], vby + w * xy[i, 0]
+            cd, sd = math.cos(steer[i]), math.sin(steer[i])
+            out[i] = (cd * vx + sd * vy - g.Rw * spin[i], -sd * vx + cd * vy)
+        return out
