@@ -1,0 +1,94 @@
+"""Disturbance observer of Ch. 6 (thesis (6.2)-(6.12), §6.3).
+
+The output error obeys ë = v + d (6.2). An auxiliary, unperturbed double integrator driven
+by ho (6.3) runs beside the loop; ho = Ko (ė − ė2) (6.4) makes ë2 follow ë, so
+d̂ = ho − v (6.5) estimates d with the lag 1/Ko (the neglected term Ko⁻¹ ḣo of (6.7)).
+
+The lumped d (2,) is lifted to the magnitude ϖ of one disturbance force of known direction
+(Assumption 6.2; here the rear-axle lateral force of (4.45)) by the pseudo-inverse of
+Pd = F Mr⁻¹ Nᵀ Jᵀ Ĵdᵀ (6.9)-(6.10), with the singular-value guard of Remark 6.2: when the
+only singular value ‖Pd‖ is below a tolerance (on a straight line Pd → 0: the front and
+centre lateral constraints absorb a rear lateral force and the output cannot see it),
+ϖ̂ = 0.
+
+Observer state is immutable: :class:`ObserverState` in, new state out.
+
+Gain: the thesis uses Ko = 10 I (§6.3, "The observer gain in (6.4) is also defined as
+Ko = 10 I2x2"); ``params.control.Ko`` defaults to it. With forward-Euler integration the
+discrete observer is stable for Ko·dt < 2 and its error decays as (1 − Ko dt)^k: 5% after
+3/Ko = 0.3 s, well inside the thesis' slowly varying disturbances; a larger Ko shortens the
+lag but passes more measurement noise of ė into d̂ (d̂ ≈ ë filtered at Ko rad/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ObserverState", "observer_initial_state", "observer_step", "disturbance_gain", "disturbance_magnitude"]
+
+
+@dataclass(frozen=True)
+class ObserverState:
+    """e2_dot : (2,) ė2 of the auxiliary double integrator (6.3) [m/s]; started : bool."""
+
+    e2_dot: np.ndarray
+    started: bool = False
+
+    def __post_init__(self) -> None:
+        a = np.array(self.e2_dot, dtype=float).reshape(2)
+        a.setflags(write=False)
+        object.__setattr__(self, "e2_dot", a)
+
+
+def observer_initial_state() -> ObserverState:
+    """Not yet started: the first :func:`observer_step` sets ė2 so that d̂ = 0 (d(0) = 0 assumed)."""
+    return ObserverState(np.zeros(2), False)
+
+
+def observer_step(state: ObserverState, e_dot: np.ndarray, v: np.ndarray, Ko: float | np.ndarray,
+                  dt: float) -> tuple[np.ndarray, np.ndarray, ObserverState]:
+    """One sample of (6.3)-(6.5).
+
+    Parameters
+    ----------
+    state : current observer state.
+    e_dot : (2,) [m/s] output error rate ė (or the output rate ẏ, with ``v`` the full input u).
+    v : (2,) [m/s²] the applied output-space input of (6.2).
+    Ko : scalar or (2,) [1/s] diagonal observer gain (6.4).
+    dt : [s] sample time (forward Euler of (6.3)).
+
+    Returns
+    -------
+    (d_hat (2,) [m/s²], ho (2,) [m/s²], new state)
+    """
+    e_dot = np.asarray(e_dot, float).reshape(2)
+    v = np.asarray(v, float).reshape(2)
+    Ko = np.broadcast_to(np.asarray(Ko, float), (2,))
+    e2 = state.e2_dot if state.started else e_dot - v / Ko  # start with ho = v, i.e. d̂ = 0
+    ho = Ko * (e_dot - e2)  # (6.4)
+    d_hat = ho - v  # (6.5)
+    return d_hat, ho, ObserverState(e2 + dt * ho, True)  # (6.3): ë2 = ho
+
+
+def disturbance_gain(F: np.ndarray, Mr: np.ndarray, N: np.ndarray, jd_q: np.ndarray) -> np.ndarray:
+    """Pd (2,) [m/s² per N] of (6.9): Pd = F Mr⁻¹ Nᵀ Jd, ``jd_q`` = Jᵀ Ĵdᵀ (10,) on Q2.
+
+    On Q1 the thesis writes Nᵀ Jᵀ Jdᵀ with Q1's N, J; on Q2 the product (J N)ᵀ Ĵdᵀ is the
+    same (J1 N1 = N2, Prop. 6.1's proof), and Mr is the same reduced mass matrix.
+    """
+    return F @ np.linalg.solve(Mr, N.T @ jd_q)  # (6.9)
+
+
+def disturbance_magnitude(Pd: np.ndarray, d_hat: np.ndarray, sv_tol: float) -> tuple[float, bool]:
+    """ϖ̂ = Pdᵀ (Pd Pdᵀ)⁺ d̂ (6.10) with the SVD guard (Remark 6.2).
+
+    Pd is 2x1, its one singular value is ‖Pd‖; below ``sv_tol`` it is dropped and ϖ̂ = 0.
+    Returns (ϖ̂ [N], whether the guard was active).
+    """
+    Pd = np.asarray(Pd, float).reshape(2)
+    s = float(np.hypot(Pd[0], Pd[1]))
+    if not (s > sv_tol):
+        return 0.0, True
+    return float(Pd @ np.asarray(d_hat, float)) / (s * s), False  # (6.10)

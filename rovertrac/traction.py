@@ -1,0 +1,223 @@
+"""The traction stage of one control step (thesis Ch. 5 and Ch. 6, Prop. 6.1).
+
+The tracking law on Q1 gives τ∥ (5.8). This module, on the traction model Q2, estimates the
+tractive forces λ (5.14), the normal forces n (5.15) and the required wrench h (5.23);
+optionally observes a rear lateral disturbance (6.3)-(6.12); and adds W τa in ker(Br2)
+chosen by an allocator (:mod:`rovertrac.distribution`). Prop. 6.1 (ker Br2 ⊆ ker Br1)
+guarantees that W τa leaves the tracking unchanged.
+
+API used by :mod:`rovertrac.controller`::
+
+    cfg = TractionConfig.from_params(params, allocator="optimal", observer=True, tau_max=...)
+    ts = traction_initial_state(params, cfg)
+    tau7, trec, ts = traction_step(params, cfg, ts, meas, tau_par7, dt)
+
+``trec`` (dict) keys — thesis orders unless the name ends in ``_wheels`` (FL..RR):
+
+* ``tau7`` (7,) applied torque [N m] = ``tau_par7`` + ``tau_null``; ``tau_par7`` (7,);
+  ``tau_null`` (7,) = W τa; ``tau_a`` (5,); ``tau_wheels`` (6,), ``tau_steer_p`` [N m];
+* ``lambda_hat`` (8,) [N] λ at τ (5.14)/(6.11), order [front lat, centre lat, long FL..RR];
+  ``lambda_wheels`` (6, 2) [long, lat] per wheel (lateral split per Assumption 5.8);
+* ``n_hat`` (6,) [N] normal forces in wheel order FL..RR; ``n_hat_thesis`` (6,) in (5.72) order;
+* ``h`` (3,) [N, N, N m] required wrench at the CoM, body frame (5.23)/(6.12);
+* ``d_hat`` (2,) [m/s²] observed output disturbance (6.5) (zeros without observer);
+  ``varpi_hat`` [N] rear lateral force (6.10); ``pd_guard`` bool (Remark 6.2 active);
+* ``ratios`` (8,) λ_i / (μ_i n'_i) signed; ``ratios_wheels`` (6, 2) [long, lat] per wheel;
+  ``peak_ratio`` max |ratio|;
+* ``decision`` (dict): allocator, mode, killed (wheel names), fallback, ranks, iterations, cost;
+  also flattened as ``mode``, ``killed``, ``fallback``, ``ranks``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate, null_space_basis
+from rovertrac.estimation import (
+    LN_MATRIX,
+    NormalForceModel,
+    contribution_matrix,
+    disturbance_direction_q2,
+    lambda_to_wheels,
+    normal_force_model,
+    normal_force_terms,
+    normal_to_wheels,
+    required_wrench,
+    tractive_force_terms,
+    upsilon_t,
+)
+from rovertrac.measurement import Measurement
+from rovertrac.model.full import ackermann
+from rovertrac.model.output import decoupling_matrix, drift_w
+from rovertrac.model.tracking import q1_state_from_measurement
+from rovertrac.model.traction import q2_dynamics, q2_state_from_measurement
+from rovertrac.observer import ObserverState, disturbance_gain, disturbance_magnitude, observer_initial_state, observer_step
+from rovertrac.params import RoverParams
+from rovertrac.wheels import TAU7_OF_WHEEL
+
+__all__ = ["TractionConfig", "TractionState", "traction_initial_state", "traction_step", "ratios_to_wheels"]
+
+
+@dataclass(frozen=True)
+class TractionConfig:
+    """Configuration of the traction stage (frozen).
+
+    allocator : one of :data:`rovertrac.distribution.METHODS`.
+    observer : run the disturbance observer (6.3)-(6.12).
+    options : :class:`~rovertrac.distribution.AllocationOptions` (thresholds, τ_max).
+    Ko : [1/s] observer gain (6.4), from ``params.control.Ko``.
+    pd_sv_tol : [m/s² per N] singular-value floor of Pd (Remark 6.2). 1e-5: below it a 1 N
+        force moves the output by less than 1e-5 m/s², and ϖ̂ would amplify d̂'s error by
+        more than 1e5.
+    upsilon : υ of (5.46), from ``params.control.upsilon``; f_diag : (8,) friction f (5.78).
+    nfm : the constant normal-force model (5.71).
+    """
+
+    allocator: str = "pinv"
+    observer: bool = False
+    options: AllocationOptions = field(default_factory=AllocationOptions)
+    Ko: float = 10.0
+    pd_sv_tol: float = 1e-5
+    upsilon: float = 2.0
+    f_diag: tuple[float, ...] = (1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6)
+    nfm: NormalForceModel | None = None
+
+    def __post_init__(self) -> None:
+        if self.allocator not in METHODS:
+            raise ValueError(f"traction.allocator: unknown {self.allocator!r} (known: {', '.join(METHODS)})")
+        if not (math.isfinite(self.Ko) and self.Ko > 0):
+            raise ValueError(f"traction.Ko: must be > 0, got {self.Ko!r}")
+        if not (self.pd_sv_tol >= 0):
+            raise ValueError(f"traction.pd_sv_tol: must be >= 0, got {self.pd_sv_tol!r}")
+
+    @classmethod
+    def from_params(cls, params: RoverParams, allocator: str = "pinv", observer: bool = False,
+                    **options) -> "TractionConfig":
+        """Build from a parameter set; ``options`` are fields of AllocationOptions
+        (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or
+        ``pd_sv_tol`` / ``Ko`` overrides."""
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko") if k in options}
+        opt = AllocationOptions(**options)
+        return cls(allocator=allocator, observer=bool(observer), options=opt, Ko=float(top.get("Ko", params.control.Ko)),
+                   pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), upsilon=float(params.control.upsilon),
+                   f_diag=tuple(float(x) for x in np.diag(params.friction.f_matrix())), nfm=normal_force_model(params))
+
+
+@dataclass(frozen=True)
+class TractionState:
+    """Immutable state of the traction stage: the observer state and the last d̂, ϖ̂."""
+
+    obs: ObserverState
+    d_hat: np.ndarray
+    varpi_hat: float = 0.0
+    steps: int = 0
+
+    def __post_init__(self) -> None:
+        a = np.array(self.d_hat, dtype=float).reshape(2)
+        a.setflags(write=False)
+        object.__setattr__(self, "d_hat", a)
+
+
+def traction_initial_state(params: RoverParams, cfg: TractionConfig) -> TractionState:
+    """Observer not started, d̂ = 0."""
+    return TractionState(obs=observer_initial_state(), d_hat=np.zeros(2), varpi_hat=0.0, steps=0)
+
+
+def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
+    """(6, 2) [long, lat] per wheel FL..RR from the 8 tractive ratios (lateral ratio of the axle)."""
+    r = np.asarray(ratios, float)
+    out = np.zeros((6, 2))
+    out[:, 0] = r[2:]
+    out[0:2, 1] = r[0]
+    out[2:4, 1] = r[1]
+    return out
+
+
+def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
+                  tau_par7: np.ndarray, dt: float, *, e_dot: np.ndarray | None = None,
+                  v: np.ndarray | None = None) -> tuple[np.ndarray, dict, TractionState]:
+    """One traction step: estimates, observer, allocation.
+
+    Parameters
+    ----------
+    params, cfg, tstate : parameters, configuration, state.
+    meas : the measurement (Q2 state: measured pose and yaw, wheel and steering angles/rates).
+    tau_par7 : (7,) [N m] τ∥ from the tracking law, τ7 order (Remark 5.8).
+    dt : [s] control period (observer integration).
+    e_dot, v : optional (2,) output error rate [m/s] and tracking input v (4.14) [m/s²]. With
+        both given, the observer runs (6.3)-(6.5) literally. Without, it runs the same
+        equations on the output itself: ė → ẏ = F η and v → u = w + F μ(τ∥) (3.22), which
+        gives the same d = ÿ − u; the two differ only in that the 1/Ko lag then acts on ÿ
+        instead of ë (identical when ÿd is constant).
+
+    Returns
+    -------
+    (tau7 (7,) [N m], trec (dict, see module docstring), new TractionState)
+    """
+    p = params
+    tau_par = np.array(tau_par7, dtype=float).reshape(7)
+    nfm = cfg.nfm if cfg.nfm is not None else normal_force_model(p)
+    q, eta = q2_state_from_measurement(meas)
+    dyn = q2_dynamics(p, q, eta)
+    V, D, G = tractive_force_terms(dyn)
+    delta_p = float(q[9])
+    delta_s = ackermann(p, delta_p)[0]
+
+    d_hat = np.zeros(2)
+    varpi = 0.0
+    guard = False
+    f_d = None
+    new_obs = tstate.obs
+    if cfg.observer:
+        q1, _ = q1_state_from_measurement(p, meas)
+        F = decoupling_matrix(p, q1)
+        mu = np.linalg.solve(dyn.Mr, dyn.Br @ tau_par - dyn.Cr_eta)  # (5.20)
+        if e_dot is None or v is None:
+            e_dot_o = F @ eta  # ẏ = F η (3.21)
+            v_o = drift_w(p, q1, eta) + F @ mu  # u = w + F μ (3.22)
+        else:
+            e_dot_o, v_o = np.asarray(e_dot, float), np.asarray(v, float)
+        d_hat, _, new_obs = observer_step(tstate.obs, e_dot_o, v_o, cfg.Ko, dt)  # (6.3)-(6.5)
+        jd = disturbance_direction_q2(p, dyn)
+        Pd = disturbance_gain(F, dyn.Mr, dyn.N, jd)  # (6.9)
+        varpi, guard = disturbance_magnitude(Pd, d_hat, cfg.pd_sv_tol)  # (6.10), Remark 6.2
+        if varpi != 0.0:
+            f_d = jd * varpi
+
+    lam0 = V + D @ tau_par
+    if f_d is not None:
+        lam0 = lam0 + G @ f_d  # (6.11)
+    h = required_wrench(p, dyn, tau_par, f_d)  # (5.23), (6.12)
+    K = contribution_matrix(p, dyn)  # (5.24)
+    k, Phi, Pi = normal_force_terms(nfm, p, delta_p, rear_lateral=varpi)  # (5.70), §6.3
+    n0 = k + Phi @ lam0 + Pi @ tau_par  # (5.15)
+    W = null_space_basis(dyn.Br)  # (5.74)
+    P = AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, D=D, n0=n0, Phi=Phi, Pi=Pi, h=h, K=K,
+                          f_diag=np.array(cfg.f_diag), delta_p=delta_p, delta_s=delta_s, ups_t=upsilon_t(p),
+                          upsilon=cfg.upsilon)
+    tau_a, dec = allocate(P, cfg.allocator, cfg.options)
+    tau_null = W @ tau_a
+    tau7 = tau_par + tau_null  # (5.8)
+    if cfg.allocator == "bounded" and dec.fallback == "saturated":
+        tm = cfg.options.tau_max
+        tau7[:6] = np.clip(tau7[:6], -tm, tm)
+    lam = P.lam(tau_a)
+    n = P.normal(tau_a)
+    npr = np.maximum(LN_MATRIX @ n, cfg.options.n_floor)
+    ratios = lam / (np.array(cfg.f_diag) * npr)
+    tau_w = tau7[TAU7_OF_WHEEL]
+    trec = {
+        "tau7": tau7.copy(), "tau_par7": tau_par.copy(), "tau_null": tau_null, "tau_a": tau_a,
+        "tau_wheels": tau_w, "tau_steer_p": float(tau7[6]),
+        "lambda_hat": lam, "lambda_wheels": lambda_to_wheels(lam),
+        "n_hat": normal_to_wheels(n), "n_hat_thesis": n,
+        "h": h, "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
+        "ratios": ratios, "ratios_wheels": ratios_to_wheels(ratios), "peak_ratio": float(np.max(np.abs(ratios))),
+        "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
+        "ranks": dict(dec.ranks),
+    }
+    new_state = TractionState(obs=new_obs, d_hat=d_hat, varpi_hat=float(varpi), steps=tstate.steps + 1)
+    return tau7, trec, new_state
