@@ -187,7 +187,7 @@ class ControlGains:
     KI: float = 64.0  # [1/s^3] PID integral gain (Table 5.1)
     Kd: float = 12.0  # [1/s] PID derivative gain (Table 5.1)
     upsilon: float = 2.0  # [-] weight of the lateral stage cost, upsilon in (5.46) (Table 5.2)
-    Ko: float = 20.0  # [1/s] disturbance-observer gain (6.3)-(6.5); not printed in the thesis
+    Ko: float = 10.0  # [1/s] disturbance-observer gain (6.4): "Ko = 10 I2x2" (§6.3, thesis.txt line 6577)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "Kv", tuple(float(x) for x in self.Kv))
