@@ -1,0 +1,14 @@
+"""MuJoCo digital twin of the six-wheel lunar rover (issue 3).
+
+``Twin(params, settings)`` implements the plant contract of ``docs/architecture.md``:
+``reset``, ``step``, ``sensors`` (a :class:`rovertrac.measurement.Measurement`), ``truth``
+(a :class:`sil.truth.Truth`), ``t``, ``dt``, ``model``, ``data``, ``visual_poses``.
+Friction acts in the wheel frame through an override step between ``mj_step1`` and
+``mj_step2`` (:mod:`sil.twin.override`).
+"""
+
+from sil.twin.build import export_xml
+from sil.twin.settings import FrictionPatch, SensorNoise, TerrainSpec, TwinSettings
+from sil.twin.twin import Twin
+
+__all__ = ["Twin", "TwinSettings", "TerrainSpec", "FrictionPatch", "SensorNoise", "export_xml"]

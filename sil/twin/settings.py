@@ -1,0 +1,184 @@
+"""Settings of the MuJoCo twin (frozen, validated; errors name the field)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Literal
+
+import numpy as np
+
+from rovertrac.params import ParameterError
+
+__all__ = ["TerrainSpec", "FrictionPatch", "SensorNoise", "TwinSettings", "MIN_CELL_CYLINDER_M"]
+
+MIN_CELL_CYLINDER_M = 0.2  # [m] smallest heightfield cell for cylinder wheels (mujoco.md: 22% load ripple at 0.05 m)
+
+
+def _chk(cond: bool, name: str, why: str) -> None:
+    if not cond:
+        raise ParameterError(f"{name}: {why}")
+
+
+def _fin(x: float) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    """Ground of the twin.
+
+    ``kind``:
+      * ``"flat"``: a plane at z = 0;
+      * ``"incline"``: a plane of slope ``incline_deg``, uphill towards the world heading
+        ``incline_heading_deg`` (0 = +x). Built as the flat plane with gravity rotated by the
+        slope (exactly equivalent for a rigid plane through the origin); world x, y are then
+        coordinates on the slope;
+      * ``"heightfield"``: from ``hfield_path`` (``.png``: grey levels scaled to
+        ``amplitude_m``; ``.npy``: heights in metres) spanning ``size_m`` square, or, without a
+        path, a seeded procedural terrain (``seed``, ``size_m``, ``cell_m``, ``amplitude_m``,
+        ``flat_radius_m`` around the start pose).
+
+    ``wheel_collision`` ``"cylinder"`` (default, the true wheel) or ``"capsule"`` (rounded
+    wheel; needed on heightfield cells finer than 0.2 m, mujoco.md).
+    """
+
+    kind: Literal["flat", "incline", "heightfield"] = "flat"
+    incline_deg: float = 0.0  # [deg] slope angle (kind "incline")
+    incline_heading_deg: float = 0.0  # [deg] world heading of the uphill direction
+    hfield_path: str | None = None  # PNG or NPY heights (kind "heightfield")
+    seed: int = 0  # procedural terrain seed
+    size_m: float = 16.0  # [m] side of the square heightfield
+    cell_m: float = 0.25  # [m] procedural cell size
+    amplitude_m: float = 0.05  # [m] peak-to-peak height (procedural and PNG)
+    flat_radius_m: float = 2.0  # [m] flat disc around the origin (procedural)
+    wheel_collision: Literal["cylinder", "capsule"] = "cylinder"
+
+    def __post_init__(self) -> None:
+        _chk(self.kind in ("flat", "incline", "heightfield"), "terrain.kind", f"must be flat, incline or heightfield, got {self.kind!r}")
+        _chk(self.wheel_collision in ("cylinder", "capsule"), "terrain.wheel_collision", f"must be cylinder or capsule, got {self.wheel_collision!r}")
+        for n in ("incline_deg", "incline_heading_deg", "size_m", "cell_m", "amplitude_m", "flat_radius_m"):
+            _chk(_fin(getattr(self, n)), f"terrain.{n}", f"must be a finite number, got {getattr(self, n)!r}")
+        _chk(0.0 <= self.incline_deg < 60.0, "terrain.incline_deg", "must be in [0, 60)")
+        _chk(self.size_m > 0, "terrain.size_m", "must be > 0")
+        _chk(self.cell_m > 0, "terrain.cell_m", "must be > 0")
+        _chk(self.amplitude_m >= 0, "terrain.amplitude_m", "must be >= 0")
+        _chk(self.flat_radius_m >= 0, "terrain.flat_radius_m", "must be >= 0")
+        _chk(isinstance(self.seed, int) and not isinstance(self.seed, bool), "terrain.seed", "must be an int")
+        if self.hfield_path is not None:
+            _chk(str(self.hfield_path).lower().endswith((".png", ".npy")), "terrain.hfield_path", "must be a .png or .npy file")
+        if self.kind == "heightfield" and self.hfield_path is None:
+            n = self.size_m / self.cell_m
+            _chk(abs(n - round(n)) < 1e-9 and round(n) >= 2, "terrain.cell_m", "must divide size_m into >= 2 cells")
+            if self.wheel_collision == "cylinder":
+                _chk(self.cell_m >= MIN_CELL_CYLINDER_M - 1e-12, "terrain.cell_m",
+                     f"{self.cell_m} m cells with cylinder wheels give multi-contact load ripple (mujoco.md); "
+                     f"use cell_m >= {MIN_CELL_CYLINDER_M} or wheel_collision='capsule'")
+
+
+@dataclass(frozen=True)
+class FrictionPatch:
+    """Axis-aligned rectangle of the ground (world x, y [m]) with its own wheel-frame coefficients.
+
+    A contact whose point lies inside uses (mu_long, mu_lat) instead of the wheel's
+    ``params.friction``; later patches win where they overlap.
+    """
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    mu_long: float  # [-] > 0
+    mu_lat: float  # [-] >= 0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _chk(_fin(getattr(self, f.name)), f"friction_patches.{f.name}", "must be a finite number")
+        _chk(self.x_min < self.x_max, "friction_patches.x_min", "must be < x_max")
+        _chk(self.y_min < self.y_max, "friction_patches.y_min", "must be < y_max")
+        _chk(0 < self.mu_long <= 10, "friction_patches.mu_long", "must be in (0, 10]")
+        _chk(0 <= self.mu_lat <= 10, "friction_patches.mu_lat", "must be in [0, 10]")
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviation of zero-mean Gaussian noise per measurement channel (0 = exact)."""
+
+    base_xy: float = 0.0  # [m]
+    yaw: float = 0.0  # [rad]
+    base_vel_xy: float = 0.0  # [m/s]
+    yaw_rate: float = 0.0  # [rad/s]
+    wheel_angle: float = 0.0  # [rad]
+    wheel_rate: float = 0.0  # [rad/s]
+    steer_angle: float = 0.0  # [rad]
+    steer_rate: float = 0.0  # [rad/s]
+    gyro: float = 0.0  # [rad/s]
+    accel: float = 0.0  # [m/s^2]
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            _chk(_fin(v) and v >= 0, f"noise.{f.name}", f"must be a finite number >= 0, got {v!r}")
+
+    def any(self) -> bool:
+        return any(getattr(self, f.name) > 0 for f in fields(self))
+
+
+@dataclass(frozen=True)
+class TwinSettings:
+    """Everything about a twin run that is not a rover parameter.
+
+    Attributes
+    ----------
+    dt_s : physics step [s].
+    cone : ``"box"`` (exact |f_long| <= mu_long N, |f_lat| <= mu_lat N, the thesis' "Scaled Box"),
+        ``"elliptic"`` or ``"pyramidal"`` (diamond), all in the wheel frame.
+    terrain : :class:`TerrainSpec`.
+    friction_patches : rectangles with their own coefficients.
+    rolling_resistance : [-] coefficient c_rr; a torque -c_rr N Rw tanh(ω / 0.01) on each spin joint.
+    noise : :class:`SensorNoise`.
+    delay_steps : control delay [steps]: the torque given to ``step`` acts ``delay_steps`` steps later.
+    seed : seed of the sensor-noise generator.
+    truth_filter_s : [s] window of the moving average of ``Truth.force_wheel_filtered`` (0 = off).
+    steer_actuation : ``"port"`` (Remark 5.8, 7 inputs) or ``"both"`` (Ch. 4, 8 inputs).
+    zcm : [m] chassis CoM height above the axle plane; overrides ``params.geometry.zcm`` if set.
+    initial_qhat : (11,) q̂ (3.32) start pose (x, y, yaw, wheel spins, steering); ``None`` = home.
+    rear_lateral_force_N : [N] constant force on each rear wheel along its lateral axis, applied at
+        the contact point (the Ch. 4/6 disturbance "as an applied force"; positive to port).
+    """
+
+    dt_s: float = 0.001
+    cone: Literal["box", "elliptic", "pyramidal"] = "box"
+    terrain: TerrainSpec = field(default_factory=TerrainSpec)
+    friction_patches: tuple[FrictionPatch, ...] = ()
+    rolling_resistance: float = 0.0
+    noise: SensorNoise = field(default_factory=SensorNoise)
+    delay_steps: int = 0
+    seed: int = 0
+    truth_filter_s: float = 0.03
+    steer_actuation: Literal["port", "both"] = "port"
+    zcm: float | None = None
+    initial_qhat: tuple[float, ...] | None = None
+    rear_lateral_force_N: float = 0.0
+
+    def __post_init__(self) -> None:
+        _chk(_fin(self.dt_s) and 1e-5 <= self.dt_s <= 0.01, "twin.dt_s", f"must be in [1e-5, 0.01] s, got {self.dt_s!r}")
+        _chk(self.cone in ("box", "elliptic", "pyramidal"), "twin.cone", f"must be box, elliptic or pyramidal, got {self.cone!r}")
+        _chk(isinstance(self.terrain, TerrainSpec), "twin.terrain", "must be a TerrainSpec")
+        object.__setattr__(self, "friction_patches", tuple(self.friction_patches))
+        for p in self.friction_patches:
+            _chk(isinstance(p, FrictionPatch), "twin.friction_patches", "entries must be FrictionPatch")
+        _chk(_fin(self.rolling_resistance) and 0 <= self.rolling_resistance <= 1, "twin.rolling_resistance", "must be in [0, 1]")
+        _chk(isinstance(self.noise, SensorNoise), "twin.noise", "must be a SensorNoise")
+        _chk(isinstance(self.delay_steps, int) and not isinstance(self.delay_steps, bool) and 0 <= self.delay_steps <= 10000,
+             "twin.delay_steps", "must be an int in [0, 10000]")
+        _chk(isinstance(self.seed, int) and not isinstance(self.seed, bool), "twin.seed", "must be an int")
+        _chk(_fin(self.truth_filter_s) and 0 <= self.truth_filter_s <= 10, "twin.truth_filter_s", "must be in [0, 10] s")
+        _chk(self.steer_actuation in ("port", "both"), "twin.steer_actuation", f"must be port or both, got {self.steer_actuation!r}")
+        if self.zcm is not None:
+            _chk(_fin(self.zcm) and abs(self.zcm) <= 2.0, "twin.zcm", "must be a finite number with |zcm| <= 2 m")
+        if self.initial_qhat is not None:
+            q = np.asarray(self.initial_qhat, dtype=float)
+            _chk(q.shape == (11,) and bool(np.all(np.isfinite(q))), "twin.initial_qhat", "needs 11 finite values (q̂ of (3.32))")
+            object.__setattr__(self, "initial_qhat", tuple(float(v) for v in q))
+        _chk(_fin(self.rear_lateral_force_N), "twin.rear_lateral_force_N", "must be finite")

@@ -1,0 +1,307 @@
+"""The MuJoCo digital twin of the six-wheel lunar rover (the plant contract of docs/architecture.md)."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import mujoco
+import numpy as np
+
+from rovertrac.measurement import Measurement
+from rovertrac.model.full import ackermann
+from rovertrac.params import ParameterError, RoverParams, builtin
+from rovertrac.wheels import WHEELS
+from sil.truth import Truth
+from sil.twin.build import build_model
+from sil.twin.override import ContactOverride, cross3, rebuild_constraints
+from sil.twin.settings import TwinSettings
+
+__all__ = ["Twin", "ACKERMANN_REFIT_STEP", "ACKERMANN_REFIT_HALF_WIDTH"]
+
+ACKERMANN_REFIT_STEP = 0.005  # [rad] refit the Ackermann quartic when δp has moved this far
+ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around δp
+ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+class Twin:
+    """MuJoCo twin: wheel-frame friction (box, elliptic or pyramidal), Ackermann, springs.
+
+    Parameters
+    ----------
+    params : rover parameters (default ``builtin("thesis-ch5")``).
+    settings : :class:`~sil.twin.settings.TwinSettings`.
+
+    Time convention: ``step`` advances ``t`` by ``dt``. After a step, :meth:`sensors` returns
+    joint and base states at the new ``t``; the IMU channels are MuJoCo's gyro and
+    accelerometer of the step just taken (computed at its start and during it: one step of
+    latency). :meth:`truth` returns the contact forces and slips of the step just taken,
+    stamped with its start time ``t - dt``.
+    """
+
+    def __init__(self, params: RoverParams | None = None, settings: TwinSettings | None = None) -> None:
+        self.params = params if params is not None else builtin("thesis-ch5")
+        self.settings = settings if settings is not None else TwinSettings()
+        if self.settings.zcm is not None:
+            self.params = self.params.with_overrides({"geometry": {"zcm": self.settings.zcm}})
+        self.spec, self._m = build_model(self.params, self.settings)
+        self._d = mujoco.MjData(self._m)
+        m = self._m
+        jid = lambda n: m.joint(n).id  # noqa: E731
+        self._spin_q = np.array([m.jnt_qposadr[jid(f"spin_{w}")] for w in WHEELS])
+        self._spin_v = np.array([m.jnt_dofadr[jid(f"spin_{w}")] for w in WHEELS])
+        self._steer_q = np.array([m.jnt_qposadr[jid(f"steer_{w}")] for w in ("FL", "FR")])
+        self._steer_v = np.array([m.jnt_dofadr[jid(f"steer_{w}")] for w in ("FL", "FR")])
+        self._susp_q = np.array([m.jnt_qposadr[jid(f"susp_{w}")] for w in WHEELS])
+        self._wheel_body = np.array([m.body(f"{w}_wheel").id for w in WHEELS])
+        self._chassis = m.body("chassis").id
+        self._root = int(m.body_rootid[self._chassis])
+        names = [m.actuator(i).name for i in range(m.nu)]
+        expect = [f"drive_{w}" for w in WHEELS] + ["steer_FL"] + (["steer_FR"] if self.settings.steer_actuation == "both" else [])
+        if names != expect:  # actuator order must match the controller's input order
+            raise RuntimeError(f"actuator order {names} != {expect}")
+        self._eq_ack = m.equality("ackermann").id
+        self._sens_gyro = slice(m.sensor_adr[m.sensor("imu_gyro").id], m.sensor_adr[m.sensor("imu_gyro").id] + 3)
+        self._sens_acc = slice(m.sensor_adr[m.sensor("imu_accel").id], m.sensor_adr[m.sensor("imu_accel").id] + 3)
+        cadr = np.array([m.sensor_adr[m.sensor(f"contact_{w}").id] for w in WHEELS])
+        self._sens_contact = cadr[:, None] + np.arange(7)[None, :]  # found, force(3), pos(3)
+        geom_wheel = -np.ones(m.ngeom, dtype=np.int64)
+        geom_sign = np.zeros(m.ngeom)
+        for i, w in enumerate(WHEELS):
+            for ab, sg in (("a", 1.0), ("b", -1.0)):
+                g = m.geom(f"{w}_collision_{ab}").id
+                geom_wheel[g] = i
+                geom_sign[g] = sg
+        f = self.params.friction
+        patches = [(p.x_min, p.x_max, p.y_min, p.y_max, p.mu_long, p.mu_lat) for p in self.settings.friction_patches]
+        self._flat = self.settings.terrain.kind != "heightfield"
+        self.override = ContactOverride(geom_wheel, geom_sign, self._wheel_body, f.mu_long, f.mu_lat,
+                                        self.settings.cone, np.array(patches).reshape(-1, 6),
+                                        track_normals=not self._flat)
+        self._rng = np.random.default_rng(self.settings.seed)
+        nf = int(round(self.settings.truth_filter_s / self.settings.dt_s))
+        self._filter_n = nf if nf >= 1 else 0
+        self._per_step_truth = self._filter_n > 0 or self.settings.rolling_resistance > 0
+        self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
+        if self.settings.rear_lateral_force_N:
+            self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
+        self.reset()
+
+    # ---- plant contract --------------------------------------------------------------------
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._m
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._d
+
+    @property
+    def t(self) -> float:
+        return float(self._d.time)
+
+    @property
+    def dt(self) -> float:
+        return float(self._m.opt.timestep)
+
+    def reset(self, qhat0: np.ndarray | None = None) -> None:
+        """Back to the home keyframe, moved to ``qhat0`` (q̂ (3.32)) or ``settings.initial_qhat``."""
+        m, d = self._m, self._d
+        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        q = qhat0 if qhat0 is not None else self.settings.initial_qhat
+        if q is not None:
+            q = np.asarray(q, dtype=float)
+            if q.shape != (11,) or not np.all(np.isfinite(q)):
+                raise ParameterError("qhat0: needs 11 finite values (q̂ of (3.32))")
+            d.qpos[0:2] = q[0:2]
+            qb = d.qpos[3:7].copy()
+            qy = np.array([math.cos(q[2] / 2), 0.0, 0.0, math.sin(q[2] / 2)])
+            mujoco.mju_mulQuat(d.qpos[3:7], qy, qb)
+            d.qpos[self._spin_q] = q[[9, 3, 5, 6, 7, 8]]
+            d.qpos[self._steer_q] = q[[10, 4]]
+            if q[4] == 0.0 and q[10] != 0.0:
+                d.qpos[self._steer_q[1]] = ackermann(self.params, float(q[10]))[0]
+        self._ack_center = math.inf
+        self._refit_ackermann()
+        self._delay = deque(np.zeros(8) for _ in range(self.settings.delay_steps))
+        self._rng = np.random.default_rng(self.settings.seed)
+        self._yaw_prev = None
+        self._ring = np.zeros((max(self._filter_n, 1), 6, 3))
+        self._ring_k = 0
+        self._ring_fill = 0
+        self._truth_cache = None
+        self._forward()
+        self._truth_t = float(d.time)
+        if self._per_step_truth:
+            self._record_truth()
+
+    def step(self, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
+        """Advance one physics step dt with wheel torques (6,) FL..RR and steering torques (2,) (FL, FR) [N m]."""
+        tw = np.asarray(tau_wheels, dtype=float).reshape(-1)
+        ts = np.asarray(tau_steer, dtype=float).reshape(-1)
+        if tw.shape != (6,) or ts.shape != (2,):
+            raise ValueError(f"tau_wheels must be (6,) and tau_steer (2,), got {tw.shape} and {ts.shape}")
+        if not (np.all(np.isfinite(tw)) and np.all(np.isfinite(ts))):
+            raise ValueError("torques must be finite")
+        if self.settings.steer_actuation == "port" and ts[1] != 0.0:
+            raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
+        u = np.concatenate([tw, ts])
+        if self.settings.delay_steps:
+            self._delay.append(u)
+            u = self._delay.popleft()
+        m, d = self._m, self._d
+        d.ctrl[:] = u[: m.nu]
+        self._refit_ackermann()
+        self._apply_external()
+        self._truth_t = float(d.time)
+        mujoco.mj_step1(m, d)
+        if self.override.apply(m, d):
+            rebuild_constraints(m, d)
+        mujoco.mj_step2(m, d)
+        self._truth_cache = None
+        if self._per_step_truth:
+            self._record_truth()
+
+    def sensors(self) -> "Measurement":
+        """The controller's only view of the rover (noise per ``settings.noise``)."""
+        d = self._d
+        qpos, qvel = d.qpos, d.qvel
+        qw, qx, qy, qz = qpos[3:7]
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        if self._yaw_prev is not None:  # continuous yaw (no wrap at +/- pi)
+            yaw += 2.0 * math.pi * round((self._yaw_prev - yaw) / (2.0 * math.pi))
+        self._yaw_prev = yaw
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, qpos[3:7])
+        omega_world = R.reshape(3, 3) @ qvel[3:6]
+        vals = dict(base_xy=qpos[0:2].copy(), yaw=yaw, base_vel_xy=qvel[0:2].copy(), yaw_rate=float(omega_world[2]),
+                    wheel_angle=qpos[self._spin_q].copy(), wheel_rate=qvel[self._spin_v].copy(),
+                    steer_angle=qpos[self._steer_q].copy(), steer_rate=qvel[self._steer_v].copy(),
+                    gyro=d.sensordata[self._sens_gyro].copy(), accel=d.sensordata[self._sens_acc].copy())
+        nz = self.settings.noise
+        if nz.any():
+            for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
+                s = getattr(nz, k)
+                if s > 0:
+                    vals[k] = vals[k] + self._rng.normal(0.0, s, np.shape(vals[k]))
+            for k in ("yaw", "yaw_rate"):
+                s = getattr(nz, k)
+                if s > 0:
+                    vals[k] = vals[k] + float(self._rng.normal(0.0, s))
+        return Measurement(t=self.t, **vals)
+
+    def truth(self) -> Truth:
+        """Per-wheel contact truth of the last step (see class docstring for the time stamp)."""
+        if self._truth_cache is not None:
+            return self._truth_cache
+        force, slip, inc, axes = self._wheel_truth()
+        if self._filter_n:
+            filt = self._ring[: self._ring_fill].mean(axis=0) if self._ring_fill else force
+        else:
+            filt = force
+        d = self._d
+        qb = d.xquat[self._chassis]
+        yaw = math.atan2(2.0 * (qb[0] * qb[3] + qb[1] * qb[2]), 1.0 - 2.0 * (qb[2] ** 2 + qb[3] ** 2))
+        dp, ds = d.qpos[self._steer_q]
+        extra = {"ackermann_residual_rad": float(ds - ackermann(self.params, float(dp))[0]),
+                 "ncon": int(d.ncon), "filter_window_s": self._filter_n * self.dt,
+                 "wheel_axes": _ro(axes), "susp_m": _ro(d.qpos[self._susp_q])}
+        self._truth_cache = Truth(t=self._truth_t, force_wheel=_ro(force), force_wheel_filtered=_ro(filt),
+                                  slip_vel=_ro(slip), in_contact=np.array(inc, dtype=bool),
+                                  base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
+        self._truth_cache.in_contact.setflags(write=False)
+        return self._truth_cache
+
+    def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
+        ids = np.concatenate([[self._chassis], self._wheel_body])
+        return ("chassis", *WHEELS), self._d.xpos[ids].copy(), self._d.xquat[ids].copy()
+
+    def set_wheel_forces(self, force_wheel: np.ndarray) -> None:
+        """Constant external force (6, 3) [N] per wheel in wheel axes [long, lat, normal], applied at the
+        contact point (below the wheel centre) from the next step on. Replaces ``rear_lateral_force_N``."""
+        f = np.array(force_wheel, dtype=float)
+        if f.shape != (6, 3) or not np.all(np.isfinite(f)):
+            raise ValueError("force_wheel must be a finite (6, 3) array")
+        self._ext_force = f
+
+    def ackermann_residual(self) -> float:
+        """[rad] δs - fA(δp) (3.34) at the current state."""
+        dp, ds = self._d.qpos[self._steer_q]
+        return float(ds - ackermann(self.params, float(dp))[0])
+
+    # ---- internals -------------------------------------------------------------------------
+    def _forward(self) -> None:
+        """mj_forward with the override (readouts match what a step would use)."""
+        m, d = self._m, self._d
+        mujoco.mj_step1(m, d)
+        if self.override.apply(m, d):
+            rebuild_constraints(m, d)
+        mujoco.mj_fwdActuation(m, d)
+        mujoco.mj_fwdAcceleration(m, d)
+        mujoco.mj_fwdConstraint(m, d)
+        mujoco.mj_sensorAcc(m, d)
+
+    def _refit_ackermann(self) -> None:
+        # The equality holds δs = Σ a_k δp^k; refit the quartic to fA (3.34) on a small window
+        # around the current δp, so the residual of the polynomial is ~1e-10 rad.
+        dp = float(self._d.qpos[self._steer_q[0]])
+        if abs(dp - self._ack_center) < ACKERMANN_REFIT_STEP:
+            return
+        self._ack_center = dp
+        from sil.twin.mjcf import ackermann_polycoef
+
+        self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
+
+    def _wheel_axes(self) -> np.ndarray:
+        """(6, 3, 3) rows [long, lat, normal] of each wheel frame (world), from the last kinematics."""
+        d = self._d
+        lat = d.xmat[self._wheel_body][:, [1, 4, 7]]
+        nrm = np.tile([0.0, 0.0, 1.0], (6, 1)) if self._flat else self.override.wheel_normal
+        lon = cross3(lat, nrm)
+        lon /= np.sqrt(np.einsum("ij,ij->i", lon, lon))[:, None]
+        up = cross3(lon, lat)
+        return np.stack([lon, lat, up], axis=1)
+
+    def _wheel_truth(self):
+        d = self._d
+        s = d.sensordata[self._sens_contact]  # (6, 7)
+        inc = s[:, 0] > 0
+        axes = self._wheel_axes()
+        force = np.einsum("wij,wj->wi", axes, s[:, 1:4])
+        c = d.subtree_com[self._root]
+        cv = d.cvel[self._wheel_body]  # [ang, lin] about the subtree CoM of the root
+        vp = cv[:, 3:] + cross3(cv[:, :3], s[:, 4:7] - c)
+        slip = np.einsum("wij,wj->wi", axes[:, :2], vp)
+        slip[~inc] = 0.0
+        return force, slip, inc, axes
+
+    def _record_truth(self) -> None:
+        force, _, _, _ = self._wheel_truth()
+        if self._filter_n:
+            self._ring[self._ring_k] = force
+            self._ring_k = (self._ring_k + 1) % self._filter_n
+            self._ring_fill = min(self._ring_fill + 1, self._filter_n)
+        self._last_normal = force[:, 2]
+
+    def _apply_external(self) -> None:
+        d = self._d
+        ext = self._ext_force
+        rr = self.settings.rolling_resistance
+        if rr > 0:
+            n = np.maximum(self._last_normal, 0.0)
+            w = d.qvel[self._spin_v]
+            d.qfrc_applied[self._spin_v] = -rr * n * self.params.geometry.Rw * np.tanh(w / ROLLING_OMEGA0)
+        if not ext.any():
+            return
+        axes = self._wheel_axes()
+        fw = np.einsum("wij,wi->wj", axes, ext)  # world force
+        arm = -self.params.geometry.Rw * axes[:, 2]  # contact point relative to the wheel centre
+        d.xfrc_applied[self._wheel_body, :3] = fw
+        d.xfrc_applied[self._wheel_body, 3:] = cross3(arm, fw)
