@@ -1,0 +1,236 @@
+"""Summary figures of one run (the content of ``summary.json``).
+
+Definitions (also in docs/outputs.md):
+
+* Output error: ``|e| = |y_d - y|`` of the controller's look-ahead output (3.46) [m];
+  ``output_error_max_after_settle_m`` is the maximum over ``t >= output.settle_s``.
+* Tractive ratios F/N from the plant's filtered contact forces (``truth.force_f``) and the
+  true normal forces (the ideal plant has none: there the controller's n̂); RMS over time and
+  the 6 longitudinal ratios, and over time and the 2 axle lateral ratios (front, centre: the
+  rear wheels skid-steer and have no lateral constraint), :func:`sil.record.derive`.
+* Friction utilisation ``F/(mu N)`` per :func:`sil.record.derive`; ``utilization_peak`` is its
+  maximum over in-contact samples.
+* Slip event: the true contact-point slip speed of one wheel along one axis stays above
+  ``output.slip_threshold_mps`` for at least ``output.slip_min_duration_s``. The lateral axis
+  counts only for wheels with mu_lat > 0. The ideal plant enforces the no-slip constraints
+  exactly, so its slip speed is always 0: there an event is a friction demand above the limit
+  (utilisation > 1) for the same minimum duration ("would slip").
+* ``max_accel_before_slip_mps2``: the largest forward acceleration of the body (measured
+  base velocity projected on the heading, differentiated, moving average over 0.1 s) reached
+  before the first slip event starts (over the whole run when there is none).
+* Estimation errors over "no-slip" samples (every wheel in contact, no wheel in a slip
+  event): estimated n̂ against the true filtered normal force; λ̂ longitudinal against the true
+  filtered longitudinal force; λ̂ lateral per axle against the sum of the two wheels' true
+  filtered lateral forces. ``bias = mean(est - true)``, ``rel_rmse = rmse / rms(true)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from rovertrac.wheels import WHEELS
+from sil.record import normal_source
+from sil.scenario import Scenario
+
+__all__ = ["summarize", "slip_events", "moving_average", "EXCLUDED_FROM_DETERMINISM"]
+
+# Keys that depend on the wall clock (left out when two runs are compared for determinism).
+EXCLUDED_FROM_DETERMINISM = (("sim", "wall_s"), ("sim", "realtime_factor"))
+
+
+def _f(x: Any) -> float | None:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _nanmax(a: np.ndarray) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.max()) if a.size else None
+
+
+def _nanrms(a: np.ndarray) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else None
+
+
+def moving_average(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples (shorter at the ends)."""
+    x = np.asarray(x, float)
+    if n <= 1 or x.size == 0:
+        return x.copy()
+    k = np.ones(n)
+    num = np.convolve(np.nan_to_num(x), k, mode="same")
+    den = np.convolve(np.isfinite(x).astype(float), k, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return num / den
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs (stop exclusive) of the True runs of ``mask``."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def slip_events(t: np.ndarray, mask: np.ndarray, min_duration_s: float) -> list[tuple[float, float]]:
+    """(t_start, t_end) of the runs of ``mask`` lasting at least ``min_duration_s``.
+
+    A run covers samples ``a .. b-1``; it ends at the next sample's time ``t[b]`` (or the last
+    sample's time when the run reaches the end of the data).
+    """
+    out = []
+    n = len(t)
+    for a, b in _runs(mask):
+        t0 = float(t[a])
+        t1 = float(t[b]) if b < n else float(t[-1])
+        if t1 - t0 >= min_duration_s - 1e-12 and (t1 > t0 or min_duration_s == 0):
+            out.append((t0, t1))
+    return out
+
+
+def _col(cols: Mapping[str, np.ndarray], name: str, n: int) -> np.ndarray:
+    v = cols.get(name)
+    return np.asarray(v, float) if v is not None else np.full(n, np.nan)
+
+
+def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+    est, true = np.asarray(est, float), np.asarray(true, float)
+    ok = mask[:, None] & np.isfinite(est) & np.isfinite(true)
+    if not ok.any():
+        return {"rmse_N": None, "bias_N": None, "rel_rmse": None, "samples": 0}
+    d = (est - true)[ok]
+    rmse = float(np.sqrt(np.mean(d * d)))
+    rms_true = float(np.sqrt(np.mean(true[ok] ** 2)))
+    return {"rmse_N": rmse, "bias_N": float(np.mean(d)), "rel_rmse": rmse / rms_true if rms_true > 0 else None,
+            "samples": int(ok.sum())}
+
+
+def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str, reason: str, wall_s: float,
+              plant: Any = None, delay_steps: int = 0) -> dict[str, Any]:
+    """The ``summary.json`` dict of one run (see the module docstring for every definition)."""
+    spec = scenario.spec
+    out_spec = spec.output
+    t = np.asarray(cols.get("t", np.zeros(0)), float)
+    n = t.size
+    sim_t = float(t[-1]) if n else 0.0
+    summary: dict[str, Any] = {
+        "status": status,
+        "reason": reason,
+        "scenario": scenario.name,
+        "variant": scenario.variant,
+        "plant": spec.plant,
+        "controller": {"tracking": spec.controller.tracking, "distribution": spec.controller.distribution,
+                       "observer": spec.controller.observer},
+        "sim": {"duration_s": sim_t, "steps": int(n), "physics_steps": int(max(n - 1, 0) * spec.sim.physics_per_control),
+                "dt_s": spec.sim.dt_s, "control_rate_hz": spec.sim.control_rate_hz, "seed": spec.sim.seed,
+                "sensor_delay_s": delay_steps / spec.sim.control_rate_hz,
+                "wall_s": float(wall_s), "realtime_factor": (sim_t / wall_s) if wall_s > 0 else None},
+    }
+    # ---- tracking
+    if "e_norm" in cols:
+        en = np.asarray(cols["e_norm"], float)
+    elif "ctrl.y.x" in cols and "ctrl.y_d.x" in cols:
+        en = np.hypot(cols["ctrl.y_d.x"] - cols["ctrl.y.x"], cols["ctrl.y_d.y"] - cols["ctrl.y.y"])
+    else:
+        en = np.full(n, np.nan)
+    after = en[t >= out_spec.settle_s] if n else en
+    summary["tracking"] = {"output_error_max_m": _nanmax(en), "output_error_rms_m": _nanrms(en),
+                           "output_error_max_after_settle_m": _nanmax(after), "settle_s": out_spec.settle_s}
+    # ---- traction
+    ideal = spec.plant == "ideal"
+    thr, tmin = out_spec.slip_threshold_mps, out_spec.slip_min_duration_s
+    events: list[dict[str, Any]] = []
+    slipping = np.zeros(n, bool)
+    per_wheel: dict[str, Any] = {}
+    for w in WHEELS:
+        mu_lat = _col(cols, f"mu.{w}.lat", n)
+        lat_ok = np.nan_to_num(mu_lat) > 0
+        wheel_slip = np.zeros(n, bool)
+        for axis in ("long", "lat"):
+            if ideal:
+                u = _col(cols, f"util.{w}.{axis}", n)
+                mask = np.nan_to_num(u) > 1.0
+            else:
+                s = _col(cols, f"truth.slip.{w}.{axis}", n)
+                mask = np.abs(np.nan_to_num(s)) > thr
+            if axis == "lat":
+                mask &= lat_ok
+            for t0, t1 in slip_events(t, mask, tmin):
+                events.append({"wheel": w, "axis": axis, "t_start_s": t0, "t_end_s": t1})
+                wheel_slip |= (t >= t0) & (t < t1)
+        slipping |= wheel_slip
+        contact = _col(cols, f"truth.contact.{w}", n) > 0.5
+        N = _col(cols, f"truth.force_f.{w}.normal", n)
+        per_wheel[w] = {
+            "ratio_long_rms": _nanrms(_col(cols, f"ratio.{w}.long", n)),
+            "ratio_lat_rms": _nanrms(np.where(lat_ok, _col(cols, f"ratio.{w}.lat", n), np.nan)),
+            "utilization_peak": _nanmax(_col(cols, f"util.{w}", n)),
+            "slip_time_s": float(np.sum(np.diff(t, append=t[-1] if n else 0.0)[wheel_slip])) if n else 0.0,
+            "normal_min_N": _f(np.nanmin(np.where(contact, N, np.nan))) if contact.any() else None,
+            "normal_max_N": _nanmax(np.where(contact, N, np.nan)),
+            "contact_fraction": float(contact.mean()) if n else None,
+        }
+    events.sort(key=lambda e: (e["t_start_s"], WHEELS.index(e["wheel"]), e["axis"]))
+    first = events[0]["t_start_s"] if events else None
+    a_fwd = forward_accel(cols, spec.sim.control_rate_hz)
+    before = a_fwd[t < first] if first is not None else a_fwd
+    lat_cols = ["ratio.front.lat", "ratio.centre.lat"]
+    summary["traction"] = {
+        "normal_force_source": ("true contact forces" if normal_source(cols) == "truth" else
+                                "estimated n̂ (5.64)-(5.70): the plant has no normal forces"),
+        "ratio_long_rms": _nanrms(np.concatenate([_col(cols, f"ratio.{w}.long", n) for w in WHEELS])) if n else None,
+        "ratio_lat_rms": _nanrms(np.concatenate([_col(cols, c, n) for c in lat_cols])) if (n and lat_cols) else None,
+        "utilization_peak": _nanmax(np.concatenate([_col(cols, f"util.{w}", n) for w in WHEELS])) if n else None,
+        "slip_events": events,
+        "first_slip_t_s": first,
+        "slip_definition": (f"utilisation F/(mu N) > 1 (the ideal plant cannot slip) for >= {tmin:g} s" if ideal else
+                            f"|true contact slip velocity| > {thr:g} m/s for >= {tmin:g} s; lateral only where mu_lat > 0"),
+        "max_accel_before_slip_mps2": _nanmax(before),
+        "per_wheel": per_wheel,
+    }
+    # ---- estimation (no-slip samples)
+    contact_all = np.ones(n, bool)
+    for w in WHEELS:
+        contact_all &= _col(cols, f"truth.contact.{w}", n) > 0.5
+    mask = contact_all & ~slipping
+    from sil.adapters import force_filter_description
+
+    est: dict[str, Any] = {"filter": force_filter_description(plant),
+                           "samples_no_slip": int(mask.sum())}
+    nh = np.stack([_col(cols, f"ctrl.n_hat.{w}", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
+    nt = np.stack([_col(cols, f"truth.force_f.{w}.normal", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
+    est["normal"] = _est_stats(nh, nt, mask)
+    lh = np.stack([_col(cols, f"ctrl.lambda_hat.long_{w}", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
+    lt = np.stack([_col(cols, f"truth.force_f.{w}.long", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
+    est["longitudinal"] = _est_stats(lh, lt, mask)
+    ah = np.stack([_col(cols, "ctrl.lambda_hat.lat_front", n), _col(cols, "ctrl.lambda_hat.lat_centre", n)], axis=1)
+    at = np.stack([_col(cols, "truth.force_f.FL.lat", n) + _col(cols, "truth.force_f.FR.lat", n),
+                   _col(cols, "truth.force_f.CL.lat", n) + _col(cols, "truth.force_f.CR.lat", n)], axis=1)
+    est["lateral"] = _est_stats(ah, at, mask)
+    summary["estimation"] = est
+    # ---- distribution
+    res = [k for k in cols if k.startswith("ctrl.") and "residual" in k and cols[k].dtype != object]
+    summary["distribution"] = {
+        "nullspace_residual_max": _nanmax(np.abs(np.concatenate([np.asarray(cols[k], float) for k in res]))) if res else None,
+        "residual_columns": sorted(res),
+    }
+    return summary
+
+
+def forward_accel(cols: Mapping[str, np.ndarray], rate_hz: float, window_s: float = 0.1) -> np.ndarray:
+    """Forward acceleration [m/s^2] of the body: d/dt of the measured base velocity projected on the heading."""
+    t = np.asarray(cols.get("t", np.zeros(0)), float)
+    if t.size < 3 or "meas.base_vel.x" not in cols:
+        return np.full(t.size, np.nan)
+    yaw = np.asarray(cols["meas.yaw"], float)
+    v = np.cos(yaw) * cols["meas.base_vel.x"] + np.sin(yaw) * cols["meas.base_vel.y"]
+    a = np.gradient(v, t)
+    return moving_average(a, max(1, int(round(window_s * rate_hz))))

@@ -1,0 +1,617 @@
+"""Column buffers of a run, and the files made from them.
+
+:class:`Recorder` keeps one preallocated row per control step (no per-step allocation beyond
+the controller's own Record). At the end :func:`write_outputs` writes
+
+* ``timeseries.parquet`` — every column, one row per control step (docs/outputs.md);
+* ``recording.rrd`` — a Rerun 0.41 recording built with ``send_columns`` (one call per
+  entity, explicit :class:`rerun.RecordingStream` with its own recording id, footer written by
+  closing the stream in a ``finally``);
+* ``summary.json`` — :func:`sil.metrics.summarize`.
+
+Column names are ``<group>.<label>``: e.g. ``truth.force.FL.normal`` [N], ``ctrl.e.x`` [m],
+``cmd.tau_wheels.RR`` [N m]. Derived columns (friction at each wheel, tractive ratios,
+utilisation) are computed vectorised in :meth:`Recorder.columns`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import uuid
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from rovertrac.wheels import WHEELS
+from sil.scenario import Scenario
+
+__all__ = ["Recorder", "write_outputs", "write_parquet", "write_rrd", "read_parquet", "rover_meshes",
+           "blueprint", "derive"]
+
+AX3 = ("long", "lat", "normal")
+AX2 = ("long", "lat")
+XY = ("x", "y")
+STEER = ("FL", "FR")
+LAMBDA = ("lat_front", "lat_centre") + tuple(f"long_{w}" for w in WHEELS)  # λ (Q2) in SIL names
+
+# Labels of the controller-record groups the SIL knows (sil.adapters.record_groups gives them).
+CTRL_LABELS: dict[str, tuple[str, ...]] = {
+    "y": XY, "y_d": XY, "e": XY, "yd_d": XY, "ydd_d": XY, "v_eq": XY, "v_s": XY, "v": XY, "u": XY,
+    "d_hat": XY, "tau": WHEELS, "tau_par": WHEELS, "W_tau_a": WHEELS, "tau_steer": STEER,
+    "tau_par_steer": STEER, "W_tau_a_steer": STEER, "lambda_hat": LAMBDA, "n_hat": WHEELS,
+}
+
+
+def _labels(name: str, n: int) -> tuple[str, ...]:
+    lab = CTRL_LABELS.get(name)
+    if lab is not None and len(lab) == n:
+        return lab
+    if n == 6:
+        return WHEELS
+    return tuple(str(j) for j in range(n))
+
+
+class Recorder:
+    """Preallocated per-control-step buffers.
+
+    Parameters
+    ----------
+    capacity : int
+        Maximum number of rows (control steps + 1).
+    scenario : Scenario
+        Used for the wheel geometry and the true friction map (derived columns).
+    """
+
+    def __init__(self, capacity: int, scenario: Scenario) -> None:
+        from sil import adapters
+
+        self.capacity = int(capacity)
+        self.scenario = scenario
+        self.n = 0
+        self._num: dict[str, np.ndarray] = {}
+        self._lab: dict[str, tuple[str, ...]] = {}
+        self._txt: dict[str, list[str]] = {}
+        self._groups = adapters.record_groups
+        self._fixed = (
+            ("t", 1), ("meas.base_xy", 2), ("meas.yaw", 1), ("meas.base_vel", 2), ("meas.yaw_rate", 1),
+            ("meas.wheel_rate", 6), ("meas.steer", 2), ("truth.base", 4), ("truth.force", 18), ("truth.force_f", 18),
+            ("truth.slip", 12), ("truth.contact", 6), ("cmd.tau_wheels", 6), ("cmd.tau_steer", 2),
+        )
+        labs = {"t": ("",), "meas.base_xy": XY, "meas.yaw": ("",), "meas.base_vel": XY, "meas.yaw_rate": ("",),
+                "meas.wheel_rate": WHEELS, "meas.steer": STEER, "truth.base": ("x", "y", "z", "yaw"),
+                "truth.force": tuple(f"{w}.{a}" for w in WHEELS for a in AX3),
+                "truth.force_f": tuple(f"{w}.{a}" for w in WHEELS for a in AX3),
+                "truth.slip": tuple(f"{w}.{a}" for w in WHEELS for a in AX2), "truth.contact": WHEELS,
+                "cmd.tau_wheels": WHEELS, "cmd.tau_steer": STEER}
+        for name, k in self._fixed:
+            self._num[name] = np.full((self.capacity, k), np.nan)
+            self._lab[name] = labs[name]
+
+    def append(self, meas: Any, out: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
+        """Store one control step: the measurement the controller saw, its output, the plant truth."""
+        i = self.n
+        if i >= self.capacity:
+            raise IndexError("recorder is full")
+        num = self._num
+        num["t"][i, 0] = truth.t
+        num["meas.base_xy"][i] = meas.base_xy
+        num["meas.yaw"][i, 0] = meas.yaw
+        num["meas.base_vel"][i] = meas.base_vel_xy
+        num["meas.yaw_rate"][i, 0] = meas.yaw_rate
+        num["meas.wheel_rate"][i] = meas.wheel_rate
+        num["meas.steer"][i] = meas.steer_angle
+        num["truth.base"][i] = truth.base_pose
+        num["truth.force"][i] = np.asarray(truth.force_wheel).reshape(18)
+        num["truth.force_f"][i] = np.asarray(truth.force_wheel_filtered).reshape(18)
+        num["truth.slip"][i] = np.asarray(truth.slip_vel).reshape(12)
+        num["truth.contact"][i] = truth.in_contact
+        num["cmd.tau_wheels"][i] = tau_wheels
+        num["cmd.tau_steer"][i] = tau_steer
+        for name, val in self._groups(getattr(out, "record", None)):
+            key = "ctrl." + name
+            if isinstance(val, str):
+                col = self._txt.get(key)
+                if col is None:
+                    col = self._txt[key] = [""] * self.capacity
+                col[i] = val
+                continue
+            buf = num.get(key)
+            if buf is None:
+                arr = np.atleast_1d(np.asarray(val, dtype=float)).ravel()
+                buf = num[key] = np.full((self.capacity, arr.size), np.nan)
+                self._lab[key] = _labels(name, arr.size)
+            buf[i] = val
+        self.n = i + 1
+
+    def check_last(self, max_error_m: float) -> str:
+        """Reason string if the last row shows divergence (non-finite truth or a runaway error), else ''."""
+        i = self.n - 1
+        num = self._num
+        if not (np.all(np.isfinite(num["truth.force"][i])) and np.all(np.isfinite(num["truth.base"][i]))):
+            return "non-finite plant state or contact force"
+        e = num.get("ctrl.e")
+        if e is not None:
+            en = float(np.hypot(e[i, 0], e[i, 1])) if e.shape[1] >= 2 else float(abs(e[i, 0]))
+            if not math.isfinite(en):
+                return "non-finite output error"
+            if en > max_error_m:
+                return f"output error {en:.3g} m exceeds sim.max_error_m = {max_error_m:g} m"
+        return ""
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """All columns (rows 0..n-1) as 1-D arrays, plus the derived ones (:func:`derive`)."""
+        n = self.n
+        out: dict[str, np.ndarray] = {}
+        for name, buf in self._num.items():
+            lab = self._lab[name]
+            if name == "t":
+                out["t"] = buf[:n, 0].copy()
+                continue
+            for j, l in enumerate(lab):
+                out[f"{name}.{l}" if l else name] = buf[:n, j].copy()
+        for name, col in self._txt.items():
+            out[name] = np.array(col[:n], dtype=object)
+        out.update(derive(out, self.scenario))
+        return out
+
+
+# ---- derived columns ---------------------------------------------------------------------
+
+def _wheel_world_xy(cols: Mapping[str, np.ndarray], scenario: Scenario) -> np.ndarray:
+    """(n, 6, 2) wheel-centre positions in the world from the true base pose [m]."""
+    xy = scenario.params.geometry.wheel_xy()
+    x, y, yaw = cols["truth.base.x"], cols["truth.base.y"], cols["truth.base.yaw"]
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    wx = x[:, None] + c * xy[None, :, 0] - s * xy[None, :, 1]
+    wy = y[:, None] + s * xy[None, :, 0] + c * xy[None, :, 1]
+    return np.stack([wx, wy], axis=-1)
+
+
+def friction_at(cols: Mapping[str, np.ndarray], scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """True (mu_long, mu_lat), each (n, 6): the terrain's per-wheel friction, patches applied (last wins)."""
+    mu_long0, mu_lat0 = scenario.true_friction()
+    n = len(cols["t"])
+    mu_long = np.tile(np.asarray(mu_long0, float), (n, 1))
+    mu_lat = np.tile(np.asarray(mu_lat0, float), (n, 1))
+    patches = scenario.spec.terrain.patches
+    if patches and n:
+        p = _wheel_world_xy(cols, scenario)
+        for pa in patches:
+            inside = ((p[..., 0] >= pa.x_m[0]) & (p[..., 0] <= pa.x_m[1]) &
+                      (p[..., 1] >= pa.y_m[0]) & (p[..., 1] <= pa.y_m[1]))
+            mu_long[inside] = pa.mu_long
+            # a wheel without a lateral constraint (rear, mu_lat 0) keeps 0
+            lat = pa.mu_long if pa.mu_lat is None else pa.mu_lat
+            mu_lat[inside] = np.where(mu_lat[inside] > 0, lat, 0.0)
+    return mu_long, mu_lat
+
+
+def normal_source(cols: Mapping[str, np.ndarray]) -> str:
+    """Where the normal forces of the ratios come from: ``truth`` or ``estimate``.
+
+    A planar plant (the ideal plant) has no normal forces (NaN); its ratios then use the
+    controller's quasi-static estimate n̂ (5.64)-(5.70), as the thesis' §5.6 study did.
+    """
+    n = cols.get("truth.force_f.FL.normal")
+    if n is not None and np.any(np.isfinite(n)):
+        return "truth"
+    return "estimate" if "ctrl.n_hat.FL" in cols else "truth"
+
+
+def derive(cols: Mapping[str, np.ndarray], scenario: Scenario) -> dict[str, np.ndarray]:
+    """Tractive ratios F/N, friction utilisation F/(mu N) and the true friction per wheel.
+
+    Forces are the plant's filtered ones (``truth.force_f``); normal forces per
+    :func:`normal_source`. A ratio is NaN where the wheel is out of contact or carries less
+    than 1 N. Lateral ratios are per wheel (``ratio.<W>.lat``) and per axle
+    (``ratio.front.lat`` = (F_FL + F_FR)/(N_FL + N_FR), likewise ``centre``; the thesis' lateral
+    ratio, §5.6: the axle's summed normal force carries its lateral force). Utilisation per axis
+    is |F_axis| / (mu_axis N) (NaN where mu_axis = 0); on the ideal plant, whose rigid model
+    cannot tell how an axle shares its lateral force, the lateral utilisation of a wheel is its
+    axle's. The combined value follows ``terrain.cone``: box -> max of the two, elliptic ->
+    hypot, pyramidal -> sum.
+    """
+    out: dict[str, np.ndarray] = {}
+    if not len(cols.get("t", ())):
+        return out
+    mu_long, mu_lat = friction_at(cols, scenario)
+    cone = scenario.spec.terrain.cone
+    src = normal_source(cols)
+    per_axle_lat = scenario.spec.plant == "ideal"
+    N_all, ok_all, Flat = {}, {}, {}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for w in WHEELS:
+            N = cols[f"truth.force_f.{w}.normal"] if src == "truth" else cols[f"ctrl.n_hat.{w}"]
+            ok = (N > 1.0) & (cols[f"truth.contact.{w}"] > 0.5)
+            N_all[w], ok_all[w] = np.where(ok, N, np.nan), ok
+            Flat[w] = cols[f"truth.force_f.{w}.lat"]
+        for axle, (a, b) in (("front", ("FL", "FR")), ("centre", ("CL", "CR"))):
+            out[f"ratio.{axle}.lat"] = (Flat[a] + Flat[b]) / (N_all[a] + N_all[b])
+        rl = []
+        for j, w in enumerate(WHEELS):
+            Nn = N_all[w]
+            r_long = cols[f"truth.force_f.{w}.long"] / Nn
+            r_lat = Flat[w] / Nn
+            u_long = np.abs(r_long) / mu_long[:, j]
+            r_lat_u = out["ratio.front.lat"] if (per_axle_lat and j < 2) else out["ratio.centre.lat"] if (per_axle_lat and j < 4) else r_lat
+            u_lat = np.where(mu_lat[:, j] > 0, np.abs(r_lat_u) / mu_lat[:, j], np.nan)
+            if cone == "box":
+                u = np.fmax(u_long, u_lat)
+            elif cone == "elliptic":
+                u = np.hypot(u_long, np.nan_to_num(u_lat))
+            else:
+                u = u_long + np.nan_to_num(u_lat)
+            out[f"mu.{w}.long"] = mu_long[:, j].copy()
+            out[f"mu.{w}.lat"] = mu_lat[:, j].copy()
+            out[f"ratio.{w}.long"] = r_long
+            out[f"ratio.{w}.lat"] = r_lat
+            out[f"util.{w}.long"] = u_long
+            out[f"util.{w}.lat"] = u_lat
+            out[f"util.{w}"] = np.where(ok_all[w], u, np.nan)
+            rl.append(r_long)
+        # RMS over the tractive ratios at each time (thesis Fig. 5.14): 6 longitudinal, 2 axle lateral
+        out["ratio_rms.long"] = np.sqrt(np.nanmean(np.square(np.stack(rl)), axis=0))
+        out["ratio_rms.lat"] = np.sqrt(np.nanmean(np.square(np.stack([out["ratio.front.lat"], out["ratio.centre.lat"]])), axis=0))
+    if "ctrl.e.x" in cols and "ctrl.e.y" in cols:
+        out["e_norm"] = np.hypot(cols["ctrl.e.x"], cols["ctrl.e.y"])
+    return out
+
+
+# ---- files -------------------------------------------------------------------------------
+
+def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
+    """One row per control step, one column per entry of ``cols`` (text columns as strings)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrays, names = [], []
+    for k in cols:
+        v = cols[k]
+        if v.dtype == object:
+            arrays.append(pa.array([str(x) for x in v], type=pa.string()))
+        else:
+            arrays.append(pa.array(np.asarray(v, dtype=np.float64)))
+        names.append(k)
+    table = pa.Table.from_arrays(arrays, names=names)
+    tmp = path + ".tmp"
+    pq.write_table(table, tmp, compression="zstd")
+    os.replace(tmp, path)
+
+
+def read_parquet(path: str) -> dict[str, np.ndarray]:
+    """Inverse of :func:`write_parquet`."""
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path)
+    out = {}
+    for name in t.column_names:
+        col = t.column(name)
+        out[name] = np.asarray(col.to_pylist(), dtype=object) if str(col.type) == "string" else col.to_numpy()
+    return out
+
+
+def write_outputs(out_dir: str, scenario: Scenario, cols: Mapping[str, np.ndarray], summary: Mapping[str, Any],
+                  *, recording: bool, plant: Any = None) -> None:
+    """Write ``timeseries.parquet``, ``recording.rrd`` (if ``recording``) and ``summary.json``.
+
+    The summary is written last, so a ``summary.json`` on disk means the other files are complete.
+    """
+    from sil.loop import dump_json
+
+    os.makedirs(out_dir, exist_ok=True)
+    write_parquet(os.path.join(out_dir, "timeseries.parquet"), cols)
+    rrd = os.path.join(out_dir, "recording.rrd")
+    if recording:
+        write_rrd(rrd, scenario, [(None, cols)], plant=plant)
+    elif os.path.exists(rrd):
+        os.remove(rrd)  # never leave a recording of another run next to this summary
+    dump_json(os.path.join(out_dir, "summary.json"), summary)
+
+
+# ---- Rerun -------------------------------------------------------------------------------
+
+_COLORS = {
+    "FL": (230, 25, 75), "FR": (60, 180, 75), "CL": (255, 180, 25), "CR": (0, 130, 200),
+    "RL": (145, 30, 180), "RR": (70, 200, 200),
+}
+_VARIANT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                   (140, 86, 75), (227, 119, 194), (127, 127, 127)]
+
+
+def rover_meshes(params: Any) -> dict[str, Any]:
+    """Simple visual meshes from the parameter set (trimesh): the body box and one wheel cylinder.
+
+    The body spans the axles (−L0 − Rw .. L + Rw) and sits above the axle plane; the wheel
+    cylinder has radius Rw and width ``wheel_width`` with its axis along the body y axis, and
+    vertex colours in two halves so that its spin is visible.
+    """
+    import trimesh
+
+    g = params.geometry
+    length = g.L + g.L0 + 2.0 * g.Rw
+    width = 2.0 * g.c - g.wheel_width - 0.1
+    body = trimesh.creation.box(extents=(length, width, 0.3))
+    body.apply_translation(((g.L - g.L0) / 2.0, 0.0, 0.15 + 0.5 * g.Rw))
+    wheel = trimesh.creation.cylinder(radius=g.Rw, height=g.wheel_width, sections=24)
+    wheel.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2.0, (1, 0, 0)))
+    v = np.asarray(wheel.vertices)
+    colors = np.where((v[:, 0] >= 0)[:, None], np.array([[70, 70, 70, 255]]), np.array([[200, 200, 200, 255]]))
+    return {"body": body, "wheel": wheel, "wheel_colors": colors.astype(np.uint8)}
+
+
+def _terrain_mesh(scenario: Scenario, cols_list: Sequence[Mapping[str, np.ndarray]], plant: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, triangles) of the ground: the plant's terrain mesh if it offers one, else a plane."""
+    getter = getattr(plant, "terrain_mesh", None)
+    if callable(getter):
+        try:
+            v, f = getter()
+            return np.asarray(v, float), np.asarray(f, np.uint32)
+        except (TypeError, ValueError):
+            pass
+    xs = np.concatenate([c["truth.base.x"] for c in cols_list if len(c["t"])] or [np.zeros(1)])
+    ys = np.concatenate([c["truth.base.y"] for c in cols_list if len(c["t"])] or [np.zeros(1)])
+    xs, ys = xs[np.isfinite(xs)], ys[np.isfinite(ys)]
+    lo_x, hi_x = (float(xs.min()) - 5, float(xs.max()) + 5) if xs.size else (-5.0, 5.0)
+    lo_y, hi_y = (float(ys.min()) - 5, float(ys.max()) + 5) if ys.size else (-5.0, 5.0)
+    z = -scenario.params.geometry.Rw
+    slope = math.tan(math.radians(scenario.spec.terrain.incline_deg))
+    v = np.array([[lo_x, lo_y, z + slope * lo_x], [hi_x, lo_y, z + slope * hi_x],
+                  [hi_x, hi_y, z + slope * hi_x], [lo_x, hi_y, z + slope * lo_x]])
+    f = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
+    return v, f
+
+
+def _quat_z(angle: np.ndarray) -> np.ndarray:
+    """(n, 4) xyzw quaternions of rotations about z."""
+    h = 0.5 * np.asarray(angle, float)
+    return np.stack([np.zeros_like(h), np.zeros_like(h), np.sin(h), np.cos(h)], axis=1)
+
+
+def _quat_zy(yaw: np.ndarray, spin: np.ndarray) -> np.ndarray:
+    """(n, 4) xyzw of Rz(yaw) · Ry(spin)."""
+    a, b = 0.5 * yaw, 0.5 * spin
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    # q = (0,0,sa,ca) ⊗ (0,sb,0,cb)
+    x = -sa * sb
+    y = ca * sb
+    z = sa * cb
+    w = ca * cb
+    return np.stack([x, y, z, w], axis=1)
+
+
+def _wheel_frames(cols: Mapping[str, np.ndarray], scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """World heading (n, 6) of each wheel and its contact point (n, 6, 3)."""
+    yaw = cols["truth.base.yaw"]
+    steer = np.zeros((len(yaw), 6))
+    steer[:, 0] = cols["meas.steer.FL"]
+    steer[:, 1] = cols["meas.steer.FR"]
+    heading = yaw[:, None] + steer
+    p = _wheel_world_xy(cols, scenario)
+    z = cols["truth.base.z"][:, None] - scenario.params.geometry.Rw
+    contact = np.concatenate([p, np.broadcast_to(z, p.shape[:2])[..., None]], axis=-1)
+    return heading, contact
+
+
+def _forces_world(f_long: np.ndarray, f_lat: np.ndarray, f_n: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """(n, 6, 3) world force vectors from per-wheel [long, lat, normal] (flat-ground approximation)."""
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([c * f_long - s * f_lat, s * f_long + c * f_lat, f_n], axis=-1)
+
+
+def _lambda_per_wheel(cols: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Estimated (long, lat) per wheel (n, 6) from λ̂; an axle's lateral λ is split by n̂ between its wheels."""
+    if "ctrl.lambda_hat.long_FL" not in cols:
+        return None
+    n = len(cols["t"])
+    lon = np.stack([cols[f"ctrl.lambda_hat.long_{w}"] for w in WHEELS], axis=1)
+    lat = np.zeros((n, 6))
+    if "ctrl.n_hat.FL" in cols:
+        nh = np.stack([cols[f"ctrl.n_hat.{w}"] for w in WHEELS], axis=1)
+    else:
+        nh = np.ones((n, 6))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for axle, (a, b) in (("front", (0, 1)), ("centre", (2, 3))):
+            tot = cols[f"ctrl.lambda_hat.lat_{axle}"]
+            share = nh[:, a] / (nh[:, a] + nh[:, b])
+            share = np.where(np.isfinite(share), share, 0.5)
+            lat[:, a] = tot * share
+            lat[:, b] = tot * (1 - share)
+    return lon, lat
+
+
+def _time_index(cols: Mapping[str, np.ndarray], rows: np.ndarray) -> list[Any]:
+    import rerun as rr
+
+    t_ns = np.round(cols["t"][rows] * 1e9).astype(np.int64).astype("timedelta64[ns]")
+    return [rr.TimeColumn("sim_time", duration=t_ns), rr.TimeColumn("step", sequence=rows.astype(np.int64))]
+
+
+def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list[str]]]:
+    """(entity, column names, series names) for the time-series plots."""
+    sfx = f"/{prefix_variant}" if prefix_variant else ""
+    tag = f"{prefix_variant} " if prefix_variant else ""
+    specs: list[tuple[str, list[str], list[str]]] = []
+    for w in WHEELS:
+        specs.append((f"/plots/wheels/{w}/normal{sfx}", [f"ctrl.n_hat.{w}", f"truth.force.{w}.normal", f"truth.force_f.{w}.normal"],
+                      [f"{tag}estimated", f"{tag}true", f"{tag}true filtered"]))
+        specs.append((f"/plots/wheels/{w}/long{sfx}", [f"ctrl.lambda_hat.long_{w}", f"truth.force.{w}.long", f"truth.force_f.{w}.long"],
+                      [f"{tag}estimated", f"{tag}true", f"{tag}true filtered"]))
+        specs.append((f"/plots/wheels/{w}/lat{sfx}", [f"truth.force.{w}.lat", f"truth.force_f.{w}.lat"],
+                      [f"{tag}true", f"{tag}true filtered"]))
+    specs.append((f"/plots/axle_lat/front{sfx}", ["ctrl.lambda_hat.lat_front", "_lat_front_true"], [f"{tag}estimated", f"{tag}true (FL+FR)"]))
+    specs.append((f"/plots/axle_lat/centre{sfx}", ["ctrl.lambda_hat.lat_centre", "_lat_centre_true"], [f"{tag}estimated", f"{tag}true (CL+CR)"]))
+    specs.append((f"/plots/ratio/long{sfx}", [f"ratio.{w}.long" for w in WHEELS] + ["ratio_rms.long"], [f"{tag}{w}" for w in WHEELS] + [f"{tag}rms"]))
+    specs.append((f"/plots/ratio/lat{sfx}", ["ratio.front.lat", "ratio.centre.lat", "ratio_rms.lat"],
+                  [f"{tag}front axle", f"{tag}centre axle", f"{tag}rms"]))
+    specs.append((f"/plots/utilization{sfx}", [f"util.{w}" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
+    specs.append((f"/plots/slip/long{sfx}", [f"truth.slip.{w}.long" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
+    specs.append((f"/plots/slip/lat{sfx}", [f"truth.slip.{w}.lat" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
+    specs.append((f"/plots/torque/wheels{sfx}", [f"cmd.tau_wheels.{w}" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
+    specs.append((f"/plots/torque/par{sfx}", [f"ctrl.tau_par.{w}" for w in WHEELS], [f"{tag}τ∥ {w}" for w in WHEELS]))
+    specs.append((f"/plots/torque/W_tau_a{sfx}", [f"ctrl.W_tau_a.{w}" for w in WHEELS], [f"{tag}Wτa {w}" for w in WHEELS]))
+    specs.append((f"/plots/torque/steer{sfx}", ["cmd.tau_steer.FL", "cmd.tau_steer.FR"], [f"{tag}FL", f"{tag}FR"]))
+    specs.append((f"/plots/error/output{sfx}", ["ctrl.e.x", "ctrl.e.y", "e_norm"], [f"{tag}e_x", f"{tag}e_y", f"{tag}|e|"]))
+    specs.append((f"/plots/control/v{sfx}", ["ctrl.v_eq.x", "ctrl.v_eq.y", "ctrl.v_s.x", "ctrl.v_s.y"],
+                  [f"{tag}v_eq x", f"{tag}v_eq y", f"{tag}v_s x", f"{tag}v_s y"]))
+    specs.append((f"/plots/observer/d_hat{sfx}", ["ctrl.d_hat.x", "ctrl.d_hat.y"], [f"{tag}d̂ x", f"{tag}d̂ y"]))
+    return specs
+
+
+def blueprint(variants: Sequence[str | None]) -> Any:
+    """Default layout: the 3D scene beside tabs of time series; the time panel on ``sim_time``."""
+    import rerun.blueprint as rrb
+
+    def ts(origin: str, name: str) -> Any:
+        return rrb.TimeSeriesView(origin=origin, name=name)
+
+    force_tabs = []
+    for axis, label in (("normal", "normal N"), ("long", "longitudinal F"), ("lat", "lateral F")):
+        force_tabs.append(rrb.Grid(*[ts(f"/plots/wheels/{w}/{axis}", f"{w} {label}") for w in WHEELS],
+                                   grid_columns=2, name=f"{label} per wheel"))
+    force_tabs.append(rrb.Vertical(ts("/plots/axle_lat/front", "front axle lateral λ"),
+                                   ts("/plots/axle_lat/centre", "centre axle lateral λ"), name="lateral per axle"))
+    traction = rrb.Vertical(ts("/plots/ratio/long", "tractive ratio long F/N"), ts("/plots/ratio/lat", "tractive ratio lat F/N"),
+                            ts("/plots/utilization", "friction utilisation F/(μN)"), ts("/plots/slip/long", "slip long [m/s]"),
+                            ts("/plots/slip/lat", "slip lat [m/s]"), name="traction")
+    control = rrb.Vertical(ts("/plots/error/output", "output error [m]"), ts("/plots/torque/wheels", "wheel torque τ [N m]"),
+                           ts("/plots/torque/par", "τ∥ [N m]"), ts("/plots/torque/W_tau_a", "Wτa [N m]"),
+                           ts("/plots/torque/steer", "steering torque [N m]"), ts("/plots/control/v", "v_eq, v_s [m/s²]"),
+                           ts("/plots/observer/d_hat", "observer d̂ [m/s²]"), name="control")
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/world", name="scene"),
+            rrb.Tabs(*force_tabs, traction, control),
+            column_shares=[2, 3],
+        ),
+        rrb.TimePanel(timeline="sim_time"),
+        collapse_panels=False,
+    )
+
+
+def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Mapping[str, np.ndarray]]],
+              *, plant: Any = None, recording_id: str | None = None) -> str:
+    """Write one Rerun recording with one or several runs overlaid (``compare``: one per variant).
+
+    Returns the recording id. Every entity is sent with one ``send_columns`` call; the stream
+    is closed (footer written) in a ``finally``.
+    """
+    import rerun as rr
+
+    rid = recording_id or str(uuid.uuid4())
+    rec = rr.RecordingStream("rovertrac", recording_id=rid)
+    tmp = path + ".tmp"
+    variants = [v for v, _ in runs]
+    try:
+        rec.save(tmp, default_blueprint=blueprint(variants))
+        rec.send_recording_name(f"{scenario.name}" + (f" [{', '.join(v for v in variants if v)}]" if any(variants) else ""))
+        meshes = rover_meshes(scenario.params)
+        v, f = _terrain_mesh(scenario, [c for _, c in runs], plant)
+        rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f, albedo_factor=(120, 110, 100, 255)),
+                static=True)
+        for k, (variant, cols) in enumerate(runs):
+            _log_run(rec, scenario, variant, cols, meshes, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
+    finally:
+        rec.flush()
+        rec.disconnect()
+    os.replace(tmp, path)
+    return rid
+
+
+def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
+             meshes: Mapping[str, Any], color: tuple[int, int, int]) -> None:
+    import rerun as rr
+
+    n = len(cols["t"])
+    base = f"/world/{variant}" if variant else "/world/run"
+    if n == 0:
+        return
+    dec = scenario.spec.output.decimation
+    rows = np.arange(0, n, dec)
+    if rows[-1] != n - 1:
+        rows = np.append(rows, n - 1)  # always keep the last step (divergence point)
+    idx = _time_index(cols, rows)
+    g = scenario.params.geometry
+    # finite copies for the scene (a diverged last row must not poison transforms)
+    def fin(a: np.ndarray) -> np.ndarray:
+        return np.nan_to_num(np.asarray(a, float), nan=0.0, posinf=0.0, neginf=0.0)
+
+    body = meshes["body"]
+    wheel = meshes["wheel"]
+    rec.log(f"{base}/rover/body", rr.Mesh3D(vertex_positions=body.vertices, triangle_indices=body.faces,
+                                            vertex_normals=body.vertex_normals, albedo_factor=(*color, 255)), static=True)
+    x, y, z, yaw = (fin(cols[f"truth.base.{a}"][rows]) for a in ("x", "y", "z", "yaw"))
+    rec.send_columns(f"{base}/rover", indexes=idx,
+                     columns=rr.Transform3D.columns(translation=np.stack([x, y, z], axis=1), quaternion=_quat_z(yaw)))
+    wxy = g.wheel_xy()
+    # wheel spin angle: integral of the measured wheel rate (trapezoid), starting at 0
+    t = cols["t"]
+    for j, w in enumerate(WHEELS):
+        rate = fin(cols[f"meas.wheel_rate.{w}"])
+        ang = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))]) if n > 1 else np.zeros(1)
+        steer = fin(cols[f"meas.steer.{w}"][rows]) if w in STEER else np.zeros(len(rows))
+        rec.log(f"{base}/rover/{w}/tyre", rr.Mesh3D(vertex_positions=wheel.vertices, triangle_indices=wheel.faces,
+                                                    vertex_normals=wheel.vertex_normals,
+                                                    vertex_colors=meshes["wheel_colors"]), static=True)
+        tr = np.tile([wxy[j, 0], wxy[j, 1], 0.0], (len(rows), 1))
+        rec.send_columns(f"{base}/rover/{w}", indexes=idx,
+                         columns=rr.Transform3D.columns(translation=tr, quaternion=_quat_zy(steer, ang[rows])))
+    # paths (static): desired output, actual output, base origin
+    strips, labels, colors = [], [], []
+    for cx, cy, lab, colr in (("ctrl.y_d.x", "ctrl.y_d.y", "desired output y_d", (255, 255, 255)),
+                              ("ctrl.y.x", "ctrl.y.y", "output y", color),
+                              ("truth.base.x", "truth.base.y", "base origin", tuple(int(0.6 * c) for c in color))):
+        if cx in cols:
+            pts = np.stack([cols[cx], cols[cy], np.zeros(n)], axis=1)
+            pts = pts[np.all(np.isfinite(pts), axis=1)]
+            if len(pts) >= 2:
+                strips.append(pts)
+                labels.append(lab)
+                colors.append(colr)
+    if strips:
+        rec.log(f"{base}/paths", rr.LineStrips3D(strips, labels=labels, colors=colors, radii=0.02), static=True)
+    # look-ahead points (actual, desired)
+    if "ctrl.y.x" in cols and "ctrl.y_d.x" in cols:
+        pts = np.stack([np.stack([fin(cols["ctrl.y.x"][rows]), fin(cols["ctrl.y.y"][rows]), np.zeros(len(rows))], axis=1),
+                        np.stack([fin(cols["ctrl.y_d.x"][rows]), fin(cols["ctrl.y_d.y"][rows]), np.zeros(len(rows))], axis=1)],
+                       axis=1).reshape(-1, 3)
+        rec.send_columns(f"{base}/lookahead", indexes=idx,
+                         columns=[*rr.Points3D.columns(positions=pts).partition(np.full(len(rows), 2)),
+                                  *rr.Points3D.columns(colors=np.tile([[*color, 255], [255, 255, 255, 255]], (len(rows), 1)),
+                                                       radii=np.full(2 * len(rows), 0.06)).partition(np.full(len(rows), 2))])
+    # contact-force arrows, true and estimated (scale 1 m per 500 N)
+    sub = {k: np.asarray(v)[rows] for k, v in cols.items() if v.dtype != object}
+    heading, contact = _wheel_frames(sub, scenario)
+    scale = 1.0 / 500.0
+    fl = np.stack([sub[f"truth.force_f.{w}.long"] for w in WHEELS], axis=1)
+    ft = np.stack([sub[f"truth.force_f.{w}.lat"] for w in WHEELS], axis=1)
+    fn = np.stack([sub[f"truth.force_f.{w}.normal"] for w in WHEELS], axis=1)
+    vec = fin(_forces_world(fl, ft, fn, heading)) * scale
+    _send_arrows(rec, f"{base}/forces/true", idx, fin(contact), vec, (255, 80, 80, 255))
+    est = _lambda_per_wheel(sub)
+    if est is not None and "ctrl.n_hat.FL" in sub:
+        nh = np.stack([sub[f"ctrl.n_hat.{w}"] for w in WHEELS], axis=1)
+        vec = fin(_forces_world(est[0], est[1], nh, heading)) * scale
+        _send_arrows(rec, f"{base}/forces/estimated", idx, fin(contact), vec, (80, 160, 255, 255))
+    # time series
+    extra = {}
+    if "truth.force_f.FL.lat" in sub:
+        extra["_lat_front_true"] = sub["truth.force_f.FL.lat"] + sub["truth.force_f.FR.lat"]
+        extra["_lat_centre_true"] = sub["truth.force_f.CL.lat"] + sub["truth.force_f.CR.lat"]
+    for entity, names, series in _series_specs(variant):
+        have = [(c, s) for c, s in zip(names, series) if c in sub or c in extra]
+        if not have:
+            continue
+        data = np.stack([sub[c] if c in sub else extra[c] for c, _ in have], axis=1)
+        rec.log(entity, rr.SeriesLines(names=[s for _, s in have]), static=True)
+        rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=data))
+
+
+def _send_arrows(rec: Any, entity: str, idx: list[Any], origins: np.ndarray, vectors: np.ndarray,
+                 color: tuple[int, int, int, int]) -> None:
+    import rerun as rr
+
+    m = origins.shape[0]
+    rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
+    rec.send_columns(entity, indexes=idx,
+                     columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3), vectors=vectors.reshape(-1, 3)).partition(np.full(m, 6)))
