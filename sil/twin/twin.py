@@ -37,6 +37,8 @@ class Twin:
     ----------
     params : rover parameters (default ``builtin("thesis-ch5")``).
     settings : :class:`~sil.twin.settings.TwinSettings`.
+    backend : ``"auto"`` (C override step if it compiles, else Python), ``"c"`` or ``"python"``
+        (the reference; identical physics to rounding, tests/test_twin_physics.py).
 
     Time convention: ``step`` advances ``t`` by ``dt``. After a step, :meth:`sensors` returns
     joint and base states at the new ``t``; the IMU channels are MuJoCo's gyro and
@@ -45,7 +47,8 @@ class Twin:
     stamped with its start time ``t - dt``.
     """
 
-    def __init__(self, params: RoverParams | None = None, settings: TwinSettings | None = None) -> None:
+    def __init__(self, params: RoverParams | None = None, settings: TwinSettings | None = None,
+                 backend: str = "auto") -> None:
         self.params = params if params is not None else builtin("thesis-ch5")
         self.settings = settings if settings is not None else TwinSettings()
         if self.settings.zcm is not None:
@@ -84,10 +87,27 @@ class Twin:
         self.override = ContactOverride(geom_wheel, geom_sign, self._wheel_body, f.mu_long, f.mu_lat,
                                         self.settings.cone, np.array(patches).reshape(-1, 6),
                                         track_normals=not self._flat)
-        self._rng = np.random.default_rng(self.settings.seed)
         nf = int(round(self.settings.truth_filter_s / self.settings.dt_s))
         self._filter_n = nf if nf >= 1 else 0
         self._per_step_truth = self._filter_n > 0 or self.settings.rolling_resistance > 0
+        self._ring = np.zeros((max(self._filter_n, 1), 6, 3))
+        self._ring_state = np.zeros(2, dtype=np.int32)  # [next slot, filled]
+        self._force_last = np.zeros((6, 3))
+        truth_cfg = dict(sens_adr=cadr, force=self._force_last, ring=self._ring, ring_state=self._ring_state,
+                         ring_n=self._filter_n, root=self._root, flat=int(self._flat))
+        if backend not in ("auto", "c", "python"):
+            raise ValueError(f"backend must be auto, c or python, got {backend!r}")
+        self._c = None
+        if backend != "python":
+            from sil.twin import cstep
+
+            lib = cstep.load()
+            if lib is None and backend == "c":
+                raise RuntimeError("backend 'c': the C override step could not be compiled")
+            if lib is not None:
+                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg)
+        self.backend = "c" if self._c is not None else "python"
+        self._rng = np.random.default_rng(self.settings.seed)
         self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
         if self.settings.rear_lateral_force_N:
             self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
@@ -132,14 +152,17 @@ class Twin:
         self._delay = deque(np.zeros(8) for _ in range(self.settings.delay_steps))
         self._rng = np.random.default_rng(self.settings.seed)
         self._yaw_prev = None
-        self._ring = np.zeros((max(self._filter_n, 1), 6, 3))
-        self._ring_k = 0
-        self._ring_fill = 0
+        self._ring[:] = 0.0
+        self._ring_state[:] = 0
+        self._force_last[:] = 0.0
         self._truth_cache = None
         self._forward()
         self._truth_t = float(d.time)
         if self._per_step_truth:
-            self._record_truth()
+            if self._c is not None:
+                self._c.record()
+            else:
+                self._record_truth()
 
     def step(self, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
         """Advance one physics step dt with wheel torques (6,) FL..RR and steering torques (2,) (FL, FR) [N m]."""
@@ -160,13 +183,16 @@ class Twin:
         self._refit_ackermann()
         self._apply_external()
         self._truth_t = float(d.time)
-        mujoco.mj_step1(m, d)
-        if self.override.apply(m, d):
-            rebuild_constraints(m, d)
-        mujoco.mj_step2(m, d)
+        if self._c is not None:
+            self._c.step(1, self._per_step_truth)
+        else:
+            mujoco.mj_step1(m, d)
+            if self.override.apply(m, d):
+                rebuild_constraints(m, d)
+            mujoco.mj_step2(m, d)
+            if self._per_step_truth:
+                self._record_truth()
         self._truth_cache = None
-        if self._per_step_truth:
-            self._record_truth()
 
     def sensors(self) -> "Measurement":
         """The controller's only view of the rover (noise per ``settings.noise``)."""
@@ -200,9 +226,10 @@ class Twin:
         """Per-wheel contact truth of the last step (see class docstring for the time stamp)."""
         if self._truth_cache is not None:
             return self._truth_cache
-        force, slip, inc, axes = self._wheel_truth()
+        force, slip, inc, axes = self._c.truth() if self._c is not None else self._wheel_truth()
         if self._filter_n:
-            filt = self._ring[: self._ring_fill].mean(axis=0) if self._ring_fill else force
+            fill = int(self._ring_state[1])
+            filt = self._ring[:fill].mean(axis=0) if fill else force
         else:
             filt = force
         d = self._d
@@ -240,6 +267,9 @@ class Twin:
     def _forward(self) -> None:
         """mj_forward with the override (readouts match what a step would use)."""
         m, d = self._m, self._d
+        if self._c is not None:
+            self._c.forward()
+            return
         mujoco.mj_step1(m, d)
         if self.override.apply(m, d):
             rebuild_constraints(m, d)
@@ -284,18 +314,19 @@ class Twin:
 
     def _record_truth(self) -> None:
         force, _, _, _ = self._wheel_truth()
+        self._force_last[:] = force
         if self._filter_n:
-            self._ring[self._ring_k] = force
-            self._ring_k = (self._ring_k + 1) % self._filter_n
-            self._ring_fill = min(self._ring_fill + 1, self._filter_n)
-        self._last_normal = force[:, 2]
+            k = int(self._ring_state[0])
+            self._ring[k] = force
+            self._ring_state[0] = (k + 1) % self._filter_n
+            self._ring_state[1] = min(int(self._ring_state[1]) + 1, self._filter_n)
 
     def _apply_external(self) -> None:
         d = self._d
         ext = self._ext_force
         rr = self.settings.rolling_resistance
         if rr > 0:
-            n = np.maximum(self._last_normal, 0.0)
+            n = np.maximum(self._force_last[:, 2], 0.0)
             w = d.qvel[self._spin_v]
             d.qfrc_applied[self._spin_v] = -rr * n * self.params.geometry.Rw * np.tanh(w / ROLLING_OMEGA0)
         if not ext.any():

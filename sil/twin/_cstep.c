@@ -1,0 +1,169 @@
+/* Wheel-frame friction override and stepping loop of the rovertrac twin, in C.
+ *
+ * Same computation as sil/twin/override.py (the reference, kept for tests): after
+ * mj_step1, every wheel contact gets the frame (n, t_long, t_lat) or, for the box, a single
+ * friction direction along a box diagonal; then the constraint rows are rebuilt and
+ * mj_step2 runs. Compiled at first use by sil/twin/cstep.py against the MuJoCo headers and
+ * library shipped in the mujoco wheel.
+ */
+#include <math.h>
+#include <mujoco/mujoco.h>
+
+typedef struct {
+  const int* geom_wheel;    /* (ngeom) wheel index or -1 */
+  const double* geom_sign;  /* (ngeom) +1 A geoms, -1 B geoms */
+  const int* wheel_body;    /* (nw) */
+  const double* mu_long;    /* (nw) */
+  const double* mu_lat;     /* (nw) */
+  const double* patches;    /* (npatch, 6) x0 x1 y0 y1 mu_long mu_lat */
+  double* wheel_normal;     /* (nw, 3) out: mean normal toward the wheel (if track_normals) */
+  double mu_tiny;
+  int nw, box, npatch, track_normals;
+} rt_override_t;
+
+static void cross(const double* a, const double* b, double* c) {
+  c[0] = a[1] * b[2] - a[2] * b[1];
+  c[1] = a[2] * b[0] - a[0] * b[2];
+  c[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+int rt_override(const mjModel* m, mjData* d, const rt_override_t* o) {
+  int edited = 0;
+  double acc[64 * 3];
+  int nw = o->nw < 64 ? o->nw : 64;
+  if (o->track_normals) for (int i = 0; i < 3 * nw; i++) acc[i] = 0;
+  for (int i = 0; i < d->ncon; i++) {
+    mjContact* con = d->contact + i;
+    int g = con->geom[1], on2 = 1;
+    int w = o->geom_wheel[g];
+    if (w < 0) { g = con->geom[0]; on2 = 0; w = o->geom_wheel[g]; }
+    if (w < 0) continue;
+    double* fr = con->frame;
+    double n[3] = {fr[0], fr[1], fr[2]};
+    const double* xm = d->xmat + 9 * o->wheel_body[w];
+    double a[3] = {xm[1], xm[4], xm[7]}, tl[3], tt[3], t1[3], t2[3];
+    cross(a, n, tl);
+    double s = 1.0 / sqrt(tl[0] * tl[0] + tl[1] * tl[1] + tl[2] * tl[2]);
+    tl[0] *= s; tl[1] *= s; tl[2] *= s;
+    cross(n, tl, tt);
+    double mul = o->mu_long[w], mut = o->mu_lat[w];
+    for (int p = 0; p < o->npatch; p++) {
+      const double* P = o->patches + 6 * p;
+      if (con->pos[0] >= P[0] && con->pos[0] <= P[1] && con->pos[1] >= P[2] && con->pos[1] <= P[3]) {
+        mul = P[4]; mut = P[5];
+      }
+    }
+    con->friction[2] = con->friction[3] = con->friction[4] = 0;
+    if (o->box) {
+      double smut = o->geom_sign[g] * mut, hyp = sqrt(mul * mul + mut * mut);
+      for (int k = 0; k < 3; k++) t1[k] = (mul * tl[k] + smut * tt[k]) / hyp;
+      cross(n, t1, t2);
+      con->friction[0] = hyp;
+      con->friction[1] = o->mu_tiny;
+    } else {
+      for (int k = 0; k < 3; k++) { t1[k] = tl[k]; t2[k] = tt[k]; }
+      con->friction[0] = mul;
+      con->friction[1] = mut > o->mu_tiny ? mut : o->mu_tiny;
+    }
+    for (int k = 0; k < 3; k++) { fr[3 + k] = t1[k]; fr[6 + k] = t2[k]; }
+    if (o->track_normals && w < 64) {
+      double sg = on2 ? 1.0 : -1.0;
+      for (int k = 0; k < 3; k++) acc[3 * w + k] += sg * n[k];
+    }
+    edited++;
+  }
+  if (o->track_normals) {
+    for (int w = 0; w < nw; w++) {
+      double* v = acc + 3 * w;
+      double l = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+      if (l > 0) for (int k = 0; k < 3; k++) o->wheel_normal[3 * w + k] = v[k] / l;
+    }
+  }
+  return edited;
+}
+
+static void rebuild(const mjModel* m, mjData* d) {
+  mj_makeConstraint(m, d);
+  mj_island(m, d);
+  mj_projectConstraint(m, d);
+  mj_referenceConstraint(m, d);
+}
+
+/* Truth readout configuration: per-wheel contact sensors (found, force xyz, pos xyz). */
+typedef struct {
+  const int* sens_adr;  /* (nw) sensordata address of each wheel's contact sensor */
+  double* force;        /* (nw, 3) out: [long, lat, normal] of the last step */
+  double* ring;         /* (ring_n, nw, 3) moving-average buffer, or NULL */
+  int* ring_state;      /* [k, fill] */
+  int ring_n, root, flat;
+} rt_truth_t;
+
+/* Wheel axes rows [long, lat, normal] (world) of wheel w. */
+static void wheel_axes(const mjData* d, const rt_override_t* o, int flat, int w, double* ax) {
+  const double* xm = d->xmat + 9 * o->wheel_body[w];
+  double lat[3] = {xm[1], xm[4], xm[7]}, n[3] = {0, 0, 1}, lon[3], up[3];
+  if (!flat) { n[0] = o->wheel_normal[3 * w]; n[1] = o->wheel_normal[3 * w + 1]; n[2] = o->wheel_normal[3 * w + 2]; }
+  cross(lat, n, lon);
+  double s = 1.0 / sqrt(lon[0] * lon[0] + lon[1] * lon[1] + lon[2] * lon[2]);
+  lon[0] *= s; lon[1] *= s; lon[2] *= s;
+  cross(lon, lat, up);
+  for (int k = 0; k < 3; k++) { ax[k] = lon[k]; ax[3 + k] = lat[k]; ax[6 + k] = up[k]; }
+}
+
+/* Full truth of the last step: force (nw,3), slip (nw,2), in-contact (nw), axes (nw,9). */
+void rt_truth(const mjModel* m, const mjData* d, const rt_override_t* o, const rt_truth_t* t,
+              double* force, double* slip, double* inc, double* axes) {
+  const double* c = d->subtree_com + 3 * t->root;
+  for (int w = 0; w < o->nw; w++) {
+    const double* s = d->sensordata + t->sens_adr[w];
+    double* ax = axes + 9 * w;
+    wheel_axes(d, o, t->flat, w, ax);
+    for (int i = 0; i < 3; i++) force[3 * w + i] = ax[3 * i] * s[1] + ax[3 * i + 1] * s[2] + ax[3 * i + 2] * s[3];
+    inc[w] = s[0] > 0 ? 1.0 : 0.0;
+    const double* cv = d->cvel + 6 * o->wheel_body[w];
+    double r[3] = {s[4] - c[0], s[5] - c[1], s[6] - c[2]}, wr[3];
+    cross(cv, r, wr);
+    double v[3] = {cv[3] + wr[0], cv[4] + wr[1], cv[5] + wr[2]};
+    for (int i = 0; i < 2; i++)
+      slip[2 * w + i] = s[0] > 0 ? ax[3 * i] * v[0] + ax[3 * i + 1] * v[1] + ax[3 * i + 2] * v[2] : 0.0;
+  }
+}
+
+static void record(const mjData* d, const rt_override_t* o, const rt_truth_t* t) {
+  for (int w = 0; w < o->nw; w++) {
+    const double* s = d->sensordata + t->sens_adr[w];
+    double ax[9];
+    wheel_axes(d, o, t->flat, w, ax);
+    for (int i = 0; i < 3; i++) t->force[3 * w + i] = ax[3 * i] * s[1] + ax[3 * i + 1] * s[2] + ax[3 * i + 2] * s[3];
+  }
+  if (t->ring && t->ring_n > 0) {
+    int k = t->ring_state[0];
+    for (int i = 0; i < 3 * o->nw; i++) t->ring[3 * o->nw * k + i] = t->force[i];
+    t->ring_state[0] = (k + 1) % t->ring_n;
+    if (t->ring_state[1] < t->ring_n) t->ring_state[1]++;
+  }
+}
+
+/* nstep physics steps with the override; ctrl and applied forces are held. With t != NULL the
+   per-wheel force of every step is recorded (and pushed into the moving-average ring). */
+void rt_step(const mjModel* m, mjData* d, const rt_override_t* o, const rt_truth_t* t, int nstep) {
+  for (int k = 0; k < nstep; k++) {
+    mj_step1(m, d);
+    if (rt_override(m, d, o)) rebuild(m, d);
+    mj_step2(m, d);
+    if (t) record(d, o, t);
+  }
+}
+
+/* Record only (after a forward pass). */
+void rt_record(const mjData* d, const rt_override_t* o, const rt_truth_t* t) { record(d, o, t); }
+
+/* Forward pass with the override (readouts match what a step uses), no integration. */
+void rt_forward(const mjModel* m, mjData* d, const rt_override_t* o) {
+  mj_step1(m, d);
+  if (rt_override(m, d, o)) rebuild(m, d);
+  mj_fwdActuation(m, d);
+  mj_fwdAcceleration(m, d);
+  mj_fwdConstraint(m, d);
+  mj_sensorAcc(m, d);
+}

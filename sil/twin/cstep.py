@@ -1,0 +1,140 @@
+"""C path of the override step (``_cstep.c``), compiled at first use; pure Python stays the reference.
+
+The mujoco wheel ships its C headers (``mujoco/include``) and ``libmujoco.so``; ``MjModel._address``
+and ``MjData._address`` give the raw pointers (mujoco.md). The shared object is cached under
+``$XDG_CACHE_HOME/rovertrac`` (default ``~/.cache/rovertrac``), keyed by the source and the
+MuJoCo version. If no C compiler is found, :func:`load` returns ``None`` and the twin uses
+:mod:`sil.twin.override`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+
+import mujoco
+import numpy as np
+
+__all__ = ["load", "COverride"]
+
+_SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_cstep.c")
+
+
+class _Struct(ctypes.Structure):
+    _fields_ = [("geom_wheel", ctypes.c_void_p), ("geom_sign", ctypes.c_void_p), ("wheel_body", ctypes.c_void_p),
+                ("mu_long", ctypes.c_void_p), ("mu_lat", ctypes.c_void_p), ("patches", ctypes.c_void_p),
+                ("wheel_normal", ctypes.c_void_p), ("mu_tiny", ctypes.c_double), ("nw", ctypes.c_int),
+                ("box", ctypes.c_int), ("npatch", ctypes.c_int), ("track_normals", ctypes.c_int)]
+
+
+class _Truth(ctypes.Structure):
+    _fields_ = [("sens_adr", ctypes.c_void_p), ("force", ctypes.c_void_p), ("ring", ctypes.c_void_p),
+                ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int)]
+
+
+def _compile() -> str | None:
+    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if cc is None:
+        return None
+    mjdir = os.path.dirname(mujoco.__file__)
+    libs = sorted(glob.glob(os.path.join(mjdir, "libmujoco.so*")))
+    inc = os.path.join(mjdir, "include")
+    if not libs or not os.path.isdir(inc):
+        return None
+    with open(_SRC, "rb") as fh:
+        key = hashlib.sha256(fh.read() + mujoco.__version__.encode()).hexdigest()[:16]
+    cache = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rovertrac")
+    out = os.path.join(cache, f"cstep_{key}.so")
+    if os.path.exists(out):
+        return out
+    os.makedirs(cache, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=cache)
+    os.close(fd)
+    cmd = [cc, "-O2", "-shared", "-fPIC", "-I", inc, _SRC, "-o", tmp, libs[-1], f"-Wl,-rpath,{mjdir}", "-lm"]
+    try:
+        subprocess.run(cmd, check=True, capture_output=True)
+    except (OSError, subprocess.CalledProcessError):
+        os.unlink(tmp)
+        return None
+    os.replace(tmp, out)
+    return out
+
+
+_LIB: list = []
+
+
+def _lib():
+    if not _LIB:
+        path = None if os.environ.get("ROVERTRAC_NO_C") else _compile()
+        lib = None
+        if path is not None:
+            lib = ctypes.CDLL(path)
+            for fn in (lib.rt_step, lib.rt_forward, lib.rt_override):
+                fn.restype = None
+            lib.rt_override.restype = ctypes.c_int
+            lib.rt_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+            lib.rt_truth.restype = None
+            lib.rt_truth.argtypes = [ctypes.c_void_p] * 8
+            lib.rt_record.restype = None
+            lib.rt_record.argtypes = [ctypes.c_void_p] * 3
+            lib.rt_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+            lib.rt_override.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        _LIB.append(lib)
+    return _LIB[0]
+
+
+class COverride:
+    """The C twin of :class:`sil.twin.override.ContactOverride` for one (model, data) pair."""
+
+    def __init__(self, lib, py_override, m: mujoco.MjModel, d: mujoco.MjData, truth: dict) -> None:
+        o = py_override
+        self._lib = lib
+        self._keep = [np.ascontiguousarray(o.geom_wheel, dtype=np.int32), np.ascontiguousarray(o.geom_sign, dtype=float),
+                      np.ascontiguousarray(o.wheel_body, dtype=np.int32), np.ascontiguousarray(o.mu_long, dtype=float),
+                      np.ascontiguousarray(o.mu_lat, dtype=float), np.ascontiguousarray(o.patches, dtype=float).reshape(-1, 6)]
+        self.wheel_normal = o.wheel_normal  # shared (nw, 3) float64 array, written by C
+        from sil.twin.override import MU_TINY
+
+        self._s = _Struct(*(a.ctypes.data for a in self._keep), o.wheel_normal.ctypes.data, MU_TINY, len(self._keep[2]),
+                          int(o.box), int(self._keep[5].shape[0]), int(o.track_normals))
+        self._ps = ctypes.addressof(self._s)
+        self._m, self._d = m, d
+        self._pm, self._pd = m._address, d._address
+        # truth buffers are owned by the Twin (numpy arrays, contiguous, float64 / int32)
+        self._tk = [np.ascontiguousarray(truth["sens_adr"], dtype=np.int32)]
+        for k, dt in (("force", np.float64), ("ring", np.float64), ("ring_state", np.int32)):
+            a = truth[k]
+            assert a.dtype == dt and a.flags.c_contiguous, k
+        self._t = _Truth(self._tk[0].ctypes.data, truth["force"].ctypes.data, truth["ring"].ctypes.data,
+                         truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]))
+        self._pt = ctypes.addressof(self._t)
+        self._out = [np.zeros((len(self._keep[2]), 3)), np.zeros((len(self._keep[2]), 2)), np.zeros(len(self._keep[2])),
+                     np.zeros((len(self._keep[2]), 3, 3))]
+
+    def step(self, nstep: int = 1, record: bool = False) -> None:
+        self._lib.rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
+
+    def record(self) -> None:
+        self._lib.rt_record(self._pd, self._ps, self._pt)
+
+    def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(force (nw, 3), slip (nw, 2), in_contact (nw,) bool, axes (nw, 3, 3)) of the last step (new arrays)."""
+        f, sl, inc, ax = self._out
+        self._lib.rt_truth(self._pm, self._pd, self._ps, self._pt, f.ctypes.data, sl.ctypes.data, inc.ctypes.data, ax.ctypes.data)
+        return f.copy(), sl.copy(), inc > 0, ax.copy()
+
+    def forward(self) -> None:
+        self._lib.rt_forward(self._pm, self._pd, self._ps)
+
+    def apply(self) -> int:
+        return self._lib.rt_override(self._pm, self._pd, self._ps)
+
+
+def load():
+    """The compiled library, or ``None`` (no compiler, or ``ROVERTRAC_NO_C`` set)."""
+    return _lib()

@@ -1,0 +1,143 @@
+"""The generated MJCF of the twin: bytes, layout, mass matrix, static loads, validation."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import mujoco
+import numpy as np
+import pytest
+
+from rovertrac.model.full import mass_matrix
+from rovertrac.params import ParameterError, builtin
+from rovertrac.wheels import WHEELS
+from sil.twin import TerrainSpec, Twin, TwinSettings, export_xml
+from sil.twin import mjcf
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MODEL_DIR = os.path.join(ROOT, "models", "lunar_rover")
+Z6, Z2 = np.zeros(6), np.zeros(2)
+
+
+def test_regenerated_xml_is_byte_identical_to_committed_files():
+    for name, text in mjcf.generate(builtin("thesis-ch5")).items():
+        with open(os.path.join(MODEL_DIR, name), "rb") as fh:
+            assert fh.read() == text.encode("utf-8"), f"{name} differs: run tools/generate_model.py"
+
+
+def test_generation_is_deterministic_and_follows_parameters():
+    a = mjcf.generate(builtin("thesis-ch5"))
+    assert a == mjcf.generate(builtin("thesis-ch5"))
+    b = mjcf.generate(builtin("thesis-ch4"))
+    assert b["rover.xml"] != a["rover.xml"]
+
+
+def test_menagerie_layout():
+    m = mujoco.MjModel.from_xml_path(os.path.join(MODEL_DIR, "scene_flat.xml"))
+    text = open(os.path.join(MODEL_DIR, "rover.xml")).read()
+    assert '<compiler angle="radian" autolimits="true"' in text
+    assert m.key("home").id == 0
+    for w in WHEELS:
+        assert m.geom_group[m.geom(f"{w}_visual").id] == 2
+        assert m.geom_contype[m.geom(f"{w}_visual").id] == 0 and m.geom_conaffinity[m.geom(f"{w}_visual").id] == 0
+        for ab in "ab":
+            assert m.geom_group[m.geom(f"{w}_collision_{ab}").id] == 3
+    # actuator order = controller input order: FL..RR drives, then steering FL, FR
+    assert [m.actuator(i).name for i in range(m.nu)] == [f"drive_{w}" for w in WHEELS] + ["steer_FL", "steer_FR"]
+    assert not m.actuator_ctrllimited.any()
+    mujoco.MjModel.from_xml_path(os.path.join(MODEL_DIR, "scene_terrain.xml"))
+
+
+@pytest.mark.parametrize("theta, dp", [(0.0, 0.0), (0.7, 0.3), (-2.1, -0.45)])
+def test_planar_mass_matrix_matches_rovertrac(theta, dp):
+    """MuJoCo's M restricted to q̂'s 11 coordinates (suspension at 0, chassis level) equals M̂(θ) (Appendix A)."""
+    p = builtin("thesis-ch5")
+    tw = Twin(p, TwinSettings(), backend="python")
+    m, d = tw.model, tw.data
+    d.qpos[:] = m.qpos0
+    d.qpos[2] = p.geometry.Rw + 0.5  # in the air: no contact needed
+    d.qpos[3:7] = [math.cos(theta / 2), 0, 0, math.sin(theta / 2)]
+    d.qpos[m.jnt_qposadr[m.joint("steer_FL").id]] = dp
+    d.qpos[m.jnt_qposadr[m.joint("steer_FR").id]] = 0.37 * dp
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    dof = lambda n: m.jnt_dofadr[m.joint(n).id]  # noqa: E731
+    # q̂ = [xb yb θ ψs δs ψ1 ψ2 ψ3 ψ4 ψp δp]; free joint dofs 0, 1 (world x, y) and 5 (body z = world z, level)
+    idx = [0, 1, 5, dof("spin_FR"), dof("steer_FR"), dof("spin_CL"), dof("spin_CR"), dof("spin_RL"), dof("spin_RR"),
+           dof("spin_FL"), dof("steer_FL")]
+    Mmj = M[np.ix_(idx, idx)]
+    Mh = mass_matrix(p, theta)
+    scale = np.abs(Mh).max()
+    assert np.abs(Mmj - Mh).max() <= 1e-6 * scale, np.abs(Mmj - Mh).max()
+
+
+def _static_estimate(p):
+    """Quasi-static normal loads at τ = 0 from (5.15), FL..RR (via rovertrac.estimation)."""
+    try:
+        from rovertrac import estimation as est
+    except ImportError:  # traction helper not landed: (5.64)-(5.69) statics, Table 5.2 numbers
+        return None
+    nfm = est.normal_force_model(p)
+    return est.normal_to_wheels(est.normal_forces(nfm, p, 0.0, np.zeros(8), np.zeros(7)))
+
+
+@pytest.mark.parametrize("cone", ["box", "elliptic"])
+def test_static_loads_on_flat(cone):
+    p = builtin("thesis-ch5")
+    tw = Twin(p, TwinSettings(cone=cone))
+    for _ in range(2000):
+        tw.step(Z6, Z2)
+    n = tw.truth().force_wheel_filtered[:, 2]
+    W = p.inertia.m_total * p.inertia.gu
+    assert abs(n.sum() - W) <= 1e-3 * W
+    est = _static_estimate(p)
+    table = np.array([190.4, 190.4, 228.5, 228.5, 266.6, 266.6])  # READING-NOTES, (5.64)-(5.69) with Table 5.2
+    if est is not None:
+        assert np.allclose(est, table, atol=0.06)
+    ref = est if est is not None else table
+    assert np.all(np.abs(n - ref) <= 0.02 * ref), (n, ref)
+
+
+def test_static_state_of_generator_is_the_rigid_body_statics():
+    st = mjcf.static_state(builtin("thesis-ch5"))
+    assert np.allclose(st.normal_force_N, [190.4, 190.4, 228.48, 228.48, 266.56, 266.56], atol=0.005)
+    assert st.sag_m == pytest.approx(979.2 / 270000.0)
+
+
+def test_export_xml_compiles_and_reflects_settings(tmp_path):
+    path = tmp_path / "x.xml"
+    text = export_xml(builtin("thesis-ch5"), TwinSettings(cone="pyramidal", terrain=TerrainSpec(kind="heightfield")), str(path))
+    assert path.read_text() == text
+    m = mujoco.MjModel.from_xml_string(text)
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    assert m.nhfield == 1
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(cone="cubic"), "twin.cone"),
+    (dict(dt_s=0.5), "twin.dt_s"),
+    (dict(delay_steps=-1), "twin.delay_steps"),
+    (dict(steer_actuation="none"), "twin.steer_actuation"),
+    (dict(initial_qhat=(0.0,) * 3), "twin.initial_qhat"),
+])
+def test_settings_errors_name_the_field(kw, field):
+    with pytest.raises(ParameterError, match=field.replace(".", r"\.")):
+        TwinSettings(**kw)
+
+
+def test_fine_heightfield_with_cylinder_wheels_is_rejected():
+    with pytest.raises(ParameterError, match=r"terrain\.cell_m"):
+        TerrainSpec(kind="heightfield", cell_m=0.05)
+    TerrainSpec(kind="heightfield", cell_m=0.05, wheel_collision="capsule")  # capsule wheels allowed
+
+
+def test_heightfield_from_npy(tmp_path):
+    h = mjcf.procedural_heights(3, 41, 0.25, 0.04, 1.5)
+    path = tmp_path / "h.npy"
+    np.save(path, h)
+    tw = Twin(settings=TwinSettings(terrain=TerrainSpec(kind="heightfield", hfield_path=str(path), size_m=10.0)))
+    for _ in range(500):
+        tw.step(Z6, Z2)
+    assert tw.truth().in_contact.all()
