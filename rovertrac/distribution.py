@@ -39,6 +39,7 @@ __all__ = [
     "MODES",
     "AllocationOptions",
     "AllocationProblem",
+    "build_problem",
     "Decision",
     "null_space_basis",
     "allocate",
@@ -134,23 +135,25 @@ def null_space_basis(Br: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class AllocationProblem:
-    """Everything the allocators need at one state; arrays in thesis orders.
+    """Everything the allocators need at one state; arrays in thesis orders, all affine in τa.
 
-    tau_par : (7,) τ∥ [N m]; W : (7, 5) basis of ker(Br2);
-    lam0 : (8,) λ(τ∥) [N]; D : (8, 7) (5.14); n0 : (6,) n(τ∥) [N] (5.72 order);
-    Phi : (6, 8), Pi : (6, 7) (5.15); h : (3,) required wrench (5.23) [N, N, N m];
-    K : (3, 8) (5.24); f_diag : (8,) friction coefficients (f, (5.78));
-    delta_p, delta_s : [rad]; ups_t : (2,) [m] Υt (5.76); upsilon : υ of (5.46).
-    Derived: Dl = D W (8, 5) = ∂λ/∂τa; Dn = (Φ D + Π) W (6, 5) = ∂n/∂τa.
+    tau_par : (7,) τ∥ [N m]; W : (7, 5) orthonormal basis of ker(Br2);
+    lam0 : (8,) λ(τ∥) [N] (5.14); Dl : (8, 5) = D W = ∂λ/∂τa;
+    n0 : (6,) n(τ∥) [N] ((5.72) order) (5.15); Dn : (6, 5) = (Φ D + Π) W = ∂n/∂τa;
+    h : (3,) required wrench (5.23) [N, N, N m]; K : (3, 8) (5.24);
+    f_diag : (8,) friction coefficients (f, (5.78)); delta_p, delta_s : [rad];
+    ups_t : (2,) [m] Υt (5.76); upsilon : υ of (5.46).
+
+    Build with :func:`build_problem` (from D, Φ, Π) or the estimator's fast path; the
+    builders hand in freshly computed arrays, which the allocators never modify.
     """
 
     tau_par: np.ndarray
     W: np.ndarray
     lam0: np.ndarray
-    D: np.ndarray
+    Dl: np.ndarray
     n0: np.ndarray
-    Phi: np.ndarray
-    Pi: np.ndarray
+    Dn: np.ndarray
     h: np.ndarray
     K: np.ndarray
     f_diag: np.ndarray
@@ -158,20 +161,6 @@ class AllocationProblem:
     delta_s: float
     ups_t: np.ndarray
     upsilon: float
-    Dl: np.ndarray = field(init=False)
-    Dn: np.ndarray = field(init=False)
-
-    def __post_init__(self) -> None:
-        for name in ("tau_par", "W", "lam0", "D", "n0", "Phi", "Pi", "h", "K", "f_diag", "ups_t"):
-            a = np.array(getattr(self, name), dtype=float)
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
-        DW = self.D @ self.W
-        Dn = (self.Phi @ self.D + self.Pi) @ self.W
-        DW.setflags(write=False)
-        Dn.setflags(write=False)
-        object.__setattr__(self, "Dl", DW)
-        object.__setattr__(self, "Dn", Dn)
 
     @property
     def dim(self) -> int:
@@ -187,6 +176,18 @@ class AllocationProblem:
 
     def tau(self, tau_a: np.ndarray) -> np.ndarray:
         return self.tau_par + self.W @ tau_a
+
+
+def build_problem(tau_par, W, lam0, D, n0, Phi, Pi, h, K, f_diag, delta_p, delta_s, ups_t, upsilon) -> AllocationProblem:
+    """An :class:`AllocationProblem` from the terms of (5.14)-(5.15); copies every array."""
+    W = np.array(W, float)
+    D = np.asarray(D, float)
+    Dl = D @ W  # ∂λ/∂τa
+    Dn = (np.asarray(Phi, float) @ D + np.asarray(Pi, float)) @ W  # ∂n/∂τa
+    return AllocationProblem(tau_par=np.array(tau_par, float), W=W, lam0=np.array(lam0, float), Dl=Dl,
+                             n0=np.array(n0, float), Dn=Dn, h=np.array(h, float), K=np.array(K, float),
+                             f_diag=np.array(f_diag, float), delta_p=float(delta_p), delta_s=float(delta_s),
+                             ups_t=np.array(ups_t, float), upsilon=float(upsilon))
 
 
 def _sign(x: float) -> float:

@@ -25,6 +25,7 @@ import numpy as np
 from rovertrac.model.full import ackermann
 from rovertrac.model.traction import Q2Dynamics
 from rovertrac.params import RoverParams
+from rovertrac.wheels import TAU7_OF_WHEEL as _TAU7_OF_WHEEL, TAU7_QHAT as _TAU7_QHAT
 
 __all__ = [
     "LN_MATRIX",
@@ -47,6 +48,8 @@ __all__ = [
     "lambda_to_wheels",
     "normal_to_wheels",
     "tractive_ratios",
+    "ReducedTerms",
+    "TractionEstimator",
 ]
 
 # Index of each SIL wheel (FL FR CL CR RL RR) in the thesis normal-force vector n (5.72).
@@ -301,3 +304,177 @@ def tractive_ratios(lam: np.ndarray, n: np.ndarray, f_diag: np.ndarray, n_floor:
     """λ_i / (μ_i n'_i) (8,) with n' = Ln n (5.16); n' is floored at ``n_floor`` [N]."""
     npr = np.maximum(LN_MATRIX @ np.asarray(n, float), n_floor)
     return np.asarray(lam, float) / (np.asarray(f_diag, float) * npr)
+
+
+# ---- fast path ------------------------------------------------------------------------------
+
+# q̂ index of the spin angle under each longitudinal λ (FL FR CL CR RL RR), (3.32).
+_LONG_QHAT = np.array([9, 3, 5, 6, 7, 8])
+
+
+@dataclass(frozen=True)
+class ReducedTerms:
+    """Scalar-built Q2 terms at one state (fast path), in q̂ coordinates.
+
+    Nh : (11, 2) N̂ = J N (the basis of ker Â, (3.36)); nu : (11,) Ṅ̂ η; Mh : (11, 11) M̂(θ);
+    c_top : (3,) (Ĉ q̂̇)[0:3]; Mr : (2, 2); Mr_inv : (2, 2); Br : (2, 7); Cr_eta : (2,);
+    theta, delta_p, delta_s : [rad].
+    """
+
+    Nh: np.ndarray
+    nu: np.ndarray
+    Mh: np.ndarray
+    c_top: np.ndarray
+    Mr: np.ndarray
+    Mr_inv: np.ndarray
+    Br: np.ndarray
+    Cr_eta: np.ndarray
+    theta: float
+    delta_p: float
+    delta_s: float
+
+
+@dataclass(frozen=True)
+class TractionEstimator:
+    """Closed-form evaluation of (5.13)-(5.24) on Q2 for the control loop.
+
+    Same numbers as the reference path (:func:`rovertrac.model.traction.q2_dynamics`,
+    :func:`tractive_force_terms`, :func:`normal_force_terms`, :func:`required_wrench`) to
+    rounding (tests/test_estimation.py::test_fast_path_equals_reference), using the structure of
+    the model instead of 10x10 algebra:
+
+    * the wheel-spin rows of (3.6) read Jwy ψ̈_i = τ_i − Rw λ_long,i, so λ_long follows from
+      the reduced acceleration q̂̈ = Ṅ̂ η + N̂ Mr⁻¹ (Br τ − Cr η) (5.18), (5.20);
+    * the planar rows (Assumption 5.4) give the body-lateral force and the moment about the
+      body origin, from which the two lateral λ follow (the body-x row is then satisfied
+      identically: A has full row rank and the system is consistent);
+    * ker Br2 has the closed-form orthonormal basis of a Householder reflector (Br2's second
+      row is e_δp, its first row is the wheel-spin column of N̂).
+
+    Built once per parameter set (:meth:`from_params`).
+    """
+
+    p: RoverParams
+    nfm: NormalForceModel
+    M0: np.ndarray
+    rx: float
+    ry: float
+    xc: float
+    yc: float
+
+    @classmethod
+    def from_params(cls, p: RoverParams) -> "TractionEstimator":
+        from rovertrac.model.full import _mass_terms, mass_matrix
+
+        _, rx, ry, _ = _mass_terms(p)
+        M0 = mass_matrix(p, 0.0)
+        M0.setflags(write=False)
+        xc, yc = com_position(p)
+        return cls(p=p, nfm=normal_force_model(p), M0=M0, rx=rx, ry=ry, xc=xc, yc=yc)
+
+    def reduced(self, q: np.ndarray, eta: np.ndarray) -> ReducedTerms:
+        """N̂, Ṅ̂ η, M̂, Mr, Br, Cr η at the Q2 state (q (10,), η (2,))."""
+        g = self.p.geometry
+        L, c, Rw = g.L, g.c, g.Rw
+        th, dp = float(q[2]), float(q[9])
+        e0, e1 = float(eta[0]), float(eta[1])
+        ds, dfa, d2fa = ackermann(self.p, dp)
+        sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
+        st, ct = math.sin(th), math.cos(th)
+        k = 2.0 * c / L
+        r = Rw / L
+        a = r * (L * cp + c * sp)
+        da = r * (-L * sp + c * cp)
+        n41 = sp * (k * cs + ss) + cp * cs  # (5.63)
+        dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
+        w2 = k * sp + cp
+        dw2 = k * cp - sp
+        thd = r * sp * e0
+        Nh = np.zeros((11, 2))
+        Nh[:, 0] = (a * ct, a * st, r * sp, n41, 0.0, cp, w2, cp, w2, 1.0, 0.0)  # (3.36) = J N
+        Nh[4, 1] = dfa
+        Nh[10, 1] = 1.0
+        nu = np.array([(da * e1 * ct - a * st * thd) * e0, (da * e1 * st + a * ct * thd) * e0, r * cp * e1 * e0,
+                       dn41 * e1 * e0, d2fa * e1 * e1, -sp * e1 * e0, dw2 * e1 * e0, -sp * e1 * e0, dw2 * e1 * e0,
+                       0.0, 0.0])  # Ṅ̂ η (3.7)
+        Mh = self.M0.copy()
+        Mh[0, 2] = Mh[2, 0] = -self.rx * st - self.ry * ct  # Appendix A
+        Mh[1, 2] = Mh[2, 1] = self.rx * ct - self.ry * st
+        c_top = np.array([(-self.rx * ct + self.ry * st) * thd * thd, (-self.rx * st - self.ry * ct) * thd * thd, 0.0])
+        MN = Mh @ Nh
+        Mr = Nh.T @ MN  # (3.8)
+        Cr_eta = Nh.T @ (Mh @ nu) + Nh[:3].T @ c_top  # (3.8): Nᵀ(M Ṅ η + C N η)
+        Br = Nh[_TAU7_QHAT].T  # (3.8), Remark 5.8
+        det = Mr[0, 0] * Mr[1, 1] - Mr[0, 1] * Mr[1, 0]
+        Mr_inv = np.array([[Mr[1, 1], -Mr[0, 1]], [-Mr[1, 0], Mr[0, 0]]]) / det
+        return ReducedTerms(Nh=Nh, nu=nu, Mh=Mh, c_top=c_top, Mr=Mr, Mr_inv=Mr_inv, Br=Br, Cr_eta=Cr_eta, theta=th,
+                            delta_p=dp, delta_s=ds)
+
+    def evaluate(self, rt: ReducedTerms, tau_par: np.ndarray, varpi: float = 0.0):
+        """All allocation terms at τ∥ with an observed rear lateral force ϖ [N].
+
+        Returns
+        -------
+        (lam0 (8,), D (8, 7), h (3,), K (3, 8), n0 (6,), W (7, 5), Dl (8, 5), Dn (6, 5))
+        as in :class:`rovertrac.distribution.AllocationProblem`.
+        """
+        g = self.p.geometry
+        L, L0, c, Rw = g.L, g.L0, g.c, g.Rw
+        Jwy = self.p.inertia.Jwy
+        th, dp, ds = rt.theta, rt.delta_p, rt.delta_s
+        st, ct, sp, cp, ss, cs = math.sin(th), math.cos(th), math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
+        Nh = rt.Nh
+        # μ = Mr⁻¹ (Br τ − Cr η + Nᵀ f_d) (5.20), (6.12); columns [constant, τ7]
+        Bext = np.empty((2, 8))
+        Bext[:, 0] = -rt.Cr_eta
+        Bext[:, 1:] = rt.Br
+        fd3 = None
+        if varpi != 0.0:
+            fd3 = varpi * np.array([-st, ct, -L0])  # Ĵdᵀ ϖ (4.45), §6.3
+            Bext[:, 0] += Nh[:3].T @ fd3
+        Qdd = Nh @ (rt.Mr_inv @ Bext)  # q̂̈ = Ṅ̂ η + N̂ μ (5.18), affine in τ
+        Qdd[:, 0] += rt.nu
+        Lam = np.empty((8, 8))
+        Lam[2:] = (-Jwy / Rw) * Qdd[_LONG_QHAT]  # Jwy ψ̈ = τ − Rw λ_long (wheel-spin rows of (3.6))
+        Lam[2 + np.arange(6), 1 + _TAU7_OF_WHEEL] += 1.0 / Rw
+        Ftop = rt.Mh[:3] @ Qdd  # planar rows of M̂ q̂̈ + Ĉ q̂̇ (Assumption 5.4)
+        Ftop[:, 0] += rt.c_top
+        if fd3 is not None:
+            Ftop[:, 0] -= fd3  # (6.11)/(6.12): the disturbance supplies part of the wrench
+        Fby = -st * Ftop[0] + ct * Ftop[1]
+        Mo = Ftop[2]
+        arm_o = np.array([L * sp - c * cp, L * ss + c * cs, -c, c, -c, c])  # θ column of Â rows 4-9 (3.33)
+        Lam[0] = (Mo - arm_o @ Lam[2:]) / (L * cp + c * sp)  # moment about the origin
+        Lam[1] = Fby - cp * Lam[0] - (sp * Lam[2] + ss * Lam[3])  # body-lateral force
+        D = Lam[:, 1:]
+        lam0 = Lam[:, 0] + D @ tau_par  # (5.14), (6.11)
+        F0 = Ftop[:, 0] + Ftop[:, 1:] @ tau_par
+        xc, yc = self.xc, self.yc
+        Fbx = ct * F0[0] + st * F0[1]
+        Fby0 = -st * F0[0] + ct * F0[1]
+        h = np.array([Fbx, Fby0, F0[2] - xc * Fby0 + yc * Fbx])  # (5.23), (6.12) with com_wrench_map
+        # K (5.24): body-frame wrench at the CoM of each unit λ (direction dx, dy at point px, py)
+        dx = np.array([-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0])
+        dy = np.array([cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0])
+        px = np.array([L, 0.0, L, L, 0.0, 0.0, -L0, -L0])
+        py = np.array([c, 0.0, c, -c, c, -c, c, -c])
+        K = np.vstack([dx, dy, (px - xc) * dy - (py - yc) * dx])
+        # normal forces (5.15): n = k − Ψ⁻¹e2 (Rw φ1ᵀλ + π1ᵀτ) − Ψ⁻¹e3 (Rw φ2ᵀλ + π2ᵀτ) (5.65)-(5.66)
+        Pi_inv = self.nfm.Psi_inv
+        pi1 = np.array([cs, 1.0, 1.0, 1.0, 1.0, cp, 0.0])
+        pi2 = np.array([ss, 0.0, 0.0, 0.0, 0.0, sp, 0.0])
+        m1 = Rw * (-sp * lam0[0]) + pi1 @ tau_par
+        m2 = Rw * (cp * lam0[0] + lam0[1]) + pi2 @ tau_par + Rw * varpi  # §6.3: −Rw ϖ into k
+        n0 = self.nfm.k - Pi_inv[:, 1] * m1 - Pi_inv[:, 2] * m2
+        # W: orthonormal basis of ker Br2 (5.74) by a Householder reflector
+        u = Nh[_TAU7_QHAT[:6], 0]
+        u = u / math.sqrt(float(u @ u))
+        v = u.copy()
+        v[0] += 1.0 if u[0] >= 0.0 else -1.0
+        H = np.eye(6) - (2.0 / float(v @ v)) * np.outer(v, v)  # H e1 = ∓u, other columns ⊥ u
+        W = np.zeros((7, 5))
+        W[:6] = H[:, 1:]
+        Dl = D @ W
+        Dn = -(np.outer(Pi_inv[:, 1], Rw * (-sp * Dl[0]) + pi1 @ W)
+               + np.outer(Pi_inv[:, 2], Rw * (cp * Dl[0] + Dl[1]) + pi2 @ W))
+        return lam0, D, h, K, n0, W, Dl, Dn

@@ -36,25 +36,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate, null_space_basis
-from rovertrac.estimation import (
-    LN_MATRIX,
-    NormalForceModel,
-    contribution_matrix,
-    disturbance_direction_q2,
-    lambda_to_wheels,
-    normal_force_model,
-    normal_force_terms,
-    normal_to_wheels,
-    required_wrench,
-    tractive_force_terms,
-    upsilon_t,
-)
+from rovertrac.estimation import LN_MATRIX, TractionEstimator, lambda_to_wheels, normal_to_wheels, upsilon_t
 from rovertrac.measurement import Measurement
-from rovertrac.model.full import ackermann
 from rovertrac.model.output import decoupling_matrix, drift_w
-from rovertrac.model.tracking import q1_state_from_measurement
-from rovertrac.model.traction import q2_dynamics, q2_state_from_measurement
-from rovertrac.observer import ObserverState, disturbance_gain, disturbance_magnitude, observer_initial_state, observer_step
+from rovertrac.model.traction import q2_state_from_measurement
+from rovertrac.observer import ObserverState, disturbance_magnitude, observer_initial_state, observer_step
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL
 
@@ -73,7 +59,8 @@ class TractionConfig:
         force moves the output by less than 1e-5 m/s², and ϖ̂ would amplify d̂'s error by
         more than 1e5.
     upsilon : υ of (5.46), from ``params.control.upsilon``; f_diag : (8,) friction f (5.78).
-    nfm : the constant normal-force model (5.71).
+    estimator : the fast estimator (:class:`~rovertrac.estimation.TractionEstimator`) of the
+        parameter set; f_array : (8,) read-only copy of f_diag; ups_t : (2,) Υt (5.76).
     """
 
     allocator: str = "pinv"
@@ -83,7 +70,9 @@ class TractionConfig:
     pd_sv_tol: float = 1e-5
     upsilon: float = 2.0
     f_diag: tuple[float, ...] = (1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6)
-    nfm: NormalForceModel | None = None
+    estimator: TractionEstimator | None = None
+    f_array: np.ndarray = field(default_factory=lambda: np.array([1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6]))
+    ups_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         if self.allocator not in METHODS:
@@ -101,9 +90,13 @@ class TractionConfig:
         ``pd_sv_tol`` / ``Ko`` overrides."""
         top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko") if k in options}
         opt = AllocationOptions(**options)
+        f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
+        f_arr = np.array(f_diag)
+        f_arr.setflags(write=False)
         return cls(allocator=allocator, observer=bool(observer), options=opt, Ko=float(top.get("Ko", params.control.Ko)),
                    pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), upsilon=float(params.control.upsilon),
-                   f_diag=tuple(float(x) for x in np.diag(params.friction.f_matrix())), nfm=normal_force_model(params))
+                   f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
+                   ups_t=upsilon_t(params))
 
 
 @dataclass(frozen=True)
@@ -159,45 +152,34 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     """
     p = params
     tau_par = np.array(tau_par7, dtype=float).reshape(7)
-    nfm = cfg.nfm if cfg.nfm is not None else normal_force_model(p)
+    est = cfg.estimator if cfg.estimator is not None else TractionEstimator.from_params(p)
     q, eta = q2_state_from_measurement(meas)
-    dyn = q2_dynamics(p, q, eta)
-    V, D, G = tractive_force_terms(dyn)
-    delta_p = float(q[9])
-    delta_s = ackermann(p, delta_p)[0]
+    rt = est.reduced(q, eta)
+    delta_p, delta_s = rt.delta_p, rt.delta_s
 
     d_hat = np.zeros(2)
     varpi = 0.0
     guard = False
-    f_d = None
     new_obs = tstate.obs
     if cfg.observer:
-        q1, _ = q1_state_from_measurement(p, meas)
-        F = decoupling_matrix(p, q1)
-        mu = np.linalg.solve(dyn.Mr, dyn.Br @ tau_par - dyn.Cr_eta)  # (5.20)
+        g = p.geometry
+        half = g.c / g.Rw * rt.theta  # a Q1 point with θ = Rw/(2c)(ψ2 − ψ1) (3.41); F, w use θ, δp only
+        q1 = np.array([q[0], q[1], q[3], -half, half, q[8], delta_p])
+        F = decoupling_matrix(p, q1)  # (3.47)
         if e_dot is None or v is None:
+            mu = rt.Mr_inv @ (rt.Br @ tau_par - rt.Cr_eta)  # (5.20)
             e_dot_o = F @ eta  # ẏ = F η (3.21)
             v_o = drift_w(p, q1, eta) + F @ mu  # u = w + F μ (3.22)
         else:
             e_dot_o, v_o = np.asarray(e_dot, float), np.asarray(v, float)
         d_hat, _, new_obs = observer_step(tstate.obs, e_dot_o, v_o, cfg.Ko, dt)  # (6.3)-(6.5)
-        jd = disturbance_direction_q2(p, dyn)
-        Pd = disturbance_gain(F, dyn.Mr, dyn.N, jd)  # (6.9)
+        jd3 = np.array([-math.sin(rt.theta), math.cos(rt.theta), -g.L0])  # Ĵd (4.45), planar part
+        Pd = F @ (rt.Mr_inv @ (rt.Nh[:3].T @ jd3))  # (6.9)
         varpi, guard = disturbance_magnitude(Pd, d_hat, cfg.pd_sv_tol)  # (6.10), Remark 6.2
-        if varpi != 0.0:
-            f_d = jd * varpi
 
-    lam0 = V + D @ tau_par
-    if f_d is not None:
-        lam0 = lam0 + G @ f_d  # (6.11)
-    h = required_wrench(p, dyn, tau_par, f_d)  # (5.23), (6.12)
-    K = contribution_matrix(p, dyn)  # (5.24)
-    k, Phi, Pi = normal_force_terms(nfm, p, delta_p, rear_lateral=varpi)  # (5.70), §6.3
-    n0 = k + Phi @ lam0 + Pi @ tau_par  # (5.15)
-    W = null_space_basis(dyn.Br)  # (5.74)
-    P = AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, D=D, n0=n0, Phi=Phi, Pi=Pi, h=h, K=K,
-                          f_diag=np.array(cfg.f_diag), delta_p=delta_p, delta_s=delta_s, ups_t=upsilon_t(p),
-                          upsilon=cfg.upsilon)
+    lam0, D, h, K, n0, W, Dl, Dn = est.evaluate(rt, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+    P = AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, Dl=Dl, n0=n0, Dn=Dn, h=h, K=K, f_diag=cfg.f_array,
+                          delta_p=delta_p, delta_s=delta_s, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
     tau_a, dec = allocate(P, cfg.allocator, cfg.options)
     tau_null = W @ tau_a
     tau7 = tau_par + tau_null  # (5.8)
@@ -207,7 +189,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     lam = P.lam(tau_a)
     n = P.normal(tau_a)
     npr = np.maximum(LN_MATRIX @ n, cfg.options.n_floor)
-    ratios = lam / (np.array(cfg.f_diag) * npr)
+    ratios = lam / (cfg.f_array * npr)
     tau_w = tau7[TAU7_OF_WHEEL]
     trec = {
         "tau7": tau7.copy(), "tau_par7": tau_par.copy(), "tau_null": tau_null, "tau_a": tau_a,
