@@ -112,6 +112,23 @@ class FastLinearizer:
 
         Parameters are scalars: θ [rad] (3.41), δp [rad], η = [ψ̇p, δ̇p] [rad/s], u [m/s²].
         """
+        r = self.raw(th, dp, eta0, eta1, u0, u1)
+        mu0, mu1, uf0, uf1, w0, w1, tau, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, n41, w1c, w2c, dfa = r
+        if self._n == 8:
+            Br = np.array([[n41, 0.0, w1c, w2c, w1c, w2c, 1.0, 0.0], [0.0, dfa, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+        else:
+            Br = np.array([[n41, w1c, w2c, w1c, w2c, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+        return (np.array([mu0, mu1]), np.array([uf0, uf1]), np.array(tau), np.array([[F00, F01], [F10, F11]]),
+                np.array([w0, w1]), np.array([[Mr00, Mr01], [Mr01, Mr11]]), np.array([Cr0, Cr1]), Br)
+
+    def raw(self, th: float, dp: float, eta0: float, eta1: float, u0: float, u1: float) -> tuple:
+        """Scalar version of :meth:`__call__` (the hot path).
+
+        Returns
+        -------
+        (μ0, μ1, u_f0, u_f1, w0, w1, τ∥ (list of s floats, thesis order), F00, F01, F10, F11,
+        Mr00, Mr01, Mr11, Crη0, Crη1, N̂4,1, cos δp, (2c/L) sin δp + cos δp, fA'(δp)).
+        """
         L, c, Rw, l, k, r = self._L, self._c, self._Rw, self._l, self._k, self._r
         sp, cp = math.sin(dp), math.cos(dp)
         st, ct = math.sin(th), math.cos(th)
@@ -188,16 +205,12 @@ class FastLinearizer:
         mu1 = (-F10 * r0 + F00 * r1) / det
         uf0 = Cr0 + Mr00 * mu0 + Mr01 * mu1  # (3.12)
         uf1 = Cr1 + Mr01 * mu0 + Mr11 * mu1
-        # Br = N̂ᵀ B̂ (3.8): row 0 = wheel-rate coefficients, row 1 = steering coefficients
-        if self._n == 8:  # τ8 = [τs τδs τ1 τ2 τ3 τ4 τp τδp] (3.35)
-            Br = np.array([[n41, 0.0, w1, w2, w1, w2, 1.0, 0.0], [0.0, dfa, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
-            g00 = n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0
-            g11 = dfa * dfa + 1.0
-        else:  # τ7 = [τs τ1 τ2 τ3 τ4 τp τδp] (Remark 5.8)
-            Br = np.array([[n41, w1, w2, w1, w2, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
-            g00 = n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0
-            g11 = 1.0
+        # Br = N̂ᵀ B̂ (3.8): row 0 = wheel-rate coefficients, row 1 = steering coefficients.
         # Br Brᵀ is diagonal (the rows have disjoint supports): τ∥ = Brᵀ diag(1/g) u_f (5.8)
-        tau = Br[0] * (uf0 / g00) + Br[1] * (uf1 / g11)
-        return (np.array([mu0, mu1]), np.array([uf0, uf1]), tau, np.array([[F00, F01], [F10, F11]]),
-                np.array([w0, w1_]), np.array([[Mr00, Mr01], [Mr01, Mr11]]), np.array([Cr0, Cr1]), Br)
+        a0 = uf0 / (n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0)
+        if self._n == 8:  # τ8 = [τs τδs τ1 τ2 τ3 τ4 τp τδp] (3.35)
+            a1 = uf1 / (dfa * dfa + 1.0)
+            tau = [n41 * a0, dfa * a1, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, a1]
+        else:  # τ7 = [τs τ1 τ2 τ3 τ4 τp τδp] (Remark 5.8)
+            tau = [n41 * a0, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, uf1]
+        return (mu0, mu1, uf0, uf1, w0, w1_, tau, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, n41, w1, w2, dfa)

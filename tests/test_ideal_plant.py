@@ -194,3 +194,15 @@ def test_sensors_are_perfect_and_reset_restores():
         pl.step(np.ones(6), [1.0, 0.0])
     pl.reset()
     assert pl.t == 0.0 and np.allclose(pl.qhat[[0, 1, 2, 10]], q0[[0, 1, 2, 10]])
+
+
+def test_plant_accel_matches_the_full_model_terms():
+    """The plant's closed-form Ĉ q̂̇ equals rovertrac.model.full's matrix, and η̇ solves the projection."""
+    rng = np.random.default_rng(5)
+    pl = IdealPlant(P4, n_inputs=8, qhat0=np.r_[rng.uniform(-1, 1, 10), 0.2], eta0=[4.0, -0.3])
+    tau8 = rng.normal(size=8)
+    qd, eta_dot, qdd, M, h, Q = pl._accel(0.0, pl.qhat, pl.eta, tau8)
+    np.testing.assert_allclose(h, full.coriolis_matrix(P4, pl.qhat[2], qd) @ qd, atol=1e-12)
+    np.testing.assert_allclose(M, full.mass_matrix(P4, pl.qhat[2]), atol=0)
+    A = full.constraint_matrix(P4, pl.qhat)
+    np.testing.assert_allclose(A @ qd, 0.0, atol=1e-12)

@@ -82,39 +82,60 @@ class IdealUncertainty:
         return self.payload or self.unbalanced_wheel or self.rear_lateral
 
 
-def _point_mass(m, mdot, r, rd_t, rdd_t, Jr, Jrd_qd, th, thd, qd, z=None):
-    """Generalised mass and bias of a point mass at body-frame point r(q̂, t).
+def _point_mass(dM, dh, m, mdot, r, rd_t, rdd_t, jr, jrd_qd, th, thd, qd, col=None, z=None):
+    """Add the generalised mass and bias of a point mass at body-frame point r(q̂, t) (in place).
 
     Parameters
     ----------
+    dM : (11, 11), dh : (11,) accumulators.
     m, mdot : [kg], [kg/s] mass and its rate.
-    r : (2,) body-frame position [m]; rd_t, rdd_t : (2,) its explicit-time velocity and
-        acceleration (payload motion); Jr : (2, 11) ∂ṙ/∂q̂̇ (wheel-fixed mass); Jrd_qd : (2,)
-        (d/dt Jr) q̂̇. So ṙ = Jr q̂̇ + rd_t and r̈ = Jr q̂̈ + Jrd_qd + rdd_t.
-    th, thd : yaw and yaw rate; qd : (11,) q̂̇.
-    z : optional (Jz (11,), z̈ bias) of a vertical motion z(q̂) with ż = Jz q̂̇.
+    r : (x, y) body-frame position [m]; rd_t, rdd_t : (x, y) its explicit-time velocity and
+        acceleration (payload motion).
+    col : index of the one coordinate (a wheel angle) that moves the point in the body, or None;
+        jr : (x, y) ∂ṙ/∂q̂̇_col; jrd_qd : (x, y) (d/dt jr) q̂̇_col. So ṙ = jr q̂̇_col + rd_t and
+        r̈ = jr q̂̈_col + jrd_qd + rdd_t.
+    z : optional (jz, z̈ bias): vertical motion with ż = jz q̂̇_col.
 
-    Returns
-    -------
-    (ΔM (11, 11), Δh (11,)) with the inertial force ΔM q̂̈ + Δh = m Jᵥᵀ a + ṁ Jᵥᵀ v, where
-    v = v_b + θ̇ R S r + R ṙ and a = a_b + θ̈ R S r − θ̇² R r + 2 θ̇ R S ṙ + R r̈.
+    The inertial force ΔM q̂̈ + Δh = m Jᵥᵀ a + ṁ Jᵥᵀ v, with v = v_b + θ̇ R S r + R ṙ and
+    a = a_b + θ̈ R S r − θ̇² R r + 2 θ̇ R S ṙ + R r̈ (S the 90° rotation).
     """
     c, s = math.cos(th), math.sin(th)
-    R = np.array([[c, -s], [s, c]])
-    J = R @ Jr
-    J[0, 0] += 1.0
-    J[1, 1] += 1.0
-    J[:, 2] += R @ np.array([-r[1], r[0]])
-    rd = Jr @ qd + rd_t
-    v = J @ qd + R @ rd_t
-    a_b = -thd * thd * (R @ r) + 2.0 * thd * (R @ np.array([-rd[1], rd[0]])) + R @ (rdd_t + Jrd_qd)
-    dM = m * (J.T @ J)
-    dh = m * (J.T @ a_b) + mdot * (J.T @ v)
-    if z is not None:
-        Jz, az_b = z
-        dM += m * np.outer(Jz, Jz)
-        dh += m * Jz * az_b + mdot * Jz * (Jz @ qd)
-    return dM, dh
+    rx, ry = r
+    # columns of the velocity Jacobian (world frame): x → (1, 0), y → (0, 1), θ → R S r, col → R jr
+    tx, ty = c * (-ry) - s * rx, s * (-ry) + c * rx
+    qc = float(qd[col]) if col is not None else 0.0
+    kx, ky = (c * jr[0] - s * jr[1], s * jr[0] + c * jr[1]) if col is not None else (0.0, 0.0)
+    rdx, rdy = jr[0] * qc + rd_t[0], jr[1] * qc + rd_t[1]  # ṙ
+    # bias acceleration (world): −θ̇² R r + 2 θ̇ R S ṙ + R (r̈_t + jrd_qd)
+    bx, by = -thd * thd * rx - 2.0 * thd * rdy + rdd_t[0] + jrd_qd[0], -thd * thd * ry + 2.0 * thd * rdx + rdd_t[1] + jrd_qd[1]
+    ax, ay = c * bx - s * by, s * bx + c * by
+    # velocity (world) for the ṁ term
+    vx = qd[0] + tx * qd[2] + c * rd_t[0] - s * rd_t[1] + kx * qc
+    vy = qd[1] + ty * qd[2] + s * rd_t[0] + c * rd_t[1] + ky * qc
+    fx, fy = m * ax + mdot * vx, m * ay + mdot * vy  # generalised through Jᵥᵀ
+    dM[0, 0] += m
+    dM[1, 1] += m
+    dM[0, 2] += m * tx
+    dM[2, 0] += m * tx
+    dM[1, 2] += m * ty
+    dM[2, 1] += m * ty
+    dM[2, 2] += m * (tx * tx + ty * ty)
+    dh[0] += fx
+    dh[1] += fy
+    dh[2] += tx * fx + ty * fy
+    if col is not None:
+        dM[0, col] += m * kx
+        dM[col, 0] += m * kx
+        dM[1, col] += m * ky
+        dM[col, 1] += m * ky
+        dM[2, col] += m * (tx * kx + ty * ky)
+        dM[col, 2] += m * (tx * kx + ty * ky)
+        dM[col, col] += m * (kx * kx + ky * ky)
+        dh[col] += kx * fx + ky * fy
+        if z is not None:
+            jz, az_b = z
+            dM[col, col] += m * jz * jz
+            dh[col] += jz * (m * az_b + mdot * jz * qc)
 
 
 def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.ndarray, qhat_dot: np.ndarray):
@@ -130,32 +151,24 @@ def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.nd
     th, thd = float(qhat[2]), float(qhat_dot[2])
     if unc.payload:
         w = u.w_payload
-        r = np.array([u.xl_amp * math.cos(w * t), u.yl_amp * math.sin(w * t)])
-        rd = np.array([-u.xl_amp * w * math.sin(w * t), u.yl_amp * w * math.cos(w * t)])
-        rdd = -w * w * r
-        m1, h1 = _point_mass(u.ml, 0.0, r, rd, rdd, np.zeros((2, 11)), np.zeros(2), th, thd, qhat_dot)
+        cw, sw = math.cos(w * t), math.sin(w * t)
+        r = (u.xl_amp * cw, u.yl_amp * sw)
+        rd = (-u.xl_amp * w * sw, u.yl_amp * w * cw)
+        rdd = (-w * w * r[0], -w * w * r[1])
+        _point_mass(dM, dh, u.ml, 0.0, r, rd, rdd, (0.0, 0.0), (0.0, 0.0), th, thd, qhat_dot)
         Iz = u.Izl0 - u.Izl_amp * math.cos(u.w_Izl * t)
         Izd = u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
-        m1[2, 2] += Iz
-        h1[2] += Izd * thd  # d/dt(Izl θ̇) = Izl θ̈ + İzl θ̇ (Table 4.1 İzl)
-        dM += m1
-        dh += h1
+        dM[2, 2] += Iz
+        dh[2] += Izd * thd  # d/dt(Izl θ̇) = Izl θ̈ + İzl θ̇ (Table 4.1 İzl)
     if unc.unbalanced_wheel:
         mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
         mud = u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
         psi, psid = float(qhat[5]), float(qhat_dot[5])
         sp, cp = math.sin(psi), math.cos(psi)
         Ru = u.Ru
-        r = np.array([Ru * cp, g.c])
-        Jr = np.zeros((2, 11))
-        Jr[0, 5] = -Ru * sp  # body-frame x velocity of the mass per ψ̇1
-        Jrd_qd = np.array([-Ru * cp * psid * psid, 0.0])  # d/dt(Jr) q̂̇
-        Jz = np.zeros(11)
-        Jz[5] = -Ru * cp  # z = −Ru sin ψ1
-        az_b = Ru * sp * psid * psid
-        m2, h2 = _point_mass(mu, mud, r, np.zeros(2), np.zeros(2), Jr, Jrd_qd, th, thd, qhat_dot, z=(Jz, az_b))
-        dM += m2
-        dh += h2
+        # body point (Ru cos ψ1, c, −Ru sin ψ1): ṙx = −Ru sin ψ1 ψ̇1, ż = −Ru cos ψ1 ψ̇1
+        _point_mass(dM, dh, mu, mud, (Ru * cp, g.c), (0.0, 0.0), (0.0, 0.0), (-Ru * sp, 0.0),
+                    (-Ru * cp * psid * psid, 0.0), th, thd, qhat_dot, col=5, z=(-Ru * cp, Ru * sp * psid * psid))
         Q[5] += mu * p.inertia.gu * Ru * cp  # −Δĝ (4.44)
     if unc.rear_lateral and thd != 0.0:
         force = -u.rear_lateral_N * math.copysign(1.0, thd)  # −ϖr sgn(θ̇) (4.45) as printed
@@ -218,6 +231,8 @@ class IdealPlant:
         self._qhat0 = None if qhat0 is None else np.array(qhat0, dtype=float).reshape(11)
         self._eta0 = np.zeros(2) if eta0 is None else np.array(eta0, dtype=float).reshape(2)
         self._B = full.input_matrix(8)
+        g, m = params.geometry, params.inertia
+        self._rx_ry = (2.0 * m.mw * (g.L - g.L0) + m.mr * g.xcm, m.mr * g.ycm)  # first moments (Appendix A)
         self.reset()
 
     # ---- state ---------------------------------------------------------------------------
@@ -264,16 +279,25 @@ class IdealPlant:
         p = self.params
         N, nu = _null_hat(p, qh[2], qh[10], eta)
         qd = N @ eta
-        M = full.mass_matrix(p, qh[2])
-        h = full.coriolis_matrix(p, qh[2], qd) @ qd
+        th, thd = float(qh[2]), float(qd[2])
+        M = full.mass_matrix(p, th)
+        # Ĉ q̂̇ (Appendix A, corrected sign; = full.coriolis_matrix(...) @ q̂̇): only the base rows
+        rx, ry = self._rx_ry
+        h = np.zeros(11)
+        h[0] = (-rx * math.cos(th) + ry * math.sin(th)) * thd * thd
+        h[1] = (-rx * math.sin(th) - ry * math.cos(th)) * thd * thd
         Q = self._B @ tau8
         if self.uncertainty.any:
             dM, dh, Qx = uncertain_terms(p, self.uncertainty, t, qh, qd)
             M = M + dM
             h = h + dh
             Q = Q + Qx
-        rhs = N.T @ (Q - h - M @ nu)
-        eta_dot = np.linalg.solve(N.T @ M @ N, rhs)  # (3.8) / (4.2)
+        NtM = N.T @ M
+        Mr = NtM @ N
+        rhs = N.T @ (Q - h) - NtM @ nu
+        a, b, c, d = Mr[0, 0], Mr[0, 1], Mr[1, 0], Mr[1, 1]
+        det = a * d - b * c
+        eta_dot = np.array([(d * rhs[0] - b * rhs[1]) / det, (-c * rhs[0] + a * rhs[1]) / det])  # (3.8) / (4.2)
         qdd = N @ eta_dot + nu  # (3.7)
         return qd, eta_dot, qdd, M, h, Q
 

@@ -1,0 +1,251 @@
+"""One control step: Measurement → torques + a record of every term (docs/architecture.md).
+
+The step (thesis §3.3.2, Ch. 4, Ch. 5)::
+
+    meas ─▶ (q, η) of Q1 ─▶ y (3.46), ẏ = F η (3.47) ─▶ e = y − y_d, ė = ẏ − ẏ_d
+         ─▶ v_eq, v_s of the tracking law (4.14) ─▶ u = ÿ_d + v_eq + v_s (3.30)
+         ─▶ μ (3.23) ─▶ u_f (3.12) ─▶ τ∥ = Br⁺ u_f (5.8)
+         ─▶ τ = τ∥ + W τa (traction hook, 7 inputs) ─▶ wheel order FL..RR
+
+Usage::
+
+    ctrl = Controller(params, ControllerConfig(tracking="ors", n_inputs=8), trajectory)
+    state = ctrl.initial_state(meas0)
+    state, out = ctrl.step(state, meas)
+
+``trajectory`` is any object with ``sample(t) -> (y_d, ẏ_d, ÿ_d)`` (each (2,), world frame
+[m], [m/s], [m/s²]), e.g. from :mod:`rovertrac.trajectory`.
+
+Record keys (``out.record``; arrays are read-only views into one buffer made fresh for each
+step, thesis order where noted):
+
+=============  ======================================================================
+``t``          [s] measurement time
+``q``, ``eta`` (7,) Q1 coordinates, (2,) quasi-velocities [ψ̇p, δ̇p] [rad/s]
+``y``          (2,) [m] look-ahead output (3.46); ``y_dot`` (2,) [m/s] = F η
+``y_d``        (2,) [m]; ``yd_dot`` (2,) [m/s]; ``yd_ddot`` (2,) [m/s²] desired output
+``e``          (2,) [m] y − y_d; ``e_dot`` (2,) [m/s]
+``v_eq``       (2,) [m/s²] (4.23); ``v_s`` (2,) [m/s²] (4.39), zeros except ORS
+``v``          (2,) = v_eq + v_s (4.14); ``u`` (2,) = ÿ_d + v (3.30)
+``w``          (2,) [m/s²] (3.20); ``mu`` (2,) [rad/s²] (3.23); ``u_f`` (2,) [N m] (3.12)
+``tau_par``    (s,) [N m] thesis order, minimum-norm torque (5.8)
+``tau_null``   (s,) [N m] thesis order, tau − tau_par: W τa of the distribution (zeros without the hook)
+``tau``        (s,) [N m] thesis order (τ7 Remark 5.8 or τ8 (3.35))
+``tau_wheels`` (6,) [N m] FL..RR; ``tau_steer`` (2,) [N m] [FL, FR]
+``traction``   dict returned by the traction hook (7 inputs), else absent
+=============  ======================================================================
+
+θ of Q1 comes from the measured yaw by default (``theta_source``, see
+:func:`rovertrac.model.tracking.q1_state_from_measurement`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from rovertrac.linearize import FastLinearizer, linearize
+from rovertrac.measurement import Measurement
+from rovertrac.model.output import decoupling_matrix, look_ahead
+from rovertrac.model.tracking import q1_state_from_measurement
+from rovertrac.params import RoverParams
+from rovertrac.tracking import LawState, TrackingLaw
+from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
+
+_TAU7_OF_WHEEL = tuple(int(i) for i in TAU7_OF_WHEEL)
+_TAU8_OF_WHEEL = tuple(int(i) for i in TAU8_OF_WHEEL)
+
+__all__ = ["Trajectory", "ControllerConfig", "ControllerState", "ControlOutput", "Controller"]
+
+
+class Trajectory(Protocol):
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+def _traction_module():
+    """rovertrac.traction if it exists, else None (the pinv path needs no traction code)."""
+    try:
+        from rovertrac import traction
+    except ModuleNotFoundError as exc:
+        if exc.name == "rovertrac.traction":
+            return None
+        raise
+    return traction
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What the controller does.
+
+    Attributes
+    ----------
+    tracking : "pid" | "opid" | "ors" (Ch. 4 / Ch. 5 laws, :mod:`rovertrac.tracking`).
+    distribution : torque distribution; "pinv" = minimum norm (5.8). Others are allocator
+        names of :mod:`rovertrac.traction` (7 inputs only).
+    observer : disturbance observer of Ch. 6 (7 inputs, traction hook).
+    n_inputs : 8 (Ch. 4: both steering torques, (3.35)) or 7 (Remark 5.8: port steering only).
+    dt : [s] control period; the integral terms of the law advance by dt per step.
+    theta_source : "yaw" (measured body yaw) or "wheels" ((3.41) from wheel angles).
+    fast : closed-form linearisation (True) or the matrix reference (False); same numbers.
+    start_on_manifold : None = the law's default (Remark 4.4 for opid/ors).
+    """
+
+    tracking: str = "ors"
+    distribution: str = "pinv"
+    observer: bool = False
+    n_inputs: int = 7
+    dt: float = 1e-3
+    theta_source: str = "yaw"
+    fast: bool = True
+    start_on_manifold: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.tracking not in ("pid", "opid", "ors"):
+            raise ValueError(f"tracking: unknown law {self.tracking!r} (known: pid, opid, ors)")
+        if self.n_inputs not in (7, 8):
+            raise ValueError(f"n_inputs: must be 7 or 8, got {self.n_inputs!r}")
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt: must be > 0, got {self.dt!r}")
+        if self.theta_source not in ("yaw", "wheels"):
+            raise ValueError(f"theta_source: must be 'yaw' or 'wheels', got {self.theta_source!r}")
+        if self.n_inputs == 8 and (self.distribution != "pinv" or self.observer):
+            raise ValueError("n_inputs=8 (Ch. 4) supports distribution='pinv' without observer only")
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Immutable controller state: law integrals, traction state, step count."""
+
+    law: LawState
+    traction: Any = None
+    k: int = 0
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """Torques in SIL order and the record of the step (see module docstring)."""
+
+    tau_wheels: np.ndarray  # (6,) [N m] FL FR CL CR RL RR
+    tau_steer: np.ndarray  # (2,) [N m] [FL, FR]
+    record: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """Composes one control step (module docstring). Frozen; holds no mutable state."""
+
+    params: RoverParams
+    config: ControllerConfig
+    trajectory: Trajectory
+    law: TrackingLaw = field(init=False, repr=False)
+    _lin: FastLinearizer = field(init=False, repr=False)
+    _traction: Any = field(init=False, repr=False)
+    _tcfg: Any = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        object.__setattr__(self, "law", TrackingLaw.from_params(self.params, cfg.tracking, cfg.start_on_manifold))
+        object.__setattr__(self, "_lin", FastLinearizer(self.params, cfg.n_inputs))
+        mod = _traction_module() if cfg.n_inputs == 7 else None
+        if mod is None and (cfg.distribution != "pinv" or cfg.observer):
+            raise ValueError(f"distribution={cfg.distribution!r}/observer={cfg.observer} need rovertrac.traction, "
+                             "which is not available")
+        tcfg = None
+        if mod is not None:
+            tcfg = mod.TractionConfig.from_params(self.params, allocator=cfg.distribution, observer=cfg.observer)
+        object.__setattr__(self, "_traction", mod)
+        object.__setattr__(self, "_tcfg", tcfg)
+
+    # ---- pieces ------------------------------------------------------------------------
+    def _output(self, meas: Measurement):
+        """(q, η, y, ẏ) from a measurement."""
+        q, eta = q1_state_from_measurement(self.params, meas, self.config.theta_source)
+        return q, eta, look_ahead(self.params, q), decoupling_matrix(self.params, q) @ eta
+
+    def initial_state(self, meas0: Measurement) -> ControllerState:
+        """State at the first sample: law integrals (Remark 4.4 for opid/ors) and traction."""
+        _, _, y, yd = self._output(meas0)
+        y_d, yd_dot, _ = self.trajectory.sample(meas0.t)
+        lstate = self.law.initial_state(y - np.asarray(y_d, float), yd - np.asarray(yd_dot, float))
+        tstate = None
+        if self._traction is not None:
+            tstate = self._traction.traction_initial_state(self.params, self._tcfg)
+        return ControllerState(law=lstate, traction=tstate, k=0)
+
+    def step(self, state: ControllerState, meas: Measurement) -> tuple[ControllerState, ControlOutput]:
+        """One control step at ``meas.t`` (module docstring); returns the next state and output.
+
+        The hot path uses scalar closed forms (:class:`~rovertrac.linearize.FastLinearizer`);
+        ``config.fast=False`` runs the matrix reference instead (tests/test_controller.py
+        checks that both give the same torques).
+        """
+        cfg, g = self.config, self.params.geometry
+        wa = meas.wheel_angle
+        psi1, psi2 = float(wa[2]), float(wa[3])
+        if cfg.theta_source == "yaw":  # as rovertrac.model.tracking.q1_state_from_measurement
+            th = float(meas.yaw)
+            mean, half = 0.5 * (psi1 + psi2), g.c / g.Rw * th
+            psi1, psi2 = mean - half, mean + half
+        else:
+            th = g.Rw / (2.0 * g.c) * (psi2 - psi1)  # (3.41)
+        dp = float(meas.steer_angle[0])
+        e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])  # η = [ψ̇p, δ̇p]
+        xb, yb = float(meas.base_xy[0]), float(meas.base_xy[1])
+        ph = th + dp
+        sa, ca, st, ct, sp = math.sin(ph), math.cos(ph), math.sin(th), math.cos(th), math.sin(dp)
+        y0 = xb + g.L * ct - g.c * st + g.l * ca  # (3.46)
+        y1 = yb + g.L * st + g.c * ct + g.l * sa
+        r = g.Rw / g.L
+        yv0 = r * (g.L * ca - g.l * sa * sp) * e0 - g.l * sa * e1  # ẏ = F η (3.47)
+        yv1 = r * (g.L * sa + g.l * ca * sp) * e0 + g.l * ca * e1
+        y_d, yd_dot, yd_ddot = self.trajectory.sample(meas.t)
+        yd0, yd1 = float(y_d[0]), float(y_d[1])
+        yv_d0, yv_d1 = float(yd_dot[0]), float(yd_dot[1])
+        ya_d0, ya_d1 = float(yd_ddot[0]), float(yd_ddot[1])
+        ee = (y0 - yd0, y1 - yd1)  # e = y − y_d
+        ed = (yv0 - yv_d0, yv1 - yv_d1)
+        lnext, v_eq, v_s = self.law.step(state.law, ee, ed, cfg.dt)
+        v0, v1 = float(v_eq[0]) + float(v_s[0]), float(v_eq[1]) + float(v_s[1])  # (4.14)
+        u0, u1 = ya_d0 + v0, ya_d1 + v1  # (3.30): v = u − ÿ_d
+        if cfg.fast:
+            lr = self._lin.raw(th, dp, e0, e1, u0, u1)
+            mu0, mu1, uf0, uf1, w0, w1 = lr[:6]
+            tau_par = lr[6]
+        else:
+            q = np.array([xb, yb, float(wa[1]), psi1, psi2, float(wa[0]), dp])
+            lt = linearize(self.params, q, np.array([e0, e1]), np.array([u0, u1]), cfg.n_inputs)
+            mu0, mu1, uf0, uf1, w0, w1 = (*lt.mu.tolist(), *lt.u_f.tolist(), *lt.w.tolist())
+            tau_par = lt.tau_par.tolist()
+        ns = cfg.n_inputs
+        rec: dict[str, Any] = {}
+        tnext = state.traction
+        if self._traction is not None:
+            tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
+                                                              np.array(tau_par), cfg.dt)
+            tau = [float(x) for x in np.asarray(tau7, dtype=float).reshape(ns)]
+            rec["traction"] = trec
+        else:
+            tau = tau_par
+        if ns == 8:
+            wheels = [tau[i] for i in _TAU8_OF_WHEEL]
+            steer = [tau[7], tau[1]]
+        else:
+            wheels = [tau[i] for i in _TAU7_OF_WHEEL]
+            steer = [tau[6], 0.0]
+        # One fresh read-only buffer per step; the record's arrays are views into it.
+        buf = np.array([xb, yb, float(wa[1]), psi1, psi2, float(wa[0]), dp, e0, e1,  # 0:7 q, 7:9 η
+                        y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
+                        ee[0], ee[1], ed[0], ed[1], v0, v1, u0, u1, w0, w1, mu0, mu1, uf0, uf1,  # 19:33
+                        *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau])
+        buf.setflags(write=False)
+        o = 33
+        rec.update(t=meas.t, q=buf[0:7], eta=buf[7:9], y=buf[9:11], y_dot=buf[11:13], y_d=buf[13:15],
+                   yd_dot=buf[15:17], yd_ddot=buf[17:19], e=buf[19:21], e_dot=buf[21:23], v_eq=v_eq, v_s=v_s,
+                   v=buf[23:25], u=buf[25:27], w=buf[27:29], mu=buf[29:31], u_f=buf[31:33],
+                   tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], tau_par=buf[o + 8:o + 8 + ns],
+                   tau_null=buf[o + 8 + ns:o + 8 + 2 * ns], tau=buf[o + 8 + 2 * ns:o + 8 + 3 * ns])
+        return (ControllerState(law=lnext, traction=tnext, k=state.k + 1),
+                ControlOutput(tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], record=rec))
