@@ -98,16 +98,17 @@ typedef struct {
   int ring_n, root, flat;
 } rt_truth_t;
 
-/* Wheel axes rows [long, lat, normal] (world) of wheel w. */
+/* Wheel axes rows [long, lat, normal] (world) of wheel w at its ground contact. */
 static void wheel_axes(const mjData* d, const rt_override_t* o, int flat, int w, double* ax) {
   const double* xm = d->xmat + 9 * o->wheel_body[w];
   double lat[3] = {xm[1], xm[4], xm[7]}, n[3] = {0, 0, 1}, lon[3], up[3];
   if (!flat) { n[0] = o->wheel_normal[3 * w]; n[1] = o->wheel_normal[3 * w + 1]; n[2] = o->wheel_normal[3 * w + 2]; }
+  /* ground-contact axes: long = axle x n, lat = n x long (axle projected on the ground), normal n */
   cross(lat, n, lon);
   double s = 1.0 / sqrt(lon[0] * lon[0] + lon[1] * lon[1] + lon[2] * lon[2]);
   lon[0] *= s; lon[1] *= s; lon[2] *= s;
-  cross(lon, lat, up);
-  for (int k = 0; k < 3; k++) { ax[k] = lon[k]; ax[3 + k] = lat[k]; ax[6 + k] = up[k]; }
+  cross(n, lon, up);
+  for (int k = 0; k < 3; k++) { ax[k] = lon[k]; ax[3 + k] = up[k]; ax[6 + k] = n[k]; }
 }
 
 /* Full truth of the last step: force (nw,3), slip (nw,2), in-contact (nw), axes (nw,9). */

@@ -290,14 +290,19 @@ class Twin:
         self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
 
     def _wheel_axes(self) -> np.ndarray:
-        """(6, 3, 3) rows [long, lat, normal] of each wheel frame (world), from the last kinematics."""
+        """(6, 3, 3) rows [long, lat, normal] (world) of each wheel's ground-contact frame.
+
+        normal = ground normal n at the wheel, long = axle x n normalised (rolling direction),
+        lat = n x long (the axle projected on the ground). A tilted wheel's normal force thus
+        stays out of the lateral channel.
+        """
         d = self._d
         lat = d.xmat[self._wheel_body][:, [1, 4, 7]]
         nrm = np.tile([0.0, 0.0, 1.0], (6, 1)) if self._flat else self.override.wheel_normal
         lon = cross3(lat, nrm)
         lon /= np.sqrt(np.einsum("ij,ij->i", lon, lon))[:, None]
-        up = cross3(lon, lat)
-        return np.stack([lon, lat, up], axis=1)
+        lat_g = cross3(nrm, lon)  # the axle projected on the ground plane
+        return np.stack([lon, lat_g, nrm], axis=1)
 
     def _wheel_truth(self):
         d = self._d

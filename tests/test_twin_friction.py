@@ -1,0 +1,114 @@
+"""Friction in the wheel frame: breakaway at the cone limit, heading invariance, skidding wheels."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rovertrac.params import builtin
+from sil.twin import FrictionPatch, Twin, TwinSettings
+from sil.twin.rig import WheelRig, cone_limit
+
+MU_LONG, MU_LAT = 0.6, 1.2  # (5.78)
+STICK_SPEED = 2e-3  # [m/s] after a 0.5 s push below the limit (soft-contact creep is ~1e-4)
+SLIDE_SPEED = 5e-3  # [m/s] after a 0.5 s push above the limit (free sliding reaches ~1.5e-2)
+
+
+@pytest.mark.parametrize("cone", ["box", "elliptic", "pyramidal"])
+@pytest.mark.parametrize("heading_deg", [0.0, 45.0, 90.0])
+def test_breakaway_at_cone_limit(cone, heading_deg):
+    """A loaded wheel pushed at 0/30/45/60/90 deg from its long axis sticks at 97% of the cone's limit
+    and slides at 103% (box, ellipse or diamond theory, within 3%), at any heading."""
+    rig = WheelRig(cone, MU_LONG, MU_LAT, math.radians(heading_deg))
+    for a in (0.0, 30.0, 45.0, 60.0, 90.0):
+        F = cone_limit(cone, MU_LONG, MU_LAT, rig.normal, math.radians(a))
+        v_lo, f_lo = rig.push(math.radians(a), 0.97 * F, settle_s=0.2, push_s=0.4)
+        v_hi, _ = rig.push(math.radians(a), 1.03 * F, settle_s=0.2, push_s=0.4)
+        assert v_lo < STICK_SPEED, (cone, heading_deg, a, v_lo)
+        assert v_hi > SLIDE_SPEED, (cone, heading_deg, a, v_hi)
+        # while stuck, friction balances the push exactly, in wheel axes
+        ang = math.radians(a)
+        assert np.allclose(f_lo[:2], [-0.97 * F * math.cos(ang), -0.97 * F * math.sin(ang)], atol=0.01 * F)
+
+
+def test_box_limits_are_the_thesis_box_not_the_ellipse():
+    """At 45 deg the box holds 12% more than the ellipse and 50% more than the diamond (the reason for the box)."""
+    N = 1.0
+    a = math.radians(45.0)
+    box, ell, pyr = (cone_limit(c, MU_LONG, MU_LAT, N, a) for c in ("box", "elliptic", "pyramidal"))
+    assert box == pytest.approx(MU_LONG * N * math.sqrt(2))
+    assert box > 1.1 * ell > 1.1 * pyr
+
+
+@pytest.mark.parametrize("cone", ["box", "elliptic", "pyramidal"])
+def test_zero_lateral_coefficient_gives_no_lateral_force(cone):
+    rig = WheelRig(cone, MU_LONG, 0.0, 0.3)
+    v, f = rig.push(math.pi / 2, 5.0, settle_s=0.2, push_s=0.3)
+    assert abs(f[1]) <= 1e-3
+    assert v == pytest.approx(5.0 / 40.0 * 0.3, rel=1e-3)  # free sliding: a = F / m
+
+
+def _turn(twin: Twin, steps: int = 2500):
+    """Drive with 15 N m per wheel while a PD on the measured port steering follows a ramp to 0.4 rad."""
+    rear_lat = 0.0
+    for k in range(steps):
+        s = twin.sensors()
+        dref = min(0.4, 0.4 * k / 1000)
+        ts = np.array([400.0 * (dref - s.steer_angle[0]) - 40.0 * s.steer_rate[0], 0.0])
+        twin.step(np.full(6, 15.0), ts)
+        rear_lat = max(rear_lat, float(np.abs(twin.truth().force_wheel[4:, 1]).max()))
+    return twin.sensors(), rear_lat
+
+
+def test_skidding_rear_wheels_carry_no_lateral_force():
+    tw = Twin(settings=TwinSettings(truth_filter_s=0.0))
+    s, rear_lat = _turn(tw, 2000)
+    assert abs(s.yaw) > math.radians(5)  # it did turn, so the rear wheels skid sideways
+    slip = tw.truth().slip_vel
+    assert np.abs(slip[4:, 1]).min() > 1e-3  # rear wheels slide laterally
+    assert rear_lat <= 1e-3
+
+
+@pytest.mark.parametrize("cone", ["box", "elliptic"])
+def test_same_manoeuvre_same_yaw_change_at_any_heading(cone):
+    out = []
+    for h in (0.0, 45.0, 90.0):
+        tw = Twin(settings=TwinSettings(cone=cone, truth_filter_s=0.0))
+        q = np.zeros(11)
+        q[2] = math.radians(h)
+        tw.reset(q)
+        y0 = tw.sensors().yaw
+        s, _ = _turn(tw, 2500)
+        out.append(math.degrees(s.yaw - y0))
+    assert abs(out[0]) > 10.0
+    assert max(out) - min(out) <= 0.5, out
+
+
+def test_friction_patch_changes_the_limit_where_it_lies():
+    """10 N m per wheel (50 N traction, below 0.6 x 190 N) rolls on the default ground and spins the wheels
+    on a mu 0.05 patch under the rover (limit 0.05 x 190 N = 9.5 N)."""
+    slips = []
+    for patches in ((), (FrictionPatch(-5, 5, -5, 5, 0.05, 0.05),)):
+        tw = Twin(settings=TwinSettings(friction_patches=patches, truth_filter_s=0.0))
+        for _ in range(400):
+            tw.step(np.full(6, 10.0), np.zeros(2))
+        slips.append(float(np.abs(tw.truth().slip_vel[:, 0]).max()))
+    assert slips[1] > 10 * slips[0]
+
+
+def test_c_and_python_paths_agree():
+    p = builtin("thesis-ch5")
+    a = Twin(p, TwinSettings(truth_filter_s=0.01), backend="c")
+    b = Twin(p, TwinSettings(truth_filter_s=0.01), backend="python")
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        tw, ts = rng.normal(0, 20, 6), np.array([rng.normal(0, 30), 0.0])
+        a.step(tw, ts)
+        b.step(tw, ts)
+    assert np.allclose(a.data.qpos, b.data.qpos, rtol=0, atol=1e-9)
+    ta, tb = a.truth(), b.truth()
+    assert np.allclose(ta.force_wheel, tb.force_wheel, atol=1e-6)
+    assert np.allclose(ta.force_wheel_filtered, tb.force_wheel_filtered, atol=1e-6)
+    assert np.allclose(ta.slip_vel, tb.slip_vel, atol=1e-9)
