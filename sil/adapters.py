@@ -80,19 +80,26 @@ def build_trajectory(spec: Any, params: RoverParams, grid_dt_s: float | None = N
 
 
 def build_controller(scenario: Any, trajectory: Any = None) -> Any:
-    """``rovertrac.controller.Controller(params, config, trajectory)`` for the scenario."""
+    """``rovertrac.controller.Controller(params, ControllerConfig(...), trajectory)`` for the scenario.
+
+    ``controller.torque_limit_Nm`` (allocator ``bounded``) reaches the traction stage as
+    ``AllocationOptions.tau_max``: ControllerConfig has no such field yet, so the controller's
+    traction configuration is rebuilt with it (the one place this module reaches inside the
+    controller; remove when ControllerConfig takes the limit).
+    """
     ctl = _import("rovertrac.controller", "the controller")
     spec = scenario.spec
     if trajectory is None:
         trajectory = build_trajectory(spec, scenario.params)
     c = spec.controller
-    cfg_cls = getattr(ctl, "ControllerConfig")
-    kwargs = dict(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
-                  rate_hz=spec.sim.control_rate_hz, n_inputs=c.inputs)
-    if c.torque_limit_Nm is not None:
-        kwargs["torque_limit_Nm"] = c.torque_limit_Nm
-    config = cfg_cls(**kwargs)
-    return ctl.Controller(scenario.params, config, trajectory)
+    config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
+                                  n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz)
+    ctrl = ctl.Controller(scenario.params, config, trajectory)
+    if c.torque_limit_Nm is not None and getattr(ctrl, "_traction", None) is not None:
+        tcfg = ctrl._traction.TractionConfig.from_params(scenario.params, allocator=c.distribution,
+                                                          observer=c.observer, tau_max=c.torque_limit_Nm)
+        object.__setattr__(ctrl, "_tcfg", tcfg)
+    return ctrl
 
 
 def plant_params(scenario: Any) -> RoverParams:
@@ -188,25 +195,71 @@ def force_filter_description(plant: Any) -> str:
 # ---- the controller's Record ---------------------------------------------------------------
 
 _MAX_SIZE = 32  # larger arrays (matrices) are not logged per step
+# Record keys of rovertrac.controller / rovertrac.traction not logged (duplicates of other columns).
+_SKIP = frozenset({"t", "tau_wheels", "tau_steer", "tau7", "tau_par7", "lambda_wheels", "ratios_wheels",
+                   "n_hat_thesis", "decision", "killed", "ranks", "fallback", "mode"})
+
+
+def _thesis_to_wheels(x: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """(wheels (6,), steer (2,) [FL, FR]) of a τ7 / τ8 vector, else None."""
+    from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
+
+    a = np.asarray(x, dtype=float).ravel()
+    if a.size == 7:
+        return a[TAU7_OF_WHEEL], np.array([a[6], 0.0])
+    if a.size == 8:
+        return a[TAU8_OF_WHEEL], np.array([a[7], a[1]])
+    return None
 
 
 def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    """Flatten a Record (dataclass, mapping, or None) into ``(name, value)`` pairs.
+    """The controller's Record as ``(name, value)`` pairs for :class:`sil.record.Recorder`.
 
-    Numbers and arrays of up to 32 entries pass through; strings pass as text; nested
-    mappings/dataclasses become ``outer.inner`` names; other values are skipped.
+    For the Record of :mod:`rovertrac.controller`: thesis-order torques ``tau_par``,
+    ``tau_null`` (= W τa) and ``tau`` become wheel order (``tau_par``, ``W_tau_a``, ``tau``
+    (6,) FL..RR and ``*_steer`` (2,) [FL, FR]); the thesis vectors are kept as
+    ``tau_par_thesis`` / ``tau_null_thesis`` (for the null-space residual); the traction
+    hook's dict is flattened (``lambda_hat``, ``n_hat``, ``d_hat``, ``h``, ``ratios``,
+    ``varpi_hat``...); its decision becomes ``alloc.mode``, ``alloc.killed`` (text, wheel names
+    joined by '+'), ``alloc.fallback`` (text), ``alloc.iterations``, ``alloc.cost``.
+    Otherwise: numbers and arrays of up to 32 entries pass through, strings as text, nested
+    mappings/dataclasses become ``outer.inner``.
     """
     if record is None:
         return
     if dataclasses.is_dataclass(record) and not isinstance(record, type):
-        items = ((f.name, getattr(record, f.name)) for f in dataclasses.fields(record))
+        items = [(f.name, getattr(record, f.name)) for f in dataclasses.fields(record)]
     elif isinstance(record, Mapping):
-        items = record.items()
+        items = list(record.items())
     else:
         return
+    keys = {k for k, _ in items}
+    thesis = not prefix and "tau_null" in keys and "tau_par" in keys
     for k, v in items:
         name = f"{prefix}{k}"
         if v is None:
+            continue
+        if thesis and k in ("tau_par", "tau_null", "tau"):
+            split = _thesis_to_wheels(v)
+            if split is not None:
+                base = {"tau_par": "tau_par", "tau_null": "W_tau_a", "tau": "tau"}[k]
+                yield base, split[0]
+                yield f"{base}_steer", split[1]
+                if k != "tau":
+                    yield f"{k}_thesis", np.asarray(v, dtype=float)
+                continue
+        if k == "traction" and isinstance(v, Mapping) and not prefix:
+            dec = v.get("decision")
+            if isinstance(dec, Mapping):
+                yield "alloc.mode", str(dec.get("mode", ""))
+                yield "alloc.killed", "+".join(str(x) for x in dec.get("killed", ()) or ())
+                yield "alloc.fallback", "" if dec.get("fallback") is None else str(dec.get("fallback"))
+                for kk in ("iterations", "cost"):
+                    if isinstance(dec.get(kk), (int, float)):
+                        yield f"alloc.{kk}", float(dec[kk])
+            yield from record_groups({kk: vv for kk, vv in v.items() if kk not in _SKIP}, prefix="")
+            continue
+        if not prefix and thesis and k in _SKIP:
             continue
         if isinstance(v, str):
             yield name, v
@@ -226,3 +279,21 @@ def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
                 yield name, arr
         elif isinstance(v, Mapping) or (dataclasses.is_dataclass(v) and not isinstance(v, type)):
             yield from record_groups(v, prefix=f"{name}.")
+
+
+def nullspace_residual(params: RoverParams, q_rows: np.ndarray, tau_null_rows: np.ndarray) -> np.ndarray:
+    """|Br1(q) W τa| [N m] per row: the part of the allocator's torque that reaches the tracking
+    dynamics on Q1 (3.8). Zero by Prop. 6.1 (ker Br2 ⊆ ker Br1). ``q_rows`` (n, 7) Q1
+    coordinates, ``tau_null_rows`` (n, s) thesis order, s = 7 or 8."""
+    from rovertrac.model.full import input_matrix
+    from rovertrac.model.tracking import inclusion_jacobian, null_basis
+
+    q_rows = np.asarray(q_rows, float)
+    tn = np.asarray(tau_null_rows, float)
+    B_hat = input_matrix(tn.shape[1])
+    out = np.full(len(q_rows), np.nan)
+    for i, (q, t) in enumerate(zip(q_rows, tn)):
+        if np.all(np.isfinite(q)) and np.all(np.isfinite(t)):
+            Br = null_basis(params, q).T @ inclusion_jacobian(params, q).T @ B_hat  # (3.8)
+            out[i] = float(np.max(np.abs(Br @ t)))
+    return out

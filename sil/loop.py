@@ -238,12 +238,13 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     cols = recorder.columns()
     summary = metrics.summarize(scenario, cols, status=status, reason=reason, wall_s=wall,
                                 plant=plant, delay_steps=channel.delay_steps)
+    t_write = 0.0
     if out_dir is not None:
         l0 = perf()
         write_outputs(out_dir, scenario, cols, summary, recording=record_on, plant=plant)
-        t_log += perf() - l0
+        t_write = perf() - l0
     if timers is not None:
-        timers.update(physics=t_phys, controller=t_ctrl, logging=t_log, wall=wall,
+        timers.update(physics=t_phys, controller=t_ctrl, logging=t_log, writing=t_write, wall=wall,
                       control_steps=float(recorder.n), physics_steps=float(max(recorder.n - 1, 0) * k_phys))
     if pending is not None:
         raise pending

@@ -55,6 +55,12 @@ def _nanmax(a: np.ndarray) -> float | None:
     return float(a.max()) if a.size else None
 
 
+def _nanmin(a: np.ndarray) -> float | None:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.min()) if a.size else None
+
+
 def _nanrms(a: np.ndarray) -> float | None:
     a = np.asarray(a, float)
     a = a[np.isfinite(a)]
@@ -174,7 +180,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
             "ratio_lat_rms": _nanrms(np.where(lat_ok, _col(cols, f"ratio.{w}.lat", n), np.nan)),
             "utilization_peak": _nanmax(_col(cols, f"util.{w}", n)),
             "slip_time_s": float(np.sum(np.diff(t, append=t[-1] if n else 0.0)[wheel_slip])) if n else 0.0,
-            "normal_min_N": _f(np.nanmin(np.where(contact, N, np.nan))) if contact.any() else None,
+            "normal_min_N": _nanmin(np.where(contact, N, np.nan)),
             "normal_max_N": _nanmax(np.where(contact, N, np.nan)),
             "contact_fraction": float(contact.mean()) if n else None,
         }
@@ -217,12 +223,31 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     est["lateral"] = _est_stats(ah, at, mask)
     summary["estimation"] = est
     # ---- distribution
-    res = [k for k in cols if k.startswith("ctrl.") and "residual" in k and cols[k].dtype != object]
-    summary["distribution"] = {
-        "nullspace_residual_max": _nanmax(np.abs(np.concatenate([np.asarray(cols[k], float) for k in res]))) if res else None,
-        "residual_columns": sorted(res),
-    }
+    summary["distribution"] = _distribution(scenario, cols, n)
     return summary
+
+
+def _distribution(scenario: Scenario, cols: Mapping[str, np.ndarray], n: int, max_rows: int = 2000) -> dict[str, Any]:
+    """Null-space residual max |Br1 W τa| [N m] (Prop. 6.1) over up to ``max_rows`` evenly spaced
+    steps, and how often the allocator was in each mode."""
+    from sil.adapters import nullspace_residual
+
+    out: dict[str, Any] = {"nullspace_residual_max": None, "residual_rows": 0}
+    tn = sorted((k for k in cols if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
+    qk = [f"ctrl.q.{l}" for l in ("xb", "yb", "theta", "psi_1", "psi_2", "psi_p", "delta_p")]
+    if tn and all(k in cols for k in qk) and n:
+        rows = np.unique(np.linspace(0, n - 1, min(n, max_rows)).astype(int))
+        r = nullspace_residual(scenario.params, np.stack([cols[k][rows] for k in qk], axis=1),
+                               np.stack([cols[k][rows] for k in tn], axis=1))
+        out["nullspace_residual_max"] = _nanmax(r)
+        out["residual_rows"] = int(np.isfinite(r).sum())
+    elif "ctrl.nullspace_residual" in cols:
+        out["nullspace_residual_max"] = _nanmax(np.abs(cols["ctrl.nullspace_residual"]))
+    mode = cols.get("ctrl.alloc.mode")
+    if mode is not None and n:
+        vals, counts = np.unique(np.asarray(mode, dtype=str), return_counts=True)
+        out["mode_fraction"] = {str(v): float(c) / n for v, c in zip(vals, counts)}
+    return out
 
 
 def forward_accel(cols: Mapping[str, np.ndarray], rate_hz: float, window_s: float = 0.1) -> np.ndarray:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import uuid
+import warnings
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -37,8 +38,9 @@ LAMBDA = ("lat_front", "lat_centre") + tuple(f"long_{w}" for w in WHEELS)  # λ 
 
 # Labels of the controller-record groups the SIL knows (sil.adapters.record_groups gives them).
 CTRL_LABELS: dict[str, tuple[str, ...]] = {
-    "y": XY, "y_d": XY, "e": XY, "yd_d": XY, "ydd_d": XY, "v_eq": XY, "v_s": XY, "v": XY, "u": XY,
-    "d_hat": XY, "tau": WHEELS, "tau_par": WHEELS, "W_tau_a": WHEELS, "tau_steer": STEER,
+    "y": XY, "y_d": XY, "e": XY, "e_dot": XY, "y_dot": XY, "yd_dot": XY, "yd_ddot": XY, "v_eq": XY, "v_s": XY,
+    "v": XY, "u": XY, "w": XY, "mu": XY, "u_f": XY, "eta": ("psi_p", "delta_p"), "d_hat": XY,
+    "q": ("xb", "yb", "theta", "psi_1", "psi_2", "psi_p", "delta_p"), "h": ("Fx", "Fy", "Mz"), "ratios": LAMBDA, "tau": WHEELS, "tau_par": WHEELS, "W_tau_a": WHEELS, "tau_steer": STEER,
     "tau_par_steer": STEER, "W_tau_a_steer": STEER, "lambda_hat": LAMBDA, "n_hat": WHEELS,
 }
 
@@ -128,7 +130,9 @@ class Recorder:
         """Reason string if the last row shows divergence (non-finite truth or a runaway error), else ''."""
         i = self.n - 1
         num = self._num
-        if not (np.all(np.isfinite(num["truth.force"][i])) and np.all(np.isfinite(num["truth.base"][i]))):
+        f = num["truth.force"][i].reshape(6, 3)
+        # a planar plant reports NaN normal forces by design: check the tractive components
+        if not (np.all(np.isfinite(f[:, :2])) and np.all(np.isfinite(num["truth.base"][i]))):
             return "non-finite plant state or contact force"
         e = num.get("ctrl.e")
         if e is not None:
@@ -251,8 +255,10 @@ def derive(cols: Mapping[str, np.ndarray], scenario: Scenario) -> dict[str, np.n
             out[f"util.{w}"] = np.where(ok_all[w], u, np.nan)
             rl.append(r_long)
         # RMS over the tractive ratios at each time (thesis Fig. 5.14): 6 longitudinal, 2 axle lateral
-        out["ratio_rms.long"] = np.sqrt(np.nanmean(np.square(np.stack(rl)), axis=0))
-        out["ratio_rms.lat"] = np.sqrt(np.nanmean(np.square(np.stack([out["ratio.front.lat"], out["ratio.centre.lat"]])), axis=0))
+        with warnings.catch_warnings():  # all-NaN rows (no wheel in contact) give NaN, quietly
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out["ratio_rms.long"] = np.sqrt(np.nanmean(np.square(np.stack(rl)), axis=0))
+            out["ratio_rms.lat"] = np.sqrt(np.nanmean(np.square(np.stack([out["ratio.front.lat"], out["ratio.centre.lat"]])), axis=0))
     if "ctrl.e.x" in cols and "ctrl.e.y" in cols:
         out["e_norm"] = np.hypot(cols["ctrl.e.x"], cols["ctrl.e.y"])
     return out

@@ -642,8 +642,12 @@ def _check_plant_support(spec: ScenarioSpec) -> None:
         if d.payload or d.unbalanced_wheel:
             key = "payload" if d.payload else "unbalanced_wheel"
             raise ScenarioError(f"disturbances.{key}", "the Ch. 4 inertial uncertainties exist only in the ideal plant (plant: ideal)")
-    if spec.controller.distribution == "bounded" and spec.controller.torque_limit_Nm is None:
-        raise ScenarioError("controller.torque_limit_Nm", "distribution 'bounded' needs a torque limit")
+    c = spec.controller
+    if c.inputs == 8 and (c.distribution != "pinv" or c.observer):
+        key = "controller.distribution" if c.distribution != "pinv" else "controller.observer"
+        raise ScenarioError(key, "8 inputs (Ch. 4) support distribution 'pinv' without observer only (rovertrac.controller)")
+    if c.torque_limit_Nm is not None and c.inputs == 8:
+        raise ScenarioError("controller.torque_limit_Nm", "a torque limit needs the traction stage (inputs: 7)")
 
 
 def load_scenario(path: str, variant: str | None = None, sets: Sequence[str] = ()) -> Scenario:

@@ -1,0 +1,43 @@
+# Thesis §5.7, case study 2: Table 5.3 (total CoM at the body origin), friction (5.79), upsilon 1.
+name: thesis-ch5-case2
+description: >
+  Fig. 5.21 is not printed as numbers, only as "more intense acceleration commands". Rebuilt
+  (docs/scenarios.md): the (5.77) shape with g = 0.075 m/s² (Pinv's front wheels cross
+  mu_long = 0.9 near the 24 s acceleration peak, not at 17 s), the later accelerations scaled by
+  the friction ratio 0.9/0.6 = 1.5, and a sharper steering command (0.145 rad) so that at the
+  highest speed the Pinv split (lateral force mostly on the centre axle) demands more than
+  mu_lat = 3.6 of the centre axle while the optimum's front/centre split does not. Thesis: the
+  optimum saves the longitudinal traction at 24 s and the lateral traction at 75 s.
+rover:
+  set: thesis-ch5-case2
+plant: mujoco
+terrain:
+  kind: flat
+  cone: box
+trajectory:
+  speed_segments:
+    - {kind: sin2_speed, duration_s: 30.0, gain_mps_per_s: 0.075, period_s: 7.5}
+    - {kind: const_accel, duration_s: 8.0, accel_mps2: 0.45}
+    - {kind: hold, duration_s: 17.0}
+    - {kind: const_accel, duration_s: 5.0, accel_mps2: -0.075}
+    - {kind: hold, duration_s: 5.0}
+    - {kind: const_accel, duration_s: 10.0, accel_mps2: 0.075}
+  steer_segments:
+    - {kind: trapezoid, t_start_s: 40.0, rise_s: 0.5, hold_s: 0.0, fall_s: 0.5, angle_rad: 0.145}
+controller:
+  tracking: pid
+  distribution: optimal
+  inputs: 7
+sim:
+  duration_s: 90.0
+  dt_s: 0.002
+  control_rate_hz: 100.0
+  seed: 0
+output:
+  decimation: 2
+  settle_s: 5.0
+variants:
+  pinv:
+    controller: {distribution: pinv}
+  optimal:
+    controller: {distribution: optimal}

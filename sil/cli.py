@@ -1,0 +1,292 @@
+"""``rovertrac`` command line.
+
+::
+
+    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--quiet]
+    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet]
+    rovertrac validate SCENARIO [--set ...]
+    rovertrac view RUN_DIR [--web]
+    rovertrac model export SCENARIO OUT.xml [--variant NAME] [--set ...]
+
+Exit codes: 0 ok; 2 bad input (one line on stderr naming the key and the reason, no
+traceback); 3 the run failed (diverged); 130 interrupted (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from typing import Any, Sequence
+
+__all__ = ["main", "comparison_table"]
+
+EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        sys.stderr.write(f"rovertrac: {message}\n")
+        raise SystemExit(EXIT_INPUT)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).")
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("scenario", help="scenario YAML file")
+        p.add_argument("--set", dest="sets", action="append", default=[], metavar="key.path=value",
+                       help="override one key (value parsed as YAML); repeatable")
+
+    p = sub.add_parser("run", help="run one scenario (one variant)")
+    common(p)
+    p.add_argument("--variant", default=None, help="variant name (see the scenario's variants)")
+    p.add_argument("--out", default=None, help="output folder (default runs/<scenario>[/<variant>])")
+    p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("compare", help="run every variant; one folder each, comparison.md/.json, one overlaid recording")
+    common(p)
+    p.add_argument("--out", default=None, help="output folder (default runs/<scenario>-compare)")
+    p.add_argument("--no-recording", action="store_true", help="skip the overlaid recording.rrd")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("validate", help="validate a scenario and all its variants")
+    common(p)
+
+    p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
+    p.add_argument("run_dir", help="run folder (or a .rrd file)")
+    p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead of a native window")
+
+    p = sub.add_parser("model", help="MuJoCo model tools")
+    msub = p.add_subparsers(dest="model_cmd", required=True, parser_class=_Parser)
+    e = msub.add_parser("export", help="write the scenario's MuJoCo model (MJCF) to OUT.xml")
+    common(e)
+    e.add_argument("out_xml", help="output .xml path")
+    e.add_argument("--variant", default=None)
+    return ap
+
+
+def _fail(msg: str, code: int = EXIT_INPUT) -> int:
+    sys.stderr.write(" ".join(str(msg).split()) + "\n")
+    return code
+
+
+def _default_out(scenario: Any, suffix: str = "") -> str:
+    base = os.path.join("runs", scenario.name + suffix)
+    return os.path.join(base, scenario.variant) if scenario.variant and not suffix else base
+
+
+def _status_code(status: str) -> int:
+    return {"ok": EXIT_OK, "diverged": EXIT_FAILED, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+
+
+def _one_line(summary: dict[str, Any]) -> str:
+    tr, tc, sim = summary.get("tracking", {}), summary.get("traction", {}), summary.get("sim", {})
+
+    def f(x: Any, fmt: str = ".3g") -> str:
+        return "-" if x is None else format(x, fmt)
+
+    name = summary["scenario"] + (f":{summary['variant']}" if summary.get("variant") else "")
+    return (f"{name}: {summary['status']}"
+            + (f" ({summary['reason']})" if summary.get("reason") else "")
+            + f"  t={f(sim.get('duration_s'))} s  x{f(sim.get('realtime_factor'), '.1f')} real time"
+            + f"  |e|max={f(tr.get('output_error_max_m'))} m  util_peak={f(tc.get('utilization_peak'))}"
+            + f"  slip_events={len(tc.get('slip_events', []))}")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from sil.adapters import PieceMissing
+    from sil.loop import run
+    from sil.scenario import ScenarioError, load_scenario
+    from rovertrac.params import ParameterError
+
+    try:
+        sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
+    except ScenarioError as e:
+        return _fail(e)
+    out = args.out or _default_out(sc)
+    try:
+        res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet)
+    except PieceMissing as e:
+        return _fail(f"{args.scenario}: {e}")
+    except ParameterError as e:  # a plant refused a setting: name the key
+        return _fail(e)
+    print(_one_line(res.summary))
+    print(f"outputs: {out}")
+    return _status_code(res.status)
+
+
+# ---- compare -------------------------------------------------------------------------------
+
+_TABLE = (
+    ("status", ("status",), "s"),
+    ("|e| max [m]", ("tracking", "output_error_max_m"), ".4g"),
+    ("|e| rms [m]", ("tracking", "output_error_rms_m"), ".4g"),
+    ("|e| max after settle [m]", ("tracking", "output_error_max_after_settle_m"), ".4g"),
+    ("ratio long rms", ("traction", "ratio_long_rms"), ".4g"),
+    ("ratio lat rms", ("traction", "ratio_lat_rms"), ".4g"),
+    ("utilisation peak", ("traction", "utilization_peak"), ".4g"),
+    ("slip events", ("traction", "slip_events"), "n"),
+    ("first slip [s]", ("traction", "first_slip_t_s"), ".4g"),
+    ("max accel before slip [m/s²]", ("traction", "max_accel_before_slip_mps2"), ".4g"),
+    ("n̂ rmse [N]", ("estimation", "normal", "rmse_N"), ".4g"),
+    ("λ̂ long rmse [N]", ("estimation", "longitudinal", "rmse_N"), ".4g"),
+    ("λ̂ lat rmse [N]", ("estimation", "lateral", "rmse_N"), ".4g"),
+    ("null-space residual max", ("distribution", "nullspace_residual_max"), ".3g"),
+    ("real-time factor", ("sim", "realtime_factor"), ".3g"),
+)
+
+
+def _get(d: Any, path: Sequence[str]) -> Any:
+    for p in path:
+        if not isinstance(d, dict) or p not in d:
+            return None
+        d = d[p]
+    return d
+
+
+def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[str, Any]]:
+    """(Markdown table, JSON-able dict) comparing the variants' key figures."""
+    names = list(summaries)
+    rows, data = [], {}
+    for label, path, fmt in _TABLE:
+        cells = []
+        for n in names:
+            v = _get(summaries[n], path)
+            if fmt == "n":
+                v = None if v is None else len(v)
+                cells.append("-" if v is None else str(v))
+            elif fmt == "s":
+                cells.append("-" if v is None else str(v))
+            else:
+                cells.append("-" if v is None else format(v, fmt))
+            data.setdefault(".".join(path), {})[n] = v
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    head = "| metric | " + " | ".join(names) + " |\n|---|" + "---|" * len(names)
+    return head + "\n" + "\n".join(rows) + "\n", data
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from sil.adapters import PieceMissing
+    from sil.loop import dump_json, run
+    from sil.record import write_rrd
+    from sil.scenario import ScenarioError, load_raw, resolve, variant_names, _with_variant_sets
+    from rovertrac.params import ParameterError
+
+    try:
+        raw = load_raw(args.scenario)
+        names = variant_names(_with_variant_sets(raw, args.sets))
+        if not names:
+            return _fail(f"variants: {args.scenario} has no variants to compare")
+        scenarios = {n: resolve(raw, n, args.sets, source=args.scenario) for n in names}
+    except ScenarioError as e:
+        return _fail(e)
+    first = scenarios[names[0]]
+    out = args.out or _default_out(first, "-compare")
+    os.makedirs(out, exist_ok=True)
+    summaries: dict[str, dict[str, Any]] = {}
+    runs = []
+    worst = EXIT_OK
+    try:
+        for n, sc in scenarios.items():
+            res = run(sc, os.path.join(out, n), recording=False, progress=not args.quiet)
+            summaries[n] = res.summary
+            runs.append((n, res.columns))
+            print(_one_line(res.summary))
+            worst = max(worst, _status_code(res.status))
+            if res.status == "interrupted":
+                break
+    except PieceMissing as e:
+        return _fail(f"{args.scenario}: {e}")
+    except ParameterError as e:
+        return _fail(e)
+    table, data = comparison_table(summaries)
+    with open(os.path.join(out, "comparison.md"), "w", encoding="utf-8") as fh:
+        fh.write(f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{table}")
+    dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": list(summaries),
+                                                      "metrics": data, "summaries": summaries})
+    if not args.no_recording and runs:
+        write_rrd(os.path.join(out, "recording.rrd"), first, runs)
+    print(table, end="")
+    print(f"outputs: {out}")
+    return worst
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from sil.scenario import ScenarioError, validate_all
+
+    try:
+        scs = validate_all(args.scenario, args.sets)
+    except ScenarioError as e:
+        return _fail(e)
+    names = [s.variant for s in scs[1:]]
+    print(f"ok: {scs[0].name}" + (f" (variants: {', '.join(names)})" if names else ""))
+    return EXIT_OK
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    path = args.run_dir
+    if os.path.isdir(path):
+        path = os.path.join(path, "recording.rrd")
+    if not os.path.isfile(path):
+        return _fail(f"{args.run_dir}: no recording.rrd (was the run made with --no-recording?)")
+    cmd = [sys.executable, "-m", "rerun", path]
+    if args.web:
+        cmd += ["--web-viewer", "--bind", "127.0.0.1"]
+    try:
+        return subprocess.call(cmd)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def cmd_model_export(args: argparse.Namespace) -> int:
+    from sil.adapters import PieceMissing, plant_params, twin_settings
+    from sil.scenario import ScenarioError, load_scenario
+    from rovertrac.params import ParameterError
+
+    try:
+        sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
+    except ScenarioError as e:
+        return _fail(e)
+    if sc.spec.plant != "mujoco":
+        return _fail(f"plant: 'model export' needs plant: mujoco, the scenario has {sc.spec.plant!r} (use --set plant=mujoco)")
+    try:
+        from sil.twin import export_xml
+
+        export_xml(plant_params(sc), twin_settings(sc), args.out_xml)
+    except PieceMissing as e:
+        return _fail(e)
+    except ParameterError as e:
+        return _fail(e)
+    print(f"wrote {args.out_xml}")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rovertrac`` console script; returns the exit code."""
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:
+        return int(e.code) if isinstance(e.code, int) else EXIT_INPUT
+    try:
+        if args.cmd == "run":
+            return cmd_run(args)
+        if args.cmd == "compare":
+            return cmd_compare(args)
+        if args.cmd == "validate":
+            return cmd_validate(args)
+        if args.cmd == "view":
+            return cmd_view(args)
+        if args.cmd == "model":
+            return cmd_model_export(args)
+    except KeyboardInterrupt:
+        return _fail("interrupted", EXIT_INTERRUPTED)
+    return _fail(f"unknown command {args.cmd!r}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
