@@ -503,13 +503,32 @@ def allocate_bounded(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.n
 
 
 def _slsqp_lsq(p, Q, cons, m):
+    """min ½‖p + Q x‖² under linear constraints by SLSQP, the cost scaled to O(1).
+
+    SLSQP's line search may stop with status 8 at the optimum of a badly scaled problem; a
+    result is accepted when it satisfies the constraints (1e-9) and does not cost more than
+    the start x = 0 when that start is feasible.
+    """
     from scipy.optimize import minimize
 
-    res = minimize(lambda x: (0.5 * float((p + Q @ x) @ (p + Q @ x)), Q.T @ (p + Q @ x)), np.zeros(m), jac=True,
-                   method="SLSQP", constraints=cons, options={"ftol": 1e-12, "maxiter": 200})
-    if res.success and np.all(np.isfinite(res.x)):
-        return np.asarray(res.x, float)
-    return None
+    scale = 1.0 / (1.0 + float(p @ p))
+    res = minimize(lambda x: (0.5 * scale * float((p + Q @ x) @ (p + Q @ x)), scale * (Q.T @ (p + Q @ x))),
+                   np.zeros(m), jac=True, method="SLSQP", constraints=cons, options={"ftol": 1e-14, "maxiter": 300})
+    x = np.asarray(res.x, float)
+    if not np.all(np.isfinite(x)):
+        return None
+    for c in cons:
+        val = c["fun"](x)
+        if c["type"] == "eq" and np.max(np.abs(val), initial=0.0) > 1e-9 * (1.0 + np.max(np.abs(c["jac"](x)))):
+            return None
+        if c["type"] == "ineq" and np.min(val, initial=0.0) < -1e-9:
+            return None
+    x0 = np.zeros(m)
+    if all((np.min(c["fun"](x0), initial=0.0) >= 0.0 if c["type"] == "ineq" else np.max(np.abs(c["fun"](x0)), initial=0.0) == 0.0)
+           for c in cons):
+        if float((p + Q @ x) @ (p + Q @ x)) > float(p @ p):
+            return None
+    return x
 
 
 def _least_peak(Wr, tp):

@@ -44,7 +44,8 @@ from rovertrac.observer import ObserverState, disturbance_magnitude, observer_in
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL
 
-__all__ = ["TractionConfig", "TractionState", "traction_initial_state", "traction_step", "ratios_to_wheels"]
+__all__ = ["TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
+           "ratios_to_wheels"]
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,21 @@ def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
     return out
 
 
+def _problem(cfg: TractionConfig, est: TractionEstimator, rt, tau_par: np.ndarray, varpi: float) -> AllocationProblem:
+    lam0, D, h, K, n0, W, Dl, Dn = est.evaluate(rt, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+    return AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, Dl=Dl, n0=n0, Dn=Dn, h=h, K=K, f_diag=cfg.f_array,
+                             delta_p=rt.delta_p, delta_s=rt.delta_s, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
+
+
+def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, eta: np.ndarray,
+                       tau_par7: np.ndarray, varpi: float = 0.0) -> AllocationProblem:
+    """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,) and a rear lateral
+    force ϖ [N] (what :func:`traction_step` solves; for tests and benchmarks)."""
+    est = cfg.estimator if cfg.estimator is not None else TractionEstimator.from_params(params)
+    tau_par = np.array(tau_par7, dtype=float).reshape(7)
+    return _problem(cfg, est, est.reduced(np.asarray(q, float), np.asarray(eta, float)), tau_par, float(varpi))
+
+
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
                   tau_par7: np.ndarray, dt: float, *, e_dot: np.ndarray | None = None,
                   v: np.ndarray | None = None) -> tuple[np.ndarray, dict, TractionState]:
@@ -177,11 +193,9 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         Pd = F @ (rt.Mr_inv @ (rt.Nh[:3].T @ jd3))  # (6.9)
         varpi, guard = disturbance_magnitude(Pd, d_hat, cfg.pd_sv_tol)  # (6.10), Remark 6.2
 
-    lam0, D, h, K, n0, W, Dl, Dn = est.evaluate(rt, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
-    P = AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, Dl=Dl, n0=n0, Dn=Dn, h=h, K=K, f_diag=cfg.f_array,
-                          delta_p=delta_p, delta_s=delta_s, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
+    P = _problem(cfg, est, rt, tau_par, varpi)
     tau_a, dec = allocate(P, cfg.allocator, cfg.options)
-    tau_null = W @ tau_a
+    tau_null = P.W @ tau_a
     tau7 = tau_par + tau_null  # (5.8)
     if cfg.allocator == "bounded" and dec.fallback == "saturated":
         tm = cfg.options.tau_max
@@ -196,7 +210,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         "tau_wheels": tau_w, "tau_steer_p": float(tau7[6]),
         "lambda_hat": lam, "lambda_wheels": lambda_to_wheels(lam),
         "n_hat": normal_to_wheels(n), "n_hat_thesis": n,
-        "h": h, "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
+        "h": P.h.copy(), "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
         "ratios": ratios, "ratios_wheels": ratios_to_wheels(ratios), "peak_ratio": float(np.max(np.abs(ratios))),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks),
