@@ -469,7 +469,7 @@ def _loc(loc: Sequence[Any]) -> str:
 
 def _strip_tags(loc: Sequence[Any]) -> tuple[Any, ...]:
     """Drop pydantic's union/function tags (e.g. 'float', 'list[float]') from a location."""
-    tags = {"float", "list[float]", "function-after[_range(), nullable[list[float]]]"}
+    tags = {"float", "list[float]", "const_accel", "hold", "sin_growing", "sin2_speed", "trapezoid"}
     return tuple(p for p in loc if not (isinstance(p, str) and (p in tags or p.startswith(("function-", "list[", "nullable[")))))
 
 
@@ -497,7 +497,14 @@ def _explain(err: Mapping[str, Any], model: type[BaseModel]) -> ScenarioError:
             w = "an integer"
         return ScenarioError(path, f"expected {w}, got {inp!r}")
     if typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-        return ScenarioError(path, f"{msg.replace('Input should be', 'must be')}, got {inp!r}")
+        ctx = err.get("ctx", {})
+        op, lim = {"greater_than": (">", ctx.get("gt")), "greater_than_equal": (">=", ctx.get("ge")),
+                   "less_than": ("<", ctx.get("lt")), "less_than_equal": ("<=", ctx.get("le"))}[typ]
+        return ScenarioError(path, f"must be {op} {lim}, got {inp!r}")
+    if typ == "union_tag_invalid":
+        return ScenarioError(path, f"unknown kind {err.get('ctx', {}).get('tag', inp)!r} (expected {err.get('ctx', {}).get('expected_tags', '')})")
+    if typ == "union_tag_not_found":
+        return ScenarioError(path, "missing key 'kind'")
     if typ == "value_error":
         return ScenarioError(path, msg.removeprefix("Value error, "))
     return ScenarioError(path, f"{msg}, got {inp!r}")
