@@ -86,11 +86,11 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
 
 
-def slip_events(t: np.ndarray, mask: np.ndarray, min_duration_s: float) -> list[tuple[float, float]]:
-    """(t_start, t_end) of the runs of ``mask`` lasting at least ``min_duration_s``.
+def event_runs(t: np.ndarray, mask: np.ndarray, min_duration_s: float) -> list[tuple[int, int]]:
+    """Index runs ``(a, b)`` (samples ``a .. b-1``) of ``mask`` lasting at least ``min_duration_s``.
 
-    A run covers samples ``a .. b-1``; it ends at the next sample's time ``t[b]`` (or the last
-    sample's time when the run reaches the end of the data).
+    A run ends at the next sample's time ``t[b]`` (or the last sample's time when it reaches
+    the end of the data).
     """
     out = []
     n = len(t)
@@ -98,8 +98,14 @@ def slip_events(t: np.ndarray, mask: np.ndarray, min_duration_s: float) -> list[
         t0 = float(t[a])
         t1 = float(t[b]) if b < n else float(t[-1])
         if t1 - t0 >= min_duration_s - 1e-12 and (t1 > t0 or min_duration_s == 0):
-            out.append((t0, t1))
+            out.append((int(a), int(b)))
     return out
+
+
+def slip_events(t: np.ndarray, mask: np.ndarray, min_duration_s: float) -> list[tuple[float, float]]:
+    """(t_start, t_end) of the runs of :func:`event_runs`."""
+    n = len(t)
+    return [(float(t[a]), float(t[b]) if b < n else float(t[-1])) for a, b in event_runs(t, mask, min_duration_s)]
 
 
 def _col(cols: Mapping[str, np.ndarray], name: str, n: int) -> np.ndarray:
@@ -169,9 +175,10 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
                 mask = np.abs(np.nan_to_num(s)) > thr
             if axis == "lat":
                 mask &= lat_ok
-            for t0, t1 in slip_events(t, mask, tmin):
-                events.append({"wheel": w, "axis": axis, "t_start_s": t0, "t_end_s": t1})
-                wheel_slip |= (t >= t0) & (t < t1)
+            for a, b in event_runs(t, mask, tmin):
+                events.append({"wheel": w, "axis": axis, "t_start_s": float(t[a]),
+                               "t_end_s": float(t[b]) if b < n else float(t[-1])})
+                wheel_slip[a:b] = True
         slipping |= wheel_slip
         contact = _col(cols, f"truth.contact.{w}", n) > 0.5
         N = _col(cols, f"truth.force_f.{w}.normal", n)
@@ -179,7 +186,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
             "ratio_long_rms": _nanrms(_col(cols, f"ratio.{w}.long", n)),
             "ratio_lat_rms": _nanrms(np.where(lat_ok, _col(cols, f"ratio.{w}.lat", n), np.nan)),
             "utilization_peak": _nanmax(_col(cols, f"util.{w}", n)),
-            "slip_time_s": float(np.sum(np.diff(t, append=t[-1] if n else 0.0)[wheel_slip])) if n else 0.0,
+            "slip_time_s": float(np.sum(np.diff(t, append=t[-1])[wheel_slip])) if n else 0.0,
             "normal_min_N": _nanmin(np.where(contact, N, np.nan)),
             "normal_max_N": _nanmax(np.where(contact, N, np.nan)),
             "contact_fraction": float(contact.mean()) if n else None,

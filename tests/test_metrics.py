@@ -1,0 +1,139 @@
+"""Summary metrics: slip events, breakaway at mu N, estimation statistics, utilisation per cone."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sil_fakes import LinePlant, RampController  # noqa: E402
+
+from rovertrac.wheels import WHEELS  # noqa: E402
+from sil.loop import run  # noqa: E402
+from sil.metrics import slip_events  # noqa: E402
+from sil.record import derive  # noqa: E402
+from sil.scenario import deep_merge, resolve  # noqa: E402
+
+BASE = {"name": "metrics-test", "plant": "mujoco", "rover": {"set": "thesis-ch5"},
+        "sim": {"duration_s": 14.0, "dt_s": 0.002, "control_rate_hz": 100.0},
+        "output": {"recording": False, "slip_threshold_mps": 0.02, "slip_min_duration_s": 0.05}}
+
+
+def test_slip_event_boundaries_and_min_duration():
+    t = np.arange(20) * 0.1
+    m = np.zeros(20, bool)
+    m[2:5] = True  # 0.2 .. 0.5 (3 samples, 0.3 s)
+    m[8] = True  # 0.8 .. 0.9 (0.1 s)
+    m[17:] = True  # 1.7 .. end 1.9
+    assert slip_events(t, m, 0.0) == [(pytest.approx(0.2), pytest.approx(0.5)), (pytest.approx(0.8), pytest.approx(0.9)),
+                                      (pytest.approx(1.7), pytest.approx(1.9))]
+    assert slip_events(t, m, 0.15) == [(pytest.approx(0.2), pytest.approx(0.5)), (pytest.approx(1.7), pytest.approx(1.9))]
+
+
+def _ramp(normal=None, jerk=0.1):
+    sc = resolve(BASE)
+    plant = LinePlant(sc.params, sc.spec.sim.dt_s, normal=normal)
+    ctrl = RampController(sc.params, jerk=jerk, n_static=plant.N.copy())
+    return sc, run(sc, None, plant=plant, controller=ctrl, progress=False)
+
+
+def test_equal_loads_equal_torques_break_away_at_mu_g():
+    """Six equal loads and equal torques: every wheel breaks away together when F = mu N, i.e.
+    at a forward acceleration of mu g (the wheel inertia is inside the torque)."""
+    sc, res = _ramp()
+    tr = res.summary["traction"]
+    mu_g = 0.6 * sc.params.inertia.gu
+    assert tr["first_slip_t_s"] is not None
+    first = {e["wheel"] for e in tr["slip_events"] if e["t_start_s"] == tr["first_slip_t_s"]}
+    assert first == set(WHEELS)
+    # the measured acceleration is a 0.1 s moving average of a ramp of 0.1 m/s^3: 1 % of mu g
+    assert tr["max_accel_before_slip_mps2"] == pytest.approx(mu_g, rel=0.03)
+    assert tr["utilization_peak"] == pytest.approx(1.0, abs=1e-9)  # Coulomb: never above mu N
+
+
+def test_lightest_wheel_slips_first_at_its_own_limit():
+    """Front wheels carry 2/3 of the mean load: with equal torques they break away first, when
+    M a / 6 = mu N_front, i.e. a = (2/3) mu g."""
+    sc = resolve(BASE)
+    m, gu = sc.params.inertia.m_total, sc.params.inertia.gu
+    mean = m * gu / 6
+    normal = np.array([2 / 3, 2 / 3, 1.0, 1.0, 4 / 3, 4 / 3]) * mean
+    _, res = _ramp(normal=normal)
+    tr = res.summary["traction"]
+    first = [e for e in tr["slip_events"] if e["t_start_s"] == tr["first_slip_t_s"]]
+    assert {e["wheel"] for e in first} == {"FL", "FR"}
+    assert tr["max_accel_before_slip_mps2"] == pytest.approx(2 / 3 * 0.6 * gu, rel=0.03)
+    pw = tr["per_wheel"]
+    assert pw["FL"]["slip_time_s"] > pw["RL"]["slip_time_s"]
+
+
+def _cols(n=5, **over):
+    cols = {"t": np.arange(n) * 0.01, "truth.base.x": np.zeros(n), "truth.base.y": np.zeros(n),
+            "truth.base.yaw": np.zeros(n)}
+    for w in WHEELS:
+        cols[f"truth.force_f.{w}.long"] = np.full(n, 30.0)
+        cols[f"truth.force_f.{w}.lat"] = np.full(n, 40.0)
+        cols[f"truth.force_f.{w}.normal"] = np.full(n, 100.0)
+        cols[f"truth.contact.{w}"] = np.ones(n)
+    cols.update(over)
+    return cols
+
+
+@pytest.mark.parametrize("cone, expect", [("box", max(0.3 / 0.6, 0.4 / 1.2)),
+                                          ("elliptic", float(np.hypot(0.3 / 0.6, 0.4 / 1.2))),
+                                          ("pyramidal", 0.3 / 0.6 + 0.4 / 1.2)])
+def test_utilisation_follows_the_cone(cone, expect):
+    sc = resolve(deep_merge(BASE, {"terrain": {"cone": cone}}))
+    d = derive(_cols(), sc)
+    np.testing.assert_allclose(d["util.FL"], expect)
+    np.testing.assert_allclose(d["util.RL"], 0.3 / 0.6)  # rear mu_lat = 0: longitudinal only
+    np.testing.assert_allclose(d["ratio.front.lat"], 0.4)  # (40 + 40) / (100 + 100)
+
+
+def test_friction_patch_changes_the_limit_under_the_wheel():
+    sc = resolve(deep_merge(BASE, {"terrain": {"patches": [{"x_m": [0.5, 2.0], "y_m": [-5.0, 5.0], "mu_long": 0.3}]}}))
+    d = derive(_cols(), sc)  # body origin at 0: FL, FR (x = 1) on the patch, CL..RR off it
+    np.testing.assert_allclose(d["mu.FL.long"], 0.3)
+    np.testing.assert_allclose(d["mu.CL.long"], 0.6)
+    np.testing.assert_allclose(d["util.FL.long"], 1.0)
+
+
+def test_estimation_statistics_over_no_slip_samples():
+    from sil.metrics import summarize
+
+    sc = resolve(BASE)
+    n = 50
+    cols = _cols(n)
+    for w in WHEELS:
+        cols[f"ctrl.n_hat.{w}"] = np.full(n, 105.0)  # +5 N bias
+        cols[f"ctrl.lambda_hat.long_{w}"] = np.full(n, 30.0)
+        cols[f"truth.slip.{w}.long"] = np.zeros(n)
+        cols[f"truth.slip.{w}.lat"] = np.zeros(n)
+    cols["truth.slip.FL.long"][40:] = 0.5  # slipping at the end: excluded
+    cols["ctrl.n_hat.FL"][40:] = 1000.0
+    cols["ctrl.lambda_hat.lat_front"] = np.full(n, 80.0)
+    cols["ctrl.lambda_hat.lat_centre"] = np.full(n, 60.0)  # true 80: -20 N
+    cols.update(derive(cols, sc))
+    s = summarize(sc, cols, status="ok", reason="", wall_s=1.0)
+    e = s["estimation"]
+    assert e["samples_no_slip"] == 40
+    assert e["normal"]["bias_N"] == pytest.approx(5.0) and e["normal"]["rmse_N"] == pytest.approx(5.0)
+    assert e["normal"]["rel_rmse"] == pytest.approx(0.05)
+    assert e["longitudinal"]["rmse_N"] == pytest.approx(0.0)
+    assert e["lateral"]["bias_N"] == pytest.approx(-10.0)  # mean of 0 (front) and -20 (centre)
+    assert [ev["wheel"] for ev in s["traction"]["slip_events"]] == ["FL"]
+
+
+def test_tracking_after_settle_window():
+    from sil.metrics import summarize
+
+    sc = resolve(deep_merge(BASE, {"output": {"settle_s": 0.02}}))
+    cols = _cols(5, **{"ctrl.e.x": np.array([1.0, 0.5, 0.1, 0.2, 0.0]), "ctrl.e.y": np.zeros(5)})
+    cols.update(derive(cols, sc))
+    tr = summarize(sc, cols, status="ok", reason="", wall_s=1.0)["tracking"]
+    assert tr["output_error_max_m"] == 1.0
+    assert tr["output_error_max_after_settle_m"] == pytest.approx(0.2)
+    assert tr["output_error_rms_m"] == pytest.approx(np.sqrt(np.mean(np.array([1, 0.25, 0.01, 0.04, 0]))))
