@@ -141,3 +141,35 @@ def test_heightfield_from_npy(tmp_path):
     for _ in range(500):
         tw.step(Z6, Z2)
     assert tw.truth().in_contact.all()
+
+
+def _write_png(path, a):
+    """8-bit grey PNG writer (zlib only), for the heightfield test."""
+    import struct
+    import zlib
+
+    a = (np.clip(a, 0, 1) * 255).astype(np.uint8)
+    raw = b"".join(b"\x00" + r.tobytes() for r in a)
+
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", a.shape[1], a.shape[0], 8, 0, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+@pytest.mark.parametrize("terrain", ["png", "capsule_fine"])
+def test_heightfield_loads_carry_the_weight(tmp_path, terrain):
+    if terrain == "png":
+        path = tmp_path / "flat.png"
+        _write_png(path, np.zeros((41, 41)))
+        spec = TerrainSpec(kind="heightfield", hfield_path=str(path), size_m=10.0)
+    else:
+        spec = TerrainSpec(kind="heightfield", cell_m=0.05, size_m=8.0, wheel_collision="capsule")
+    p = builtin("thesis-ch5")
+    tw = Twin(p, TwinSettings(terrain=spec))
+    for _ in range(800):
+        tw.step(Z6, Z2)
+    n = tw.truth().force_wheel_filtered[:, 2]
+    assert n.sum() == pytest.approx(p.inertia.m_total * p.inertia.gu, rel=1e-3)
+    assert np.all(n > 150.0)

@@ -94,6 +94,7 @@ typedef struct {
   const int* sens_adr;  /* (nw) sensordata address of each wheel's contact sensor */
   double* force;        /* (nw, 3) out: [long, lat, normal] of the last step */
   double* ring;         /* (ring_n, nw, 3) moving-average buffer, or NULL */
+  double* ring_sum;     /* (nw, 3) running sum of the ring (recomputed exactly at each wrap) */
   int* ring_state;      /* [k, fill] */
   int ring_n, root, flat;
 } rt_truth_t;
@@ -138,10 +139,21 @@ static void record(const mjData* d, const rt_override_t* o, const rt_truth_t* t)
     for (int i = 0; i < 3; i++) t->force[3 * w + i] = ax[3 * i] * s[1] + ax[3 * i + 1] * s[2] + ax[3 * i + 2] * s[3];
   }
   if (t->ring && t->ring_n > 0) {
-    int k = t->ring_state[0];
-    for (int i = 0; i < 3 * o->nw; i++) t->ring[3 * o->nw * k + i] = t->force[i];
+    int k = t->ring_state[0], nv = 3 * o->nw;
+    double* slot = t->ring + nv * k;
+    for (int i = 0; i < nv; i++) {
+      t->ring_sum[i] += t->force[i] - slot[i];
+      slot[i] = t->force[i];
+    }
     t->ring_state[0] = (k + 1) % t->ring_n;
     if (t->ring_state[1] < t->ring_n) t->ring_state[1]++;
+    if (t->ring_state[0] == 0) {  /* wrap: exact resum, no drift of the running sum */
+      for (int i = 0; i < nv; i++) {
+        double acc = 0;
+        for (int j = 0; j < t->ring_n; j++) acc += t->ring[nv * j + i];
+        t->ring_sum[i] = acc;
+      }
+    }
   }
 }
 

@@ -34,7 +34,7 @@ class _Struct(ctypes.Structure):
 
 class _Truth(ctypes.Structure):
     _fields_ = [("sens_adr", ctypes.c_void_p), ("force", ctypes.c_void_p), ("ring", ctypes.c_void_p),
-                ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int)]
+                ("ring_sum", ctypes.c_void_p), ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int)]
 
 
 def _compile() -> str | None:
@@ -107,17 +107,19 @@ class COverride:
         self._pm, self._pd = m._address, d._address
         # truth buffers are owned by the Twin (numpy arrays, contiguous, float64 / int32)
         self._tk = [np.ascontiguousarray(truth["sens_adr"], dtype=np.int32)]
-        for k, dt in (("force", np.float64), ("ring", np.float64), ("ring_state", np.int32)):
+        for k, dt in (("force", np.float64), ("ring", np.float64), ("ring_sum", np.float64), ("ring_state", np.int32)):
             a = truth[k]
             assert a.dtype == dt and a.flags.c_contiguous, k
         self._t = _Truth(self._tk[0].ctypes.data, truth["force"].ctypes.data, truth["ring"].ctypes.data,
-                         truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]))
+                         truth["ring_sum"].ctypes.data, truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]))
         self._pt = ctypes.addressof(self._t)
-        self._out = [np.zeros((len(self._keep[2]), 3)), np.zeros((len(self._keep[2]), 2)), np.zeros(len(self._keep[2])),
-                     np.zeros((len(self._keep[2]), 3, 3))]
+        nw = len(self._keep[2])
+        self._out = [np.zeros((nw, 3)), np.zeros((nw, 2)), np.zeros(nw), np.zeros((nw, 3, 3))]
+        self._out_ptr = [a.ctypes.data for a in self._out]
+        self._rt_step, self._rt_truth = lib.rt_step, lib.rt_truth
 
     def step(self, nstep: int = 1, record: bool = False) -> None:
-        self._lib.rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
+        self._rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
 
     def record(self) -> None:
         self._lib.rt_record(self._pd, self._ps, self._pt)
@@ -125,7 +127,7 @@ class COverride:
     def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(force (nw, 3), slip (nw, 2), in_contact (nw,) bool, axes (nw, 3, 3)) of the last step (new arrays)."""
         f, sl, inc, ax = self._out
-        self._lib.rt_truth(self._pm, self._pd, self._ps, self._pt, f.ctypes.data, sl.ctypes.data, inc.ctypes.data, ax.ctypes.data)
+        self._rt_truth(self._pm, self._pd, self._ps, self._pt, *self._out_ptr)
         return f.copy(), sl.copy(), inc > 0, ax.copy()
 
     def forward(self) -> None:

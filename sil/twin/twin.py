@@ -91,9 +91,10 @@ class Twin:
         self._filter_n = nf if nf >= 1 else 0
         self._per_step_truth = self._filter_n > 0 or self.settings.rolling_resistance > 0
         self._ring = np.zeros((max(self._filter_n, 1), 6, 3))
+        self._ring_sum = np.zeros((6, 3))  # running sum of the ring
         self._ring_state = np.zeros(2, dtype=np.int32)  # [next slot, filled]
         self._force_last = np.zeros((6, 3))
-        truth_cfg = dict(sens_adr=cadr, force=self._force_last, ring=self._ring, ring_state=self._ring_state,
+        truth_cfg = dict(sens_adr=cadr, force=self._force_last, ring=self._ring, ring_sum=self._ring_sum, ring_state=self._ring_state,
                          ring_n=self._filter_n, root=self._root, flat=int(self._flat))
         if backend not in ("auto", "c", "python"):
             raise ValueError(f"backend must be auto, c or python, got {backend!r}")
@@ -153,6 +154,7 @@ class Twin:
         self._rng = np.random.default_rng(self.settings.seed)
         self._yaw_prev = None
         self._ring[:] = 0.0
+        self._ring_sum[:] = 0.0
         self._ring_state[:] = 0
         self._force_last[:] = 0.0
         self._truth_cache = None
@@ -170,7 +172,7 @@ class Twin:
         ts = np.asarray(tau_steer, dtype=float).reshape(-1)
         if tw.shape != (6,) or ts.shape != (2,):
             raise ValueError(f"tau_wheels must be (6,) and tau_steer (2,), got {tw.shape} and {ts.shape}")
-        if not (np.all(np.isfinite(tw)) and np.all(np.isfinite(ts))):
+        if not math.isfinite(float(tw.sum() + ts.sum())):
             raise ValueError("torques must be finite")
         if self.settings.steer_actuation == "port" and ts[1] != 0.0:
             raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
@@ -229,7 +231,7 @@ class Twin:
         force, slip, inc, axes = self._c.truth() if self._c is not None else self._wheel_truth()
         if self._filter_n:
             fill = int(self._ring_state[1])
-            filt = self._ring[:fill].mean(axis=0) if fill else force
+            filt = self._ring_sum / fill if fill else force.copy()
         else:
             filt = force
         d = self._d
@@ -238,11 +240,12 @@ class Twin:
         dp, ds = d.qpos[self._steer_q]
         extra = {"ackermann_residual_rad": float(ds - ackermann(self.params, float(dp))[0]),
                  "ncon": int(d.ncon), "filter_window_s": self._filter_n * self.dt,
-                 "wheel_axes": _ro(axes), "susp_m": _ro(d.qpos[self._susp_q])}
-        self._truth_cache = Truth(t=self._truth_t, force_wheel=_ro(force), force_wheel_filtered=_ro(filt),
-                                  slip_vel=_ro(slip), in_contact=np.array(inc, dtype=bool),
-                                  base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
-        self._truth_cache.in_contact.setflags(write=False)
+                 "wheel_axes": axes, "susp_m": _ro(d.qpos[self._susp_q])}
+        inc = np.asarray(inc, dtype=bool)
+        for a in (force, filt, slip, inc, axes):  # fresh arrays: freeze without copying
+            a.setflags(write=False)
+        self._truth_cache = Truth(t=self._truth_t, force_wheel=force, force_wheel_filtered=filt, slip_vel=slip,
+                                  in_contact=inc, base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
         return self._truth_cache
 
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
@@ -320,11 +323,14 @@ class Twin:
     def _record_truth(self) -> None:
         force, _, _, _ = self._wheel_truth()
         self._force_last[:] = force
-        if self._filter_n:
+        if self._filter_n:  # same arithmetic as rt_record in _cstep.c
             k = int(self._ring_state[0])
+            self._ring_sum += force - self._ring[k]
             self._ring[k] = force
             self._ring_state[0] = (k + 1) % self._filter_n
             self._ring_state[1] = min(int(self._ring_state[1]) + 1, self._filter_n)
+            if self._ring_state[0] == 0:
+                self._ring_sum[:] = self._ring.sum(axis=0)
 
     def _apply_external(self) -> None:
         d = self._d

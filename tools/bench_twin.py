@@ -1,0 +1,171 @@
+#!/usr/bin/env python3
+"""Speed and modelling-error measurements of the MuJoCo twin.
+
+``run(quick)`` -> ``{"twin_steps_per_s": {...}}`` (merged by ``tools/bench.py``), measured side by
+side in one run on the chapter-5 rover, dt 1 ms, zero torques after settling:
+
+* ``bare``: plain ``mujoco.mj_step`` (default MuJoCo frames, no override);
+* ``override_box`` / ``override_elliptic`` / ``override_pyramidal``: ``Twin.step`` with the
+  wheel-frame friction override, truth filter off;
+* ``box_with_truth``: ``Twin.step`` + ``Twin.truth()`` every step, 30 ms filter on (what the
+  SIL recorder does);
+* ``box_python_reference``: the same as ``override_box`` on the pure-Python override path.
+
+Each figure is the median of several repeats. Pin to one core: ``taskset -c 0 python tools/bench_twin.py``.
+``python tools/bench_twin.py --errors`` prints the modelling errors quoted in
+``models/lunar_rover/README.md`` (static loads, sag, Ackermann residual, breakaway, drift, creep).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rovertrac.params import builtin  # noqa: E402
+from sil.twin import TerrainSpec, Twin, TwinSettings  # noqa: E402
+
+Z6, Z2 = np.zeros(6), np.zeros(2)
+
+
+def _rate(fn, n: int, reps: int) -> float:
+    out = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn(n)
+        out.append(n / (time.perf_counter() - t0))
+    return float(statistics.median(out))
+
+
+def run(quick: bool = False) -> dict:
+    n, reps = (1000, 3) if quick else (5000, 7)
+    p = builtin("thesis-ch5")
+    twins = {
+        "override_box": Twin(p, TwinSettings(cone="box", truth_filter_s=0.0)),
+        "override_elliptic": Twin(p, TwinSettings(cone="elliptic", truth_filter_s=0.0)),
+        "override_pyramidal": Twin(p, TwinSettings(cone="pyramidal", truth_filter_s=0.0)),
+        "box_with_truth": Twin(p, TwinSettings(cone="box", truth_filter_s=0.03)),
+        "box_python_reference": Twin(p, TwinSettings(cone="box", truth_filter_s=0.0), backend="python"),
+    }
+    bare = Twin(p, TwinSettings(cone="box", truth_filter_s=0.0))
+    m, d = bare.model, bare.data
+    for tw in list(twins.values()) + [bare]:
+        for _ in range(300):
+            tw.step(Z6, Z2)
+
+    def run_bare(k):
+        for _ in range(k):
+            mujoco.mj_step(m, d)
+
+    def run_twin(tw):
+        def f(k):
+            for _ in range(k):
+                tw.step(Z6, Z2)
+        return f
+
+    def run_truth(tw):
+        def f(k):
+            for _ in range(k):
+                tw.step(Z6, Z2)
+                tw.truth()
+        return f
+
+    res = {"bare": _rate(run_bare, n, reps)}
+    for key, tw in twins.items():
+        res[key] = _rate(run_truth(tw) if key == "box_with_truth" else run_twin(tw), n if "python" not in key else n // 2, reps)
+    res["backend"] = twins["override_box"].backend
+    return {"twin_steps_per_s": {k: (round(v) if isinstance(v, float) else v) for k, v in res.items()}}
+
+
+# ---- modelling errors (README numbers) --------------------------------------------------------
+
+def errors() -> dict:
+    from rovertrac import estimation as est
+    from sil.twin import mjcf
+    from sil.twin.rig import WheelRig, cone_limit
+
+    p = builtin("thesis-ch5")
+    out: dict = {}
+    nfm = est.normal_force_model(p)
+    n_est = est.normal_to_wheels(est.normal_forces(nfm, p, 0.0, np.zeros(8), np.zeros(7)))
+    for cone in ("box", "elliptic", "pyramidal"):
+        tw = Twin(p, TwinSettings(cone=cone))
+        for _ in range(3000):
+            tw.step(Z6, Z2)
+        tr = tw.truth()
+        n = tr.force_wheel_filtered[:, 2]
+        W = p.inertia.m_total * p.inertia.gu
+        st = mjcf.static_state(p)
+        out[f"static_{cone}"] = {
+            "normal_N": [round(x, 3) for x in n], "estimate_5_15_N": [round(x, 3) for x in n_est],
+            "max_rel_err": float(np.max(np.abs(n - n_est) / n_est)), "sum_rel_err": float(n.sum() / W - 1),
+            "chassis_z_m": float(tw.data.qpos[2]), "home_z_m": p.geometry.Rw,
+            "susp_m": [round(float(x), 7) for x in tw.data.qpos[tw._susp_q]],
+            "susp_theory_m": [round(float(x), 7) for x in st.qsusp_m]}
+    # Ackermann: sweep the port angle over +/- 0.62 rad while rolling
+    tw = Twin(p, TwinSettings(truth_filter_s=0.0))
+    T, res = 4.0, []
+    for k in range(int(T / tw.dt)):
+        s = tw.sensors()
+        dref = 0.62 * math.sin(2 * math.pi * k * tw.dt / T)
+        tw.step(np.full(6, 5.0), np.array([600.0 * (dref - s.steer_angle[0]) - 60.0 * s.steer_rate[0], 0.0]))
+        res.append(abs(tw.ackermann_residual()))
+    xs = np.linspace(-0.6, 0.6, 121)
+    fixed = mjcf.ackermann_polycoef(p)
+    from rovertrac.model.full import ackermann
+    out["ackermann"] = {"max_residual_refit_rad": max(res),
+                        "fixed_quartic_max_err_rad": float(max(abs(np.polynomial.polynomial.polyval(x, fixed) - ackermann(p, x)[0]) for x in xs))}
+    # breakaway: bisection of the sliding threshold on the one-wheel rig
+    bk = {}
+    for cone in ("box", "elliptic", "pyramidal"):
+        for h in (0.0, 45.0, 90.0):
+            rig = WheelRig(cone, 0.6, 1.2, math.radians(h))
+            for a in (0.0, 30.0, 45.0, 60.0, 90.0):
+                F = cone_limit(cone, 0.6, 1.2, rig.normal, math.radians(a))
+                lo, hi = 0.9, 1.1
+                for _ in range(7):
+                    mid = 0.5 * (lo + hi)
+                    v, _ = rig.push(math.radians(a), mid * F, settle_s=0.2, push_s=0.4)
+                    lo, hi = (mid, hi) if v < 3e-3 else (lo, mid)
+                bk[f"{cone}_h{int(h)}_a{int(a)}"] = round(0.5 * (lo + hi) - 1.0, 4)
+    out["breakaway_rel_err"] = bk
+    # drift and creep
+    tw = Twin(p, TwinSettings(truth_filter_s=0.0))
+    for _ in range(10000):
+        tw.step(Z6, Z2)
+    out["parked_drift_10s_m"] = float(np.linalg.norm(tw.sensors().base_xy))
+    for cone in ("box", "elliptic", "pyramidal"):
+        tw = Twin(p, TwinSettings(cone=cone, truth_filter_s=0.0, terrain=TerrainSpec(kind="incline", incline_deg=10.0)))
+        s0 = tw.sensors()
+        w0, d0 = s0.wheel_angle.copy(), s0.steer_angle[0]
+        for k in range(6000):
+            s = tw.sensors()
+            if k == 3000:
+                pa, ta = s.base_xy.copy(), s.t
+            tw.step(-3000.0 * (s.wheel_angle - w0) - 100.0 * s.wheel_rate,
+                    np.array([-2000.0 * (s.steer_angle[0] - d0) - 100.0 * s.steer_rate[0], 0.0]))
+        s = tw.sensors()
+        out[f"creep_10deg_{cone}_m_per_s"] = float(np.linalg.norm(s.base_xy - pa) / (s.t - ta))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--errors", action="store_true", help="print the modelling errors instead of the speeds")
+    args = ap.parse_args(argv)
+    print(json.dumps(errors() if args.errors else run(args.quick), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
