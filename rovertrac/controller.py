@@ -91,6 +91,8 @@ class ControllerConfig:
     theta_source : "yaw" (measured body yaw) or "wheels" ((3.41) from wheel angles).
     fast : closed-form linearisation (True) or the matrix reference (False); same numbers.
     start_on_manifold : None = the law's default (Remark 4.4 for opid/ors).
+    traction_options : dict or (name, value) pairs passed on to
+        ``rovertrac.traction.TractionConfig.from_params`` (7 inputs).
     """
 
     tracking: str = "ors"
@@ -101,8 +103,11 @@ class ControllerConfig:
     theta_source: str = "yaw"
     fast: bool = True
     start_on_manifold: bool | None = None
+    traction_options: tuple = ()  # extra (name, value) pairs for TractionConfig.from_params (e.g. tau_max)
 
     def __post_init__(self) -> None:
+        if isinstance(self.traction_options, dict):
+            object.__setattr__(self, "traction_options", tuple(sorted(self.traction_options.items())))
         if self.tracking not in ("pid", "opid", "ors"):
             raise ValueError(f"tracking: unknown law {self.tracking!r} (known: pid, opid, ors)")
         if self.n_inputs not in (7, 8):
@@ -155,7 +160,8 @@ class Controller:
                              "which is not available")
         tcfg = None
         if mod is not None:
-            tcfg = mod.TractionConfig.from_params(self.params, allocator=cfg.distribution, observer=cfg.observer)
+            tcfg = mod.TractionConfig.from_params(self.params, allocator=cfg.distribution, observer=cfg.observer,
+                                                  **dict(cfg.traction_options))
         object.__setattr__(self, "_traction", mod)
         object.__setattr__(self, "_tcfg", tcfg)
 
@@ -224,7 +230,8 @@ class Controller:
         tnext = state.traction
         if self._traction is not None:
             tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
-                                                              np.array(tau_par), cfg.dt)
+                                                              np.array(tau_par), cfg.dt, e_dot=np.array(ed),
+                                                              v=np.array([v0, v1]))
             tau = [float(x) for x in np.asarray(tau7, dtype=float).reshape(ns)]
             rec["traction"] = trec
         else:
