@@ -121,8 +121,9 @@ def test_each_recording_has_its_own_id(tmp_path):
     _, _, d2 = _run(tmp_path, name="r2")
     ids = []
     for d in (d1, d2):
-        recs = RrdReader(os.path.join(d, "recording.rrd")).recordings
-        ids.append(str(recs[0]) if isinstance(recs, (list, tuple)) else str(recs))
+        recs = RrdReader(os.path.join(d, "recording.rrd")).recordings()
+        assert len(recs) == 1 and recs[0].application_id == "rovertrac"
+        ids.append(recs[0].recording_id)
     assert ids[0] != ids[1]
 
 

@@ -1,0 +1,149 @@
+"""The ``rovertrac`` command line: exit codes, one-line errors, outputs; shipped scenarios run."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sil_fakes import LinePlant, RampController  # noqa: E402
+
+from sil import adapters, cli  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCENARIOS = sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml")))
+
+GOOD = """\
+name: cli-test
+plant: mujoco
+trajectory:
+  speed_segments:
+    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}
+controller: {tracking: pid, distribution: pinv}
+sim: {duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}
+variants:
+  slow: {sim: {duration_s: 0.5}}
+  fast: {}
+"""
+
+BROKEN = {
+    "unknown-key": ("sim: {duration_s: 1.0, speed: 3}\n", "sim.speed: unknown key"),
+    "wrong-type": ("sim: {duration_s: ten}\n", "sim.duration_s: expected a number, got 'ten'"),
+    "negative-mass": ("rover: {set: thesis-ch5, inertia: {mr: -600}}\n", "rover.inertia.mr: must be a finite number > 0"),
+    "backward-speed": ("trajectory:\n  speed_segments:\n    - {kind: const_accel, duration_s: 2.0, accel_mps2: -0.5}\n",
+                       "trajectory.speed_segments[0]: the forward speed becomes negative"),
+    "unknown-controller": ("controller: {tracking: foo}\n",
+                           "controller.tracking: unknown controller 'foo' (expected pid, opid, ors)"),
+}
+
+
+def _cli(*args, cwd=None):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    return subprocess.run([sys.executable, "-m", "sil.cli", *args], capture_output=True, text=True, cwd=cwd or ROOT,
+                          env=env, timeout=600)
+
+
+@pytest.mark.parametrize("case", sorted(BROKEN))
+def test_broken_scenarios_exit_2_with_one_line(tmp_path, case):
+    body, expect = BROKEN[case]
+    p = tmp_path / f"{case}.yaml"
+    p.write_text("name: broken\nplant: ideal\n" + body)
+    for cmd in (["validate"], ["run", "--out", str(tmp_path / "out")]):
+        r = _cli(*cmd, str(p))
+        assert r.returncode == 2, (cmd, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1, r.stderr
+        assert lines[0].startswith(expect), lines[0]
+        assert "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_set_and_bad_variant_exit_2(tmp_path):
+    p = tmp_path / "good.yaml"
+    p.write_text(GOOD)
+    assert cli.main(["validate", str(p), "--set", "controller.distribution=warp"]) == 2
+    assert cli.main(["run", str(p), "--variant", "nope", "--out", str(tmp_path / "o")]) == 2
+    assert cli.main(["validate", str(p)]) == 0
+
+
+@pytest.fixture
+def fakes(monkeypatch):
+    """The CLI with the straight-line test plant and ramp controller."""
+    monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
+    monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
+
+
+def test_run_writes_three_files_and_exits_0(tmp_path, fakes, capsys):
+    p = tmp_path / "good.yaml"
+    p.write_text(GOOD)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(p), "--out", str(out), "--quiet"]) == 0
+    assert sorted(os.listdir(out)) == ["recording.rrd", "summary.json", "timeseries.parquet"]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["scenario"] == "cli-test" and s["variant"] is None
+    assert "cli-test: ok" in capsys.readouterr().out
+    assert cli.main(["run", str(p), "--out", str(out), "--no-recording", "--quiet"]) == 0
+    assert not (out / "recording.rrd").exists()  # no stale recording next to a new summary
+
+
+def test_injected_nan_exits_3_with_complete_files(tmp_path, fakes):
+    p = tmp_path / "good.yaml"
+    p.write_text(GOOD)
+    out = tmp_path / "nan"
+    assert cli.main(["run", str(p), "--out", str(out), "--set", "sim.inject_nan_at_s=0.3", "--quiet"]) == 3
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "diverged" and "non-finite torque" in s["reason"]
+    assert (out / "timeseries.parquet").stat().st_size > 0 and (out / "recording.rrd").stat().st_size > 0
+
+
+def test_compare_runs_every_variant(tmp_path, fakes, capsys):
+    p = tmp_path / "good.yaml"
+    p.write_text(GOOD)
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet"]) == 0
+    for v in ("slow", "fast"):
+        s = json.loads((out / v / "summary.json").read_text())
+        assert s["variant"] == v and s["status"] == "ok"
+    cmp = json.loads((out / "comparison.json").read_text())
+    assert cmp["variants"] == ["slow", "fast"]
+    assert cmp["metrics"]["sim.realtime_factor"].keys() == {"slow", "fast"}
+    md = (out / "comparison.md").read_text()
+    assert "| metric | slow | fast |" in md
+    assert "| metric | slow | fast |" in capsys.readouterr().out
+    assert (out / "recording.rrd").is_file()
+
+
+def test_compare_without_variants_is_bad_input(tmp_path):
+    p = tmp_path / "novar.yaml"
+    p.write_text(GOOD.split("variants:")[0])
+    assert cli.main(["compare", str(p), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_view_without_recording_is_bad_input(tmp_path):
+    assert cli.main(["view", str(tmp_path)]) == 2
+
+
+def test_model_export_writes_mjcf(tmp_path):
+    pytest.importorskip("sil.twin")
+    out = tmp_path / "m.xml"
+    path = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
+    assert cli.main(["model", "export", path, str(out), "--set", "sim.duration_s=1"]) == 0
+    text = out.read_text()
+    assert "<mujoco" in text and "FL" in text
+    path4 = os.path.join(ROOT, "scenarios", "thesis-ch4-figure8.yaml")  # ideal plant: nothing to export
+    assert cli.main(["model", "export", path4, str(out), "--set", "sim.duration_s=1"]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: os.path.basename(p))
+def test_shipped_scenarios_run_to_ok(tmp_path, path):
+    """Every shipped scenario, every variant, 0.3 s with the real pieces."""
+    r = _cli("compare", path, "--out", str(tmp_path / "c"), "--set", "sim.duration_s=0.3", "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:] + r.stdout[-2000:]
+    cmp = json.loads((tmp_path / "c" / "comparison.json").read_text())
+    assert all(s["status"] == "ok" for s in cmp["summaries"].values())
