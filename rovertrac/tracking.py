@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Literal, NamedTuple, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -187,9 +187,11 @@ def det_BLf12(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray
 # ---- the laws ------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class LawState:
-    """Integral terms of a tracking law at the current sample time.
+class LawState(NamedTuple):
+    """Integral terms of a tracking law at the current sample time (immutable).
+
+    A NamedTuple rather than a frozen dataclass: it is rebuilt every control step and a tuple
+    is several times cheaper to create.
 
     Attributes
     ----------
@@ -365,8 +367,8 @@ class TrackingLaw:
         v_eq : (2,) [m/s^2] (4.23).
         v_s : (2,) [m/s^2] (4.39) for ORS, zeros otherwise. ``v = v_eq + v_s`` (4.14).
         """
-        e1, e2 = float(e[0]), float(e[1])
-        d1, d2 = float(e_dot[0]), float(e_dot[1])
+        e1, e2 = np.asarray(e, dtype=float).tolist()
+        d1, d2 = np.asarray(e_dot, dtype=float).tolist()
         a1, a2 = lstate.int_e
         b1, b2 = lstate.int2_e
         ki, kp, kd = self.KI, self.Kp, self.Kd

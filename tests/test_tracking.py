@@ -298,3 +298,12 @@ def test_ors_rejects_matched_disturbance_and_opid_does_not_as_well(d, w, ph):
     err_ors = np.abs(e_ors[late]).max()
     err_opid = np.abs(e_opid[late]).max()
     assert err_ors < 0.25 * err_opid
+    # started off the manifold (no Remark 4.4 term, s(0) = ė + K_d e(0) ≈ 2.3 κ), the switching
+    # law reaches the boundary layer in finite time and stays inside (Theorem 4.1, (4.40))
+    off = TrackingLaw.from_params(P4, "ors", start_on_manifold=False)
+    t, _, s_off = _simulate(off, Lam, sigma, T=15.0, e0=(0.8, -0.4))
+    assert np.abs(s_off[0]).max() > 2 * off.kappa
+    inside = np.all(np.abs(s_off) <= off.kappa * (1 + 1e-9), axis=1)
+    k_reach = int(np.argmax(inside))
+    assert inside[k_reach] and t[k_reach] < 2.0
+    assert np.all(inside[k_reach:])
