@@ -64,6 +64,7 @@ __all__ = ["TrajectoryError", "DesiredTrajectory", "build_trajectory", "thesis_q
 
 SPEED_KINDS = ("const_accel", "hold", "sin_growing", "sin2_speed")
 STEER_KINDS = ("trapezoid",)
+_SPEED_KINDS_SET = frozenset(SPEED_KINDS)
 _SPEED_KEYS = {
     "const_accel": ("duration_s", "accel_mps2"),
     "hold": ("duration_s",),
@@ -224,9 +225,6 @@ def _steer_segments(segs: Sequence[Mapping[str, Any]]) -> list[_SteerSeg]:
                                   "(commands must be in time order and not overlap)")
         out.append(s)
     return out
-
-
-_SPEED_KINDS_SET = frozenset(SPEED_KINDS)
 
 
 # ---- initial configurations -------------------------------------------------------------
@@ -426,8 +424,8 @@ def build_trajectory(
             d += a
             dd += b
             ddd += cc
-            if 1 <= piece <= 3:
-                where = s.where
+            if piece >= 1:
+                where = s.where  # the latest command that has started
         return d, dd, ddd, where
 
     def eta_at(t: float, mid: float) -> tuple[np.ndarray, np.ndarray, float, float]:
