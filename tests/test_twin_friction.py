@@ -112,3 +112,67 @@ def test_c_and_python_paths_agree():
     assert np.allclose(ta.force_wheel, tb.force_wheel, atol=1e-6)
     assert np.allclose(ta.force_wheel_filtered, tb.force_wheel_filtered, atol=1e-6)
     assert np.allclose(ta.slip_vel, tb.slip_vel, atol=1e-9)
+
+
+def test_truth_force_is_the_sum_of_the_edited_contact_forces():
+    """Truth (contact sensor, inside the step) equals Σ mj_contactForce over the step's own edited contacts."""
+    import mujoco
+
+    tw = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="python")
+    for k in range(600):
+        s = tw.sensors()
+        tw.step(np.full(6, 12.0), np.array([300.0 * (0.3 - s.steer_angle[0]) - 30.0 * s.steer_rate[0], 0.0]))
+    m, d = tw.model, tw.data
+    tr = tw.truth()
+    f6 = np.zeros(6)
+    tot = np.zeros((6, 3))
+    for i in range(d.ncon):
+        c = d.contact[i]
+        mujoco.mj_contactForce(m, d, i, f6)
+        fw = c.frame.reshape(3, 3).T @ f6[:3]  # force on geom2, world
+        g1, g2 = c.geom
+        w2, w1 = tw.override.geom_wheel[g2], tw.override.geom_wheel[g1]
+        if w2 >= 0:
+            tot[w2] += fw
+        elif w1 >= 0:
+            tot[w1] -= fw
+    axes = tr.extra["wheel_axes"]
+    expect = np.einsum("wij,wj->wi", axes, tot)
+    assert np.allclose(tr.force_wheel, expect, atol=1e-8)
+    assert np.abs(tr.force_wheel[:, 1]).max() > 1.0  # the front/centre wheels do carry lateral force in the turn
+
+
+def test_override_step_is_bitwise_mj_step_without_wheel_contacts():
+    import mujoco
+
+    a = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="python")
+    b = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="c")
+    for tw in (a, b):
+        tw.data.qpos[2] = 1.0  # in the air: nothing to edit
+        mujoco.mj_forward(tw.model, tw.data)
+    ref = Twin(settings=TwinSettings(truth_filter_s=0.0))
+    ref.data.qpos[2] = 1.0
+    u = np.array([3.0, -2, 1, 0.5, -1, 2, 0.0])  # no steering torque: no Ackermann refit in the Twin
+    for tw in (a, b):
+        for _ in range(100):
+            tw.step(u[:6], np.array([u[6], 0.0]))
+    ref.data.ctrl[:] = u
+    for _ in range(100):
+        mujoco.mj_step(ref.model, ref.data)
+    assert np.array_equal(a.data.qpos, ref.data.qpos)
+    assert np.array_equal(b.data.qpos, ref.data.qpos)
+
+
+def test_slip_velocity_of_spinning_wheels_is_v_minus_omega_r():
+    tw = Twin(settings=TwinSettings(friction_patches=(FrictionPatch(-5, 5, -5, 5, 0.05, 0.05),), truth_filter_s=0.0))
+    for _ in range(400):
+        tw.step(np.full(6, 10.0), np.zeros(2))
+    s = tw.sensors()
+    tw.step(np.full(6, 10.0), np.zeros(2))
+    tr = tw.truth()  # the step that started at s.t
+    expect = s.base_vel_xy[0] - s.wheel_rate * tw.params.geometry.Rw
+    assert np.all(expect < -0.05)  # wheels spin faster than the rover moves
+    c = tr.in_contact  # a spinning wheel hops (impulsive normal force, mujoco.md); out of contact slip is 0
+    assert c.sum() >= 2
+    assert np.allclose(tr.slip_vel[c, 0], expect[c], atol=2e-3)
+    assert np.all(tr.slip_vel[~c] == 0.0)
