@@ -455,22 +455,21 @@ def build_trajectory(
     q = q0.copy()
     Q[0] = q
     coef: list = []
+    left: tuple | None = None  # (η̇) at node k from the left, carried over from the RK4 step
     for k in range(n):
         t = float(tn[k])
-        # left-limit quantities at node k (end of interval k-1)
-        if k > 0:
-            mid = 0.5 * (tn[k - 1] + t)
-            eta_l, etad_l, _, _ = eta_at(t, mid)
-            YDD_L[k] = decoupling_matrix(params, q) @ etad_l + drift_w(params, q, eta_l)  # (3.22)
-        # right-limit quantities (start of interval k); the last node takes its left limit
+        # right-limit quantities (start of interval k); the last node takes its left limit.
+        # η is continuous (speed and steering rate are); only η̇ jumps at the corners.
         mid_r = 0.5 * (t + tn[k + 1]) if k < n - 1 else 0.5 * (tn[k - 1] + t)
         eta_r, etad_r, v, _ = eta_at(t, mid_r)
         F = decoupling_matrix(params, q)
+        w = drift_w(params, q, eta_r)  # (3.20)
         ETA[k] = eta_r
         V[k] = v
         Y[k] = look_ahead(params, q)  # (3.46)
         YD[k] = F @ eta_r  # (3.21)
-        YDD_R[k] = F @ etad_r + drift_w(params, q, eta_r)  # (3.22)
+        YDD_R[k] = F @ etad_r + w  # (3.22)
+        YDD_L[k] = YDD_R[k] if left is None else F @ left + w  # (3.22), left limit
         if k == n - 1:
             break
         # RK4 of q̇ = N(q) η(t) (3.45) over [t, t1]
@@ -478,15 +477,13 @@ def build_trajectory(
         h = t1 - t
         tm = t + 0.5 * h
         em = eta_at(tm, tm)[0]
-        e1 = eta_at(t1, tm)[0]
+        e1, left, _, _ = eta_at(t1, tm)
         k1 = null_basis(params, q) @ eta_r
         k2 = null_basis(params, q + 0.5 * h * k1) @ em
         k3 = null_basis(params, q + 0.5 * h * k2) @ em
         k4 = null_basis(params, q + h * k3) @ e1
         q = q + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         Q[k + 1] = q
-    YDD_L[0] = YDD_R[0]
-    YDD_R[n - 1] = YDD_L[n - 1] if n > 1 else YDD_R[n - 1]
     # the steering and speed checks on the nodes cover the half steps through RK4's midpoints;
     # check a denser sampling of oscillating speed segments too (a dip between nodes)
     for s in sp:
