@@ -28,7 +28,8 @@ Each call returns ``(tau_a (5,), Decision)``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -97,8 +98,7 @@ class AllocationOptions:
             raise ValueError(f"traction.tau_max: must be > 0, got {self.tau_max!r}")
 
 
-@dataclass(frozen=True)
-class Decision:
+class Decision(NamedTuple):
     """What an allocator decided at one step (for the log and the tests).
 
     allocator : the method; mode : "straight" | "curve" | "pinv";
@@ -112,13 +112,13 @@ class Decision:
     mode: str
     killed: tuple[str, ...] = ()
     fallback: str | None = None
-    ranks: dict = field(default_factory=dict)
+    ranks: dict | None = None
     iterations: int = 0
     cost: float = float("nan")
 
     def as_dict(self) -> dict:
         return {"allocator": self.allocator, "mode": self.mode, "killed": list(self.killed), "fallback": self.fallback,
-                "ranks": dict(self.ranks), "iterations": self.iterations, "cost": self.cost}
+                "ranks": dict(self.ranks or {}), "iterations": self.iterations, "cost": self.cost}
 
 
 def null_space_basis(Br: np.ndarray) -> np.ndarray:
@@ -133,8 +133,7 @@ def null_space_basis(Br: np.ndarray) -> np.ndarray:
     return Q[:, b:].copy()
 
 
-@dataclass(frozen=True)
-class AllocationProblem:
+class AllocationProblem(NamedTuple):
     """Everything the allocators need at one state; arrays in thesis orders, all affine in τa.
 
     tau_par : (7,) τ∥ [N m]; W : (7, 5) orthonormal basis of ker(Br2);
@@ -232,7 +231,19 @@ def ratio_cost(P: AllocationProblem, tau_a: np.ndarray, n_floor: float = 1.0) ->
 # ---- the thesis optimum -----------------------------------------------------------------------
 
 def _lstsq_min(Q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, int]:
-    """argmin ‖p + Q x‖ (min-norm) and the numerical rank of Q ((5.33), (5.60))."""
+    """argmin ‖p + Q x‖ and the rank of Q ((5.33), (5.60)).
+
+    Normal equations (Qᵀ Q) x = −Qᵀ p: Q has full column rank (Assumption 5.5), and on this
+    rover exactly so: Dn W = 0 and ∂λf/∂τa = W/Rw, so every singular value of Qf is 1/Rw
+    (tests/test_distribution.py::test_qf_is_isotropic). A singular or non-finite solve falls
+    back to the min-norm least squares (SVD) and its numerical rank.
+    """
+    try:
+        x = np.linalg.solve(Q.T @ Q, -(Q.T @ p))
+        if np.all(np.isfinite(x)):
+            return x, Q.shape[1]
+    except np.linalg.LinAlgError:
+        pass
     x, _, rank, _ = np.linalg.lstsq(Q, -p, rcond=None)
     return x, int(rank)
 
@@ -292,12 +303,18 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
 
 
 def _lateral_terms(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """pl (3,), Ql (3, 5) of (5.50) and Υl (2, 8)."""
-    Ul = upsilon_l(P.delta_p, P.delta_s)
-    Gam = np.vstack([Ul @ (P.f_diag[:, None] * LN_MATRIX), np.zeros((1, 6))])  # (5.46) Γ
-    Ups = np.vstack([_sign(P.h[1]) * Ul, -(P.ups_t @ Ul)[None, :]])  # (5.46) Υ with Ξl (5.47)
-    kap = np.array([0.0, 0.0, P.h[2]])  # (5.46) κ
-    pl = Gam @ P.n0 - Ups @ P.lam0 - kap  # (5.50) pl
+    """pl (3,), Ql (3, 5) of (5.50) and Υl (2, 8) (5.76)."""
+    sp, cp, ss = math.sin(P.delta_p), math.cos(P.delta_p), math.sin(P.delta_s)
+    Ul = np.zeros((2, 8))
+    Ul[0, 0], Ul[0, 2], Ul[0, 3], Ul[1, 1] = cp, sp, ss, 1.0  # (5.76)
+    xi_l = _sign(P.h[1])  # (5.47)
+    Gam = np.zeros((3, 6))
+    Gam[:2] = Ul @ (P.f_diag[:, None] * LN_MATRIX)  # (5.46) Γ = [Υl f Ln; O]
+    Ups = np.empty((3, 8))
+    Ups[:2] = xi_l * Ul  # (5.46) Υ = [Ξl Υl; −Υt Υl]
+    Ups[2] = -(P.ups_t[0] * Ul[0] + P.ups_t[1] * Ul[1])
+    pl = Gam @ P.n0 - Ups @ P.lam0  # (5.50) pl
+    pl[2] -= P.h[2]  # κ = [O; h3] (5.46)
     Ql = Gam @ P.Dn - Ups @ P.Dl  # (5.50) Ql
     return pl, Ql, Ul
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -48,7 +49,7 @@ __all__ = [
     "lambda_to_wheels",
     "normal_to_wheels",
     "tractive_ratios",
-    "ReducedTerms",
+    "ScalarKinematics",
     "TractionEstimator",
 ]
 
@@ -308,173 +309,243 @@ def tractive_ratios(lam: np.ndarray, n: np.ndarray, f_diag: np.ndarray, n_floor:
 
 # ---- fast path ------------------------------------------------------------------------------
 
-# q̂ index of the spin angle under each longitudinal λ (FL FR CL CR RL RR), (3.32).
-_LONG_QHAT = np.array([9, 3, 5, 6, 7, 8])
 
 
-@dataclass(frozen=True)
-class ReducedTerms:
-    """Scalar-built Q2 terms at one state (fast path), in q̂ coordinates.
+class ScalarKinematics(NamedTuple):
+    """Scalars of one Q2 state for the hot path (:meth:`TractionEstimator.kinematics`).
 
-    Nh : (11, 2) N̂ = J N (the basis of ker Â, (3.36)); nu : (11,) Ṅ̂ η; Mh : (11, 11) M̂(θ);
-    c_top : (3,) (Ĉ q̂̇)[0:3]; Mr : (2, 2); Mr_inv : (2, 2); Br : (2, 7); Cr_eta : (2,);
-    theta, delta_p, delta_s : [rad].
+    th, dp, ds : θ, δp, δs [rad] and their sines/cosines; e0, e1 : η [rad/s];
+    n41, w1, w2, dfa : Br2 row entries (N̂ wheel-spin column, fA'); a : Rw/L (L cδ + c sδ);
+    thp : θ̇/ψ̇p; nu_* : Ṅ̂ η entries; m13, m23 : M̂ couplings; cq_x, cq_y : Ĉ q̂̇ [N];
+    Mr00, Mr01, Mr11, Cr0, Cr1 : reduced model (3.8); F00..F11, w0, w1 : output (3.47), (3.20).
     """
 
-    Nh: np.ndarray
-    nu: np.ndarray
-    Mh: np.ndarray
-    c_top: np.ndarray
-    Mr: np.ndarray
-    Mr_inv: np.ndarray
-    Br: np.ndarray
-    Cr_eta: np.ndarray
-    theta: float
-    delta_p: float
-    delta_s: float
+    th: float
+    st: float
+    ct: float
+    dp: float
+    sp: float
+    cp: float
+    ds: float
+    ss: float
+    cs: float
+    e0: float
+    e1: float
+    n41: float
+    w1: float
+    w2: float
+    dfa: float
+    a: float
+    thp: float
+    nu_x: float
+    nu_y: float
+    nu_th: float
+    nu_s: float
+    nu_ds: float
+    nu_1: float
+    nu_2: float
+    m13: float
+    m23: float
+    cq_x: float
+    cq_y: float
+    Mr00: float
+    Mr01: float
+    Mr11: float
+    Cr0: float
+    Cr1: float
+    F00: float
+    F01: float
+    F10: float
+    F11: float
+    w0: float
+    w1o: float
 
 
-@dataclass(frozen=True)
 class TractionEstimator:
-    """Closed-form evaluation of (5.13)-(5.24) on Q2 for the control loop.
+    """Scalar-math evaluation of (5.13)-(5.24) and (6.9) on Q2 for the control loop.
 
-    Same numbers as the reference path (:func:`rovertrac.model.traction.q2_dynamics`,
+    Same numbers as the matrix reference (:func:`rovertrac.model.traction.q2_dynamics`,
     :func:`tractive_force_terms`, :func:`normal_force_terms`, :func:`required_wrench`) to
-    rounding (tests/test_estimation.py::test_fast_path_equals_reference), using the structure of
-    the model instead of 10x10 algebra:
+    rounding (tests/test_estimation.py::test_fast_path_equals_reference), using the structure
+    of the model instead of 10x10 algebra:
 
     * the wheel-spin rows of (3.6) read Jwy ψ̈_i = τ_i − Rw λ_long,i, so λ_long follows from
       the reduced acceleration q̂̈ = Ṅ̂ η + N̂ Mr⁻¹ (Br τ − Cr η) (5.18), (5.20);
     * the planar rows (Assumption 5.4) give the body-lateral force and the moment about the
-      body origin, from which the two lateral λ follow (the body-x row is then satisfied
+      body origin, from which the two lateral λ follow (the body-x row then holds
       identically: A has full row rank and the system is consistent);
     * ker Br2 has the closed-form orthonormal basis of a Householder reflector (Br2's second
-      row is e_δp, its first row is the wheel-spin column of N̂).
+      row is e_δp, its first row the wheel-spin column of N̂);
+    * in ker(Br2) the wheel accelerations do not change, so ∂λ_long/∂τa = W/Rw and the lateral
+      rows follow from the fixed wrench: ∂λ/∂τa and ∂n/∂τa are one 14x6 matrix times W.
 
-    Built once per parameter set (:meth:`from_params`).
+    Only θ, δp and η enter (positions and wheel angles do not). Built once per parameter set.
     """
 
-    p: RoverParams
-    nfm: NormalForceModel
-    M0: np.ndarray
-    rx: float
-    ry: float
-    xc: float
-    yc: float
+    __slots__ = ("p", "nfm", "_c", "_Pi12", "_k")
+
+    def __init__(self, p: RoverParams) -> None:
+        from rovertrac.model.full import _mass_terms
+
+        g, m = p.geometry, p.inertia
+        mt, rx, ry, m33 = _mass_terms(p)
+        xc, yc = com_position(p)
+        nfm = normal_force_model(p)
+        object.__setattr__(self, "p", p)
+        object.__setattr__(self, "nfm", nfm)
+        object.__setattr__(self, "_c", (g.L, g.L0, g.c, g.Rw, g.l, 2.0 * g.c / g.L, g.Rw / g.L, mt, rx, ry, m33,
+                                        m.Jwz, m.Jwy, xc, yc))
+        Pi12 = np.array(nfm.Psi_inv[:, 1:3])
+        Pi12.setflags(write=False)
+        object.__setattr__(self, "_Pi12", Pi12)
+        object.__setattr__(self, "_k", nfm.k)
+
+    def __setattr__(self, name, value):  # immutable
+        raise AttributeError("TractionEstimator is immutable")
 
     @classmethod
     def from_params(cls, p: RoverParams) -> "TractionEstimator":
-        from rovertrac.model.full import _mass_terms, mass_matrix
+        return cls(p)
 
-        _, rx, ry, _ = _mass_terms(p)
-        M0 = mass_matrix(p, 0.0)
-        M0.setflags(write=False)
-        xc, yc = com_position(p)
-        return cls(p=p, nfm=normal_force_model(p), M0=M0, rx=rx, ry=ry, xc=xc, yc=yc)
-
-    def reduced(self, q: np.ndarray, eta: np.ndarray) -> ReducedTerms:
-        """N̂, Ṅ̂ η, M̂, Mr, Br, Cr η at the Q2 state (q (10,), η (2,))."""
-        g = self.p.geometry
-        L, c, Rw = g.L, g.c, g.Rw
-        th, dp = float(q[2]), float(q[9])
-        e0, e1 = float(eta[0]), float(eta[1])
-        ds, dfa, d2fa = ackermann(self.p, dp)
-        sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
+    def kinematics(self, th: float, dp: float, e0: float, e1: float) -> ScalarKinematics:
+        """All state-only scalars at θ, δp [rad], η = (ψ̇p, δ̇p) [rad/s]."""
+        L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
+        sp, cp = math.sin(dp), math.cos(dp)
         st, ct = math.sin(th), math.cos(th)
-        k = 2.0 * c / L
-        r = Rw / L
+        ds = math.atan2(sp, cp + k * sp)  # (3.34)
+        Dd = 1.0 + k * (2.0 * sp * cp) + k * k * sp * sp
+        dfa = 1.0 / Dd
+        d2fa = -(2.0 * k * (cp * cp - sp * sp) + k * k * (2.0 * sp * cp)) / (Dd * Dd)
+        ss, cs = math.sin(ds), math.cos(ds)
         a = r * (L * cp + c * sp)
         da = r * (-L * sp + c * cp)
+        thp = r * sp
         n41 = sp * (k * cs + ss) + cp * cs  # (5.63)
         dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
-        w2 = k * sp + cp
-        dw2 = k * cp - sp
-        thd = r * sp * e0
-        Nh = np.zeros((11, 2))
-        Nh[:, 0] = (a * ct, a * st, r * sp, n41, 0.0, cp, w2, cp, w2, 1.0, 0.0)  # (3.36) = J N
-        Nh[4, 1] = dfa
-        Nh[10, 1] = 1.0
-        nu = np.array([(da * e1 * ct - a * st * thd) * e0, (da * e1 * st + a * ct * thd) * e0, r * cp * e1 * e0,
-                       dn41 * e1 * e0, d2fa * e1 * e1, -sp * e1 * e0, dw2 * e1 * e0, -sp * e1 * e0, dw2 * e1 * e0,
-                       0.0, 0.0])  # Ṅ̂ η (3.7)
-        Mh = self.M0.copy()
-        Mh[0, 2] = Mh[2, 0] = -self.rx * st - self.ry * ct  # Appendix A
-        Mh[1, 2] = Mh[2, 1] = self.rx * ct - self.ry * st
-        c_top = np.array([(-self.rx * ct + self.ry * st) * thd * thd, (-self.rx * st - self.ry * ct) * thd * thd, 0.0])
-        MN = Mh @ Nh
-        Mr = Nh.T @ MN  # (3.8)
-        Cr_eta = Nh.T @ (Mh @ nu) + Nh[:3].T @ c_top  # (3.8): Nᵀ(M Ṅ η + C N η)
-        Br = Nh[_TAU7_QHAT].T  # (3.8), Remark 5.8
-        det = Mr[0, 0] * Mr[1, 1] - Mr[0, 1] * Mr[1, 0]
-        Mr_inv = np.array([[Mr[1, 1], -Mr[0, 1]], [-Mr[1, 0], Mr[0, 0]]]) / det
-        return ReducedTerms(Nh=Nh, nu=nu, Mh=Mh, c_top=c_top, Mr=Mr, Mr_inv=Mr_inv, Br=Br, Cr_eta=Cr_eta, theta=th,
-                            delta_p=dp, delta_s=ds)
+        w1, w2 = cp, k * sp + cp
+        thd = thp * e0
+        m13 = -rx * st - ry * ct  # Appendix A
+        m23 = rx * ct - ry * st
+        bx, by = a * ct, a * st
+        Mr00 = (mt * (bx * bx + by * by) + 2.0 * thp * (m13 * bx + m23 * by) + m33 * thp * thp
+                + Jwy * (n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0))  # (3.8)
+        Mr01 = Jwz * thp * (dfa + 1.0)
+        Mr11 = Jwz * (dfa * dfa + 1.0)
+        nu_x = (da * e1 * ct - a * st * thd) * e0  # Ṅ̂ η (3.7)
+        nu_y = (da * e1 * st + a * ct * thd) * e0
+        nu_th = r * cp * e1 * e0
+        nu_s = dn41 * e1 * e0
+        nu_ds = d2fa * e1 * e1
+        nu_1 = -sp * e1 * e0
+        nu_2 = (k * cp - sp) * e1 * e0
+        cq_x = (-rx * ct + ry * st) * thd * thd  # Ĉ q̂̇ (Appendix A, corrected sign); yaw entry 0
+        cq_y = (-rx * st - ry * ct) * thd * thd
+        h_x = mt * nu_x + m13 * nu_th + cq_x
+        h_y = mt * nu_y + m23 * nu_th + cq_y
+        h_th = m13 * nu_x + m23 * nu_y + m33 * nu_th + Jwz * nu_ds
+        Cr0 = bx * h_x + by * h_y + thp * h_th + Jwy * (n41 * nu_s + 2.0 * w1 * nu_1 + 2.0 * w2 * nu_2)  # Cr η
+        Cr1 = dfa * Jwz * (nu_th + nu_ds) + Jwz * nu_th
+        ph = th + dp
+        sa, ca = math.sin(ph), math.cos(ph)
+        F00 = r * (L * ca - l * sa * sp)  # (3.47)
+        F01 = -l * sa
+        F10 = r * (L * sa + l * ca * sp)
+        F11 = l * ca
+        phd = thd + e1
+        w0 = r * (-L * sa * phd - l * (ca * phd * sp + sa * cp * e1)) * e0 - l * ca * phd * e1  # w = Ḟ η (3.20)
+        w1o = r * (L * ca * phd + l * (-sa * phd * sp + ca * cp * e1)) * e0 - l * sa * phd * e1
+        return ScalarKinematics(th, st, ct, dp, sp, cp, ds, ss, cs, e0, e1, n41, w1, w2, dfa, a, thp, nu_x, nu_y, nu_th,
+                                nu_s, nu_ds, nu_1, nu_2, m13, m23, cq_x, cq_y, Mr00, Mr01, Mr11, Cr0, Cr1, F00, F01,
+                                F10, F11, w0, w1o)
 
-    def evaluate(self, rt: ReducedTerms, tau_par: np.ndarray, varpi: float = 0.0):
-        """All allocation terms at τ∥ with an observed rear lateral force ϖ [N].
+    @staticmethod
+    def reduced_matrices(s: ScalarKinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Mr (2, 2), Cr η (2,), Br (2, 7)) of (3.8) on Q2 as arrays."""
+        Mr = np.array([[s.Mr00, s.Mr01], [s.Mr01, s.Mr11]])
+        Br = np.array([[s.n41, s.w1, s.w2, s.w1, s.w2, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+        return Mr, np.array([s.Cr0, s.Cr1]), Br
 
-        Returns
-        -------
-        (lam0 (8,), D (8, 7), h (3,), K (3, 8), n0 (6,), W (7, 5), Dl (8, 5), Dn (6, 5))
-        as in :class:`rovertrac.distribution.AllocationProblem`.
-        """
-        g = self.p.geometry
-        L, L0, c, Rw = g.L, g.L0, g.c, g.Rw
-        Jwy = self.p.inertia.Jwy
-        th, dp, ds = rt.theta, rt.delta_p, rt.delta_s
-        st, ct, sp, cp, ss, cs = math.sin(th), math.cos(th), math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
-        Nh = rt.Nh
-        # μ = Mr⁻¹ (Br τ − Cr η + Nᵀ f_d) (5.20), (6.12); columns [constant, τ7]
-        Bext = np.empty((2, 8))
-        Bext[:, 0] = -rt.Cr_eta
-        Bext[:, 1:] = rt.Br
-        fd3 = None
-        if varpi != 0.0:
-            fd3 = varpi * np.array([-st, ct, -L0])  # Ĵdᵀ ϖ (4.45), §6.3
-            Bext[:, 0] += Nh[:3].T @ fd3
-        Qdd = Nh @ (rt.Mr_inv @ Bext)  # q̂̈ = Ṅ̂ η + N̂ μ (5.18), affine in τ
-        Qdd[:, 0] += rt.nu
-        Lam = np.empty((8, 8))
-        Lam[2:] = (-Jwy / Rw) * Qdd[_LONG_QHAT]  # Jwy ψ̈ = τ − Rw λ_long (wheel-spin rows of (3.6))
-        Lam[2 + np.arange(6), 1 + _TAU7_OF_WHEEL] += 1.0 / Rw
-        Ftop = rt.Mh[:3] @ Qdd  # planar rows of M̂ q̂̈ + Ĉ q̂̇ (Assumption 5.4)
-        Ftop[:, 0] += rt.c_top
-        if fd3 is not None:
-            Ftop[:, 0] -= fd3  # (6.11)/(6.12): the disturbance supplies part of the wrench
-        Fby = -st * Ftop[0] + ct * Ftop[1]
-        Mo = Ftop[2]
-        arm_o = np.array([L * sp - c * cp, L * ss + c * cs, -c, c, -c, c])  # θ column of Â rows 4-9 (3.33)
-        Lam[0] = (Mo - arm_o @ Lam[2:]) / (L * cp + c * sp)  # moment about the origin
-        Lam[1] = Fby - cp * Lam[0] - (sp * Lam[2] + ss * Lam[3])  # body-lateral force
-        D = Lam[:, 1:]
-        lam0 = Lam[:, 0] + D @ tau_par  # (5.14), (6.11)
-        F0 = Ftop[:, 0] + Ftop[:, 1:] @ tau_par
-        xc, yc = self.xc, self.yc
-        Fbx = ct * F0[0] + st * F0[1]
-        Fby0 = -st * F0[0] + ct * F0[1]
-        h = np.array([Fbx, Fby0, F0[2] - xc * Fby0 + yc * Fbx])  # (5.23), (6.12) with com_wrench_map
-        # K (5.24): body-frame wrench at the CoM of each unit λ (direction dx, dy at point px, py)
-        dx = np.array([-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0])
-        dy = np.array([cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0])
-        px = np.array([L, 0.0, L, L, 0.0, 0.0, -L0, -L0])
-        py = np.array([c, 0.0, c, -c, c, -c, c, -c])
-        K = np.vstack([dx, dy, (px - xc) * dy - (py - yc) * dx])
-        # normal forces (5.15): n = k − Ψ⁻¹e2 (Rw φ1ᵀλ + π1ᵀτ) − Ψ⁻¹e3 (Rw φ2ᵀλ + π2ᵀτ) (5.65)-(5.66)
-        Pi_inv = self.nfm.Psi_inv
-        pi1 = np.array([cs, 1.0, 1.0, 1.0, 1.0, cp, 0.0])
-        pi2 = np.array([ss, 0.0, 0.0, 0.0, 0.0, sp, 0.0])
-        m1 = Rw * (-sp * lam0[0]) + pi1 @ tau_par
-        m2 = Rw * (cp * lam0[0] + lam0[1]) + pi2 @ tau_par + Rw * varpi  # §6.3: −Rw ϖ into k
-        n0 = self.nfm.k - Pi_inv[:, 1] * m1 - Pi_inv[:, 2] * m2
-        # W: orthonormal basis of ker Br2 (5.74) by a Householder reflector
-        u = Nh[_TAU7_QHAT[:6], 0]
-        u = u / math.sqrt(float(u @ u))
-        v = u.copy()
-        v[0] += 1.0 if u[0] >= 0.0 else -1.0
-        H = np.eye(6) - (2.0 / float(v @ v)) * np.outer(v, v)  # H e1 = ∓u, other columns ⊥ u
+    def mu(self, s: ScalarKinematics, tau: np.ndarray, varpi: float = 0.0) -> tuple[float, float]:
+        """μ = η̇ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ) (5.20), (6.12)."""
+        L0, Rw, r = self._c[1], self._c[3], self._c[6]
+        t = tau.tolist()
+        b0 = s.n41 * t[0] + s.w1 * (t[1] + t[3]) + s.w2 * (t[2] + t[4]) + t[5] - s.Cr0 - varpi * L0 * r * s.sp
+        b1 = t[6] - s.Cr1
+        det = s.Mr00 * s.Mr11 - s.Mr01 * s.Mr01
+        return (s.Mr11 * b0 - s.Mr01 * b1) / det, (-s.Mr01 * b0 + s.Mr00 * b1) / det
+
+    def pd(self, s: ScalarKinematics) -> tuple[float, float]:
+        """Pd (6.9) = F Mr⁻¹ Nᵀ Jᵀ Ĵdᵀ for the rear lateral force (4.45): Nᵀ Jd = [−L0 (Rw/L) sδp, 0]."""
+        L0, r = self._c[1], self._c[6]
+        g0 = -L0 * r * s.sp
+        det = s.Mr00 * s.Mr11 - s.Mr01 * s.Mr01
+        z0, z1 = s.Mr11 * g0 / det, -s.Mr01 * g0 / det
+        return s.F00 * z0 + s.F01 * z1, s.F10 * z0 + s.F11 * z1
+
+    def forces(self, s: ScalarKinematics, tau: np.ndarray, varpi: float = 0.0):
+        """(lam0 (8,), h (3,), K (3, 8), n0 (6,), W (7, 5), Dl (8, 5), Dn (6, 5)) at τ∥ = ``tau``."""
+        L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
+        st, ct, sp, cp, ss, cs = s.st, s.ct, s.sp, s.cp, s.ss, s.cs
+        t = tau.tolist()
+        mu0, mu1 = self.mu(s, tau, varpi)
+        # q̂̈ = Ṅ̂ η + N̂ μ (5.18)
+        xdd = s.nu_x + s.a * ct * mu0
+        ydd = s.nu_y + s.a * st * mu0
+        thdd = s.nu_th + s.thp * mu0
+        iR = 1.0 / Rw
+        # Jwy ψ̈ = τ − Rw λ_long (wheel rows of (3.6)); FL FR CL CR RL RR
+        lFL = (t[5] - Jwy * mu0) * iR
+        lFR = (t[0] - Jwy * (s.nu_s + s.n41 * mu0)) * iR
+        p1 = Jwy * (s.nu_1 + s.w1 * mu0)
+        p2 = Jwy * (s.nu_2 + s.w2 * mu0)
+        lCL, lCR, lRL, lRR = (t[1] - p1) * iR, (t[2] - p2) * iR, (t[3] - p1) * iR, (t[4] - p2) * iR
+        fdx, fdy, fdm = -varpi * st, varpi * ct, -varpi * L0  # Ĵdᵀ ϖ (4.45)
+        Fx = mt * xdd + s.m13 * thdd + s.cq_x - fdx  # planar rows (Assumption 5.4), (6.11)/(6.12)
+        Fy = mt * ydd + s.m23 * thdd + s.cq_y - fdy
+        Mo = s.m13 * xdd + s.m23 * ydd + m33 * thdd + Jwz * (s.nu_ds + s.dfa * mu1 + mu1) - fdm
+        Fbx, Fby = ct * Fx + st * Fy, -st * Fx + ct * Fy
+        aFL, aFR = L * sp - c * cp, L * ss + c * cs  # θ column of Â rows 4-5 (3.33)
+        den = L * cp + c * sp
+        lF = (Mo - aFL * lFL - aFR * lFR - c * (-lCL + lCR - lRL + lRR)) / den
+        lC = Fby - cp * lF - sp * lFL - ss * lFR
+        lam0 = np.array([lF, lC, lFL, lFR, lCL, lCR, lRL, lRR])  # (5.14), (6.11)
+        h = np.array([Fbx, Fby, Mo - xc * Fby + yc * Fbx])  # (5.23), (6.12)
+        K = np.array([[-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0],
+                      [cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0],
+                      [(L - xc) * cp + (c - yc) * sp, -xc, (L - xc) * sp - (c - yc) * cp, (L - xc) * ss + (c + yc) * cs,
+                       -(c - yc), c + yc, -(c - yc), c + yc]])  # (5.24)
+        m1 = -Rw * sp * lF + cs * t[0] + t[1] + t[2] + t[3] + t[4] + cp * t[5]  # (5.65) moments
+        m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi  # (5.66), §6.3
+        n0 = self._k - self._Pi12 @ np.array([m1, m2])  # (5.15)
+        # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order
+        u = [s.n41, s.w1, s.w2, s.w1, s.w2, 1.0]
+        nu_ = math.sqrt(sum(x * x for x in u))
+        v = [x / nu_ for x in u]
+        v[0] += 1.0 if v[0] >= 0.0 else -1.0
+        vv = np.array(v)
+        H = np.eye(6) - (2.0 / float(vv @ vv)) * np.outer(vv, vv)
+        W6 = H[:, 1:]
         W = np.zeros((7, 5))
-        W[:6] = H[:, 1:]
-        Dl = D @ W
-        Dn = -(np.outer(Pi_inv[:, 1], Rw * (-sp * Dl[0]) + pi1 @ W)
-               + np.outer(Pi_inv[:, 2], Rw * (cp * Dl[0] + Dl[1]) + pi2 @ W))
-        return lam0, D, h, K, n0, W, Dl, Dn
+        W[:6] = W6
+        # ∂λ/∂τa and ∂n/∂τa as G (14x6) @ W6: long rows = W/Rw, lateral from the fixed wrench
+        # τ7 columns: [τs τ1 τ2 τ3 τ4 τp] = [FR CL CR RL RR FL]
+        gFL = [0.0, 0.0, 0.0, 0.0, 0.0, iR]
+        gFR = [iR, 0.0, 0.0, 0.0, 0.0, 0.0]
+        gF = [-(aFR * iR) / den, c * iR / den, -c * iR / den, c * iR / den, -c * iR / den, -(aFL * iR) / den]
+        gC = [-cp * gF[0] - ss * iR, -cp * gF[1], -cp * gF[2], -cp * gF[3], -cp * gF[4], -cp * gF[5] - sp * iR]
+        r1 = [-Rw * sp * x for x in gF]
+        r1[0] += cs
+        r1[1] += 1.0
+        r1[2] += 1.0
+        r1[3] += 1.0
+        r1[4] += 1.0
+        r1[5] += cp
+        r2 = [Rw * (cp * x + y) for x, y in zip(gF, gC)]
+        r2[0] += ss
+        r2[5] += sp
+        G = np.empty((14, 6))
+        G[:8] = [gF, gC, gFL, gFR, [0.0, iR, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, iR, 0.0, 0.0, 0.0],
+                 [0.0, 0.0, 0.0, iR, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, iR, 0.0]]
+        G[8:] = -(self._Pi12 @ np.array([r1, r2]))
+        DD = G @ W6
+        return lam0, h, K, n0, W, DD[:8], DD[8:]

@@ -38,8 +38,6 @@ import numpy as np
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate, null_space_basis
 from rovertrac.estimation import LN_MATRIX, TractionEstimator, lambda_to_wheels, normal_to_wheels, upsilon_t
 from rovertrac.measurement import Measurement
-from rovertrac.model.output import decoupling_matrix, drift_w
-from rovertrac.model.traction import q2_state_from_measurement
 from rovertrac.observer import ObserverState, disturbance_magnitude, observer_initial_state, observer_step
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL
@@ -90,6 +88,7 @@ class TractionConfig:
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or
         ``pd_sv_tol`` / ``Ko`` overrides."""
         top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko") if k in options}
+        options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
         f_arr = np.array(f_diag)
@@ -130,19 +129,20 @@ def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
     return out
 
 
-def _problem(cfg: TractionConfig, est: TractionEstimator, rt, tau_par: np.ndarray, varpi: float) -> AllocationProblem:
-    lam0, D, h, K, n0, W, Dl, Dn = est.evaluate(rt, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+def _problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par: np.ndarray, varpi: float) -> AllocationProblem:
+    lam0, h, K, n0, W, Dl, Dn = est.forces(s, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
     return AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, Dl=Dl, n0=n0, Dn=Dn, h=h, K=K, f_diag=cfg.f_array,
-                             delta_p=rt.delta_p, delta_s=rt.delta_s, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
+                             delta_p=s.dp, delta_s=s.ds, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
 
 
 def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, eta: np.ndarray,
                        tau_par7: np.ndarray, varpi: float = 0.0) -> AllocationProblem:
     """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,) and a rear lateral
     force ϖ [N] (what :func:`traction_step` solves; for tests and benchmarks)."""
-    est = cfg.estimator if cfg.estimator is not None else TractionEstimator.from_params(params)
+    est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
     tau_par = np.array(tau_par7, dtype=float).reshape(7)
-    return _problem(cfg, est, est.reduced(np.asarray(q, float), np.asarray(eta, float)), tau_par, float(varpi))
+    s = est.kinematics(float(q[2]), float(q[9]), float(eta[0]), float(eta[1]))
+    return _problem(cfg, est, s, tau_par, float(varpi))
 
 
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
@@ -153,47 +153,40 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     Parameters
     ----------
     params, cfg, tstate : parameters, configuration, state.
-    meas : the measurement (Q2 state: measured pose and yaw, wheel and steering angles/rates).
+    meas : the measurement. The Q2 terms need only the measured yaw θ, the port steering angle
+        δp and η = [ψ̇p, δ̇p] (positions and wheel angles enter no term).
     tau_par7 : (7,) [N m] τ∥ from the tracking law, τ7 order (Remark 5.8).
     dt : [s] control period (observer integration).
     e_dot, v : optional (2,) output error rate [m/s] and tracking input v (4.14) [m/s²]. With
         both given, the observer runs (6.3)-(6.5) literally. Without, it runs the same
         equations on the output itself: ė → ẏ = F η and v → u = w + F μ(τ∥) (3.22), which
-        gives the same d = ÿ − u; the two differ only in that the 1/Ko lag then acts on ÿ
+        estimates the same d = ÿ − u; the two differ only in that the 1/Ko lag then acts on ÿ
         instead of ë (identical when ÿd is constant).
 
     Returns
     -------
     (tau7 (7,) [N m], trec (dict, see module docstring), new TractionState)
     """
-    p = params
     tau_par = np.array(tau_par7, dtype=float).reshape(7)
-    est = cfg.estimator if cfg.estimator is not None else TractionEstimator.from_params(p)
-    q, eta = q2_state_from_measurement(meas)
-    rt = est.reduced(q, eta)
-    delta_p, delta_s = rt.delta_p, rt.delta_s
+    est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
+    e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])
+    s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1)
 
-    d_hat = np.zeros(2)
     varpi = 0.0
     guard = False
     new_obs = tstate.obs
     if cfg.observer:
-        g = p.geometry
-        half = g.c / g.Rw * rt.theta  # a Q1 point with θ = Rw/(2c)(ψ2 − ψ1) (3.41); F, w use θ, δp only
-        q1 = np.array([q[0], q[1], q[3], -half, half, q[8], delta_p])
-        F = decoupling_matrix(p, q1)  # (3.47)
         if e_dot is None or v is None:
-            mu = rt.Mr_inv @ (rt.Br @ tau_par - rt.Cr_eta)  # (5.20)
-            e_dot_o = F @ eta  # ẏ = F η (3.21)
-            v_o = drift_w(p, q1, eta) + F @ mu  # u = w + F μ (3.22)
+            mu0, mu1 = est.mu(s, tau_par)  # (5.20)
+            e_dot_o = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
+            v_o = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
         else:
-            e_dot_o, v_o = np.asarray(e_dot, float), np.asarray(v, float)
+            e_dot_o, v_o = e_dot, v
         d_hat, _, new_obs = observer_step(tstate.obs, e_dot_o, v_o, cfg.Ko, dt)  # (6.3)-(6.5)
-        jd3 = np.array([-math.sin(rt.theta), math.cos(rt.theta), -g.L0])  # Ĵd (4.45), planar part
-        Pd = F @ (rt.Mr_inv @ (rt.Nh[:3].T @ jd3))  # (6.9)
-        varpi, guard = disturbance_magnitude(Pd, d_hat, cfg.pd_sv_tol)  # (6.10), Remark 6.2
-
-    P = _problem(cfg, est, rt, tau_par, varpi)
+        varpi, guard = disturbance_magnitude(est.pd(s), d_hat, cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
+    else:
+        d_hat = np.zeros(2)
+    P = _problem(cfg, est, s, tau_par, varpi)
     tau_a, dec = allocate(P, cfg.allocator, cfg.options)
     tau_null = P.W @ tau_a
     tau7 = tau_par + tau_null  # (5.8)
@@ -213,7 +206,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         "h": P.h.copy(), "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
         "ratios": ratios, "ratios_wheels": ratios_to_wheels(ratios), "peak_ratio": float(np.max(np.abs(ratios))),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
-        "ranks": dict(dec.ranks),
+        "ranks": dict(dec.ranks or {}),
     }
     new_state = TractionState(obs=new_obs, d_hat=d_hat, varpi_hat=float(varpi), steps=tstate.steps + 1)
     return tau7, trec, new_state

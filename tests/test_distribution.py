@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from rovertrac import distribution as di
-from rovertrac.estimation import LN_MATRIX, TractionEstimator
+from rovertrac.estimation import LN_MATRIX
 from rovertrac.model import tracking as q1m
 from rovertrac.params import builtin
 from rovertrac.traction import TractionConfig, allocation_problem
@@ -30,12 +30,15 @@ def _state(rng, delta=None, accel_scale=1.0):
     eta = np.array([rng.uniform(0.1, 8.0), rng.uniform(-0.3, 0.3)])
     th = q1m.theta_of(P5, q1)
     q2 = np.array([q1[0], q1[1], th, q1[2], q1[3], q1[4], q1[3], q1[4], q1[5], q1[6]])
-    est = CFG.estimator
-    rt = est.reduced(q2, eta)
+    Mr, Cr_eta, Br = _reduced(q2, eta)
     uf = np.array([rng.uniform(-1.0, 3.0) * 40.0 * accel_scale, rng.uniform(-5.0, 5.0)])
-    Br = rt.Br
-    tau_par = Br.T @ np.linalg.solve(Br @ Br.T, uf + rt.Cr_eta * rng.uniform(0, 1))
+    tau_par = Br.T @ np.linalg.solve(Br @ Br.T, uf + Cr_eta * rng.uniform(0, 1))
     return q1, q2, eta, tau_par
+
+
+def _reduced(q2, eta):
+    est = CFG.estimator
+    return est.reduced_matrices(est.kinematics(q2[2], q2[9], eta[0], eta[1]))
 
 
 def _problem(q2, eta, tau_par, varpi=0.0):
@@ -59,7 +62,7 @@ def test_null_space_every_allocator(method, seed, straight):
         assert dec.mode == ("straight" if straight else "curve") or abs(q2[9]) < OPT.steer_threshold
     dtau = P.W @ x
     Br1 = q1m.q1_dynamics(P5, q1, eta, 7).Br
-    Br2 = CFG.estimator.reduced(q2, eta).Br
+    Br2 = _reduced(q2, eta)[2]
     tau = tau_par + dtau
     for Br in (Br1, Br2):
         assert np.max(np.abs(Br @ (tau - tau_par))) <= 1e-9 * (np.max(np.abs(Br)) * np.max(np.abs(tau)) + 1e-12)
@@ -85,7 +88,7 @@ def test_W_spans_printed_5_74_up_to_sign():
             cols[row, j] = 1.0
         q2 = np.zeros(10)
         q2[9] = d
-        Br = CFG.estimator.reduced(q2, np.zeros(2)).Br
+        Br = _reduced(q2, np.zeros(2))[2]
         assert np.max(np.abs(Br @ cols)) <= 1e-12
         printed = cols.copy()
         printed[0] *= -1.0
@@ -99,11 +102,10 @@ def _straight_accel_state(a_forward: float):
     """At rest-like straight motion (δ = 0, θ = 0), τ∥ for a forward acceleration a [m/s²]."""
     q2 = np.zeros(10)
     eta = np.array([2.0, 0.0])
-    rt = CFG.estimator.reduced(q2, eta)
+    Mr, Cr_eta, Br = _reduced(q2, eta)
     # μ for ẍ = a: ψ̈p = a / Rw (straight line, q̂̈ = N̂ μ)
     mu = np.array([a_forward / P5.geometry.Rw, 0.0])
-    uf = rt.Mr @ mu + rt.Cr_eta
-    Br = rt.Br
+    uf = Mr @ mu + Cr_eta
     tau_par = Br.T @ np.linalg.solve(Br @ Br.T, uf)
     return q2, eta, tau_par
 
@@ -205,6 +207,18 @@ def test_ql_has_rank_one():
         assert s[1] <= 1e-12 * s[0] and s[0] > 1.0
         x, dec = di.allocate_optimal(P, OPT)
         assert dec.ranks["Ql"] == 1
+
+
+def test_qf_is_isotropic():
+    """Qf (5.31) = (ff Φ D + ff Π − Ξf Df) W has all singular values 1/Rw (Dn W = 0 and
+    Df W = W/Rw): Assumption 5.5 holds exactly, and the normal equations are well conditioned."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        _, q2, eta, tau_par = _state(rng)
+        P = _problem(q2, eta, tau_par)
+        for xi in (np.ones(6), -np.ones(6), np.array([1.0, -1, 1, -1, 1, -1])):
+            _, Qf = di._straight_terms(P, xi)
+            np.testing.assert_allclose(np.linalg.svd(Qf, compute_uv=False), 1.0 / P5.geometry.Rw, rtol=1e-10)
 
 
 @given(seed=st.integers(0, 10**6), tmax=st.sampled_from([5.0, 15.0, 30.0]))

@@ -36,9 +36,7 @@ def test_static_loads(p, loads):
     assert n.sum() == pytest.approx(p.inertia.m_total * p.inertia.gu, rel=1e-12)
     # and through the estimator at rest
     est = es.TractionEstimator.from_params(p)
-    rt = est.reduced(np.zeros(10), np.zeros(2))
-    lam0, *_rest = est.evaluate(rt, np.zeros(7))
-    n0 = _rest[3]
+    lam0, _, _, n0, *_ = est.forces(est.kinematics(0.0, 0.0, 0.0, 0.0), np.zeros(7))
     np.testing.assert_allclose(lam0, 0.0, atol=1e-12)
     np.testing.assert_allclose(es.normal_to_wheels(n0), np.repeat(loads, 2), rtol=1e-9)
 
@@ -82,7 +80,7 @@ def test_normal_force_model_agrees_with_plane_fit():
 @given(seed=st.integers(0, 10**6), varpi=st.sampled_from([0.0, 55.0]))
 @settings(max_examples=40, deadline=None)
 def test_fast_path_equals_reference(seed, varpi):
-    """TractionEstimator (closed forms) == the matrix reference path, to rounding."""
+    """TractionEstimator (scalar closed forms, the hot path) == the matrix reference path."""
     p = P5
     q, eta, tau = _state(seed)
     d = q2m.q2_dynamics(p, q, eta)
@@ -95,16 +93,29 @@ def test_fast_path_equals_reference(seed, varpi):
     k, Phi, Pi = es.normal_force_terms(nfm, p, q[9], varpi)
     n = k + Phi @ lam + Pi @ tau
     est = es.TractionEstimator.from_params(p)
-    rt = est.reduced(q, eta)
-    lam0, Df, hf, Kf, n0, W, Dl, Dn = est.evaluate(rt, tau, varpi)
+    s = est.kinematics(q[2], q[9], eta[0], eta[1])
+    lam0, hf, Kf, n0, W, Dl, Dn = est.forces(s, tau, varpi)
+    Mr, Cr_eta, Br = est.reduced_matrices(s)
     scale = 1.0 + np.max(np.abs(lam))
     np.testing.assert_allclose(lam0, lam, atol=1e-10 * scale)
-    np.testing.assert_allclose(Df, D, atol=1e-11)
+    np.testing.assert_allclose(Cr_eta, d.Cr_eta, atol=1e-10 * (1 + np.max(np.abs(d.Cr_eta))))
+    np.testing.assert_allclose(W.T @ W, np.eye(5), atol=1e-12)
+    assert np.max(np.abs(Br @ W)) <= 1e-12
     np.testing.assert_allclose(hf, h, atol=1e-10 * (1 + np.max(np.abs(h))))
     np.testing.assert_allclose(Kf, K, atol=1e-12)
     np.testing.assert_allclose(n0, n, atol=1e-10 * scale)
-    np.testing.assert_allclose(rt.Mr, d.Mr, atol=1e-12)
-    np.testing.assert_allclose(rt.Br, d.Br, atol=1e-14)
+    np.testing.assert_allclose(Mr, d.Mr, atol=1e-12)
+    np.testing.assert_allclose(Br, d.Br, atol=1e-14)
+    # observer terms: μ (5.20) and Pd (6.9) against the matrix path
+    mu = np.linalg.solve(d.Mr, d.Br @ tau - d.Cr_eta + d.N.T @ fd)
+    np.testing.assert_allclose(est.mu(s, tau, varpi), mu, atol=1e-10 * (1 + np.max(np.abs(mu))))
+    from rovertrac.model.output import decoupling_matrix
+    from rovertrac.observer import disturbance_gain
+
+    half = p.geometry.c / p.geometry.Rw * q[2]
+    F = decoupling_matrix(p, np.array([q[0], q[1], q[3], -half, half, q[8], q[9]]))
+    Pd = disturbance_gain(F, d.Mr, d.N, es.disturbance_direction_q2(p, d))
+    np.testing.assert_allclose(est.pd(s), Pd, atol=1e-14)
     np.testing.assert_allclose(Dl, D @ W, atol=1e-12)
     np.testing.assert_allclose(Dn, (Phi @ D + Pi) @ W, atol=1e-12)
 
@@ -160,8 +171,7 @@ def test_null_space_torques_do_not_move_the_normal_forces():
     est = es.TractionEstimator.from_params(P5)
     for seed in range(30):
         q, eta, tau = _state(seed)
-        rt = est.reduced(q, eta)
-        _, _, _, K, _, W, Dl, Dn = est.evaluate(rt, tau)
+        _, _, K, _, W, Dl, Dn = est.forces(est.kinematics(q[2], q[9], eta[0], eta[1]), tau)
         assert np.max(np.abs(Dn)) <= 1e-12
         assert np.max(np.abs(K @ Dl)) <= 1e-11  # and the wrench is fixed
 
