@@ -11,6 +11,7 @@ parameter set:
 * :func:`observability_codistribution`: the differentials of the output (3.46) and of its Lie
   derivatives along the Q1 state-space fields (3.9), by central finite differences; its kernel
   is the unobservable distribution (Prop. 3.6: ψs, ψp and ψ1 + ψ2).
+* :func:`summary`: all of the above at random states of one parameter set, as a dict.
 * :func:`zero_dynamics_rhs`, :func:`zero_dynamics_jacobian`,
   :func:`straight_line_zero_dynamics_eigenvalues`, :func:`simulate_zero_dynamics`: the
   tracking-error zero dynamics (3.56) of the observable internal states ``z = [θ, δp]``:
@@ -44,6 +45,7 @@ __all__ = [
     "zero_dynamics_jacobian",
     "straight_line_zero_dynamics_eigenvalues",
     "simulate_zero_dynamics",
+    "summary",
 ]
 
 # independent velocities of the basis: ψ̇p and δ̇p (η of §3.4)
@@ -369,3 +371,42 @@ def simulate_zero_dynamics(
         Z[k + 1] = z
     return ts, Z
 
+
+
+def summary(p: RoverParams, n_states: int = 3, seed: int = 0, speed_mps: float = 1.0) -> dict:
+    """The §3.4 structure of parameter set ``p`` at ``n_states`` random states (deterministic in ``seed``).
+
+    Returns
+    -------
+    dict with ``closure_ranks`` (list of int; thesis 7), ``nonholonomic_constraints``
+    (9 − (11 − rank)), ``observability_ranks`` at moving states (thesis 6),
+    ``thesis_directions_unobservable`` (bool, Prop. 3.6), ``observability_rank_at_rest_drift``
+    (thesis 4), ``zero_dynamics_eig_forward`` / ``_backward`` [1/s] on a straight line at
+    ``±speed_mps`` (closed form ``-v/l``, ``-v/L``).
+    """
+    from rovertrac.model.tracking import inclusion
+
+    rng = np.random.default_rng(seed)
+    closure, obs, unobs = [], [], True
+    rest = None
+    for _ in range(n_states):
+        q = rng.uniform(-3.0, 3.0, size=NQ)
+        q[Q_DELTA_P] = rng.uniform(-0.6, 0.6)
+        eta = np.array([rng.uniform(1.0, 10.0), rng.uniform(-0.3, 0.3)])
+        closure.append(closure_rank(p, inclusion(p, q)).rank)
+        o = observability_codistribution(p, q, eta)
+        obs.append(o.rank)
+        unobs = unobs and o.annihilates(unobservable_directions_thesis())
+        if rest is None:
+            rest = observability_codistribution(p, q, np.zeros(2), include_inputs=False).rank
+    fwd = straight_line_zero_dynamics_eigenvalues(p, speed_mps)
+    bwd = straight_line_zero_dynamics_eigenvalues(p, -speed_mps)
+    return {
+        "closure_ranks": closure,
+        "nonholonomic_constraints": [9 - (NQ_HAT - r) for r in closure],
+        "observability_ranks": obs,
+        "thesis_directions_unobservable": bool(unobs),
+        "observability_rank_at_rest_drift": rest,
+        "zero_dynamics_eig_forward": sorted(fwd.real.tolist()),
+        "zero_dynamics_eig_backward": sorted(bwd.real.tolist()),
+    }

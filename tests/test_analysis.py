@@ -14,6 +14,7 @@ from rovertrac.analysis import (
     observability_codistribution,
     simulate_zero_dynamics,
     straight_line_zero_dynamics_eigenvalues,
+    summary,
     unobservable_directions_thesis,
     zero_dynamics_jacobian,
     zero_dynamics_rhs,
@@ -202,3 +203,21 @@ def test_backward_motion_turns_the_rover_around_fig_3_2():
     assert abs(abs(Zb[-1, 0]) - math.pi) < 0.05
     # steering straight again (δp ∈ T¹: the free zero dynamics may wind it through a full turn)
     assert abs(math.remainder(Zb[-1, 1], 2 * math.pi)) < 0.05
+
+
+def test_straight_line_eigenvalues_have_the_closed_form_on_a_changed_rover():
+    # Derivation (straight line along x at speed v, φ = θ + δp): the look-ahead point gives
+    # φ̇ = -(v/l) sin φ and θ̇ = (v/L) cos φ sin(φ - θ); linearised, eig = {-v/l, -v/L}.
+    p = P5.with_overrides({"geometry": {"l": 0.5, "L": 1.4, "c": 0.7}})
+    for v in (0.7, -0.7, 3.0):
+        eig = np.sort(straight_line_zero_dynamics_eigenvalues(p, v).real)
+        np.testing.assert_allclose(eig, np.sort([-v / 0.5, -v / 1.4]), rtol=1e-6)
+
+
+def test_summary_on_a_changed_parameter_set():
+    p = P5.with_overrides({"geometry": {"c": 0.7, "Rw": 0.25, "l": 0.8}})
+    s = summary(p, n_states=2, seed=5)
+    assert s["closure_ranks"] == [7, 7] and s["nonholonomic_constraints"] == [5, 5]
+    assert s["observability_ranks"] == [6, 6] and s["thesis_directions_unobservable"]
+    assert s["observability_rank_at_rest_drift"] == 4
+    assert max(s["zero_dynamics_eig_forward"]) < 0 < max(s["zero_dynamics_eig_backward"])
