@@ -195,21 +195,6 @@ def force_filter_description(plant: Any) -> str:
 # ---- the controller's Record ---------------------------------------------------------------
 
 _MAX_SIZE = 32  # larger arrays (matrices) are not logged per step
-# Record keys of rovertrac.controller / rovertrac.traction not logged (duplicates of other columns).
-_SKIP = frozenset({"t", "tau_wheels", "tau_steer", "tau7", "tau_par7", "lambda_wheels", "ratios_wheels",
-                   "n_hat_thesis", "decision", "killed", "ranks", "fallback", "mode"})
-
-
-def _thesis_to_wheels(x: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    """(wheels (6,), steer (2,) [FL, FR]) of a τ7 / τ8 vector, else None."""
-    from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
-
-    a = np.asarray(x, dtype=float).ravel()
-    if a.size == 7:
-        return a[TAU7_OF_WHEEL], np.array([a[6], 0.0])
-    if a.size == 8:
-        return a[TAU8_OF_WHEEL], np.array([a[7], a[1]])
-    return None
 
 
 def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
@@ -220,65 +205,131 @@ def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
     (6,) FL..RR and ``*_steer`` (2,) [FL, FR]); the thesis vectors are kept as
     ``tau_par_thesis`` / ``tau_null_thesis`` (for the null-space residual); the traction
     hook's dict is flattened (``lambda_hat``, ``n_hat``, ``d_hat``, ``h``, ``ratios``,
-    ``varpi_hat``...); its decision becomes ``alloc.mode``, ``alloc.killed`` (text, wheel names
-    joined by '+'), ``alloc.fallback`` (text), ``alloc.iterations``, ``alloc.cost``.
+    ``varpi_hat``, ``tau_a``...); its decision becomes ``alloc.mode``, ``alloc.killed`` (text,
+    wheel names joined by '+'), ``alloc.fallback`` (text), ``alloc.iterations``, ``alloc.cost``.
     Otherwise: numbers and arrays of up to 32 entries pass through, strings as text, nested
-    mappings/dataclasses become ``outer.inner``.
+    mappings/dataclasses become ``outer.inner``. (The Recorder uses the equivalent compiled
+    :func:`record_plan` on mappings; this generator is the reference and handles dataclasses.)
     """
     if record is None:
         return
-    if dataclasses.is_dataclass(record) and not isinstance(record, type):
-        items = [(f.name, getattr(record, f.name)) for f in dataclasses.fields(record)]
-    elif isinstance(record, Mapping):
-        items = list(record.items())
-    else:
-        return
-    keys = {k for k, _ in items}
-    thesis = not prefix and "tau_null" in keys and "tau_par" in keys
-    for k, v in items:
-        name = f"{prefix}{k}"
-        if v is None:
-            continue
-        if thesis and k in ("tau_par", "tau_null", "tau"):
-            split = _thesis_to_wheels(v)
-            if split is not None:
-                base = {"tau_par": "tau_par", "tau_null": "W_tau_a", "tau": "tau"}[k]
-                yield base, split[0]
-                yield f"{base}_steer", split[1]
-                if k != "tau":
-                    yield f"{k}_thesis", np.asarray(v, dtype=float)
+    if isinstance(record, Mapping):
+        for name, path, kind in record_plan(record, prefix):
+            try:
+                v = convert(fetch(record, path), kind)
+            except (KeyError, IndexError, TypeError):
                 continue
+            if v is not None:
+                yield name, v
+        return
+    if dataclasses.is_dataclass(record) and not isinstance(record, type):
+        yield from record_groups({f.name: getattr(record, f.name) for f in dataclasses.fields(record)}, prefix)
+
+
+def fetch(record: Any, path: tuple) -> Any:
+    for p in path:
+        record = record[p]
+    return record
+
+
+def convert(v: Any, kind: str) -> Any:
+    """Apply a :func:`record_plan` conversion to a fetched value (None: skip this step)."""
+    from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
+
+    if kind == "num":
+        return v
+    if v is None:
+        return "" if kind in ("str", "killed") else None
+    if kind == "str":
+        return str(v)
+    if kind == "killed":
+        return "+".join(str(x) for x in v)
+    if kind == "arr":
+        return np.asarray(v, dtype=float)
+    a = np.asarray(v, dtype=float)
+    if kind == "w7":
+        return a[TAU7_OF_WHEEL]
+    if kind == "w8":
+        return a[TAU8_OF_WHEEL]
+    if kind == "s7":
+        return np.array([a[6], 0.0])
+    if kind == "s8":
+        return np.array([a[7], a[1]])
+    raise ValueError(kind)
+
+
+def _kind_of(v: Any) -> str | None:
+    if isinstance(v, str):
+        return "str"
+    if isinstance(v, (bool, np.bool_, int, float, np.integer, np.floating)):
+        return "num"
+    if isinstance(v, np.ndarray):
+        return "num" if v.dtype.kind in "fiub" and 0 < v.size <= _MAX_SIZE else None
+    if isinstance(v, (list, tuple)):
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return None
+        return "arr" if 0 < arr.size <= _MAX_SIZE else None
+    return None
+
+
+_TRACTION_SKIP = frozenset({"tau7", "tau_par7", "tau_null", "tau_wheels", "tau_steer_p", "lambda_wheels",
+                            "ratios_wheels", "n_hat_thesis", "decision", "mode", "killed", "fallback", "ranks"})
+
+
+def record_plan(record: Mapping[str, Any], prefix: str = "") -> list[tuple[str, tuple, str]]:
+    """How to read a mapping Record every step: ``(name, key path, conversion)`` entries.
+
+    Built once from the first Record (and again whenever its keys change), so that the
+    per-step cost is a few dict lookups per entry (see :func:`record_groups` for the names).
+    """
+    plan: list[tuple[str, tuple, str]] = []
+    thesis = not prefix and "tau_null" in record and "tau_par" in record
+    for k, v in record.items():
+        name = f"{prefix}{k}"
+        if thesis and k in ("tau_par", "tau_null", "tau"):
+            n = np.asarray(v).size
+            if n in (7, 8):
+                base = {"tau_par": "tau_par", "tau_null": "W_tau_a", "tau": "tau"}[k]
+                plan.append((base, (k,), f"w{n}"))
+                plan.append((f"{base}_steer", (k,), f"s{n}"))
+                if k != "tau":
+                    plan.append((f"{k}_thesis", (k,), "arr"))
+                continue
+        if thesis and k in ("t", "tau_wheels", "tau_steer"):
+            continue  # duplicates of the loop's own columns
         if k == "traction" and isinstance(v, Mapping) and not prefix:
             dec = v.get("decision")
             if isinstance(dec, Mapping):
-                yield "alloc.mode", str(dec.get("mode", ""))
-                yield "alloc.killed", "+".join(str(x) for x in dec.get("killed", ()) or ())
-                yield "alloc.fallback", "" if dec.get("fallback") is None else str(dec.get("fallback"))
-                for kk in ("iterations", "cost"):
-                    if isinstance(dec.get(kk), (int, float)):
-                        yield f"alloc.{kk}", float(dec[kk])
-            yield from record_groups({kk: vv for kk, vv in v.items() if kk not in _SKIP}, prefix="")
+                plan += [("alloc.mode", ("traction", "decision", "mode"), "str"),
+                         ("alloc.killed", ("traction", "decision", "killed"), "killed"),
+                         ("alloc.fallback", ("traction", "decision", "fallback"), "str")]
+                plan += [(f"alloc.{kk}", ("traction", "decision", kk), "num") for kk in ("iterations", "cost")
+                         if isinstance(dec.get(kk), (int, float))]
+            for kk, vv in v.items():
+                kind = None if kk in _TRACTION_SKIP else _kind_of(vv)
+                if kind is not None:
+                    plan.append((kk, ("traction", kk), kind))
             continue
-        if not prefix and thesis and k in _SKIP:
+        if isinstance(v, Mapping) or (dataclasses.is_dataclass(v) and not isinstance(v, type)):
+            sub = v if isinstance(v, Mapping) else {f.name: getattr(v, f.name) for f in dataclasses.fields(v)}
+            if isinstance(v, Mapping):
+                plan += [(n2, (k, *p2), kd) for n2, p2, kd in record_plan(sub, prefix=f"{name}.")]
             continue
-        if isinstance(v, str):
-            yield name, v
-        elif isinstance(v, (bool, np.bool_)):
-            yield name, float(v)
-        elif isinstance(v, (int, float, np.integer, np.floating)):
-            yield name, float(v)
-        elif isinstance(v, np.ndarray):
-            if v.dtype.kind in "fiub" and 0 < v.size <= _MAX_SIZE:
-                yield name, v
-        elif isinstance(v, (list, tuple)):
-            try:
-                arr = np.asarray(v, dtype=float)
-            except (TypeError, ValueError):
-                continue
-            if 0 < arr.size <= _MAX_SIZE:
-                yield name, arr
-        elif isinstance(v, Mapping) or (dataclasses.is_dataclass(v) and not isinstance(v, type)):
-            yield from record_groups(v, prefix=f"{name}.")
+        kind = _kind_of(v)
+        if kind is not None:
+            plan.append((name, (k,), kind))
+    return plan
+
+
+def record_signature(record: Any) -> Any:
+    """Cheap key signature of a mapping Record: the plan is rebuilt when it changes."""
+    tr = record.get("traction")
+    if isinstance(tr, Mapping):
+        dec = tr.get("decision")
+        return (tuple(record), tuple(tr), tuple(dec) if isinstance(dec, Mapping) else None)
+    return tuple(record)
 
 
 def nullspace_residual(params: RoverParams, q_rows: np.ndarray, tau_null_rows: np.ndarray) -> np.ndarray:

@@ -153,8 +153,10 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         Objects satisfying the plant and controller contracts (docs/architecture.md). By
         default they are built from the scenario by :mod:`sil.adapters`.
     timers : dict or None
-        If given, filled with the wall time [s] spent in ``physics``, ``controller`` and
-        ``logging`` (for ``tools/bench_sil.py``).
+        If given, filled with the wall time [s] spent in ``physics`` (plant steps and sensor
+        reads), ``truth`` (the plant's truth readout), ``controller``, ``logging`` (buffer
+        appends), ``writing`` (the output files) and ``wall`` (the loop), plus step counts
+        (for ``tools/bench_sil.py``).
 
     Returns
     -------
@@ -181,7 +183,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
     fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
                   if sim.inject_nan_at_s is not None else None)
-    t_phys = t_ctrl = t_log = 0.0
+    t_phys = t_ctrl = t_log = t_truth = 0.0
     perf = time.perf_counter
     status, reason = "ok", ""
     wall0 = perf()
@@ -200,10 +202,12 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
                 tau_w = np.full(6, np.nan)
             c1 = perf()
             truth = plant.truth()
-            recorder.append(meas, out, truth, tau_w, tau_s)
             c2 = perf()
+            recorder.append(meas, out, truth, tau_w, tau_s)
+            c3 = perf()
             t_ctrl += c1 - c0
-            t_log += c2 - c1
+            t_truth += c2 - c1
+            t_log += c3 - c2
             bad = recorder.check_last(sim.max_error_m)
             if bad:
                 status, reason = "diverged", f"t={meas.t:.4f} s: {bad}"
@@ -244,7 +248,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         write_outputs(out_dir, scenario, cols, summary, recording=record_on, plant=plant)
         t_write = perf() - l0
     if timers is not None:
-        timers.update(physics=t_phys, controller=t_ctrl, logging=t_log, writing=t_write, wall=wall,
+        timers.update(physics=t_phys, truth=t_truth, controller=t_ctrl, logging=t_log, writing=t_write, wall=wall,
                       control_steps=float(recorder.n), physics_steps=float(max(recorder.n - 1, 0) * k_phys))
     if pending is not None:
         raise pending

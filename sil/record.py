@@ -75,6 +75,13 @@ class Recorder:
         self._lab: dict[str, tuple[str, ...]] = {}
         self._txt: dict[str, list[str]] = {}
         self._groups = adapters.record_groups
+        self._plan_of = adapters.record_plan
+        self._signature = adapters.record_signature
+        self._convert = adapters.convert
+        self._fetch = adapters.fetch
+        self._fast: list | None = None
+        self._sig: Any = None
+        self._plan: list[tuple[str, tuple, str, str]] = []
         self._fixed = (
             ("t", 1), ("meas.base_xy", 2), ("meas.yaw", 1), ("meas.base_vel", 2), ("meas.yaw_rate", 1),
             ("meas.wheel_rate", 6), ("meas.steer", 2), ("truth.base", 4), ("truth.force", 18), ("truth.force_f", 18),
@@ -110,21 +117,59 @@ class Recorder:
         num["truth.contact"][i] = truth.in_contact
         num["cmd.tau_wheels"][i] = tau_wheels
         num["cmd.tau_steer"][i] = tau_steer
-        for name, val in self._groups(getattr(out, "record", None)):
-            key = "ctrl." + name
-            if isinstance(val, str):
-                col = self._txt.get(key)
-                if col is None:
-                    col = self._txt[key] = [""] * self.capacity
-                col[i] = val
-                continue
-            buf = num.get(key)
-            if buf is None:
-                arr = np.atleast_1d(np.asarray(val, dtype=float)).ravel()
-                buf = num[key] = np.full((self.capacity, arr.size), np.nan)
-                self._lab[key] = _labels(name, arr.size)
-            buf[i] = val
+        rec = getattr(out, "record", None)
+        if isinstance(rec, Mapping):
+            sig = self._signature(rec)
+            if sig != self._sig:
+                self._sig, self._plan = sig, self._compile(rec)
+                self._fast = None
+            if self._fast is None:  # first step of a plan: create the buffers, then go fast
+                for key, path, kind, lab in self._plan:
+                    try:
+                        self._store(key, self._convert(self._fetch(rec, path), kind), i, lab)
+                    except (KeyError, IndexError, TypeError):
+                        continue
+                self._fast = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
+                              for key, path, kind, _ in self._plan]
+            else:
+                conv = self._convert
+                for buf, txt, path, kind in self._fast:
+                    try:
+                        v = rec
+                        for p in path:
+                            v = v[p]
+                        if kind is not None:
+                            v = conv(v, kind)
+                        if buf is not None:
+                            buf[i] = v
+                        elif txt is not None:
+                            txt[i] = v
+                    except (KeyError, IndexError, TypeError, ValueError):
+                        continue
+        else:
+            for name, val in self._groups(rec):
+                self._store("ctrl." + name, val, i, name)
         self.n = i + 1
+
+    def _store(self, key: str, val: Any, i: int, name: str) -> None:
+        if isinstance(val, str):
+            col = self._txt.get(key)
+            if col is None:
+                col = self._txt[key] = [""] * self.capacity
+            col[i] = val
+            return
+        buf = self._num.get(key)
+        if buf is None:
+            arr = np.atleast_1d(np.asarray(val, dtype=float)).ravel()
+            buf = self._num[key] = np.full((self.capacity, arr.size), np.nan)
+            self._lab[key] = _labels(name, arr.size)
+        try:
+            buf[i] = val
+        except (ValueError, TypeError):  # a value whose size changed: leave the row NaN
+            pass
+
+    def _compile(self, rec: Mapping[str, Any]) -> list[tuple[str, tuple, str, str]]:
+        return [("ctrl." + name, path, kind, name) for name, path, kind in self._plan_of(rec)]
 
     def check_last(self, max_error_m: float) -> str:
         """Reason string if the last row shows divergence (non-finite truth or a runaway error), else ''."""
