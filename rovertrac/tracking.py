@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple, Sequence
+from typing import Literal, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -187,11 +187,9 @@ def det_BLf12(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray
 # ---- the laws ------------------------------------------------------------------------------
 
 
-class LawState(NamedTuple):
-    """Integral terms of a tracking law at the current sample time (immutable).
-
-    A NamedTuple rather than a frozen dataclass: it is rebuilt every control step and a tuple
-    is several times cheaper to create.
+@dataclass(frozen=True, slots=True)
+class LawState:
+    """Integral terms of a tracking law at the current sample time (frozen).
 
     Attributes
     ----------
