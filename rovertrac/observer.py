@@ -22,24 +22,29 @@ lag but passes more measurement noise of ė into d̂ (d̂ ≈ ë filtered at Ko 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ObserverState", "observer_initial_state", "observer_step", "disturbance_gain", "disturbance_magnitude"]
+__all__ = ["ObserverState", "observer_initial_state", "observer_step", "observer_step_filtered", "disturbance_gain",
+           "disturbance_magnitude"]
 
 
 @dataclass(frozen=True)
 class ObserverState:
-    """e2_dot : (2,) ė2 of the auxiliary double integrator (6.3) [m/s]; started : bool."""
+    """e2_dot : (2,) ė2 of the auxiliary double integrator (6.3) [m/s];
+    u_filt : (2,) the input filtered by the same lag (only :func:`observer_step_filtered`);
+    started : bool."""
 
     e2_dot: np.ndarray
     started: bool = False
+    u_filt: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
-        a = np.array(self.e2_dot, dtype=float).reshape(2)
-        a.setflags(write=False)
-        object.__setattr__(self, "e2_dot", a)
+        for name in ("e2_dot", "u_filt"):
+            a = np.array(getattr(self, name), dtype=float).reshape(2)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
 
 
 def observer_initial_state() -> ObserverState:
@@ -70,6 +75,30 @@ def observer_step(state: ObserverState, e_dot: np.ndarray, v: np.ndarray, Ko: fl
     ho = Ko * (e_dot - e2)  # (6.4)
     d_hat = ho - v  # (6.5)
     return d_hat, ho, ObserverState(e2 + dt * ho, True)  # (6.3): ë2 = ho
+
+
+def observer_step_filtered(state: ObserverState, y_dot, u, Ko: float, dt: float) -> tuple[np.ndarray, ObserverState]:
+    """The observer of Fig. 6.1 on the output itself, with the input lagged like ho.
+
+    ÿ = u + d (3.22) with d the same lumped disturbance as in (6.2) (ë = v + d, v = u − ÿd).
+    ho = Ko (ẏ − ẏ2), ẏ̇2 = ho (6.3)-(6.4) make ho the first-order lag (bandwidth Ko) of ÿ;
+    subtracting the *same* lag of u gives d̂ = lag(ÿ − u) = lag(d) exactly. Departure from
+    (6.5) (d̂ = ho − v): there the neglected Ko⁻¹ ḣo acts on ë, small when tracking; on the
+    output it would act on ÿ, which rotates with the heading in a turn and biases d̂ by about
+    |ÿ| θ̇ / Ko (tests/test_observer.py::test_output_form_needs_the_lagged_input).
+
+    Parameters: y_dot (2,) [m/s] measured output rate; u (2,) [m/s²] applied input; Ko [1/s];
+    dt [s]. Returns (d̂ (2,) [m/s²], new state).
+    """
+    y_dot = np.asarray(y_dot, float).reshape(2)
+    u = np.asarray(u, float).reshape(2)
+    if state.started:
+        z, uf = state.e2_dot, state.u_filt
+    else:
+        z, uf = y_dot - u / Ko, u  # start at d̂ = 0
+    ho = Ko * (y_dot - z)  # (6.4)
+    d_hat = ho - uf
+    return d_hat, ObserverState(z + dt * ho, True, uf + (dt * Ko) * (u - uf))  # (6.3) and the input lag
 
 
 def disturbance_gain(F: np.ndarray, Mr: np.ndarray, N: np.ndarray, jd_q: np.ndarray) -> np.ndarray:

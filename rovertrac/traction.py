@@ -38,7 +38,8 @@ import numpy as np
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate, null_space_basis
 from rovertrac.estimation import LN_MATRIX, TractionEstimator, lambda_to_wheels, normal_to_wheels, upsilon_t
 from rovertrac.measurement import Measurement
-from rovertrac.observer import ObserverState, disturbance_magnitude, observer_initial_state, observer_step
+from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
+                                observer_step_filtered)
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL
 
@@ -159,9 +160,9 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     dt : [s] control period (observer integration).
     e_dot, v : optional (2,) output error rate [m/s] and tracking input v (4.14) [m/s²]. With
         both given, the observer runs (6.3)-(6.5) literally. Without, it runs the same
-        equations on the output itself: ė → ẏ = F η and v → u = w + F μ(τ∥) (3.22), which
-        estimates the same d = ÿ − u; the two differ only in that the 1/Ko lag then acts on ÿ
-        instead of ë (identical when ÿd is constant).
+        auxiliary system on the output itself (ẏ = F η, u = w + F μ(τ∥) (3.22)) and subtracts
+        the equally lagged u (:func:`rovertrac.observer.observer_step_filtered`): the same d,
+        without the bias a turning ÿ would put into (6.5).
 
     Returns
     -------
@@ -178,11 +179,11 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if cfg.observer:
         if e_dot is None or v is None:
             mu0, mu1 = est.mu(s, tau_par)  # (5.20)
-            e_dot_o = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
-            v_o = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
+            y_dot = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
+            u = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
+            d_hat, new_obs = observer_step_filtered(tstate.obs, y_dot, u, cfg.Ko, dt)
         else:
-            e_dot_o, v_o = e_dot, v
-        d_hat, _, new_obs = observer_step(tstate.obs, e_dot_o, v_o, cfg.Ko, dt)  # (6.3)-(6.5)
+            d_hat, _, new_obs = observer_step(tstate.obs, e_dot, v, cfg.Ko, dt)  # (6.3)-(6.5)
         varpi, guard = disturbance_magnitude(est.pd(s), d_hat, cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
     else:
         d_hat = np.zeros(2)
