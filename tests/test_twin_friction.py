@@ -176,3 +176,40 @@ def test_slip_velocity_of_spinning_wheels_is_v_minus_omega_r():
     assert c.sum() >= 2
     assert np.allclose(tr.slip_vel[c, 0], expect[c], atol=2e-3)
     assert np.all(tr.slip_vel[~c] == 0.0)
+
+
+def test_fused_c_step_is_bitwise_mj_step_when_nothing_is_edited():
+    """The C step1 with the edit inlined before the constraint build (one build instead of two) is
+    MuJoCo's own mj_step1 bit for bit when it edits nothing, and the unfused path when it edits."""
+    import mujoco
+
+    from sil.twin import cstep
+
+    lib = cstep.load()
+    if lib is None:
+        pytest.skip("no C compiler: the Python override is used")
+
+    def run(mode):
+        tw = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="python")
+        m, d = tw.model, tw.data
+        if mode != "mj_step":
+            edit, fused = mode
+            tc = dict(sens_adr=np.zeros(6, int), force=np.zeros((6, 3)), ring=np.zeros((1, 6, 3)), ring_sum=np.zeros((6, 3)),
+                      ring_state=np.zeros(2, np.int32), ring_n=0, root=0, flat=1)
+            c = cstep.COverride(lib, tw.override, m, d, tc, edit=edit, fused=fused)
+            assert c.fused == fused
+        d.ctrl[:6] = 10.0
+        d.ctrl[6] = 5.0
+        for _ in range(300):
+            if mode == "mj_step":
+                mujoco.mj_step(m, d)
+            else:
+                c.step(1)
+        return d.qpos.copy()
+
+    ref = run("mj_step")
+    assert np.array_equal(run((False, True)), ref)
+    assert np.array_equal(run((False, False)), ref)
+    edited = run((True, True))
+    assert np.array_equal(edited, run((True, False)))
+    assert not np.array_equal(edited, ref)

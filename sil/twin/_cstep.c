@@ -19,6 +19,8 @@ typedef struct {
   double* wheel_normal;     /* (nw, 3) out: mean normal toward the wheel (if track_normals) */
   double mu_tiny;
   int nw, box, npatch, track_normals;
+  int edit;   /* 0: leave contacts alone (for the bitwise test against mj_step) */
+  int fused;  /* 1: edit inside step1 (one constraint build); 0: edit after step1 and rebuild */
 } rt_override_t;
 
 static void cross(const double* a, const double* b, double* c) {
@@ -29,6 +31,7 @@ static void cross(const double* a, const double* b, double* c) {
 
 int rt_override(const mjModel* m, mjData* d, const rt_override_t* o) {
   int edited = 0;
+  if (!o->edit) return 0;
   double acc[64 * 3];
   int nw = o->nw < 64 ? o->nw : 64;
   if (o->track_normals) for (int i = 0; i < 3 * nw; i++) acc[i] = 0;
@@ -157,12 +160,46 @@ static void record(const mjData* d, const rt_override_t* o, const rt_truth_t* t)
   }
 }
 
+/* mj_step1 of MuJoCo 4.0.1 with the contact edit between collision and the constraint build
+   (mj_fwdPosition inlined). Valid without sleeping and without a thread pool (checked by the
+   caller, cstep.py); tests/test_twin_friction.py checks it is bitwise mj_step with edit = 0. */
+static void step1_fused(const mjModel* m, mjData* d, const rt_override_t* o) {
+  mj_checkPos(m, d);
+  mj_checkVel(m, d);
+  d->flg_energypos = 0;
+  mj_fwdKinematics(m, d);
+  mj_makeM(m, d);
+  mj_factorM(m, d);
+  mj_collision(m, d);
+  rt_override(m, d, o);
+  mj_makeConstraint(m, d);
+  mj_island(m, d);
+  mj_transmission(m, d);
+  mj_projectConstraint(m, d);
+  mj_sensorPos(m, d);
+  if (!d->flg_energypos) {
+    if (mjENABLED(mjENBL_ENERGY)) mj_energyPos(m, d);
+    else d->energy[0] = d->energy[1] = 0;
+  }
+  mj_fwdVelocity(m, d);
+  mj_sensorVel(m, d);
+  if (mjENABLED(mjENBL_ENERGY) && !d->flg_energyvel) mj_energyVel(m, d);
+}
+
+static void step1_edit(const mjModel* m, mjData* d, const rt_override_t* o) {
+  if (o->fused) {
+    step1_fused(m, d, o);
+  } else {
+    mj_step1(m, d);
+    if (rt_override(m, d, o)) rebuild(m, d);
+  }
+}
+
 /* nstep physics steps with the override; ctrl and applied forces are held. With t != NULL the
    per-wheel force of every step is recorded (and pushed into the moving-average ring). */
 void rt_step(const mjModel* m, mjData* d, const rt_override_t* o, const rt_truth_t* t, int nstep) {
   for (int k = 0; k < nstep; k++) {
-    mj_step1(m, d);
-    if (rt_override(m, d, o)) rebuild(m, d);
+    step1_edit(m, d, o);
     mj_step2(m, d);
     if (t) record(d, o, t);
   }
@@ -173,8 +210,7 @@ void rt_record(const mjData* d, const rt_override_t* o, const rt_truth_t* t) { r
 
 /* Forward pass with the override (readouts match what a step uses), no integration. */
 void rt_forward(const mjModel* m, mjData* d, const rt_override_t* o) {
-  mj_step1(m, d);
-  if (rt_override(m, d, o)) rebuild(m, d);
+  step1_edit(m, d, o);
   mj_fwdActuation(m, d);
   mj_fwdAcceleration(m, d);
   mj_fwdConstraint(m, d);

@@ -29,7 +29,8 @@ class _Struct(ctypes.Structure):
     _fields_ = [("geom_wheel", ctypes.c_void_p), ("geom_sign", ctypes.c_void_p), ("wheel_body", ctypes.c_void_p),
                 ("mu_long", ctypes.c_void_p), ("mu_lat", ctypes.c_void_p), ("patches", ctypes.c_void_p),
                 ("wheel_normal", ctypes.c_void_p), ("mu_tiny", ctypes.c_double), ("nw", ctypes.c_int),
-                ("box", ctypes.c_int), ("npatch", ctypes.c_int), ("track_normals", ctypes.c_int)]
+                ("box", ctypes.c_int), ("npatch", ctypes.c_int), ("track_normals", ctypes.c_int),
+                ("edit", ctypes.c_int), ("fused", ctypes.c_int)]
 
 
 class _Truth(ctypes.Structure):
@@ -91,7 +92,8 @@ def _lib():
 class COverride:
     """The C twin of :class:`sil.twin.override.ContactOverride` for one (model, data) pair."""
 
-    def __init__(self, lib, py_override, m: mujoco.MjModel, d: mujoco.MjData, truth: dict) -> None:
+    def __init__(self, lib, py_override, m: mujoco.MjModel, d: mujoco.MjData, truth: dict,
+                 edit: bool = True, fused: bool | None = None) -> None:
         o = py_override
         self._lib = lib
         self._keep = [np.ascontiguousarray(o.geom_wheel, dtype=np.int32), np.ascontiguousarray(o.geom_sign, dtype=float),
@@ -100,8 +102,11 @@ class COverride:
         self.wheel_normal = o.wheel_normal  # shared (nw, 3) float64 array, written by C
         from sil.twin.override import MU_TINY
 
+        # the fused step1 (edit before the single constraint build) needs no sleeping, no thread pool
+        can_fuse = not (int(m.opt.enableflags) & int(mujoco.mjtEnableBit.mjENBL_SLEEP)) and not d.threadpool
+        self.fused = can_fuse if fused is None else (bool(fused) and can_fuse)
         self._s = _Struct(*(a.ctypes.data for a in self._keep), o.wheel_normal.ctypes.data, MU_TINY, len(self._keep[2]),
-                          int(o.box), int(self._keep[5].shape[0]), int(o.track_normals))
+                          int(o.box), int(self._keep[5].shape[0]), int(o.track_normals), int(edit), int(self.fused))
         self._ps = ctypes.addressof(self._s)
         self._m, self._d = m, d
         self._pm, self._pd = m._address, d._address

@@ -98,6 +98,7 @@ class Twin:
                          ring_n=self._filter_n, root=self._root, flat=int(self._flat))
         if backend not in ("auto", "c", "python"):
             raise ValueError(f"backend must be auto, c or python, got {backend!r}")
+        self._has_external = self.settings.rolling_resistance > 0 or self.settings.rear_lateral_force_N != 0.0
         self._c = None
         if backend != "python":
             from sil.twin import cstep
@@ -109,6 +110,12 @@ class Twin:
                 self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg)
         self.backend = "c" if self._c is not None else "python"
         self._rng = np.random.default_rng(self.settings.seed)
+        self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
+        self._qpos = self._d.qpos
+        self._nu = int(self._m.nu)
+        self._port_only = self.settings.steer_actuation == "port"
+        self._delay_n = self.settings.delay_steps
+        self._steer_fl_q = int(self._steer_q[0])
         self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
         if self.settings.rear_lateral_force_N:
             self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
@@ -174,16 +181,19 @@ class Twin:
             raise ValueError(f"tau_wheels must be (6,) and tau_steer (2,), got {tw.shape} and {ts.shape}")
         if not math.isfinite(float(tw.sum() + ts.sum())):
             raise ValueError("torques must be finite")
-        if self.settings.steer_actuation == "port" and ts[1] != 0.0:
+        if self._port_only and ts[1] != 0.0:
             raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
-        u = np.concatenate([tw, ts])
-        if self.settings.delay_steps:
-            self._delay.append(u)
-            u = self._delay.popleft()
         m, d = self._m, self._d
-        d.ctrl[:] = u[: m.nu]
+        if self._delay_n:
+            self._delay.append(np.concatenate([tw, ts]))
+            u = self._delay.popleft()
+            self._ctrl[:] = u[: self._nu]
+        else:
+            self._ctrl[:6] = tw
+            self._ctrl[6:] = ts[: self._nu - 6]
         self._refit_ackermann()
-        self._apply_external()
+        if self._has_external:
+            self._apply_external()
         self._truth_t = float(d.time)
         if self._c is not None:
             self._c.step(1, self._per_step_truth)
@@ -260,6 +270,7 @@ class Twin:
         if f.shape != (6, 3) or not np.all(np.isfinite(f)):
             raise ValueError("force_wheel must be a finite (6, 3) array")
         self._ext_force = f
+        self._has_external = True
 
     def ackermann_residual(self) -> float:
         """[rad] δs - fA(δp) (3.34) at the current state."""
@@ -284,7 +295,7 @@ class Twin:
     def _refit_ackermann(self) -> None:
         # The equality holds δs = Σ a_k δp^k; refit the quartic to fA (3.34) on a small window
         # around the current δp, so the residual of the polynomial is ~1e-10 rad.
-        dp = float(self._d.qpos[self._steer_q[0]])
+        dp = float(self._qpos[self._steer_fl_q])
         if abs(dp - self._ack_center) < ACKERMANN_REFIT_STEP:
             return
         self._ack_center = dp
@@ -341,6 +352,7 @@ class Twin:
             w = d.qvel[self._spin_v]
             d.qfrc_applied[self._spin_v] = -rr * n * self.params.geometry.Rw * np.tanh(w / ROLLING_OMEGA0)
         if not ext.any():
+            d.xfrc_applied[self._wheel_body] = 0.0
             return
         axes = self._wheel_axes()
         fw = np.einsum("wij,wi->wj", axes, ext)  # world force
