@@ -307,3 +307,16 @@ def test_ors_rejects_matched_disturbance_and_opid_does_not_as_well(d, w, ph):
     k_reach = int(np.argmax(inside))
     assert inside[k_reach] and t[k_reach] < 2.0
     assert np.all(inside[k_reach:])
+
+
+def test_nominal_closed_loop_through_step_converges_by_tf():
+    # ë = v_eq (3.24) with e = y - y_d driven by TrackingLaw.step itself (sign conventions and
+    # the integral update end to end): the §4.5.1 error [0, 0.5] m is below 1 % of e0 at tf
+    # with the Remark 4.4 start, as the matrix-exponential solution of (4.25) predicts.
+    law = TrackingLaw.from_params(P4, "opid")
+    t, e, _ = _simulate(law, np.eye(2), lambda t: np.zeros(2), T=P4.control.tf, dt=1e-3)
+    assert np.abs(e[-1]).max() < 0.01 * 0.5
+    # without the Remark 4.4 term the slow mode (≈ -K_I) is excited: e(tf) is several % of e0
+    plain = TrackingLaw.from_params(P4, "opid", start_on_manifold=False)
+    _, e2, _ = _simulate(plain, np.eye(2), lambda t: np.zeros(2), T=P4.control.tf, dt=1e-3)
+    assert np.abs(e2[-1]).max() > 0.03 * 0.5
