@@ -173,3 +173,18 @@ def test_heightfield_loads_carry_the_weight(tmp_path, terrain):
     n = tw.truth().force_wheel_filtered[:, 2]
     assert n.sum() == pytest.approx(p.inertia.m_total * p.inertia.gu, rel=1e-3)
     assert np.all(n > 150.0)
+
+
+def test_ground_height_matches_the_procedural_terrain_and_reset_starts_above_it():
+    spec = TerrainSpec(kind="heightfield", seed=4, flat_radius_m=0.0, amplitude_m=0.08)
+    tw = Twin(settings=TwinSettings(terrain=spec, initial_qhat=(3.0, -2.0) + (0.0,) * 9))
+    h = mjcf.procedural_heights(4, 65, 0.25, 0.08, 0.0)
+    # grid node (row 40, col 52) lies at x = -8 + 52 * 0.25, y = -8 + 40 * 0.25
+    assert tw.ground_height(-8 + 52 * 0.25, -8 + 40 * 0.25) == pytest.approx(h[40, 52], abs=1e-6)
+    m, d = tw.model, tw.data
+    lowest = min(d.xpos[m.body(f"{w}_wheel").id][2] - tw.ground_height(*d.xpos[m.body(f"{w}_wheel").id][:2]) for w in WHEELS)
+    assert lowest >= tw.params.geometry.Rw - 1e-9
+    for _ in range(1500):
+        tw.step(Z6, Z2)
+    assert all(int(w.number) == 0 for w in d.warning)
+    assert tw.truth().force_wheel_filtered[:, 2].sum() > 0.9 * 840 * 1.632 * 0.9

@@ -155,6 +155,11 @@ class Twin:
             d.qpos[self._steer_q] = q[[10, 4]]
             if q[4] == 0.0 and q[10] != 0.0:
                 d.qpos[self._steer_q[1]] = ackermann(self.params, float(q[10]))[0]
+        if not self._flat:  # start above the terrain: lift the chassis by the highest ground under a wheel
+            mujoco.mj_kinematics(m, d)
+            xy = d.xpos[self._wheel_body][:, :2]
+            h = max(self.ground_height(float(x), float(y)) for x, y in xy)
+            d.qpos[2] += max(h, 0.0) + (1e-3 if h > 0 else 0.0)
         self._ack_center = math.inf
         self._refit_ackermann()
         self._delay = deque(np.zeros(8) for _ in range(self.settings.delay_steps))
@@ -271,6 +276,25 @@ class Twin:
             raise ValueError("force_wheel must be a finite (6, 3) array")
         self._ext_force = f
         self._has_external = True
+
+    def ground_height(self, x: float, y: float) -> float:
+        """[m] terrain height at world (x, y): 0 on a plane, bilinear in the heightfield otherwise."""
+        if self._flat:
+            return 0.0
+        m = self._m
+        g = m.geom("terrain").id
+        h = int(m.geom_dataid[g])
+        nr, nc = int(m.hfield_nrow[h]), int(m.hfield_ncol[h])
+        sx, sy, sz, _ = m.hfield_size[h]
+        adr = int(m.hfield_adr[h])
+        z = m.hfield_data[adr:adr + nr * nc].reshape(nr, nc)
+        px, py = x - m.geom_pos[g][0], y - m.geom_pos[g][1]
+        fc = np.clip((px + sx) / (2 * sx) * (nc - 1), 0, nc - 1)
+        fr = np.clip((py + sy) / (2 * sy) * (nr - 1), 0, nr - 1)
+        c0, r0 = min(int(fc), nc - 2), min(int(fr), nr - 2)
+        a, b = fc - c0, fr - r0
+        v = (1 - a) * (1 - b) * z[r0, c0] + a * (1 - b) * z[r0, c0 + 1] + (1 - a) * b * z[r0 + 1, c0] + a * b * z[r0 + 1, c0 + 1]
+        return float(v * sz + m.geom_pos[g][2])
 
     def ackermann_residual(self) -> float:
         """[rad] δs - fA(δp) (3.34) at the current state."""
