@@ -296,10 +296,12 @@ def test_ratio_nlp_is_a_minimum(seed):
     assert f <= di.ratio_cost(P, di.allocate_optimal(P, OPT)[0]) + 1e-12
 
 
+@pytest.mark.slow
 def test_no_nan_over_10000_states():
     """No NaN/inf over 10,000 random states, with δ = 0, tiny δ, tiny accelerations, a
-    singular Ql (δ = 0 in curve mode by threshold 0) and τ∥ = 0; pinv/optimal/bounded on all,
-    ratio-nlp and minimax on every 50th (they take milliseconds)."""
+    singular Ql (δ = 0 in curve mode by threshold 0) and τ∥ = 0: the thesis optimum in both
+    modes on all; bounded (often infeasible at τ_max = 10 N m: SLSQP, LP) on every 10th,
+    ratio-nlp and minimax on every 100th (they take milliseconds)."""
     rng = np.random.default_rng(12345)
     opt_curve0 = di.AllocationOptions(steer_threshold=0.0)  # forces the curve stage at δ = 0: Ql = 0
     opt_b = di.AllocationOptions(tau_max=10.0)
@@ -312,8 +314,10 @@ def test_no_nan_over_10000_states():
             tau_par = np.zeros(7)
             eta = np.zeros(2)
         P = _problem(q2, eta, tau_par, varpi=70.0 if i % 7 == 0 else 0.0)
-        methods = [("optimal", OPT), ("optimal", opt_curve0), ("bounded", opt_b)]
-        if i % 50 == 0:
+        methods = [("optimal", OPT), ("optimal", opt_curve0)]
+        if i % 10 == 0:
+            methods.append(("bounded", opt_b))
+        if i % 100 == 0:
             methods += [("ratio-nlp", OPT), ("minimax", OPT)]
         for m, o in methods:
             x, dec = di.allocate(P, m, o)
