@@ -190,10 +190,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     os.makedirs(out, exist_ok=True)
     summaries: dict[str, dict[str, Any]] = {}
     runs = []
+    plant = None
     worst = EXIT_OK
     try:
         for n, sc in scenarios.items():
-            res = run(sc, os.path.join(out, n), recording=False, progress=not args.quiet)
+            res = run(sc, os.path.join(out, n), recording=False, progress=not args.quiet,
+                      visual=not args.no_recording)
+            plant = plant or res.plant
             summaries[n] = res.summary
             runs.append((n, res.columns))
             print(_one_line(res.summary))
@@ -210,7 +213,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": list(summaries),
                                                       "metrics": data, "summaries": summaries})
     if not args.no_recording and runs:
-        write_rrd(os.path.join(out, "recording.rrd"), first, runs)
+        write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant)
     print(table, end="")
     print(f"outputs: {out}")
     return worst

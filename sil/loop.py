@@ -48,6 +48,7 @@ class RunResult:
     summary: dict[str, Any]
     out_dir: str | None
     columns: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    plant: Any = field(repr=False, default=None)  # for the meshes of a later comparison recording
 
 
 class SensorChannel:
@@ -137,7 +138,7 @@ def _finite(*arrays: Any) -> bool:
 
 def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | None = None,
         progress: bool = True, plant: Any = None, controller: Any = None,
-        timers: dict[str, float] | None = None, label: str | None = None) -> RunResult:
+        timers: dict[str, float] | None = None, label: str | None = None, visual: bool | None = None) -> RunResult:
     """Run one scenario (one variant) and write its outputs to ``out_dir``.
 
     Parameters
@@ -152,6 +153,9 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     plant, controller : optional
         Objects satisfying the plant and controller contracts (docs/architecture.md). By
         default they are built from the scenario by :mod:`sil.adapters`.
+    visual : bool or None
+        Store the plant's ``visual_poses()`` (twin) every control step for the 3D scene;
+        ``None`` = when recording.
     timers : dict or None
         If given, filled with the wall time [s] spent in ``physics`` (plant steps and sensor
         reads), ``truth`` (the plant's truth readout), ``controller``, ``logging`` (buffer
@@ -186,6 +190,9 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     t_phys = t_ctrl = t_log = t_truth = 0.0
     perf = time.perf_counter
     status, reason = "ok", ""
+    want_visual = record_on if visual is None else visual
+    visual_fn = getattr(plant, "visual_poses", None)
+    visual_fn = visual_fn if callable(visual_fn) and want_visual else None
     wall0 = perf()
     i = 0
     pending: BaseException | None = None
@@ -204,6 +211,8 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
             truth = plant.truth()
             c2 = perf()
             recorder.append(meas, out, truth, tau_w, tau_s)
+            if visual_fn is not None:
+                recorder.append_visual(*visual_fn())
             c3 = perf()
             t_ctrl += c1 - c0
             t_truth += c2 - c1
@@ -252,7 +261,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
                       control_steps=float(recorder.n), physics_steps=float(max(recorder.n - 1, 0) * k_phys))
     if pending is not None:
         raise pending
-    return RunResult(status=status, reason=reason, summary=summary, out_dir=out_dir, columns=cols)
+    return RunResult(status=status, reason=reason, summary=summary, out_dir=out_dir, columns=cols, plant=plant)
 
 
 def run_pair_dir(base: str, variant: str | None) -> str:

@@ -70,6 +70,7 @@ class Recorder:
 
         self.capacity = int(capacity)
         self.scenario = scenario
+        self.visual_names: tuple[str, ...] = ()
         self.n = 0
         self._num: dict[str, np.ndarray] = {}
         self._lab: dict[str, tuple[str, ...]] = {}
@@ -150,6 +151,19 @@ class Recorder:
             for name, val in self._groups(rec):
                 self._store("ctrl." + name, val, i, name)
         self.n = i + 1
+
+    def append_visual(self, names: Sequence[str], pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
+        """World poses of the plant's visual bodies at the last appended step (twin ``visual_poses()``)."""
+        i = self.n - 1
+        buf = self._num.get("vis.pos")
+        if buf is None:
+            self.visual_names = tuple(names)
+            buf = self._num["vis.pos"] = np.full((self.capacity, 3 * len(names)), np.nan)
+            self._lab["vis.pos"] = tuple(f"{n}.{a}" for n in names for a in "xyz")
+            self._num["vis.quat"] = np.full((self.capacity, 4 * len(names)), np.nan)
+            self._lab["vis.quat"] = tuple(f"{n}.{a}" for n in names for a in ("qw", "qx", "qy", "qz"))
+        buf[i] = np.asarray(pos).ravel()
+        self._num["vis.quat"][i] = np.asarray(quat_wxyz).ravel()
 
     def _store(self, key: str, val: Any, i: int, name: str) -> None:
         if isinstance(val, str):
@@ -391,22 +405,96 @@ def rover_meshes(params: Any) -> dict[str, Any]:
     return {"body": body, "wheel": wheel, "wheel_colors": colors.astype(np.uint8)}
 
 
-def _terrain_mesh(scenario: Scenario, cols_list: Sequence[Mapping[str, np.ndarray]], plant: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, triangles) of the ground: the plant's terrain mesh if it offers one, else a plane."""
-    getter = getattr(plant, "terrain_mesh", None)
-    if callable(getter):
+def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
+    """Visual meshes (trimesh, body frame) of the named MuJoCo bodies, from their visual geoms.
+
+    Visual geoms are those that collide with nothing (contype = conaffinity = 0); a body with
+    none uses all its geoms. Boxes, cylinders, spheres, capsules and ellipsoids are rebuilt with
+    trimesh from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
+    ``geom_rgba``. Returns {body: trimesh.Trimesh} for the bodies found.
+    """
+    import trimesh
+
+    out: dict[str, Any] = {}
+    for b in bodies:
         try:
-            v, f = getter()
-            return np.asarray(v, float), np.asarray(f, np.uint32)
-        except (TypeError, ValueError):
-            pass
+            bid = model.body(b).id
+        except KeyError:
+            continue
+        gids = [g for g in range(model.ngeom) if model.geom_bodyid[g] == bid]
+        vis = [g for g in gids if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0] or gids
+        parts = []
+        for g in vis:
+            typ, size = int(model.geom_type[g]), model.geom_size[g]
+            if typ == 6:  # box: half extents
+                m = trimesh.creation.box(extents=2.0 * size)
+            elif typ == 5:  # cylinder: radius, half length, axis z
+                m = trimesh.creation.cylinder(radius=size[0], height=2.0 * size[1], sections=24)
+            elif typ == 2:
+                m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+            elif typ == 3:
+                m = trimesh.creation.capsule(radius=size[0], height=2.0 * size[1])
+            elif typ == 4:
+                m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+                m.apply_scale(size)
+            else:
+                continue
+            T = trimesh.transformations.quaternion_matrix(model.geom_quat[g])  # wxyz
+            T[:3, 3] = model.geom_pos[g]
+            m.apply_transform(T)
+            v = np.asarray(m.vertices)
+            rgba = (np.clip(model.geom_rgba[g], 0, 1) * 255).astype(np.uint8)
+            shade = np.where((v[:, 0] - model.geom_pos[g][0] >= 0)[:, None], 0.6, 1.0) if typ == 5 else np.ones((len(v), 1))
+            col = np.concatenate([(rgba[None, :3] * shade).astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
+            m.visual.vertex_colors = col
+            parts.append(m)
+        if parts:
+            out[b] = trimesh.util.concatenate(parts)
+    return out
+
+
+def model_terrain_mesh(model: Any, max_cells: int = 200) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vertices, triangles) of a MuJoCo heightfield geom of the world body (at most
+    ``max_cells`` per side, subsampled), or None if the ground is not a heightfield."""
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != 0 or int(model.geom_type[g]) != 1:
+            continue
+        h = int(model.geom_dataid[g])
+        nr, nc = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
+        sx, sy, sz, _ = model.hfield_size[h]
+        adr = int(model.hfield_adr[h]) if hasattr(model, "hfield_adr") else 0
+        z = np.asarray(model.hfield_data[adr:adr + nr * nc]).reshape(nr, nc) * sz
+        step = max(1, int(math.ceil(max(nr, nc) / max_cells)))
+        z = z[::step, ::step]
+        r, c = z.shape
+        ys = np.linspace(-sy, sy, nr)[::step]
+        xs = np.linspace(-sx, sx, nc)[::step]
+        X, Y = np.meshgrid(xs, ys)
+        off = model.geom_pos[g]
+        v = np.stack([X.ravel() + off[0], Y.ravel() + off[1], z.ravel() + off[2]], axis=1)
+        idx = np.arange(r * c).reshape(r, c)
+        a, b, cc, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+        f = np.concatenate([np.stack([a, b, cc], 1), np.stack([a, cc, d], 1)]).astype(np.uint32)
+        return v, f
+    return None
+
+
+def _terrain_mesh(scenario: Scenario, cols_list: Sequence[Mapping[str, np.ndarray]], plant: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, triangles) of the ground: the twin's heightfield if there is one, else a plane
+    through the wheels' contact height (tilted for an ideal-plant incline)."""
+    model = getattr(plant, "model", None)
+    if model is not None:
+        hf = model_terrain_mesh(model)
+        if hf is not None:
+            return hf
     xs = np.concatenate([c["truth.base.x"] for c in cols_list if len(c["t"])] or [np.zeros(1)])
     ys = np.concatenate([c["truth.base.y"] for c in cols_list if len(c["t"])] or [np.zeros(1)])
     xs, ys = xs[np.isfinite(xs)], ys[np.isfinite(ys)]
     lo_x, hi_x = (float(xs.min()) - 5, float(xs.max()) + 5) if xs.size else (-5.0, 5.0)
     lo_y, hi_y = (float(ys.min()) - 5, float(ys.max()) + 5) if ys.size else (-5.0, 5.0)
-    z = -scenario.params.geometry.Rw
-    slope = math.tan(math.radians(scenario.spec.terrain.incline_deg))
+    z = 0.0 if model is not None else -scenario.params.geometry.Rw  # the twin's plane is z = 0
+    # the twin builds an incline by rotating gravity (world x, y lie on the slope): a plane
+    slope = 0.0 if model is not None else math.tan(math.radians(scenario.spec.terrain.incline_deg))
     v = np.array([[lo_x, lo_y, z + slope * lo_x], [hi_x, lo_y, z + slope * hi_x],
                   [hi_x, hi_y, z + slope * hi_x], [lo_x, hi_y, z + slope * lo_x]])
     f = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
@@ -557,6 +645,9 @@ def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Ma
         rec.save(tmp, default_blueprint=blueprint(variants))
         rec.send_recording_name(f"{scenario.name}" + (f" [{', '.join(v for v in variants if v)}]" if any(variants) else ""))
         meshes = rover_meshes(scenario.params)
+        model = getattr(plant, "model", None)
+        if model is not None:
+            meshes["model"] = model_meshes(model, ["chassis", *[f"{w}_wheel" for w in WHEELS]])
         v, f = _terrain_mesh(scenario, [c for _, c in runs], plant)
         rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f, albedo_factor=(120, 110, 100, 255)),
                 static=True)
@@ -587,6 +678,54 @@ def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[st
     def fin(a: np.ndarray) -> np.ndarray:
         return np.nan_to_num(np.asarray(a, float), nan=0.0, posinf=0.0, neginf=0.0)
 
+    model = meshes.get("model") or {}
+    if "vis.pos.chassis.x" in cols and "chassis" in model and all(f"{w}_wheel" in model for w in WHEELS):
+        _log_model_rover(rec, base, cols, rows, idx, model)
+    else:
+        _log_simple_rover(rec, base, cols, rows, idx, meshes, color, g, fin)
+    _log_rest(rec, scenario, base, variant, cols, rows, idx, color, fin)
+
+
+def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
+                     model: Mapping[str, Any]) -> None:
+    """Chassis and wheels from the twin's own visual geoms, posed by its ``visual_poses()``."""
+    import rerun as rr
+    from scipy.spatial.transform import Rotation as R
+
+    def pose(name: str) -> tuple[np.ndarray, np.ndarray]:
+        p = np.stack([cols[f"vis.pos.{name}.{a}"][rows] for a in "xyz"], axis=1)
+        q = np.stack([cols[f"vis.quat.{name}.{a}"][rows] for a in ("qx", "qy", "qz", "qw")], axis=1)  # xyzw
+        bad = ~(np.all(np.isfinite(p), axis=1) & np.all(np.isfinite(q), axis=1) & (np.linalg.norm(q, axis=1) > 0.5))
+        p[bad] = 0.0
+        q[bad] = (0.0, 0.0, 0.0, 1.0)
+        return p, q
+
+    pc, qc = pose("chassis")
+    rc = R.from_quat(qc)
+    rec.send_columns(f"{base}/rover", indexes=idx, columns=rr.Transform3D.columns(translation=pc, quaternion=qc))
+    _mesh(rec, f"{base}/rover/body", model["chassis"])
+    for w in WHEELS:
+        pw, qw = pose(w)
+        rel_p = rc.inv().apply(pw - pc)  # wheel pose in the chassis frame
+        rel_q = (rc.inv() * R.from_quat(qw)).as_quat()
+        rec.send_columns(f"{base}/rover/{w}", indexes=idx, columns=rr.Transform3D.columns(translation=rel_p, quaternion=rel_q))
+        _mesh(rec, f"{base}/rover/{w}/tyre", model[f"{w}_wheel"])
+
+
+def _mesh(rec: Any, entity: str, m: Any) -> None:
+    import rerun as rr
+
+    colors = getattr(m.visual, "vertex_colors", None)
+    rec.log(entity, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces, vertex_normals=m.vertex_normals,
+                              vertex_colors=None if colors is None else np.asarray(colors)[:, :4]), static=True)
+
+
+def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
+                      meshes: Mapping[str, Any], color: tuple[int, int, int], g: Any, fin: Any) -> None:
+    """Box body and cylinder wheels from the parameter set, posed by the planar truth."""
+    import rerun as rr
+
+    n = len(cols["t"])
     body = meshes["body"]
     wheel = meshes["wheel"]
     rec.log(f"{base}/rover/body", rr.Mesh3D(vertex_positions=body.vertices, triangle_indices=body.faces,
@@ -607,6 +746,14 @@ def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[st
         tr = np.tile([wxy[j, 0], wxy[j, 1], 0.0], (len(rows), 1))
         rec.send_columns(f"{base}/rover/{w}", indexes=idx,
                          columns=rr.Transform3D.columns(translation=tr, quaternion=_quat_zy(steer, ang[rows])))
+
+
+def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols: Mapping[str, np.ndarray],
+              rows: np.ndarray, idx: list[Any], color: tuple[int, int, int], fin: Any) -> None:
+    """Paths, look-ahead points, force arrows and the time series."""
+    import rerun as rr
+
+    n = len(cols["t"])
     # paths (static): desired output, actual output, base origin
     strips, labels, colors = [], [], []
     for cx, cy, lab, colr in (("ctrl.y_d.x", "ctrl.y_d.y", "desired output y_d", (255, 255, 255)),
