@@ -206,3 +206,37 @@ def test_plant_accel_matches_the_full_model_terms():
     np.testing.assert_allclose(M, full.mass_matrix(P4, pl.qhat[2]), atol=0)
     A = full.constraint_matrix(P4, pl.qhat)
     np.testing.assert_allclose(A @ qd, 0.0, atol=1e-12)
+
+
+def test_printed_inertia_variant_is_442_with_lagrange_forces():
+    """inertia_model="printed": ΔM̂ equals (4.42) at any state, and the force is Lagrange's
+    d/dt(ΔM̂ q̂̇) − ½ ∂(q̂̇ᵀ ΔM̂ q̂̇)/∂q̂ (finite differences along a path)."""
+    p = P4
+    unc = IdealUncertainty(payload=True, unbalanced_wheel=True, inertia_model="printed")
+    u, c = p.uncertainty, p.geometry.c
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        qh, qd, qdd, t = rng.uniform(-2, 2, 11), rng.normal(size=11), rng.normal(size=11), rng.uniform(0, 20)
+        dM, dh, _ = uncertain_terms(p, unc, t, qh, qd)
+        th, psi = qh[2], qh[5]
+        xl, yl = u.xl_amp * np.cos(t / 3), u.yl_amp * np.sin(t / 3)
+        Iz = u.Izl0 - u.Izl_amp * np.cos(t / 2)
+        mu = u.mu0 - u.mu_amp * np.cos(5 * t)
+        Ru, ml = u.Ru, u.ml
+        pr = np.zeros((11, 11))
+        pr[0, 0] = pr[1, 1] = ml + mu
+        pr[0, 2] = pr[2, 0] = -ml * xl * np.sin(th) - (c * mu + ml * yl) * np.cos(th)
+        pr[0, 5] = pr[5, 0] = -mu * Ru * np.sin(psi)
+        pr[1, 2] = pr[2, 1] = ml * xl * np.cos(th) - (c * mu + ml * yl) * np.sin(th)
+        pr[2, 2] = Iz + c**2 * mu + ml * (xl**2 + yl**2)
+        pr[2, 5] = pr[5, 2] = c * mu * Ru * np.cos(th) * np.sin(psi)
+        pr[5, 5] = mu * Ru**2
+        np.testing.assert_allclose(dM, pr, atol=1e-12)
+        Mof = lambda q, s: uncertain_terms(p, unc, s, q, qd)[0]
+        h = 1e-5
+        path = lambda s: qh + qd * s + 0.5 * qdd * s * s
+        dmom = (Mof(path(h), t + h) @ (qd + qdd * h) - Mof(path(-h), t - h) @ (qd - qdd * h)) / (2 * h)
+        grad = np.array([(qd @ Mof(qh + e, t) @ qd - qd @ Mof(qh - e, t) @ qd) / (2 * h) for e in np.eye(11) * h])
+        np.testing.assert_allclose(dM @ qdd + dh, dmom - 0.5 * grad, atol=1e-5 * (1 + np.abs(dmom).max()))
+    with pytest.raises(ValueError, match="inertia_model"):
+        IdealUncertainty(inertia_model="other")

@@ -124,14 +124,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dt", type=float, default=1e-3, help="[s] plant step (RK4)")
     ap.add_argument("--control-dt", type=float, default=None, help="[s] control period (default: --dt)")
     ap.add_argument("--settle", type=float, default=15.0, help="[s] errors are measured after this time")
+    ap.add_argument("--inertia-model", choices=("kinematic", "printed"), default="kinematic",
+                    help="uncertain inertia: exact kinematics (default) or (4.42) as printed (sil.plants.ideal)")
+    ap.add_argument("--dissipative-rear", action="store_true",
+                    help="rear lateral friction opposes the sliding (the printed (4.45) sign pushes)")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     args = ap.parse_args(argv)
     p = builtin("thesis-ch4")
     traj = desired_trajectory(p, args.duration)
+    unc = IdealUncertainty.all(inertia_model=args.inertia_model, rear_lateral_dissipative=args.dissipative_rear)
     rows = {}
     for kind in ("opid", "ors"):
         t0 = time.perf_counter()
-        r = run_case(kind, args.duration, args.dt, args.control_dt, params=p, trajectory=traj, settle_s=args.settle)
+        r = run_case(kind, args.duration, args.dt, args.control_dt, uncertainty=unc, params=p, trajectory=traj,
+                     settle_s=args.settle)
         r["wall_s"] = time.perf_counter() - t0
         rows[kind] = r
     keys = ("max_err_after_m", "rms_err_after_m", "t_converge_s", "t_reach_s", "distance_m", "wall_s")
@@ -139,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({k: {kk: rows[k][kk] for kk in keys} for k in rows}, indent=2))
         return 0
     print(f"Thesis §4.5 case, ideal plant with all Ch. 4 uncertainties, {args.duration:g} s, "
-          f"plant dt {args.dt:g} s, control dt {args.control_dt or args.dt:g} s")
+          f"plant dt {args.dt:g} s, control dt {args.control_dt or args.dt:g} s, inertia model {args.inertia_model}, "
+          f"rear friction {'dissipative' if args.dissipative_rear else 'as printed'}")
     print(f"{'law':6s} {'max |e| after %gs [m]' % args.settle:>24s} {'RMS |e| [m]':>12s} {'thesis max [m]':>15s} "
           f"{'t(|e|<=5%e0) [s]':>18s} {'t reach 2% [s]':>16s} {'distance [m]':>13s} {'wall [s]':>9s}")
     for kind, r in rows.items():

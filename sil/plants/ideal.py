@@ -72,10 +72,20 @@ class IdealUncertainty:
     # (its lateral velocity is −L0 θ̇), so it injects power; True uses +ϖr sgn(θ̇), a force
     # that opposes the sliding (tests/test_ideal_plant.py::test_rear_lateral_friction_sign).
     rear_lateral_dissipative: bool = False
+    # "kinematic": inertial forces of the added masses from their exact kinematics (default);
+    # "printed": ΔM̂ exactly as printed in (4.42), with the forces of Lagrange's equations for
+    # that ΔM̂ (dΔM̂/dt q̂̇ − ½ ∂(q̂̇ᵀ ΔM̂ q̂̇)/∂q̂, the ρ̇ terms of (4.43) included), a
+    # sensitivity variant for comparing with the thesis' numbers.
+    inertia_model: str = "kinematic"
+
+    def __post_init__(self) -> None:
+        if self.inertia_model not in ("kinematic", "printed"):
+            raise ValueError(f"inertia_model: must be 'kinematic' or 'printed', got {self.inertia_model!r}")
 
     @classmethod
-    def all(cls) -> "IdealUncertainty":
-        return cls(True, True, True)
+    def all(cls, **kw) -> "IdealUncertainty":
+        """Every effect on (keyword overrides, e.g. ``inertia_model="printed"``)."""
+        return cls(payload=True, unbalanced_wheel=True, rear_lateral=True, **kw)
 
     @property
     def any(self) -> bool:
@@ -138,6 +148,54 @@ def _point_mass(dM, dh, m, mdot, r, rd_t, rdd_t, jr, jrd_qd, th, thd, qd, col=No
             dh[col] += jz * (m * az_b + mdot * jz * qc)
 
 
+def _printed_inertia(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.ndarray, qhat_dot: np.ndarray):
+    """ΔM̂ of (4.42) as printed and the Lagrange force dΔM̂/dt q̂̇ − ½ ∂(q̂̇ᵀ ΔM̂ q̂̇)/∂q̂ (11,)."""
+    u, c = p.uncertainty, p.geometry.c
+    th, psi = float(qhat[2]), float(qhat[5])
+    qd = qhat_dot
+    thd, psid = float(qd[2]), float(qd[5])
+    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
+    ml = mld = xl = xld = yl = yld = Iz = Izd = 0.0
+    if unc.payload:
+        w = u.w_payload
+        ml = u.ml
+        xl, xld = u.xl_amp * math.cos(w * t), -u.xl_amp * w * math.sin(w * t)
+        yl, yld = u.yl_amp * math.sin(w * t), u.yl_amp * w * math.cos(w * t)
+        Iz = u.Izl0 - u.Izl_amp * math.cos(u.w_Izl * t)
+        Izd = u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
+    mu = mud = Ru = 0.0
+    if unc.unbalanced_wheel:
+        mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
+        mud = u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
+        Ru = u.Ru
+    dM = np.zeros((11, 11))
+    b, bd = c * mu + ml * yl, c * mud + ml * yld + mld * yl
+    dM[0, 0] = dM[1, 1] = ml + mu  # (4.42)
+    dM[0, 2] = dM[2, 0] = -ml * xl * st - b * ct
+    dM[0, 5] = dM[5, 0] = -mu * Ru * sp
+    dM[1, 2] = dM[2, 1] = ml * xl * ct - b * st
+    dM[2, 2] = Iz + c * c * mu + ml * (xl * xl + yl * yl)
+    dM[2, 5] = dM[5, 2] = c * mu * Ru * ct * sp
+    dM[5, 5] = mu * Ru * Ru
+    # time derivatives along the motion and the explicit time (ρ̇ terms of (4.43))
+    D = np.zeros((11, 11))
+    D[0, 0] = D[1, 1] = mud
+    D[0, 2] = D[2, 0] = -ml * xld * st - ml * xl * ct * thd - bd * ct + b * st * thd
+    D[0, 5] = D[5, 0] = -mud * Ru * sp - mu * Ru * cp * psid
+    D[1, 2] = D[2, 1] = ml * xld * ct - ml * xl * st * thd - bd * st - b * ct * thd
+    D[2, 2] = Izd + c * c * mud + 2.0 * ml * (xl * xld + yl * yld)
+    D[2, 5] = D[5, 2] = c * Ru * (mud * ct * sp - mu * st * thd * sp + mu * ct * cp * psid)
+    D[5, 5] = mud * Ru * Ru
+    h = D @ qd
+    x1, x2, x3, x6 = float(qd[0]), float(qd[1]), thd, psid
+    dth = (2.0 * x1 * x3 * (-ml * xl * ct + b * st) + 2.0 * x2 * x3 * (-ml * xl * st - b * ct)
+           + 2.0 * x3 * x6 * (-c * mu * Ru * st * sp))  # ∂(q̂̇ᵀ ΔM̂ q̂̇)/∂θ
+    dpsi = 2.0 * x1 * x6 * (-mu * Ru * cp) + 2.0 * x3 * x6 * (c * mu * Ru * ct * cp)  # ∂/∂ψ1
+    h[2] -= 0.5 * dth
+    h[5] -= 0.5 * dpsi
+    return dM, h
+
+
 def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.ndarray, qhat_dot: np.ndarray):
     """(ΔM̂ (11, 11), Δh (11,), Q_ext (11,)) of the Ch. 4 uncertainties at time t [s].
 
@@ -149,7 +207,12 @@ def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.nd
     dh = np.zeros(11)
     Q = np.zeros(11)
     th, thd = float(qhat[2]), float(qhat_dot[2])
-    if unc.payload:
+    if unc.inertia_model == "printed" and (unc.payload or unc.unbalanced_wheel):
+        dM, dh = _printed_inertia(p, unc, t, qhat, qhat_dot)
+        if unc.unbalanced_wheel:
+            mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
+            Q[5] += mu * p.inertia.gu * u.Ru * math.cos(float(qhat[5]))  # −Δĝ (4.44)
+    elif unc.payload:
         w = u.w_payload
         cw, sw = math.cos(w * t), math.sin(w * t)
         r = (u.xl_amp * cw, u.yl_amp * sw)
@@ -160,7 +223,7 @@ def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.nd
         Izd = u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
         dM[2, 2] += Iz
         dh[2] += Izd * thd  # d/dt(Izl θ̇) = Izl θ̈ + İzl θ̇ (Table 4.1 İzl)
-    if unc.unbalanced_wheel:
+    if unc.unbalanced_wheel and unc.inertia_model == "kinematic":
         mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
         mud = u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
         psi, psid = float(qhat[5]), float(qhat_dot[5])
