@@ -8,7 +8,7 @@ description: >
   so that the lateral demand stays below about a fifth of the friction limit and the tracking
   errors come from the laws, not from sliding. The inertial uncertainties (payload, unbalanced
   wheel) exist only in the ideal plant; the rear lateral friction acts as contact friction of
-  the rear wheels (mu_lat 0.3: about 140 N at the rear static load, the Table 4.1 value).
+  the rear wheels (mu_lat 0.35: 141 N of sliding friction at the rear static load of 2 x 202 N, the Table 4.1 value of 140 N).
 rover:
   set: thesis-ch4
 plant: mujoco
@@ -27,7 +27,7 @@ controller:
   distribution: pinv
   inputs: 8
 disturbances:
-  rear_lateral: {mode: friction, mu_lat: 0.3}
+  rear_lateral: {mode: friction, mu_lat: 0.35}
 sim:
   duration_s: 115.0
   dt_s: 0.002

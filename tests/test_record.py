@@ -135,3 +135,31 @@ def test_wheel_quaternion_is_steer_then_spin():
     for k in range(2):
         ref = R.from_euler("z", yaw[k]) * R.from_euler("y", spin[k])
         assert np.allclose(R.from_quat(q[k]).as_matrix(), ref.as_matrix(), atol=1e-12)
+
+
+def test_twin_recording_uses_the_model_meshes_and_poses(tmp_path):
+    """On the twin the chassis and wheel meshes come from its visual geoms and the wheels sit
+    at their model positions relative to the chassis (within the suspension travel)."""
+    pytest.importorskip("sil.twin")
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scenarios", "thesis-ch5-case1.yaml")
+    from sil.scenario import load_scenario
+
+    sc = load_scenario(path, variant="pinv", sets=["sim.duration_s=0.2", "output.decimation=1"])
+    d = str(tmp_path / "twin")
+    res = run(sc, d, progress=False)
+    assert res.status == "ok"
+    chunks = _chunks(os.path.join(d, "recording.rrd"))
+    from sil.record import model_meshes
+
+    mesh = model_meshes(res.plant.model, ["chassis"])["chassis"]
+    for ch in chunks:
+        if ch.entity_path == "/world/run/rover/body":
+            rb = ch.to_record_batch()
+            col = [n for n in rb.schema.names if n.endswith("vertex_positions")][0]
+            assert len(rb.column(col).to_pylist()[0]) == len(mesh.vertices)
+        if ch.entity_path == "/world/run/rover/CR" and not ch.is_static:
+            rb = ch.to_record_batch()
+            col = [n for n in rb.schema.names if n.endswith("translation")][0]
+            tr = np.array(rb.column(col).to_pylist()[-1]).reshape(-1)
+            xy = sc.params.geometry.wheel_xy()[3]
+            assert np.allclose(tr[:2], xy, atol=0.02) and abs(tr[2]) < 0.1
