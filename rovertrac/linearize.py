@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rovertrac.model.full import ackermann
 from rovertrac.model.output import decoupling_matrix, drift_w
 from rovertrac.model.tracking import q1_dynamics
 from rovertrac.params import RoverParams

@@ -80,6 +80,10 @@ def test_fast_path_equals_matrix_reference(n_inputs, p):
     np.testing.assert_allclose(a.tau_steer, b.tau_steer, rtol=1e-10, atol=1e-10)
     for key in ("mu", "u_f", "w", "u"):
         np.testing.assert_allclose(a.record[key], b.record[key], rtol=1e-10, atol=1e-10)
+    q, eta = q1_state_from_measurement(p, meas)
+    np.testing.assert_allclose(a.record["y"], out.look_ahead(p, q), atol=1e-12)  # inline (3.46) = model
+    np.testing.assert_allclose(a.record["y_dot"], out.decoupling_matrix(p, q) @ eta, atol=1e-12)
+    np.testing.assert_allclose(a.record["q"], q, atol=1e-12)
 
 
 def test_wheel_order_of_the_output():

@@ -55,7 +55,7 @@ import numpy as np
 from rovertrac.measurement import Measurement
 from rovertrac.model import full
 from rovertrac.params import RoverParams
-from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
+from rovertrac.wheels import TAU8_OF_WHEEL
 from sil.truth import Truth
 
 __all__ = ["IdealUncertainty", "IdealPlant", "uncertain_terms"]
