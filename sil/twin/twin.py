@@ -112,8 +112,11 @@ class Twin:
         self._rng = np.random.default_rng(self.settings.seed)
         self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
         self._qpos = self._d.qpos
+        self._qvel = self._d.qvel
+        self._sensordata = self._d.sensordata
         self._nu = int(self._m.nu)
         self._port_only = self.settings.steer_actuation == "port"
+        self._noise_on = self.settings.noise.any()
         self._delay_n = self.settings.delay_steps
         self._steer_fl_q = int(self._steer_q[0])
         self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
@@ -213,22 +216,21 @@ class Twin:
 
     def sensors(self) -> "Measurement":
         """The controller's only view of the rover (noise per ``settings.noise``)."""
-        d = self._d
-        qpos, qvel = d.qpos, d.qvel
-        qw, qx, qy, qz = qpos[3:7]
+        qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
+        qw, qx, qy, qz = qpos[3:7].tolist()
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         if self._yaw_prev is not None:  # continuous yaw (no wrap at +/- pi)
             yaw += 2.0 * math.pi * round((self._yaw_prev - yaw) / (2.0 * math.pi))
         self._yaw_prev = yaw
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, qpos[3:7])
-        omega_world = R.reshape(3, 3) @ qvel[3:6]
-        vals = dict(base_xy=qpos[0:2].copy(), yaw=yaw, base_vel_xy=qvel[0:2].copy(), yaw_rate=float(omega_world[2]),
-                    wheel_angle=qpos[self._spin_q].copy(), wheel_rate=qvel[self._spin_v].copy(),
-                    steer_angle=qpos[self._steer_q].copy(), steer_rate=qvel[self._steer_v].copy(),
-                    gyro=d.sensordata[self._sens_gyro].copy(), accel=d.sensordata[self._sens_acc].copy())
+        wx, wy, wz = qvel[3:6].tolist()  # body-frame angular velocity of the free joint
+        # world z component: third row of R(quat) times ω_body
+        yaw_rate = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
+        vals = dict(base_xy=qpos[0:2], yaw=yaw, base_vel_xy=qvel[0:2], yaw_rate=yaw_rate,
+                    wheel_angle=qpos[self._spin_q], wheel_rate=qvel[self._spin_v],
+                    steer_angle=qpos[self._steer_q], steer_rate=qvel[self._steer_v],
+                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc])
         nz = self.settings.noise
-        if nz.any():
+        if self._noise_on:
             for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
                 s = getattr(nz, k)
                 if s > 0:
