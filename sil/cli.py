@@ -238,8 +238,9 @@ def cmd_view(args: argparse.Namespace) -> int:
     if not os.path.isfile(path):
         return _fail(f"{args.run_dir}: no recording.rrd (was the run made with --no-recording?)")
     cmd = [sys.executable, "-m", "rerun", path]
-    if args.web:
-        cmd += ["--web-viewer", "--bind", "127.0.0.1"]
+    if args.web:  # loopback only (servers bind 0.0.0.0 by default)
+        cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", "9090", "--port", "9877"]
+        print("web viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9877%2Fproxy")
     try:
         return subprocess.call(cmd)
     except KeyboardInterrupt:
