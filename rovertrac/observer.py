@@ -80,15 +80,18 @@ def observer_step(state: ObserverState, e_dot: np.ndarray, v: np.ndarray, Ko: fl
 def observer_step_filtered(state: ObserverState, y_dot, u, Ko: float, dt: float) -> tuple[np.ndarray, ObserverState]:
     """The observer of Fig. 6.1 on the output itself, with the input lagged like ho.
 
-    ÿ = u + d (3.22) with d the same lumped disturbance as in (6.2) (ë = v + d, v = u − ÿd).
-    ho = Ko (ẏ − ẏ2), ẏ̇2 = ho (6.3)-(6.4) make ho the first-order lag (bandwidth Ko) of ÿ;
-    subtracting the *same* lag of u gives d̂ = lag(ÿ − u) = lag(d) exactly. Departure from
-    (6.5) (d̂ = ho − v): there the neglected Ko⁻¹ ḣo acts on ë, small when tracking; on the
-    output it would act on ÿ, which rotates with the heading in a turn and biases d̂ by about
-    |ÿ| θ̇ / Ko (tests/test_observer.py::test_output_form_needs_the_lagged_input).
+    Works on (ė, v) of (6.2) or on the output (ẏ, u) (ÿ = u + d, the same d).
+    ho = Ko (ẋ − ẋ2), ẍ2 = ho (6.3)-(6.4) make ho the first-order lag (bandwidth Ko) of ẍ;
+    subtracting the *same* lag of the input gives d̂ = lag(d) exactly. Departure from (6.5)
+    (d̂ = ho − v): its neglected Ko⁻¹ ḣo (proof of Prop. 6.2) is ≈ v̇/Ko for ë, and ≈ ÿ̇/Ko on
+    the output (ÿ rotates with the heading in a turn)
+    (tests/test_observer.py::test_output_form_needs_the_lagged_input,
+    ::test_thesis_form_lags_a_changing_input). Discretely, with ẋ_{k+1} = ẋ_k + dt·input_k
+    (a zero-order hold), ho and the lagged input obey the same recursion, so d̂ = 0 exactly
+    on the nominal model.
 
-    Parameters: y_dot (2,) [m/s] measured output rate; u (2,) [m/s²] applied input; Ko [1/s];
-    dt [s]. Returns (d̂ (2,) [m/s²], new state).
+    Parameters: y_dot (2,) [m/s] ė or ẏ; u (2,) [m/s²] v or u; Ko [1/s]; dt [s].
+    Returns (d̂ (2,) [m/s²], new state).
     """
     y_dot = np.asarray(y_dot, float).reshape(2)
     u = np.asarray(u, float).reshape(2)

@@ -58,6 +58,11 @@ class TractionConfig:
     pd_sv_tol : [m/s² per N] singular-value floor of Pd (Remark 6.2). 1e-5: below it a 1 N
         force moves the output by less than 1e-5 m/s², and ϖ̂ would amplify d̂'s error by
         more than 1e5.
+    observer_form : "lagged-input" (default): d̂ = ho − lag(v), the input passed through the
+        same first-order lag that (6.3)-(6.4) put on ë, so that d̂ = lag(d) exactly on the
+        nominal model; "thesis": d̂ = ho − v (6.5) as printed, whose neglected Ko⁻¹ ḣo
+        (Prop. 6.2's proof) is ≈ v̇/Ko: with Ko = 10 and a PID start transient ~0.4 m/s²,
+        i.e. hundreds of N of phantom ϖ̂ (tests/test_observer.py::test_thesis_form_lags_a_changing_input).
     upsilon : υ of (5.46), from ``params.control.upsilon``; f_diag : (8,) friction f (5.78).
     estimator : the fast estimator (:class:`~rovertrac.estimation.TractionEstimator`) of the
         parameter set; f_array : (8,) read-only copy of f_diag; ups_t : (2,) Υt (5.76).
@@ -68,6 +73,7 @@ class TractionConfig:
     options: AllocationOptions = field(default_factory=AllocationOptions)
     Ko: float = 10.0
     pd_sv_tol: float = 1e-5
+    observer_form: str = "lagged-input"
     upsilon: float = 2.0
     f_diag: tuple[float, ...] = (1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6)
     estimator: TractionEstimator | None = None
@@ -79,6 +85,8 @@ class TractionConfig:
             raise ValueError(f"traction.allocator: unknown {self.allocator!r} (known: {', '.join(METHODS)})")
         if not (math.isfinite(self.Ko) and self.Ko > 0):
             raise ValueError(f"traction.Ko: must be > 0, got {self.Ko!r}")
+        if self.observer_form not in ("lagged-input", "thesis"):
+            raise ValueError(f"traction.observer_form: 'lagged-input' or 'thesis', got {self.observer_form!r}")
         if not (self.pd_sv_tol >= 0):
             raise ValueError(f"traction.pd_sv_tol: must be >= 0, got {self.pd_sv_tol!r}")
 
@@ -88,14 +96,15 @@ class TractionConfig:
         """Build from a parameter set; ``options`` are fields of AllocationOptions
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or
         ``pd_sv_tol`` / ``Ko`` overrides."""
-        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko") if k in options}
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form") if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
         f_arr = np.array(f_diag)
         f_arr.setflags(write=False)
         return cls(allocator=allocator, observer=bool(observer), options=opt, Ko=float(top.get("Ko", params.control.Ko)),
-                   pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), upsilon=float(params.control.upsilon),
+                   pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), observer_form=str(top.get("observer_form", "lagged-input")),
+                   upsilon=float(params.control.upsilon),
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
                    ups_t=upsilon_t(params))
 
@@ -158,11 +167,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         δp and η = [ψ̇p, δ̇p] (positions and wheel angles enter no term).
     tau_par7 : (7,) [N m] τ∥ from the tracking law, τ7 order (Remark 5.8).
     dt : [s] control period (observer integration).
-    e_dot, v : optional (2,) output error rate [m/s] and tracking input v (4.14) [m/s²]. With
-        both given, the observer runs (6.3)-(6.5) literally. Without, it runs the same
-        auxiliary system on the output itself (ẏ = F η, u = w + F μ(τ∥) (3.22)) and subtracts
-        the equally lagged u (:func:`rovertrac.observer.observer_step_filtered`): the same d,
-        without the bias a turning ÿ would put into (6.5).
+    e_dot, v : optional (2,) output error rate [m/s] and tracking input v (4.14) [m/s²], the
+        signals of (6.2)-(6.5). Without them the observer runs on the output itself
+        (ẏ = F η, u = w + F μ(τ∥) (3.22)), which has the same d = ÿ − u = ë − v. See
+        ``TractionConfig.observer_form`` for the two forms of (6.5).
 
     Returns
     -------
@@ -179,11 +187,14 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if cfg.observer:
         if e_dot is None or v is None:
             mu0, mu1 = est.mu(s, tau_par)  # (5.20)
-            y_dot = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
-            u = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
-            d_hat, new_obs = observer_step_filtered(tstate.obs, y_dot, u, cfg.Ko, dt)
+            sig = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
+            inp = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
         else:
-            d_hat, _, new_obs = observer_step(tstate.obs, e_dot, v, cfg.Ko, dt)  # (6.3)-(6.5)
+            sig, inp = e_dot, v  # ė, v of (6.2)
+        if cfg.observer_form == "thesis":
+            d_hat, _, new_obs = observer_step(tstate.obs, sig, inp, cfg.Ko, dt)  # (6.3)-(6.5) literally
+        else:
+            d_hat, new_obs = observer_step_filtered(tstate.obs, sig, inp, cfg.Ko, dt)  # (6.3)-(6.4), lagged input
         varpi, guard = disturbance_magnitude(est.pd(s), d_hat, cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
     else:
         d_hat = np.zeros(2)

@@ -41,6 +41,39 @@ def test_observer_converges_on_a_perturbed_double_integrator():
     np.testing.assert_allclose(d0, 0.0, atol=1e-15)
 
 
+def _double_integrator(step, d, n=2000, dt=1e-3):
+    e, ed = np.array([0.1, -0.05]), np.zeros(2)
+    st = ob.observer_initial_state()
+    hist = []
+    for _ in range(n):
+        v = -4.0 * e - 4.0 * ed
+        d_hat, st = step(st, ed, v)
+        hist.append(d_hat)
+        acc = v + d  # exact ZOH integration of ë = v + d over dt
+        e = e + ed * dt + 0.5 * acc * dt * dt
+        ed = ed + acc * dt
+    return np.array(hist)
+
+
+def test_lagged_input_form_converges_and_is_exact_without_disturbance():
+    Ko, dt = P5.control.Ko, 1e-3
+    step = lambda st, ed, v: ob.observer_step_filtered(st, ed, v, Ko, dt)
+    d = np.array([0.3, -0.2])
+    h = _double_integrator(step, d)
+    assert np.all(np.abs(h[-1] - d) <= 0.05 * np.abs(d))
+    h0 = _double_integrator(step, np.zeros(2))
+    assert np.max(np.abs(h0)) <= 1e-12  # exact on the nominal model (zero-order hold)
+
+
+def test_thesis_form_lags_a_changing_input():
+    """(6.5) literally: with d = 0 and a PD transient, d̂ = ho − v is off by ≈ v̇/Ko (the term
+    Prop. 6.2 neglects); the lagged-input form is exact."""
+    Ko, dt = P5.control.Ko, 1e-3
+    lit = lambda st, ed, v: ob.observer_step(st, ed, v, Ko, dt)[::2]
+    h = _double_integrator(lit, np.zeros(2))
+    assert np.max(np.abs(h)) > 0.01  # v̇ ~ 0.4 m/s³ at the start / Ko = 10
+
+
 def test_svd_guard():
     """Remark 6.2: below the singular-value floor ϖ̂ = 0; above it the pseudo-inverse (6.10)."""
     assert ob.disturbance_magnitude(np.zeros(2), np.array([1.0, 1.0]), 1e-5) == (0.0, True)

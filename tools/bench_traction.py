@@ -1,0 +1,116 @@
+#!/usr/bin/env python3
+"""Benchmark of the traction stage (thesis Ch. 5-6) inside the full controller step.
+
+``run(quick)`` returns::
+
+    {"controller_step_us": {"ors_optimal": {"median", "p99"}, "ors_optimal_observer": {...},
+                            "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...}},
+     "traction_step_us": {... the traction hook alone, same keys ...},
+     "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...},
+     "peak_utilisation_mean": {allocator: mean over the run of max_i |λ_i|/(μ_i n'_i)},
+     "calibration_matvec_us": median time of one (8x5)@(5,) numpy product on this machine}
+
+The measurements are a fixed sequence recorded once from the ideal plant following a Ch. 5
+shaped trajectory (straight acceleration, then a steering command), so that every allocator
+times the same states (straight and curve modes). Each timed call is one
+``rovertrac.controller.Controller.step`` (ORS tracking + τ∥ + traction hook). Pin to one core:
+``taskset -c 0 python tools/bench_traction.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from rovertrac.controller import Controller, ControllerConfig  # noqa: E402
+from rovertrac.distribution import peak_utilisation  # noqa: E402,F401
+from rovertrac.params import builtin  # noqa: E402
+from rovertrac.traction import TractionConfig, traction_initial_state, traction_step  # noqa: E402
+from rovertrac.trajectory import build_trajectory, thesis_qhat0  # noqa: E402
+
+
+def _record_measurements(p, traj, n):
+    from sil.plants.ideal import IdealPlant
+
+    q0 = thesis_qhat0(p).copy()
+    plant = IdealPlant(p, dt=1e-3, n_inputs=7, qhat0=q0, eta0=np.array([0.5, 0.0]))
+    ctrl = Controller(p, ControllerConfig(tracking="ors", distribution="pinv", n_inputs=7), traj)
+    st = ctrl.initial_state(plant.sensors())
+    meas, taus = [], []
+    for _ in range(n):
+        m = plant.sensors()
+        st, o = ctrl.step(st, m)
+        meas.append(m)
+        taus.append(np.array(o.record["tau_par"]))
+        plant.step(o.tau_wheels, o.tau_steer)
+    return meas, taus
+
+
+def _stats(ts):
+    a = np.asarray(ts) * 1e6
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
+
+
+def run(quick: bool = False) -> dict:
+    p = builtin("thesis-ch5")
+    n = 400 if quick else 3000
+    t_end = n * 1e-3 + 1.0
+    traj = build_trajectory(p, [{"kind": "const_accel", "duration_s": t_end, "accel_mps2": 0.3}],
+                            [{"kind": "trapezoid", "t_start_s": 0.4 * n * 1e-3, "rise_s": 0.2, "hold_s": 0.3,
+                              "fall_s": 0.2, "angle_rad": 0.2}], t_end_s=t_end, qhat0=thesis_qhat0(p), dt_s=0.01)
+    meas, taus = _record_measurements(p, traj, n)
+    variants = {
+        "ors_pinv": ("pinv", False),
+        "ors_optimal": ("optimal", False),
+        "ors_optimal_observer": ("optimal", True),
+        "ors_ratio_nlp": ("ratio-nlp", False),
+        "ors_minimax": ("minimax", False),
+    }
+    slow = {"ors_ratio_nlp", "ors_minimax"}
+    ctrl_us, hook_us, peaks = {}, {}, {}
+    for name, (alloc, obs) in variants.items():
+        stride = 10 if name in slow else 1  # the NLP/LP variants take milliseconds: every 10th sample
+        ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7), traj)
+        st = ctrl.initial_state(meas[0])
+        ts, pk = [], []
+        for k in range(0, n, stride):
+            t0 = time.perf_counter()
+            st, o = ctrl.step(st, meas[k])
+            ts.append(time.perf_counter() - t0)
+            pk.append(o.record["traction"]["peak_ratio"])
+        ctrl_us[name] = _stats(ts)
+        peaks[alloc + ("+observer" if obs else "")] = float(np.mean(pk))
+        cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs)
+        tst = traction_initial_state(p, cfg)
+        ts = []
+        for k in range(0, n, stride):
+            t0 = time.perf_counter()
+            _, _, tst = traction_step(p, cfg, tst, meas[k], taus[k], 1e-3)
+            ts.append(time.perf_counter() - t0)
+        hook_us[name] = _stats(ts)
+    a, b = np.ones((8, 5)), np.ones(5)
+    cal = []
+    for _ in range(2000):
+        t0 = time.perf_counter()
+        a @ b
+        cal.append(time.perf_counter() - t0)
+    return {
+        "controller_step_us": ctrl_us,
+        "traction_step_us": hook_us,
+        "allocator_cost_ratio": {
+            "ratio_nlp_over_optimal": ctrl_us["ors_ratio_nlp"]["median"] / ctrl_us["ors_optimal"]["median"],
+            "minimax_over_optimal": ctrl_us["ors_minimax"]["median"] / ctrl_us["ors_optimal"]["median"],
+        },
+        "peak_utilisation_mean": peaks,
+        "calibration_matvec_us": float(np.median(cal) * 1e6),
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
