@@ -147,3 +147,23 @@ def test_shipped_scenarios_run_to_ok(tmp_path, path):
     assert r.returncode == 0, r.stderr[-2000:] + r.stdout[-2000:]
     cmp = json.loads((tmp_path / "c" / "comparison.json").read_text())
     assert all(s["status"] == "ok" for s in cmp["summaries"].values())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["thesis-ch5-case1", "thesis-ch6-observer"])
+def test_same_scenario_and_seed_give_identical_summaries(tmp_path, name):
+    """Real pieces (twin / ideal plant): two runs of one scenario and seed agree exactly, wall time aside."""
+    from sil.metrics import EXCLUDED_FROM_DETERMINISM
+
+    path = os.path.join(ROOT, "scenarios", f"{name}.yaml")
+    out = []
+    for k in range(2):
+        d = tmp_path / f"r{k}"
+        r = _cli("run", path, "--out", str(d), "--set", "sim.duration_s=0.5", "--set", "sensing.noise.wheel_rate_radps=0.01",
+                 "--no-recording", "--quiet")
+        assert r.returncode == 0, r.stderr[-2000:]
+        s = json.loads((d / "summary.json").read_text())
+        for a, b in EXCLUDED_FROM_DETERMINISM:
+            s[a].pop(b)
+        out.append(s)
+    assert out[0] == out[1]
