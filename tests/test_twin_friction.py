@@ -98,7 +98,15 @@ def test_friction_patch_changes_the_limit_where_it_lies():
     assert slips[1] > 10 * slips[0]
 
 
+def _need_c():
+    from sil.twin import cstep
+
+    if cstep.load() is None:
+        pytest.skip("no C compiler (or ROVERTRAC_NO_C): only the Python override exists")
+
+
 def test_c_and_python_paths_agree():
+    _need_c()
     p = builtin("thesis-ch5")
     a = Twin(p, TwinSettings(truth_filter_s=0.01), backend="c")
     b = Twin(p, TwinSettings(truth_filter_s=0.01), backend="python")
@@ -145,6 +153,7 @@ def test_truth_force_is_the_sum_of_the_edited_contact_forces():
 def test_override_step_is_bitwise_mj_step_without_wheel_contacts():
     import mujoco
 
+    _need_c()
     a = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="python")
     b = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="c")
     for tw in (a, b):
