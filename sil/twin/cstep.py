@@ -10,6 +10,7 @@ MuJoCo version. If no C compiler is found, :func:`load` returns ``None`` and the
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import hashlib
 import os
@@ -66,27 +67,24 @@ def _compile() -> str | None:
     return out
 
 
-_LIB: list = []
-
-
+@functools.cache
 def _lib():
-    if not _LIB:
-        path = None if os.environ.get("ROVERTRAC_NO_C") else _compile()
-        lib = None
-        if path is not None:
-            lib = ctypes.CDLL(path)
-            for fn in (lib.rt_step, lib.rt_forward, lib.rt_override):
-                fn.restype = None
-            lib.rt_override.restype = ctypes.c_int
-            lib.rt_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-            lib.rt_truth.restype = None
-            lib.rt_truth.argtypes = [ctypes.c_void_p] * 8
-            lib.rt_record.restype = None
-            lib.rt_record.argtypes = [ctypes.c_void_p] * 3
-            lib.rt_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-            lib.rt_override.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        _LIB.append(lib)
-    return _LIB[0]
+    """The loaded shared object (compiled once per process), or None."""
+    path = None if os.environ.get("ROVERTRAC_NO_C") else _compile()
+    lib = None
+    if path is not None:
+        lib = ctypes.CDLL(path)
+        for fn in (lib.rt_step, lib.rt_forward, lib.rt_override):
+            fn.restype = None
+        lib.rt_override.restype = ctypes.c_int
+        lib.rt_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        lib.rt_truth.restype = None
+        lib.rt_truth.argtypes = [ctypes.c_void_p] * 8
+        lib.rt_record.restype = None
+        lib.rt_record.argtypes = [ctypes.c_void_p] * 3
+        lib.rt_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        lib.rt_override.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    return lib
 
 
 class COverride:

@@ -14,6 +14,7 @@ from rovertrac.params import ParameterError, RoverParams, builtin
 from rovertrac.wheels import WHEELS
 from sil.truth import Truth
 from sil.twin.build import build_model
+from sil.twin.mjcf import ackermann_polycoef
 from sil.twin.override import ContactOverride, cross3, rebuild_constraints
 from sil.twin.settings import TwinSettings
 
@@ -38,7 +39,12 @@ class Twin:
     params : rover parameters (default ``builtin("thesis-ch5")``).
     settings : :class:`~sil.twin.settings.TwinSettings`.
     backend : ``"auto"`` (C override step if it compiles, else Python), ``"c"`` or ``"python"``
-        (the reference; identical physics to rounding, tests/test_twin_physics.py).
+        (the reference; same states to 1e-9, tests/test_twin_friction.py::test_c_and_python_paths_agree).
+
+    Besides the plant contract (``reset``, ``step``, ``sensors``, ``truth``, ``t``, ``dt``) the twin
+    offers ``model`` / ``data`` (read-only use by the recorder), ``visual_poses()``,
+    ``set_wheel_forces()`` (external forces at the contact points), ``ground_height()`` and
+    ``ackermann_residual()``. The controller sees only :meth:`sensors`.
 
     Time convention: ``step`` advances ``t`` by ``dt``. After a step, :meth:`sensors` returns
     joint and base states at the new ``t``; the IMU channels are MuJoCo's gyro and
@@ -325,8 +331,6 @@ class Twin:
         if abs(dp - self._ack_center) < ACKERMANN_REFIT_STEP:
             return
         self._ack_center = dp
-        from sil.twin.mjcf import ackermann_polycoef
-
         self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
 
     def _wheel_axes(self) -> np.ndarray:
