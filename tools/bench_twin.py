@@ -82,8 +82,7 @@ def run(quick: bool = False) -> dict:
     res = {"bare": _rate(run_bare, n, reps)}
     for key, tw in twins.items():
         res[key] = _rate(run_truth(tw) if key == "box_with_truth" else run_twin(tw), n if "python" not in key else n // 2, reps)
-    res["backend"] = twins["override_box"].backend
-    return {"twin_steps_per_s": {k: (round(v) if isinstance(v, float) else v) for k, v in res.items()}}
+    return {"twin_steps_per_s": {k: round(v) for k, v in res.items()}, "twin_backend": twins["override_box"].backend}
 
 
 # ---- modelling errors (README numbers) --------------------------------------------------------
