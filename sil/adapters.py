@@ -20,6 +20,7 @@ from typing import Any, Iterator, Mapping
 import numpy as np
 
 from rovertrac.params import RoverParams
+from rovertrac.wheels import TAU7_OF_WHEEL as _TAU7_OF_WHEEL, TAU8_OF_WHEEL as _TAU8_OF_WHEEL
 
 __all__ = ["build_trajectory", "build_controller", "build_plant", "initial_qhat", "record_groups",
            "TrajectoryBuildError", "PieceMissing"]
@@ -234,8 +235,6 @@ def fetch(record: Any, path: tuple) -> Any:
 
 def convert(v: Any, kind: str) -> Any:
     """Apply a :func:`record_plan` conversion to a fetched value (None: skip this step)."""
-    from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
-
     if kind == "num":
         return v
     if v is None:
@@ -248,9 +247,9 @@ def convert(v: Any, kind: str) -> Any:
         return np.asarray(v, dtype=float)
     a = np.asarray(v, dtype=float)
     if kind == "w7":
-        return a[TAU7_OF_WHEEL]
+        return a[_TAU7_OF_WHEEL]
     if kind == "w8":
-        return a[TAU8_OF_WHEEL]
+        return a[_TAU8_OF_WHEEL]
     if kind == "s7":
         return np.array([a[6], 0.0])
     if kind == "s8":
@@ -324,12 +323,12 @@ def record_plan(record: Mapping[str, Any], prefix: str = "") -> list[tuple[str, 
 
 
 def record_signature(record: Any) -> Any:
-    """Cheap key signature of a mapping Record: the plan is rebuilt when it changes."""
+    """Cheap signature of a mapping Record (its key counts): the plan is rebuilt when it changes."""
     tr = record.get("traction")
-    if isinstance(tr, Mapping):
+    if type(tr) is dict:
         dec = tr.get("decision")
-        return (tuple(record), tuple(tr), tuple(dec) if isinstance(dec, Mapping) else None)
-    return tuple(record)
+        return (len(record), len(tr), len(dec) if type(dec) is dict else -1)
+    return (len(record), -1, -1)
 
 
 def nullspace_residual(params: RoverParams, q_rows: np.ndarray, tau_null_rows: np.ndarray) -> np.ndarray:

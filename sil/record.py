@@ -94,32 +94,31 @@ class Recorder:
                 "truth.force_f": tuple(f"{w}.{a}" for w in WHEELS for a in AX3),
                 "truth.slip": tuple(f"{w}.{a}" for w in WHEELS for a in AX2), "truth.contact": WHEELS,
                 "cmd.tau_wheels": WHEELS, "cmd.tau_steer": STEER}
-        for name, k in self._fixed:
-            self._num[name] = np.full((self.capacity, k), np.nan)
+        # one row buffer for the fixed columns (one assignment per step); the groups are views
+        order = ("t", "meas.yaw", "meas.yaw_rate", "meas.base_xy", "meas.base_vel", "meas.wheel_rate", "meas.steer",
+                 "truth.base", "truth.force", "truth.force_f", "truth.slip", "truth.contact", "cmd.tau_wheels",
+                 "cmd.tau_steer")
+        width = dict(self._fixed)
+        self._row = np.full((self.capacity, sum(width.values())), np.nan)
+        off = 0
+        for name in order:
+            k = width[name]
+            self._num[name] = self._row[:, off:off + k]
             self._lab[name] = labs[name]
+            off += k
+        self._shared: list[tuple[np.ndarray, tuple]] = []  # (buffer, path to one view of the controller's buffer)
 
     def append(self, meas: Any, out: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
         """Store one control step: the measurement the controller saw, its output, the plant truth."""
         i = self.n
         if i >= self.capacity:
             raise IndexError("recorder is full")
-        num = self._num
-        num["t"][i, 0] = truth.t
-        num["meas.base_xy"][i] = meas.base_xy
-        num["meas.yaw"][i, 0] = meas.yaw
-        num["meas.base_vel"][i] = meas.base_vel_xy
-        num["meas.yaw_rate"][i, 0] = meas.yaw_rate
-        num["meas.wheel_rate"][i] = meas.wheel_rate
-        num["meas.steer"][i] = meas.steer_angle
-        num["truth.base"][i] = truth.base_pose
-        num["truth.force"][i] = np.asarray(truth.force_wheel).reshape(18)
-        num["truth.force_f"][i] = np.asarray(truth.force_wheel_filtered).reshape(18)
-        num["truth.slip"][i] = np.asarray(truth.slip_vel).reshape(12)
-        num["truth.contact"][i] = truth.in_contact
-        num["cmd.tau_wheels"][i] = tau_wheels
-        num["cmd.tau_steer"][i] = tau_steer
+        self._row[i] = np.concatenate((
+            (truth.t, meas.yaw, meas.yaw_rate), meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle,
+            truth.base_pose, np.ravel(truth.force_wheel), np.ravel(truth.force_wheel_filtered), np.ravel(truth.slip_vel),
+            truth.in_contact, tau_wheels, tau_steer), axis=None)
         rec = getattr(out, "record", None)
-        if isinstance(rec, Mapping):
+        if type(rec) is dict or isinstance(rec, Mapping):
             sig = self._signature(rec)
             if sig != self._sig:
                 self._sig, self._plan = sig, self._compile(rec)
@@ -130,9 +129,16 @@ class Recorder:
                         self._store(key, self._convert(self._fetch(rec, path), kind), i, lab)
                     except (KeyError, IndexError, TypeError):
                         continue
-                self._fast = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
-                              for key, path, kind, _ in self._plan]
+                self._build_fast(rec, i)
             else:
+                for buf, path in self._shared:
+                    try:
+                        v = rec
+                        for p in path:
+                            v = v[p]
+                        buf[i] = v.base
+                    except (KeyError, IndexError, TypeError, ValueError, AttributeError):
+                        continue
                 conv = self._convert
                 for buf, txt, path, kind in self._fast:
                     try:
@@ -181,6 +187,40 @@ class Recorder:
             buf[i] = val
         except (ValueError, TypeError):  # a value whose size changed: leave the row NaN
             pass
+
+    def _build_fast(self, rec: Mapping[str, Any], i: int) -> None:
+        """After the first step of a plan: entries that are views of one shared controller buffer
+        (rovertrac.controller hands out views of one fresh array per step) are copied with one
+        assignment of that buffer; the named columns become views of the copy."""
+        groups: dict[int, list] = {}
+        for key, path, kind, _ in self._plan:
+            if kind != "num" or key not in self._num:
+                continue
+            try:
+                v = self._fetch(rec, path)
+            except (KeyError, IndexError, TypeError):
+                continue
+            base = getattr(v, "base", None)
+            if isinstance(v, np.ndarray) and isinstance(base, np.ndarray) and base.ndim == 1 and base.dtype == np.float64 \
+                    and v.ndim == 1 and v.dtype == np.float64 and v.strides == (8,):
+                off = (v.__array_interface__["data"][0] - base.__array_interface__["data"][0]) // 8
+                groups.setdefault(id(base), [base, path, []])[2].append((key, int(off), v.size))
+        self._shared = []
+        grouped = set()
+        for base, path, members in groups.values():
+            if len(members) < 2:
+                continue
+            buf = np.full((self.capacity, base.size), np.nan)
+            buf[i] = base
+            for key, off, size in members:
+                old = self._num[key]
+                view = buf[:, off:off + size]
+                view[:i] = old[:i]  # rows written before this plan
+                self._num[key] = view
+                grouped.add(key)
+            self._shared.append((buf, path))
+        self._fast = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
+                      for key, path, kind, _ in self._plan if key not in grouped]
 
     def _compile(self, rec: Mapping[str, Any]) -> list[tuple[str, tuple, str, str]]:
         return [("ctrl." + name, path, kind, name) for name, path, kind in self._plan_of(rec)]
