@@ -188,3 +188,19 @@ def test_ground_height_matches_the_procedural_terrain_and_reset_starts_above_it(
         tw.step(Z6, Z2)
     assert all(int(w.number) == 0 for w in d.warning)
     assert tw.truth().force_wheel_filtered[:, 2].sum() > 0.9 * 840 * 1.632 * 0.9
+
+
+@pytest.mark.parametrize("zcm", [0.0, 0.4])
+def test_static_loads_case2_and_independent_of_cog_height(zcm):
+    """Table 5.3 set (xcm -0.0667): about 152.3 / 228.5 / 304.7 N per wheel (READING-NOTES); a raised
+    chassis CoM changes nothing at rest on flat ground (it only matters under acceleration or on slopes)."""
+    p = builtin("thesis-ch5-case2")
+    tw = Twin(p, TwinSettings(zcm=zcm))
+    for _ in range(2000):
+        tw.step(Z6, Z2)
+    n = tw.truth().force_wheel_filtered[:, 2]
+    ref = _static_estimate(p)
+    if ref is None:
+        ref = np.array([152.3, 152.3, 228.5, 228.5, 304.7, 304.7])
+    assert np.allclose(ref, [152.3, 152.3, 228.5, 228.5, 304.7, 304.7], atol=0.1)
+    assert np.all(np.abs(n - ref) <= 0.02 * ref), (n, ref)
