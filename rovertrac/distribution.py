@@ -33,6 +33,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from scipy.linalg import lapack
+
 from rovertrac.estimation import LN_MATRIX, upsilon_l, upsilon_t
 
 __all__ = [
@@ -230,6 +232,24 @@ def ratio_cost(P: AllocationProblem, tau_a: np.ndarray, n_floor: float = 1.0) ->
 
 # ---- the thesis optimum -----------------------------------------------------------------------
 
+def _spd_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+    """x with G x = r for a symmetric positive definite G (LAPACK dposv: Cholesky); None if G
+    is not numerically positive definite. Small systems: LAPACK directly, without the
+    np.linalg wrapper overhead."""
+    _, x, info = lapack.dposv(G, r)
+    if info != 0 or not np.all(np.isfinite(x)):
+        return None
+    return x
+
+
+def _svd_full(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(U, s, Vt) with full square U and Vt (LAPACK dgesdd), like np.linalg.svd(A)."""
+    u, s, vt, info = lapack.dgesdd(A, compute_uv=1, full_matrices=1)
+    if info != 0:
+        return np.linalg.svd(A)
+    return u, s, vt
+
+
 def _lstsq_min(Q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, int]:
     """argmin ‖p + Q x‖ and the rank of Q ((5.33), (5.60)).
 
@@ -238,52 +258,53 @@ def _lstsq_min(Q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, int]:
     (tests/test_distribution.py::test_qf_is_isotropic). A singular or non-finite solve falls
     back to the min-norm least squares (SVD) and its numerical rank.
     """
-    try:
-        x = np.linalg.solve(Q.T @ Q, -(Q.T @ p))
-        if np.all(np.isfinite(x)):
-            return x, Q.shape[1]
-    except np.linalg.LinAlgError:
-        pass
+    x = _spd_solve(Q.T @ Q, -(Q.T @ p))
+    if x is not None:
+        return x, Q.shape[1]
     x, _, rank, _ = np.linalg.lstsq(Q, -p, rcond=None)
     return x, int(rank)
 
 
-def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray, Z: np.ndarray, x_opt: np.ndarray,
-                         eps: float) -> tuple[np.ndarray | None, list[int], int, str | None]:
-    """The repeated wheel-fighting projection (5.34)-(5.41), Fig. 5.2, in τa = a0 + Z x.
+def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray | None, Z: np.ndarray | None,
+                         x_opt: np.ndarray, eps: float) -> tuple[np.ndarray | None, list[int], int, str | None]:
+    """The repeated wheel-fighting projection (5.34)-(5.41), Fig. 5.2, in τa = a0 + Z x
+    (``a0 = Z = None``: τa = x).
 
     Returns (x or None, killed indices into λf, iterations, fallback reason).
     A longitudinal force fights when its contribution c_i = h_c · K_i λ_i (5.36) is below ε.
-    Each pass adds the new fighters to the killed set and projects the optimum x* orthogonally
-    onto {x : λf,killed(x) = 0} (5.37)-(5.41); the spaces are nested, so projecting x* equals
-    projecting the previous sub-optimum. The loop ends when no new force fights, or falls back
-    (None) when the killed set reaches dim x (Remark 5.5) or cannot be zeroed.
+    Each pass adds the new fighters to the killed set S and projects the optimum x*
+    orthogonally onto {x : λf,S(x) = 0}, i.e. A x = b with A = Dfa W Z, b = −λf,S(a0) (5.37).
+    (5.38)-(5.41) write that projection as τa∥ + Wn Wnᵀ (τa* − τa∥) with τa∥ = A⁺ b and Wn a
+    basis of ker A; it equals x* − Aᵀ (A Aᵀ)⁻¹ (A x* − b), which is used here (one k×k solve,
+    k = |S| ≤ 4). (The print's τan∥ = Wnᵀ (Wn Wnᵀ)⁻¹ (·) has a singular Wn Wnᵀ for a tall
+    Wn; the orthogonal projection is (Wnᵀ Wn)⁻¹ Wnᵀ.) The spaces are nested, so projecting
+    x* equals projecting the previous sub-optimum. The loop ends when no new force fights, or
+    falls back (None) when S reaches dim x (Remark 5.5) or cannot be zeroed (A rank deficient).
     """
-    n = Z.shape[1]
+    n = x_opt.shape[0]
     Kf = h_c @ P.K[:, 2:]  # h · K_i for the longitudinal columns
-    lamf0 = P.lam0[2:] + P.Dl[2:] @ a0
-    Dz = P.Dl[2:] @ Z
+    if Z is None:
+        lamf0, Dz = P.lam0[2:], P.Dl[2:]
+    else:
+        lamf0, Dz = P.lam0[2:] + P.Dl[2:] @ a0, P.Dl[2:] @ Z
     killed: list[int] = []
     x = x_opt
     for it in range(1, 8):
-        c = Kf * (lamf0 + Dz @ x)  # (5.35)-(5.36)
-        new = [i for i in range(6) if i not in killed and c[i] < eps]
+        c = (Kf * (lamf0 + Dz @ x)).tolist()  # (5.35)-(5.36)
+        new = [i for i in range(6) if c[i] < eps and i not in killed]
         if not new:
             return x, killed, it, None
         killed.extend(new)
         if len(killed) >= n:
             return None, sorted(killed), it, "over-constrained"  # Remark 5.5
         A = Dz[killed]  # (5.37) Dfa W (in x)
-        b = -lamf0[killed]
-        U, s, Vt = np.linalg.svd(A)
-        r = int(np.sum(s > max(A.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)))
-        if r < len(killed):
+        r = A @ x_opt + lamf0[killed]  # A x* − b
+        y = _spd_solve(A @ A.T, r)
+        if y is None:
             return None, sorted(killed), it, "kill-rank-deficient"
-        x_par = Vt[:r].T @ ((U[:, :r].T @ b) / s[:r])  # (5.39) right pseudo-inverse
-        Wn = Vt[r:].T  # (5.38) orthonormal basis of ker(Dfa W)
-        # (5.41): the print has Wnᵀ(Wn Wnᵀ)⁻¹, singular for a tall Wn; the orthogonal
-        # projection is (Wnᵀ Wn)⁻¹ Wnᵀ = Wnᵀ for orthonormal columns.
-        x = x_par + Wn @ (Wn.T @ (x_opt - x_par))  # (5.40)
+        x = x_opt - A.T @ y  # (5.38)-(5.41)
+        if not np.all(np.isfinite(x)) or np.max(np.abs(A @ x + lamf0[killed])) > 1e-8 * (1.0 + np.max(np.abs(r))):
+            return None, sorted(killed), it, "kill-rank-deficient"
     return None, sorted(killed), 8, "no-convergence"
 
 
@@ -292,10 +313,9 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
     pf, Qf = _straight_terms(P, xi)
     x_opt, rank = _lstsq_min(Qf, pf)  # (5.33)
     ranks = {"Qf": rank}
-    I5 = np.eye(P.dim)
-    x, killed, it, fb = _fighting_projection(P, P.h, np.zeros(P.dim), I5, x_opt, opt.eps_fight)
+    x, killed, it, fb = _fighting_projection(P, P.h, None, None, x_opt, opt.eps_fight)
     names = tuple(WHEELS[i] for i in killed)
-    stage = (np.zeros(P.dim), I5, pf, Qf, killed)
+    stage = (np.zeros(P.dim), np.eye(P.dim), pf, Qf, killed)
     if x is None:
         return np.zeros(P.dim), Decision("optimal", "straight", names, fb, ranks, it, straight_cost(P, np.zeros(P.dim))), stage
     r = pf + Qf @ x
@@ -322,14 +342,14 @@ def _lateral_terms(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, np.nda
 def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, Decision, tuple | None]:
     zero = np.zeros(P.dim)
     pl, Ql, Ul = _lateral_terms(P)
-    lam_w = np.sqrt(np.array([1.0, 1.0, P.upsilon]))  # Λ^½ (5.46)
-    U, s, Vt = np.linalg.svd(lam_w[:, None] * Ql)
+    lam_w = np.array([1.0, 1.0, math.sqrt(P.upsilon)])  # Λ^½ (5.46)
+    U, s, Vt = _svd_full(lam_w[:, None] * Ql)
     smax = s[0] if s.size else 0.0
     r = int(np.sum((s > opt.svd_rtol * smax) & (s > opt.svd_atol)))
     ranks = {"Ql": r}
     # (5.52)-(5.53): min-norm minimiser of (pl + Ql τa)ᵀ Λ (pl + Ql τa) after dropping the small
     # singular values. The print has "Ql τa = pl" and τl∥ = Q'ᵀ(Q'Q'ᵀ)⁻¹ pl; the stationarity
-    # condition QlᵀΛ(pl + Ql τa) = 0 gives −pl (tests/test_distribution.py::test_lateral_stage_zeroes_cost).
+    # condition QlᵀΛ(pl + Ql τa) = 0 gives −pl (tests/test_distribution.py::test_lateral_stage_is_stationary).
     tau_l = -Vt[:r].T @ ((U[:, :r].T @ (lam_w * pl)) / s[:r])  # (5.53) τ*l∥
     Qln = Vt[r:].T  # (5.53) Q'ln, basis of ker(Q'l)
     lam_lb = Ul @ P.lam(tau_l)  # (5.54)

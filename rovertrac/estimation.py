@@ -382,7 +382,7 @@ class TractionEstimator:
     Only θ, δp and η enter (positions and wheel angles do not). Built once per parameter set.
     """
 
-    __slots__ = ("p", "nfm", "_c", "_Pi12", "_k")
+    __slots__ = ("p", "nfm", "_c", "_Pi12", "_k", "_P1", "_P2", "_kl")
 
     def __init__(self, p: RoverParams) -> None:
         from rovertrac.model.full import _mass_terms
@@ -399,6 +399,9 @@ class TractionEstimator:
         Pi12.setflags(write=False)
         object.__setattr__(self, "_Pi12", Pi12)
         object.__setattr__(self, "_k", nfm.k)
+        object.__setattr__(self, "_P1", tuple(float(x) for x in nfm.Psi_inv[:, 1]))
+        object.__setattr__(self, "_P2", tuple(float(x) for x in nfm.Psi_inv[:, 2]))
+        object.__setattr__(self, "_kl", tuple(float(x) for x in nfm.k))
 
     def __setattr__(self, name, value):  # immutable
         raise AttributeError("TractionEstimator is immutable")
@@ -465,10 +468,10 @@ class TractionEstimator:
         Br = np.array([[s.n41, s.w1, s.w2, s.w1, s.w2, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
         return Mr, np.array([s.Cr0, s.Cr1]), Br
 
-    def mu(self, s: ScalarKinematics, tau: np.ndarray, varpi: float = 0.0) -> tuple[float, float]:
-        """μ = η̇ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ) (5.20), (6.12)."""
+    def mu(self, s: ScalarKinematics, tau, varpi: float = 0.0) -> tuple[float, float]:
+        """μ = η̇ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ) (5.20), (6.12); τ (7,) array or list."""
         L0, Rw, r = self._c[1], self._c[3], self._c[6]
-        t = tau.tolist()
+        t = tau.tolist() if isinstance(tau, np.ndarray) else tau
         b0 = s.n41 * t[0] + s.w1 * (t[1] + t[3]) + s.w2 * (t[2] + t[4]) + t[5] - s.Cr0 - varpi * L0 * r * s.sp
         b1 = t[6] - s.Cr1
         det = s.Mr00 * s.Mr11 - s.Mr01 * s.Mr01
@@ -487,7 +490,7 @@ class TractionEstimator:
         L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
         st, ct, sp, cp, ss, cs = s.st, s.ct, s.sp, s.cp, s.ss, s.cs
         t = tau.tolist()
-        mu0, mu1 = self.mu(s, tau, varpi)
+        mu0, mu1 = self.mu(s, t, varpi)
         # q̂̈ = Ṅ̂ η + N̂ μ (5.18)
         xdd = s.nu_x + s.a * ct * mu0
         ydd = s.nu_y + s.a * st * mu0

@@ -22,7 +22,7 @@ lag but passes more measurement noise of ė into d̂ (d̂ ≈ ë filtered at Ko 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -30,26 +30,22 @@ __all__ = ["ObserverState", "observer_initial_state", "observer_step", "observer
            "disturbance_magnitude"]
 
 
-@dataclass(frozen=True)
-class ObserverState:
-    """e2_dot : (2,) ė2 of the auxiliary double integrator (6.3) [m/s];
-    u_filt : (2,) the input filtered by the same lag (only :func:`observer_step_filtered`);
-    started : bool."""
+class ObserverState(NamedTuple):
+    """Immutable observer state (plain floats, nothing to alias).
 
-    e2_dot: np.ndarray
+    e2_dot : (ė2_x, ė2_y) of the auxiliary double integrator (6.3) [m/s];
+    started : False until the first sample; u_filt : the input after the same lag as ho
+    (only :func:`observer_step_filtered`) [m/s²].
+    """
+
+    e2_dot: tuple = (0.0, 0.0)
     started: bool = False
-    u_filt: np.ndarray = field(default_factory=lambda: np.zeros(2))
-
-    def __post_init__(self) -> None:
-        for name in ("e2_dot", "u_filt"):
-            a = np.array(getattr(self, name), dtype=float).reshape(2)
-            a.setflags(write=False)
-            object.__setattr__(self, name, a)
+    u_filt: tuple = (0.0, 0.0)
 
 
 def observer_initial_state() -> ObserverState:
     """Not yet started: the first :func:`observer_step` sets ė2 so that d̂ = 0 (d(0) = 0 assumed)."""
-    return ObserverState(np.zeros(2), False)
+    return ObserverState((0.0, 0.0), False, (0.0, 0.0))
 
 
 def observer_step(state: ObserverState, e_dot: np.ndarray, v: np.ndarray, Ko: float | np.ndarray,
@@ -68,13 +64,16 @@ def observer_step(state: ObserverState, e_dot: np.ndarray, v: np.ndarray, Ko: fl
     -------
     (d_hat (2,) [m/s²], ho (2,) [m/s²], new state)
     """
-    e_dot = np.asarray(e_dot, float).reshape(2)
-    v = np.asarray(v, float).reshape(2)
-    Ko = np.broadcast_to(np.asarray(Ko, float), (2,))
-    e2 = state.e2_dot if state.started else e_dot - v / Ko  # start with ho = v, i.e. d̂ = 0
-    ho = Ko * (e_dot - e2)  # (6.4)
-    d_hat = ho - v  # (6.5)
-    return d_hat, ho, ObserverState(e2 + dt * ho, True)  # (6.3): ë2 = ho
+    e0, e1 = float(e_dot[0]), float(e_dot[1])
+    v0, v1 = float(v[0]), float(v[1])
+    k0, k1 = (float(Ko), float(Ko)) if np.ndim(Ko) == 0 else (float(Ko[0]), float(Ko[1]))
+    if state.started:
+        z0, z1 = state.e2_dot
+    else:  # start with ho = v, i.e. d̂ = 0
+        z0, z1 = e0 - v0 / k0, e1 - v1 / k1
+    h0, h1 = k0 * (e0 - z0), k1 * (e1 - z1)  # (6.4)
+    d_hat = np.array([h0 - v0, h1 - v1])  # (6.5)
+    return d_hat, np.array([h0, h1]), ObserverState((z0 + dt * h0, z1 + dt * h1), True, state.u_filt)  # (6.3): ë2 = ho
 
 
 def observer_step_filtered(state: ObserverState, y_dot, u, Ko: float, dt: float) -> tuple[np.ndarray, ObserverState]:
@@ -93,15 +92,17 @@ def observer_step_filtered(state: ObserverState, y_dot, u, Ko: float, dt: float)
     Parameters: y_dot (2,) [m/s] ė or ẏ; u (2,) [m/s²] v or u; Ko [1/s]; dt [s].
     Returns (d̂ (2,) [m/s²], new state).
     """
-    y_dot = np.asarray(y_dot, float).reshape(2)
-    u = np.asarray(u, float).reshape(2)
+    y0, y1 = float(y_dot[0]), float(y_dot[1])
+    u0, u1 = float(u[0]), float(u[1])
+    Ko = float(Ko)
     if state.started:
-        z, uf = state.e2_dot, state.u_filt
-    else:
-        z, uf = y_dot - u / Ko, u  # start at d̂ = 0
-    ho = Ko * (y_dot - z)  # (6.4)
-    d_hat = ho - uf
-    return d_hat, ObserverState(z + dt * ho, True, uf + (dt * Ko) * (u - uf))  # (6.3) and the input lag
+        (z0, z1), (f0, f1) = state.e2_dot, state.u_filt
+    else:  # start at d̂ = 0
+        z0, z1, f0, f1 = y0 - u0 / Ko, y1 - u1 / Ko, u0, u1
+    h0, h1 = Ko * (y0 - z0), Ko * (y1 - z1)  # (6.4)
+    a = dt * Ko
+    new = ObserverState((z0 + dt * h0, z1 + dt * h1), True, (f0 + a * (u0 - f0), f1 + a * (u1 - f1)))  # (6.3), input lag
+    return np.array([h0 - f0, h1 - f1]), new
 
 
 def disturbance_gain(F: np.ndarray, Mr: np.ndarray, N: np.ndarray, jd_q: np.ndarray) -> np.ndarray:

@@ -31,12 +31,13 @@ API used by :mod:`rovertrac.controller`::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate, null_space_basis
-from rovertrac.estimation import LN_MATRIX, TractionEstimator, lambda_to_wheels, normal_to_wheels, upsilon_t
+from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate
+from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, TractionEstimator, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered)
@@ -109,24 +110,29 @@ class TractionConfig:
                    ups_t=upsilon_t(params))
 
 
-@dataclass(frozen=True)
-class TractionState:
-    """Immutable state of the traction stage: the observer state and the last d̂, ϖ̂."""
+class TractionState(NamedTuple):
+    """Immutable state of the traction stage: the observer state and the last d̂ [m/s²], ϖ̂ [N]."""
 
     obs: ObserverState
-    d_hat: np.ndarray
+    d_hat: tuple = (0.0, 0.0)
     varpi_hat: float = 0.0
     steps: int = 0
-
-    def __post_init__(self) -> None:
-        a = np.array(self.d_hat, dtype=float).reshape(2)
-        a.setflags(write=False)
-        object.__setattr__(self, "d_hat", a)
 
 
 def traction_initial_state(params: RoverParams, cfg: TractionConfig) -> TractionState:
     """Observer not started, d̂ = 0."""
-    return TractionState(obs=observer_initial_state(), d_hat=np.zeros(2), varpi_hat=0.0, steps=0)
+    return TractionState(obs=observer_initial_state(), d_hat=(0.0, 0.0), varpi_hat=0.0, steps=0)
+
+
+# λ (8,) → (6, 2) [long, lat] per wheel FL..RR: index and coefficient tables (Assumption 5.8
+# halves an axle's lateral force; the rear wheels carry none). Same as
+# rovertrac.estimation.lambda_to_wheels and ratios_to_wheels (tests/test_traction_hook.py).
+_LAM_W_IDX = np.array([[2, 0], [3, 0], [4, 1], [5, 1], [6, 0], [7, 0]])
+_LAM_W_COEF = np.array([[1.0, 0.5], [1.0, 0.5], [1.0, 0.5], [1.0, 0.5], [1.0, 0.0], [1.0, 0.0]])
+_RAT_W_COEF = np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0], [1.0, 1.0], [1.0, 0.0], [1.0, 0.0]])
+_LAM_W_IDX.setflags(write=False)
+_LAM_W_COEF.setflags(write=False)
+_RAT_W_COEF.setflags(write=False)
 
 
 def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
@@ -209,16 +215,17 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     n = P.normal(tau_a)
     npr = np.maximum(LN_MATRIX @ n, cfg.options.n_floor)
     ratios = lam / (cfg.f_array * npr)
-    tau_w = tau7[TAU7_OF_WHEEL]
     trec = {
-        "tau7": tau7.copy(), "tau_par7": tau_par.copy(), "tau_null": tau_null, "tau_a": tau_a,
-        "tau_wheels": tau_w, "tau_steer_p": float(tau7[6]),
-        "lambda_hat": lam, "lambda_wheels": lambda_to_wheels(lam),
-        "n_hat": normal_to_wheels(n), "n_hat_thesis": n,
-        "h": P.h.copy(), "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
-        "ratios": ratios, "ratios_wheels": ratios_to_wheels(ratios), "peak_ratio": float(np.max(np.abs(ratios))),
+        "tau7": tau7.copy(), "tau_par7": tau_par, "tau_null": tau_null, "tau_a": tau_a,
+        "tau_wheels": tau7[TAU7_OF_WHEEL], "tau_steer_p": float(tau7[6]),
+        "lambda_hat": lam, "lambda_wheels": lam[_LAM_W_IDX] * _LAM_W_COEF,
+        "n_hat": n[N_OF_WHEEL], "n_hat_thesis": n,
+        "h": P.h, "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
+        "ratios": ratios, "ratios_wheels": ratios[_LAM_W_IDX] * _RAT_W_COEF,
+        "peak_ratio": float(np.max(np.abs(ratios))),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),
     }
-    new_state = TractionState(obs=new_obs, d_hat=d_hat, varpi_hat=float(varpi), steps=tstate.steps + 1)
+    new_state = TractionState(obs=new_obs, d_hat=(float(d_hat[0]), float(d_hat[1])), varpi_hat=float(varpi),
+                              steps=tstate.steps + 1)
     return tau7, trec, new_state

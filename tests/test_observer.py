@@ -29,7 +29,7 @@ def test_observer_converges_on_a_perturbed_double_integrator():
     for k in range(2000):
         v = -4.0 * e - 4.0 * ed
         d_hat, _, st_new = ob.observer_step(st, ed, v, Ko, dt)
-        assert st_new is not st and (k == 0 or not np.shares_memory(st_new.e2_dot, st.e2_dot))
+        assert st_new is not st and isinstance(st_new.e2_dot, tuple)  # immutable, new each step
         st = st_new
         # exact ZOH integration of ë = v + d over dt
         acc = v + d

@@ -13,7 +13,10 @@
 The measurements are a fixed sequence recorded once from the ideal plant following a Ch. 5
 shaped trajectory (straight acceleration, then a steering command), so that every allocator
 times the same states (straight and curve modes). Each timed call is one
-``rovertrac.controller.Controller.step`` (ORS tracking + τ∥ + traction hook). Pin to one core:
+``rovertrac.controller.Controller.step`` (ORS tracking + τ∥ + traction hook). The sequence is
+run several times from the same initial state (deterministic, identical work); ``median`` and
+``p99`` are over the per-sample minimum across passes, which removes time stolen by other
+processes; the first pass alone is reported as ``*_single_pass``. Pin to one core:
 ``taskset -c 0 python tools/bench_traction.py``.
 """
 
@@ -52,9 +55,13 @@ def _record_measurements(p, traj, n):
     return meas, taus
 
 
-def _stats(ts):
-    a = np.asarray(ts) * 1e6
-    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
+def _stats(runs):
+    """median/p99 of the per-sample minimum over repeated passes (the main figures), and of the
+    first pass alone (``*_single_pass``, includes contention by other processes) [µs]."""
+    a = np.min(np.asarray(runs), axis=0) * 1e6
+    b = np.asarray(runs[0]) * 1e6
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)),
+            "median_single_pass": float(np.median(b)), "p99_single_pass": float(np.percentile(b, 99))}
 
 
 def run(quick: bool = False) -> dict:
@@ -73,27 +80,36 @@ def run(quick: bool = False) -> dict:
         "ors_minimax": ("minimax", False),
     }
     slow = {"ors_ratio_nlp", "ors_minimax"}
+    reps = 3 if quick else 5
     ctrl_us, hook_us, peaks = {}, {}, {}
     for name, (alloc, obs) in variants.items():
         stride = 10 if name in slow else 1  # the NLP/LP variants take milliseconds: every 10th sample
+        idx = range(0, n, stride)
         ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7), traj)
-        st = ctrl.initial_state(meas[0])
-        ts, pk = [], []
-        for k in range(0, n, stride):
-            t0 = time.perf_counter()
-            st, o = ctrl.step(st, meas[k])
-            ts.append(time.perf_counter() - t0)
-            pk.append(o.record["traction"]["peak_ratio"])
-        ctrl_us[name] = _stats(ts)
+        runs, pk = [], []
+        for r in range(reps):  # identical deterministic passes; per-sample minimum removes CPU contention
+            st = ctrl.initial_state(meas[0])
+            ts = []
+            for k in idx:
+                t0 = time.perf_counter()
+                st, o = ctrl.step(st, meas[k])
+                ts.append(time.perf_counter() - t0)
+                if r == 0:
+                    pk.append(o.record["traction"]["peak_ratio"])
+            runs.append(ts)
+        ctrl_us[name] = _stats(runs)
         peaks[alloc + ("+observer" if obs else "")] = float(np.mean(pk))
         cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs)
-        tst = traction_initial_state(p, cfg)
-        ts = []
-        for k in range(0, n, stride):
-            t0 = time.perf_counter()
-            _, _, tst = traction_step(p, cfg, tst, meas[k], taus[k], 1e-3)
-            ts.append(time.perf_counter() - t0)
-        hook_us[name] = _stats(ts)
+        runs = []
+        for r in range(reps):
+            tst = traction_initial_state(p, cfg)
+            ts = []
+            for k in idx:
+                t0 = time.perf_counter()
+                _, _, tst = traction_step(p, cfg, tst, meas[k], taus[k], 1e-3)
+                ts.append(time.perf_counter() - t0)
+            runs.append(ts)
+        hook_us[name] = _stats(runs)
     a, b = np.ones((8, 5)), np.ones(5)
     cal = []
     for _ in range(2000):
