@@ -83,7 +83,7 @@ def test_ackermann_residual_over_the_steering_range():
 
 @pytest.mark.parametrize("terrain", [TerrainSpec(), TerrainSpec(kind="incline", incline_deg=8.0, incline_heading_deg=120.0),
                                      TerrainSpec(kind="heightfield")], ids=["flat", "incline", "heightfield"])
-@pytest.mark.parametrize("cone", ["box", "pyramidal"])
+@pytest.mark.parametrize("cone", ["box", "elliptic", "pyramidal"])
 def test_no_mujoco_warning_under_random_torques(terrain, cone):
     tw = Twin(settings=TwinSettings(terrain=terrain, cone=cone, steer_actuation="both", **NOF))
     rng = np.random.default_rng(7)
