@@ -137,6 +137,25 @@ def errors() -> dict:
                     lo, hi = (mid, hi) if v < 3e-3 else (lo, mid)
                 bk[f"{cone}_h{int(h)}_a{int(a)}"] = round(0.5 * (lo + hi) - 1.0, 4)
     out["breakaway_rel_err"] = bk
+    # spinning wheels: 15 N m per wheel on a mu 0.1 / 0.2 ground, 1-3 s
+    from sil.twin import FrictionPatch
+
+    tw = Twin(p, TwinSettings(friction_patches=(FrictionPatch(-50, 50, -50, 50, 0.1, 0.2),)))
+    inc, raw, filt = [], [], []
+    for k in range(3000):
+        tw.step(np.full(6, 15.0), Z2)
+        if k > 1000:
+            tr = tw.truth()
+            inc.append(tr.in_contact)
+            raw.append(tr.force_wheel[:, 2])
+            filt.append(tr.force_wheel_filtered[:, 2])
+    inc, raw, filt = np.array(inc), np.array(raw), np.array(filt)
+    s = tw.sensors()
+    out["spinning_wheels"] = {"slip_long_m_per_s": [round(float(x), 2) for x in s.wheel_rate * p.geometry.Rw - s.base_vel_xy[0]],
+                              "contact_fraction": [round(float(x), 2) for x in inc.mean(0)],
+                              "raw_normal_max_N": [round(float(x)) for x in raw.max(0)],
+                              "raw_normal_mean_N": [round(float(x), 1) for x in raw.mean(0)],
+                              "filtered_normal_std_N": [round(float(x), 1) for x in filt.std(0)]}
     # drift and creep
     tw = Twin(p, TwinSettings(truth_filter_s=0.0))
     for _ in range(10000):
