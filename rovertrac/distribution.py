@@ -32,10 +32,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-
 from scipy.linalg import lapack
 
-from rovertrac.estimation import LN_MATRIX, upsilon_l, upsilon_t
+from rovertrac.estimation import LN_MATRIX
 
 __all__ = [
     "METHODS",
@@ -104,8 +103,11 @@ class Decision(NamedTuple):
     """What an allocator decided at one step (for the log and the tests).
 
     allocator : the method; mode : "straight" | "curve" | "pinv";
-    killed : wheels whose longitudinal force was killed by the fighting projection (5.37);
-    fallback : None, or why τa = 0 / a reduced solution was used;
+    killed : wheels whose longitudinal force the fighting projection killed (5.37); with a
+        fallback, the set that made the projection give up;
+    fallback : None, or why τa = 0 (or, for ``bounded``, a reduced solution) was used:
+        "over-constrained" (Remark 5.5), "kill-rank-deficient", "lateral-fighting" (Remark 5.7),
+        "bounds-active", "least-peak", "saturated", "not-converged", "non-finite", ...;
     ranks : e.g. {"Ql": 3, "Qf": 5}; iterations : projection or solver iterations;
     cost : the allocator's own cost at the result (rf, rfl, ½Σratio², peak).
     """
@@ -315,9 +317,9 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
     ranks = {"Qf": rank}
     x, killed, it, fb = _fighting_projection(P, P.h, None, None, x_opt, opt.eps_fight)
     names = tuple(WHEELS[i] for i in killed)
+    if x is None:  # Remark 5.5: τa = 0
+        return np.zeros(P.dim), Decision("optimal", "straight", names, fb, ranks, it, straight_cost(P, np.zeros(P.dim))), None
     stage = (np.zeros(P.dim), np.eye(P.dim), pf, Qf, killed)
-    if x is None:
-        return np.zeros(P.dim), Decision("optimal", "straight", names, fb, ranks, it, straight_cost(P, np.zeros(P.dim))), stage
     r = pf + Qf @ x
     return x, Decision("optimal", "straight", names, None, ranks, it, 0.5 * float(r @ r)), stage
 
@@ -374,9 +376,9 @@ def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, De
     h_c[1] = 0.0  # §5.3.2: the lateral requirement is left out of the contributions
     x, killed, it, fb = _fighting_projection(P, h_c, tau_l, Qln, x_opt, opt.eps_fight)
     names = tuple(WHEELS[i] for i in killed)
-    stage = (tau_l, Qln, pfl, Qfl, killed)
     if x is None:
-        return zero, Decision("optimal", "curve", names, fb, ranks, it, float("nan")), stage  # Remark 5.7
+        return zero, Decision("optimal", "curve", names, fb, ranks, it, float("nan")), None  # Remark 5.7
+    stage = (tau_l, Qln, pfl, Qfl, killed)
     res = pfl + Qfl @ x
     return tau_l + Qln @ x, Decision("optimal", "curve", names, None, ranks, it, 0.5 * float(res @ res)), stage
 
