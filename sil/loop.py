@@ -210,7 +210,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
             c1 = perf()
             truth = plant.truth()
             c2 = perf()
-            recorder.append(meas, out, truth, tau_w, tau_s)
+            recorder.append(meas, out, truth, tau_w, tau_s, t=plant.t)
             if visual_fn is not None:
                 recorder.append_visual(*visual_fn())
             c3 = perf()

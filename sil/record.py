@@ -108,13 +108,15 @@ class Recorder:
             off += k
         self._shared: list[tuple[np.ndarray, tuple]] = []  # (buffer, path to one view of the controller's buffer)
 
-    def append(self, meas: Any, out: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
-        """Store one control step: the measurement the controller saw, its output, the plant truth."""
+    def append(self, meas: Any, out: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray,
+               t: float | None = None) -> None:
+        """Store one control step at plant time ``t`` (default ``truth.t``): the measurement the
+        controller saw, its output, the plant truth."""
         i = self.n
         if i >= self.capacity:
             raise IndexError("recorder is full")
         self._row[i] = np.concatenate((
-            (truth.t, meas.yaw, meas.yaw_rate), meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle,
+            (truth.t if t is None else t, meas.yaw, meas.yaw_rate), meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle,
             truth.base_pose, np.ravel(truth.force_wheel), np.ravel(truth.force_wheel_filtered), np.ravel(truth.slip_vel),
             truth.in_contact, tau_wheels, tau_steer), axis=None)
         rec = getattr(out, "record", None)
