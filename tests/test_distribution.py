@@ -323,3 +323,35 @@ def test_no_nan_over_10000_states():
             x, dec = di.allocate(P, m, o)
             assert np.all(np.isfinite(x)) and dec.fallback != "non-finite", (i, m, dec)
             assert np.all(np.isfinite(P.lam(x))) and np.all(np.isfinite(P.normal(x)))
+
+
+@given(seed=st.integers(0, 10**6), straight=st.booleans())
+@settings(max_examples=30, deadline=None)
+def test_reference_problem_gives_the_same_torques(seed, straight):
+    """The matrix reference path (q2_dynamics, (5.14), (5.15), (5.23), QR basis W) and the
+    scalar hot path give the same τ⊥ = W τa for the thesis optimum (W differs by an orthogonal
+    change of basis, to which every step is invariant), and the same minimax peak (its LP
+    optimum need not be unique)."""
+    from rovertrac import estimation as es
+    from rovertrac.model import traction as q2m
+
+    rng = np.random.default_rng(seed)
+    _, q2, eta, tau_par = _state(rng, delta=0.0 if straight else None)
+    d = q2m.q2_dynamics(P5, q2, eta)
+    V, D, _ = es.tractive_force_terms(d)
+    lam0 = V + D @ tau_par
+    nfm = es.normal_force_model(P5)
+    k, Phi, Pi = es.normal_force_terms(nfm, P5, q2[9])
+    n0 = k + Phi @ lam0 + Pi @ tau_par
+    Pref = di.build_problem(tau_par, di.null_space_basis(d.Br), lam0, D, n0, Phi, Pi,
+                            es.required_wrench(P5, d, tau_par), es.contribution_matrix(P5, d), CFG.f_array, q2[9],
+                            __import__("rovertrac.model.full", fromlist=["ackermann"]).ackermann(P5, q2[9])[0],
+                            es.upsilon_t(P5), P5.control.upsilon)
+    Pfast = _problem(q2, eta, tau_par)
+    xr, dr = di.allocate(Pref, "optimal", OPT)
+    xf, dfst = di.allocate(Pfast, "optimal", OPT)
+    assert dr.mode == dfst.mode and dr.fallback == dfst.fallback and dr.killed == dfst.killed
+    np.testing.assert_allclose(Pref.W @ xr, Pfast.W @ xf, atol=1e-7 * (1 + np.max(np.abs(tau_par))))
+    xr, _ = di.allocate(Pref, "minimax", OPT)
+    xf, _ = di.allocate(Pfast, "minimax", OPT)
+    assert di.peak_utilisation(Pref, xr) == pytest.approx(di.peak_utilisation(Pfast, xf), rel=1e-7)

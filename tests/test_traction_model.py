@@ -126,3 +126,13 @@ def test_lambda_equals_full_model_multipliers():
         lam_hat = sol[11:]
         lam = tractive_forces(d, tau)
         np.testing.assert_allclose(lam, lam_hat[1:], rtol=1e-9, atol=1e-9 * np.max(np.abs(lam_hat)))
+
+
+def test_state_from_measurement_round_trip():
+    from rovertrac.measurement import Measurement
+
+    rng = np.random.default_rng(4)
+    qh, qhd = rng.normal(size=11), rng.normal(size=11)
+    q, eta = q2m.q2_state_from_measurement(Measurement.from_qhat(0.0, qh, qhd))
+    np.testing.assert_array_equal(q, qh[[0, 1, 2, 3, 5, 6, 7, 8, 9, 10]])  # δs dropped (5.61)
+    np.testing.assert_array_equal(eta, qhd[[9, 10]])  # η = [ψ̇p, δ̇p]

@@ -7,7 +7,7 @@
                             "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...}},
      "traction_step_us": {... the traction hook alone, same keys ...},
      "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...},
-     "peak_utilisation_mean": {allocator: mean over the run of max_i |λ_i|/(μ_i n'_i)},
+     "peak_utilisation": {allocator: {"mean", "max"} over the run of max_i |λ_i|/(μ_i n'_i)},
      "calibration_matvec_us": median time of one (8x5)@(5,) numpy product on this machine}
 
 The measurements are a fixed sequence recorded once from the ideal plant following a Ch. 5
@@ -32,7 +32,6 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from rovertrac.controller import Controller, ControllerConfig  # noqa: E402
-from rovertrac.distribution import peak_utilisation  # noqa: E402,F401
 from rovertrac.params import builtin  # noqa: E402
 from rovertrac.traction import TractionConfig, traction_initial_state, traction_step  # noqa: E402
 from rovertrac.trajectory import build_trajectory, thesis_qhat0  # noqa: E402
@@ -80,17 +79,17 @@ def run(quick: bool = False) -> dict:
         "ors_minimax": ("minimax", False),
     }
     slow = {"ors_ratio_nlp", "ors_minimax"}
-    reps = 3 if quick else 5
+    reps_fast = 3 if quick else 5
+    reps_slow = 1 if quick else 2  # the NLP/LP variants take milliseconds per step
     ctrl_us, hook_us, peaks = {}, {}, {}
     for name, (alloc, obs) in variants.items():
-        stride = 10 if name in slow else 1  # the NLP/LP variants take milliseconds: every 10th sample
-        idx = range(0, n, stride)
+        reps = reps_slow if name in slow else reps_fast
         ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7), traj)
         runs, pk = [], []
         for r in range(reps):  # identical deterministic passes; per-sample minimum removes CPU contention
             st = ctrl.initial_state(meas[0])
             ts = []
-            for k in idx:
+            for k in range(n):
                 t0 = time.perf_counter()
                 st, o = ctrl.step(st, meas[k])
                 ts.append(time.perf_counter() - t0)
@@ -98,13 +97,13 @@ def run(quick: bool = False) -> dict:
                     pk.append(o.record["traction"]["peak_ratio"])
             runs.append(ts)
         ctrl_us[name] = _stats(runs)
-        peaks[alloc + ("+observer" if obs else "")] = float(np.mean(pk))
+        peaks[alloc + ("+observer" if obs else "")] = {"mean": float(np.mean(pk)), "max": float(np.max(pk))}
         cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs)
         runs = []
         for r in range(reps):
             tst = traction_initial_state(p, cfg)
             ts = []
-            for k in idx:
+            for k in range(n):
                 t0 = time.perf_counter()
                 _, _, tst = traction_step(p, cfg, tst, meas[k], taus[k], 1e-3)
                 ts.append(time.perf_counter() - t0)
@@ -123,7 +122,7 @@ def run(quick: bool = False) -> dict:
             "ratio_nlp_over_optimal": ctrl_us["ors_ratio_nlp"]["median"] / ctrl_us["ors_optimal"]["median"],
             "minimax_over_optimal": ctrl_us["ors_minimax"]["median"] / ctrl_us["ors_optimal"]["median"],
         },
-        "peak_utilisation_mean": peaks,
+        "peak_utilisation": peaks,
         "calibration_matvec_us": float(np.median(cal) * 1e6),
     }
 
