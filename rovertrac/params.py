@@ -128,23 +128,31 @@ class Inertia:
 class Suspension:
     """Vertical suspension springs per axle (Table 5.1; kr is N/m, READING-NOTES item 5).
 
-    The thesis has no dampers. ``damping_ratio`` is a modelling choice of the twin: the
-    damping of each spring is ``2 * zeta * sqrt(k * m_eff)``, ``m_eff`` the static share of
-    the body mass carried by that wheel.
+    Dampers: the thesis' validation model (§5.5, thesis.txt ~5353) used 10000 / 15000 /
+    20000 N s/m for the front / centre / rear wheels, "high damping ratios for satisfaction of
+    the quasi-static assumption"; the planar controller model itself has no suspension.
     """
 
     kf: float = 30000.0  # [N/m] front spring stiffness per wheel (Table 5.1)
     kc: float = 45000.0  # [N/m] centre spring stiffness per wheel (Table 5.1)
     kr: float = 60000.0  # [N/m] rear spring stiffness per wheel (Table 5.1, unit typo m/s)
-    damping_ratio: float = 0.7  # [-] twin only, not in the thesis (modelling choice)
+    cf: float = 10000.0  # [N s/m] front damper per wheel (§5.5)
+    cc: float = 15000.0  # [N s/m] centre damper per wheel (§5.5)
+    cr: float = 20000.0  # [N s/m] rear damper per wheel (§5.5)
 
     def __post_init__(self) -> None:
         _positive(self, "kf", "kc", "kr", prefix="suspension")
-        _check(0.0 <= self.damping_ratio <= 5.0, "suspension.damping_ratio", "must be in [0, 5]")
+        for n in ("cf", "cc", "cr"):
+            v = getattr(self, n)
+            _check(math.isfinite(v) and v >= 0, f"suspension.{n}", f"must be a finite number >= 0, got {v!r}")
 
     def stiffness6(self) -> np.ndarray:
         """[N/m] stiffness per wheel, order FL FR CL CR RL RR."""
         return np.array([self.kf, self.kf, self.kc, self.kc, self.kr, self.kr])
+
+    def damping6(self) -> np.ndarray:
+        """[N s/m] damper per wheel, order FL FR CL CR RL RR."""
+        return np.array([self.cf, self.cf, self.cc, self.cc, self.cr, self.cr])
 
 
 @dataclass(frozen=True)

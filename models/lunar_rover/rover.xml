@@ -16,13 +16,13 @@
         </default>
       </default>
       <default class="suspension_front">
-        <joint type="slide" axis="0 0 1" stiffness="30000" damping="2123.205124334434" springref="-0.0036266666666666665" range="-0.1 0.1"/>
+        <joint type="slide" axis="0 0 1" stiffness="30000" damping="10000" springref="-0.0036266666666666665" range="-0.1 0.1"/>
       </default>
       <default class="suspension_centre">
-        <joint type="slide" axis="0 0 1" stiffness="45000" damping="2969.848480983499" springref="-0.0036266666666666665" range="-0.1 0.1"/>
+        <joint type="slide" axis="0 0 1" stiffness="45000" damping="15000" springref="-0.0036266666666666665" range="-0.1 0.1"/>
       </default>
       <default class="suspension_rear">
-        <joint type="slide" axis="0 0 1" stiffness="60000" damping="3808.4117424459237" springref="-0.0036266666666666665" range="-0.1 0.1"/>
+        <joint type="slide" axis="0 0 1" stiffness="60000" damping="20000" springref="-0.0036266666666666665" range="-0.1 0.1"/>
       </default>
       <default class="steer">
         <joint type="hinge" axis="0 0 1"/>

@@ -98,10 +98,8 @@ def static_state(p: RoverParams) -> StaticState:
 
 
 def damping6(p: RoverParams) -> np.ndarray:
-    """[N s/m] damper per wheel: 2 zeta sqrt(k m_eff), m_eff = static spring force / gu."""
-    st = static_state(p)
-    m_eff = st.spring_force_N / p.inertia.gu
-    return 2.0 * p.suspension.damping_ratio * np.sqrt(p.suspension.stiffness6() * m_eff)
+    """[N s/m] damper per wheel, FL..RR: the thesis' validation dampers (§5.5)."""
+    return p.suspension.damping6()
 
 
 def ackermann_polycoef(p: RoverParams, center: float = 0.0, half_width: float = ACKERMANN_FIT_RANGE) -> np.ndarray:
