@@ -11,7 +11,9 @@ One control step ``i`` at time ``t_i = i / control_rate_hz``:
 4. the torques are held for ``physics_per_control`` physics steps.
 
 Divergence (a non-finite torque, measurement or truth value, an output error above
-``sim.max_error_m``, or a numerical exception in the plant or the controller) stops the run
+``sim.max_error_m``, a plant whose time does not advance by the physics steps (MuJoCo resets
+its data when the simulation becomes unstable), or a numerical exception in the plant or the
+controller) stops the run
 with status ``diverged``; Ctrl-C stops it with ``interrupted``. Either way every output
 (``summary.json``, ``timeseries.parquet``, ``recording.rrd``) is written for the steps done.
 
@@ -227,11 +229,16 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
             if i == n_ctrl:
                 break
             p0 = perf()
+            t_before = plant.t
             for _ in range(k_phys):
                 plant.step(tau_w, tau_s)
             raw = plant.sensors()
             p1 = perf()
             t_phys += p1 - p0
+            if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
+                status, reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s to "
+                                              f"{plant.t:.4f} s (it reset itself: simulation unstable)")
+                break
             meas = channel.read(raw)
             if not _finite(meas.base_xy, meas.yaw, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle):
                 status, reason = "diverged", f"t={meas.t:.4f} s: non-finite measurement"

@@ -221,3 +221,19 @@ def test_logged_terms_add_up_with_the_real_pieces():
     assert np.any(np.abs(c["ctrl.W_tau_a.FL"]) > 1e-6)  # the optimum did act
     assert res.summary["distribution"]["nullspace_residual_max"] < 1e-9  # Prop. 6.1
     assert set(c["ctrl.alloc.mode"]) <= {"straight", "curve", "pinv"}  # the allocator's decisions are logged
+
+
+class ResettingPlant(LinePlant):
+    """Resets itself at 0.5 s, as MuJoCo does when the simulation becomes unstable."""
+
+    def step(self, tau_wheels, tau_steer):
+        super().step(tau_wheels, tau_steer)
+        if abs(self.t - 0.5) < 1e-9:
+            self.reset()
+
+
+def test_a_plant_that_resets_itself_diverges():
+    sc = scenario()
+    res = run(sc, None, plant=ResettingPlant(sc.params, 0.002), controller=RampController(sc.params), progress=False)
+    assert res.status == "diverged" and "reset itself" in res.reason
+    assert res.columns["t"][-1] == pytest.approx(0.49)  # nothing recorded after the reset
