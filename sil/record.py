@@ -49,6 +49,8 @@ def _labels(name: str, n: int) -> tuple[str, ...]:
     lab = CTRL_LABELS.get(name)
     if lab is not None and len(lab) == n:
         return lab
+    if n == 1:
+        return ("",)  # a scalar: the column is named after the key alone
     if n == 6:
         return WHEELS
     return tuple(str(j) for j in range(n))
