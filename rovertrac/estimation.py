@@ -229,9 +229,10 @@ def com_wrench_map(p: RoverParams, theta: float) -> np.ndarray:
     Departure from the print: (5.75) prints Jc = Rz(θ)[[1 0 −xs−yc], [0 1 xc−ys], [0 0 1]] and
     uses "Jcᵀ" on a 10-vector, which has no consistent shape. The force/moment transform
     that matches the text ("required force and moment at the centre of mass, expressed in the
-    main body frame") is the inverse transpose of that velocity Jacobian: [[Rᵀ, 0],
-    [−(xc−... ) row, 1]]. Settled by tests/test_estimation.py::test_h_equals_K_lambda
-    (h = K λ exactly) and ::test_K_columns_are_wheel_wrenches.
+    main body frame") is the inverse transpose of that velocity Jacobian, rotated into the
+    body frame: Fb = Rᵀ(θ) F, M_com = Mo − xcmt Fb_y + ycmt Fb_x. Settled by
+    tests/test_estimation.py::test_h_equals_K_lambda (h = K λ exactly) and
+    ::test_K_columns_are_wheel_wrenches.
     """
     xc, yc = com_position(p)
     s, c = math.sin(theta), math.cos(theta)
