@@ -301,12 +301,11 @@ def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray |
             return None, sorted(killed), it, "over-constrained"  # Remark 5.5
         A = Dz[killed]  # (5.37) Dfa W (in x)
         r = A @ x_opt + lamf0[killed]  # A x* − b
-        y = _spd_solve(A @ A.T, r)
-        if y is None:
+        c_fac, y, info = lapack.dposv(A @ A.T, r)  # Cholesky of A Aᵀ
+        d = np.abs(np.diag(c_fac))
+        if info != 0 or d.min() <= 1e-7 * d.max():  # pivot ratio: rank-deficient kill set
             return None, sorted(killed), it, "kill-rank-deficient"
         x = x_opt - A.T @ y  # (5.38)-(5.41)
-        if not np.all(np.isfinite(x)) or np.max(np.abs(A @ x + lamf0[killed])) > 1e-8 * (1.0 + np.max(np.abs(r))):
-            return None, sorted(killed), it, "kill-rank-deficient"
     return None, sorted(killed), 8, "no-convergence"
 
 
@@ -319,7 +318,7 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
     names = tuple(WHEELS[i] for i in killed)
     if x is None:  # Remark 5.5: τa = 0
         return np.zeros(P.dim), Decision("optimal", "straight", names, fb, ranks, it, straight_cost(P, np.zeros(P.dim))), None
-    stage = (np.zeros(P.dim), np.eye(P.dim), pf, Qf, killed)
+    stage = (None, None, pf, Qf, killed)  # τa = x
     r = pf + Qf @ x
     return x, Decision("optimal", "straight", names, None, ranks, it, 0.5 * float(r @ r)), stage
 
@@ -518,6 +517,8 @@ def allocate_bounded(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.n
     tp = P.tau_par[wheel_rows]
     if stage is not None:
         a0, Z, p, Q, killed = stage
+        if Z is None:
+            a0, Z = np.zeros(P.dim), np.eye(P.dim)
         A_z = Wr @ Z
         b_z = tp + Wr @ a0
         cons_rows = []
