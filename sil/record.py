@@ -620,8 +620,8 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
                       [f"{tag}estimated", f"{tag}true", f"{tag}true filtered"]))
         specs.append((f"/plots/wheels/{w}/long{sfx}", [f"ctrl.lambda_hat.long_{w}", f"truth.force.{w}.long", f"truth.force_f.{w}.long"],
                       [f"{tag}estimated", f"{tag}true", f"{tag}true filtered"]))
-        specs.append((f"/plots/wheels/{w}/lat{sfx}", [f"truth.force.{w}.lat", f"truth.force_f.{w}.lat"],
-                      [f"{tag}true", f"{tag}true filtered"]))
+        specs.append((f"/plots/wheels/{w}/lat{sfx}", [f"_lat_est_{w}", f"truth.force.{w}.lat", f"truth.force_f.{w}.lat"],
+                      [f"{tag}estimated (axle λ̂ split by n̂)", f"{tag}true", f"{tag}true filtered"]))
     specs.append((f"/plots/axle_lat/front{sfx}", ["ctrl.lambda_hat.lat_front", "_lat_front_true"], [f"{tag}estimated", f"{tag}true (FL+FR)"]))
     specs.append((f"/plots/axle_lat/centre{sfx}", ["ctrl.lambda_hat.lat_centre", "_lat_centre_true"], [f"{tag}estimated", f"{tag}true (CL+CR)"]))
     specs.append((f"/plots/ratio/long{sfx}", [f"ratio.{w}.long" for w in WHEELS] + ["ratio_rms.long"], [f"{tag}{w}" for w in WHEELS] + [f"{tag}rms"]))
@@ -839,6 +839,9 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
     extra = {}
     if "truth.force_f.FL.lat" in sub:
         extra["_lat_front_true"] = sub["truth.force_f.FL.lat"] + sub["truth.force_f.FR.lat"]
+    if est is not None:
+        for j, w in enumerate(WHEELS[:4]):  # the rear wheels have no lateral constraint (no λ)
+            extra[f"_lat_est_{w}"] = est[1][:, j]
         extra["_lat_centre_true"] = sub["truth.force_f.CL.lat"] + sub["truth.force_f.CR.lat"]
     for entity, names, series in _series_specs(variant):
         have = [(c, s) for c, s in zip(names, series) if c in sub or c in extra]
