@@ -3,7 +3,7 @@
 :class:`Recorder` keeps one preallocated row per control step (no per-step allocation beyond
 the controller's own Record). At the end :func:`write_outputs` writes
 
-* ``timeseries.parquet`` — every column, one row per control step (docs/outputs.md);
+* ``timeseries.parquet`` — every column, one row per control step (zstd, docs/outputs.md);
 * ``recording.rrd`` — a Rerun 0.41 recording built with ``send_columns`` (one call per
   entity, explicit :class:`rerun.RecordingStream` with its own recording id, footer written by
   closing the stream in a ``finally``);
@@ -384,7 +384,8 @@ def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
         names.append(k)
     table = pa.Table.from_arrays(arrays, names=names)
     tmp = path + ".tmp"
-    pq.write_table(table, tmp, compression="zstd")
+    # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
+    pq.write_table(table, tmp, compression="zstd", use_dictionary=False, write_statistics=False)
     os.replace(tmp, path)
 
 
