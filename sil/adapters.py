@@ -201,10 +201,10 @@ _MAX_SIZE = 32  # larger arrays (matrices) are not logged per step
 def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
     """The controller's Record as ``(name, value)`` pairs for :class:`sil.record.Recorder`.
 
-    For the Record of :mod:`rovertrac.controller`: thesis-order torques ``tau_par``,
-    ``tau_null`` (= W τa) and ``tau`` become wheel order (``tau_par``, ``W_tau_a``, ``tau``
-    (6,) FL..RR and ``*_steer`` (2,) [FL, FR]); the thesis vectors are kept as
-    ``tau_par_thesis`` / ``tau_null_thesis`` (for the null-space residual); the traction
+    For the Record of :mod:`rovertrac.controller`: the thesis-order torques ``tau_par``,
+    ``tau_null`` (= W τa) and ``tau`` are kept as ``*_thesis`` (τ7 / τ8); the recorder adds
+    their wheel-order columns at the end (:func:`thesis_columns`: ``tau_par``, ``W_tau_a``,
+    ``tau`` FL..RR and ``*_steer`` [FL, FR]); the traction
     hook's dict is flattened (``lambda_hat``, ``n_hat``, ``d_hat``, ``h``, ``ratios``,
     ``varpi_hat``, ``tau_a``...); its decision becomes ``alloc.mode``, ``alloc.killed`` (text,
     wheel names joined by '+'), ``alloc.fallback`` (text), ``alloc.iterations``, ``alloc.cost``.
@@ -289,12 +289,8 @@ def record_plan(record: Mapping[str, Any], prefix: str = "") -> list[tuple[str, 
         name = f"{prefix}{k}"
         if thesis and k in ("tau_par", "tau_null", "tau"):
             n = np.asarray(v).size
-            if n in (7, 8):
-                base = {"tau_par": "tau_par", "tau_null": "W_tau_a", "tau": "tau"}[k]
-                plan.append((base, (k,), f"w{n}"))
-                plan.append((f"{base}_steer", (k,), f"s{n}"))
-                if k != "tau":
-                    plan.append((f"{k}_thesis", (k,), "arr"))
+            if n in (7, 8):  # kept in thesis order; wheel order is derived at the end (thesis_columns)
+                plan.append((f"{k}_thesis", (k,), "num" if isinstance(v, np.ndarray) else "arr"))
                 continue
         if thesis and k in ("t", "tau_wheels", "tau_steer"):
             continue  # duplicates of the loop's own columns
@@ -320,6 +316,29 @@ def record_plan(record: Mapping[str, Any], prefix: str = "") -> list[tuple[str, 
         if kind is not None:
             plan.append((name, (k,), kind))
     return plan
+
+
+def thesis_columns(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Wheel-order columns from the thesis-order torque columns of the Record (vectorised).
+
+    ``ctrl.{tau_par,tau_null,tau}_thesis.<i>`` (τ7 or τ8) -> ``ctrl.tau_par.<W>``,
+    ``ctrl.W_tau_a.<W>``, ``ctrl.tau.<W>`` (FL..RR) and ``*_steer.{FL,FR}``.
+    """
+    from rovertrac.wheels import WHEELS
+
+    out: dict[str, np.ndarray] = {}
+    for src, dst in (("tau_par", "tau_par"), ("tau_null", "W_tau_a"), ("tau", "tau")):
+        keys = [f"ctrl.{src}_thesis.{i}" for i in range(8)]
+        n = 8 if keys[7] in cols else 7 if keys[6] in cols else 0
+        if not n:
+            continue
+        idx = _TAU8_OF_WHEEL if n == 8 else _TAU7_OF_WHEEL
+        for w, j in zip(WHEELS, idx):
+            out[f"ctrl.{dst}.{w}"] = np.asarray(cols[keys[j]], float).copy()
+        out[f"ctrl.{dst}_steer.FL"] = np.asarray(cols[keys[n - 1]], float).copy()
+        out[f"ctrl.{dst}_steer.FR"] = (np.asarray(cols[keys[1]], float).copy() if n == 8
+                                       else np.zeros(len(cols[keys[0]])))
+    return out
 
 
 def record_signature(record: Any) -> Any:

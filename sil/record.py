@@ -259,6 +259,9 @@ class Recorder:
                 out[f"{name}.{l}" if l else name] = buf[:n, j].copy()
         for name, col in self._txt.items():
             out[name] = np.array(col[:n], dtype=object)
+        from sil.adapters import thesis_columns
+
+        out.update(thesis_columns(out))
         out.update(derive(out, self.scenario))
         return out
 
