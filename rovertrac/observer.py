@@ -22,6 +22,7 @@ lag but passes more measurement noise of ė into d̂ (d̂ ≈ ë filtered at Ko 
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -120,8 +121,8 @@ def disturbance_magnitude(Pd: np.ndarray, d_hat: np.ndarray, sv_tol: float) -> t
     Pd is 2x1, its one singular value is ‖Pd‖; below ``sv_tol`` it is dropped and ϖ̂ = 0.
     Returns (ϖ̂ [N], whether the guard was active).
     """
-    Pd = np.asarray(Pd, float).reshape(2)
-    s = float(np.hypot(Pd[0], Pd[1]))
+    p0, p1 = float(Pd[0]), float(Pd[1])
+    s = math.hypot(p0, p1)
     if not (s > sv_tol):
         return 0.0, True
-    return float(Pd @ np.asarray(d_hat, float)) / (s * s), False  # (6.10)
+    return (p0 * float(d_hat[0]) + p1 * float(d_hat[1])) / (s * s), False  # (6.10)
