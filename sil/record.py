@@ -635,7 +635,7 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
     specs.append((f"/plots/slip/long{sfx}", [f"truth.slip.{w}.long" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
     specs.append((f"/plots/slip/lat{sfx}", [f"truth.slip.{w}.lat" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
     specs.append((f"/plots/torque/wheels{sfx}", [f"cmd.tau_wheels.{w}" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
-    specs.append((f"/plots/torque/par{sfx}", [f"ctrl.tau_par.{w}" for w in WHEELS], [f"{tag}τ∥ {w}" for w in WHEELS]))
+    specs.append((f"/plots/torque/par{sfx}", [f"ctrl.tau_par.{w}" for w in WHEELS], [f"{tag}τ_par {w}" for w in WHEELS]))
     specs.append((f"/plots/torque/W_tau_a{sfx}", [f"ctrl.W_tau_a.{w}" for w in WHEELS], [f"{tag}Wτa {w}" for w in WHEELS]))
     specs.append((f"/plots/torque/steer{sfx}", ["cmd.tau_steer.FL", "cmd.tau_steer.FR"], [f"{tag}FL", f"{tag}FR"]))
     specs.append((f"/plots/error/output{sfx}", ["ctrl.e.x", "ctrl.e.y", "e_norm"], [f"{tag}e_x", f"{tag}e_y", f"{tag}|e|"]))
@@ -662,7 +662,7 @@ def blueprint(variants: Sequence[str | None]) -> Any:
                             ts("/plots/utilization", "friction utilisation F/(μN)"), ts("/plots/slip/long", "slip long [m/s]"),
                             ts("/plots/slip/lat", "slip lat [m/s]"), name="traction")
     control = rrb.Vertical(ts("/plots/error/output", "output error [m]"), ts("/plots/torque/wheels", "wheel torque τ [N m]"),
-                           ts("/plots/torque/par", "τ∥ [N m]"), ts("/plots/torque/W_tau_a", "Wτa [N m]"),
+                           ts("/plots/torque/par", "τ_par [N m]"), ts("/plots/torque/W_tau_a", "Wτa [N m]"),
                            ts("/plots/torque/steer", "steering torque [N m]"), ts("/plots/control/v", "v_eq, v_s [m/s²]"),
                            ts("/plots/observer/d_hat", "observer d̂ [m/s²]"), name="control")
     return rrb.Blueprint(
