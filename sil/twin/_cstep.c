@@ -21,6 +21,7 @@ typedef struct {
   int nw, box, npatch, track_normals;
   int edit;   /* 0: leave contacts alone (for the bitwise test against mj_step) */
   int fused;  /* 1: edit inside step1 (one constraint build); 0: edit after step1 and rebuild */
+  int centre; /* bit w set: move wheel w's contacts along the axle onto its mid-plane */
 } rt_override_t;
 
 static void cross(const double* a, const double* b, double* c) {
@@ -69,6 +70,11 @@ int rt_override(const mjModel* m, mjData* d, const rt_override_t* o) {
       con->friction[1] = mut > o->mu_tiny ? mut : o->mu_tiny;
     }
     for (int k = 0; k < 3; k++) { fr[3 + k] = t1[k]; fr[6 + k] = t2[k]; }
+    if ((o->centre >> w) & 1) {  /* one contact point under the steering axis (override.py, centre_contact) */
+      const double* c = d->xpos + 3 * o->wheel_body[w];
+      double sa = (con->pos[0] - c[0]) * a[0] + (con->pos[1] - c[1]) * a[1] + (con->pos[2] - c[2]) * a[2];
+      for (int k = 0; k < 3; k++) con->pos[k] -= sa * a[k];
+    }
     if (o->track_normals && w < 64) {
       double sg = on2 ? 1.0 : -1.0;
       for (int k = 0; k < 3; k++) acc[3 * w + k] += sg * n[k];

@@ -31,7 +31,7 @@ class _Struct(ctypes.Structure):
                 ("mu_long", ctypes.c_void_p), ("mu_lat", ctypes.c_void_p), ("patches", ctypes.c_void_p),
                 ("wheel_normal", ctypes.c_void_p), ("mu_tiny", ctypes.c_double), ("nw", ctypes.c_int),
                 ("box", ctypes.c_int), ("npatch", ctypes.c_int), ("track_normals", ctypes.c_int),
-                ("edit", ctypes.c_int), ("fused", ctypes.c_int)]
+                ("edit", ctypes.c_int), ("fused", ctypes.c_int), ("centre", ctypes.c_int)]
 
 
 class _Truth(ctypes.Structure):
@@ -104,7 +104,8 @@ class COverride:
         can_fuse = not (int(m.opt.enableflags) & int(mujoco.mjtEnableBit.mjENBL_SLEEP)) and not d.threadpool
         self.fused = can_fuse if fused is None else (bool(fused) and can_fuse)
         self._s = _Struct(*(a.ctypes.data for a in self._keep), o.wheel_normal.ctypes.data, MU_TINY, len(self._keep[2]),
-                          int(o.box), int(self._keep[5].shape[0]), int(o.track_normals), int(edit), int(self.fused))
+                          int(o.box), int(self._keep[5].shape[0]), int(o.track_normals), int(edit), int(self.fused),
+                          sum(1 << i for i, c in enumerate(o.centre_contact) if c))
         self._ps = ctypes.addressof(self._s)
         self._m, self._d = m, d
         self._pm, self._pd = m._address, d._address

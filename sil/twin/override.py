@@ -15,6 +15,14 @@ rewrites, vectorised over ``d.contact``, every wheel contact's frame and frictio
   |f_long| <= mu_long N, |f_lat| <= mu_lat N (the thesis' "Scaled Box", §5.5).
   With mu_lat = 0 both contacts act along t_long only.
 
+``centre_contact`` (per wheel; the twin's default ``TwinSettings.wheel_contact="steered"`` sets it
+for the steered wheels): the wheel's contact points are also moved along the axle onto the
+wheel's mid-plane, so the wheel touches the ground in one point under its steering axis, as the
+rigid wheel of the thesis (Appendix A). A cylinder's two rim contacts (0.15 m apart) otherwise
+resist steering with a Coulomb scrub torque mu_long N w / 2 per wheel (about 10 N m per front
+wheel on the Moon, 10-20 times the steering torque of the thesis' model), which makes the
+steering stick and slip (docs/scenarios.md, case 2).
+
 The constraint rows are then rebuilt (``mj_makeConstraint``, ``mj_island``,
 ``mj_projectConstraint``, ``mj_referenceConstraint``). With nothing edited the result is
 bitwise equal to ``mj_step`` (mujoco.md).
@@ -63,6 +71,9 @@ class ContactOverride:
     mu_long, mu_lat : (nw,) default coefficients per wheel.
     cone : "box" | "elliptic" | "pyramidal".
     patches : (P, 6) rows [x_min, x_max, y_min, y_max, mu_long, mu_lat]; later rows win.
+    track_normals : keep ``wheel_normal`` (mean contact normal per wheel) up to date.
+    centre_contact : (nw,) bool or one bool for all: move that wheel's contacts along the axle onto
+        its mid-plane (module docstring).
     """
 
     geom_wheel: np.ndarray
@@ -73,8 +84,11 @@ class ContactOverride:
     cone: str
     patches: np.ndarray
     track_normals: bool = False
+    centre_contact: bool | np.ndarray = False
 
     def __post_init__(self) -> None:
+        self.centre_contact = np.broadcast_to(np.asarray(self.centre_contact, dtype=bool), (len(self.wheel_body),)).copy()
+        self._any_centre = bool(self.centre_contact.any())
         self.geom_wheel = np.array(self.geom_wheel, dtype=np.int64)
         self.geom_sign = np.array(self.geom_sign, dtype=float)
         self.wheel_body = np.array(self.wheel_body, dtype=np.int64)
@@ -138,6 +152,14 @@ class ContactOverride:
             fr[:, 0] = mul
             fr[:, 1] = np.maximum(mut, MU_TINY)
         newf = np.concatenate([nrm, t1, t2], axis=1)
+        if self._any_centre:  # onto the wheel's mid-plane: one contact point under the steering axis
+            pos = con.pos if idx is None else con.pos[idx]
+            rel = pos - d.xpos[self.wheel_body[w]]
+            shift = (np.einsum("ij,ij->i", rel, axle) * self.centre_contact[w])[:, None] * axle
+            if idx is None:
+                con.pos[:] = pos - shift
+            else:
+                con.pos[idx] = pos - shift
         if idx is None:
             frame[:] = newf
             con.friction[:] = fr

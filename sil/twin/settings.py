@@ -145,6 +145,13 @@ class TwinSettings:
     initial_qhat : (11,) q̂ (3.32) start pose (x, y, yaw, wheel spins, steering); ``None`` = home.
     rear_lateral_force_N : [N] constant force on each rear wheel along its lateral axis, applied at
         the contact point (the Ch. 4/6 disturbance "as an applied force"; positive to port).
+    wheel_contact : ``"steered"`` (default): the contacts of the steered (front) wheels are moved
+        along the axle onto the wheel's mid-plane, one point under the steering axis, as the
+        thesis' rigid wheel (Appendix A); the other wheels keep MuJoCo's own contact points.
+        ``"centre"``: all six wheels touch at their mid-plane. ``"rims"``: MuJoCo's own points
+        everywhere (a cylinder on a plane touches at its two rims, w apart), which adds a
+        Coulomb steering scrub torque mu_long N w / 2 per steered wheel that neither the
+        thesis' model nor its controller has (sil/twin/override.py; docs/scenarios.md, case 2).
     """
 
     dt_s: float = 0.001
@@ -160,6 +167,7 @@ class TwinSettings:
     zcm: float | None = None
     initial_qhat: tuple[float, ...] | None = None
     rear_lateral_force_N: float = 0.0
+    wheel_contact: Literal["steered", "centre", "rims"] = "steered"
 
     def __post_init__(self) -> None:
         _chk(_fin(self.dt_s) and 1e-5 <= self.dt_s <= 0.01, "twin.dt_s", f"must be in [1e-5, 0.01] s, got {self.dt_s!r}")
@@ -182,3 +190,5 @@ class TwinSettings:
             _chk(q.shape == (11,) and bool(np.all(np.isfinite(q))), "twin.initial_qhat", "needs 11 finite values (q̂ of (3.32))")
             object.__setattr__(self, "initial_qhat", tuple(float(v) for v in q))
         _chk(_fin(self.rear_lateral_force_N), "twin.rear_lateral_force_N", "must be finite")
+        _chk(self.wheel_contact in ("steered", "centre", "rims"), "twin.wheel_contact",
+             f"must be steered, centre or rims, got {self.wheel_contact!r}")

@@ -92,7 +92,8 @@ class Twin:
         self._flat = self.settings.terrain.kind != "heightfield"
         self.override = ContactOverride(geom_wheel, geom_sign, self._wheel_body, f.mu_long, f.mu_lat,
                                         self.settings.cone, np.array(patches).reshape(-1, 6),
-                                        track_normals=not self._flat)
+                                        track_normals=not self._flat,
+                                        centre_contact=self._centre_contact_mask())
         nf = int(round(self.settings.truth_filter_s / self.settings.dt_s))
         self._filter_n = nf if nf >= 1 else 0
         self._per_step_truth = self._filter_n > 0 or self.settings.rolling_resistance > 0
@@ -332,6 +333,12 @@ class Twin:
             return
         self._ack_center = dp
         self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
+
+    def _centre_contact_mask(self) -> np.ndarray:
+        """(6,) bool: wheels whose contacts the override moves onto the mid-plane (``settings.wheel_contact``)."""
+        wc = self.settings.wheel_contact
+        steered = np.array([w in ("FL", "FR") for w in WHEELS])
+        return steered if wc == "steered" else np.full(6, wc == "centre")
 
     def _wheel_axes(self) -> np.ndarray:
         """(6, 3, 3) rows [long, lat, normal] (world) of each wheel's ground-contact frame.
