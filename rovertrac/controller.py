@@ -33,7 +33,14 @@ step, thesis order where noted):
 ``tau``        (s,) [N m] thesis order (τ7 Remark 5.8 or τ8 (3.35))
 ``tau_wheels`` (6,) [N m] FL..RR; ``tau_steer`` (2,) [N m] [FL, FR]
 ``traction``   dict returned by the traction hook (7 inputs), else absent
+``saturated``  1.0 if a wheel torque was clipped to ``config.wheel_torque_limit`` this step, else 0.0
 =============  ======================================================================
+
+Actuator limits (not in the thesis, which leaves torque saturation to future work, §5.6):
+with ``config.wheel_torque_limit`` set, each wheel torque is clipped to ± the limit (the
+motor's peak torque; ``tau_wheels`` is what the motors give, ``tau`` the unclipped demand), and
+in a step that clips the integrals of the tracking law are held (conditional-integration
+anti-windup), so that a wheel that has lost traction does not wind the law up without bound.
 
 θ of Q1 comes from the measured yaw by default (``theta_source``, see
 :func:`rovertrac.model.tracking.q1_state_from_measurement`).
@@ -93,6 +100,9 @@ class ControllerConfig:
     start_on_manifold : None = the law's default (Remark 4.4 for opid/ors).
     traction_options : dict or (name, value) pairs passed on to
         ``rovertrac.traction.TractionConfig.from_params`` (7 inputs).
+    wheel_torque_limit : [N m] peak torque of each wheel motor, or None (no limit): the wheel
+        torques are clipped to ± this and the law's integrals are held in a step that clips
+        (module docstring).
     """
 
     tracking: str = "ors"
@@ -104,8 +114,11 @@ class ControllerConfig:
     fast: bool = True
     start_on_manifold: bool | None = None
     traction_options: tuple = ()  # extra (name, value) pairs for TractionConfig.from_params (e.g. tau_max)
+    wheel_torque_limit: float | None = None
 
     def __post_init__(self) -> None:
+        if self.wheel_torque_limit is not None and not (math.isfinite(self.wheel_torque_limit) and self.wheel_torque_limit > 0):
+            raise ValueError(f"wheel_torque_limit: must be > 0 N m or None, got {self.wheel_torque_limit!r}")
         if isinstance(self.traction_options, dict):
             object.__setattr__(self, "traction_options", tuple(sorted(self.traction_options.items())))
         if self.tracking not in ("pid", "opid", "ors"):
@@ -242,6 +255,11 @@ class Controller:
         else:
             wheels = [tau[i] for i in _TAU7_OF_WHEEL]
             steer = [tau[6], 0.0]
+        sat = 0.0
+        lim = cfg.wheel_torque_limit
+        if lim is not None and max(abs(x) for x in wheels) > lim:  # motor saturation; anti-windup: hold the integrals
+            wheels = [min(lim, max(-lim, x)) for x in wheels]
+            lnext, sat = state.law, 1.0
         # One fresh read-only buffer per step; the record's arrays are views into it.
         buf = np.array([xb, yb, float(wa[1]), psi1, psi2, float(wa[0]), dp, e0, e1,  # 0:7 q, 7:9 η
                         y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
@@ -253,6 +271,6 @@ class Controller:
                    yd_dot=buf[15:17], yd_ddot=buf[17:19], e=buf[19:21], e_dot=buf[21:23], v_eq=v_eq, v_s=v_s,
                    v=buf[23:25], u=buf[25:27], w=buf[27:29], mu=buf[29:31], u_f=buf[31:33],
                    tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], tau_par=buf[o + 8:o + 8 + ns],
-                   tau_null=buf[o + 8 + ns:o + 8 + 2 * ns], tau=buf[o + 8 + 2 * ns:o + 8 + 3 * ns])
+                   tau_null=buf[o + 8 + ns:o + 8 + 2 * ns], tau=buf[o + 8 + 2 * ns:o + 8 + 3 * ns], saturated=sat)
         return (ControllerState(law=lnext, traction=tnext, k=state.k + 1),
                 ControlOutput(tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], record=rec))

@@ -83,10 +83,11 @@ def build_trajectory(spec: Any, params: RoverParams, grid_dt_s: float | None = N
 def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     """``rovertrac.controller.Controller(params, ControllerConfig(...), trajectory)`` for the scenario.
 
-    ``controller.torque_limit_Nm`` (allocator ``bounded``) reaches the traction stage as
-    ``AllocationOptions.tau_max``: ControllerConfig has no such field yet, so the controller's
-    traction configuration is rebuilt with it (the one place this module reaches inside the
-    controller; remove when ControllerConfig takes the limit).
+    ``controller.torque_limit_Nm`` is the wheel motors' peak torque: the controller clips to it
+    with anti-windup (``ControllerConfig.wheel_torque_limit``), the twin's motors saturate at it
+    (``TwinSettings.wheel_torque_limit_Nm``), and it reaches the traction stage as
+    ``AllocationOptions.tau_max`` (allocator ``bounded``): the traction configuration is rebuilt
+    with it (the one place this module reaches inside the controller).
     """
     ctl = _import("rovertrac.controller", "the controller")
     spec = scenario.spec
@@ -94,7 +95,8 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
         trajectory = build_trajectory(spec, scenario.params)
     c = spec.controller
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
-                                  n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz)
+                                  n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
+                                  wheel_torque_limit=c.torque_limit_Nm)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
     if c.torque_limit_Nm is not None and getattr(ctrl, "_traction", None) is not None:
         tcfg = ctrl._traction.TractionConfig.from_params(scenario.params, allocator=c.distribution,
@@ -162,7 +164,7 @@ def twin_settings(scenario: Any) -> Any:
                              rolling_resistance=t.rolling_resistance, seed=spec.sim.seed,
                              truth_filter_s=spec.output.truth_filter_s,
                              steer_actuation="both" if spec.controller.inputs == 8 else "port",
-                             rear_lateral_force_N=force)
+                             rear_lateral_force_N=force, wheel_torque_limit_Nm=spec.controller.torque_limit_Nm)
 
 
 def initial_qhat(scenario: Any, trajectory: Any = None) -> np.ndarray:

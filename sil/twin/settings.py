@@ -152,6 +152,8 @@ class TwinSettings:
         everywhere (a cylinder on a plane touches at its two rims, w apart), which adds a
         Coulomb steering scrub torque mu_long N w / 2 per steered wheel that neither the
         thesis' model nor its controller has (sil/twin/override.py; docs/scenarios.md, case 2).
+    wheel_torque_limit_Nm : [N m] peak torque of each wheel motor (the commanded torque is clipped
+        to ± this), or ``None``: the motors give any torque.
     """
 
     dt_s: float = 0.001
@@ -168,6 +170,7 @@ class TwinSettings:
     initial_qhat: tuple[float, ...] | None = None
     rear_lateral_force_N: float = 0.0
     wheel_contact: Literal["steered", "centre", "rims"] = "steered"
+    wheel_torque_limit_Nm: float | None = None
 
     def __post_init__(self) -> None:
         _chk(_fin(self.dt_s) and 1e-5 <= self.dt_s <= 0.01, "twin.dt_s", f"must be in [1e-5, 0.01] s, got {self.dt_s!r}")
@@ -192,3 +195,6 @@ class TwinSettings:
         _chk(_fin(self.rear_lateral_force_N), "twin.rear_lateral_force_N", "must be finite")
         _chk(self.wheel_contact in ("steered", "centre", "rims"), "twin.wheel_contact",
              f"must be steered, centre or rims, got {self.wheel_contact!r}")
+        if self.wheel_torque_limit_Nm is not None:
+            _chk(_fin(self.wheel_torque_limit_Nm) and self.wheel_torque_limit_Nm > 0, "twin.wheel_torque_limit_Nm",
+                 f"must be > 0 N m or None, got {self.wheel_torque_limit_Nm!r}")

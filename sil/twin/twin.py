@@ -199,6 +199,9 @@ class Twin:
         if self._port_only and ts[1] != 0.0:
             raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
         m, d = self._m, self._d
+        lim = self.settings.wheel_torque_limit_Nm
+        if lim is not None:  # the motors' peak torque
+            tw = np.clip(tw, -lim, lim)
         if self._delay_n:
             self._delay.append(np.concatenate([tw, ts]))
             u = self._delay.popleft()
