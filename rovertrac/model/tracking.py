@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from rovertrac.model.full import ackermann, constraint_matrix, coriolis_matrix, input_matrix, mass_matrix
+from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
+from rovertrac.model.reduction import restrict
 from rovertrac.params import RoverParams
 
 __all__ = [
@@ -240,15 +241,8 @@ def q1_dynamics(p: RoverParams, q: np.ndarray, eta: np.ndarray, n_inputs: int = 
     Jd = inclusion_jacobian_dot(p, q, qd)
     qh = inclusion(p, q)
     qhd = J @ qd  # (3.5)
-    Mh = mass_matrix(p, qh[2])
-    Ch = coriolis_matrix(p, qh[2], qhd)
-    M = J.T @ Mh @ J  # (3.6)
-    C = J.T @ (Mh @ Jd + Ch @ J)  # (3.6)
     Nd = null_basis_dot(p, q, qd)
-    Mr = N.T @ M @ N  # (3.8)
-    Cr = N.T @ (M @ Nd + C @ N)  # (3.8)
-    B = J.T @ input_matrix(n_inputs)  # (3.6)
-    Br = N.T @ B  # (3.8)
+    M, C, Mr, Cr, B, Br = restrict(p, qh, qhd, J, Jd, N, Nd, input_matrix(n_inputs))  # (3.6), (3.8)
     A = E_MATRIX @ constraint_matrix(p, qh) @ J  # (3.4)
     return Q1Dynamics(n_inputs=int(n_inputs), q=_ro(q), eta=_ro(eta), q_dot=_ro(qd), qhat=_ro(qh), qhat_dot=_ro(qhd),
                       J=_ro(J), J_dot=_ro(Jd), A=_ro(A), N=_ro(N), N_dot=_ro(Nd), M=_ro(M), C=_ro(C), Mr=_ro(Mr),
