@@ -4,10 +4,14 @@ description: >
   Fig. 5.21 is not printed as numbers, only as "more intense acceleration commands". Rebuilt
   (docs/scenarios.md): the (5.77) shape with g = 0.075 m/s² (Pinv's front wheels cross
   mu_long = 0.9 near the 24 s acceleration peak, not at 17 s), the later accelerations scaled by
-  the friction ratio 0.9/0.6 = 1.5, and a sharper steering command (0.145 rad) so that at the
-  highest speed the Pinv split (lateral force mostly on the centre axle) demands more than
-  mu_lat = 3.6 of the centre axle while the optimum's front/centre split does not. Thesis: the
-  optimum saves the longitudinal traction at 24 s and the lateral traction at 75 s.
+  the friction ratio 0.9/0.6 = 1.5, and a sharper steering command (0.12 rad, body-origin radius
+  L/tan(0.12) + c = 8.84 m) that puts the rover near the verge of lateral traction loss at the top
+  speed: at 3.975 m/s (75 s) the whole lateral force m v²/R = 1501 N is 91% of what the centre
+  axle can carry (mu_lat 3.6 x 457 N), the axle on which the Pinv split puts it. The first rebuild
+  (0.145 rad, R 7.40 m: 1793 N, 109%) is beyond what the rigid rover transmits with either split:
+  both leave the path near 75 s (docs/scenarios.md). Wheel motors limited to 100 N m, above any torque a wheel can
+  transmit (0.9 x 480 N x 0.2 m = 86 N m). Thesis: the optimum saves the longitudinal traction at
+  24 s and the lateral traction at 75 s.
 rover:
   set: thesis-ch5-case2
 plant: mujoco
@@ -23,11 +27,12 @@ trajectory:
     - {kind: hold, duration_s: 5.0}
     - {kind: const_accel, duration_s: 10.0, accel_mps2: 0.075}
   steer_segments:
-    - {kind: trapezoid, t_start_s: 40.0, rise_s: 0.5, hold_s: 0.0, fall_s: 0.5, angle_rad: 0.145}
+    - {kind: trapezoid, t_start_s: 40.0, rise_s: 0.5, hold_s: 0.0, fall_s: 0.5, angle_rad: 0.12}
 controller:
   tracking: pid
   distribution: optimal
   inputs: 7
+  torque_limit_Nm: 100.0   # wheel motors' peak torque (saturation + anti-windup); binds only after traction is lost
 sim:
   duration_s: 90.0
   dt_s: 0.002
