@@ -5,7 +5,7 @@ Every test loads a shipped scenario file with :func:`sil.scenario.load_scenario`
 with :func:`sil.loop.run` (the loop the CLI uses), and reads the per-control-step columns back
 from the ``timeseries.parquet`` it wrote (docs/outputs.md). Tolerances are the issue's.
 
-Run: ``python -m pytest tests/test_acceptance.py -q`` (marked ``slow``; about 30 s on one core).
+Run: ``python -m pytest tests/test_acceptance.py -q`` (marked ``slow``; about 65 s of CPU on one core).
 ``python tests/test_acceptance.py`` runs the same short runs and prints every figure the tests
 check (the numbers of docs/results.md that come from these runs).
 """
