@@ -61,6 +61,8 @@ MODES = ("pinv", "straight", "curve")
 WHEELS = ("FL", "FR", "CL", "CR", "RL", "RR")  # order of λf = λ[2:]
 _LNF = np.array(LN_MATRIX[2:])  # n'_f = Lnf n: the normal force under each longitudinal λ
 _LNF.setflags(write=False)
+_LN_ROWS = tuple(tuple(float(x) for x in row) for row in LN_MATRIX)  # (5.73) rows as floats (scalar math)
+_ZEROS8 = (0.0,) * 8
 
 
 @dataclass(frozen=True)
@@ -199,11 +201,16 @@ def _sign(x: float) -> float:
 
 # ---- costs ----------------------------------------------------------------------------------
 
-def _straight_terms(P: AllocationProblem, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """pf (6,), Qf (6, 5) of (5.31) for the sign vector ξ (6,) (a scalar Ξf or diag Ξfl)."""
+def _straight_terms(P: AllocationProblem, xi) -> tuple[np.ndarray, np.ndarray]:
+    """pf (6,), Qf (6, 5) of (5.31) for the sign vector ξ (6,) (diag Ξfl) or a scalar (Ξf = ±I)."""
     ff = P.f_diag[2:]
-    pf = ff * (_LNF @ P.n0) - xi * P.lam0[2:]  # (5.31) pf
-    Qf = ff[:, None] * (_LNF @ P.Dn) - xi[:, None] * P.Dl[2:]  # (5.31) Qf; Ln maps n onto λf
+    if isinstance(xi, float):
+        xr = xc = xi
+    else:
+        xr = np.asarray(xi, float)
+        xc = xr[:, None]
+    pf = ff * (_LNF @ P.n0) - xr * P.lam0[2:]  # (5.31) pf
+    Qf = ff[:, None] * (_LNF @ P.Dn) - xc * P.Dl[2:]  # (5.31) Qf; Ln maps n onto λf
     return pf, Qf
 
 
@@ -239,7 +246,7 @@ def _spd_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray | None:
     is not numerically positive definite. Small systems: LAPACK directly, without the
     np.linalg wrapper overhead."""
     _, x, info = lapack.dposv(G, r)
-    if info != 0 or not np.all(np.isfinite(x)):
+    if info != 0 or not all(map(math.isfinite, x.tolist())):
         return None
     return x
 
@@ -284,7 +291,9 @@ def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray |
     falls back (None) when S reaches dim x (Remark 5.5) or cannot be zeroed (A rank deficient).
     """
     n = x_opt.shape[0]
-    Kf = h_c @ P.K[:, 2:]  # h · K_i for the longitudinal columns
+    h0, h1, h2 = h_c.tolist() if isinstance(h_c, np.ndarray) else h_c
+    K0, K1, K2 = P.K.tolist()
+    Kf = [h0 * a + h1 * b + h2 * c for a, b, c in zip(K0[2:], K1[2:], K2[2:])]  # h · K_i, longitudinal columns
     if Z is None:
         lamf0, Dz = P.lam0[2:], P.Dl[2:]
     else:
@@ -292,26 +301,27 @@ def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray |
     killed: list[int] = []
     x = x_opt
     for it in range(1, 8):
-        c = (Kf * (lamf0 + Dz @ x)).tolist()  # (5.35)-(5.36)
+        c = [k * l for k, l in zip(Kf, (lamf0 + Dz @ x).tolist())]  # (5.35)-(5.36)
         new = [i for i in range(6) if c[i] < eps and i not in killed]
         if not new:
             return x, killed, it, None
         killed.extend(new)
         if len(killed) >= n:
             return None, sorted(killed), it, "over-constrained"  # Remark 5.5
-        A = Dz[killed]  # (5.37) Dfa W (in x)
-        r = A @ x_opt + lamf0[killed]  # A x* − b
+        A = Dz.take(killed, axis=0)  # (5.37) Dfa W (in x)
+        r = A @ x_opt + lamf0.take(killed)  # A x* − b
         c_fac, y, info = lapack.dposv(A @ A.T, r)  # Cholesky of A Aᵀ
-        d = np.abs(np.diag(c_fac))
-        if info != 0 or d.min() <= 1e-7 * d.max():  # pivot ratio: rank-deficient kill set
+        if info != 0:  # (info == 0: every pivot is positive and not NaN, LAPACK dpotrf)
+            return None, sorted(killed), it, "kill-rank-deficient"
+        d = [abs(v) for v in c_fac.diagonal().tolist()]
+        if min(d) <= 1e-7 * max(d):  # pivot ratio: rank-deficient kill set
             return None, sorted(killed), it, "kill-rank-deficient"
         x = x_opt - A.T @ y  # (5.38)-(5.41)
     return None, sorted(killed), 8, "no-convergence"
 
 
 def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, Decision, tuple]:
-    xi = np.full(6, _sign(P.h[0]))  # (5.28)
-    pf, Qf = _straight_terms(P, xi)
+    pf, Qf = _straight_terms(P, _sign(float(P.h[0])))  # Ξf = sign(h1) I (5.28)
     x_opt, rank = _lstsq_min(Qf, pf)  # (5.33)
     ranks = {"Qf": rank}
     x, killed, it, fb = _fighting_projection(P, P.h, None, None, x_opt, opt.eps_fight)
@@ -323,45 +333,64 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
     return x, Decision("optimal", "straight", names, None, ranks, it, 0.5 * float(r @ r)), stage
 
 
+def _lateral_pq(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+    """pl (3,), Ql (3, 5) of (5.50) and (cos δp, sin δp, sin δs) of Υl (5.76).
+
+    pl = Γ n0 − Υ λ0 − κ, Ql = Γ Dn − Υ Dλ as one (3, 14) matrix [Γ, −Υ] on [n; λ]."""
+    sp, cp, ss = math.sin(P.delta_p), math.cos(P.delta_p), math.sin(P.delta_s)
+    xi_l = _sign(float(P.h[1]))  # (5.47)
+    f0, f1, f2, f3 = P.f_diag[:4].tolist()
+    u0, u1 = P.ups_t.tolist()
+    a, b, c, d = cp * f0, f1, sp * f2, ss * f3
+    L0, L1, L2, L3 = _LN_ROWS[:4]
+    # (5.46) Γ = [Υl f Ln; O] (Υl row 0 = [cδp 0 sδp sδs 0 0 0 0], row 1 = e_1, (5.76));
+    # Υ = [Ξl Υl; −Υt Υl]; the row below carries −Υ
+    T = np.array([[a * x + c * y + d * z for x, y, z in zip(L0, L2, L3)]
+                  + [-(xi_l * cp), 0.0, -(xi_l * sp), -(xi_l * ss), 0.0, 0.0, 0.0, 0.0],
+                  [b * x for x in L1] + [0.0, -xi_l, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                  [0.0] * 6 + [u0 * cp, u1, u0 * sp, u0 * ss, 0.0, 0.0, 0.0, 0.0]])
+    pl = T @ np.concatenate((P.n0, P.lam0))  # (5.50) pl
+    pl[2] -= P.h[2]  # κ = [O; h3] (5.46)
+    Ql = T @ np.concatenate((P.Dn, P.Dl))  # (5.50) Ql
+    return pl, Ql, (cp, sp, ss)
+
+
 def _lateral_terms(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """pl (3,), Ql (3, 5) of (5.50) and Υl (2, 8) (5.76)."""
-    sp, cp, ss = math.sin(P.delta_p), math.cos(P.delta_p), math.sin(P.delta_s)
+    pl, Ql, (cp, sp, ss) = _lateral_pq(P)
     Ul = np.zeros((2, 8))
     Ul[0, 0], Ul[0, 2], Ul[0, 3], Ul[1, 1] = cp, sp, ss, 1.0  # (5.76)
-    xi_l = _sign(P.h[1])  # (5.47)
-    Gam = np.zeros((3, 6))
-    Gam[:2] = Ul @ (P.f_diag[:, None] * LN_MATRIX)  # (5.46) Γ = [Υl f Ln; O]
-    Ups = np.empty((3, 8))
-    Ups[:2] = xi_l * Ul  # (5.46) Υ = [Ξl Υl; −Υt Υl]
-    Ups[2] = -(P.ups_t[0] * Ul[0] + P.ups_t[1] * Ul[1])
-    pl = Gam @ P.n0 - Ups @ P.lam0  # (5.50) pl
-    pl[2] -= P.h[2]  # κ = [O; h3] (5.46)
-    Ql = Gam @ P.Dn - Ups @ P.Dl  # (5.50) Ql
     return pl, Ql, Ul
 
 
 def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, Decision, tuple | None]:
-    zero = np.zeros(P.dim)
-    pl, Ql, Ul = _lateral_terms(P)
+    pl, Ql, (cp, sp, ss) = _lateral_pq(P)
     lam_w = np.array([1.0, 1.0, math.sqrt(P.upsilon)])  # Λ^½ (5.46)
     U, s, Vt = _svd_full(lam_w[:, None] * Ql)
-    smax = s[0] if s.size else 0.0
-    r = int(np.sum((s > opt.svd_rtol * smax) & (s > opt.svd_atol)))
+    sl = s.tolist()
+    smax = sl[0] if sl else 0.0
+    rtol, atol = opt.svd_rtol * smax, opt.svd_atol
+    r = sum(1 for x in sl if x > rtol and x > atol)
     ranks = {"Ql": r}
     # (5.52)-(5.53): min-norm minimiser of (pl + Ql τa)ᵀ Λ (pl + Ql τa) after dropping the small
     # singular values. The print has "Ql τa = pl" and τl∥ = Q'ᵀ(Q'Q'ᵀ)⁻¹ pl; the stationarity
     # condition QlᵀΛ(pl + Ql τa) = 0 gives −pl (tests/test_distribution.py::test_lateral_stage_is_stationary).
     tau_l = -Vt[:r].T @ ((U[:, :r].T @ (lam_w * pl)) / s[:r])  # (5.53) τ*l∥
     Qln = Vt[r:].T  # (5.53) Q'ln, basis of ker(Q'l)
-    lam_lb = Ul @ P.lam(tau_l)  # (5.54)
-    if np.any(_sign(P.h[1]) * lam_lb < 0.0) and abs(P.h[1]) > 0.0:
+    lam = P.lam(tau_l).tolist()
+    lb0, lb1 = cp * lam[0] + sp * lam[2] + ss * lam[3], lam[1]  # (5.54) λlb = Υl λ
+    h0, h1, h2 = P.h.tolist()
+    sh1 = _sign(h1)
+    if (sh1 * lb0 < 0.0 or sh1 * lb1 < 0.0) and abs(h1) > 0.0:
         # Remark 5.7: a lateral force fighting the required lateral force -> pinv
-        return zero, Decision("optimal", "curve", (), "lateral-fighting", ranks, 0, float("nan")), None
-    hl = P.h - P.K @ (Ul.T @ lam_lb)  # (5.55)
+        return np.zeros(P.dim), Decision("optimal", "curve", (), "lateral-fighting", ranks, 0, float("nan")), None
+    K0, K1, K2 = P.K.tolist()
+    g0, g2, g3 = cp * lb0, sp * lb0, ss * lb0  # Υlᵀ λlb (entries 0..3; the rest are 0)
+    hl = [hk - (Kk[0] * g0 + Kk[1] * lb1 + Kk[2] * g2 + Kk[3] * g3) for hk, Kk in ((h0, K0), (h1, K1), (h2, K2))]  # (5.55)
     # Ξfl (§5.3.2): by the sign of the moment each longitudinal force makes about the CoM
     # (port −1, starboard +1 for hl3 > 0 at small steering); forces without moment arm by hl1.
-    arm = P.K[2, 2:]
-    xi = np.where(np.abs(arm) > 1e-9, np.where(arm * _sign(hl[2]) >= 0.0, 1.0, -1.0), _sign(hl[0]))
+    s2, s0 = _sign(hl[2]), _sign(hl[0])
+    xi = [(1.0 if arm * s2 >= 0.0 else -1.0) if abs(arm) > 1e-9 else s0 for arm in K2[2:]]
     ranks["Qfl_cols"] = Qln.shape[1]
     if Qln.shape[1] == 0:
         return tau_l, Decision("optimal", "curve", (), None, ranks, 0, float("nan")), None
@@ -371,12 +400,11 @@ def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, De
     Qfl = Qf @ Qln  # (5.58) Qfl
     x_opt, rk = _lstsq_min(Qfl, pfl)  # (5.60)
     ranks["Qfl"] = rk
-    h_c = hl.copy()
-    h_c[1] = 0.0  # §5.3.2: the lateral requirement is left out of the contributions
+    h_c = (hl[0], 0.0, hl[2])  # §5.3.2: the lateral requirement is left out of the contributions
     x, killed, it, fb = _fighting_projection(P, h_c, tau_l, Qln, x_opt, opt.eps_fight)
     names = tuple(WHEELS[i] for i in killed)
     if x is None:
-        return zero, Decision("optimal", "curve", names, fb, ranks, it, float("nan")), None  # Remark 5.7
+        return np.zeros(P.dim), Decision("optimal", "curve", names, fb, ranks, it, float("nan")), None  # Remark 5.7
     stage = (tau_l, Qln, pfl, Qfl, killed)
     res = pfl + Qfl @ x
     return tau_l + Qln @ x, Decision("optimal", "curve", names, None, ranks, it, 0.5 * float(res @ res)), stage
@@ -599,6 +627,6 @@ def allocate(P: AllocationProblem, method: str, opt: AllocationOptions) -> tuple
     except KeyError:
         raise ValueError(f"traction.allocator: unknown {method!r} (known: {', '.join(METHODS)})") from None
     x, d = fn(P, opt)
-    if not np.all(np.isfinite(x)):
+    if not all(map(math.isfinite, x.tolist())):
         return np.zeros(P.dim), Decision(method, d.mode, d.killed, "non-finite", d.ranks, d.iterations)
     return x, d

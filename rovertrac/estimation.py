@@ -383,7 +383,7 @@ class TractionEstimator:
     Only θ, δp and η enter (positions and wheel angles do not). Built once per parameter set.
     """
 
-    __slots__ = ("p", "nfm", "_c", "_Pi12", "_k", "_P1", "_P2", "_kl")
+    __slots__ = ("p", "nfm", "_c", "_Pi12", "_nPi12", "_k", "_P1", "_P2", "_kl", "_I6c", "_G0")
 
     def __init__(self, p: RoverParams) -> None:
         from rovertrac.model.full import _mass_terms
@@ -403,6 +403,19 @@ class TractionEstimator:
         object.__setattr__(self, "_P1", tuple(float(x) for x in nfm.Psi_inv[:, 1]))
         object.__setattr__(self, "_P2", tuple(float(x) for x in nfm.Psi_inv[:, 2]))
         object.__setattr__(self, "_kl", tuple(float(x) for x in nfm.k))
+        # per-parameter constants of forces(), built once: −Ψ⁻¹[:, 1:3], I6[:, 1:] (the reflector
+        # minus its first column) and the constant wheel-spin rows of G (λ_long = (τ − ...)/Rw)
+        nPi12 = -Pi12
+        I6c = np.eye(6)[:, 1:].copy()
+        iR = 1.0 / g.Rw
+        G0 = np.zeros((14, 6))
+        for row, col in ((2, 5), (3, 0), (4, 1), (5, 2), (6, 3), (7, 4)):  # λ FL FR CL CR RL RR ← τ7 column
+            G0[row, col] = iR
+        for a in (nPi12, I6c, G0):
+            a.setflags(write=False)
+        object.__setattr__(self, "_nPi12", nPi12)
+        object.__setattr__(self, "_I6c", I6c)
+        object.__setattr__(self, "_G0", G0)
 
     def __setattr__(self, name, value):  # immutable
         raise AttributeError("TractionEstimator is immutable")
@@ -488,9 +501,16 @@ class TractionEstimator:
 
     def forces(self, s: ScalarKinematics, tau: np.ndarray, varpi: float = 0.0):
         """(lam0 (8,), h (3,), K (3, 8), n0 (6,), W (7, 5), Dl (8, 5), Dn (6, 5)) at τ∥ = ``tau``."""
+        z0, h, K, D = self.stacked_forces(s, tau, varpi)
+        return z0[7:15], h, K, z0[15:21], D[:7], D[7:15], D[15:21]
+
+    def stacked_forces(self, s: ScalarKinematics, tau, varpi: float = 0.0):
+        """:meth:`forces` stacked for the hot path: (z0 (21,), h (3,), K (3, 8), D (21, 5)) with
+        z0 = [τ∥ (7); λ0 (8); n0 (6)] and D = [W (7, 5); Dl (8, 5); Dn (6, 5)], so that one
+        product D τa gives W τa, ∂λ τa and ∂n τa. ``tau`` (7,) array or list [N m]."""
         L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
         st, ct, sp, cp, ss, cs = s.st, s.ct, s.sp, s.cp, s.ss, s.cs
-        t = tau.tolist()
+        t = tau.tolist() if isinstance(tau, np.ndarray) else [float(x) for x in tau]
         mu0, mu1 = self.mu(s, t, varpi)
         # q̂̈ = Ṅ̂ η + N̂ μ (5.18)
         xdd = s.nu_x + s.a * ct * mu0
@@ -512,7 +532,6 @@ class TractionEstimator:
         den = L * cp + c * sp
         lF = (Mo - aFL * lFL - aFR * lFR - c * (-lCL + lCR - lRL + lRR)) / den
         lC = Fby - cp * lF - sp * lFL - ss * lFR
-        lam0 = np.array([lF, lC, lFL, lFR, lCL, lCR, lRL, lRR])  # (5.14), (6.11)
         h = np.array([Fbx, Fby, Mo - xc * Fby + yc * Fbx])  # (5.23), (6.12)
         K = np.array([[-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0],
                       [cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0],
@@ -520,36 +539,29 @@ class TractionEstimator:
                        -(c - yc), c + yc, -(c - yc), c + yc]])  # (5.24)
         m1 = -Rw * sp * lF + cs * t[0] + t[1] + t[2] + t[3] + t[4] + cp * t[5]  # (5.65) moments
         m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi  # (5.66), §6.3
-        n0 = self._k - self._Pi12 @ np.array([m1, m2])  # (5.15)
+        z0 = np.array([*t, lF, lC, lFL, lFR, lCL, lCR, lRL, lRR,  # τ∥; λ0 (5.14), (6.11)
+                       *[kk - (a * m1 + b * m2) for kk, a, b in zip(self._kl, self._P1, self._P2)]])  # n0 (5.15)
         # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order
-        u = [s.n41, s.w1, s.w2, s.w1, s.w2, 1.0]
-        nu_ = math.sqrt(sum(x * x for x in u))
-        v = [x / nu_ for x in u]
+        n41, w1, w2 = s.n41, s.w1, s.w2
+        nu_ = math.sqrt(n41 * n41 + w1 * w1 + w2 * w2 + w1 * w1 + w2 * w2 + 1.0)
+        v = [n41 / nu_, w1 / nu_, w2 / nu_, w1 / nu_, w2 / nu_, 1.0 / nu_]
         v[0] += 1.0 if v[0] >= 0.0 else -1.0
         vv = np.array(v)
-        H = np.eye(6) - (2.0 / float(vv @ vv)) * np.outer(vv, vv)
-        W6 = H[:, 1:]
-        W = np.zeros((7, 5))
-        W[:6] = W6
+        D = np.zeros((21, 5))  # [W; Dl; Dn], W's row 6 (the steering torque) stays 0
+        W6 = D[:6]
+        np.subtract(self._I6c, (2.0 / float(vv @ vv)) * (vv[:, None] * vv[1:]), out=W6)  # (I − 2 v vᵀ/vᵀv)[:, 1:]
         # ∂λ/∂τa and ∂n/∂τa as G (14x6) @ W6: long rows = W/Rw, lateral from the fixed wrench
         # τ7 columns: [τs τ1 τ2 τ3 τ4 τp] = [FR CL CR RL RR FL]
-        gFL = [0.0, 0.0, 0.0, 0.0, 0.0, iR]
-        gFR = [iR, 0.0, 0.0, 0.0, 0.0, 0.0]
-        gF = [-(aFR * iR) / den, c * iR / den, -c * iR / den, c * iR / den, -c * iR / den, -(aFL * iR) / den]
+        ciRd = c * iR / den
+        gF = [-(aFR * iR) / den, ciRd, -ciRd, ciRd, -ciRd, -(aFL * iR) / den]
         gC = [-cp * gF[0] - ss * iR, -cp * gF[1], -cp * gF[2], -cp * gF[3], -cp * gF[4], -cp * gF[5] - sp * iR]
-        r1 = [-Rw * sp * x for x in gF]
-        r1[0] += cs
-        r1[1] += 1.0
-        r1[2] += 1.0
-        r1[3] += 1.0
-        r1[4] += 1.0
-        r1[5] += cp
-        r2 = [Rw * (cp * x + y) for x, y in zip(gF, gC)]
-        r2[0] += ss
-        r2[5] += sp
-        G = np.empty((14, 6))
-        G[:8] = [gF, gC, gFL, gFR, [0.0, iR, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, iR, 0.0, 0.0, 0.0],
-                 [0.0, 0.0, 0.0, iR, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, iR, 0.0]]
-        G[8:] = -(self._Pi12 @ np.array([r1, r2]))
-        DD = G @ W6
-        return lam0, h, K, n0, W, DD[:8], DD[8:]
+        Rsp = -Rw * sp
+        r1 = [Rsp * gF[0] + cs, Rsp * gF[1] + 1.0, Rsp * gF[2] + 1.0, Rsp * gF[3] + 1.0, Rsp * gF[4] + 1.0,
+              Rsp * gF[5] + cp]
+        r2 = [Rw * (cp * gF[0] + gC[0]) + ss, Rw * (cp * gF[1] + gC[1]), Rw * (cp * gF[2] + gC[2]),
+              Rw * (cp * gF[3] + gC[3]), Rw * (cp * gF[4] + gC[4]), Rw * (cp * gF[5] + gC[5]) + sp]
+        G = self._G0.copy()
+        G[:2] = (gF, gC)
+        G[8:] = self._nPi12 @ np.array((r1, r2))
+        np.matmul(G, W6, out=D[7:])
+        return z0, h, K, D

@@ -27,8 +27,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["ObserverState", "observer_initial_state", "observer_step", "observer_step_filtered", "disturbance_gain",
-           "disturbance_magnitude"]
+__all__ = ["ObserverState", "observer_initial_state", "observer_step", "observer_step_filtered",
+           "observer_step_filtered_scalar", "disturbance_gain", "disturbance_magnitude"]
 
 
 class ObserverState(NamedTuple):
@@ -93,9 +93,15 @@ def observer_step_filtered(state: ObserverState, y_dot, u, Ko: float, dt: float)
     Parameters: y_dot (2,) [m/s] ė or ẏ; u (2,) [m/s²] v or u; Ko [1/s]; dt [s].
     Returns (d̂ (2,) [m/s²], new state).
     """
-    y0, y1 = float(y_dot[0]), float(y_dot[1])
-    u0, u1 = float(u[0]), float(u[1])
-    Ko = float(Ko)
+    d0, d1, new = observer_step_filtered_scalar(state, float(y_dot[0]), float(y_dot[1]), float(u[0]), float(u[1]),
+                                                float(Ko), dt)
+    return np.array([d0, d1]), new
+
+
+def observer_step_filtered_scalar(state: ObserverState, y0: float, y1: float, u0: float, u1: float, Ko: float,
+                                  dt: float) -> tuple[float, float, ObserverState]:
+    """:func:`observer_step_filtered` on plain floats (the control loop's hot path):
+    (d̂x, d̂y [m/s²], new state) from ẏ (or ė) = (y0, y1) [m/s] and u (or v) = (u0, u1) [m/s²]."""
     if state.started:
         (z0, z1), (f0, f1) = state.e2_dot, state.u_filt
     else:  # start at d̂ = 0
@@ -103,7 +109,7 @@ def observer_step_filtered(state: ObserverState, y_dot, u, Ko: float, dt: float)
     h0, h1 = Ko * (y0 - z0), Ko * (y1 - z1)  # (6.4)
     a = dt * Ko
     new = ObserverState((z0 + dt * h0, z1 + dt * h1), True, (f0 + a * (u0 - f0), f1 + a * (u1 - f1)))  # (6.3), input lag
-    return np.array([h0 - f0, h1 - f1]), new
+    return h0 - f0, h1 - f1, new
 
 
 def disturbance_gain(F: np.ndarray, Mr: np.ndarray, N: np.ndarray, jd_q: np.ndarray) -> np.ndarray:

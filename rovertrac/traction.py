@@ -40,7 +40,7 @@ from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem
 from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, TractionEstimator, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
-                                observer_step_filtered)
+                                observer_step_filtered_scalar)
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL
 
@@ -124,15 +124,14 @@ def traction_initial_state(params: RoverParams, cfg: TractionConfig) -> Traction
     return TractionState(obs=observer_initial_state(), d_hat=(0.0, 0.0), varpi_hat=0.0, steps=0)
 
 
-# λ (8,) → (6, 2) [long, lat] per wheel FL..RR: index and coefficient tables (Assumption 5.8
-# halves an axle's lateral force; the rear wheels carry none). Same as
-# rovertrac.estimation.lambda_to_wheels and ratios_to_wheels (tests/test_traction_hook.py).
-_LAM_W_IDX = np.array([[2, 0], [3, 0], [4, 1], [5, 1], [6, 0], [7, 0]])
-_LAM_W_COEF = np.array([[1.0, 0.5], [1.0, 0.5], [1.0, 0.5], [1.0, 0.5], [1.0, 0.0], [1.0, 0.0]])
-_RAT_W_COEF = np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0], [1.0, 1.0], [1.0, 0.0], [1.0, 0.0]])
-_LAM_W_IDX.setflags(write=False)
-_LAM_W_COEF.setflags(write=False)
-_RAT_W_COEF.setflags(write=False)
+# Wheel order FL..RR of τ7 and of n (5.72), as index tuples for the scalar hot path.
+_TAU7_W = tuple(int(i) for i in TAU7_OF_WHEEL)
+_N_W = tuple(int(i) for i in N_OF_WHEEL)
+# n' = Ln n (5.73) row by row, λ order: (j0, w0, j1, w1) with n'_i = w0 n_j0 + w1 n_j1 (j1 = -1: one term),
+# the nonzero entries of LN_MATRIX (tests/test_traction_hook.py::test_record_adds_up compares the ratios).
+_LN_TERMS = tuple(tuple(x for j in np.flatnonzero(row) for x in (int(j), float(row[j]))) for row in LN_MATRIX)
+_LN_TERMS = tuple(t if len(t) == 4 else t + (-1, 0.0) for t in _LN_TERMS)
+assert all(len(t) == 4 for t in _LN_TERMS)
 
 
 def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
@@ -145,10 +144,17 @@ def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
     return out
 
 
+def _stacked_problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par, varpi: float):
+    """(P, z0, D): the allocation problem whose arrays are views of z0 = [τ∥; λ0; n0] (21,) and
+    D = [W; Dl; Dn] (21, 5) (:meth:`~rovertrac.estimation.TractionEstimator.stacked_forces`)."""
+    z0, h, K, D = est.stacked_forces(s, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+    P = AllocationProblem(tau_par=z0[:7], W=D[:7], lam0=z0[7:15], Dl=D[7:15], n0=z0[15:21], Dn=D[15:21], h=h, K=K,
+                          f_diag=cfg.f_array, delta_p=s.dp, delta_s=s.ds, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
+    return P, z0, D
+
+
 def _problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par: np.ndarray, varpi: float) -> AllocationProblem:
-    lam0, h, K, n0, W, Dl, Dn = est.forces(s, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
-    return AllocationProblem(tau_par=tau_par, W=W, lam0=lam0, Dl=Dl, n0=n0, Dn=Dn, h=h, K=K, f_diag=cfg.f_array,
-                             delta_p=s.dp, delta_s=s.ds, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
+    return _stacked_problem(cfg, est, s, tau_par, varpi)[0]
 
 
 def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, eta: np.ndarray,
@@ -182,7 +188,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     -------
     (tau7 (7,) [N m], trec (dict, see module docstring), new TractionState)
     """
-    tau_par = np.array(tau_par7, dtype=float).reshape(7)
+    tp = np.asarray(tau_par7, dtype=float).reshape(7).tolist()  # copied on the way in (floats)
     est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
     e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])
     s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1)
@@ -190,42 +196,63 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     varpi = 0.0
     guard = False
     new_obs = tstate.obs
+    dh0 = dh1 = 0.0
     if cfg.observer:
         if e_dot is None or v is None:
-            mu0, mu1 = est.mu(s, tau_par)  # (5.20)
+            mu0, mu1 = est.mu(s, tp)  # (5.20)
             sig = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
             inp = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
         else:
             sig, inp = e_dot, v  # ė, v of (6.2)
         if cfg.observer_form == "thesis":
             d_hat, _, new_obs = observer_step(tstate.obs, sig, inp, cfg.Ko, dt)  # (6.3)-(6.5) literally
-        else:
-            d_hat, new_obs = observer_step_filtered(tstate.obs, sig, inp, cfg.Ko, dt)  # (6.3)-(6.4), lagged input
-        varpi, guard = disturbance_magnitude(est.pd(s), d_hat, cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
-    else:
-        d_hat = np.zeros(2)
-    P = _problem(cfg, est, s, tau_par, varpi)
+            dh0, dh1 = float(d_hat[0]), float(d_hat[1])
+        else:  # (6.3)-(6.4), lagged input
+            dh0, dh1, new_obs = observer_step_filtered_scalar(tstate.obs, float(sig[0]), float(sig[1]), float(inp[0]),
+                                                              float(inp[1]), cfg.Ko, dt)
+        varpi, guard = disturbance_magnitude(est.pd(s), (dh0, dh1), cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
+    P, z0, D = _stacked_problem(cfg, est, s, tp, varpi)
     tau_a, dec = allocate(P, cfg.allocator, cfg.options)
-    tau_null = P.W @ tau_a
-    tau7 = tau_par + tau_null  # (5.8)
+    if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
+        ta, tn, z = [0.0] * P.dim, [0.0] * 7, z0.tolist()
+    else:
+        ta = tau_a.tolist()
+        Dx = D @ tau_a  # [W τa; ∂λ τa; ∂n τa]
+        tn, z = Dx[:7].tolist(), (z0 + Dx).tolist()  # z = [τ (5.8); λ (5.14); n (5.15)] at τ∥ + W τa
+    t7, lam, n = z[:7], z[7:15], z[15:21]
     if cfg.allocator == "bounded" and dec.fallback == "saturated":
         tm = cfg.options.tau_max
-        tau7[:6] = np.clip(tau7[:6], -tm, tm)
-    lam = P.lam(tau_a)
-    n = P.normal(tau_a)
-    npr = np.maximum(LN_MATRIX @ n, cfg.options.n_floor)
-    ratios = lam / (cfg.f_array * npr)
+        t7[:6] = np.clip(t7[:6], -tm, tm).tolist()
+    # n' = Ln n (5.73), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n') (5.16)
+    npr = [w0 * n[j0] + w1 * n[j1] if j1 >= 0 else w0 * n[j0] for j0, w0, j1, w1 in _LN_TERMS]
+    nf = cfg.options.n_floor
+    ratios = [li / (fi * (nf if nf > ni else ni)) for li, fi, ni in zip(lam, cfg.f_diag, npr)]
+    peak = max([abs(x) for x in ratios])
+    if peak != peak or not math.isfinite(sum(ratios)):  # NaN anywhere: as np.max
+        peak = float(np.max(np.abs(np.array(ratios))))
+    lF, lC = lam[0], lam[1]
+    rF, rC = ratios[0], ratios[1]
+    # one fresh read-only buffer; the record's arrays are views into it (rovertrac.controller does
+    # the same; sil.record.Recorder then copies the whole buffer in one assignment)
+    buf = np.array([*t7, *tp, *tn, *ta,  # 0:7 τ, 7:14 τ∥, 14:21 W τa, 21:26 τa
+                    *[t7[i] for i in _TAU7_W],  # 26:32 τ FL..RR
+                    *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
+                    lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
+                    *[n[i] for i in _N_W], *n,  # 52:58 n FL..RR, 58:64 n (5.72)
+                    *P.h.tolist(), dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
+                    ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0])
+    buf.setflags(write=False)
+    k = 21 + len(ta)
     trec = {
-        "tau7": tau7.copy(), "tau_par7": tau_par, "tau_null": tau_null, "tau_a": tau_a,
-        "tau_wheels": tau7[TAU7_OF_WHEEL], "tau_steer_p": float(tau7[6]),
-        "lambda_hat": lam, "lambda_wheels": lam[_LAM_W_IDX] * _LAM_W_COEF,
-        "n_hat": n[N_OF_WHEEL], "n_hat_thesis": n,
-        "h": P.h, "d_hat": d_hat, "varpi_hat": float(varpi), "pd_guard": bool(guard),
-        "ratios": ratios, "ratios_wheels": ratios[_LAM_W_IDX] * _RAT_W_COEF,
-        "peak_ratio": float(np.max(np.abs(ratios))),
+        "tau7": buf[0:7], "tau_par7": buf[7:14], "tau_null": buf[14:21], "tau_a": buf[21:k],
+        "tau_wheels": buf[k:k + 6], "tau_steer_p": t7[6],
+        "lambda_hat": buf[k + 6:k + 14], "lambda_wheels": buf[k + 14:k + 26].reshape(6, 2),
+        "n_hat": buf[k + 26:k + 32], "n_hat_thesis": buf[k + 32:k + 38],
+        "h": buf[k + 38:k + 41], "d_hat": buf[k + 41:k + 43], "varpi_hat": float(varpi), "pd_guard": bool(guard),
+        "ratios": buf[k + 43:k + 51], "ratios_wheels": buf[k + 51:k + 63].reshape(6, 2),
+        "peak_ratio": peak,
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),
     }
-    new_state = TractionState(obs=new_obs, d_hat=(float(d_hat[0]), float(d_hat[1])), varpi_hat=float(varpi),
-                              steps=tstate.steps + 1)
-    return tau7, trec, new_state
+    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1)
+    return np.array(t7), trec, new_state
