@@ -17,6 +17,7 @@ utilisation) are computed vectorised in :meth:`Recorder.columns`.
 from __future__ import annotations
 
 import math
+import operator
 import os
 import uuid
 import warnings
@@ -109,6 +110,9 @@ class Recorder:
             self._lab[name] = labs[name]
             off += k
         self._shared: list[tuple[np.ndarray, tuple]] = []  # (buffer, path to one view of the controller's buffer)
+        self._scalars = np.full((self.capacity, 0), np.nan)  # the plan's plain numeric scalars, one row per step
+        self._grouped: list[tuple[tuple, Any, list]] = []  # (parent path, scalar getter, other entries)
+        self._vis3: tuple[np.ndarray, np.ndarray] | None = None  # (n, 3) / (n, 4) row views of vis.pos / vis.quat
 
     def append(self, meas: Any, out: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray,
                t: float | None = None) -> None:
@@ -117,9 +121,9 @@ class Recorder:
         i = self.n
         if i >= self.capacity:
             raise IndexError("recorder is full")
-        self._row[i] = np.concatenate((
+        self._row[i] = np.concatenate((  # axis=None flattens every piece (the (6, 3) forces, (6, 2) slips)
             (truth.t if t is None else t, meas.yaw, meas.yaw_rate), meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle,
-            truth.base_pose, np.ravel(truth.force_wheel), np.ravel(truth.force_wheel_filtered), np.ravel(truth.slip_vel),
+            truth.base_pose, truth.force_wheel, truth.force_wheel_filtered, truth.slip_vel,
             truth.in_contact, tau_wheels, tau_steer), axis=None)
         rec = getattr(out, "record", None)
         if type(rec) is dict or isinstance(rec, Mapping):
@@ -135,32 +139,68 @@ class Recorder:
                         continue
                 self._build_fast(rec, i)
             else:
-                for buf, path in self._shared:
-                    try:
-                        v = rec
-                        for p in path:
-                            v = v[p]
-                        buf[i] = v.base
-                    except (KeyError, IndexError, TypeError, ValueError, AttributeError):
-                        continue
-                conv = self._convert
-                for buf, txt, path, kind in self._fast:
-                    try:
-                        v = rec
-                        for p in path:
-                            v = v[p]
-                        if kind is not None:
-                            v = conv(v, kind)
-                        if buf is not None:
-                            buf[i] = v
-                        elif txt is not None:
-                            txt[i] = v
-                    except (KeyError, IndexError, TypeError, ValueError):
-                        continue
+                try:
+                    self._append_grouped(rec, i)
+                except (KeyError, IndexError, TypeError, ValueError, AttributeError):
+                    self._append_entries(rec, i)  # entry by entry, skipping what does not fit
         else:
             for name, val in self._groups(rec):
                 self._store("ctrl." + name, val, i, name)
         self.n = i + 1
+
+    def _append_grouped(self, rec: Mapping[str, Any], i: int) -> None:
+        """The per-step path of a compiled plan: one copy per shared controller buffer, one
+        ``itemgetter`` per parent mapping for the plain numeric scalars, which go into one row
+        buffer with one assignment. Raises on anything unexpected (then :meth:`_append_entries`)."""
+        for buf, path in self._shared:
+            v = rec
+            for p in path:
+                v = v[p]
+            buf[i] = v.base
+        row: list = []
+        conv = self._convert
+        for path, get_scalars, rest in self._grouped:
+            v = rec
+            for p in path:
+                v = v[p]
+            if get_scalars is not None:
+                row.extend(get_scalars(v))
+            for leaf, buf, txt, kind in rest:
+                x = v[leaf]
+                if kind is not None:
+                    x = conv(x, kind)
+                if buf is not None:
+                    buf[i] = x
+                elif txt is not None:
+                    txt[i] = x
+        if row:
+            self._scalars[i] = row
+
+    def _append_entries(self, rec: Mapping[str, Any], i: int) -> None:
+        """Entry by entry (the reference of :meth:`_append_grouped`): an entry whose value is
+        missing or does not fit its buffer leaves its row NaN (text: empty)."""
+        for buf, path in self._shared:
+            try:
+                v = rec
+                for p in path:
+                    v = v[p]
+                buf[i] = v.base
+            except (KeyError, IndexError, TypeError, ValueError, AttributeError):
+                continue
+        conv = self._convert
+        for buf, txt, path, kind in self._fast:
+            try:
+                v = rec
+                for p in path:
+                    v = v[p]
+                if kind is not None:
+                    v = conv(v, kind)
+                if buf is not None:
+                    buf[i] = v
+                elif txt is not None:
+                    txt[i] = v
+            except (KeyError, IndexError, TypeError, ValueError):
+                continue
 
     def append_visual(self, names: Sequence[str], pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
         """World poses of the plant's visual bodies at the last appended step (twin ``visual_poses()``)."""
@@ -172,8 +212,14 @@ class Recorder:
             self._lab["vis.pos"] = tuple(f"{n}.{a}" for n in names for a in "xyz")
             self._num["vis.quat"] = np.full((self.capacity, 4 * len(names)), np.nan)
             self._lab["vis.quat"] = tuple(f"{n}.{a}" for n in names for a in ("qw", "qx", "qy", "qz"))
-        buf[i] = np.asarray(pos).ravel()
-        self._num["vis.quat"][i] = np.asarray(quat_wxyz).ravel()
+            self._vis3 = (buf.reshape(self.capacity, len(names), 3),
+                          self._num["vis.quat"].reshape(self.capacity, len(names), 4))
+        try:
+            self._vis3[0][i] = pos  # (n, 3) into the row's (n, 3) view
+            self._vis3[1][i] = quat_wxyz
+        except ValueError:  # flattened input
+            buf[i] = np.asarray(pos).ravel()
+            self._num["vis.quat"][i] = np.asarray(quat_wxyz).ravel()
 
     def _store(self, key: str, val: Any, i: int, name: str) -> None:
         if isinstance(val, str):
@@ -223,8 +269,43 @@ class Recorder:
                 self._num[key] = view
                 grouped.add(key)
             self._shared.append((buf, path))
+        rest = [(key, path, kind) for key, path, kind, _ in self._plan if key not in grouped]
+        # Plain numeric scalars (width-1 columns holding a Python/NumPy scalar now) share one row
+        # buffer, filled parent mapping by parent mapping with one itemgetter each; the columns
+        # become views of it.
+        scalar = set()
+        for key, path, kind in rest:
+            buf = self._num.get(key)
+            if kind != "num" or buf is None or buf.shape[1] != 1:
+                continue
+            try:
+                v = self._fetch(rec, path)
+            except (KeyError, IndexError, TypeError):
+                continue
+            if isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating)):
+                scalar.add(key)
+        by_parent: dict[tuple, list] = {}
+        for entry in rest:
+            by_parent.setdefault(entry[1][:-1], []).append(entry)
+        order = [key for entries in by_parent.values() for key, _, _ in entries if key in scalar]
+        self._scalars = np.full((self.capacity, len(order)), np.nan)
+        for m, key in enumerate(order):
+            self._scalars[:, m] = self._num[key][:, 0]  # rows written so far (this one included)
+            self._num[key] = self._scalars[:, m:m + 1]
         self._fast = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
-                      for key, path, kind, _ in self._plan if key not in grouped]
+                      for key, path, kind in rest]
+        self._grouped = []
+        for parent, entries in by_parent.items():
+            leaves = [path[-1] for key, path, _ in entries if key in scalar]
+            get = None
+            if len(leaves) > 1:
+                get = operator.itemgetter(*leaves)
+            elif leaves:
+                get = (lambda d, k=leaves[0]: (d[k],))
+            others = [(path[-1], self._num.get(key), self._txt.get(key), None if kind == "num" else kind)
+                      for key, path, kind in entries if key not in scalar
+                      and (self._num.get(key) is not None or self._txt.get(key) is not None)]
+            self._grouped.append((parent, get, others))
 
     def _compile(self, rec: Mapping[str, Any]) -> list[tuple[str, tuple, str, str]]:
         return [("ctrl." + name, path, kind, name) for name, path, kind in self._plan_of(rec)]
