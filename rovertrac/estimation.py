@@ -539,8 +539,8 @@ class TractionEstimator:
                        -(c - yc), c + yc, -(c - yc), c + yc]])  # (5.24)
         m1 = -Rw * sp * lF + cs * t[0] + t[1] + t[2] + t[3] + t[4] + cp * t[5]  # (5.65) moments
         m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi  # (5.66), §6.3
-        z0 = np.array([*t, lF, lC, lFL, lFR, lCL, lCR, lRL, lRR,  # τ∥; λ0 (5.14), (6.11)
-                       *[kk - (a * m1 + b * m2) for kk, a, b in zip(self._kl, self._P1, self._P2)]])  # n0 (5.15)
+        z0 = np.fromiter([*t, lF, lC, lFL, lFR, lCL, lCR, lRL, lRR,  # τ∥; λ0 (5.14), (6.11)
+                          *[kk - (a * m1 + b * m2) for kk, a, b in zip(self._kl, self._P1, self._P2)]], float, 21)  # n0 (5.15)
         # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order
         n41, w1, w2 = s.n41, s.w1, s.w2
         nu_ = math.sqrt(n41 * n41 + w1 * w1 + w2 * w2 + w1 * w1 + w2 * w2 + 1.0)

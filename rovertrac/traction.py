@@ -234,13 +234,14 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     rF, rC = ratios[0], ratios[1]
     # one fresh read-only buffer; the record's arrays are views into it (rovertrac.controller does
     # the same; sil.record.Recorder then copies the whole buffer in one assignment)
-    buf = np.array([*t7, *tp, *tn, *ta,  # 0:7 τ, 7:14 τ∥, 14:21 W τa, 21:26 τa
-                    *[t7[i] for i in _TAU7_W],  # 26:32 τ FL..RR
-                    *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
-                    lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
-                    *[n[i] for i in _N_W], *n,  # 52:58 n FL..RR, 58:64 n (5.72)
-                    *P.h.tolist(), dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
-                    ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0])
+    vals = [*t7, *tp, *tn, *ta,  # 0:7 τ, 7:14 τ∥, 14:21 W τa, 21:26 τa
+            *[t7[i] for i in _TAU7_W],  # 26:32 τ FL..RR
+            *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
+            lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
+            *[n[i] for i in _N_W], *n,  # 52:58 n FL..RR, 58:64 n (5.72)
+            *P.h.tolist(), dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
+            ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0]
+    buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: half the cost of np.array on a list)
     buf.setflags(write=False)
     k = 21 + len(ta)
     trec = {
