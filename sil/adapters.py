@@ -160,6 +160,9 @@ def twin_settings(scenario: Any) -> Any:
     force = 0.0
     if rl.mode == "force":
         force = rl.force_N if rl.force_N is not None else scenario.params.uncertainty.rear_lateral_N
+        # ϖr is the total lateral force at the rear axle, as the ideal plant applies it (4.45);
+        # the twin's setting is per rear wheel (tests/test_adapters.py::test_rear_force_total_matches_ideal_plant)
+        force = 0.5 * force
     return twin.TwinSettings(dt_s=spec.sim.dt_s, cone=t.cone, terrain=twin.TerrainSpec(**kw), friction_patches=patches,
                              rolling_resistance=t.rolling_resistance, seed=spec.sim.seed,
                              truth_filter_s=spec.output.truth_filter_s,
