@@ -86,22 +86,18 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     ``controller.torque_limit_Nm`` is the wheel motors' peak torque: the controller clips to it
     with anti-windup (``ControllerConfig.wheel_torque_limit``), the twin's motors saturate at it
     (``TwinSettings.wheel_torque_limit_Nm``), and it reaches the traction stage as
-    ``AllocationOptions.tau_max`` (allocator ``bounded``): the traction configuration is rebuilt
-    with it (the one place this module reaches inside the controller).
+    ``AllocationOptions.tau_max`` (allocator ``bounded``) through ``ControllerConfig.traction_options``.
     """
     ctl = _import("rovertrac.controller", "the controller")
     spec = scenario.spec
     if trajectory is None:
         trajectory = build_trajectory(spec, scenario.params)
     c = spec.controller
+    options = () if c.torque_limit_Nm is None else (("tau_max", c.torque_limit_Nm),)
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
                                   n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
-                                  wheel_torque_limit=c.torque_limit_Nm)
+                                  wheel_torque_limit=c.torque_limit_Nm, traction_options=options)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
-    if c.torque_limit_Nm is not None and getattr(ctrl, "_traction", None) is not None:
-        tcfg = ctrl._traction.TractionConfig.from_params(scenario.params, allocator=c.distribution,
-                                                          observer=c.observer, tau_max=c.torque_limit_Nm)
-        object.__setattr__(ctrl, "_tcfg", tcfg)
     return ctrl
 
 
