@@ -364,9 +364,11 @@ def _lateral_terms(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, Decision, tuple | None]:
-    pl, Ql, (cp, sp, ss) = _lateral_pq(P)
-    lam_w = np.array([1.0, 1.0, math.sqrt(P.upsilon)])  # Λ^½ (5.46)
-    U, s, Vt = _svd_full(lam_w[:, None] * Ql)
+    plw, Qlw, (cp, sp, ss) = _lateral_pq(P)  # fresh arrays: scaled in place by Λ^½ = diag(1, 1, √υ) (5.46)
+    su = math.sqrt(P.upsilon)
+    plw[2] *= su
+    Qlw[2] *= su
+    U, s, Vt = _svd_full(Qlw)
     sl = s.tolist()
     smax = sl[0] if sl else 0.0
     rtol, atol = opt.svd_rtol * smax, opt.svd_atol
@@ -375,7 +377,7 @@ def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, De
     # (5.52)-(5.53): min-norm minimiser of (pl + Ql τa)ᵀ Λ (pl + Ql τa) after dropping the small
     # singular values. The print has "Ql τa = pl" and τl∥ = Q'ᵀ(Q'Q'ᵀ)⁻¹ pl; the stationarity
     # condition QlᵀΛ(pl + Ql τa) = 0 gives −pl (tests/test_distribution.py::test_lateral_stage_is_stationary).
-    tau_l = -Vt[:r].T @ ((U[:, :r].T @ (lam_w * pl)) / s[:r])  # (5.53) τ*l∥
+    tau_l = -Vt[:r].T @ ((U[:, :r].T @ plw) / s[:r])  # (5.53) τ*l∥
     Qln = Vt[r:].T  # (5.53) Q'ln, basis of ker(Q'l)
     lam = P.lam(tau_l).tolist()
     lb0, lb1 = cp * lam[0] + sp * lam[2] + ss * lam[3], lam[1]  # (5.54) λlb = Υl λ

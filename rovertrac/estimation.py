@@ -362,6 +362,9 @@ class ScalarKinematics(NamedTuple):
     w1o: float
 
 
+_tuple_new = tuple.__new__
+
+
 class TractionEstimator:
     """Scalar-math evaluation of (5.13)-(5.24) and (6.9) on Q2 for the control loop.
 
@@ -471,9 +474,9 @@ class TractionEstimator:
         phd = thd + e1
         w0 = r * (-L * sa * phd - l * (ca * phd * sp + sa * cp * e1)) * e0 - l * ca * phd * e1  # w = Ḟ η (3.20)
         w1o = r * (L * ca * phd + l * (-sa * phd * sp + ca * cp * e1)) * e0 - l * sa * phd * e1
-        return ScalarKinematics(th, st, ct, dp, sp, cp, ds, ss, cs, e0, e1, n41, w1, w2, dfa, a, thp, nu_x, nu_y, nu_th,
-                                nu_s, nu_ds, nu_1, nu_2, m13, m23, cq_x, cq_y, Mr00, Mr01, Mr11, Cr0, Cr1, F00, F01,
-                                F10, F11, w0, w1o)
+        return _tuple_new(ScalarKinematics, (th, st, ct, dp, sp, cp, ds, ss, cs, e0, e1, n41, w1, w2, dfa, a, thp, nu_x,
+                                             nu_y, nu_th, nu_s, nu_ds, nu_1, nu_2, m13, m23, cq_x, cq_y, Mr00, Mr01, Mr11,
+                                             Cr0, Cr1, F00, F01, F10, F11, w0, w1o))  # (the NamedTuple without its __new__ frame)
 
     @staticmethod
     def reduced_matrices(s: ScalarKinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
