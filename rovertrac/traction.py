@@ -12,7 +12,8 @@ API used by :mod:`rovertrac.controller`::
     ts = traction_initial_state(params, cfg)
     tau7, trec, ts = traction_step(params, cfg, ts, meas, tau_par7, dt)
 
-``trec`` (dict) keys — thesis orders unless the name ends in ``_wheels`` (FL..RR):
+``trec`` (dict) keys — thesis orders unless the name ends in ``_wheels`` (FL..RR); the arrays
+are read-only views into one buffer made fresh for each step (as the controller's record):
 
 * ``tau7`` (7,) applied torque [N m] = ``tau_par7`` + ``tau_null``; ``tau_par7`` (7,);
   ``tau_null`` (7,) = W τa; ``tau_a`` (5,); ``tau_wheels`` (6,), ``tau_steer_p`` [N m];
