@@ -178,7 +178,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     params, cfg, tstate : parameters, configuration, state.
     meas : the measurement. The Q2 terms need only the measured yaw θ, the port steering angle
         δp and η = [ψ̇p, δ̇p] (positions and wheel angles enter no term).
-    tau_par7 : (7,) [N m] τ∥ from the tracking law, τ7 order (Remark 5.8).
+    tau_par7 : (7,) [N m] τ∥ from the tracking law, τ7 order (Remark 5.8); an array, list or tuple.
     dt : [s] control period (observer integration).
     e_dot, v : optional (2,) output error rate [m/s] and tracking input v (4.14) [m/s²], the
         signals of (6.2)-(6.5). Without them the observer runs on the output itself
@@ -189,7 +189,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     -------
     (tau7 (7,) [N m], trec (dict, see module docstring), new TractionState)
     """
-    tp = np.asarray(tau_par7, dtype=float).reshape(7).tolist()  # copied on the way in (floats)
+    if type(tau_par7) in (list, tuple) and len(tau_par7) == 7:  # copied on the way in (floats)
+        tp = [float(x) for x in tau_par7]
+    else:
+        tp = np.asarray(tau_par7, dtype=float).reshape(7).tolist()
     est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
     e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])
     s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1)
