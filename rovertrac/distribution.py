@@ -253,7 +253,7 @@ def _spd_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray | None:
 
 def _svd_full(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(U, s, Vt) with full square U and Vt (LAPACK dgesdd), like np.linalg.svd(A)."""
-    u, s, vt, info = lapack.dgesdd(A, compute_uv=1, full_matrices=1)
+    u, s, vt, info = lapack.dgesdd(A)  # defaults compute_uv=1, full_matrices=1 (positional: no keyword parsing)
     if info != 0:
         return np.linalg.svd(A)
     return u, s, vt
