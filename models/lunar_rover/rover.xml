@@ -92,7 +92,7 @@
     </body>
   </worldbody>
   <equality>
-    <joint name="ackermann" joint1="steer_FR" joint2="steer_FL" polycoef="0.002759706187221649 1.0393301347844717 -1.2510968951458519 0.8627485915831761 0.13021905755646332" solref="0.002 1"/>
+    <joint name="ackermann" joint1="steer_FR" joint2="steer_FL" polycoef="0.0027597061872219413 1.0393301347844712 -1.2510968951458559 0.8627485915831777 0.13021905755647722" solref="0.002 1"/>
   </equality>
   <actuator>
     <motor name="drive_FL" class="rover" joint="spin_FL"/>

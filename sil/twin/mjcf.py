@@ -106,7 +106,8 @@ def ackermann_polycoef(p: RoverParams, center: float = 0.0, half_width: float = 
     """Quartic [a0..a4] with δs ≈ Σ a_k δp^k fitted to fA (3.34) on [center ± half_width] (least squares)."""
     xs = np.linspace(center - half_width, center + half_width, 41)
     ys = np.array([ackermann(p, float(v))[0] for v in xs])
-    return np.polynomial.polynomial.polyfit(xs, ys, 4)
+    # fit on the window mapped to [-1, 1] (well conditioned far from 0), then expand to powers of δp
+    return np.polynomial.Polynomial.fit(xs, ys, 4).convert().coef
 
 
 def procedural_heights(seed: int, n: int, cell_m: float, amplitude_m: float, flat_radius_m: float) -> np.ndarray:
