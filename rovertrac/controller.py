@@ -243,9 +243,8 @@ class Controller:
         tnext = state.traction
         if self._traction is not None:
             tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
-                                                              np.array(tau_par), cfg.dt, e_dot=np.array(ed),
-                                                              v=np.array([v0, v1]))
-            tau = [float(x) for x in np.asarray(tau7, dtype=float).reshape(ns)]
+                                                              tau_par, cfg.dt, e_dot=ed, v=(v0, v1))
+            tau = np.asarray(tau7, dtype=float).reshape(ns).tolist()
             rec["traction"] = trec
         else:
             tau = tau_par
