@@ -933,8 +933,34 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
         if not have:
             continue
         data = np.stack([sub[c] if c in sub else extra[c] for c, _ in have], axis=1)
-        rec.log(entity, rr.SeriesLines(names=[s for _, s in have]), static=True)
+        labels = [s for _, s in have]
+        rec.log(entity, rr.SeriesLines(names=labels, colors=_series_colors(labels, color)), static=True)
         rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=data))
+
+
+def _series_colors(labels: Sequence[str], color: tuple[int, int, int]) -> list[tuple[int, int, int]]:
+    """One hue per variant (its colour in the 3D scene), one shade per role: the estimate in the
+    variant's colour, raw truth lighter, filtered truth darker; other groups a ramp of shades."""
+
+    def mix(c: tuple[int, int, int], to: float, f: float) -> tuple[int, int, int]:
+        return tuple(int(round(x + (to - x) * f)) for x in c)  # type: ignore[return-value]
+
+    roles = []
+    for s in labels:
+        if "estimated" in s:
+            roles.append(color)
+        elif "true filtered" in s:
+            roles.append(mix(color, 0.0, 0.45))
+        elif s.endswith("true"):
+            roles.append(mix(color, 255.0, 0.55))
+        else:
+            roles.append(None)
+    if all(r is not None for r in roles):
+        return roles  # type: ignore[return-value]
+    k = len(labels)
+    return [mix(color, 0.0, 0.5) if k == 1 else
+            (mix(color, 0.0, 0.5 * (1 - 2 * i / (k - 1))) if i < (k - 1) / 2 else mix(color, 255.0, 0.6 * (2 * i / (k - 1) - 1)))
+            for i in range(k)]
 
 
 def _send_arrows(rec: Any, entity: str, idx: list[Any], origins: np.ndarray, vectors: np.ndarray,
