@@ -202,17 +202,17 @@ class Controller:
         checks that both give the same torques).
         """
         cfg, g = self.config, self.params.geometry
-        wa = meas.wheel_angle
-        psi1, psi2 = float(wa[2]), float(wa[3])
+        wa = meas.wheel_angle.tolist()  # Python floats: cheaper to index than numpy scalars
+        psi1, psi2 = wa[2], wa[3]
         if cfg.theta_source == "yaw":  # as rovertrac.model.tracking.q1_state_from_measurement
             th = float(meas.yaw)
             mean, half = 0.5 * (psi1 + psi2), g.c / g.Rw * th
             psi1, psi2 = mean - half, mean + half
         else:
             th = g.Rw / (2.0 * g.c) * (psi2 - psi1)  # (3.41)
-        dp = float(meas.steer_angle[0])
-        e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])  # η = [ψ̇p, δ̇p]
-        xb, yb = float(meas.base_xy[0]), float(meas.base_xy[1])
+        dp = meas.steer_angle.item(0)
+        e0, e1 = meas.wheel_rate.item(0), meas.steer_rate.item(0)  # η = [ψ̇p, δ̇p]
+        xb, yb = meas.base_xy.tolist()
         ph = th + dp
         sa, ca, st, ct, sp = math.sin(ph), math.cos(ph), math.sin(th), math.cos(th), math.sin(dp)
         y0 = xb + g.L * ct - g.c * st + g.l * ca  # (3.46)
@@ -221,20 +221,21 @@ class Controller:
         yv0 = r * (g.L * ca - g.l * sa * sp) * e0 - g.l * sa * e1  # ẏ = F η (3.47)
         yv1 = r * (g.L * sa + g.l * ca * sp) * e0 + g.l * ca * e1
         y_d, yd_dot, yd_ddot = self.trajectory.sample(meas.t)
-        yd0, yd1 = float(y_d[0]), float(y_d[1])
-        yv_d0, yv_d1 = float(yd_dot[0]), float(yd_dot[1])
-        ya_d0, ya_d1 = float(yd_ddot[0]), float(yd_ddot[1])
+        yd0, yd1 = y_d.tolist()
+        yv_d0, yv_d1 = yd_dot.tolist()
+        ya_d0, ya_d1 = yd_ddot.tolist()
         ee = (y0 - yd0, y1 - yd1)  # e = y − y_d
         ed = (yv0 - yv_d0, yv1 - yv_d1)
         lnext, v_eq, v_s = self.law.step(state.law, ee, ed, cfg.dt)
-        v0, v1 = float(v_eq[0]) + float(v_s[0]), float(v_eq[1]) + float(v_s[1])  # (4.14)
+        (ve0, ve1), (vs0, vs1) = v_eq.tolist(), v_s.tolist()
+        v0, v1 = ve0 + vs0, ve1 + vs1  # (4.14)
         u0, u1 = ya_d0 + v0, ya_d1 + v1  # (3.30): v = u − ÿ_d
         if cfg.fast:
             lr = self._lin.raw(th, dp, e0, e1, u0, u1)
             mu0, mu1, uf0, uf1, w0, w1 = lr[:6]
             tau_par = lr[6]
         else:
-            q = np.array([xb, yb, float(wa[1]), psi1, psi2, float(wa[0]), dp])
+            q = np.array([xb, yb, wa[1], psi1, psi2, wa[0], dp])
             lt = linearize(self.params, q, np.array([e0, e1]), np.array([u0, u1]), cfg.n_inputs)
             mu0, mu1, uf0, uf1, w0, w1 = (*lt.mu.tolist(), *lt.u_f.tolist(), *lt.w.tolist())
             tau_par = lt.tau_par.tolist()
@@ -260,7 +261,7 @@ class Controller:
             wheels = [min(lim, max(-lim, x)) for x in wheels]
             lnext, sat = state.law, 1.0
         # One fresh read-only buffer per step; the record's arrays are views into it.
-        buf = np.array([xb, yb, float(wa[1]), psi1, psi2, float(wa[0]), dp, e0, e1,  # 0:7 q, 7:9 η
+        buf = np.array([xb, yb, wa[1], psi1, psi2, wa[0], dp, e0, e1,  # 0:7 q, 7:9 η
                         y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
                         ee[0], ee[1], ed[0], ed[1], v0, v1, u0, u1, w0, w1, mu0, mu1, uf0, uf1,  # 19:33
                         *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau])
