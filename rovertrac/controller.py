@@ -162,6 +162,7 @@ class Controller:
     _lin: FastLinearizer = field(init=False, repr=False)
     _traction: Any = field(init=False, repr=False)
     _tcfg: Any = field(init=False, repr=False)
+    _kin: Any = field(init=False, repr=False)  # estimator whose kinematics the step shares, or None
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -177,6 +178,11 @@ class Controller:
                                                   **dict(cfg.traction_options))
         object.__setattr__(self, "_traction", mod)
         object.__setattr__(self, "_tcfg", tcfg)
+        # The traction hook evaluates the same state scalars (Mr, Cr η, F, w at θ = yaw, δp, η) as
+        # the linearisation: with the measured yaw as θ and equal constants, compute them once.
+        est = getattr(tcfg, "estimator", None)
+        share = (cfg.fast and cfg.theta_source == "yaw" and est is not None and self._lin.shares_constants(est))
+        object.__setattr__(self, "_kin", est if share else None)
 
     # ---- pieces ------------------------------------------------------------------------
     def _output(self, meas: Measurement):
@@ -230,7 +236,13 @@ class Controller:
         (ve0, ve1), (vs0, vs1) = v_eq.tolist(), v_s.tolist()
         v0, v1 = ve0 + vs0, ve1 + vs1  # (4.14)
         u0, u1 = ya_d0 + v0, ya_d1 + v1  # (3.30): v = u − ÿ_d
-        if cfg.fast:
+        kin = None
+        if self._kin is not None:  # the state scalars once, for (3.23)-(5.8) and the traction hook
+            kin = self._kin.kinematics(th, dp, e0, e1)
+            lr = self._lin.from_kinematics(kin, u0, u1)
+            mu0, mu1, uf0, uf1, w0, w1 = lr[:6]
+            tau_par = lr[6]
+        elif cfg.fast:
             lr = self._lin.raw(th, dp, e0, e1, u0, u1)
             mu0, mu1, uf0, uf1, w0, w1 = lr[:6]
             tau_par = lr[6]
@@ -244,7 +256,8 @@ class Controller:
         tnext = state.traction
         if self._traction is not None:
             tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
-                                                              tau_par, cfg.dt, e_dot=ed, v=(v0, v1))
+                                                              tau_par, cfg.dt, e_dot=ed, v=(v0, v1),
+                                                              kin=kin)
             tau = np.asarray(tau7, dtype=float).reshape(ns).tolist()
             rec["traction"] = trec
         else:

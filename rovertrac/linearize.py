@@ -213,3 +213,41 @@ class FastLinearizer:
         else:  # τ7 = [τs τ1 τ2 τ3 τ4 τp τδp] (Remark 5.8)
             tau = [n41 * a0, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, uf1]
         return (mu0, mu1, uf0, uf1, w0, w1_, tau, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, n41, w1, w2, dfa)
+
+    def shares_constants(self, est) -> bool:
+        """True if ``est`` (a :class:`~rovertrac.estimation.TractionEstimator`) holds exactly the
+        constants of this linearizer, so that :meth:`from_kinematics` of its kinematics equals
+        :meth:`raw` bit for bit."""
+        L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = est._c
+        return (self._L, self._c, self._Rw, self._l, self._k, self._r, self._mt, self._rx, self._ry, self._m33,
+                self._Jwz, self._Jwy) == (L, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy)
+
+    def from_kinematics(self, s, u0: float, u1: float) -> tuple:
+        """:meth:`raw` from already computed state scalars ``s``
+        (:meth:`rovertrac.estimation.TractionEstimator.kinematics` at the same θ, δp, η, by an
+        estimator for which :meth:`shares_constants` holds): the same tuple, bit for bit
+        (tests/test_perf_paths.py), without evaluating the state terms a second time.
+
+        Mr, F and w = Ḟ η are taken as they are (the same expressions as in :meth:`raw`); Cr η
+        row 1 is re-associated as in :meth:`raw` (the estimator groups its factors differently).
+        """
+        Jwz = self._Jwz
+        F00, F01, F10, F11 = s.F00, s.F01, s.F10, s.F11
+        Mr00, Mr01, Mr11 = s.Mr00, s.Mr01, s.Mr11
+        n41, w1, w2, dfa = s.n41, s.w1, s.w2, s.dfa
+        Cr0 = s.Cr0
+        Cr1 = dfa * (Jwz * (s.nu_th + s.nu_ds)) + Jwz * s.nu_th  # as h_ds, h_dp of raw
+        w0, w1_ = s.w0, s.w1o
+        det = F00 * F11 - F01 * F10
+        r0, r1 = u0 - w0, u1 - w1_
+        mu0 = (F11 * r0 - F01 * r1) / det  # (3.23)
+        mu1 = (-F10 * r0 + F00 * r1) / det
+        uf0 = Cr0 + Mr00 * mu0 + Mr01 * mu1  # (3.12)
+        uf1 = Cr1 + Mr01 * mu0 + Mr11 * mu1
+        a0 = uf0 / (n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0)  # (5.8), Br Brᵀ diagonal (raw)
+        if self._n == 8:
+            a1 = uf1 / (dfa * dfa + 1.0)
+            tau = [n41 * a0, dfa * a1, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, a1]
+        else:
+            tau = [n41 * a0, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, uf1]
+        return (mu0, mu1, uf0, uf1, w0, w1_, tau, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, n41, w1, w2, dfa)

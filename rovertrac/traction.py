@@ -38,7 +38,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate
-from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, TractionEstimator, upsilon_t
+from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
@@ -170,7 +170,7 @@ def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, 
 
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
                   tau_par7: np.ndarray, dt: float, *, e_dot: np.ndarray | None = None,
-                  v: np.ndarray | None = None) -> tuple[np.ndarray, dict, TractionState]:
+                  v: np.ndarray | None = None, kin: ScalarKinematics | None = None) -> tuple[np.ndarray, dict, TractionState]:
     """One traction step: estimates, observer, allocation.
 
     Parameters
@@ -184,6 +184,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         signals of (6.2)-(6.5). Without them the observer runs on the output itself
         (ẏ = F η, u = w + F μ(τ∥) (3.22)), which has the same d = ÿ − u = ë − v. See
         ``TractionConfig.observer_form`` for the two forms of (6.5).
+    kin : optional state scalars already computed by the caller: exactly
+        ``est.kinematics(meas.yaw, meas.steer_angle[0], meas.wheel_rate[0], meas.steer_rate[0])``
+        of the configuration's estimator (the controller shares the ones of its linearisation).
+        Without it they are computed here.
 
     Returns
     -------
@@ -195,7 +199,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         tp = np.asarray(tau_par7, dtype=float).reshape(7).tolist()
     est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
     e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])
-    s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1)
+    s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1) if kin is None else kin
 
     varpi = 0.0
     guard = False

@@ -1,0 +1,95 @@
+"""The hot-path shortcuts give the results of the paths they replace, bit for bit.
+
+* :meth:`rovertrac.linearize.FastLinearizer.from_kinematics` (state scalars shared with the
+  traction estimator) equals :meth:`~rovertrac.linearize.FastLinearizer.raw` on random states;
+* ``traction_step(..., kin=...)`` equals ``traction_step`` computing its own kinematics;
+* a controller step with the shared kinematics equals the step with them computed twice.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rovertrac.controller import Controller, ControllerConfig
+from rovertrac.estimation import TractionEstimator
+from rovertrac.linearize import FastLinearizer
+from rovertrac.measurement import Measurement
+from rovertrac.params import builtin
+from rovertrac.traction import TractionConfig, traction_initial_state, traction_step
+from rovertrac.trajectory import build_trajectory, thesis_qhat0
+
+P5 = builtin("thesis-ch5")
+
+
+def _states(seed, n):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        yield (rng.uniform(-np.pi, np.pi), rng.uniform(-0.6, 0.6), rng.uniform(-8, 8), rng.uniform(-1, 1),
+               rng.uniform(-3, 3), rng.uniform(-3, 3))
+
+
+@pytest.mark.parametrize("name", ["thesis-ch5", "thesis-ch4"])
+@pytest.mark.parametrize("n_inputs", [7, 8])
+def test_from_kinematics_equals_raw(name, n_inputs):
+    p = builtin(name)
+    lin, est = FastLinearizer(p, n_inputs), TractionEstimator(p)
+    assert lin.shares_constants(est)
+    for th, dp, e0, e1, u0, u1 in _states(n_inputs, 300):
+        a = lin.raw(th, dp, e0, e1, u0, u1)
+        b = lin.from_kinematics(est.kinematics(th, dp, e0, e1), u0, u1)
+        assert a == b  # same floats, not merely close
+
+
+def test_shares_constants_detects_other_params():
+    p4, p5 = builtin("thesis-ch4"), builtin("thesis-ch5")
+    if FastLinearizer(p4).shares_constants(TractionEstimator(p5)):
+        pytest.skip("the two built-in parameter sets have the same constants")
+    assert not FastLinearizer(p4).shares_constants(TractionEstimator(p5))
+
+
+@pytest.mark.parametrize("allocator", ["pinv", "optimal", "minimax"])
+def test_traction_step_with_given_kinematics(allocator):
+    cfg = TractionConfig.from_params(P5, allocator=allocator, observer=True)
+    rng = np.random.default_rng(3)
+    for k in range(20):
+        q = np.zeros(11)
+        q[:3] = rng.uniform(-3, 3, 3)
+        q[10] = 0.0 if k % 3 == 0 else rng.uniform(-0.5, 0.5)
+        qd = np.zeros(11)
+        qd[9], qd[10] = rng.uniform(0.5, 6.0), rng.uniform(-0.3, 0.3)
+        m = Measurement.from_qhat(0.0, q, qd)
+        tp = rng.uniform(-30, 30, 7)
+        kin = cfg.estimator.kinematics(m.yaw, float(m.steer_angle[0]), float(m.wheel_rate[0]), float(m.steer_rate[0]))
+        ts0 = traction_initial_state(P5, cfg)
+        t1, r1, s1 = traction_step(P5, cfg, ts0, m, tp, 1e-3, e_dot=(0.1, -0.2), v=(0.3, 0.05))
+        t2, r2, s2 = traction_step(P5, cfg, ts0, m, tp, 1e-3, e_dot=(0.1, -0.2), v=(0.3, 0.05), kin=kin)
+        np.testing.assert_array_equal(t1, t2)
+        for key in ("tau7", "lambda_hat", "n_hat", "ratios", "d_hat"):
+            np.testing.assert_array_equal(r1[key], r2[key])
+        assert s1 == s2
+
+
+@pytest.mark.parametrize("distribution,observer", [("pinv", False), ("optimal", True)])
+def test_controller_shared_kinematics_same_torques(distribution, observer):
+    from sil.plants.ideal import IdealPlant
+
+    t_end = 1.5
+    traj = build_trajectory(P5, [{"kind": "const_accel", "duration_s": t_end, "accel_mps2": 0.3}],
+                            [{"kind": "trapezoid", "t_start_s": 0.3, "rise_s": 0.2, "hold_s": 0.2, "fall_s": 0.2,
+                              "angle_rad": 0.2}], t_end_s=t_end, qhat0=thesis_qhat0(P5), dt_s=0.01)
+    cfg = ControllerConfig(tracking="ors", distribution=distribution, observer=observer, n_inputs=7)
+    shared = Controller(P5, cfg, traj)
+    twice = Controller(P5, cfg, traj)
+    assert shared._kin is not None
+    object.__setattr__(twice, "_kin", None)  # the previous path: raw() and the hook's own kinematics
+    plant = IdealPlant(P5, dt=1e-3, n_inputs=7, qhat0=thesis_qhat0(P5).copy(), eta0=np.array([0.5, 0.0]))
+    m = plant.sensors()
+    sa, sb = shared.initial_state(m), twice.initial_state(m)
+    for _ in range(800):
+        m = plant.sensors()
+        sa, oa = shared.step(sa, m)
+        sb, ob = twice.step(sb, m)
+        np.testing.assert_array_equal(oa.record["tau"], ob.record["tau"])
+        np.testing.assert_array_equal(oa.tau_wheels, ob.tau_wheels)
+        plant.step(oa.tau_wheels, oa.tau_steer)
