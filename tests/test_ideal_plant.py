@@ -144,18 +144,12 @@ def test_uncertainty_inertia_matches_independent_kinematics():
         assert Q[5] == pytest.approx(mu * p.inertia.gu * u.Ru * np.cos(qh[5]))  # −Δĝ (4.44)
 
 
-def test_uncertainty_mass_matrix_equals_printed_442_where_it_is_unambiguous():
-    """At θ = 0 and ψ1 = π/2 the documented departures from (4.42) vanish; all entries agree."""
-    p = P4
-    u, c = p.uncertainty, p.geometry.c
-    t = 1.3
-    qh = np.zeros(11)
-    qh[5] = np.pi / 2
-    dM, _, _ = uncertain_terms(p, IdealUncertainty(True, True, False), t, qh, np.zeros(11))
+def _printed_442(u, c, t, th, psi):
+    """ΔM̂ as printed in (4.42), Table 4.1 time laws, at time t, yaw θ and port-centre wheel angle ψ1."""
     xl, yl = u.xl_amp * np.cos(t / 3), u.yl_amp * np.sin(t / 3)
     Iz = u.Izl0 - u.Izl_amp * np.cos(t / 2)
     mu = u.mu0 - u.mu_amp * np.cos(5 * t)
-    Ru, ml, th, psi = u.Ru, u.ml, 0.0, np.pi / 2
+    Ru, ml = u.Ru, u.ml
     pr = np.zeros((11, 11))
     pr[0, 0] = pr[1, 1] = ml + mu
     pr[0, 2] = pr[2, 0] = -ml * xl * np.sin(th) - (c * mu + ml * yl) * np.cos(th)
@@ -164,7 +158,18 @@ def test_uncertainty_mass_matrix_equals_printed_442_where_it_is_unambiguous():
     pr[2, 2] = Iz + c**2 * mu + ml * (xl**2 + yl**2)
     pr[2, 5] = pr[5, 2] = c * mu * Ru * np.cos(th) * np.sin(psi)
     pr[5, 5] = mu * Ru**2
-    np.testing.assert_allclose(dM, pr, atol=1e-12)
+    return pr
+
+
+def test_uncertainty_mass_matrix_equals_printed_442_where_it_is_unambiguous():
+    """At θ = 0 and ψ1 = π/2 the documented departures from (4.42) vanish; all entries agree."""
+    p = P4
+    u, c = p.uncertainty, p.geometry.c
+    t = 1.3
+    qh = np.zeros(11)
+    qh[5] = np.pi / 2
+    dM, _, _ = uncertain_terms(p, IdealUncertainty(True, True, False), t, qh, np.zeros(11))
+    np.testing.assert_allclose(dM, _printed_442(u, c, t, 0.0, np.pi / 2), atol=1e-12)
 
 
 def test_rear_lateral_friction_sign():
@@ -219,19 +224,7 @@ def test_printed_inertia_variant_is_442_with_lagrange_forces():
         qh, qd, qdd, t = rng.uniform(-2, 2, 11), rng.normal(size=11), rng.normal(size=11), rng.uniform(0, 20)
         dM, dh, _ = uncertain_terms(p, unc, t, qh, qd)
         th, psi = qh[2], qh[5]
-        xl, yl = u.xl_amp * np.cos(t / 3), u.yl_amp * np.sin(t / 3)
-        Iz = u.Izl0 - u.Izl_amp * np.cos(t / 2)
-        mu = u.mu0 - u.mu_amp * np.cos(5 * t)
-        Ru, ml = u.Ru, u.ml
-        pr = np.zeros((11, 11))
-        pr[0, 0] = pr[1, 1] = ml + mu
-        pr[0, 2] = pr[2, 0] = -ml * xl * np.sin(th) - (c * mu + ml * yl) * np.cos(th)
-        pr[0, 5] = pr[5, 0] = -mu * Ru * np.sin(psi)
-        pr[1, 2] = pr[2, 1] = ml * xl * np.cos(th) - (c * mu + ml * yl) * np.sin(th)
-        pr[2, 2] = Iz + c**2 * mu + ml * (xl**2 + yl**2)
-        pr[2, 5] = pr[5, 2] = c * mu * Ru * np.cos(th) * np.sin(psi)
-        pr[5, 5] = mu * Ru**2
-        np.testing.assert_allclose(dM, pr, atol=1e-12)
+        np.testing.assert_allclose(dM, _printed_442(u, c, t, th, psi), atol=1e-12)
         Mof = lambda q, s: uncertain_terms(p, unc, s, q, qd)[0]
         h = 1e-5
         path = lambda s: qh + qd * s + 0.5 * qdd * s * s

@@ -95,7 +95,7 @@ def coriolis_matrix(p: RoverParams, theta: float, qhat_dot: np.ndarray) -> np.nd
 def constraint_matrix(p: RoverParams, qhat: np.ndarray) -> np.ndarray:
     """Â(q̂), 9x11 (3.33). Rows: Ackermann; lateral FL; lateral centre; longitudinal FL FR CL CR RL RR."""
     g = p.geometry
-    L, L0, c, Rw = g.L, g.L0, g.c, g.Rw
+    L, c, Rw = g.L, g.c, g.Rw  # L0 enters no row: the rear wheels have only longitudinal constraints, independent of their x
     th, ds, dp = qhat[2], qhat[4], qhat[10]
     _, dfa, _ = ackermann(p, dp)
     A = np.zeros((N_CONSTRAINTS, NQ_HAT))

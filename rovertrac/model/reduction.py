@@ -16,6 +16,13 @@ from rovertrac.model.full import coriolis_matrix, mass_matrix
 from rovertrac.params import RoverParams
 
 
+def readonly(a: np.ndarray) -> np.ndarray:
+    """A float copy of ``a`` that callers cannot mutate (model results are handed out read-only)."""
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
 class Restricted(NamedTuple):
     M: np.ndarray  # (n, n) JᵀM̂J (3.6)
     C: np.ndarray  # (n, n) Jᵀ(M̂J̇ + ĈJ) (3.6)

@@ -29,7 +29,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
-from rovertrac.model.reduction import restrict
+from rovertrac.model.reduction import readonly, restrict
 from rovertrac.params import RoverParams
 
 __all__ = [
@@ -166,10 +166,7 @@ def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarr
     return Nd
 
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
+_ro = readonly
 
 
 @dataclass(frozen=True)
