@@ -38,6 +38,7 @@ from rovertrac.estimation import LN_MATRIX
 
 __all__ = [
     "METHODS",
+    "KILL_PIVOT_RTOL",
     "MODES",
     "AllocationOptions",
     "AllocationProblem",
@@ -63,6 +64,12 @@ _LNF = np.array(LN_MATRIX[2:])  # n'_f = Lnf n: the normal force under each long
 _LNF.setflags(write=False)
 _LN_ROWS = tuple(tuple(float(x) for x in row) for row in LN_MATRIX)  # (5.73) rows as floats (scalar math)
 _ZEROS8 = (0.0,) * 8
+# A kill set is rank-deficient when the Cholesky pivots of its Gram matrix A Aᵀ (5.37) have a
+# ratio below this (condition number above ~1e10). Over 5,800 projections on random states the
+# ratios fall in two groups: >= 1e-2 (independent kill sets) and <= 1e-7 (exactly dependent
+# ones, nonzero by rounding only); 1e-5 sits three decades from each (a former 1e-7 let a
+# dependent set through by rounding).
+KILL_PIVOT_RTOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -314,7 +321,7 @@ def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray |
         if info != 0:  # (info == 0: every pivot is positive and not NaN, LAPACK dpotrf)
             return None, sorted(killed), it, "kill-rank-deficient"
         d = [abs(v) for v in c_fac.diagonal().tolist()]
-        if min(d) <= 1e-7 * max(d):  # pivot ratio: rank-deficient kill set
+        if min(d) <= KILL_PIVOT_RTOL * max(d):  # pivot ratio: rank-deficient kill set
             return None, sorted(killed), it, "kill-rank-deficient"
         x = x_opt - A.T @ y  # (5.38)-(5.41)
     return None, sorted(killed), 8, "no-convergence"

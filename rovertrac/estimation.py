@@ -50,6 +50,7 @@ __all__ = [
     "normal_to_wheels",
     "tractive_ratios",
     "ScalarKinematics",
+    "ForceParts",
     "TractionEstimator",
 ]
 
@@ -362,6 +363,32 @@ class ScalarKinematics(NamedTuple):
     w1o: float
 
 
+class ForceParts(NamedTuple):
+    """The force terms at one state and τ∥ as plain floats (:meth:`TractionEstimator.force_parts`).
+
+    tau (7,) τ∥ [N m] (τ7 order); lam0 (8,) λ(τ∥) [N] (5.14); n0 (6,) n(τ∥) [N] ((5.72) order)
+    (5.15); h (3,) (5.23) [N, N, N m]; K (3 rows of 8) (5.24);
+    uh (6,) unit wheel row of Br2 (ker Br2 = uh⊥ on the wheel torques, the steering torque
+    fixed); v (6,) the Householder vector whose reflector's columns 1..5 are W (5.74);
+    gF, gC (6,) ∂λ_front,lat/∂τ and ∂λ_centre,lat/∂τ [1/m] (the longitudinal ones are 1/Rw);
+    r1, r2 (6,) ∂m1/∂τ, ∂m2/∂τ of the moments (5.65)-(5.66) (n = k − Ψ⁻¹[:, 1:3] [m1, m2]);
+    iR : 1/Rw [1/m]. Wheel vectors in τ7 wheel order [FR CL CR RL RR FL].
+    """
+
+    tau: list
+    lam0: list
+    n0: list
+    h: tuple
+    K: tuple
+    uh: tuple
+    v: list
+    gF: tuple
+    gC: tuple
+    r1: tuple
+    r2: tuple
+    iR: float
+
+
 _tuple_new = tuple.__new__
 
 
@@ -511,6 +538,12 @@ class TractionEstimator:
         """:meth:`forces` stacked for the hot path: (z0 (21,), h (3,), K (3, 8), D (21, 5)) with
         z0 = [τ∥ (7); λ0 (8); n0 (6)] and D = [W (7, 5); Dl (8, 5); Dn (6, 5)], so that one
         product D τa gives W τa, ∂λ τa and ∂n τa. ``tau`` (7,) array or list [N m]."""
+        return self.assemble(self.force_parts(s, tau, varpi))
+
+    def force_parts(self, s: ScalarKinematics, tau, varpi: float = 0.0) -> "ForceParts":
+        """The scalars of (5.14), (5.15), (5.23), (5.24) and of ker Br2 at τ∥ = ``tau`` as plain
+        floats (:class:`ForceParts`), without building matrices; :meth:`assemble` turns them
+        into the arrays of :meth:`stacked_forces`. ``tau`` (7,) array or list [N m]."""
         L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
         st, ct, sp, cp, ss, cs = s.st, s.ct, s.sp, s.cp, s.ss, s.cs
         t = tau.tolist() if isinstance(tau, np.ndarray) else [float(x) for x in tau]
@@ -535,36 +568,62 @@ class TractionEstimator:
         den = L * cp + c * sp
         lF = (Mo - aFL * lFL - aFR * lFR - c * (-lCL + lCR - lRL + lRR)) / den
         lC = Fby - cp * lF - sp * lFL - ss * lFR
-        h = np.array([Fbx, Fby, Mo - xc * Fby + yc * Fbx])  # (5.23), (6.12)
-        K = np.array([[-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0],
-                      [cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0],
-                      [(L - xc) * cp + (c - yc) * sp, -xc, (L - xc) * sp - (c - yc) * cp, (L - xc) * ss + (c + yc) * cs,
-                       -(c - yc), c + yc, -(c - yc), c + yc]])  # (5.24)
+        h = (Fbx, Fby, Mo - xc * Fby + yc * Fbx)  # (5.23), (6.12)
+        K = ((-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0),
+             (cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0),
+             ((L - xc) * cp + (c - yc) * sp, -xc, (L - xc) * sp - (c - yc) * cp, (L - xc) * ss + (c + yc) * cs,
+              -(c - yc), c + yc, -(c - yc), c + yc))  # (5.24)
         m1 = -Rw * sp * lF + cs * t[0] + t[1] + t[2] + t[3] + t[4] + cp * t[5]  # (5.65) moments
         m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi  # (5.66), §6.3
-        z0 = np.fromiter([*t, lF, lC, lFL, lFR, lCL, lCR, lRL, lRR,  # τ∥; λ0 (5.14), (6.11)
-                          *[kk - (a * m1 + b * m2) for kk, a, b in zip(self._kl, self._P1, self._P2)]], float, 21)  # n0 (5.15)
+        lam0 = [lF, lC, lFL, lFR, lCL, lCR, lRL, lRR]  # (5.14), (6.11)
+        n0 = [kk - (a * m1 + b * m2) for kk, a, b in zip(self._kl, self._P1, self._P2)]  # (5.15)
         # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order
         n41, w1, w2 = s.n41, s.w1, s.w2
         nu_ = math.sqrt(n41 * n41 + w1 * w1 + w2 * w2 + w1 * w1 + w2 * w2 + 1.0)
-        v = [n41 / nu_, w1 / nu_, w2 / nu_, w1 / nu_, w2 / nu_, 1.0 / nu_]
+        uh = (n41 / nu_, w1 / nu_, w2 / nu_, w1 / nu_, w2 / nu_, 1.0 / nu_)
+        v = list(uh)
         v[0] += 1.0 if v[0] >= 0.0 else -1.0
-        vv = np.array(v)
+        # ∂λ/∂τ and ∂(m1, m2)/∂τ on the wheel torques, τ7 columns [τs τ1 τ2 τ3 τ4 τp] = [FR CL CR RL RR FL]:
+        # long rows = 1/Rw, lateral from the fixed wrench
+        ciRd = c * iR / den
+        gF = (-(aFR * iR) / den, ciRd, -ciRd, ciRd, -ciRd, -(aFL * iR) / den)
+        gC = (-cp * gF[0] - ss * iR, -cp * gF[1], -cp * gF[2], -cp * gF[3], -cp * gF[4], -cp * gF[5] - sp * iR)
+        Rsp = -Rw * sp
+        r1 = (Rsp * gF[0] + cs, Rsp * gF[1] + 1.0, Rsp * gF[2] + 1.0, Rsp * gF[3] + 1.0, Rsp * gF[4] + 1.0,
+              Rsp * gF[5] + cp)
+        r2 = (Rw * (cp * gF[0] + gC[0]) + ss, Rw * (cp * gF[1] + gC[1]), Rw * (cp * gF[2] + gC[2]),
+              Rw * (cp * gF[3] + gC[3]), Rw * (cp * gF[4] + gC[4]), Rw * (cp * gF[5] + gC[5]) + sp)
+        return _tuple_new(ForceParts, (t, lam0, n0, h, K, uh, v, gF, gC, r1, r2, iR))
+
+    def forces_at(self, fp: "ForceParts", d) -> list[float]:
+        """[τ (7); λ (8); n (6)] (21 floats) at τ∥ + Δ from the force parts, Δ (6,) [N m] a
+        wheel-torque change in ker Br2 (τ7 wheel order [FR CL CR RL RR FL]): ∂λ_long/∂τ = 1/Rw,
+        the lateral rows gF, gC, and n = n0 − Ψ⁻¹[:, 1] (r1·Δ) − Ψ⁻¹[:, 2] (r2·Δ) (5.15)
+        (= n0 to rounding: ∂n/∂τa = 0 on this rover). What :meth:`assemble`'s D gives for
+        D Wᵀ Δ (tests/test_distribution_fast.py)."""
+        iR = fp.iR
+        t, lam0 = fp.tau, fp.lam0
+        gF, gC, r1, r2 = fp.gF, fp.gC, fp.r1, fp.r2
+        d0, d1, d2, d3, d4, d5 = d
+        m1 = r1[0] * d0 + r1[1] * d1 + r1[2] * d2 + r1[3] * d3 + r1[4] * d4 + r1[5] * d5
+        m2 = r2[0] * d0 + r2[1] * d1 + r2[2] * d2 + r2[3] * d3 + r2[4] * d4 + r2[5] * d5
+        return [t[0] + d0, t[1] + d1, t[2] + d2, t[3] + d3, t[4] + d4, t[5] + d5, t[6],
+                lam0[0] + (gF[0] * d0 + gF[1] * d1 + gF[2] * d2 + gF[3] * d3 + gF[4] * d4 + gF[5] * d5),
+                lam0[1] + (gC[0] * d0 + gC[1] * d1 + gC[2] * d2 + gC[3] * d3 + gC[4] * d4 + gC[5] * d5),
+                lam0[2] + d5 * iR, lam0[3] + d0 * iR, lam0[4] + d1 * iR, lam0[5] + d2 * iR,  # FL FR CL CR
+                lam0[6] + d3 * iR, lam0[7] + d4 * iR,  # RL RR
+                *[n - (a * m1 + b * m2) for n, a, b in zip(fp.n0, self._P1, self._P2)]]
+
+    def assemble(self, fp: "ForceParts"):
+        """(z0 (21,), h (3,), K (3, 8), D (21, 5)) of :meth:`stacked_forces` from the parts."""
+        z0 = np.fromiter([*fp.tau, *fp.lam0, *fp.n0], float, 21)
+        vv = np.array(fp.v)
         D = np.zeros((21, 5))  # [W; Dl; Dn], W's row 6 (the steering torque) stays 0
         W6 = D[:6]
         np.subtract(self._I6c, (2.0 / float(vv @ vv)) * (vv[:, None] * vv[1:]), out=W6)  # (I − 2 v vᵀ/vᵀv)[:, 1:]
-        # ∂λ/∂τa and ∂n/∂τa as G (14x6) @ W6: long rows = W/Rw, lateral from the fixed wrench
-        # τ7 columns: [τs τ1 τ2 τ3 τ4 τp] = [FR CL CR RL RR FL]
-        ciRd = c * iR / den
-        gF = [-(aFR * iR) / den, ciRd, -ciRd, ciRd, -ciRd, -(aFL * iR) / den]
-        gC = [-cp * gF[0] - ss * iR, -cp * gF[1], -cp * gF[2], -cp * gF[3], -cp * gF[4], -cp * gF[5] - sp * iR]
-        Rsp = -Rw * sp
-        r1 = [Rsp * gF[0] + cs, Rsp * gF[1] + 1.0, Rsp * gF[2] + 1.0, Rsp * gF[3] + 1.0, Rsp * gF[4] + 1.0,
-              Rsp * gF[5] + cp]
-        r2 = [Rw * (cp * gF[0] + gC[0]) + ss, Rw * (cp * gF[1] + gC[1]), Rw * (cp * gF[2] + gC[2]),
-              Rw * (cp * gF[3] + gC[3]), Rw * (cp * gF[4] + gC[4]), Rw * (cp * gF[5] + gC[5]) + sp]
+        # ∂λ/∂τa and ∂n/∂τa as G (14x6) @ W6
         G = self._G0.copy()
-        G[:2] = (gF, gC)
-        G[8:] = self._nPi12 @ np.array((r1, r2))
+        G[:2] = (fp.gF, fp.gC)
+        G[8:] = self._nPi12 @ np.array((fp.r1, fp.r2))
         np.matmul(G, W6, out=D[7:])
-        return z0, h, K, D
+        return z0, np.array(fp.h), np.array(fp.K), D

@@ -37,7 +37,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, allocate
+from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
+from rovertrac.distribution_fast import allocate_optimal_fast
 from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
@@ -68,6 +69,11 @@ class TractionConfig:
     upsilon : υ of (5.46), from ``params.control.upsilon``; f_diag : (8,) friction f (5.78).
     estimator : the fast estimator (:class:`~rovertrac.estimation.TractionEstimator`) of the
         parameter set; f_array : (8,) read-only copy of f_diag; ups_t : (2,) Υt (5.76).
+    structured : True (default): ``pinv`` and ``optimal`` run on the estimator's scalar force
+        terms (:mod:`rovertrac.distribution_fast`; the optimum equals the matrix reference to
+        rounding, tests/test_distribution_fast.py) and fall back to the matrix problem where
+        its structural check fails; False: always the matrix problem
+        (:func:`rovertrac.distribution.allocate`). The other allocators always use the matrices.
     """
 
     allocator: str = "pinv"
@@ -81,8 +87,11 @@ class TractionConfig:
     estimator: TractionEstimator | None = None
     f_array: np.ndarray = field(default_factory=lambda: np.array([1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6]))
     ups_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    structured: bool = True
+    _ups: tuple = field(init=False, repr=False, compare=False, default=(0.0, 0.0))  # ups_t as floats
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "_ups", (float(self.ups_t[0]), float(self.ups_t[1])))
         if self.allocator not in METHODS:
             raise ValueError(f"traction.allocator: unknown {self.allocator!r} (known: {', '.join(METHODS)})")
         if not (math.isfinite(self.Ko) and self.Ko > 0):
@@ -98,7 +107,7 @@ class TractionConfig:
         """Build from a parameter set; ``options`` are fields of AllocationOptions
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or
         ``pd_sv_tol`` / ``Ko`` overrides."""
-        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form") if k in options}
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured") if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
@@ -108,7 +117,7 @@ class TractionConfig:
                    pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), observer_form=str(top.get("observer_form", "lagged-input")),
                    upsilon=float(params.control.upsilon),
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
-                   ups_t=upsilon_t(params))
+                   ups_t=upsilon_t(params), structured=bool(top.get("structured", True)))
 
 
 class TractionState(NamedTuple):
@@ -133,6 +142,9 @@ _N_W = tuple(int(i) for i in N_OF_WHEEL)
 _LN_TERMS = tuple(tuple(x for j in np.flatnonzero(row) for x in (int(j), float(row[j]))) for row in LN_MATRIX)
 _LN_TERMS = tuple(t if len(t) == 4 else t + (-1, 0.0) for t in _LN_TERMS)
 assert all(len(t) == 4 for t in _LN_TERMS)
+
+
+_PINV_DECISION = Decision("pinv", "pinv")  # what allocate_pinv decides
 
 
 def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
@@ -219,14 +231,36 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
             dh0, dh1, new_obs = observer_step_filtered_scalar(tstate.obs, float(sig[0]), float(sig[1]), float(inp[0]),
                                                               float(inp[1]), cfg.Ko, dt)
         varpi, guard = disturbance_magnitude(est.pd(s), (dh0, dh1), cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
-    P, z0, D = _stacked_problem(cfg, est, s, tp, varpi)
-    tau_a, dec = allocate(P, cfg.allocator, cfg.options)
-    if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
-        ta, tn, z = [0.0] * P.dim, [0.0] * 7, z0.tolist()
+    fast = None
+    if cfg.structured and cfg.allocator in ("pinv", "optimal"):
+        fp = est.force_parts(s, tp, varpi)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2
+        if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
+            fast = ([0.0] * 5, [0.0] * 7, [*fp.tau, *fp.lam0, *fp.n0], fp.h, _PINV_DECISION)
+        else:
+            res = allocate_optimal_fast(fp, cfg.f_diag, cfg._ups, cfg.upsilon,
+                                        s.dp, s.ds, cfg.options)
+            if res is not None:
+                d, ta, dec = res
+                fast = (ta, [*d, 0.0], est.forces_at(fp, d), fp.h, dec)
+        if fast is None:  # the structural check failed: the matrix problem from the same parts
+            z0a, ha, Ka, D = est.assemble(fp)
+            P = AllocationProblem(tau_par=z0a[:7], W=D[:7], lam0=z0a[7:15], Dl=D[7:15], n0=z0a[15:21], Dn=D[15:21],
+                                  h=ha, K=Ka, f_diag=cfg.f_array, delta_p=s.dp, delta_s=s.ds, ups_t=cfg.ups_t,
+                                  upsilon=cfg.upsilon)
+            z0 = z0a
     else:
-        ta = tau_a.tolist()
-        Dx = D @ tau_a  # [W τa; ∂λ τa; ∂n τa]
-        tn, z = Dx[:7].tolist(), (z0 + Dx).tolist()  # z = [τ (5.8); λ (5.14); n (5.15)] at τ∥ + W τa
+        P, z0, D = _stacked_problem(cfg, est, s, tp, varpi)
+    if fast is not None:
+        ta, tn, z, hh, dec = fast
+    else:
+        tau_a, dec = allocate(P, cfg.allocator, cfg.options)
+        hh = P.h.tolist()
+        if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
+            ta, tn, z = [0.0] * P.dim, [0.0] * 7, z0.tolist()
+        else:
+            ta = tau_a.tolist()
+            Dx = D @ tau_a  # [W τa; ∂λ τa; ∂n τa]
+            tn, z = Dx[:7].tolist(), (z0 + Dx).tolist()  # z = [τ (5.8); λ (5.14); n (5.15)] at τ∥ + W τa
     t7, lam, n = z[:7], z[7:15], z[15:21]
     if cfg.allocator == "bounded" and dec.fallback == "saturated":
         tm = cfg.options.tau_max
@@ -247,7 +281,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
             *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
             lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
             *[n[i] for i in _N_W], *n,  # 52:58 n FL..RR, 58:64 n (5.72)
-            *P.h.tolist(), dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
+            *hh, dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
             ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0]
     buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: half the cost of np.array on a list)
     buf.setflags(write=False)
