@@ -258,7 +258,8 @@ class Controller:
             tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
                                                               tau_par, cfg.dt, e_dot=ed, v=(v0, v1),
                                                               kin=kin)
-            tau = np.asarray(tau7, dtype=float).reshape(ns).tolist()
+            tau = tau7.tolist() if type(tau7) is np.ndarray and tau7.shape == (ns,) else \
+                np.asarray(tau7, dtype=float).reshape(ns).tolist()
             rec["traction"] = trec
         else:
             tau = tau_par
@@ -274,10 +275,11 @@ class Controller:
             wheels = [min(lim, max(-lim, x)) for x in wheels]
             lnext, sat = state.law, 1.0
         # One fresh read-only buffer per step; the record's arrays are views into it.
-        buf = np.array([xb, yb, wa[1], psi1, psi2, wa[0], dp, e0, e1,  # 0:7 q, 7:9 η
-                        y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
-                        ee[0], ee[1], ed[0], ed[1], v0, v1, u0, u1, w0, w1, mu0, mu1, uf0, uf1,  # 19:33
-                        *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau])
+        vals = [xb, yb, wa[1], psi1, psi2, wa[0], dp, e0, e1,  # 0:7 q, 7:9 η
+                y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
+                ee[0], ee[1], ed[0], ed[1], v0, v1, u0, u1, w0, w1, mu0, mu1, uf0, uf1,  # 19:33
+                *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau]
+        buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: cheaper than np.array on a list)
         buf.setflags(write=False)
         o = 33
         rec.update(t=meas.t, q=buf[0:7], eta=buf[7:9], y=buf[9:11], y_dot=buf[11:13], y_d=buf[13:15],

@@ -15,7 +15,7 @@ that make every matrix step a closed form:
    and ψ̈ does not change in ker Br2; the moments m1, m2 that set n (5.65)-(5.66) depend on
    τ only along û (∂m2/∂τ vanishes; tests/test_distribution.py::test_qf_is_isotropic). So Qf Δ = −Ξ Δ/Rw:
    the least squares (5.33), (5.60) are projections, x* = Rw Π (Ξ pf).
-   This is checked at every call (‖Π_u ∂m/∂τ‖ ≤ 1e-9 (1 + ‖∂m/∂τ‖), ``_DN_RTOL``); if it fails the
+   This is checked at every call (‖Π_u ∂m1/∂τ‖ ≤ 1e-9 (1 + ‖∂m1/∂τ‖), Σ|∂m2/∂τ| ≤ 1e-9, ``_DN_RTOL``); if it fails the
    caller must use the reference (the function returns None).
 3. **Ql has rank ≤ 1** (§5.3.2 says full rank; tests/test_distribution.py::test_ql_has_rank_one):
    in ker Br2 the body-lateral force and the moment are fixed, so the front axle's lateral
@@ -57,9 +57,9 @@ _LN_EXPECTED[0, 4] = _LN_EXPECTED[0, 5] = _LN_EXPECTED[1, 0] = _LN_EXPECTED[1, 1
 _LN_EXPECTED[2 + np.arange(6), N_OF_WHEEL] = 1.0
 assert np.array_equal(LN_MATRIX, _LN_EXPECTED)
 del _LN_EXPECTED
-# Structural check of fact 2: the part of ∂m/∂τ (dimensionless, entries O(1)) in ker Br2 that is
-# accepted as rounding, relative to 1 + ‖∂m/∂τ‖ (measured ≤ 1e-15 on random states: ∂m1/∂τ ∥ û,
-# ∂m2/∂τ = 0 up to rounding; 1e-9 leaves six orders of margin).
+# Structural check of fact 2 (∂m/∂τ dimensionless, entries O(1)): the part of ∂m1/∂τ in ker Br2,
+# relative to 1 + ‖∂m1/∂τ‖, and Σ|∂m2/∂τ| accepted as rounding (measured ≤ 1e-15 on random
+# states: ∂m1/∂τ ∥ û and ∂m2/∂τ = 0 up to rounding; 1e-9 leaves six orders of margin).
 _DN_RTOL = 1e-9
 
 
@@ -198,10 +198,12 @@ def allocate_optimal_fast(fp: ForceParts, f_diag, ups_t, upsilon: float, delta_p
     :func:`rovertrac.distribution.allocate`.
     """
     uh, iR = fp.uh, fp.iR
-    for g in (fp.r1, fp.r2):  # fact 2: ∂m/∂τ ∥ û (the residual itself: ‖g‖² − (û·g)² cancels)
-        e = _proj(g, uh)
-        if not (math.sqrt(_dot(e, e)) <= _DN_RTOL * (1.0 + math.sqrt(_dot(g, g)))):
-            return None
+    g = fp.r1  # fact 2: ∂m1/∂τ ∥ û (the residual itself: ‖g‖² − (û·g)² cancels) and ∂m2/∂τ = 0
+    e = _proj(g, uh)
+    r2 = fp.r2
+    if not (math.sqrt(_dot(e, e)) <= _DN_RTOL * (1.0 + math.sqrt(_dot(g, g)))
+            and abs(r2[0]) + abs(r2[1]) + abs(r2[2]) + abs(r2[3]) + abs(r2[4]) + abs(r2[5]) <= _DN_RTOL):
+        return None
     lam0, n0, h = fp.lam0, fp.n0, fp.h
     h0, h1, h2 = h
     K0, K1, K2 = fp.K

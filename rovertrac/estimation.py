@@ -543,10 +543,11 @@ class TractionEstimator:
     def force_parts(self, s: ScalarKinematics, tau, varpi: float = 0.0) -> "ForceParts":
         """The scalars of (5.14), (5.15), (5.23), (5.24) and of ker Br2 at τ∥ = ``tau`` as plain
         floats (:class:`ForceParts`), without building matrices; :meth:`assemble` turns them
-        into the arrays of :meth:`stacked_forces`. ``tau`` (7,) array or list [N m]."""
+        into the arrays of :meth:`stacked_forces`. ``tau`` (7,) array, tuple or list [N m] (a
+        list is used as given, not copied: the hot path hands in a fresh list of floats)."""
         L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
         st, ct, sp, cp, ss, cs = s.st, s.ct, s.sp, s.cp, s.ss, s.cs
-        t = tau.tolist() if isinstance(tau, np.ndarray) else [float(x) for x in tau]
+        t = tau if type(tau) is list else (tau.tolist() if isinstance(tau, np.ndarray) else [float(x) for x in tau])
         mu0, mu1 = self.mu(s, t, varpi)
         # q̂̈ = Ṅ̂ η + N̂ μ (5.18)
         xdd = s.nu_x + s.a * ct * mu0
@@ -576,7 +577,9 @@ class TractionEstimator:
         m1 = -Rw * sp * lF + cs * t[0] + t[1] + t[2] + t[3] + t[4] + cp * t[5]  # (5.65) moments
         m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi  # (5.66), §6.3
         lam0 = [lF, lC, lFL, lFR, lCL, lCR, lRL, lRR]  # (5.14), (6.11)
-        n0 = [kk - (a * m1 + b * m2) for kk, a, b in zip(self._kl, self._P1, self._P2)]  # (5.15)
+        k_, a_, b_ = self._kl, self._P1, self._P2  # (5.15) n0 = k − Ψ⁻¹[:, 1] m1 − Ψ⁻¹[:, 2] m2
+        n0 = [k_[0] - (a_[0] * m1 + b_[0] * m2), k_[1] - (a_[1] * m1 + b_[1] * m2), k_[2] - (a_[2] * m1 + b_[2] * m2),
+              k_[3] - (a_[3] * m1 + b_[3] * m2), k_[4] - (a_[4] * m1 + b_[4] * m2), k_[5] - (a_[5] * m1 + b_[5] * m2)]
         # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order
         n41, w1, w2 = s.n41, s.w1, s.w2
         nu_ = math.sqrt(n41 * n41 + w1 * w1 + w2 * w2 + w1 * w1 + w2 * w2 + 1.0)

@@ -142,6 +142,10 @@ _N_W = tuple(int(i) for i in N_OF_WHEEL)
 _LN_TERMS = tuple(tuple(x for j in np.flatnonzero(row) for x in (int(j), float(row[j]))) for row in LN_MATRIX)
 _LN_TERMS = tuple(t if len(t) == 4 else t + (-1, 0.0) for t in _LN_TERMS)
 assert all(len(t) == 4 for t in _LN_TERMS)
+# the orders traction_step writes out
+assert _TAU7_W == (5, 0, 1, 2, 3, 4) and _N_W == (4, 5, 0, 1, 2, 3)
+assert _LN_TERMS == ((4, 0.5, 5, 0.5), (0, 0.5, 1, 0.5), (4, 1.0, -1, 0.0), (5, 1.0, -1, 0.0), (0, 1.0, -1, 0.0),
+                     (1, 1.0, -1, 0.0), (2, 1.0, -1, 0.0), (3, 1.0, -1, 0.0))
 
 
 _PINV_DECISION = Decision("pinv", "pinv")  # what allocate_pinv decides
@@ -203,7 +207,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
 
     Returns
     -------
-    (tau7 (7,) [N m], trec (dict, see module docstring), new TractionState)
+    (tau7 (7,) [N m] (read-only, the record's ``tau7``), trec (dict, see module docstring), new TractionState)
     """
     if type(tau_par7) in (list, tuple) and len(tau_par7) == 7:  # copied on the way in (floats)
         tp = [float(x) for x in tau_par7]
@@ -265,11 +269,19 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if cfg.allocator == "bounded" and dec.fallback == "saturated":
         tm = cfg.options.tau_max
         t7[:6] = np.clip(t7[:6], -tm, tm).tolist()
-    # n' = Ln n (5.73), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n') (5.16)
-    npr = [w0 * n[j0] + w1 * n[j1] if j1 >= 0 else w0 * n[j0] for j0, w0, j1, w1 in _LN_TERMS]
+    # n' = Ln n (5.73), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n') (5.16),
+    # written out for the Ln of _LN_TERMS (checked at import; a 6-8 element comprehension costs
+    # several times the expression)
     nf = cfg.options.n_floor
-    ratios = [li / (fi * (nf if nf > ni else ni)) for li, fi, ni in zip(lam, cfg.f_diag, npr)]
-    peak = max([abs(x) for x in ratios])
+    fd = cfg.f_diag
+    n0_, n1_, n2_, n3_, n4_, n5_ = n
+    np0, np1 = 0.5 * n4_ + 0.5 * n5_, 0.5 * n0_ + 0.5 * n1_
+    ratios = [lam[0] / (fd[0] * (nf if nf > np0 else np0)), lam[1] / (fd[1] * (nf if nf > np1 else np1)),
+              lam[2] / (fd[2] * (nf if nf > n4_ else n4_)), lam[3] / (fd[3] * (nf if nf > n5_ else n5_)),
+              lam[4] / (fd[4] * (nf if nf > n0_ else n0_)), lam[5] / (fd[5] * (nf if nf > n1_ else n1_)),
+              lam[6] / (fd[6] * (nf if nf > n2_ else n2_)), lam[7] / (fd[7] * (nf if nf > n3_ else n3_))]
+    peak = max(abs(ratios[0]), abs(ratios[1]), abs(ratios[2]), abs(ratios[3]), abs(ratios[4]), abs(ratios[5]),
+               abs(ratios[6]), abs(ratios[7]))
     if peak != peak or not math.isfinite(sum(ratios)):  # NaN anywhere: as np.max
         peak = float(np.max(np.abs(np.array(ratios))))
     lF, lC = lam[0], lam[1]
@@ -277,10 +289,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     # one fresh read-only buffer; the record's arrays are views into it (rovertrac.controller does
     # the same; sil.record.Recorder then copies the whole buffer in one assignment)
     vals = [*t7, *tp, *tn, *ta,  # 0:7 τ, 7:14 τ∥, 14:21 W τa, 21:26 τa
-            *[t7[i] for i in _TAU7_W],  # 26:32 τ FL..RR
+            t7[5], t7[0], t7[1], t7[2], t7[3], t7[4],  # 26:32 τ FL..RR (_TAU7_W)
             *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
             lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
-            *[n[i] for i in _N_W], *n,  # 52:58 n FL..RR, 58:64 n (5.72)
+            n4_, n5_, n0_, n1_, n2_, n3_, *n,  # 52:58 n FL..RR (_N_W), 58:64 n (5.72)
             *hh, dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
             ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0]
     buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: half the cost of np.array on a list)
@@ -298,4 +310,4 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         "ranks": dict(dec.ranks or {}),
     }
     new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1)
-    return np.array(t7), trec, new_state
+    return trec["tau7"], trec, new_state
