@@ -69,7 +69,23 @@ __all__ = ["Trajectory", "ControllerConfig", "ControllerState", "ControlOutput",
 
 
 class Trajectory(Protocol):
+    """What the controller needs of a reference: (y_d, ẏ_d, ÿ_d) (2,) each at t [s]. An
+    optional ``sample_scalars(t)`` returning the same six numbers as floats is used if present
+    (:class:`rovertrac.trajectory.Trajectory` has it)."""
+
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+def _sampler(traj):
+    """t -> six floats (y_d, ẏ_d, ÿ_d) of a Trajectory."""
+    fn = getattr(traj, "sample_scalars", None)
+    if callable(fn):
+        return fn
+
+    def six(t):
+        a, b, c = traj.sample(t)
+        return (*np.asarray(a, float).tolist(), *np.asarray(b, float).tolist(), *np.asarray(c, float).tolist())
+    return six
 
 
 def _traction_module():
@@ -163,6 +179,7 @@ class Controller:
     _traction: Any = field(init=False, repr=False)
     _tcfg: Any = field(init=False, repr=False)
     _kin: Any = field(init=False, repr=False)  # estimator whose kinematics the step shares, or None
+    _sample6: Any = field(init=False, repr=False)  # t -> (y_d, ẏ_d, ÿ_d) as six floats
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -183,6 +200,7 @@ class Controller:
         est = getattr(tcfg, "estimator", None)
         share = (cfg.fast and cfg.theta_source == "yaw" and est is not None and self._lin.shares_constants(est))
         object.__setattr__(self, "_kin", est if share else None)
+        object.__setattr__(self, "_sample6", _sampler(self.trajectory))
 
     # ---- pieces ------------------------------------------------------------------------
     def _output(self, meas: Measurement):
@@ -226,14 +244,10 @@ class Controller:
         r = g.Rw / g.L
         yv0 = r * (g.L * ca - g.l * sa * sp) * e0 - g.l * sa * e1  # ẏ = F η (3.47)
         yv1 = r * (g.L * sa + g.l * ca * sp) * e0 + g.l * ca * e1
-        y_d, yd_dot, yd_ddot = self.trajectory.sample(meas.t)
-        yd0, yd1 = y_d.tolist()
-        yv_d0, yv_d1 = yd_dot.tolist()
-        ya_d0, ya_d1 = yd_ddot.tolist()
+        yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1 = self._sample6(meas.t)
         ee = (y0 - yd0, y1 - yd1)  # e = y − y_d
         ed = (yv0 - yv_d0, yv1 - yv_d1)
-        lnext, v_eq, v_s = self.law.step(state.law, ee, ed, cfg.dt)
-        (ve0, ve1), (vs0, vs1) = v_eq.tolist(), v_s.tolist()
+        lnext, ve0, ve1, vs0, vs1 = self.law.step_scalars(state.law, ee[0], ee[1], ed[0], ed[1], cfg.dt)
         v0, v1 = ve0 + vs0, ve1 + vs1  # (4.14)
         u0, u1 = ya_d0 + v0, ya_d1 + v1  # (3.30): v = u − ÿ_d
         kin = None
@@ -278,12 +292,12 @@ class Controller:
         vals = [xb, yb, wa[1], psi1, psi2, wa[0], dp, e0, e1,  # 0:7 q, 7:9 η
                 y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
                 ee[0], ee[1], ed[0], ed[1], v0, v1, u0, u1, w0, w1, mu0, mu1, uf0, uf1,  # 19:33
-                *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau]
+                *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau, ve0, ve1, vs0, vs1]
         buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: cheaper than np.array on a list)
         buf.setflags(write=False)
         o = 33
         rec.update(t=meas.t, q=buf[0:7], eta=buf[7:9], y=buf[9:11], y_dot=buf[11:13], y_d=buf[13:15],
-                   yd_dot=buf[15:17], yd_ddot=buf[17:19], e=buf[19:21], e_dot=buf[21:23], v_eq=v_eq, v_s=v_s,
+                   yd_dot=buf[15:17], yd_ddot=buf[17:19], e=buf[19:21], e_dot=buf[21:23], v_eq=buf[-4:-2], v_s=buf[-2:],
                    v=buf[23:25], u=buf[25:27], w=buf[27:29], mu=buf[29:31], u_f=buf[31:33],
                    tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], tau_par=buf[o + 8:o + 8 + ns],
                    tau_null=buf[o + 8 + ns:o + 8 + 2 * ns], tau=buf[o + 8 + 2 * ns:o + 8 + 3 * ns], saturated=sat)

@@ -166,17 +166,33 @@ def _fight(kf, base, d_opt, uh, bh, iR, eps, n):
         m = len(killed)
         if m >= n:
             return None, sorted(killed), it, "over-constrained"  # Remark 5.5
-        idx = [_T[j] for j in killed]
-        if bh is None:
-            G = [[iR2 * ((1.0 if a == b else 0.0) - uh[a] * uh[b]) for b in idx] for a in idx]
-        else:
-            G = [[iR2 * ((1.0 if a == b else 0.0) - uh[a] * uh[b] - bh[a] * bh[b]) for b in idx] for a in idx]
-        y = _cholesky_solve(G, [base[i] + d_opt[i] * iR for i in idx])  # A x* − b = λ_long,S at the optimum
-        if y is None:
-            return None, sorted(killed), it, "kill-rank-deficient"
         e = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        for ya, i in zip(y, idx):
-            e[i] = ya * iR
+        if m == 1:  # the common cases written out: G = iR²(1 − û_i² − b̂_i²), G⁻¹ r
+            i = _T[killed[0]]
+            g = iR2 * (1.0 - uh[i] * uh[i] - (0.0 if bh is None else bh[i] * bh[i]))
+            if not g > 0.0:
+                return None, sorted(killed), it, "kill-rank-deficient"
+            e[i] = (base[i] + d_opt[i] * iR) / g * iR
+        elif m == 2:
+            i, j = _T[killed[0]], _T[killed[1]]
+            bi, bj = (0.0, 0.0) if bh is None else (bh[i], bh[j])
+            y = _cholesky_solve(((iR2 * (1.0 - uh[i] * uh[i] - bi * bi), iR2 * (-uh[i] * uh[j] - bi * bj)),
+                                 (iR2 * (-uh[j] * uh[i] - bj * bi), iR2 * (1.0 - uh[j] * uh[j] - bj * bj))),
+                                (base[i] + d_opt[i] * iR, base[j] + d_opt[j] * iR))
+            if y is None:
+                return None, sorted(killed), it, "kill-rank-deficient"
+            e[i], e[j] = y[0] * iR, y[1] * iR
+        else:
+            idx = [_T[j] for j in killed]
+            if bh is None:
+                G = [[iR2 * ((1.0 if a == b else 0.0) - uh[a] * uh[b]) for b in idx] for a in idx]
+            else:
+                G = [[iR2 * ((1.0 if a == b else 0.0) - uh[a] * uh[b] - bh[a] * bh[b]) for b in idx] for a in idx]
+            y = _cholesky_solve(G, [base[i] + d_opt[i] * iR for i in idx])  # A x* − b = λ_long,S at the optimum
+            if y is None:
+                return None, sorted(killed), it, "kill-rank-deficient"
+            for ya, i in zip(y, idx):
+                e[i] = ya * iR
         pe = _proj(e, uh) if bh is None else _proj2(e, uh, bh)
         d = (d_opt[0] - pe[0], d_opt[1] - pe[1], d_opt[2] - pe[2], d_opt[3] - pe[3], d_opt[4] - pe[4],
              d_opt[5] - pe[5])  # (5.38)-(5.41): x* − Aᵀ (A Aᵀ)⁻¹ (A x* − b)

@@ -367,6 +367,13 @@ class TrackingLaw:
         """
         e1, e2 = np.asarray(e, dtype=float).tolist()
         d1, d2 = np.asarray(e_dot, dtype=float).tolist()
+        nxt, ve1, ve2, vs1, vs2 = self.step_scalars(lstate, e1, e2, d1, d2, dt)
+        return nxt, np.array((ve1, ve2)), np.array((vs1, vs2))
+
+    def step_scalars(self, lstate: LawState, e1: float, e2: float, d1: float, d2: float,
+                     dt: float) -> tuple[LawState, float, float, float, float]:
+        """:meth:`step` on plain floats (the control loop's hot path): e = (e1, e2) [m],
+        ė = (d1, d2) [m/s]; returns (next state, v_eq x, v_eq y, v_s x, v_s y [m/s²])."""
         a1, a2 = lstate.int_e
         b1, b2 = lstate.int2_e
         ki, kp, kd = self.KI, self.Kp, self.Kd
@@ -382,4 +389,4 @@ class TrackingLaw:
             vs1 = vs2 = 0.0
         h = float(dt)
         nxt = LawState((a1 + h * e1, a2 + h * e2), (b1 + h * a1 + 0.5 * h * h * e1, b2 + h * a2 + 0.5 * h * h * e2))
-        return nxt, np.array((ve1, ve2)), np.array((vs1, vs2))
+        return nxt, ve1, ve2, vs1, vs2

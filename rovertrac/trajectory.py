@@ -303,6 +303,12 @@ class DesiredTrajectory:
         """(y_d (2,) [m], ẏ_d (2,) [m/s], ÿ_d (2,) [m/s²]) at time ``t`` in ``[0, t_end]`` [s].
 
         A node time returns the node's values (ÿ_d: the right limit)."""
+        out = np.array(self.sample_scalars(t))
+        return out[0:2], out[2:4], out[4:6]
+
+    def sample_scalars(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """:meth:`sample` as six floats (y_d x, y_d y, ẏ_d x, ẏ_d y, ÿ_d x, ÿ_d y) (the control
+        loop's hot path)."""
         t = float(t)
         if not (-1e-9 <= t <= self.t_end * (1.0 + 1e-12) + 1e-9):
             raise TrajectoryError(f"t: {t} s is outside the trajectory [0, {self.t_end}] s")
@@ -319,15 +325,14 @@ class DesiredTrajectory:
             s = 0.0
         elif s > 1.0:
             s = 1.0
-        out = np.array((
+        return (
             x0 + s * (x1 + s * (x2 + s * (x3 + s * (x4 + s * x5)))),
             y0 + s * (y1 + s * (y2 + s * (y3 + s * (y4 + s * y5)))),
             u0 + s * (u1 + s * (u2 + s * (u3 + s * u4))),
             w0 + s * (w1 + s * (w2 + s * (w3 + s * w4))),
             a0 + s * (a1 + s * (a2 + s * a3)),
             b0 + s * (b1 + s * (b2 + s * b3)),
-        ))
-        return out[0:2], out[2:4], out[4:6]
+        )
 
     def qhat_at(self, t: float) -> np.ndarray:
         """Desired q̂ (11,) at ``t``, linear between nodes (for plots and initial states)."""
