@@ -4,9 +4,11 @@
 ``run(quick)`` returns::
 
     {"controller_step_us": {"ors_optimal": {"median", "p99"}, "ors_optimal_observer": {...},
-                            "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...}},
+                            "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...},
+                            "ors_optimal_observer_matrix": {...}},
      "traction_step_us": {... the traction hook alone, same keys ...},
-     "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...},
+     "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...,
+                              "structured_over_matrix": ors_optimal_observer / ..._matrix},
      "peak_utilisation": {allocator: {"mean", "max"} over the run of max_i |λ_i|/(μ_i n'_i)},
      "calibration_matvec_us": median time of one (8x5)@(5,) numpy product on this machine}
 
@@ -16,7 +18,10 @@ times the same states (straight and curve modes). Each timed call is one
 ``rovertrac.controller.Controller.step`` (ORS tracking + τ∥ + traction hook). The sequence is
 run several times from the same initial state (deterministic, identical work); ``median`` and
 ``p99`` are over the per-sample minimum across passes, which removes time stolen by other
-processes; the first pass alone is reported as ``*_single_pass``. Pin to one core:
+processes; the first pass alone is reported as ``*_single_pass``. ``*_matrix`` is the same
+step with ``TractionConfig.structured=False`` (the thesis optimum on the matrix problem of
+rovertrac.distribution instead of rovertrac.distribution_fast; same torques to rounding),
+timed in the same run so that the ratio survives the machine's speed swings. Pin to one core:
 ``taskset -c 0 python tools/bench_traction.py``.
 """
 
@@ -72,19 +77,21 @@ def run(quick: bool = False) -> dict:
                               "fall_s": 0.2, "angle_rad": 0.2}], t_end_s=t_end, qhat0=thesis_qhat0(p), dt_s=0.01)
     meas, taus = _record_measurements(p, traj, n)
     variants = {
-        "ors_pinv": ("pinv", False),
-        "ors_optimal": ("optimal", False),
-        "ors_optimal_observer": ("optimal", True),
-        "ors_ratio_nlp": ("ratio-nlp", False),
-        "ors_minimax": ("minimax", False),
+        "ors_pinv": ("pinv", False, True),
+        "ors_optimal": ("optimal", False, True),
+        "ors_optimal_observer": ("optimal", True, True),
+        "ors_optimal_observer_matrix": ("optimal", True, False),
+        "ors_ratio_nlp": ("ratio-nlp", False, True),
+        "ors_minimax": ("minimax", False, True),
     }
     slow = {"ors_ratio_nlp", "ors_minimax"}
     reps_fast = 3 if quick else 5
     reps_slow = 1 if quick else 2  # the NLP/LP variants take milliseconds per step
     ctrl_us, hook_us, peaks = {}, {}, {}
-    for name, (alloc, obs) in variants.items():
+    for name, (alloc, obs, structured) in variants.items():
         reps = reps_slow if name in slow else reps_fast
-        ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7), traj)
+        ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7,
+                                              traction_options={"structured": structured}), traj)
         runs, pk = [], []
         for r in range(reps):  # identical deterministic passes; per-sample minimum removes CPU contention
             st = ctrl.initial_state(meas[0])
@@ -97,8 +104,9 @@ def run(quick: bool = False) -> dict:
                     pk.append(o.record["traction"]["peak_ratio"])
             runs.append(ts)
         ctrl_us[name] = _stats(runs)
-        peaks[alloc + ("+observer" if obs else "")] = {"mean": float(np.mean(pk)), "max": float(np.max(pk))}
-        cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs)
+        if structured:
+            peaks[alloc + ("+observer" if obs else "")] = {"mean": float(np.mean(pk)), "max": float(np.max(pk))}
+        cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs, structured=structured)
         runs = []
         for r in range(reps):
             tst = traction_initial_state(p, cfg)
@@ -121,6 +129,8 @@ def run(quick: bool = False) -> dict:
         "allocator_cost_ratio": {
             "ratio_nlp_over_optimal": ctrl_us["ors_ratio_nlp"]["median"] / ctrl_us["ors_optimal"]["median"],
             "minimax_over_optimal": ctrl_us["ors_minimax"]["median"] / ctrl_us["ors_optimal"]["median"],
+            "structured_over_matrix": (ctrl_us["ors_optimal_observer"]["median"]
+                                       / ctrl_us["ors_optimal_observer_matrix"]["median"]),
         },
         "peak_utilisation": peaks,
         "calibration_matvec_us": float(np.median(cal) * 1e6),
