@@ -105,8 +105,8 @@ class TractionConfig:
     def from_params(cls, params: RoverParams, allocator: str = "pinv", observer: bool = False,
                     **options) -> "TractionConfig":
         """Build from a parameter set; ``options`` are fields of AllocationOptions
-        (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or
-        ``pd_sv_tol`` / ``Ko`` overrides."""
+        (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or the
+        ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` fields of this class."""
         top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured") if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
