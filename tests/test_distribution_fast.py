@@ -198,3 +198,17 @@ def test_hook_falls_back_to_the_matrices_when_the_structure_fails(monkeypatch):
     np.testing.assert_allclose(t7, z0[:7] + D[:7] @ x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec["n_hat_thesis"], z0[15:21] + D[15:21] @ x, rtol=0, atol=1e-12)
     assert rec["mode"] == dec.mode and rec["fallback"] == dec.fallback
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_non_finite_torques_give_the_reference_fallbacks():
+    """A NaN or inf in τ∥ (a diverging tracking law): both paths reach the same decision and
+    return τa = 0."""
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        _, q2, eta, tau_par = _state(rng, delta=0.0 if seed % 2 else None)
+        tau_par = tau_par.copy()
+        tau_par[seed % 7] = np.nan if seed % 3 else np.inf
+        wx, dr, d, ta, df, _ = _both(q2, eta, tau_par, 0.0, CFG.options)
+        assert (dr.mode, dr.fallback, dr.killed, dr.ranks) == (df.mode, df.fallback, df.killed, df.ranks)
+        assert np.all(wx == 0.0) and np.all(d == 0.0) and np.all(ta == 0.0)
