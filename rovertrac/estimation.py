@@ -26,7 +26,6 @@ import numpy as np
 from rovertrac.model.full import ackermann
 from rovertrac.model.traction import Q2Dynamics
 from rovertrac.params import RoverParams
-from rovertrac.wheels import TAU7_OF_WHEEL as _TAU7_OF_WHEEL, TAU7_QHAT as _TAU7_QHAT
 
 __all__ = [
     "LN_MATRIX",
@@ -514,7 +513,7 @@ class TractionEstimator:
 
     def mu(self, s: ScalarKinematics, tau, varpi: float = 0.0) -> tuple[float, float]:
         """μ = η̇ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ) (5.20), (6.12); τ (7,) array or list."""
-        L0, Rw, r = self._c[1], self._c[3], self._c[6]
+        L0, r = self._c[1], self._c[6]
         t = tau.tolist() if isinstance(tau, np.ndarray) else tau
         b0 = s.n41 * t[0] + s.w1 * (t[1] + t[3]) + s.w2 * (t[2] + t[4]) + t[5] - s.Cr0 - varpi * L0 * r * s.sp
         b1 = t[6] - s.Cr1

@@ -19,7 +19,6 @@ pure Python + numpy.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Any, Mapping

@@ -164,7 +164,12 @@ def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
 def _stacked_problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par, varpi: float):
     """(P, z0, D): the allocation problem whose arrays are views of z0 = [τ∥; λ0; n0] (21,) and
     D = [W; Dl; Dn] (21, 5) (:meth:`~rovertrac.estimation.TractionEstimator.stacked_forces`)."""
-    z0, h, K, D = est.stacked_forces(s, tau_par, varpi)  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+    return _assembled_problem(cfg, s, est.stacked_forces(s, tau_par, varpi))  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+
+
+def _assembled_problem(cfg: TractionConfig, s, assembled):
+    """(P, z0, D) from (z0, h, K, D) of :meth:`~rovertrac.estimation.TractionEstimator.assemble`."""
+    z0, h, K, D = assembled
     P = AllocationProblem(tau_par=z0[:7], W=D[:7], lam0=z0[7:15], Dl=D[7:15], n0=z0[15:21], Dn=D[15:21], h=h, K=K,
                           f_diag=cfg.f_array, delta_p=s.dp, delta_s=s.ds, ups_t=cfg.ups_t, upsilon=cfg.upsilon)
     return P, z0, D
@@ -247,11 +252,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
                 d, ta, dec = res
                 fast = (ta, [*d, 0.0], est.forces_at(fp, d), fp.h, dec)
         if fast is None:  # the structural check failed: the matrix problem from the same parts
-            z0a, ha, Ka, D = est.assemble(fp)
-            P = AllocationProblem(tau_par=z0a[:7], W=D[:7], lam0=z0a[7:15], Dl=D[7:15], n0=z0a[15:21], Dn=D[15:21],
-                                  h=ha, K=Ka, f_diag=cfg.f_array, delta_p=s.dp, delta_s=s.ds, ups_t=cfg.ups_t,
-                                  upsilon=cfg.upsilon)
-            z0 = z0a
+            P, z0, D = _assembled_problem(cfg, s, est.assemble(fp))
     else:
         P, z0, D = _stacked_problem(cfg, est, s, tp, varpi)
     if fast is not None:

@@ -15,7 +15,6 @@ traceback); 3 the run failed (diverged); 130 interrupted (Ctrl-C).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys

@@ -21,7 +21,7 @@ import operator
 import os
 import uuid
 import warnings
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
