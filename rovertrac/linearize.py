@@ -128,7 +128,7 @@ class FastLinearizer:
         (μ0, μ1, u_f0, u_f1, w0, w1, τ∥ (list of s floats, thesis order), F00, F01, F10, F11,
         Mr00, Mr01, Mr11, Crη0, Crη1, N̂4,1, cos δp, (2c/L) sin δp + cos δp, fA'(δp)).
         """
-        L, c, Rw, l, k, r = self._L, self._c, self._Rw, self._l, self._k, self._r
+        L, c, l, k, r = self._L, self._c, self._l, self._k, self._r
         sp, cp = math.sin(dp), math.cos(dp)
         st, ct = math.sin(th), math.cos(th)
         # Ackermann (3.34) and derivatives (as in rovertrac.model.full.ackermann)
@@ -198,6 +198,10 @@ class FastLinearizer:
         Fd11 = -l * sa * phd
         w0 = Fd00 * eta0 + Fd01 * eta1
         w1_ = Fd10 * eta0 + Fd11 * eta1
+        return self._tail(u0, u1, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, w0, w1_, n41, w1, w2, dfa)
+
+    def _tail(self, u0, u1, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, w0, w1_, n41, w1, w2, dfa) -> tuple:
+        """u → μ (3.23) → u_f (3.12) → τ∥ (5.8) from the state scalars; the tuple of :meth:`raw`."""
         det = F00 * F11 - F01 * F10
         r0, r1 = u0 - w0, u1 - w1_
         mu0 = (F11 * r0 - F01 * r1) / det  # (3.23)
@@ -238,16 +242,4 @@ class FastLinearizer:
         Cr0 = s.Cr0
         Cr1 = dfa * (Jwz * (s.nu_th + s.nu_ds)) + Jwz * s.nu_th  # as h_ds, h_dp of raw
         w0, w1_ = s.w0, s.w1o
-        det = F00 * F11 - F01 * F10
-        r0, r1 = u0 - w0, u1 - w1_
-        mu0 = (F11 * r0 - F01 * r1) / det  # (3.23)
-        mu1 = (-F10 * r0 + F00 * r1) / det
-        uf0 = Cr0 + Mr00 * mu0 + Mr01 * mu1  # (3.12)
-        uf1 = Cr1 + Mr01 * mu0 + Mr11 * mu1
-        a0 = uf0 / (n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0)  # (5.8), Br Brᵀ diagonal (raw)
-        if self._n == 8:
-            a1 = uf1 / (dfa * dfa + 1.0)
-            tau = [n41 * a0, dfa * a1, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, a1]
-        else:
-            tau = [n41 * a0, w1 * a0, w2 * a0, w1 * a0, w2 * a0, a0, uf1]
-        return (mu0, mu1, uf0, uf1, w0, w1_, tau, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, n41, w1, w2, dfa)
+        return self._tail(u0, u1, F00, F01, F10, F11, Mr00, Mr01, Mr11, Cr0, Cr1, w0, w1_, n41, w1, w2, dfa)

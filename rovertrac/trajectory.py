@@ -64,7 +64,6 @@ __all__ = ["TrajectoryError", "DesiredTrajectory", "build_trajectory", "thesis_q
 
 SPEED_KINDS = ("const_accel", "hold", "sin_growing", "sin2_speed")
 STEER_KINDS = ("trapezoid",)
-_SPEED_KINDS_SET = frozenset(SPEED_KINDS)
 _SPEED_KEYS = {
     "const_accel": ("duration_s", "accel_mps2"),
     "hold": ("duration_s",),
@@ -128,18 +127,25 @@ class _SpeedSeg:
         return self.v0 + self.g * tau * s * s, self.g * (s * s + 2.0 * self.w * tau * s * c)
 
 
-def _speed_segments(segs: Sequence[Mapping[str, Any]], v0: float) -> list[_SpeedSeg]:
+def _segment_list(segs: Any, name: str, kinds: tuple[str, ...], what: str):
+    """Yield (where, segment, kind) of a list of segment mappings, refusing what is not one
+    (``name`` is the key, e.g. "speed_segments"; ``what`` names the kind in messages)."""
     if not isinstance(segs, Sequence) or isinstance(segs, (str, bytes)):
-        raise TrajectoryError("speed_segments: expected a list of mappings")
-    out: list[_SpeedSeg] = []
-    t, v = 0.0, v0
+        raise TrajectoryError(f"{name}: expected a list of mappings")
     for i, seg in enumerate(segs):
-        where = f"speed_segments[{i}]"
+        where = f"{name}[{i}]"
         if not isinstance(seg, Mapping):
             raise TrajectoryError(f"{where}: expected a mapping, got {type(seg).__name__}")
         kind = seg.get("kind")
-        if kind not in _SPEED_KINDS_SET:
-            raise TrajectoryError(f"{where}.kind: unknown speed segment kind {kind!r} (known: {', '.join(SPEED_KINDS)})")
+        if kind not in kinds:
+            raise TrajectoryError(f"{where}.kind: unknown {what} segment kind {kind!r} (known: {', '.join(kinds)})")
+        yield where, seg, kind
+
+
+def _speed_segments(segs: Sequence[Mapping[str, Any]], v0: float) -> list[_SpeedSeg]:
+    out: list[_SpeedSeg] = []
+    t, v = 0.0, v0
+    for where, seg, kind in _segment_list(segs, "speed_segments", SPEED_KINDS, "speed"):
         _check_keys(seg, _SPEED_KEYS[kind], f"{where} ({kind})")
         T = _num(seg, "duration_s", where, 0.0, strict=True)
         if kind == "const_accel":
@@ -197,16 +203,8 @@ class _SteerSeg:
 
 
 def _steer_segments(segs: Sequence[Mapping[str, Any]]) -> list[_SteerSeg]:
-    if not isinstance(segs, Sequence) or isinstance(segs, (str, bytes)):
-        raise TrajectoryError("steer_segments: expected a list of mappings")
     out: list[_SteerSeg] = []
-    for i, seg in enumerate(segs):
-        where = f"steer_segments[{i}]"
-        if not isinstance(seg, Mapping):
-            raise TrajectoryError(f"{where}: expected a mapping, got {type(seg).__name__}")
-        kind = seg.get("kind")
-        if kind not in STEER_KINDS:
-            raise TrajectoryError(f"{where}.kind: unknown steering segment kind {kind!r} (known: {', '.join(STEER_KINDS)})")
+    for where, seg, kind in _segment_list(segs, "steer_segments", STEER_KINDS, "steering"):
         _check_keys(seg, ("t_start_s", "rise_s", "hold_s", "fall_s", "angle_rad", "rate_rad_s"), f"{where} ({kind})")
         t0 = _num(seg, "t_start_s", where, 0.0)
         tr = _num(seg, "rise_s", where, 0.0, strict=True)
