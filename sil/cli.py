@@ -6,6 +6,8 @@
     rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet]
     rovertrac validate SCENARIO [--set ...]
     rovertrac view RUN_DIR [--web]
+    rovertrac sweep SWEEP.yaml [--workers N] [--engine local|ray] [--address ADDR] [--out DIR] [--dry-run] [--recording] [--no-figures] [--quiet]
+    rovertrac sweep-report DIR [--no-figures]
     rovertrac model export SCENARIO OUT.xml [--variant NAME] [--set ...]
 
 Exit codes: 0 ok; 2 bad input (one line on stderr naming the key and the reason, no
@@ -59,6 +61,21 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
     p.add_argument("run_dir", help="run folder (or a .rrd file)")
     p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead of a native window")
+
+    p = sub.add_parser("sweep", help="run a campaign (grid / Monte Carlo) of scenario runs; see docs/sweeps.md")
+    p.add_argument("sweep_file", help="sweep YAML file")
+    p.add_argument("--workers", type=int, default=None, help="parallel runs (default: the CPU count)")
+    p.add_argument("--engine", choices=("local", "ray"), default="local", help="local process pool or Ray")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray instance)")
+    p.add_argument("--out", default=None, help="campaign folder (default runs/sweep-<name>)")
+    p.add_argument("--dry-run", action="store_true", help="print the run table and stop")
+    p.add_argument("--recording", action="store_true", help="keep each run's recording.rrd")
+    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+
+    p = sub.add_parser("sweep-report", help="rebuild sweep.parquet, sweep.md and the figures of a campaign folder")
+    p.add_argument("dir", help="campaign folder")
+    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
 
     p = sub.add_parser("model", help="MuJoCo model tools")
     msub = p.add_subparsers(dest="model_cmd", required=True, parser_class=_Parser)
@@ -269,6 +286,54 @@ def cmd_model_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from sil.sweep import FINAL, default_out, run_campaign, runs_to_execute
+    from sil.sweep_report import build_report
+    from sil.sweep_spec import SweepError, load_sweep, plan
+
+    try:
+        spec, scenario = load_sweep(args.sweep_file)
+        pl = plan(spec, scenario)
+        if args.workers is not None and args.workers < 1:
+            raise SweepError("--workers", f"must be >= 1, got {args.workers}")
+    except SweepError as e:
+        return _fail(e)
+    out = args.out or default_out(pl)
+    if args.dry_run:
+        todo = {r.run_id for r in runs_to_execute(pl, out)}
+        print(pl.table(), end="")
+        print(f"{len(pl.runs)} runs, {len(todo)} to run into {out}")
+        return EXIT_OK
+    try:
+        res = run_campaign(pl, out, engine=args.engine, workers=args.workers, address=args.address,
+                           recording=args.recording, progress=not args.quiet, sweep_file=args.sweep_file)
+    except SweepError as e:
+        return _fail(e)
+    build_report(out, figures=not (args.no_figures or res.interrupted))
+    failed = [rid for rid, st in res.status.items() if st not in FINAL and st != "interrupted"]
+    print(f"executed {len(res.executed)} runs, skipped {len(res.skipped)} complete ones"
+          + (f", {len(failed)} failed" if failed else ""))
+    for rid in failed:
+        print(f"failed run {rid}: {res.status[rid]}: {res.reason[rid]}", file=sys.stderr)
+    print(f"outputs: {out} (sweep.parquet, sweep.md" + (")" if args.no_figures or res.interrupted else ", figures/)"))
+    if res.interrupted:
+        return _fail("interrupted: run the same command again to resume", EXIT_INTERRUPTED)
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from sil.sweep_report import build_report
+    from sil.sweep_spec import SweepError
+
+    try:
+        table = build_report(args.dir, figures=not args.no_figures)
+    except SweepError as e:
+        return _fail(e)
+    print(f"{table.num_rows} runs; wrote {os.path.join(args.dir, 'sweep.parquet')}, sweep.md"
+          + ("" if args.no_figures else ", figures/"))
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rovertrac`` console script; returns the exit code."""
     try:
@@ -286,6 +351,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_view(args)
         if args.cmd == "model":
             return cmd_model_export(args)
+        if args.cmd == "sweep":
+            return cmd_sweep(args)
+        if args.cmd == "sweep-report":
+            return cmd_sweep_report(args)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
     return _fail(f"unknown command {args.cmd!r}")
