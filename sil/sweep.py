@@ -227,7 +227,6 @@ def run_campaign(pl: Plan, out_dir: str, *, engine: str = "local", workers: int 
             bar.diverged += st == "diverged"
         elif st != "interrupted":
             bar.failed += 1
-        bar.update(force=True)
 
     try:
         if tasks:

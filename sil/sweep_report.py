@@ -18,7 +18,8 @@ Each field's metadata has ``unit`` (from the SI suffix of its name: ``_m`` m, ``
 ``_N`` N, ...; ``1`` for ratios and counts; empty when unknown). The wall-time columns are
 ``sim.wall_s`` and ``sim.realtime_factor`` (they differ between invocations; nothing else does).
 
-Statistics in ``sweep.md`` are over the runs with status ``ok`` and a finite value: n, mean,
+Statistics in ``sweep.md`` and the figures are over the runs with status ``ok`` or ``diverged``
+(diverged runs are results: their summary covers the steps before the divergence) and a finite value: n, mean,
 sample standard deviation (ddof 1), the 5/50/95 % quantiles (numpy's linear interpolation) and
 the t-based 95 % confidence interval of the mean, mean +- t(0.975, n - 1) s / sqrt(n).
 """
@@ -36,6 +37,7 @@ import numpy as np
 __all__ = ["build_report", "build_table", "stats", "flatten", "unit_of", "WALL_COLUMNS", "read_campaign"]
 
 WALL_COLUMNS = ("sim.wall_s", "sim.realtime_factor")
+_RESULT = ("ok", "diverged")  # runs whose metrics are results (a diverged run's summary covers the steps done)
 
 _SUFFIX_UNITS = (
     ("_mps2", "m/s^2"), ("_mps", "m/s"), ("_radps", "rad/s"), ("_rad", "rad"), ("_deg", "deg"),
@@ -180,16 +182,20 @@ def _report_metrics(camp: Mapping[str, Any], table: Any) -> list[str]:
 
 
 def _one_axis(camp: Mapping[str, Any]) -> str | None:
-    """The axis of a one-factor grid with more than one numeric value (else None)."""
+    """The axis of a one-factor grid (one grid key or one zip group) with more than one value:
+    its first key (file order) whose values are all numbers; else None."""
     sw = camp["sweep"]
     factors = [[k] for k in sw.get("grid", {})] + [list(g) for g in sw.get("zip", [])]
     if len(factors) != 1:
         return None
-    k = factors[0][0]
-    vals = sw["grid"][k] if k in sw.get("grid", {}) else sw["zip"][0][k]
-    if len(vals) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
-        return None
-    return k
+    values = dict(sw.get("grid", {}))
+    for g in sw.get("zip", []):
+        values.update(g)
+    for k in [a for a in camp["axes"] if a in factors[0]]:
+        vals = values[k]
+        if len(vals) >= 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            return k
+    return None
 
 
 def _g(x: float) -> str:
@@ -203,6 +209,11 @@ def _stats_table(rows: list[tuple[str, dict[str, float]]], label: str) -> str:
         out.append(f"| {name} | {s['n']} | {_g(s['mean'])} | {_g(s['std'])} | {_g(s['q05'])} | {_g(s['q50'])} | "
                    f"{_g(s['q95'])} | {ci} |")
     return "\n".join(out) + "\n"
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v)
+    return text if len(text) <= 60 else (f"[{len(v)} items]" if isinstance(v, list) else text[:57] + "...")
 
 
 def _fname(s: str) -> str:
@@ -239,7 +250,7 @@ def _variants(cols: Mapping[str, list[Any]]) -> list[str]:
 
 def _values(cols: Mapping[str, list[Any]], metric: str, variant: str, where: Any = None) -> list[float]:
     return [cols[metric][i] for i in range(len(cols["variant"]))
-            if cols["variant"][i] == variant and cols["status"][i] == "ok" and (where is None or where(i))]
+            if cols["variant"][i] == variant and cols["status"][i] in _RESULT and (where is None or where(i))]
 
 
 def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: list[str], axis: str | None,
@@ -252,7 +263,7 @@ def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: l
     lines += [f"- sweep file: `{camp.get('sweep_file')}`", f"- scenario: `{os.path.basename(camp['scenario'])}`",
               f"- project version: {camp['version']}", f"- campaign seed: {sw['seed']}, samples per grid point: {sw['samples']}",
               f"- axes: {', '.join(f'`{a}`' for a in camp['axes']) or 'none'}",
-              f"- fixed overrides: {', '.join(f'`{k}={v}`' for k, v in sw.get('set', {}).items()) or 'none'}",
+              f"- fixed overrides: {', '.join(f'`{k}={_short(v)}`' for k, v in sw.get('set', {}).items()) or 'none'}",
               f"- runs: {n} ({len(_variants(cols))} variants)", "", "## Runs by status", "",
               "| status | runs |", "|---|---|"]
     counts: dict[str, int] = {}
@@ -260,13 +271,14 @@ def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: l
         counts[s] = counts.get(s, 0) + 1
     lines += [f"| {k} | {v} |" for k, v in sorted(counts.items())]
     bad = [(cols["run_index"][i], cols["variant"][i], cols["status"][i], cols["reason"][i]) for i in range(n)
-           if cols["status"][i] not in ("ok",)]
+           if cols["status"][i] != "ok"]
     if bad:
         lines += ["", "Runs not `ok`:", ""] + [f"- run {i} ({v}): {s}{': ' + r if r else ''}" for i, v, s, r in bad[:50]]
         if len(bad) > 50:
             lines.append(f"- ... and {len(bad) - 50} more (see sweep.parquet)")
     lines += ["", "## Statistics", "",
-              "Over the runs with status `ok` and a finite value; std is the sample standard deviation "
+              "Over the runs with status `ok` or `diverged` (a diverged run's summary covers the steps before "
+              "it diverged) and a finite value; std is the sample standard deviation "
               "(ddof 1), quantiles by linear interpolation, and the 95 % confidence interval of the mean is "
               "t-based: mean ± t(0.975, n − 1) · std / √n.", ""]
     for m in metrics:
@@ -306,6 +318,9 @@ def write_figures(out_dir: str, camp: Mapping[str, Any], cols: Mapping[str, list
 
     fig_dir = os.path.join(out_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)
+    for old in os.listdir(fig_dir):  # figures of an earlier report (other metrics) must not linger
+        if old.endswith(".png"):
+            os.remove(os.path.join(fig_dir, old))
     names: list[str] = []
     variants = _variants(cols)
     n = len(cols["run_id"])
@@ -317,7 +332,7 @@ def write_figures(out_dir: str, camp: Mapping[str, Any], cols: Mapping[str, list
                 med, lo, hi, xv = [], [], [], []
                 for x in xs:
                     vals = [cols[m][i] for i in range(n) if cols["variant"][i] == v and cols[f"axis.{axis}"][i] == x
-                            and cols["status"][i] == "ok" and math.isfinite(cols[m][i])]
+                            and cols["status"][i] in _RESULT and math.isfinite(cols[m][i])]
                     if vals:
                         q = np.quantile(vals, [0.05, 0.5, 0.95])
                         xv.append(x)

@@ -1,0 +1,71 @@
+"""Shared pieces of the sweep tests: a tiny campaign on the ideal plant and folder comparisons."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import yaml
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ACCEL_RAMP = os.path.join(ROOT, "scenarios", "accel-ramp.yaml")
+WALL_KEYS = ("wall_s", "realtime_factor")
+
+
+def tiny_sweep(tmp_path, name="tiny.yaml", duration_s=1.0, samples=2, **extra) -> str:
+    """2 variants x 2 friction values x ``samples`` noise draws on the ideal plant (8 runs by default)."""
+    doc = {
+        "name": "tiny",
+        "scenario": ACCEL_RAMP,
+        "variants": ["pinv", "optimal"],
+        "grid": {"terrain.friction.mu_long": [0.4, 0.8]},
+        "random": {"sensing.noise.wheel_rate_radps": {"dist": "uniform", "low": 0.0, "high": 0.02}},
+        "samples": samples,
+        "seed": 7,
+        "set": {"plant": "ideal", "sim.duration_s": duration_s},
+        "metrics": ["tracking.output_error_max_m", "traction.utilization_peak"],
+    }
+    doc.update(extra)
+    path = os.path.join(str(tmp_path), name)
+    with open(path, "w", encoding="utf-8") as fh:
+        yaml.safe_dump(doc, fh, sort_keys=False)
+    return path
+
+
+def summary_without_wall(path: str) -> dict:
+    with open(path, encoding="utf-8") as fh:
+        d = json.load(fh)
+    for k in WALL_KEYS:
+        d["sim"].pop(k, None)
+    return d
+
+
+def summaries_bytes(out_dir: str) -> dict[str, bytes]:
+    """run id -> summary.json re-dumped without the wall-time keys (sorted, byte-comparable)."""
+    out = {}
+    for rid in sorted(os.listdir(os.path.join(out_dir, "runs"))):
+        p = os.path.join(out_dir, "runs", rid, "summary.json")
+        out[rid] = json.dumps(summary_without_wall(p), sort_keys=True).encode()
+    return out
+
+
+def table_without_wall(out_dir: str):
+    import pyarrow.parquet as pq
+
+    from sil.sweep_report import WALL_COLUMNS
+
+    t = pq.read_table(os.path.join(out_dir, "sweep.parquet"))
+    return t.drop_columns([c for c in WALL_COLUMNS if c in t.column_names])
+
+
+def tables_equal(a, b) -> bool:
+    """Same schema (names, types, units, metadata) and the same values, NaN equal to NaN."""
+    import math
+
+    if not a.schema.equals(b.schema, check_metadata=True):
+        return False
+
+    def norm(col):
+        return ["nan" if isinstance(v, float) and math.isnan(v) else v for v in col]
+
+    return all(norm(a.column(c).to_pylist()) == norm(b.column(c).to_pylist()) for c in a.column_names)
