@@ -1,0 +1,142 @@
+"""The Ray engine against a real local Ray head on 127.0.0.1 (issue 11).
+
+The head is started with ``ray start --head`` in its own process session (loopback only:
+``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``; no token: ``RAY_AUTH_MODE=disabled``, for the head and
+the driver) and torn down in the fixture's finaliser by signalling the processes of that session
+(only the processes this test started; ``ray stop`` would stop every Ray of the user).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+from sil.sweep import FINAL, run_campaign, run_status
+from sil.sweep_report import build_report
+from sil.sweep_spec import load_sweep, plan
+from sweep_helpers import ROOT, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
+
+LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled"}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _session_pids(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (Ray workers get their own process group, not session)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            if int(fields[3]) == sid and fields[0] != "Z":  # (state, ppid, pgrp, session, ...); zombies hold nothing
+                out.append(int(d))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+@pytest.fixture(scope="module")
+def ray_head():
+    ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
+    port = _free_port()
+    temp = tempfile.mkdtemp(prefix="rt-ray-", dir="/tmp")  # short: Ray's socket paths must fit 107 bytes
+    env = {**os.environ, **LOOPBACK_ENV}
+    head = subprocess.Popen([ray_bin, "start", "--head", "--port", str(port), "--num-cpus", "2",
+                             "--include-dashboard", "false", "--disable-usage-stats", "--node-ip-address", "127.0.0.1",
+                             "--temp-dir", temp], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True, text=True)
+    sid = head.pid  # the session this test started: the head, its daemons and their workers
+    try:
+        log, _ = head.communicate(timeout=90)
+        assert head.returncode == 0, log
+        yield {"address": f"127.0.0.1:{port}", "env": env, "sid": sid}
+    finally:
+        for sig, wait_s in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+            pids = _session_pids(sid)
+            if not pids:
+                break
+            for pid in pids:
+                try:
+                    os.kill(pid, sig)
+                except ProcessLookupError:
+                    pass
+            t0 = time.monotonic()
+            while _session_pids(sid) and time.monotonic() - t0 < wait_s:
+                time.sleep(0.2)
+        if head.poll() is None:
+            head.kill()
+        shutil.rmtree(temp, ignore_errors=True)
+        assert not _session_pids(sid), "Ray processes left behind"
+
+
+def _local_reference(path: str, out: str) -> None:
+    spec, scen = load_sweep(path)
+    res = run_campaign(plan(spec, scen), out, workers=2, progress=False)
+    assert set(res.status.values()) == {"ok"}
+    build_report(out, figures=False)
+
+
+def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tmp_path):
+    path = tiny_sweep(tmp_path)
+    local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
+    _local_reference(path, local)
+    r = subprocess.run([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
+                        ray_head["address"], "--out", remote, "--no-figures", "--quiet"], cwd=ROOT,
+                       env=ray_head["env"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "executed 8 runs" in r.stdout
+    assert summaries_bytes(remote) == summaries_bytes(local)
+    assert tables_equal(table_without_wall(remote), table_without_wall(local))
+
+
+def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp_path):
+    path = tiny_sweep(tmp_path, duration_s=8.0, samples=1)  # 4 runs of a few seconds each
+    local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
+    _local_reference(path, local)
+    proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
+                             ray_head["address"], "--out", remote, "--no-figures", "--quiet"], cwd=ROOT,
+                            env=ray_head["env"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    killed = None
+    try:
+        t0 = time.monotonic()
+        while killed is None and time.monotonic() - t0 < 120 and proc.poll() is None:
+            for pid in _session_pids(ray_head["sid"]):
+                if _cmdline(pid).startswith("ray::rovertrac-run-"):  # a worker inside one of our tasks
+                    time.sleep(0.5)  # well inside the run
+                    os.kill(pid, signal.SIGKILL)
+                    killed = pid
+                    break
+            time.sleep(0.05)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert killed is not None, "no Ray worker was seen running a task"
+    assert proc.returncode == 0, err[-3000:]
+    assert "executed 4 runs, skipped 0 complete ones\n" in out  # and no ", N failed"
+    spec, scen = load_sweep(path)
+    ids = [r.run_id for r in plan(spec, scen).runs]
+    assert all(run_status(os.path.join(remote, "runs", i)) in FINAL for i in ids)
+    assert summaries_bytes(remote) == summaries_bytes(local)  # the retried run is the same run
