@@ -14,7 +14,7 @@ import json
 import os
 import sys
 
-AREAS = ("core", "traction", "twin", "sil")
+AREAS = ("core", "traction", "twin", "sil", "sweep")
 
 
 def main(argv: list[str] | None = None) -> int:

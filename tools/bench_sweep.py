@@ -1,0 +1,130 @@
+#!/usr/bin/env python3
+"""Sweep engine benchmark (merged by tools/bench.py).
+
+``run(quick)`` returns::
+
+    {"sweep_speedup": T(--workers 1) / T(--workers 2),
+     "sweep_run_wall_s": mean wall time of one run [s],
+     "sweep_runs": number of runs per campaign,
+     "sweep_ray_overhead_s": per-run cost of the Ray engine on a warm one-CPU local instance [s],
+     "sweep_ray_startup_s": ray.init() of a local instance [s]}
+
+``sweep_speedup``: the same campaign (``thesis-ch5-case1``, variant ``optimal``, on the twin,
+``sim.duration_s`` chosen so that one run takes about 10 s of wall time; 8 runs) is run by the
+local pool with one worker and then with two, side by side in this one invocation, each into a
+fresh folder. The times include the pool's start-up (spawned workers import the project).
+Aim (issue 11): >= 1.7 on 2 cores. ``quick``: 4 runs of about 2 s (a smoke run, not the aim).
+
+``sweep_ray_overhead_s``: 16 short runs (ideal plant, 1 s simulated) executed (a) one after
+another in this process, (b) through the Ray engine on a local instance with one CPU, after a
+warm-up campaign (workers started and the project imported); overhead per run =
+(T_ray - T_in_process) / 16: scheduling, the scratch folder, returning and writing the files.
+Aim: <= 0.5 s.
+
+Numbers taken on a machine shared with other jobs are noisy; the two speed-up campaigns run back
+to back so that they see the same load as far as possible.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+CASE1 = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
+RAMP = os.path.join(ROOT, "scenarios", "accel-ramp.yaml")
+
+
+def _one_run_wall(duration_s: float) -> float:
+    from sil.loop import run
+    from sil.scenario import load_scenario
+
+    sc = load_scenario(CASE1, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
+    t0 = time.perf_counter()
+    run(sc, None, recording=False, progress=False)
+    return time.perf_counter() - t0
+
+
+def _campaign(spec_doc: dict, workers: int, engine: str = "local") -> tuple[float, int]:
+    from sil.sweep import run_campaign
+    from sil.sweep_spec import parse_sweep, plan
+
+    spec = parse_sweep(spec_doc)
+    pl = plan(spec, spec_doc["scenario"])
+    out = tempfile.mkdtemp(prefix="rovertrac-bench-sweep-")
+    try:
+        t0 = time.perf_counter()
+        res = run_campaign(pl, out, engine=engine, workers=workers, progress=False)
+        wall = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    bad = {k: v for k, v in res.status.items() if v != "ok"}
+    if bad:
+        raise RuntimeError(f"benchmark runs did not end ok: {bad}")
+    return wall, len(pl.runs)
+
+
+def speedup(quick: bool) -> dict:
+    target_s = 2.0 if quick else 10.0
+    runs = 4 if quick else 8
+    _one_run_wall(0.5)  # imports, model build
+    probe_s = 5.0
+    per_sim_s = _one_run_wall(probe_s) / probe_s
+    duration = round(max(1.0, target_s / per_sim_s), 1)
+    doc = {"scenario": CASE1, "variants": ["optimal"], "samples": runs, "seed": 1,
+           "random": {"sim.seed": {"dist": "integers", "low": 0, "high": 1 << 31}},
+           "set": {"sim.duration_s": duration}}
+    t1, n = _campaign(doc, 1)
+    t2, _ = _campaign(doc, 2)
+    return {"sweep_speedup": t1 / t2, "sweep_runs": n, "sweep_run_wall_s": t1 / n,
+            "sweep_times_s": {"workers_1": t1, "workers_2": t2, "sim_duration_s": duration}}
+
+
+def ray_overhead() -> dict:
+    import ray
+
+    from sil.sweep import execute_run
+    from sil.sweep_spec import parse_sweep, plan
+
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    doc = {"scenario": RAMP, "variants": ["pinv"], "samples": 16, "seed": 2,
+           "random": {"sim.seed": {"dist": "integers", "low": 0, "high": 1 << 31}},
+           "set": {"plant": "ideal", "sim.duration_s": 1.0}}
+    spec = parse_sweep(doc)
+    pl = plan(spec, RAMP)
+    tasks = [{"run_id": r.run_id, "raw": pl.raw, "variant": r.variant, "sets": list(r.sets), "source": RAMP,
+              "out_dir": None, "recording": False, "return_files": True} for r in pl.runs]
+    execute_run(tasks[0])  # warm
+    t0 = time.perf_counter()
+    for t in tasks:
+        execute_run(t)
+    t_inproc = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, logging_level="WARNING",
+             runtime_env={"env_vars": {"PYTHONPATH": ROOT}})
+    startup = time.perf_counter() - t0
+    try:
+        _campaign({**doc, "seed": 3}, 1, engine="ray")  # warm-up: the worker starts and imports
+        t_ray, n = _campaign(doc, 1, engine="ray")
+    finally:
+        ray.shutdown()
+    return {"sweep_ray_overhead_s": (t_ray - t_inproc) / n, "sweep_ray_startup_s": startup,
+            "sweep_ray_times_s": {"in_process": t_inproc, "ray": t_ray, "runs": n}}
+
+
+def run(quick: bool = False) -> dict:
+    """Benchmark the sweep engines; see the module docstring."""
+    out = speedup(quick)
+    out.update(ray_overhead())
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
