@@ -105,6 +105,29 @@ def _need_c():
         pytest.skip("no C compiler (or ROVERTRAC_NO_C): only the Python override exists")
 
 
+def test_untested_mujoco_version_falls_back_to_the_python_path(monkeypatch):
+    """The fused C step copies one MuJoCo release's mj_step1: other versions must use the Python override."""
+    import mujoco
+
+    from sil.twin import cstep
+
+    monkeypatch.setattr(mujoco, "__version__", "4.99.0")
+    cstep._lib.cache_clear()
+    try:
+        assert "4.99.0" in cstep.unavailable_reason()
+        assert cstep.load() is None
+        tw = Twin(builtin("thesis-ch5"), TwinSettings(), backend="auto")
+        assert tw.backend == "python"
+        tw.step(np.full(6, 5.0), np.zeros(2))
+        assert np.isfinite(tw.truth().force_wheel).all()
+        with pytest.raises(RuntimeError, match="4.99.0"):
+            Twin(builtin("thesis-ch5"), TwinSettings(), backend="c")
+    finally:
+        monkeypatch.undo()
+        cstep._lib.cache_clear()
+    assert cstep.unavailable_reason() is None or "ROVERTRAC_NO_C" in cstep.unavailable_reason()
+
+
 def test_c_and_python_paths_agree():
     _need_c()
     p = builtin("thesis-ch5")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 
 import mujoco
 import numpy as np
@@ -20,10 +21,47 @@ MODEL_DIR = os.path.join(ROOT, "models", "lunar_rover")
 Z6, Z2 = np.zeros(6), np.zeros(2)
 
 
-def test_regenerated_xml_is_byte_identical_to_committed_files():
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+# Tolerance of the numeric comparison. The committed XML holds least-squares fits (the
+# Ackermann ``polycoef``), whose last digits depend on the LAPACK/BLAS build: numpy 2.4.6 /
+# scipy 1.17.1 builds were seen to differ by 4e-12 relative. 1e-9 relative is three orders
+# above that spread and far below any change of the model (a parameter change moves the
+# written values by more than 1e-6).
+_RTOL, _ATOL = 1e-9, 1e-12
+
+
+def _xml_differences(committed: str, generated: str) -> list[str]:
+    """Differences between two MJCF texts: the text between numbers must match exactly,
+    the numbers within ``_RTOL``/``_ATOL``."""
+    a_nums, b_nums = _NUMBER.findall(committed), _NUMBER.findall(generated)
+    a_text, b_text = _NUMBER.split(committed), _NUMBER.split(generated)
+    if a_text != b_text or len(a_nums) != len(b_nums):
+        lines = [f"line {i + 1}: {x!r} != {y!r}" for i, (x, y) in
+                 enumerate(zip(_NUMBER.sub("#", committed).splitlines(), _NUMBER.sub("#", generated).splitlines())) if x != y]
+        return lines[:5] or ["different number of lines or numbers"]
+    out = []
+    for x, y in zip(a_nums, b_nums):
+        fx, fy = float(x), float(y)
+        if abs(fx - fy) > _ATOL + _RTOL * max(abs(fx), abs(fy)):
+            out.append(f"{x} != {y}")
+    return out
+
+
+def test_regenerated_xml_matches_committed_files():
     for name, text in mjcf.generate(builtin("thesis-ch5")).items():
-        with open(os.path.join(MODEL_DIR, name), "rb") as fh:
-            assert fh.read() == text.encode("utf-8"), f"{name} differs: run tools/generate_model.py"
+        with open(os.path.join(MODEL_DIR, name), encoding="utf-8") as fh:
+            diffs = _xml_differences(fh.read(), text)
+        assert not diffs, (f"models/lunar_rover/{name} no longer matches its generator (sil/twin/mjcf.py, parameter set "
+                           f"thesis-ch5): {diffs[:5]}. If you changed the generator or the parameters on purpose, "
+                           "regenerate with `python tools/generate_model.py` and commit the files; otherwise it is a bug.")
+
+
+def test_xml_comparison_can_fail():
+    base = '<joint polycoef="0.0027597061872219413 1.0393301347844712"/>'
+    assert not _xml_differences(base, '<joint polycoef="0.002759706187222185 1.0393301347844712"/>')  # last-digit LAPACK spread
+    assert _xml_differences(base, '<joint polycoef="0.0027597071872219413 1.0393301347844712"/>')  # 4e-7 relative
+    assert _xml_differences(base, '<joint polycoef="0.0027597061872219413 1.0393301347844712" x="1"/>')  # structure
+    assert _xml_differences(base, '<joint polycoef="0.0027597061872219413"/>')
 
 
 def test_generation_is_deterministic_and_follows_parameters():

@@ -5,6 +5,12 @@ and ``MjData._address`` give the raw pointers (mujoco.md). The shared object is 
 ``$XDG_CACHE_HOME/rovertrac`` (default ``~/.cache/rovertrac``), keyed by the source and the
 MuJoCo version. If no C compiler is found, :func:`load` returns ``None`` and the twin uses
 :mod:`sil.twin.override`.
+
+``_cstep.c`` inlines MuJoCo's ``mj_step1`` (the fused step), which is MuJoCo-internal and may
+change between releases. The C path is therefore used only with the MuJoCo versions it has been
+tested against (:data:`TESTED_MUJOCO`: ``tests/test_twin_friction.py`` checks the C step bitwise
+against ``mj_step``); any other version falls back to the Python path, and
+:func:`unavailable_reason` says why.
 """
 
 from __future__ import annotations
@@ -21,7 +27,11 @@ import tempfile
 import mujoco
 import numpy as np
 
-__all__ = ["load", "COverride"]
+__all__ = ["load", "COverride", "TESTED_MUJOCO", "unavailable_reason"]
+
+# MuJoCo releases whose mj_step1 the fused C step reproduces bitwise (tests/test_twin_friction.py);
+# pyproject.toml pins mujoco to this range.
+TESTED_MUJOCO = frozenset({"4.0.1", "4.1.0"})
 
 _SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_cstep.c")
 
@@ -67,10 +77,20 @@ def _compile() -> str | None:
     return out
 
 
+def unavailable_reason() -> str | None:
+    """Why the C path is not used (``None`` when it may be: the version is tested and it is not disabled)."""
+    if os.environ.get("ROVERTRAC_NO_C"):
+        return "ROVERTRAC_NO_C is set"
+    if mujoco.__version__ not in TESTED_MUJOCO:
+        return (f"mujoco {mujoco.__version__} is not among the versions the C step is tested against "
+                f"({', '.join(sorted(TESTED_MUJOCO))})")
+    return None
+
+
 @functools.cache
 def _lib():
     """The loaded shared object (compiled once per process), or None."""
-    path = None if os.environ.get("ROVERTRAC_NO_C") else _compile()
+    path = None if unavailable_reason() is not None else _compile()
     lib = None
     if path is not None:
         lib = ctypes.CDLL(path)
@@ -142,5 +162,5 @@ class COverride:
 
 
 def load():
-    """The compiled library, or ``None`` (no compiler, or ``ROVERTRAC_NO_C`` set)."""
+    """The compiled library, or ``None`` (no compiler, an untested MuJoCo version, or ``ROVERTRAC_NO_C`` set)."""
     return _lib()

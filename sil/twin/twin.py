@@ -112,7 +112,8 @@ class Twin:
 
             lib = cstep.load()
             if lib is None and backend == "c":
-                raise RuntimeError("backend 'c': the C override step could not be compiled")
+                raise RuntimeError("backend 'c': the C override step is not available: "
+                                   + (cstep.unavailable_reason() or "it could not be compiled (no C compiler?)"))
             if lib is not None:
                 self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg)
         self.backend = "c" if self._c is not None else "python"
