@@ -19,11 +19,15 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
+from rovertrac import controller as ctl
+from rovertrac import trajectory as traj
 from rovertrac.params import RoverParams
-from rovertrac.wheels import TAU7_OF_WHEEL as _TAU7_OF_WHEEL, TAU8_OF_WHEEL as _TAU8_OF_WHEEL
+from rovertrac.wheels import TAU7_OF_WHEEL as _TAU7_OF_WHEEL, TAU8_OF_WHEEL as _TAU8_OF_WHEEL, WHEELS
+from sil import twin
+from sil.plants import ideal
 
 __all__ = ["build_trajectory", "build_controller", "build_plant", "initial_qhat", "record_groups",
-           "TrajectoryBuildError", "PieceMissing"]
+           "TrajectoryBuildError"]
 
 
 class TrajectoryBuildError(ValueError):
@@ -34,28 +38,12 @@ class TrajectoryBuildError(ValueError):
         super().__init__(f"{path}: {reason}")
 
 
-class PieceMissing(RuntimeError):
-    """A module the scenario needs is not in this tree yet."""
-
-
-def _import(modname: str, what: str) -> Any:
-    import importlib
-
-    try:
-        return importlib.import_module(modname)
-    except ModuleNotFoundError as e:
-        if e.name and modname.startswith(e.name):
-            raise PieceMissing(f"{what} needs {modname}, which is not available in this tree") from None
-        raise
-
-
 def build_trajectory(spec: Any, params: RoverParams, grid_dt_s: float | None = None) -> Any:
     """:func:`rovertrac.trajectory.build_trajectory` for ``spec.trajectory`` over ``sim.duration_s``.
 
     Raises :class:`TrajectoryBuildError` whose ``path`` is ``trajectory.<key>`` (the
     TrajectoryError message starts with the segment and key, e.g. ``speed_segments[0]``).
     """
-    traj = _import("rovertrac.trajectory", "the trajectory")
     tr = spec.trajectory
     try:
         return traj.build_trajectory(
@@ -88,7 +76,6 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     (``TwinSettings.wheel_torque_limit_Nm``), and it reaches the traction stage as
     ``AllocationOptions.tau_max`` (allocator ``bounded``) through ``ControllerConfig.traction_options``.
     """
-    ctl = _import("rovertrac.controller", "the controller")
     spec = scenario.spec
     if trajectory is None:
         trajectory = build_trajectory(spec, scenario.params)
@@ -121,12 +108,10 @@ def build_plant(scenario: Any) -> Any:
     spec = scenario.spec
     d = spec.disturbances
     if spec.plant == "ideal":
-        mod = _import("sil.plants.ideal", "plant 'ideal'")
-        unc = mod.IdealUncertainty(payload=d.payload, unbalanced_wheel=d.unbalanced_wheel,
+        unc = ideal.IdealUncertainty(payload=d.payload, unbalanced_wheel=d.unbalanced_wheel,
                                    rear_lateral=d.rear_lateral.mode == "force")
-        return mod.IdealPlant(plant_params(scenario), dt=spec.sim.dt_s, n_inputs=spec.controller.inputs,
+        return ideal.IdealPlant(plant_params(scenario), dt=spec.sim.dt_s, n_inputs=spec.controller.inputs,
                               uncertainty=unc)
-    twin = _import("sil.twin", "plant 'mujoco'")
     return twin.Twin(plant_params(scenario), twin_settings(scenario))
 
 
@@ -137,7 +122,6 @@ def twin_settings(scenario: Any) -> Any:
     plant alike, so the twin's own noise and delay stay off. The Ch. 4 payload and unbalanced
     wheel exist only in the ideal plant (the scenario validation refuses them on the twin).
     """
-    twin = _import("sil.twin", "plant 'mujoco'")
     spec = scenario.spec
     t = spec.terrain
     patches = tuple(twin.FrictionPatch(x_min=p.x_m[0], x_max=p.x_m[1], y_min=p.y_m[0], y_max=p.y_m[1],
@@ -200,7 +184,7 @@ _MAX_SIZE = 32  # larger arrays (matrices) are not logged per step
 
 
 def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    """The controller's Record as ``(name, value)`` pairs for :class:`sil.record.Recorder`.
+    """The controller's Record as ``(name, value)`` pairs for :class:`sil.recorder.Recorder`.
 
     For the Record of :mod:`rovertrac.controller`: the thesis-order torques ``tau_par``,
     ``tau_null`` (= W τa) and ``tau`` are kept as ``*_thesis`` (τ7 / τ8); the recorder adds
@@ -325,8 +309,6 @@ def thesis_columns(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     ``ctrl.{tau_par,tau_null,tau}_thesis.<i>`` (τ7 or τ8) -> ``ctrl.tau_par.<W>``,
     ``ctrl.W_tau_a.<W>``, ``ctrl.tau.<W>`` (FL..RR) and ``*_steer.{FL,FR}``.
     """
-    from rovertrac.wheels import WHEELS
-
     out: dict[str, np.ndarray] = {}
     for src, dst in (("tau_par", "tau_par"), ("tau_null", "W_tau_a"), ("tau", "tau")):
         keys = [f"ctrl.{src}_thesis.{i}" for i in range(8)]
@@ -349,21 +331,3 @@ def record_signature(record: Any) -> Any:
         dec = tr.get("decision")
         return (len(record), len(tr), len(dec) if type(dec) is dict else -1)
     return (len(record), -1, -1)
-
-
-def nullspace_residual(params: RoverParams, q_rows: np.ndarray, tau_null_rows: np.ndarray) -> np.ndarray:
-    """|Br1(q) W τa| [N m] per row: the part of the allocator's torque that reaches the tracking
-    dynamics on Q1 (3.8). Zero by Prop. 6.1 (ker Br2 ⊆ ker Br1). ``q_rows`` (n, 7) Q1
-    coordinates, ``tau_null_rows`` (n, s) thesis order, s = 7 or 8."""
-    from rovertrac.model.full import input_matrix
-    from rovertrac.model.tracking import inclusion_jacobian, null_basis
-
-    q_rows = np.asarray(q_rows, float)
-    tn = np.asarray(tau_null_rows, float)
-    B_hat = input_matrix(tn.shape[1])
-    out = np.full(len(q_rows), np.nan)
-    for i, (q, t) in enumerate(zip(q_rows, tn)):
-        if np.all(np.isfinite(q)) and np.all(np.isfinite(t)):
-            Br = null_basis(params, q).T @ inclusion_jacobian(params, q).T @ B_hat  # (3.8)
-            out[i] = float(np.max(np.abs(Br @ t)))
-    return out

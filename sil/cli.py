@@ -98,7 +98,6 @@ def _one_line(summary: dict[str, Any]) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sil.adapters import PieceMissing
     from sil.loop import run
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
@@ -110,8 +109,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = args.out or _default_out(sc)
     try:
         res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet)
-    except PieceMissing as e:
-        return _fail(f"{args.scenario}: {e}")
     except ParameterError as e:  # a plant refused a setting: name the key
         return _fail(e)
     print(_one_line(res.summary))
@@ -170,9 +167,9 @@ def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[st
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from sil.adapters import PieceMissing
-    from sil.loop import dump_json, run
-    from sil.record import write_rrd
+    from sil.loop import run
+    from sil.outputs import dump_json
+    from sil.rerun_log import write_rrd
     from sil.scenario import ScenarioError, load_raw, resolve, variant_names, _with_variant_sets
     from rovertrac.params import ParameterError
 
@@ -202,8 +199,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
             worst = max(worst, _status_code(res.status))
             if res.status == "interrupted":
                 break
-    except PieceMissing as e:
-        return _fail(f"{args.scenario}: {e}")
     except ParameterError as e:
         return _fail(e)
     table, data = comparison_table(summaries)
@@ -247,7 +242,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_model_export(args: argparse.Namespace) -> int:
-    from sil.adapters import PieceMissing, plant_params, twin_settings
+    from sil.adapters import plant_params, twin_settings
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
 
@@ -261,8 +256,6 @@ def cmd_model_export(args: argparse.Namespace) -> int:
         from sil.twin import export_xml
 
         export_xml(plant_params(sc), twin_settings(sc), args.out_xml)
-    except PieceMissing as e:
-        return _fail(e)
     except ParameterError as e:
         return _fail(e)
     print(f"wrote {args.out_xml}")

@@ -7,7 +7,7 @@ One control step ``i`` at time ``t_i = i / control_rate_hz``:
    ``sensing.delay_s`` old (rounded to whole control periods);
 2. the controller maps it to wheel and steering torques and a Record of every term;
 3. the plant's truth at ``t_i`` (contact forces, slips) and the controller's Record go into
-   the :class:`sil.record.Recorder` (one row per control step, preallocated columns);
+   the :class:`sil.recorder.Recorder` (one row per control step, preallocated columns);
 4. the torques are held for ``physics_per_control`` physics steps.
 
 Divergence (a non-finite torque, measurement or truth value, an output error above
@@ -24,8 +24,6 @@ Runs are deterministic: the only randomness is the sensor noise, drawn from
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import os
 import sys
 import time
@@ -36,6 +34,9 @@ from typing import Any
 import numpy as np
 
 from rovertrac.measurement import Measurement
+from sil import adapters, metrics
+from sil.outputs import write_outputs
+from sil.recorder import Recorder
 from sil.scenario import Scenario
 
 __all__ = ["RunResult", "SensorChannel", "run", "run_pair_dir", "Progress"]
@@ -169,9 +170,6 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     RunResult
         Status (``ok``, ``diverged``, ``interrupted``), reason, the summary dict and the columns.
     """
-    from sil import adapters, metrics
-    from sil.record import Recorder, write_outputs
-
     spec = scenario.spec
     sim = spec.sim
     trajectory = None
@@ -274,27 +272,3 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
 def run_pair_dir(base: str, variant: str | None) -> str:
     """Sub-folder of a comparison for one variant (``base/<variant>`` or ``base/base``)."""
     return os.path.join(base, variant or "base")
-
-
-def dump_json(path: str, obj: Any) -> None:
-    """Write JSON with sorted keys and NaN as null (so the files are byte-stable)."""
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(_clean(obj), fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    return x

@@ -7,8 +7,8 @@ Definitions (also in docs/outputs.md):
 * Tractive ratios F/N from the plant's filtered contact forces (``truth.force_f``) and the
   true normal forces (the ideal plant has none: there the controller's n̂); RMS over time and
   the 6 longitudinal ratios, and over time and the 2 axle lateral ratios (front, centre: the
-  rear wheels skid-steer and have no lateral constraint), :func:`sil.record.derive`.
-* Friction utilisation ``F/(mu N)`` per :func:`sil.record.derive`; ``utilization_peak`` is its
+  rear wheels skid-steer and have no lateral constraint), :func:`sil.derived.derive`.
+* Friction utilisation ``F/(mu N)`` per :func:`sil.derived.derive`; ``utilization_peak`` is its
   maximum over in-contact samples.
 * Slip event: the true contact-point slip speed of one wheel along one axis stays above
   ``output.slip_threshold_mps`` for at least ``output.slip_min_duration_s``. The lateral axis
@@ -31,8 +31,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from rovertrac.model.full import input_matrix
+from rovertrac.model.tracking import inclusion_jacobian, null_basis
+from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
-from sil.record import normal_source
+from sil.adapters import force_filter_description
+from sil.derived import normal_source
 from sil.scenario import Scenario
 
 __all__ = ["summarize", "slip_events", "moving_average", "EXCLUDED_FROM_DETERMINISM"]
@@ -214,8 +218,6 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     for w in WHEELS:
         contact_all &= _col(cols, f"truth.contact.{w}", n) > 0.5
     mask = contact_all & ~slipping
-    from sil.adapters import force_filter_description
-
     est: dict[str, Any] = {"filter": force_filter_description(plant),
                            "samples_no_slip": int(mask.sum())}
     nh = np.stack([_col(cols, f"ctrl.n_hat.{w}", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
@@ -237,8 +239,6 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
 def _distribution(scenario: Scenario, cols: Mapping[str, np.ndarray], n: int, max_rows: int = 2000) -> dict[str, Any]:
     """Null-space residual max |Br1 W τa| [N m] (Prop. 6.1) over up to ``max_rows`` evenly spaced
     steps, and how often the allocator was in each mode."""
-    from sil.adapters import nullspace_residual
-
     out: dict[str, Any] = {"nullspace_residual_max": None, "residual_rows": 0}
     tn = sorted((k for k in cols if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
     qk = [f"ctrl.q.{l}" for l in ("xb", "yb", "theta", "psi_1", "psi_2", "psi_p", "delta_p")]
@@ -254,6 +254,21 @@ def _distribution(scenario: Scenario, cols: Mapping[str, np.ndarray], n: int, ma
     if mode is not None and n:
         vals, counts = np.unique(np.asarray(mode, dtype=str), return_counts=True)
         out["mode_fraction"] = {str(v): float(c) / n for v, c in zip(vals, counts)}
+    return out
+
+
+def nullspace_residual(params: RoverParams, q_rows: np.ndarray, tau_null_rows: np.ndarray) -> np.ndarray:
+    """|Br1(q) W τa| [N m] per row: the part of the allocator's torque that reaches the tracking
+    dynamics on Q1 (3.8). Zero by Prop. 6.1 (ker Br2 ⊆ ker Br1). ``q_rows`` (n, 7) Q1
+    coordinates, ``tau_null_rows`` (n, s) thesis order, s = 7 or 8."""
+    q_rows = np.asarray(q_rows, float)
+    tn = np.asarray(tau_null_rows, float)
+    B_hat = input_matrix(tn.shape[1])
+    out = np.full(len(q_rows), np.nan)
+    for i, (q, t) in enumerate(zip(q_rows, tn)):
+        if np.all(np.isfinite(q)) and np.all(np.isfinite(t)):
+            Br = null_basis(params, q).T @ inclusion_jacobian(params, q).T @ B_hat  # (3.8)
+            out[i] = float(np.max(np.abs(Br @ t)))
     return out
 
 

@@ -15,7 +15,7 @@ from sil_fakes import LinePlant, RampController  # noqa: E402
 
 from sil.loop import run  # noqa: E402
 from sil.metrics import EXCLUDED_FROM_DETERMINISM  # noqa: E402
-from sil.record import read_parquet  # noqa: E402
+from sil.outputs import read_parquet  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 
 BASE = {"name": "loop-test", "plant": "mujoco",

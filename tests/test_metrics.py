@@ -14,7 +14,7 @@ from sil_fakes import LinePlant, RampController  # noqa: E402
 from rovertrac.wheels import WHEELS  # noqa: E402
 from sil.loop import run  # noqa: E402
 from sil.metrics import slip_events  # noqa: E402
-from sil.record import derive  # noqa: E402
+from sil.derived import derive  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 
 BASE = {"name": "metrics-test", "plant": "mujoco", "rover": {"set": "thesis-ch5"},
