@@ -162,7 +162,7 @@ def _hms(s: float) -> str:
 
 def write_campaign(pl: Plan, out_dir: str, sweep_file: str | None) -> None:
     """``DIR/sweep.json``: what the report needs to rebuild everything from the folder."""
-    from sil.loop import dump_json
+    from sil.outputs import dump_json
 
     os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
     doc = {
