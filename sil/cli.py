@@ -3,7 +3,7 @@
 ::
 
     rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--quiet]
-    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet]
+    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet] [--workers N]
     rovertrac validate SCENARIO [--set ...]
     rovertrac view RUN_DIR [--web]
     rovertrac sweep SWEEP.yaml [--workers N] [--engine local|ray] [--address ADDR] [--out DIR] [--dry-run] [--recording] [--no-figures] [--quiet]
@@ -54,6 +54,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>-compare)")
     p.add_argument("--no-recording", action="store_true", help="skip the overlaid recording.rrd")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, default=None,
+                   help="variants run in parallel processes (default: the CPU count; 1 = one after another here)")
 
     p = sub.add_parser("validate", help="validate a scenario and all its variants")
     common(p)
@@ -205,17 +207,33 @@ def cmd_compare(args: argparse.Namespace) -> int:
     runs = []
     plant = None
     worst = EXIT_OK
+    workers = args.workers or os.cpu_count() or 1
+    if workers < 1:
+        return _fail(f"--workers: must be >= 1, got {workers}")
     try:
-        for n, sc in scenarios.items():
-            res = run(sc, os.path.join(out, n), recording=False, progress=not args.quiet,
-                      visual=not args.no_recording)
-            plant = plant or res.plant
-            summaries[n] = res.summary
-            runs.append((n, res.columns))
-            print(_one_line(res.summary))
-            worst = max(worst, _status_code(res.status))
-            if res.status == "interrupted":
-                break
+        if workers > 1 and len(scenarios) > 1:  # same outputs, variants in parallel (sil.sweep's pool)
+            from sil.adapters import build_plant
+            from sil.sweep import run_variants
+
+            results = run_variants(raw, args.scenario, args.sets, {n: os.path.join(out, n) for n in names},
+                                   workers, visual=not args.no_recording)
+            for n, r in results.items():
+                summaries[n] = r["summary"]
+                runs.append((n, r["columns"]))
+                print(_one_line(r["summary"]))
+                worst = max(worst, _status_code(r["status"]))
+            plant = build_plant(first) if not args.no_recording else None  # for the meshes of the recording
+        else:
+            for n, sc in scenarios.items():
+                res = run(sc, os.path.join(out, n), recording=False, progress=not args.quiet,
+                          visual=not args.no_recording)
+                plant = plant or res.plant
+                summaries[n] = res.summary
+                runs.append((n, res.columns))
+                print(_one_line(res.summary))
+                worst = max(worst, _status_code(res.status))
+                if res.status == "interrupted":
+                    break
     except ParameterError as e:
         return _fail(e)
     table, data = comparison_table(summaries)

@@ -415,3 +415,41 @@ def default_out(pl: Plan) -> str:
 def runs_to_execute(pl: Plan, out_dir: str) -> Sequence[RunPlan]:
     """The runs a resumed invocation would execute (those without a final summary)."""
     return [r for r in pl.runs if run_status(os.path.join(out_dir, "runs", r.run_id)) not in FINAL]
+
+
+# ---- compare on the same pool ----------------------------------------------------------------
+
+def run_variant(task: dict[str, Any]) -> dict[str, Any]:
+    """One variant of ``rovertrac compare`` in a pool worker: the run's folder is written, and
+    its status, summary and columns (for the overlaid recording) come back."""
+    from sil.loop import run
+    from sil.scenario import resolve
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    sc = resolve(task["raw"], task["variant"], task["sets"], source=task["source"])
+    res = run(sc, task["out_dir"], recording=False, progress=False, visual=task["visual"])
+    return {"status": res.status, "reason": res.reason, "summary": res.summary, "columns": res.columns}
+
+
+def run_variants(raw: dict[str, Any], source: str, sets: Sequence[str], out_dirs: dict[str, str], workers: int,
+                 visual: bool) -> dict[str, dict[str, Any]]:
+    """Run the variants ``out_dirs`` names on a ``spawn`` pool of ``workers`` processes; results
+    by variant name, in the given order (exceptions of a run are raised here, as in-process)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        with ProcessPoolExecutor(max_workers=min(workers, len(out_dirs)), mp_context=mp.get_context("spawn"),
+                                 initializer=_worker_init) as ex:
+            futs = {n: ex.submit(run_variant, {"raw": raw, "variant": n, "sets": list(sets), "source": source,
+                                               "out_dir": d, "visual": visual}) for n, d in out_dirs.items()}
+            return {n: f.result() for n, f in futs.items()}
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

@@ -105,7 +105,7 @@ def test_compare_runs_every_variant(tmp_path, fakes, capsys):
     p = tmp_path / "good.yaml"
     p.write_text(GOOD)
     out = tmp_path / "cmp"
-    assert cli.main(["compare", str(p), "--out", str(out), "--quiet"]) == 0
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--workers", "1"]) == 0  # the fakes live in this process
     for v in ("slow", "fast"):
         s = json.loads((out / v / "summary.json").read_text())
         assert s["variant"] == v and s["status"] == "ok"

@@ -348,3 +348,24 @@ def test_report_of_a_known_table(tmp_path):
     assert f"| a | 4 | {sa['mean']:.4g} | {sa['std']:.4g} |" in md  # diverged runs are results
     assert f"| b | 3 | {sb['mean']:.4g} | {sb['std']:.4g} | {sb['q05']:.4g} | {sb['q50']:.4g} | {sb['q95']:.4g} |" in md
     assert "| missing | 1 |" in md and "| diverged | 1 |" in md and "| ok | 7 |" in md
+
+
+def test_compare_in_parallel_gives_the_serial_outputs(tmp_path):
+    from sil import cli
+
+    outs = {}
+    for w in ("1", "2"):
+        out = tmp_path / f"cmp{w}"
+        assert cli.main(["compare", ACCEL_RAMP, "--set", "sim.duration_s=0.5", "--out", str(out), "--quiet",
+                         "--workers", w]) == 0
+        outs[w] = out
+    names = ["pinv", "optimal", "ratio-nlp", "minimax", "bounded"]
+    for n in names:
+        assert summary_without_wall(str(outs["1"] / n / "summary.json")) == \
+            summary_without_wall(str(outs["2"] / n / "summary.json"))
+    c1, c2 = (json.loads((outs[w] / "comparison.json").read_text()) for w in ("1", "2"))
+    assert c1["variants"] == c2["variants"] == names
+    md1, md2 = ([ln for ln in (outs[w] / "comparison.md").read_text().splitlines() if "real-time" not in ln]
+                for w in ("1", "2"))
+    assert md1 == md2
+    assert (outs["2"] / "recording.rrd").stat().st_size > 0.5 * (outs["1"] / "recording.rrd").stat().st_size
