@@ -326,6 +326,21 @@ def _interrupt_pool(ex: Any, inflight: dict[Any, dict[str, Any]], finished: Call
                 pass
 
 
+def _probe(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast (one line) when nothing listens at a Ray address: ``ray.init`` retries for minutes."""
+    import socket
+
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise SweepError("--address", f"expected HOST:PORT or ray://HOST:PORT, got {address!r}")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as e:
+        raise SweepError("--address", f"no Ray head reachable at {hostport} ({e.strerror or e})") from None
+
+
 def _ray_task(task: dict[str, Any]) -> dict[str, Any]:
     return execute_run(task)
 
@@ -340,6 +355,8 @@ def _run_ray(tasks: list[dict[str, Any]], workers: int, address: str | None, ret
     pypath = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
     env = {"PYTHONPATH": pypath, **{k: "1" for k in _THREAD_VARS}}
     started = False
+    if address and not ray.is_initialized():
+        _probe(address)
     if not ray.is_initialized():
         kw: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": False, "logging_level": "WARNING"}
         if address:

@@ -369,3 +369,14 @@ def test_compare_in_parallel_gives_the_serial_outputs(tmp_path):
                 for w in ("1", "2"))
     assert md1 == md2
     assert (outs["2"] / "recording.rrd").stat().st_size > 0.5 * (outs["1"] / "recording.rrd").stat().st_size
+
+
+def test_ray_address_without_a_head_is_bad_input(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    r = _cli("sweep", tiny_sweep(tmp_path, samples=1), "--engine", "ray", "--address", f"127.0.0.1:{port}",
+             "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 2 and r.stderr.startswith(f"--address: no Ray head reachable at 127.0.0.1:{port}")
