@@ -347,6 +347,8 @@ def _ray_task(task: dict[str, Any]) -> dict[str, Any]:
 
 def _run_ray(tasks: list[dict[str, Any]], workers: int, address: str | None, retries: int,
              finished: Callable[[dict[str, Any]], None], bar: CampaignProgress, res: CampaignResult) -> None:
+    if address:
+        _probe(address)
     try:
         import ray
     except ImportError:
@@ -355,8 +357,6 @@ def _run_ray(tasks: list[dict[str, Any]], workers: int, address: str | None, ret
     pypath = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
     env = {"PYTHONPATH": pypath, **{k: "1" for k in _THREAD_VARS}}
     started = False
-    if address and not ray.is_initialized():
-        _probe(address)
     if not ray.is_initialized():
         kw: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": False, "logging_level": "WARNING"}
         if address:
