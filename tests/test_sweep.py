@@ -380,3 +380,49 @@ def test_ray_address_without_a_head_is_bad_input(tmp_path):
     r = _cli("sweep", tiny_sweep(tmp_path, samples=1), "--engine", "ray", "--address", f"127.0.0.1:{port}",
              "--out", str(tmp_path / "o"), "--quiet")
     assert r.returncode == 2 and r.stderr.startswith(f"--address: no Ray head reachable at 127.0.0.1:{port}")
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    if int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(d))
+            except (OSError, IndexError, ValueError):
+                continue
+    return out
+
+
+def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path):
+    path = tiny_sweep(tmp_path, duration_s=3.0, samples=1)  # 4 runs
+    spec, scen = load_sweep(path)
+    pl = plan(spec, scen)
+    ref = str(tmp_path / "ref")
+    run_campaign(pl, ref, workers=2, progress=False)
+    out = str(tmp_path / "out")
+    proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--out", out, "--workers", "2",
+                             "--no-figures", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    killed = None
+    try:
+        t0 = time.monotonic()
+        while killed is None and proc.poll() is None and time.monotonic() - t0 < 120:
+            if any(run_status(os.path.join(out, "runs", r.run_id)) in FINAL for r in pl.runs):
+                # the first run is done: the pool's workers are inside the next runs
+                for pid in _children(proc.pid):
+                    with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                        if b"spawn_main" in fh.read():
+                            os.kill(pid, signal.SIGKILL)
+                            killed = pid
+                            break
+            time.sleep(0.02)
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert killed is not None
+    assert proc.returncode == 0, stderr
+    assert "executed 4 runs, skipped 0 complete ones\n" in stdout
+    assert summaries_bytes(out) == summaries_bytes(ref)
