@@ -49,6 +49,7 @@ anti-windup), so that a wheel that has lost traction does not wind the law up wi
 from __future__ import annotations
 
 import math
+from itertools import chain
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -56,16 +57,65 @@ import numpy as np
 
 from rovertrac.linearize import FastLinearizer, linearize
 from rovertrac.measurement import Measurement
+from rovertrac.model.kinematics import KernelConstants
 from rovertrac.model.output import decoupling_matrix, look_ahead
 from rovertrac.model.tracking import q1_state_from_measurement
 from rovertrac.params import RoverParams
 from rovertrac.tracking import LawState, TrackingLaw
-from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL
+from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL, WHEELS
 
 _TAU7_OF_WHEEL = tuple(int(i) for i in TAU7_OF_WHEEL)
 _TAU8_OF_WHEEL = tuple(int(i) for i in TAU8_OF_WHEEL)
 
-__all__ = ["Trajectory", "ControllerConfig", "ControllerState", "ControlOutput", "Controller"]
+__all__ = ["Trajectory", "ControllerConfig", "ControllerState", "ControlOutput", "Controller", "RecordLayout",
+           "record_layout"]
+
+_XY = ("x", "y")
+
+
+def _record_fields(n_inputs: int) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The numeric entries of the Record in buffer order: (name, labels), width = len(labels)."""
+    thesis = tuple(str(i) for i in range(n_inputs))  # τ7 (Remark 5.8) or τ8 (3.35) order
+    return (("q", ("xb", "yb", "psi_s", "psi_1", "psi_2", "psi_p", "delta_p")), ("eta", ("psi_p", "delta_p")),
+            ("y", _XY), ("y_dot", _XY), ("y_d", _XY), ("yd_dot", _XY), ("yd_ddot", _XY), ("e", _XY), ("e_dot", _XY),
+            ("v_eq", _XY), ("v_s", _XY), ("v", _XY), ("u", _XY), ("w", _XY), ("mu", _XY), ("u_f", _XY),
+            ("tau_wheels", WHEELS), ("tau_steer", ("FL", "FR")), ("tau_par", thesis), ("tau_null", thesis), ("tau", thesis))
+
+
+@dataclass(frozen=True)
+class RecordLayout:
+    """The numeric part of the controller's Record, declared once as (name, labels) pairs.
+
+    ``names`` is the value order of the step's buffer, ``slices[name]`` where each entry sits
+    in it, ``columns`` the flat column names ``<name>.<label>``, ``size`` the buffer length.
+    """
+
+    fields: tuple[tuple[str, tuple[str, ...]], ...]
+    names: tuple[str, ...] = field(init=False)
+    slices: dict = field(init=False, repr=False)
+    columns: tuple[str, ...] = field(init=False, repr=False)
+    size: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        slices, o = {}, 0
+        for name, labels in self.fields:
+            slices[name] = slice(o, o + len(labels))
+            o += len(labels)
+        object.__setattr__(self, "names", tuple(n for n, _ in self.fields))
+        object.__setattr__(self, "slices", slices)
+        object.__setattr__(self, "columns", tuple(f"{n}.{lab}" for n, labels in self.fields for lab in labels))
+        object.__setattr__(self, "size", o)
+
+    def pack(self, parts: dict) -> tuple[np.ndarray, dict]:
+        """(buffer, {name: read-only view}) from ``parts`` = {name: sequence of floats}, in layout order."""
+        buf = np.fromiter(chain.from_iterable(map(parts.__getitem__, self.names)), float, self.size)
+        buf.setflags(write=False)
+        return buf, {name: buf[sl] for name, sl in self.slices.items()}
+
+
+def record_layout(n_inputs: int) -> RecordLayout:
+    """The Record layout of a controller with ``n_inputs`` (7 or 8) torques."""
+    return RecordLayout(_record_fields(n_inputs))
 
 
 class Trajectory(Protocol):
@@ -178,7 +228,10 @@ class Controller:
     _lin: FastLinearizer = field(init=False, repr=False)
     _traction: Any = field(init=False, repr=False)
     _tcfg: Any = field(init=False, repr=False)
-    _kin: Any = field(init=False, repr=False)  # estimator whose kinematics the step shares, or None
+    record_layout: RecordLayout = field(init=False, repr=False)
+    _kernel: Any = field(init=False, repr=False)  # StateKernel of params (rovertrac.model.kinematics)
+    _share: bool = field(init=False, repr=False)  # hand the step's StateScalars to the traction hook
+    _theta: tuple = field(init=False, repr=False)  # (c/Rw, Rw/(2c)) of (3.41)
     _sample6: Any = field(init=False, repr=False)  # t -> (y_d, ẏ_d, ÿ_d) as six floats
 
     def __post_init__(self) -> None:
@@ -195,11 +248,16 @@ class Controller:
                                                   **dict(cfg.traction_options))
         object.__setattr__(self, "_traction", mod)
         object.__setattr__(self, "_tcfg", tcfg)
-        # The traction hook evaluates the same state scalars (Mr, Cr η, F, w at θ = yaw, δp, η) as
-        # the linearisation: with the measured yaw as θ and equal constants, compute them once.
+        # The traction hook reads the state terms at θ = the measured yaw: the step's kernel
+        # result is handed on when θ is the yaw and the estimator has the same constants.
         est = getattr(tcfg, "estimator", None)
-        share = (cfg.fast and cfg.theta_source == "yaw" and est is not None and self._lin.shares_constants(est))
-        object.__setattr__(self, "_kin", est if share else None)
+        share = (cfg.theta_source == "yaw" and est is not None
+                 and (est.p is self.params or KernelConstants.from_params(est.p) == self._lin.kernel.const))
+        object.__setattr__(self, "_share", bool(share))
+        object.__setattr__(self, "_kernel", self._lin.kernel)
+        object.__setattr__(self, "record_layout", record_layout(cfg.n_inputs))
+        g = self.params.geometry
+        object.__setattr__(self, "_theta", (g.c / g.Rw, g.Rw / (2.0 * g.c)))
         object.__setattr__(self, "_sample6", _sampler(self.trajectory))
 
     # ---- pieces ------------------------------------------------------------------------
@@ -225,42 +283,31 @@ class Controller:
         ``config.fast=False`` runs the matrix reference instead (tests/test_controller.py
         checks that both give the same torques).
         """
-        cfg, g = self.config, self.params.geometry
-        wa = meas.wheel_angle.tolist()  # Python floats: cheaper to index than numpy scalars
+        cfg = self.config
+        wa = meas.wheel_angle.tolist()
         psi1, psi2 = wa[2], wa[3]
+        c_Rw, Rw_2c = self._theta
         if cfg.theta_source == "yaw":  # as rovertrac.model.tracking.q1_state_from_measurement
             th = float(meas.yaw)
-            mean, half = 0.5 * (psi1 + psi2), g.c / g.Rw * th
+            mean, half = 0.5 * (psi1 + psi2), c_Rw * th  # ψ1, ψ2 shifted so that (3.41) gives the yaw
             psi1, psi2 = mean - half, mean + half
         else:
-            th = g.Rw / (2.0 * g.c) * (psi2 - psi1)  # (3.41)
+            th = Rw_2c * (psi2 - psi1)  # (3.41)
         dp = meas.steer_angle.item(0)
         e0, e1 = meas.wheel_rate.item(0), meas.steer_rate.item(0)  # η = [ψ̇p, δ̇p]
         xb, yb = meas.base_xy.tolist()
-        ph = th + dp
-        sa, ca, st, ct, sp = math.sin(ph), math.cos(ph), math.sin(th), math.cos(th), math.sin(dp)
-        y0 = xb + g.L * ct - g.c * st + g.l * ca  # (3.46)
-        y1 = yb + g.L * st + g.c * ct + g.l * sa
-        r = g.Rw / g.L
-        yv0 = r * (g.L * ca - g.l * sa * sp) * e0 - g.l * sa * e1  # ẏ = F η (3.47)
-        yv1 = r * (g.L * sa + g.l * ca * sp) * e0 + g.l * ca * e1
+        s = self._kernel(th, dp, e0, e1)  # fA, N̂, Mr, Cr η, F, ẏ, w at this state
+        y0, y1 = self._kernel.look_ahead(s, xb, yb)  # y (3.46)
         yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1 = self._sample6(meas.t)
         ee = (y0 - yd0, y1 - yd1)  # e = y − y_d
-        ed = (yv0 - yv_d0, yv1 - yv_d1)
+        ed = (s.ydot_x - yv_d0, s.ydot_y - yv_d1)  # ė = F η − ẏ_d (3.21)
         lnext, ve0, ve1, vs0, vs1 = self.law.step_scalars(state.law, ee[0], ee[1], ed[0], ed[1], cfg.dt)
         v0, v1 = ve0 + vs0, ve1 + vs1  # (4.14)
         u0, u1 = ya_d0 + v0, ya_d1 + v1  # (3.30): v = u − ÿ_d
-        kin = None
-        if self._kin is not None:  # the state scalars once, for (3.23)-(5.8) and the traction hook
-            kin = self._kin.kinematics(th, dp, e0, e1)
-            lr = self._lin.from_kinematics(kin, u0, u1)
-            mu0, mu1, uf0, uf1, w0, w1 = lr[:6]
-            tau_par = lr[6]
-        elif cfg.fast:
-            lr = self._lin.raw(th, dp, e0, e1, u0, u1)
-            mu0, mu1, uf0, uf1, w0, w1 = lr[:6]
-            tau_par = lr[6]
-        else:
+        if cfg.fast:  # μ (3.23), u_f (3.12), τ∥ (5.8) from the kernel's terms
+            mu0, mu1, uf0, uf1, tau_par = self._lin.from_state(s, u0, u1)
+            w0, w1 = s.w_x, s.w_y
+        else:  # the matrix reference
             q = np.array([xb, yb, wa[1], psi1, psi2, wa[0], dp])
             lt = linearize(self.params, q, np.array([e0, e1]), np.array([u0, u1]), cfg.n_inputs)
             mu0, mu1, uf0, uf1, w0, w1 = (*lt.mu.tolist(), *lt.u_f.tolist(), *lt.w.tolist())
@@ -271,7 +318,7 @@ class Controller:
         if self._traction is not None:
             tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
                                                               tau_par, cfg.dt, e_dot=ed, v=(v0, v1),
-                                                              kin=kin)
+                                                              kin=s if self._share else None)
             tau = tau7.tolist() if type(tau7) is np.ndarray and tau7.shape == (ns,) else \
                 np.asarray(tau7, dtype=float).reshape(ns).tolist()
             rec["traction"] = trec
@@ -288,18 +335,16 @@ class Controller:
         if lim is not None and max(abs(x) for x in wheels) > lim:  # motor saturation; anti-windup: hold the integrals
             wheels = [min(lim, max(-lim, x)) for x in wheels]
             lnext, sat = state.law, 1.0
-        # One fresh read-only buffer per step; the record's arrays are views into it.
-        vals = [xb, yb, wa[1], psi1, psi2, wa[0], dp, e0, e1,  # 0:7 q, 7:9 η
-                y0, y1, yv0, yv1, yd0, yd1, yv_d0, yv_d1, ya_d0, ya_d1,  # 9:19
-                ee[0], ee[1], ed[0], ed[1], v0, v1, u0, u1, w0, w1, mu0, mu1, uf0, uf1,  # 19:33
-                *wheels, *steer, *tau_par, *[a - b for a, b in zip(tau, tau_par)], *tau, ve0, ve1, vs0, vs1]
-        buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: cheaper than np.array on a list)
-        buf.setflags(write=False)
-        o = 33
-        rec.update(t=meas.t, q=buf[0:7], eta=buf[7:9], y=buf[9:11], y_dot=buf[11:13], y_d=buf[13:15],
-                   yd_dot=buf[15:17], yd_ddot=buf[17:19], e=buf[19:21], e_dot=buf[21:23], v_eq=buf[-4:-2], v_s=buf[-2:],
-                   v=buf[23:25], u=buf[25:27], w=buf[27:29], mu=buf[29:31], u_f=buf[31:33],
-                   tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], tau_par=buf[o + 8:o + 8 + ns],
-                   tau_null=buf[o + 8 + ns:o + 8 + 2 * ns], tau=buf[o + 8 + 2 * ns:o + 8 + 3 * ns], saturated=sat)
+        # One fresh read-only buffer per step in the order of record_layout; the Record's arrays view it.
+        buf, views = self.record_layout.pack({
+            "q": (xb, yb, wa[1], psi1, psi2, wa[0], dp), "eta": (e0, e1), "y": (y0, y1),
+            "y_dot": (s.ydot_x, s.ydot_y), "y_d": (yd0, yd1), "yd_dot": (yv_d0, yv_d1), "yd_ddot": (ya_d0, ya_d1),
+            "e": ee, "e_dot": ed, "v": (v0, v1), "u": (u0, u1), "w": (w0, w1), "mu": (mu0, mu1), "u_f": (uf0, uf1),
+            "tau_wheels": wheels, "tau_steer": steer, "tau_par": tau_par,
+            "tau_null": [a - b for a, b in zip(tau, tau_par)],  # W τa
+            "tau": tau, "v_eq": (ve0, ve1), "v_s": (vs0, vs1)})
+        rec["t"] = meas.t
+        rec.update(views)
+        rec["saturated"] = sat
         return (ControllerState(law=lnext, traction=tnext, k=state.k + 1),
-                ControlOutput(tau_wheels=buf[o:o + 6], tau_steer=buf[o + 6:o + 8], record=rec))
+                ControlOutput(tau_wheels=views["tau_wheels"], tau_steer=views["tau_steer"], record=rec))

@@ -1,9 +1,11 @@
 """The hot-path shortcuts give the results of the paths they replace, bit for bit.
 
-* :meth:`rovertrac.linearize.FastLinearizer.from_kinematics` (state scalars shared with the
-  traction estimator) equals :meth:`~rovertrac.linearize.FastLinearizer.raw` on random states;
+* :meth:`rovertrac.linearize.FastLinearizer.from_state` on a kernel result equals
+  :meth:`~rovertrac.linearize.FastLinearizer.raw` on random states;
+* the estimator's own kinematics equal the state kernel's (rovertrac.model.kinematics);
 * ``traction_step(..., kin=...)`` equals ``traction_step`` computing its own kinematics;
-* a controller step with the shared kinematics equals the step with them computed twice.
+* a controller step that hands its kernel result to the traction hook equals the step whose
+  hook computes its own (to rounding: Cr η row 1, see above).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from rovertrac.controller import Controller, ControllerConfig
 from rovertrac.estimation import TractionEstimator
 from rovertrac.linearize import FastLinearizer
 from rovertrac.measurement import Measurement
+from rovertrac.model.kinematics import StateKernel
 from rovertrac.params import builtin
 from rovertrac.traction import TractionConfig, traction_initial_state, traction_step
 from rovertrac.trajectory import build_trajectory, thesis_qhat0
@@ -31,21 +34,24 @@ def _states(seed, n):
 
 @pytest.mark.parametrize("name", ["thesis-ch5", "thesis-ch4"])
 @pytest.mark.parametrize("n_inputs", [7, 8])
-def test_from_kinematics_equals_raw(name, n_inputs):
+def test_from_state_equals_raw(name, n_inputs):
+    """The linearizer on a kernel result computed elsewhere (the controller's) equals its own."""
     p = builtin(name)
-    lin, est = FastLinearizer(p, n_inputs), TractionEstimator(p)
-    assert lin.shares_constants(est)
+    lin, kern = FastLinearizer(p, n_inputs), StateKernel(p)
     for th, dp, e0, e1, u0, u1 in _states(n_inputs, 300):
-        a = lin.raw(th, dp, e0, e1, u0, u1)
-        b = lin.from_kinematics(est.kinematics(th, dp, e0, e1), u0, u1)
-        assert a == b  # same floats, not merely close
+        assert lin.raw(th, dp, e0, e1, u0, u1) == lin.from_state(kern(th, dp, e0, e1), u0, u1)
 
 
-def test_shares_constants_detects_other_params():
-    p4, p5 = builtin("thesis-ch4"), builtin("thesis-ch5")
-    if FastLinearizer(p4).shares_constants(TractionEstimator(p5)):
-        pytest.skip("the two built-in parameter sets have the same constants")
-    assert not FastLinearizer(p4).shares_constants(TractionEstimator(p5))
+def test_kernel_and_estimator_kinematics_agree():
+    """The estimator's own state scalars (until it reads the kernel) equal the kernel's, all but
+    Cr η row 1 bit for bit (that one is the same product grouped differently: to rounding)."""
+    est, kern = TractionEstimator(P5), StateKernel(P5)
+    for th, dp, e0, e1, _, _ in _states(4, 300):
+        a, b = est.kinematics(th, dp, e0, e1), kern(th, dp, e0, e1)
+        for f in a._fields:
+            if f != "Cr1":
+                assert getattr(a, f) == getattr(b, f), f
+        assert a.Cr1 == pytest.approx(b.Cr1, rel=1e-14, abs=1e-14)
 
 
 @pytest.mark.parametrize("allocator", ["pinv", "optimal", "minimax"])
@@ -81,8 +87,8 @@ def test_controller_shared_kinematics_same_torques(distribution, observer):
     cfg = ControllerConfig(tracking="ors", distribution=distribution, observer=observer, n_inputs=7)
     shared = Controller(P5, cfg, traj)
     twice = Controller(P5, cfg, traj)
-    assert shared._kin is not None
-    object.__setattr__(twice, "_kin", None)  # the previous path: raw() and the hook's own kinematics
+    assert shared._share
+    object.__setattr__(twice, "_share", False)  # the hook computes its own kinematics
     plant = IdealPlant(P5, dt=1e-3, n_inputs=7, qhat0=thesis_qhat0(P5).copy(), eta0=np.array([0.5, 0.0]))
     m = plant.sensors()
     sa, sb = shared.initial_state(m), twice.initial_state(m)
@@ -90,6 +96,7 @@ def test_controller_shared_kinematics_same_torques(distribution, observer):
         m = plant.sensors()
         sa, oa = shared.step(sa, m)
         sb, ob = twice.step(sb, m)
-        np.testing.assert_array_equal(oa.record["tau"], ob.record["tau"])
-        np.testing.assert_array_equal(oa.tau_wheels, ob.tau_wheels)
+        np.testing.assert_array_equal(oa.record["tau_par"], ob.record["tau_par"])
+        np.testing.assert_allclose(oa.record["tau"], ob.record["tau"], rtol=1e-12, atol=1e-11)
+        np.testing.assert_allclose(oa.tau_wheels, ob.tau_wheels, rtol=1e-12, atol=1e-11)
         plant.step(oa.tau_wheels, oa.tau_steer)

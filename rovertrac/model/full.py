@@ -20,24 +20,27 @@ NQ_HAT = 11
 N_CONSTRAINTS = 9
 
 
-def ackermann(p: RoverParams, delta_p: float) -> tuple[float, float, float]:
-    """Ackermann map δs = fA(δp) (3.34) and its first two derivatives.
+def ackermann_terms(k: float, sp: float, cp: float) -> tuple[float, float, float]:
+    """(fA, fA', fA'') of the Ackermann map (3.34) at sin δp = ``sp``, cos δp = ``cp``, k = 2c/L.
 
-    Written as ``atan2(sin δp, cos δp + k sin δp)`` with ``k = 2c/L``, equal to the printed
-    ``atan(tan δp / (1 + 2c tan δp / L))`` where that is defined and continuous beyond it.
+    fA = atan2(sin δp, cos δp + k sin δp), equal to the printed
+    atan(tan δp / (1 + 2c tan δp / L)) where that is defined and continuous beyond it;
+    fA' = 1/D with D = 1 + k sin 2δp + k² sin² δp (= N̂5,2 of (3.36)); fA'' = −D'/D².
+    """
+    fa = math.atan2(sp, cp + k * sp)  # (3.34)
+    D = 1.0 + k * (2.0 * sp * cp) + k * k * sp * sp
+    dD = 2.0 * k * (cp * cp - sp * sp) + k * k * (2.0 * sp * cp)
+    return fa, 1.0 / D, -dD / (D * D)
+
+
+def ackermann(p: RoverParams, delta_p: float) -> tuple[float, float, float]:
+    """Ackermann map δs = fA(δp) (3.34) and its first two derivatives (:func:`ackermann_terms`).
 
     Returns
     -------
     (fA, dfA/dδp, d²fA/dδp²)
     """
-    k = 2.0 * p.geometry.c / p.geometry.L
-    s, c = math.sin(delta_p), math.cos(delta_p)
-    fa = math.atan2(s, c + k * s)  # (3.34)
-    D = 1.0 + k * math.sin(2.0 * delta_p) + k * k * s * s  # = L^2 / (L^2 + 2cL sin2δ + 4c^2 sin^2 δ)^-1
-    dfa = 1.0 / D  # equals N̂5,2 of (3.36)
-    dD = 2.0 * k * math.cos(2.0 * delta_p) + k * k * math.sin(2.0 * delta_p)
-    d2fa = -dD / (D * D)
-    return fa, dfa, d2fa
+    return ackermann_terms(2.0 * p.geometry.c / p.geometry.L, math.sin(delta_p), math.cos(delta_p))
 
 
 def _mass_terms(p: RoverParams) -> tuple[float, float, float, float]:

@@ -25,6 +25,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
+from rovertrac.model.kinematics import fr_spin_ratio_at
 from rovertrac.model.reduction import readonly, restrict
 from rovertrac.params import RoverParams
 
@@ -123,17 +124,6 @@ def constraint_matrix_q1_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -
                        + constraint_matrix(p, qh) @ inclusion_jacobian_dot(p, q, q_dot))
 
 
-def _n41(p: RoverParams, dp: float) -> tuple[float, float]:
-    """N̂4,1 of (3.36) (= ψ̇s/ψ̇p) and its derivative in δp."""
-    g = p.geometry
-    k = 2.0 * g.c / g.L
-    ds, dfa, _ = ackermann(p, dp)
-    sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
-    n41 = sp * (k * cs + ss) + cp * cs  # N̂4,1 (3.36)
-    dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
-    return n41, dn41
-
-
 def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     """N(q) (7x2) (3.45): q̇ = N η, η = [ψ̇p, δ̇p]; θ from (3.41)."""
     g = p.geometry
@@ -141,7 +131,7 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     th, dp = theta_of(p, q), float(q[Q_DELTA_P])
     sp, cp = math.sin(dp), math.cos(dp)
     a = Rw / L * (L * cp + c * sp)
-    n41, _ = _n41(p, dp)
+    n41, _ = fr_spin_ratio_at(p, dp)
     N = np.zeros((NQ, 2))
     N[0, 0] = a * math.cos(th)  # (3.45)
     N[1, 0] = a * math.sin(th)
@@ -163,7 +153,7 @@ def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarr
     sp, cp = math.sin(dp), math.cos(dp)
     a = Rw / L * (L * cp + c * sp)
     da = Rw / L * (-L * sp + c * cp)
-    _, dn41 = _n41(p, dp)
+    _, dn41 = fr_spin_ratio_at(p, dp)
     Nd = np.zeros((NQ, 2))
     Nd[0, 0] = da * dpd * math.cos(th) - a * math.sin(th) * thd
     Nd[1, 0] = da * dpd * math.sin(th) + a * math.cos(th) * thd

@@ -29,6 +29,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
+from rovertrac.model.kinematics import fr_spin_ratio_at
 from rovertrac.model.reduction import readonly, restrict
 from rovertrac.params import RoverParams
 
@@ -115,17 +116,6 @@ def constraint_dot_times_qdot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) 
     return out
 
 
-def _n41(p: RoverParams, dp: float) -> tuple[float, float]:
-    """N4,1 of (5.63) (= ψ̇s/ψ̇p) and its derivative in δp."""
-    g = p.geometry
-    k = 2.0 * g.c / g.L
-    ds, dfa, _ = ackermann(p, dp)
-    sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
-    n41 = sp * (k * cs + ss) + cp * cs  # N4,1 (5.63)
-    dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
-    return n41, dn41
-
-
 def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     """N(q) (10x2) (5.63): q̇ = N η, η = [ψ̇p, δ̇p]."""
     g = p.geometry
@@ -133,7 +123,7 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     th, dp = float(q[Q2_TH]), float(q[Q2_DELTA_P])
     sp, cp = math.sin(dp), math.cos(dp)
     a = Rw / L * (L * cp + c * sp)
-    n41, _ = _n41(p, dp)
+    n41, _ = fr_spin_ratio_at(p, dp)
     N = np.zeros((NQ2, 2))
     N[0, 0] = a * math.cos(th)  # (5.63)
     N[1, 0] = a * math.sin(th)
@@ -155,7 +145,7 @@ def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarr
     sp, cp = math.sin(dp), math.cos(dp)
     a = Rw / L * (L * cp + c * sp)
     da = Rw / L * (-L * sp + c * cp)
-    _, dn41 = _n41(p, dp)
+    _, dn41 = fr_spin_ratio_at(p, dp)
     Nd = np.zeros((NQ2, 2))
     Nd[0, 0] = da * dpd * math.cos(th) - a * math.sin(th) * thd
     Nd[1, 0] = da * dpd * math.sin(th) + a * math.cos(th) * thd

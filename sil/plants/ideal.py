@@ -54,6 +54,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model import full
+from rovertrac.model.kinematics import StateKernel
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU8_OF_WHEEL
 from sil.truth import Truth
@@ -243,29 +244,6 @@ def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.nd
     return dM, dh, Q
 
 
-def _null_hat(p: RoverParams, th: float, dp: float, eta: np.ndarray):
-    """(N̂ (11, 2) (3.36), Ṅ̂ η (11,)) at yaw θ and δp, δs = fA(δp)."""
-    g = p.geometry
-    L, c, Rw, k = g.L, g.c, g.Rw, 2.0 * g.c / g.L
-    ds, dfa, d2fa = full.ackermann(p, dp)
-    sp, cp, ss, cs = math.sin(dp), math.cos(dp), math.sin(ds), math.cos(ds)
-    st, ct = math.sin(th), math.cos(th)
-    a = Rw / L * (L * cp + c * sp)
-    da = Rw / L * (-L * sp + c * cp)
-    n41 = sp * (k * cs + ss) + cp * cs
-    dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
-    N = np.zeros((11, 2))
-    N[:, 0] = (a * ct, a * st, Rw / L * sp, n41, 0.0, cp, k * sp + cp, cp, k * sp + cp, 1.0, 0.0)  # (3.36)
-    N[4, 1] = dfa
-    N[10, 1] = 1.0
-    e0, e1 = float(eta[0]), float(eta[1])
-    thd = Rw / L * sp * e0
-    nu = np.array([(da * e1 * ct - a * st * thd) * e0, (da * e1 * st + a * ct * thd) * e0, Rw / L * cp * e1 * e0,
-                   dn41 * e1 * e0, d2fa * e1 * e1, -sp * e1 * e0, (k * cp - sp) * e1 * e0, -sp * e1 * e0,
-                   (k * cp - sp) * e1 * e0, 0.0, 0.0])
-    return N, nu
-
-
 class IdealPlant:
     """Exact constrained plant (plant contract of docs/architecture.md).
 
@@ -294,8 +272,7 @@ class IdealPlant:
         self._qhat0 = None if qhat0 is None else np.array(qhat0, dtype=float).reshape(11)
         self._eta0 = np.zeros(2) if eta0 is None else np.array(eta0, dtype=float).reshape(2)
         self._B = full.input_matrix(8)
-        g, m = params.geometry, params.inertia
-        self._rx_ry = (2.0 * m.mw * (g.L - g.L0) + m.mr * g.xcm, m.mr * g.ycm)  # first moments (Appendix A)
+        self._kernel = StateKernel(params)  # N̂ (3.36), Ṅ̂ η (3.7), Ĉ q̂̇ at a state
         self.reset()
 
     # ---- state ---------------------------------------------------------------------------
@@ -303,7 +280,7 @@ class IdealPlant:
         """Back to t = 0 at qhat0 (else the constructor's)."""
         q = self._qhat0 if qhat0 is None else np.array(qhat0, dtype=float).reshape(11)
         q = np.zeros(11) if q is None else q.copy()
-        q[4] = full.ackermann(self.params, q[10])[0]  # (3.34)
+        q[4] = self._kernel.ackermann(float(q[10]))[0]  # (3.34)
         self._q = q
         self._eta = (self._eta0 if eta0 is None else np.array(eta0, dtype=float).reshape(2)).copy()
         self.t = 0.0
@@ -320,8 +297,7 @@ class IdealPlant:
 
     @property
     def qhat_dot(self) -> np.ndarray:
-        N, _ = _null_hat(self.params, self._q[2], self._q[10], self._eta)
-        return N @ self._eta
+        return self._state(self._q, self._eta).null_hat() @ self._eta
 
     def kinetic_energy(self) -> float:
         """[J] of the nominal rover (body + wheels), ½ q̂̇ᵀ M̂ q̂̇."""
@@ -337,18 +313,19 @@ class IdealPlant:
         tau8[1] = ts[1] if self.n_inputs == 8 else 0.0  # τδs (FR), only with 8 inputs
         return tau8
 
+    def _state(self, qh: np.ndarray, eta: np.ndarray):
+        """The kernel's terms at yaw q̂[2], δp = q̂[10] and η (rovertrac.model.kinematics)."""
+        return self._kernel(float(qh[2]), float(qh[10]), float(eta[0]), float(eta[1]))
+
     def _accel(self, t: float, qh: np.ndarray, eta: np.ndarray, tau8: np.ndarray):
         """(q̂̇, η̇, q̂̈, M̂t, h, Q) at a state."""
         p = self.params
-        N, nu = _null_hat(p, qh[2], qh[10], eta)
+        s = self._state(qh, eta)
+        N, nu = s.null_hat(), s.null_hat_dot_eta()  # (3.36), (3.7)
         qd = N @ eta
-        th, thd = float(qh[2]), float(qd[2])
-        M = full.mass_matrix(p, th)
-        # Ĉ q̂̇ (Appendix A, corrected sign; = full.coriolis_matrix(...) @ q̂̇): only the base rows
-        rx, ry = self._rx_ry
+        M = full.mass_matrix(p, s.th)
         h = np.zeros(11)
-        h[0] = (-rx * math.cos(th) + ry * math.sin(th)) * thd * thd
-        h[1] = (-rx * math.sin(th) - ry * math.cos(th)) * thd * thd
+        h[0], h[1] = s.cq_x, s.cq_y  # Ĉ q̂̇ (Appendix A, corrected sign): only the base rows
         Q = self._B @ tau8
         if self.uncertainty.any:
             dM, dh, Qx = uncertain_terms(p, self.uncertainty, t, qh, qd)
@@ -376,7 +353,7 @@ class IdealPlant:
         k3q, k3e, *_ = f(t + dt / 2, q + dt / 2 * k2q, e + dt / 2 * k2e, tau8)
         k4q, k4e, *_ = f(t + dt, q + dt * k3q, e + dt * k3e, tau8)
         q = q + dt / 6.0 * (k1q + 2 * k2q + 2 * k3q + k4q)
-        q[4] = full.ackermann(self.params, q[10])[0]  # keep (3.34) exact against round-off
+        q[4] = self._kernel.ackermann(float(q[10]))[0]  # keep (3.34) exact against round-off
         self._q = q
         self._eta = e + dt / 6.0 * (k1e + 2 * k2e + 2 * k3e + k4e)
         self.steps += 1
