@@ -16,8 +16,9 @@ Usage::
 ``trajectory`` is any object with ``sample(t) -> (y_d, ẏ_d, ÿ_d)`` (each (2,), world frame
 [m], [m/s], [m/s²]), e.g. from :mod:`rovertrac.trajectory`.
 
-Record keys (``out.record``; arrays are read-only views into one buffer made fresh for each
-step, thesis order where noted):
+Record keys (``out.record``; the arrays are read-only views into one buffer made fresh for
+each step, laid out by :attr:`Controller.record_layout` (:func:`record_layout`); thesis order
+where noted):
 
 =============  ======================================================================
 ``t``          [s] measurement time
@@ -55,6 +56,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rovertrac import traction as traction_hook
 from rovertrac.linearize import FastLinearizer, linearize
 from rovertrac.measurement import Measurement
 from rovertrac.model.kinematics import KernelConstants
@@ -136,17 +138,6 @@ def _sampler(traj):
         a, b, c = traj.sample(t)
         return (*np.asarray(a, float).tolist(), *np.asarray(b, float).tolist(), *np.asarray(c, float).tolist())
     return six
-
-
-def _traction_module():
-    """rovertrac.traction if it exists, else None (the pinv path needs no traction code)."""
-    try:
-        from rovertrac import traction
-    except ModuleNotFoundError as exc:
-        if exc.name == "rovertrac.traction":
-            return None
-        raise
-    return traction
 
 
 @dataclass(frozen=True)
@@ -238,10 +229,7 @@ class Controller:
         cfg = self.config
         object.__setattr__(self, "law", TrackingLaw.from_params(self.params, cfg.tracking, cfg.start_on_manifold))
         object.__setattr__(self, "_lin", FastLinearizer(self.params, cfg.n_inputs))
-        mod = _traction_module() if cfg.n_inputs == 7 else None
-        if mod is None and (cfg.distribution != "pinv" or cfg.observer):
-            raise ValueError(f"distribution={cfg.distribution!r}/observer={cfg.observer} need rovertrac.traction, "
-                             "which is not available")
+        mod = traction_hook if cfg.n_inputs == 7 else None  # the traction hook (Prop. 6.1), τ7 only
         tcfg = None
         if mod is not None:
             tcfg = mod.TractionConfig.from_params(self.params, allocator=cfg.distribution, observer=cfg.observer,
@@ -279,9 +267,10 @@ class Controller:
     def step(self, state: ControllerState, meas: Measurement) -> tuple[ControllerState, ControlOutput]:
         """One control step at ``meas.t`` (module docstring); returns the next state and output.
 
-        The hot path uses scalar closed forms (:class:`~rovertrac.linearize.FastLinearizer`);
-        ``config.fast=False`` runs the matrix reference instead (tests/test_controller.py
-        checks that both give the same torques).
+        The state terms come once from the kernel (:mod:`rovertrac.model.kinematics`), the
+        chain (3.23) → (3.12) → (5.8) from :meth:`~rovertrac.linearize.FastLinearizer.from_state`;
+        ``config.fast=False`` runs the matrix reference :func:`~rovertrac.linearize.linearize`
+        for that chain instead (tests/test_controller.py checks that both give the same torques).
         """
         cfg = self.config
         wa = meas.wheel_angle.tolist()

@@ -316,8 +316,10 @@ class DesiredTrajectory:
             k = 0
         elif k >= len(nodes) - 1:
             k = len(nodes) - 2
+        # per segment: t0, 1/h, the quintic of y_d (x, y) and its derivative polynomials in s
+        # (ẏ_d: vx, vy; ÿ_d: ax, ay)
         (t0, ih, x0, x1, x2, x3, x4, x5, y0, y1, y2, y3, y4, y5,
-         u0, u1, u2, u3, u4, w0, w1, w2, w3, w4, a0, a1, a2, a3, b0, b1, b2, b3) = self._coef[k]
+         vx0, vx1, vx2, vx3, vx4, vy0, vy1, vy2, vy3, vy4, ax0, ax1, ax2, ax3, ay0, ay1, ay2, ay3) = self._coef[k]
         s = (t - t0) * ih
         if s < 0.0:
             s = 0.0
@@ -326,10 +328,10 @@ class DesiredTrajectory:
         return (
             x0 + s * (x1 + s * (x2 + s * (x3 + s * (x4 + s * x5)))),
             y0 + s * (y1 + s * (y2 + s * (y3 + s * (y4 + s * y5)))),
-            u0 + s * (u1 + s * (u2 + s * (u3 + s * u4))),
-            w0 + s * (w1 + s * (w2 + s * (w3 + s * w4))),
-            a0 + s * (a1 + s * (a2 + s * a3)),
-            b0 + s * (b1 + s * (b2 + s * b3)),
+            vx0 + s * (vx1 + s * (vx2 + s * (vx3 + s * vx4))),
+            vy0 + s * (vy1 + s * (vy2 + s * (vy3 + s * vy4))),
+            ax0 + s * (ax1 + s * (ax2 + s * ax3)),
+            ay0 + s * (ay1 + s * (ay2 + s * ay3)),
         )
 
     def qhat_at(self, t: float) -> np.ndarray:
