@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 from itertools import chain
+from operator import itemgetter
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -95,6 +96,7 @@ class RecordLayout:
     fields: tuple[tuple[str, tuple[str, ...]], ...]
     names: tuple[str, ...] = field(init=False)
     slices: dict = field(init=False, repr=False)
+    _in_order: Any = field(init=False, repr=False)  # parts -> their values in layout order
     columns: tuple[str, ...] = field(init=False, repr=False)
     size: int = field(init=False)
 
@@ -104,13 +106,14 @@ class RecordLayout:
             slices[name] = slice(o, o + len(labels))
             o += len(labels)
         object.__setattr__(self, "names", tuple(n for n, _ in self.fields))
+        object.__setattr__(self, "_in_order", itemgetter(*self.names))
         object.__setattr__(self, "slices", slices)
         object.__setattr__(self, "columns", tuple(f"{n}.{lab}" for n, labels in self.fields for lab in labels))
         object.__setattr__(self, "size", o)
 
     def pack(self, parts: dict) -> tuple[np.ndarray, dict]:
         """(buffer, {name: read-only view}) from ``parts`` = {name: sequence of floats}, in layout order."""
-        buf = np.fromiter(chain.from_iterable(map(parts.__getitem__, self.names)), float, self.size)
+        buf = np.fromiter(chain.from_iterable(self._in_order(parts)), float, self.size)
         buf.setflags(write=False)
         return buf, {name: buf[sl] for name, sl in self.slices.items()}
 
