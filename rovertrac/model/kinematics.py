@@ -11,13 +11,14 @@ reduced models of §3.4 and §5.4; positions and wheel angles enter none of thes
   rows are [n41, n_left, n_right, n_left, n_right, 1, 0] (wheel spins) and e_δp (Remark 5.8);
 * the output terms: F (3.47), ẏ = F η (3.21) and w = Ḟ η (3.20).
 
-The result is a frozen :class:`StateScalars` (a NamedTuple of floats). It is the one
-production source of these formulas: the linearisation (:class:`rovertrac.linearize.FastLinearizer`),
-the controller step, the traction estimator and the ideal plant read it. The matrix modules
-(:mod:`rovertrac.model.full`, :mod:`~rovertrac.model.tracking`, :mod:`~rovertrac.model.traction`,
-:mod:`~rovertrac.model.output`) stay the readable transcription of the thesis and the oracle:
-tests/test_kinematics.py compares every field with them on random states (Ṅ̂ and Ḟ also by
-finite differences along the motion).
+The result is a frozen :class:`StateScalars` (a NamedTuple of floats), computed once per
+control step and read by the linearisation (:class:`rovertrac.linearize.FastLinearizer`), the
+controller step, the traction hook (handed on by the controller) and the ideal plant. The
+matrix modules (:mod:`rovertrac.model.full`, :mod:`~rovertrac.model.tracking`,
+:mod:`~rovertrac.model.traction`, :mod:`~rovertrac.model.output`) stay the readable
+transcription of the thesis and the oracle: tests/test_kinematics.py compares the kernel's
+terms with them on random states, the time derivatives (Ṅ̂ η, ẏ, w, fA', fA'') also with
+finite differences along the motion.
 
 Conventions: Q1/Q2 index maps in :mod:`rovertrac.wheels`; on Q1 θ follows (3.41), on Q2 it
 is a coordinate; both give the same scalars at the same (θ, δp, η).
