@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
 """Benchmark of one controller step (rovertrac.controller.Controller.step).
 
-``run(quick) -> {"controller_step_us": {name: {"median", "p99", "min", "n"}}}`` [µs per call;
-each sample is the mean over a batch of calls, "min" the fastest batch], for
+``run(quick) -> {"controller_step_us": {name: {"median", "p99", "min", "n"}}, "state_kernel_us": {...}}``
+[µs per call; each sample is the mean over a batch of calls, "min" the fastest batch], for
 
 * ``pid_pinv``, ``ors_pinv``: 7 inputs (Remark 5.8), Ch. 5 parameters; this includes the
   traction hook (rovertrac.traction, estimates of λ, n, h) that runs for every 7-input step;
 * ``pid_pinv_8in``, ``ors_pinv_8in``: 8 inputs (Ch. 4, Table 4.1), no traction hook: the
   tracking core alone (Q1 state, output, law, linearisation, pseudo-inverse, record).
+
+``state_kernel_us`` is the state kernel alone (rovertrac.model.kinematics.StateKernel, the
+terms fA, N̂, Ṅ̂ η, Mr, Cr η, F, ẏ, w that every step evaluates once) at the ``ors_pinv`` state.
 
 The measurement and the controller state are taken from a short closed-loop run on the
 ideal plant, so the step sees a realistic moving state. Pin to one core for comparable
@@ -62,6 +65,17 @@ def _time(ctrl, st, meas, n: int, reps: int) -> dict:
     return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "min": float(a.min()), "n": n * reps}
 
 
+def _time_kernel(ctrl, meas, n: int, reps: int) -> dict:
+    kern = ctrl._lin.kernel
+    args = (float(meas.yaw), meas.steer_angle.item(0), meas.wheel_rate.item(0), meas.steer_rate.item(0))
+
+    class _Call:  # the _time protocol: step(state, meas)
+        @staticmethod
+        def step(_st, _m):
+            return kern(*args)
+    return _time(_Call, None, None, n, reps)
+
+
 def run(quick: bool = False) -> dict:
     n, reps = (50, 40) if quick else (100, 400)
     cases = {
@@ -70,11 +84,13 @@ def run(quick: bool = False) -> dict:
         "pid_pinv_8in": ("thesis-ch4", "pid", 8),
         "ors_pinv_8in": ("thesis-ch4", "ors", 8),
     }
-    res = {}
+    res, kern = {}, None
     for name, (pname, kind, ni) in cases.items():
         ctrl, st, meas = _setup(pname, kind, ni)
         res[name] = _time(ctrl, st, meas, n, reps)
-    return {"controller_step_us": res}
+        if name == "ors_pinv":
+            kern = _time_kernel(ctrl, meas, n, reps)
+    return {"controller_step_us": res, "state_kernel_us": kern}
 
 
 if __name__ == "__main__":
