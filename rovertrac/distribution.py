@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import lapack
 
-from rovertrac.estimation import LN_MATRIX
+from rovertrac.estimation import LN_MATRIX, LN_THESIS
 
 __all__ = [
     "METHODS",
@@ -62,7 +62,11 @@ MODES = ("pinv", "straight", "curve")
 WHEELS = ("FL", "FR", "CL", "CR", "RL", "RR")  # order of λf = λ[2:]
 _LNF = np.array(LN_MATRIX[2:])  # n'_f = Lnf n: the normal force under each longitudinal λ
 _LNF.setflags(write=False)
-_LN_ROWS = tuple(tuple(float(x) for x in row) for row in LN_MATRIX)  # (5.73) rows as floats (scalar math)
+# (5.73) rows as floats (scalar math) for the thesis optimum's lateral stage (5.46): "printed" =
+# the axle-mean form of the thesis, "physical" = N_L + N_R (Assumption 5.8; estimation.LN_MATRIX)
+_LN_ROWS_OF = {"printed": tuple(tuple(float(x) for x in row) for row in LN_THESIS),
+               "physical": tuple(tuple(float(x) for x in row) for row in LN_MATRIX)}
+OPTIMAL_LN = tuple(_LN_ROWS_OF)
 _ZEROS8 = (0.0,) * 8
 # A kill set is rank-deficient when the Cholesky pivots of its Gram matrix A Aᵀ (5.37) have a
 # ratio below this (condition number above ~1e10). Over 5,800 projections on random states the
@@ -87,6 +91,11 @@ class AllocationOptions:
     tau_max : [N m] wheel-torque limit of ``bounded`` (inf: no limit).
     nlp_gtol : gradient tolerance of ``ratio-nlp`` (BFGS).
     minimax_tol : relative stop tolerance of the Dinkelbach iteration.
+    optimal_ln : the lateral rows of Ln (5.73) in the thesis optimum's cost (5.46)-(5.50):
+        "printed" (default, the cost as published: the axle's lateral λ against the axle's
+        mean normal load, i.e. twice the physical ratio) or "physical" (λ against N_L + N_R,
+        Assumption 5.8, the ratio every other allocator and the record use). The straight
+        stage (5.27)-(5.33) has longitudinal rows only and is the same in both.
     """
 
     steer_threshold: float = 1e-3
@@ -98,8 +107,11 @@ class AllocationOptions:
     nlp_gtol: float = 1e-10
     minimax_tol: float = 1e-9
     minimax_max_iter: int = 30
+    optimal_ln: str = "printed"
 
     def __post_init__(self) -> None:
+        if self.optimal_ln not in OPTIMAL_LN:
+            raise ValueError(f"traction.optimal_ln: must be one of {', '.join(OPTIMAL_LN)}, got {self.optimal_ln!r}")
         for name in ("steer_threshold", "eps_fight", "svd_rtol", "svd_atol", "n_floor", "nlp_gtol", "minimax_tol"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -340,7 +352,7 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
     return x, Decision("optimal", "straight", names, None, ranks, it, 0.5 * float(r @ r)), stage
 
 
-def _lateral_pq(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+def _lateral_pq(P: AllocationProblem, ln: str = "printed") -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
     """pl (3,), Ql (3, 5) of (5.50) and (cos δp, sin δp, sin δs) of Υl (5.76).
 
     pl = Γ n0 − Υ λ0 − κ, Ql = Γ Dn − Υ Dλ as one (3, 14) matrix [Γ, −Υ] on [n; λ]."""
@@ -349,7 +361,7 @@ def _lateral_pq(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, tuple[flo
     f0, f1, f2, f3 = P.f_diag[:4].tolist()
     u0, u1 = P.ups_t.tolist()
     a, b, c, d = cp * f0, f1, sp * f2, ss * f3
-    L0, L1, L2, L3 = _LN_ROWS[:4]
+    L0, L1, L2, L3 = _LN_ROWS_OF[ln][:4]
     # (5.46) Γ = [Υl f Ln; O] (Υl row 0 = [cδp 0 sδp sδs 0 0 0 0], row 1 = e_1, (5.76));
     # Υ = [Ξl Υl; −Υt Υl]; the row below carries −Υ
     T = np.array([[a * x + c * y + d * z for x, y, z in zip(L0, L2, L3)]
@@ -362,16 +374,16 @@ def _lateral_pq(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, tuple[flo
     return pl, Ql, (cp, sp, ss)
 
 
-def _lateral_terms(P: AllocationProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _lateral_terms(P: AllocationProblem, ln: str = "printed") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """pl (3,), Ql (3, 5) of (5.50) and Υl (2, 8) (5.76)."""
-    pl, Ql, (cp, sp, ss) = _lateral_pq(P)
+    pl, Ql, (cp, sp, ss) = _lateral_pq(P, ln)
     Ul = np.zeros((2, 8))
     Ul[0, 0], Ul[0, 2], Ul[0, 3], Ul[1, 1] = cp, sp, ss, 1.0  # (5.76)
     return pl, Ql, Ul
 
 
 def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, Decision, tuple | None]:
-    plw, Qlw, (cp, sp, ss) = _lateral_pq(P)  # fresh arrays: scaled in place by Λ^½ = diag(1, 1, √υ) (5.46)
+    plw, Qlw, (cp, sp, ss) = _lateral_pq(P, opt.optimal_ln)  # fresh arrays: scaled in place by Λ^½ = diag(1, 1, √υ) (5.46)
     su = math.sqrt(P.upsilon)
     plw[2] *= su
     Qlw[2] *= su

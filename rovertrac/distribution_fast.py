@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 from rovertrac.distribution import KILL_PIVOT_RTOL, WHEELS, AllocationOptions, Decision
-from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ForceParts
+from rovertrac.estimation import LN_MATRIX, LN_THESIS, N_OF_WHEEL, ForceParts
 from rovertrac.wheels import TAU7_OF_WHEEL
 
 __all__ = ["allocate_optimal_fast", "tau_a_of_delta"]
@@ -49,14 +49,17 @@ __all__ = ["allocate_optimal_fast", "tau_a_of_delta"]
 _T = tuple(int(i) for i in TAU7_OF_WHEEL)  # τ7 index of wheel j (FL..RR)
 assert _T == (5, 0, 1, 2, 3, 4)
 # λ_long of τ7 wheel i is λ[2 + wheel], its normal force n[N_OF_WHEEL[wheel]] (Ln (5.73) rows 2..7),
-# the lateral rows of Ln take the axle means (Assumption 5.8)
+# the lateral rows of Ln: the axle sum (physical, LN_MATRIX) or the axle mean (printed (5.73), LN_THESIS)
 assert [2 + _T.index(i) for i in range(6)] == [3, 4, 5, 6, 7, 2]
 assert [int(N_OF_WHEEL[_T.index(i)]) for i in range(6)] == [5, 0, 1, 2, 3, 4]
 _LN_EXPECTED = np.zeros((8, 6))
-_LN_EXPECTED[0, 4] = _LN_EXPECTED[0, 5] = _LN_EXPECTED[1, 0] = _LN_EXPECTED[1, 1] = 0.5
+_LN_EXPECTED[0, 4] = _LN_EXPECTED[0, 5] = _LN_EXPECTED[1, 0] = _LN_EXPECTED[1, 1] = 1.0
 _LN_EXPECTED[2 + np.arange(6), N_OF_WHEEL] = 1.0
 assert np.array_equal(LN_MATRIX, _LN_EXPECTED)
+_LN_EXPECTED[0, 4] = _LN_EXPECTED[0, 5] = _LN_EXPECTED[1, 0] = _LN_EXPECTED[1, 1] = 0.5
+assert np.array_equal(LN_THESIS, _LN_EXPECTED)
 del _LN_EXPECTED
+_LAT_LN = {"printed": 0.5, "physical": 1.0}  # the lateral entries of Ln per AllocationOptions.optimal_ln
 # Structural check of fact 2 (∂m/∂τ dimensionless, entries O(1)): the part of ∂m1/∂τ in ker Br2,
 # relative to 1 + ‖∂m1/∂τ‖, and Σ|∂m2/∂τ| accepted as rounding (measured ≤ 1e-15 on random
 # states: ∂m1/∂τ ∥ û and ∂m2/∂τ = 0 up to rounding; 1e-9 leaves six orders of margin).
@@ -253,8 +256,9 @@ def allocate_optimal_fast(fp: ForceParts, f_diag, ups_t, upsilon: float, delta_p
         xi_l = 1.0 if h1 >= 0.0 else -1.0  # (5.47)
         u0, u1 = ups_t
         lat0 = cp * lam0[0] + sp * lam0[2] + ss * lam0[3]  # Υl,0 λ (5.76)
-        pl0 = cp * fd[0] * (0.5 * (n0[4] + n0[5])) + sp * fd[2] * n0[4] + ss * fd[3] * n0[5] - xi_l * lat0  # (5.50)
-        pl1 = fd[1] * (0.5 * (n0[0] + n0[1])) - xi_l * lam0[1]
+        lw = _LAT_LN[opt.optimal_ln]  # Ln lateral entries (5.73)
+        pl0 = cp * fd[0] * (lw * (n0[4] + n0[5])) + sp * fd[2] * n0[4] + ss * fd[3] * n0[5] - xi_l * lat0  # (5.50)
+        pl1 = fd[1] * (lw * (n0[0] + n0[1])) - xi_l * lam0[1]
         pl2 = u0 * lat0 + u1 * lam0[1] - h2  # κ = [O; h3] (5.46)
         su = math.sqrt(upsilon)  # Λ^½ = diag(1, 1, √υ)
         a2 = su * (u1 - u0)  # Λ^½ Ql Δ = (ξl, −ξl, a2) (b·Δ)

@@ -23,7 +23,9 @@ are read-only views into one buffer made fresh for each step (as the controller'
 * ``h`` (3,) [N, N, N m] required wrench at the CoM, body frame (5.23)/(6.12);
 * ``d_hat`` (2,) [m/s²] observed output disturbance (6.5) (zeros without observer);
   ``varpi_hat`` [N] rear lateral force (6.10); ``pd_guard`` bool (Remark 6.2 active);
-* ``ratios`` (8,) λ_i / (μ_i n'_i) signed; ``ratios_wheels`` (6, 2) [long, lat] per wheel;
+* ``ratios`` (8,) λ_i / (μ_i n'_i) signed, n' = Ln n with the physical lateral rows (an axle's
+  λ against N_L + N_R: the per-wheel ratio of Assumption 5.8, :data:`rovertrac.estimation.LN_MATRIX`);
+  ``ratios_wheels`` (6, 2) [long, lat] per wheel (the axle's lateral ratio on both wheels);
   ``peak_ratio`` max |ratio|;
 * ``decision`` (dict): allocator, mode, killed (wheel names), fallback, ranks, iterations, cost;
   also flattened as ``mode``, ``killed``, ``fallback``, ``ranks``.
@@ -144,7 +146,7 @@ _LN_TERMS = tuple(t if len(t) == 4 else t + (-1, 0.0) for t in _LN_TERMS)
 assert all(len(t) == 4 for t in _LN_TERMS)
 # the orders traction_step writes out
 assert _TAU7_W == (5, 0, 1, 2, 3, 4) and _N_W == (4, 5, 0, 1, 2, 3)
-assert _LN_TERMS == ((4, 0.5, 5, 0.5), (0, 0.5, 1, 0.5), (4, 1.0, -1, 0.0), (5, 1.0, -1, 0.0), (0, 1.0, -1, 0.0),
+assert _LN_TERMS == ((4, 1.0, 5, 1.0), (0, 1.0, 1, 1.0), (4, 1.0, -1, 0.0), (5, 1.0, -1, 0.0), (0, 1.0, -1, 0.0),
                      (1, 1.0, -1, 0.0), (2, 1.0, -1, 0.0), (3, 1.0, -1, 0.0))
 
 
@@ -270,13 +272,14 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if cfg.allocator == "bounded" and dec.fallback == "saturated":
         tm = cfg.options.tau_max
         t7[:6] = np.clip(t7[:6], -tm, tm).tolist()
-    # n' = Ln n (5.73), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n') (5.16),
-    # written out for the Ln of _LN_TERMS (checked at import; a 6-8 element comprehension costs
-    # several times the expression)
+    # n' = Ln n (5.73) in the physical form (estimation.LN_MATRIX: an axle's lateral λ against
+    # N_L + N_R, Assumption 5.8), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n')
+    # (5.16), written out for the Ln of _LN_TERMS (checked at import; a 6-8 element comprehension
+    # costs several times the expression)
     nf = cfg.options.n_floor
     fd = cfg.f_diag
     n0_, n1_, n2_, n3_, n4_, n5_ = n
-    np0, np1 = 0.5 * n4_ + 0.5 * n5_, 0.5 * n0_ + 0.5 * n1_
+    np0, np1 = n4_ + n5_, n0_ + n1_
     ratios = [lam[0] / (fd[0] * (nf if nf > np0 else np0)), lam[1] / (fd[1] * (nf if nf > np1 else np1)),
               lam[2] / (fd[2] * (nf if nf > n4_ else n4_)), lam[3] / (fd[3] * (nf if nf > n5_ else n5_)),
               lam[4] / (fd[4] * (nf if nf > n0_ else n0_)), lam[5] / (fd[5] * (nf if nf > n1_ else n1_)),

@@ -6,9 +6,13 @@ One control step ``i`` at time ``t_i = i / control_rate_hz``:
    scenario's white noise (seeded, :class:`SensorChannel`) and serves the sample that is
    ``sensing.delay_s`` old (rounded to whole control periods);
 2. the controller maps it to wheel and steering torques and a Record of every term;
-3. the plant's truth at ``t_i`` (contact forces, slips) and the controller's Record go into
-   the :class:`sil.record.Recorder` (one row per control step, preallocated columns);
-4. the torques are held for ``physics_per_control`` physics steps.
+3. the torques are held for ``physics_per_control`` physics steps;
+4. the plant's truth *of that hold* (``plant.hold_truth(k)`` where the plant has it: the contact
+   force of the hold's first physics step, solved at the state the controller measured with the
+   torque it commanded, and the mean over the hold's steps; else ``plant.truth()``) and the
+   controller's Record go into the :class:`sil.record.Recorder` as row ``i`` at ``t_i`` (one
+   row per control step, preallocated columns). The last row commands no hold: its truth is
+   the plant's last step's (not aligned; :mod:`sil.metrics` leaves it out of the estimation).
 
 Divergence (a non-finite torque, measurement or truth value, an output error above
 ``sim.max_error_m``, a plant whose time does not advance by the physics steps (MuJoCo resets
@@ -202,6 +206,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         plant.reset(adapters.initial_qhat(scenario, trajectory))
         meas = channel.read(plant.sensors())
         state = controller.initial_state(meas)
+        hold_fn = getattr(plant, "hold_truth", None)
         for i in range(n_ctrl + 1):
             c0 = perf()
             state, out = controller.step(state, meas)
@@ -210,14 +215,23 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
             if fault_step is not None and i >= fault_step:
                 tau_w = np.full(6, np.nan)
             c1 = perf()
-            truth = plant.truth()
+            t_row, t_before = plant.t, plant.t
+            vis = visual_fn() if visual_fn is not None else None  # the pose at t_i, before the hold
+            held = i < n_ctrl and _finite(tau_w, tau_s)
+            if held:  # the hold first: the row's truth is that of the interval its torque drives
+                for _ in range(k_phys):
+                    plant.step(tau_w, tau_s)
+                raw = plant.sensors()
+            p1 = perf()
+            truth = hold_fn(k_phys) if (held and callable(hold_fn)) else plant.truth()
             c2 = perf()
-            recorder.append(meas, out, truth, tau_w, tau_s, t=plant.t)
-            if visual_fn is not None:
-                recorder.append_visual(*visual_fn())
+            recorder.append(meas, out, truth, tau_w, tau_s, t=t_row)
+            if vis is not None:
+                recorder.append_visual(*vis)
             c3 = perf()
             t_ctrl += c1 - c0
-            t_truth += c2 - c1
+            t_phys += p1 - c1
+            t_truth += c2 - p1
             t_log += c3 - c2
             bad = recorder.check_last(sim.max_error_m)
             if bad:
@@ -228,13 +242,6 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
                 break
             if i == n_ctrl:
                 break
-            p0 = perf()
-            t_before = plant.t
-            for _ in range(k_phys):
-                plant.step(tau_w, tau_s)
-            raw = plant.sensors()
-            p1 = perf()
-            t_phys += p1 - p0
             if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
                 status, reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s to "
                                               f"{plant.t:.4f} s (it reset itself: simulation unstable)")
@@ -242,7 +249,6 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
             meas = channel.read(raw)
             if not _finite(meas.base_xy, meas.yaw, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle):
                 status, reason = "diverged", f"t={meas.t:.4f} s: non-finite measurement"
-                truth = plant.truth()
                 break
             bar.update(meas.t)
     except KeyboardInterrupt:

@@ -18,10 +18,15 @@ Definitions (also in docs/outputs.md):
 * ``max_accel_before_slip_mps2``: the largest forward acceleration of the body (measured
   base velocity projected on the heading, differentiated, moving average over 0.1 s) reached
   before the first slip event starts (over the whole run when there is none).
-* Estimation errors over "no-slip" samples (every wheel in contact, no wheel in a slip
-  event): estimated n̂ against the true filtered normal force; λ̂ longitudinal against the true
-  filtered longitudinal force; λ̂ lateral per axle against the sum of the two wheels' true
-  filtered lateral forces. ``bias = mean(est - true)``, ``rel_rmse = rmse / rms(true)``.
+* Estimation errors (:func:`estimation_metrics`): each row's estimate against the truth of
+  the same state and torque, ``truth.force_f`` = the mean contact force over the physics
+  steps of the hold interval that the row's torque drives (:mod:`sil.loop`). Rows out: the
+  last (no hold), ``t`` below the truth window, any wheel out of contact. n̂ against the true
+  normal force, λ̂ longitudinal against the true longitudinal force, λ̂ lateral per axle
+  against the sum of the two wheels' true lateral forces; per wheel and pooled, for the
+  phases ``all`` (no slip: the main figure), ``straight``, ``turning`` and ``slip``.
+  ``bias = mean(est - true)``, ``rel_rmse = rmse / rms(true)``, null with ``rel_rmse_na``
+  where rms(true) is below ``REL_FLOOR_FRACTION`` of a static wheel load.
 """
 
 from __future__ import annotations
@@ -113,16 +118,113 @@ def _col(cols: Mapping[str, np.ndarray], name: str, n: int) -> np.ndarray:
     return np.asarray(v, float) if v is not None else np.full(n, np.nan)
 
 
-def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray, rel_floor_N: float = 0.0) -> dict[str, Any]:
+    """rmse, bias, rel_rmse = rmse / rms(true) over the rows of ``mask`` (columns pooled).
+
+    ``rel_rmse`` is None with ``rel_rmse_na`` naming the reason when rms(true) is below
+    ``rel_floor_N`` (a near-zero denominator: e.g. the lateral force on a straight line)."""
     est, true = np.asarray(est, float), np.asarray(true, float)
+    if est.ndim == 1:
+        est, true = est[:, None], true[:, None]
     ok = mask[:, None] & np.isfinite(est) & np.isfinite(true)
     if not ok.any():
-        return {"rmse_N": None, "bias_N": None, "rel_rmse": None, "samples": 0}
+        return {"rmse_N": None, "bias_N": None, "rel_rmse": None, "rms_true_N": None, "samples": 0,
+                "rel_rmse_na": "no samples"}
     d = (est - true)[ok]
     rmse = float(np.sqrt(np.mean(d * d)))
     rms_true = float(np.sqrt(np.mean(true[ok] ** 2)))
-    return {"rmse_N": rmse, "bias_N": float(np.mean(d)), "rel_rmse": rmse / rms_true if rms_true > 0 else None,
-            "samples": int(ok.sum())}
+    out = {"rmse_N": rmse, "bias_N": float(np.mean(d)), "rms_true_N": rms_true, "samples": int(ok.sum())}
+    if rms_true > rel_floor_N and rms_true > 0.0:
+        out["rel_rmse"] = rmse / rms_true
+    else:
+        out["rel_rmse"] = None
+        out["rel_rmse_na"] = (f"not applicable: rms of the true force {rms_true:.3g} N is below the floor "
+                              f"{rel_floor_N:.3g} N (REL_FLOOR_FRACTION of a static wheel load)")
+    return out
+
+
+# Relative errors are not applicable (null + reason) where the rms of the true force is below
+# this fraction of the mean static wheel load m_total g / 6 (2.3 N for the Table 5.2 rover): the
+# lateral force on a straight line, a wheel that barely drives.
+REL_FLOOR_FRACTION = 0.01
+PHASES = ("all", "straight", "turning", "slip")
+
+
+def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipping: np.ndarray,
+                       plant: Any = None) -> dict[str, Any]:
+    """The ``estimation`` block of summary.json (definitions in the module docstring).
+
+    Truth of row i (:mod:`sil.loop`): ``truth.force_f`` = the mean contact force over the
+    physics steps of the hold interval that row i's torque drives (the same state and torque
+    as the estimate); ``truth.force`` = the force of the first of those steps. Rows left out:
+    the last row (it commands no hold), rows with ``t`` below the plant's truth window (the
+    first physics step and the filling of the per-step truth ring: ``output.truth_filter_s`` on
+    the twin, one hold on the ideal plant) and rows where a wheel is out of contact. Phases:
+    ``all`` (no slip), ``straight`` / ``turning`` (|δp| of the measurement below / at or above
+    the allocator's mode threshold, no slip) and ``slip`` (rows inside a slip event, reported
+    separately and left out of the others).
+    """
+    from rovertrac.distribution import AllocationOptions
+
+    spec = scenario.spec
+    t = np.asarray(cols.get("t", np.zeros(0)), float)
+    n = t.size
+    hold_s = spec.sim.physics_per_control * spec.sim.dt_s
+    window_s = hold_s if spec.plant == "ideal" else max(float(spec.output.truth_filter_s), hold_s)
+    contact_all = np.ones(n, bool)
+    for w in WHEELS:
+        contact_all &= _col(cols, f"truth.contact.{w}", n) > 0.5
+    valid = contact_all & (t >= window_s - 1e-9)
+    if n:
+        valid[-1] = False
+    slip = np.asarray(slipping, bool)[:n] if n else np.zeros(0, bool)
+    thr = AllocationOptions().steer_threshold
+    dp = np.abs(_col(cols, "meas.steer.FL", n))
+    masks = {"all": valid & ~slip, "straight": valid & ~slip & (dp < thr), "turning": valid & ~slip & (dp >= thr),
+             "slip": valid & slip}
+    p = scenario.params
+    floor = REL_FLOOR_FRACTION * (p.inertia.mr + 6.0 * p.inertia.mw) * p.inertia.gu / 6.0
+
+    def stack(fmt):
+        return np.stack([_col(cols, fmt.format(w=w), n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
+
+    nh, lh = stack("ctrl.n_hat.{w}"), stack("ctrl.lambda_hat.long_{w}")
+    ah = np.stack([_col(cols, "ctrl.lambda_hat.lat_front", n), _col(cols, "ctrl.lambda_hat.lat_centre", n)], axis=1)
+
+    def truths(src):
+        nt, lt = stack(f"truth.{src}.{{w}}.normal"), stack(f"truth.{src}.{{w}}.long")
+        at = np.stack([_col(cols, f"truth.{src}.FL.lat", n) + _col(cols, f"truth.{src}.FR.lat", n),
+                       _col(cols, f"truth.{src}.CL.lat", n) + _col(cols, f"truth.{src}.CR.lat", n)], axis=1)
+        return nt, lt, at
+
+    def block(mask, src="force_f", per_wheel=True):
+        nt, lt, at = truths(src)
+        out = {"normal": _est_stats(nh, nt, mask, floor), "longitudinal": _est_stats(lh, lt, mask, floor),
+               "lateral": _est_stats(ah, at, mask, floor), "samples": int(mask.sum())}
+        if per_wheel:
+            out["per_wheel"] = {w: {"normal": _est_stats(nh[:, j], nt[:, j], mask, floor),
+                                    "longitudinal": _est_stats(lh[:, j], lt[:, j], mask, floor)}
+                                for j, w in enumerate(WHEELS)}
+            out["per_axle_lateral"] = {a: _est_stats(ah[:, j], at[:, j], mask, floor)
+                                       for j, a in enumerate(("front", "centre"))}
+        return out
+
+    est: dict[str, Any] = {
+        "truth": (f"truth.force_f: mean contact force over the {spec.sim.physics_per_control} physics steps "
+                  f"({hold_s:g} s) of the hold interval that the row's torque drives; truth.force: the force of the "
+                  "first of those steps (solved at the measured state with the same torque)"),
+        "excluded": (f"the last row (no hold), rows with t < {window_s:g} s (first physics step, truth ring filling), "
+                     "rows with a wheel out of contact; slip rows only in phase 'slip'"),
+        "rel_floor_N": floor,
+        "steer_threshold_rad": thr,
+        "estimator": getattr(spec.controller, "estimator", None),
+    }
+    main = block(masks["all"])
+    est.update({k: main[k] for k in ("normal", "longitudinal", "lateral", "per_wheel", "per_axle_lateral")})
+    est["samples_no_slip"] = main["samples"]
+    est["phases"] = {ph: block(m) for ph, m in masks.items()}
+    est["first_step_truth"] = block(masks["all"], src="force", per_wheel=False)
+    return est
 
 
 def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str, reason: str, wall_s: float,
@@ -209,26 +311,8 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
         "max_accel_before_slip_mps2": _nanmax(before),
         "per_wheel": per_wheel,
     }
-    # ---- estimation (no-slip samples)
-    contact_all = np.ones(n, bool)
-    for w in WHEELS:
-        contact_all &= _col(cols, f"truth.contact.{w}", n) > 0.5
-    mask = contact_all & ~slipping
-    from sil.adapters import force_filter_description
-
-    est: dict[str, Any] = {"filter": force_filter_description(plant),
-                           "samples_no_slip": int(mask.sum())}
-    nh = np.stack([_col(cols, f"ctrl.n_hat.{w}", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
-    nt = np.stack([_col(cols, f"truth.force_f.{w}.normal", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
-    est["normal"] = _est_stats(nh, nt, mask)
-    lh = np.stack([_col(cols, f"ctrl.lambda_hat.long_{w}", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
-    lt = np.stack([_col(cols, f"truth.force_f.{w}.long", n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
-    est["longitudinal"] = _est_stats(lh, lt, mask)
-    ah = np.stack([_col(cols, "ctrl.lambda_hat.lat_front", n), _col(cols, "ctrl.lambda_hat.lat_centre", n)], axis=1)
-    at = np.stack([_col(cols, "truth.force_f.FL.lat", n) + _col(cols, "truth.force_f.FR.lat", n),
-                   _col(cols, "truth.force_f.CL.lat", n) + _col(cols, "truth.force_f.CR.lat", n)], axis=1)
-    est["lateral"] = _est_stats(ah, at, mask)
-    summary["estimation"] = est
+    # ---- estimation (aligned truth, see estimation_metrics)
+    summary["estimation"] = estimation_metrics(scenario, cols, slipping, plant=plant)
     # ---- distribution
     summary["distribution"] = _distribution(scenario, cols, n)
     return summary

@@ -116,15 +116,41 @@ def test_estimation_statistics_over_no_slip_samples():
     cols["ctrl.n_hat.FL"][40:] = 1000.0
     cols["ctrl.lambda_hat.lat_front"] = np.full(n, 80.0)
     cols["ctrl.lambda_hat.lat_centre"] = np.full(n, 60.0)  # true 80: -20 N
+    cols["meas.steer.FL"] = np.zeros(n)
     cols.update(derive(cols, sc))
     s = summarize(sc, cols, status="ok", reason="", wall_s=1.0)
     e = s["estimation"]
-    assert e["samples_no_slip"] == 40
+    # rows 0..39 before the slip, less t < 0.03 s (the truth window: rows 0, 1, 2) = 37
+    assert e["samples_no_slip"] == 37
     assert e["normal"]["bias_N"] == pytest.approx(5.0) and e["normal"]["rmse_N"] == pytest.approx(5.0)
     assert e["normal"]["rel_rmse"] == pytest.approx(0.05)
     assert e["longitudinal"]["rmse_N"] == pytest.approx(0.0)
     assert e["lateral"]["bias_N"] == pytest.approx(-10.0)  # mean of 0 (front) and -20 (centre)
+    assert e["per_axle_lateral"]["centre"]["bias_N"] == pytest.approx(-20.0)
+    assert e["per_wheel"]["FL"]["normal"]["bias_N"] == pytest.approx(5.0)
+    # the slip rows 40..48 (the last row 49 commands no hold) are a phase of their own
+    assert e["phases"]["slip"]["samples"] == 9
+    assert e["phases"]["slip"]["per_wheel"]["FL"]["normal"]["bias_N"] == pytest.approx(900.0)
+    assert e["phases"]["straight"]["samples"] == 37 and e["phases"]["turning"]["samples"] == 0
     assert [ev["wheel"] for ev in s["traction"]["slip_events"]] == ["FL"]
+
+
+def test_relative_error_of_a_near_zero_truth_is_not_applicable():
+    from sil.metrics import summarize
+
+    sc = resolve(BASE)
+    n = 50
+    cols = _cols(n)
+    for w in WHEELS:
+        cols[f"truth.force_f.{w}.lat"] = np.full(n, 0.01)  # straight line: no lateral force
+        cols[f"ctrl.n_hat.{w}"] = np.full(n, 100.0)
+        cols[f"ctrl.lambda_hat.long_{w}"] = np.full(n, 30.0)
+    cols["ctrl.lambda_hat.lat_front"] = np.full(n, 0.5)
+    cols["ctrl.lambda_hat.lat_centre"] = np.full(n, -0.5)
+    cols.update(derive(cols, sc))
+    lat = summarize(sc, cols, status="ok", reason="", wall_s=1.0)["estimation"]["lateral"]
+    assert lat["rel_rmse"] is None and lat["rel_rmse_na"].startswith("not applicable")
+    assert lat["rmse_N"] == pytest.approx(np.sqrt(0.5 * (0.48 ** 2 + 0.52 ** 2)))
 
 
 def test_tracking_after_settle_window():

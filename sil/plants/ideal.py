@@ -48,6 +48,7 @@ Normal forces are not modelled by a planar plant: ``force_wheel[:, 2]`` is NaN.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -309,6 +310,7 @@ class IdealPlant:
         self.t = 0.0
         self._tau8 = np.zeros(8)
         self.steps = 0
+        self._step_forces: deque[np.ndarray] = deque(maxlen=4096)  # (6, 3) forces of each step since the last hold_truth()
 
     @property
     def qhat(self) -> np.ndarray:
@@ -371,7 +373,10 @@ class IdealPlant:
         self._tau8 = tau8
         dt, t, q, e = self.dt, self.t, self._q, self._eta
         f = self._accel
-        k1q, k1e, *_ = f(t, q, e, tau8)
+        k1q, k1e, qdd1, M1, h1, Q1 = f(t, q, e, tau8)
+        A = full.constraint_matrix(self.params, q)
+        lam = np.linalg.solve(A @ A.T, A @ (M1 @ qdd1 + h1 - Q1))  # (3.2) at the step's start state and torque
+        self._step_forces.append(self._wheel_forces(lam, float(k1q[2])))
         k2q, k2e, *_ = f(t + dt / 2, q + dt / 2 * k1q, e + dt / 2 * k1e, tau8)
         k3q, k3e, *_ = f(t + dt / 2, q + dt / 2 * k2q, e + dt / 2 * k2e, tau8)
         k4q, k4e, *_ = f(t + dt, q + dt * k3q, e + dt * k3e, tau8)
@@ -404,19 +409,42 @@ class IdealPlant:
         A = full.constraint_matrix(self.params, self._q)
         return M @ qdd + h - Q - A.T @ self.multipliers()
 
-    def truth(self) -> Truth:
-        """Per-wheel forces from λ̂ (module docstring), slip velocities, pose."""
-        p, q = self.params, self._q
-        lam = self.multipliers()
+    def _wheel_forces(self, lam: np.ndarray, thd: float) -> np.ndarray:
+        """(6, 3) wheel forces [long, lat, normal] from the multipliers λ̂ (9,) (module docstring)."""
         F = np.zeros((6, 3))
         F[:, 2] = np.nan  # normal forces are not modelled by a planar plant
         F[:, 0] = lam[3:9]  # longitudinal: FL FR CL CR RL RR (Â rows 4-9)
         F[0, 1] = lam[1]  # lateral FL
         F[2, 1] = F[3, 1] = 0.5 * lam[2]  # centre lateral multiplier split equally
-        th, thd = q[2], self.qhat_dot[2]
         if self.uncertainty.rear_lateral and thd != 0.0:
             sgn = -1.0 if self.uncertainty.rear_lateral_dissipative else 1.0
-            F[4, 1] = F[5, 1] = 0.5 * sgn * (-p.uncertainty.rear_lateral_N * math.copysign(1.0, thd))
+            F[4, 1] = F[5, 1] = 0.5 * sgn * (-self.params.uncertainty.rear_lateral_N * math.copysign(1.0, thd))
+        return F
+
+    def hold_truth(self, n_steps: int) -> Truth:
+        """Truth aligned with the torque of the physics steps since the last call (one control hold).
+
+        ``force_wheel`` is the force of the first of them, from λ̂ at the state that step started
+        from (the state the controller measured) with the held torque; ``force_wheel_filtered``
+        the mean over them (``extra["hold_steps"]``, ``hold_complete`` when it equals ``n_steps``).
+        The rest is :meth:`truth` at the current state.
+        """
+        base = self.truth()
+        seg = list(self._step_forces)[-int(n_steps):] if n_steps > 0 else []
+        self._step_forces.clear()
+        if not seg:
+            return base
+        inst, mean = seg[0], np.mean(seg, axis=0)
+        extra = dict(base.extra, hold_steps=len(seg), hold_complete=len(seg) == int(n_steps))
+        return Truth(t=self.t - len(seg) * self.dt, force_wheel=inst, force_wheel_filtered=mean, slip_vel=base.slip_vel,
+                     in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
+
+    def truth(self) -> Truth:
+        """Per-wheel forces from λ̂ (module docstring) at the current state and held torque, slip velocities, pose."""
+        p, q = self.params, self._q
+        lam = self.multipliers()
+        th, thd = q[2], self.qhat_dot[2]
+        F = self._wheel_forces(lam, float(thd))
         slip = self._slip_velocities()
         pose = np.array([q[0], q[1], p.geometry.Rw, th])
         return Truth(t=self.t, force_wheel=F, force_wheel_filtered=F.copy(), slip_vel=slip,

@@ -50,7 +50,9 @@ class Twin:
     joint and base states at the new ``t``; the IMU channels are MuJoCo's gyro and
     accelerometer of the step just taken (computed at its start and during it: one step of
     latency). :meth:`truth` returns the contact forces and slips of the step just taken,
-    stamped with its start time ``t - dt``.
+    stamped with its start time ``t - dt``. :meth:`hold_truth` gives the truth of the last few
+    steps (a control hold): the first step's force and the mean over them (what the SIL loop
+    compares the estimates with, docs/outputs.md).
     """
 
     def __init__(self, params: RoverParams | None = None, settings: TwinSettings | None = None,
@@ -274,6 +276,35 @@ class Twin:
         self._truth_cache = Truth(t=self._truth_t, force_wheel=force, force_wheel_filtered=filt, slip_vel=slip,
                                   in_contact=inc, base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
         return self._truth_cache
+
+    def hold_truth(self, n_steps: int) -> Truth:
+        """Truth aligned with the torque of the last ``n_steps`` physics steps (one control hold).
+
+        ``force_wheel`` is the contact force of the *first* of those steps: MuJoCo solves it at
+        the state the step starts from (the state the controller measured before the hold)
+        with the held torque. ``force_wheel_filtered`` is the mean of the per-step contact
+        forces over the ``n_steps`` steps (the whole hold interval the torque drives). Both
+        come from the per-step truth ring (``truth_filter_s``): with a window shorter than
+        the hold the mean covers the window only (``extra["hold_steps"]`` says how many
+        steps it holds), and without per-step truth both are the last step's force. Slips,
+        contact and pose are those of the last step. ``extra["hold_complete"]`` is True when
+        the ring held all ``n_steps`` steps.
+        """
+        base = self.truth()
+        if not self._filter_n:
+            extra = dict(base.extra, hold_steps=1, hold_complete=n_steps <= 1)
+            return Truth(t=self._truth_t, force_wheel=base.force_wheel, force_wheel_filtered=base.force_wheel,
+                         slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
+        nxt, fill = int(self._ring_state[0]), int(self._ring_state[1])
+        m = max(1, min(int(n_steps), fill, self._filter_n))
+        idx = (nxt - m + np.arange(m)) % self._filter_n  # the last m per-step records, oldest first
+        seg = self._ring[idx]
+        inst, mean = seg[0].copy(), seg.mean(axis=0)
+        for a in (inst, mean):
+            a.setflags(write=False)
+        extra = dict(base.extra, hold_steps=m, hold_complete=m == int(n_steps))
+        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=inst, force_wheel_filtered=mean,
+                     slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
 
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
