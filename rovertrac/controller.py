@@ -119,6 +119,10 @@ class ControllerConfig:
     wheel_torque_limit : [N m] peak torque of each wheel motor, or None (no limit): the wheel
         torques are clipped to ± this and the law's integrals are held in a step that clips
         (module docstring).
+    estimator : force estimates of the traction stage (7 inputs): "attitude" (default; the
+        measured ``roll_pitch`` puts gravity along the body axes into (5.14) and (5.15), the
+        slope terms (S1)-(S4) of :mod:`rovertrac.estimation`, beyond the thesis) or
+        "thesis-flat" (the thesis' level ground). Equal on level ground with zcm = 0.
     """
 
     tracking: str = "ors"
@@ -131,8 +135,11 @@ class ControllerConfig:
     start_on_manifold: bool | None = None
     traction_options: tuple = ()  # extra (name, value) pairs for TractionConfig.from_params (e.g. tau_max)
     wheel_torque_limit: float | None = None
+    estimator: str = "attitude"
 
     def __post_init__(self) -> None:
+        if self.estimator not in ("attitude", "thesis-flat"):
+            raise ValueError(f"estimator: must be 'attitude' or 'thesis-flat', got {self.estimator!r}")
         if self.wheel_torque_limit is not None and not (math.isfinite(self.wheel_torque_limit) and self.wheel_torque_limit > 0):
             raise ValueError(f"wheel_torque_limit: must be > 0 N m or None, got {self.wheel_torque_limit!r}")
         if isinstance(self.traction_options, dict):
@@ -191,8 +198,10 @@ class Controller:
                              "which is not available")
         tcfg = None
         if mod is not None:
+            topts = dict(cfg.traction_options)
+            topts.setdefault("estimator_form", cfg.estimator)
             tcfg = mod.TractionConfig.from_params(self.params, allocator=cfg.distribution, observer=cfg.observer,
-                                                  **dict(cfg.traction_options))
+                                                  **topts)
         object.__setattr__(self, "_traction", mod)
         object.__setattr__(self, "_tcfg", tcfg)
         # The traction hook evaluates the same state scalars (Mr, Cr η, F, w at θ = yaw, δp, η) as

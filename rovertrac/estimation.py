@@ -4,7 +4,31 @@
   disturbance force ``J_dᵀ ϖ`` (6.11);
 * normal forces ``n = k + Φ λ + Π τ`` (5.15), derived from (5.64)-(5.69) (the printed (5.70)
   has typos, READING-NOTES item 3; see :func:`normal_force_terms`);
-* ``Ln`` (5.73), the required wrench ``h`` (5.23)/(6.12) and ``K`` (5.24), ``Υl``, ``Υt`` (5.76).
+* ``Ln`` (5.73), the required wrench ``h`` (5.23)/(6.12) and ``K`` (5.24), ``Υl``, ``Υt`` (5.76);
+* beyond the thesis, the slope terms (:func:`gravity_in_body`, :func:`gravity_generalized_force`,
+  ``TractionEstimator.force_parts(..., g_body=...)``): the measured attitude puts the gravity
+  components along the body axes into (5.14) and the quasi-static balance (5.15).
+
+Slope-aware form (estimator ``"attitude"``; the thesis' flat ground is ``"thesis-flat"``).
+The planar model of Q2 lives in the ground plane; gravity seen in body axes is
+``g_b = gu (sin β, −sin φ cos β, −cos φ cos β)`` for roll φ, pitch β (ZYX, REP-103; β > 0 nose
+down). Its in-plane part, rotated by the yaw θ into the plane's axes, ``g_w = R(θ) (g_bx, g_by)``,
+is a conservative force on every body: with the potential ``V = −Σ m_i g_w · r_i`` the
+generalized force on q̂ (3.32) is::
+
+    Q_g = [mt g_wx, mt g_wy, m13 g_wx + m23 g_wy, 0, ..., 0]            (S1)
+
+(mt, m13, m23 the entries of M̂ (Appendix A): ∂(Σ m_i r_i)/∂θ = (m13, m23); the wheel centres
+do not move with ψ or δ). Q_g enters (5.13) as the extra generalized force of (6.11):
+``λ = V + D τ + G Jᵀ Q_g`` (S2). The normal part ``g_n = gu cos φ cos β`` replaces gu in every
+weight of (5.64)-(5.69), whose right-hand sides are linear in the weights, so
+``k_slope = (g_n / gu) k`` (S3); the load transfer of the slope then comes through the torques
+π τ and the lateral forces Rw φ λ of (5.65)-(5.66), which now carry the gravity components.
+A chassis centre of mass ``zcm`` above the axle plane (``params.geometry.zcm``; 0 in the
+thesis) adds the moments of its d'Alembert force ``mr (g_b − a) = −(mr/mt) F_b`` (F_b the
+body-axis ground force of the planar rows): ``m1 += zcm (mr/mt) F_bx``, ``m2 += zcm (mr/mt) F_by``
+(S4). tests/test_estimation_slope.py checks (S1)-(S4) by the potential energy's finite
+difference, the 10x10 matrix reference and whole-body static balance at 0-20 deg.
 
 Orders (thesis, inside rovertrac only):
 
@@ -49,6 +73,8 @@ __all__ = [
     "lambda_to_wheels",
     "normal_to_wheels",
     "tractive_ratios",
+    "gravity_in_body",
+    "gravity_generalized_force",
     "ScalarKinematics",
     "ForceParts",
     "TractionEstimator",
@@ -321,6 +347,27 @@ def tractive_ratios(lam: np.ndarray, n: np.ndarray, f_diag: np.ndarray, n_floor:
     return np.asarray(lam, float) / (np.asarray(f_diag, float) * npr)
 
 
+def gravity_in_body(gu: float, roll: float, pitch: float) -> tuple[float, float, float]:
+    """Gravity (3,) [m/s²] in body axes for the attitude roll φ, pitch β [rad] (ZYX, REP-103):
+    gu (sin β, −sin φ cos β, −cos φ cos β) (the module docstring's g_b)."""
+    cb = math.cos(pitch)
+    return gu * math.sin(pitch), -gu * math.sin(roll) * cb, -gu * math.cos(roll) * cb
+
+
+def gravity_generalized_force(p: RoverParams, theta: float, g_body) -> np.ndarray:
+    """Q_g (11,) on q̂ (3.32) of the in-plane gravity g_body[:2] [m/s²] at yaw θ (S1)."""
+    from rovertrac.model.full import _mass_terms
+
+    mt, rx, ry, _ = _mass_terms(p)
+    st, ct = math.sin(theta), math.cos(theta)
+    gx, gy = float(g_body[0]), float(g_body[1])
+    gwx, gwy = ct * gx - st * gy, st * gx + ct * gy
+    m13, m23 = -rx * st - ry * ct, rx * ct - ry * st  # Appendix A
+    Q = np.zeros(11)
+    Q[:3] = (mt * gwx, mt * gwy, m13 * gwx + m23 * gwy)  # (S1)
+    return Q
+
+
 # ---- fast path ------------------------------------------------------------------------------
 
 
@@ -524,11 +571,22 @@ class TractionEstimator:
         Br = np.array([[s.n41, s.w1, s.w2, s.w1, s.w2, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
         return Mr, np.array([s.Cr0, s.Cr1]), Br
 
-    def mu(self, s: ScalarKinematics, tau, varpi: float = 0.0) -> tuple[float, float]:
-        """μ = η̇ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ) (5.20), (6.12); τ (7,) array or list."""
+    def gravity_terms(self, s: ScalarKinematics, g_body) -> tuple[float, float, float, float]:
+        """(Q_x, Q_y, Q_θ) of (S1) [N, N, N m] and g_n/gu (S3) for g_body (3,) [m/s²] at the state's θ."""
+        mt, gu = self._c[7], self.p.inertia.gu
+        gx, gy, gz = g_body
+        gwx, gwy = s.ct * gx - s.st * gy, s.st * gx + s.ct * gy
+        return mt * gwx, mt * gwy, s.m13 * gwx + s.m23 * gwy, -gz / gu  # (S1), (S3)
+
+    def mu(self, s: ScalarKinematics, tau, varpi: float = 0.0, g_body=None) -> tuple[float, float]:
+        """μ = η̇ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ + Nᵀ Q_g) (5.20), (6.12), (S1); τ (7,) array or list;
+        g_body (3,) [m/s²] gravity in body axes (None: the thesis' flat ground)."""
         L0, r = self._c[1], self._c[6]
         t = tau.tolist() if isinstance(tau, np.ndarray) else tau
         b0 = s.n41 * t[0] + s.w1 * (t[1] + t[3]) + s.w2 * (t[2] + t[4]) + t[5] - s.Cr0 - varpi * L0 * r * s.sp
+        if g_body is not None:  # Nᵀ Q_g: N̂'s ψ̇p column is (a cθ, a sθ, θ̇/ψ̇p) on (xb, yb, θ); δ̇p moves no mass
+            qx, qy, qt, _ = self.gravity_terms(s, g_body)
+            b0 += s.a * (s.ct * qx + s.st * qy) + s.thp * qt
         b1 = t[6] - s.Cr1
         det = s.Mr00 * s.Mr11 - s.Mr01 * s.Mr01
         return (s.Mr11 * b0 - s.Mr01 * b1) / det, (-s.Mr01 * b0 + s.Mr00 * b1) / det
@@ -541,26 +599,34 @@ class TractionEstimator:
         z0, z1 = s.Mr11 * g0 / det, -s.Mr01 * g0 / det
         return s.F00 * z0 + s.F01 * z1, s.F10 * z0 + s.F11 * z1
 
-    def forces(self, s: ScalarKinematics, tau: np.ndarray, varpi: float = 0.0):
+    def forces(self, s: ScalarKinematics, tau: np.ndarray, varpi: float = 0.0, g_body=None):
         """(lam0 (8,), h (3,), K (3, 8), n0 (6,), W (7, 5), Dl (8, 5), Dn (6, 5)) at τ∥ = ``tau``."""
-        z0, h, K, D = self.stacked_forces(s, tau, varpi)
+        z0, h, K, D = self.stacked_forces(s, tau, varpi, g_body)
         return z0[7:15], h, K, z0[15:21], D[:7], D[7:15], D[15:21]
 
-    def stacked_forces(self, s: ScalarKinematics, tau, varpi: float = 0.0):
+    def stacked_forces(self, s: ScalarKinematics, tau, varpi: float = 0.0, g_body=None):
         """:meth:`forces` stacked for the hot path: (z0 (21,), h (3,), K (3, 8), D (21, 5)) with
         z0 = [τ∥ (7); λ0 (8); n0 (6)] and D = [W (7, 5); Dl (8, 5); Dn (6, 5)], so that one
         product D τa gives W τa, ∂λ τa and ∂n τa. ``tau`` (7,) array or list [N m]."""
-        return self.assemble(self.force_parts(s, tau, varpi))
+        return self.assemble(self.force_parts(s, tau, varpi, g_body))
 
-    def force_parts(self, s: ScalarKinematics, tau, varpi: float = 0.0) -> "ForceParts":
+    def force_parts(self, s: ScalarKinematics, tau, varpi: float = 0.0, g_body=None) -> "ForceParts":
         """The scalars of (5.14), (5.15), (5.23), (5.24) and of ker Br2 at τ∥ = ``tau`` as plain
         floats (:class:`ForceParts`), without building matrices; :meth:`assemble` turns them
         into the arrays of :meth:`stacked_forces`. ``tau`` (7,) array, tuple or list [N m] (a
-        list is used as given, not copied: the hot path hands in a fresh list of floats)."""
+        list is used as given, not copied: the hot path hands in a fresh list of floats).
+        ``g_body`` (3,) [m/s²]: gravity in body axes from the measured attitude (the slope terms
+        (S1)-(S4) of the module docstring); None = the thesis' flat ground."""
         L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
         st, ct, sp, cp, ss, cs = s.st, s.ct, s.sp, s.cp, s.ss, s.cs
         t = tau if type(tau) is list else (tau.tolist() if isinstance(tau, np.ndarray) else [float(x) for x in tau])
-        mu0, mu1 = self.mu(s, t, varpi)
+        mu0, mu1 = self.mu(s, t, varpi, g_body)
+        if g_body is not None:  # (S1)-(S4)
+            gqx, gqy, gqt, kscale = self.gravity_terms(s, g_body)
+            zr = self.p.geometry.zcm * self.p.inertia.mr / mt
+        else:
+            gqx = gqy = gqt = 0.0
+            kscale, zr = 1.0, 0.0
         # q̂̈ = Ṅ̂ η + N̂ μ (5.18)
         xdd = s.nu_x + s.a * ct * mu0
         ydd = s.nu_y + s.a * st * mu0
@@ -573,9 +639,9 @@ class TractionEstimator:
         p2 = Jwy * (s.nu_2 + s.w2 * mu0)
         lCL, lCR, lRL, lRR = (t[1] - p1) * iR, (t[2] - p2) * iR, (t[3] - p1) * iR, (t[4] - p2) * iR
         fdx, fdy, fdm = -varpi * st, varpi * ct, -varpi * L0  # Ĵdᵀ ϖ (4.45)
-        Fx = mt * xdd + s.m13 * thdd + s.cq_x - fdx  # planar rows (Assumption 5.4), (6.11)/(6.12)
-        Fy = mt * ydd + s.m23 * thdd + s.cq_y - fdy
-        Mo = s.m13 * xdd + s.m23 * ydd + m33 * thdd + Jwz * (s.nu_ds + s.dfa * mu1 + mu1) - fdm
+        Fx = mt * xdd + s.m13 * thdd + s.cq_x - fdx - gqx  # planar rows (Assumption 5.4), (6.11)/(6.12), (S2)
+        Fy = mt * ydd + s.m23 * thdd + s.cq_y - fdy - gqy
+        Mo = s.m13 * xdd + s.m23 * ydd + m33 * thdd + Jwz * (s.nu_ds + s.dfa * mu1 + mu1) - fdm - gqt
         Fbx, Fby = ct * Fx + st * Fy, -st * Fx + ct * Fy
         aFL, aFR = L * sp - c * cp, L * ss + c * cs  # θ column of Â rows 4-5 (3.33)
         den = L * cp + c * sp
@@ -590,6 +656,10 @@ class TractionEstimator:
         m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi  # (5.66), §6.3
         lam0 = [lF, lC, lFL, lFR, lCL, lCR, lRL, lRR]  # (5.14), (6.11)
         k_, a_, b_ = self._kl, self._P1, self._P2  # (5.15) n0 = k − Ψ⁻¹[:, 1] m1 − Ψ⁻¹[:, 2] m2
+        if g_body is not None:
+            m1 += zr * Fbx  # (S4)
+            m2 += zr * Fby
+            k_ = [kscale * x for x in k_]  # (S3)
         n0 = [k_[0] - (a_[0] * m1 + b_[0] * m2), k_[1] - (a_[1] * m1 + b_[1] * m2), k_[2] - (a_[2] * m1 + b_[2] * m2),
               k_[3] - (a_[3] * m1 + b_[3] * m2), k_[4] - (a_[4] * m1 + b_[4] * m2), k_[5] - (a_[5] * m1 + b_[5] * m2)]
         # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order

@@ -32,10 +32,16 @@ class Measurement:
     steer_rate: np.ndarray  # (2,) [rad/s]
     gyro: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) [rad/s] body frame
     accel: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (3,) [m/s^2] body frame, specific force
+    # (2,) [rad] roll φ, pitch β of the body against the local vertical (ZYX, REP-103; β > 0 nose
+    # down), as an attitude reference (AHRS) gives them from the accelerometer's gravity
+    # direction and the gyro; zeros on level ground. Gravity in body axes is
+    # gu (sin β, −sin φ cos β, −cos φ cos β) (rovertrac.estimation.gravity_in_body).
+    roll_pitch: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     def __post_init__(self) -> None:
         for name, shape in (("base_xy", (2,)), ("base_vel_xy", (2,)), ("wheel_angle", (6,)), ("wheel_rate", (6,)),
-                            ("steer_angle", (2,)), ("steer_rate", (2,)), ("gyro", (3,)), ("accel", (3,))):
+                            ("steer_angle", (2,)), ("steer_rate", (2,)), ("gyro", (3,)), ("accel", (3,)),
+                            ("roll_pitch", (2,))):
             object.__setattr__(self, name, _ro(getattr(self, name), shape))
         object.__setattr__(self, "t", float(self.t))
         object.__setattr__(self, "yaw", float(self.yaw))

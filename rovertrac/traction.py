@@ -21,6 +21,8 @@ are read-only views into one buffer made fresh for each step (as the controller'
   ``lambda_wheels`` (6, 2) [long, lat] per wheel (lateral split per Assumption 5.8);
 * ``n_hat`` (6,) [N] normal forces in wheel order FL..RR; ``n_hat_thesis`` (6,) in (5.72) order;
 * ``h`` (3,) [N, N, N m] required wrench at the CoM, body frame (5.23)/(6.12);
+* ``g_body`` (3,) [m/s²] gravity in body axes the estimates used ((S1)-(S4) of
+  :mod:`rovertrac.estimation`; (0, 0, −gu) with ``estimator_form="thesis-flat"``);
 * ``d_hat`` (2,) [m/s²] observed output disturbance (6.5) (zeros without observer);
   ``varpi_hat`` [N] rear lateral force (6.10); ``pd_guard`` bool (Remark 6.2 active);
 * ``ratios`` (8,) λ_i / (μ_i n'_i) signed, n' = Ln n with the physical lateral rows (an axle's
@@ -41,14 +43,16 @@ import numpy as np
 
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
 from rovertrac.distribution_fast import allocate_optimal_fast
-from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, upsilon_t
+from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL
 
-__all__ = ["TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
+ESTIMATOR_FORMS = ("attitude", "thesis-flat")
+
+__all__ = ["ESTIMATOR_FORMS", "TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
            "ratios_to_wheels"]
 
 
@@ -71,6 +75,10 @@ class TractionConfig:
     upsilon : υ of (5.46), from ``params.control.upsilon``; f_diag : (8,) friction f (5.78).
     estimator : the fast estimator (:class:`~rovertrac.estimation.TractionEstimator`) of the
         parameter set; f_array : (8,) read-only copy of f_diag; ups_t : (2,) Υt (5.76).
+    estimator_form : "attitude" (default): the slope-aware estimates of
+        :mod:`rovertrac.estimation` ((S1)-(S4): gravity in body axes from the measured
+        ``Measurement.roll_pitch`` in (5.14) and (5.15)); "thesis-flat": the thesis' level ground
+        (the same numbers when roll = pitch = 0 and zcm = 0).
     structured : True (default): ``pinv`` and ``optimal`` run on the estimator's scalar force
         terms (:mod:`rovertrac.distribution_fast`; the optimum equals the matrix reference to
         rounding, tests/test_distribution_fast.py) and fall back to the matrix problem where
@@ -90,6 +98,7 @@ class TractionConfig:
     f_array: np.ndarray = field(default_factory=lambda: np.array([1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6]))
     ups_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
     structured: bool = True
+    estimator_form: str = "attitude"
     _ups: tuple = field(init=False, repr=False, compare=False, default=(0.0, 0.0))  # ups_t as floats
 
     def __post_init__(self) -> None:
@@ -100,6 +109,8 @@ class TractionConfig:
             raise ValueError(f"traction.Ko: must be > 0, got {self.Ko!r}")
         if self.observer_form not in ("lagged-input", "thesis"):
             raise ValueError(f"traction.observer_form: 'lagged-input' or 'thesis', got {self.observer_form!r}")
+        if self.estimator_form not in ESTIMATOR_FORMS:
+            raise ValueError(f"controller.estimator: must be one of {', '.join(ESTIMATOR_FORMS)}, got {self.estimator_form!r}")
         if not (self.pd_sv_tol >= 0):
             raise ValueError(f"traction.pd_sv_tol: must be >= 0, got {self.pd_sv_tol!r}")
 
@@ -108,8 +119,9 @@ class TractionConfig:
                     **options) -> "TractionConfig":
         """Build from a parameter set; ``options`` are fields of AllocationOptions
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or the
-        ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` fields of this class."""
-        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured") if k in options}
+        ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` / ``estimator_form`` fields of this class."""
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form")
+               if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
@@ -119,7 +131,8 @@ class TractionConfig:
                    pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), observer_form=str(top.get("observer_form", "lagged-input")),
                    upsilon=float(params.control.upsilon),
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
-                   ups_t=upsilon_t(params), structured=bool(top.get("structured", True)))
+                   ups_t=upsilon_t(params), structured=bool(top.get("structured", True)),
+                   estimator_form=str(top.get("estimator_form", "attitude")))
 
 
 class TractionState(NamedTuple):
@@ -163,10 +176,10 @@ def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
     return out
 
 
-def _stacked_problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par, varpi: float):
+def _stacked_problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par, varpi: float, g_body=None):
     """(P, z0, D): the allocation problem whose arrays are views of z0 = [τ∥; λ0; n0] (21,) and
     D = [W; Dl; Dn] (21, 5) (:meth:`~rovertrac.estimation.TractionEstimator.stacked_forces`)."""
-    return _assembled_problem(cfg, s, est.stacked_forces(s, tau_par, varpi))  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+    return _assembled_problem(cfg, s, est.stacked_forces(s, tau_par, varpi, g_body))  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
 
 
 def _assembled_problem(cfg: TractionConfig, s, assembled):
@@ -224,13 +237,17 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])
     s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1) if kin is None else kin
 
+    g_body = None
+    if cfg.estimator_form == "attitude":  # (S1)-(S4): gravity in body axes from the measured attitude
+        roll, pitch = meas.roll_pitch.tolist()
+        g_body = gravity_in_body(params.inertia.gu, roll, pitch)
     varpi = 0.0
     guard = False
     new_obs = tstate.obs
     dh0 = dh1 = 0.0
     if cfg.observer:
         if e_dot is None or v is None:
-            mu0, mu1 = est.mu(s, tp)  # (5.20)
+            mu0, mu1 = est.mu(s, tp, 0.0, g_body)  # (5.20), (S1)
             sig = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
             inp = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
         else:
@@ -244,7 +261,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         varpi, guard = disturbance_magnitude(est.pd(s), (dh0, dh1), cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
     fast = None
     if cfg.structured and cfg.allocator in ("pinv", "optimal"):
-        fp = est.force_parts(s, tp, varpi)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2
+        fp = est.force_parts(s, tp, varpi, g_body)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2, (S1)-(S4)
         if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
             fast = ([0.0] * 5, [0.0] * 7, [*fp.tau, *fp.lam0, *fp.n0], fp.h, _PINV_DECISION)
         else:
@@ -256,7 +273,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         if fast is None:  # the structural check failed: the matrix problem from the same parts
             P, z0, D = _assembled_problem(cfg, s, est.assemble(fp))
     else:
-        P, z0, D = _stacked_problem(cfg, est, s, tp, varpi)
+        P, z0, D = _stacked_problem(cfg, est, s, tp, varpi, g_body)
     if fast is not None:
         ta, tn, z, hh, dec = fast
     else:
@@ -310,6 +327,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         "h": buf[k + 38:k + 41], "d_hat": buf[k + 41:k + 43], "varpi_hat": float(varpi), "pd_guard": bool(guard),
         "ratios": buf[k + 43:k + 51], "ratios_wheels": buf[k + 51:k + 63].reshape(6, 2),
         "peak_ratio": peak,
+        "g_body": np.array(g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu)),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),
     }

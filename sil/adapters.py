@@ -94,9 +94,12 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
         trajectory = build_trajectory(spec, scenario.params)
     c = spec.controller
     options = () if c.torque_limit_Nm is None else (("tau_max", c.torque_limit_Nm),)
+    if c.inputs == 7:
+        options = options + (("optimal_ln", c.optimal_ln),)
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
                                   n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
-                                  wheel_torque_limit=c.torque_limit_Nm, traction_options=options)
+                                  wheel_torque_limit=c.torque_limit_Nm, traction_options=options,
+                                  estimator=c.estimator)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
     return ctrl
 

@@ -68,7 +68,8 @@ class SensorChannel:
     _FIELDS = (("base_xy", "base_xy_m", 2), ("yaw", "yaw_rad", 1), ("base_vel_xy", "base_vel_mps", 2),
                ("yaw_rate", "yaw_rate_radps", 1), ("wheel_angle", "wheel_angle_rad", 6),
                ("wheel_rate", "wheel_rate_radps", 6), ("steer_angle", "steer_angle_rad", 2),
-               ("steer_rate", "steer_rate_radps", 2), ("gyro", "gyro_radps", 3), ("accel", "accel_mps2", 3))
+               ("steer_rate", "steer_rate_radps", 2), ("gyro", "gyro_radps", 3), ("accel", "accel_mps2", 3),
+               ("roll_pitch", "roll_pitch_rad", 2))
 
     def __init__(self, scenario: Scenario) -> None:
         s = scenario.spec

@@ -19,8 +19,9 @@ Definitions (also in docs/outputs.md):
   base velocity projected on the heading, differentiated, moving average over 0.1 s) reached
   before the first slip event starts (over the whole run when there is none).
 * Estimation errors (:func:`estimation_metrics`): each row's estimate against the truth of
-  the same state and torque, ``truth.force_f`` = the mean contact force over the physics
-  steps of the hold interval that the row's torque drives (:mod:`sil.loop`). Rows out: the
+  the same state and torque, ``truth.force`` = the contact force of the first physics step
+  of the hold interval that the row's torque drives (:mod:`sil.loop`); the mean over that
+  hold interval (``truth.force_f``) in ``hold_mean_truth``. Rows out: the
   last (no hold), ``t`` below the truth window, any wheel out of contact. n̂ against the true
   normal force, λ̂ longitudinal against the true longitudinal force, λ̂ lateral per axle
   against the sum of the two wheels' true lateral forces; per wheel and pooled, for the
@@ -154,9 +155,11 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
                        plant: Any = None) -> dict[str, Any]:
     """The ``estimation`` block of summary.json (definitions in the module docstring).
 
-    Truth of row i (:mod:`sil.loop`): ``truth.force_f`` = the mean contact force over the
-    physics steps of the hold interval that row i's torque drives (the same state and torque
-    as the estimate); ``truth.force`` = the force of the first of those steps. Rows left out:
+    Truth of row i (:mod:`sil.loop`): ``truth.force`` = the contact force of the first physics
+    step of the hold interval that row i's torque drives, solved at the state the controller
+    measured with that torque (the same state and torque as the estimate: the main figures);
+    ``truth.force_f`` = the mean over the physics steps of that hold interval (the block
+    ``hold_mean_truth``: what the torque does over its whole interval). Rows left out:
     the last row (it commands no hold), rows with ``t`` below the plant's truth window (the
     first physics step and the filling of the per-step truth ring: ``output.truth_filter_s`` on
     the twin, one hold on the ideal plant) and rows where a wheel is out of contact. Phases:
@@ -197,7 +200,7 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
                        _col(cols, f"truth.{src}.CL.lat", n) + _col(cols, f"truth.{src}.CR.lat", n)], axis=1)
         return nt, lt, at
 
-    def block(mask, src="force_f", per_wheel=True):
+    def block(mask, src="force", per_wheel=True):
         nt, lt, at = truths(src)
         out = {"normal": _est_stats(nh, nt, mask, floor), "longitudinal": _est_stats(lh, lt, mask, floor),
                "lateral": _est_stats(ah, at, mask, floor), "samples": int(mask.sum())}
@@ -210,9 +213,10 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
         return out
 
     est: dict[str, Any] = {
-        "truth": (f"truth.force_f: mean contact force over the {spec.sim.physics_per_control} physics steps "
-                  f"({hold_s:g} s) of the hold interval that the row's torque drives; truth.force: the force of the "
-                  "first of those steps (solved at the measured state with the same torque)"),
+        "truth": ("truth.force: the contact force of the first physics step of the hold interval that the row's "
+                  "torque drives, solved at the state the controller measured with that torque (the same state and "
+                  f"torque as the estimate); hold_mean_truth: against truth.force_f, the mean over the "
+                  f"{spec.sim.physics_per_control} physics steps ({hold_s:g} s) of that hold interval"),
         "excluded": (f"the last row (no hold), rows with t < {window_s:g} s (first physics step, truth ring filling), "
                      "rows with a wheel out of contact; slip rows only in phase 'slip'"),
         "rel_floor_N": floor,
@@ -223,7 +227,7 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
     est.update({k: main[k] for k in ("normal", "longitudinal", "lateral", "per_wheel", "per_axle_lateral")})
     est["samples_no_slip"] = main["samples"]
     est["phases"] = {ph: block(m) for ph, m in masks.items()}
-    est["first_step_truth"] = block(masks["all"], src="force", per_wheel=False)
+    est["hold_mean_truth"] = block(masks["all"], src="force_f", per_wheel=False)
     return est
 
 

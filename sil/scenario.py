@@ -248,6 +248,10 @@ class ControllerSpec(_Model):
     gains: dict[str, Union[float, list[float]]] = {}  # overrides of the rover set's `control` group
     torque_limit_Nm: float | None = Field(None, gt=0.0)  # [N m] per wheel (allocator `bounded`)
     inputs: Literal[7, 8] = 7  # 8: both steering torques act (Ch. 4, (3.35)); 7: Remark 5.8
+    # force estimates: "attitude" = slope-aware (measured roll/pitch in (5.14), (5.15)), "thesis-flat" = level ground
+    estimator: Literal["attitude", "thesis-flat"] = "attitude"
+    # lateral rows of Ln (5.73) in the thesis optimum's cost: "printed" (as published) or "physical"
+    optimal_ln: Literal["printed", "physical"] = "printed"
 
 
 class RearLateralSpec(_Model):
@@ -277,6 +281,7 @@ class NoiseSpec(_Model):
     steer_rate_radps: float = Field(0.0, ge=0.0)
     gyro_radps: float = Field(0.0, ge=0.0)
     accel_mps2: float = Field(0.0, ge=0.0)
+    roll_pitch_rad: float = Field(0.0, ge=0.0)  # attitude reference (Measurement.roll_pitch)
 
 
 class SensingSpec(_Model):

@@ -178,8 +178,8 @@ def test_hook_falls_back_to_the_matrices_when_the_structure_fails(monkeypatch):
 
     orig = TractionEstimator.force_parts
 
-    def skewed(self, s, tau, varpi=0.0):
-        fp = orig(self, s, tau, varpi)
+    def skewed(self, s, tau, varpi=0.0, g_body=None):
+        fp = orig(self, s, tau, varpi, g_body)
         return fp._replace(r2=(0.05, -0.02, 0.0, 0.01, 0.0, 0.03))
 
     monkeypatch.setattr(TractionEstimator, "force_parts", skewed)

@@ -183,4 +183,5 @@ def test_wheel_maps():
     np.testing.assert_array_equal(lw[:, 1], [0, 0, 0.5, 0.5, 0, 0])
     n = np.array([1.0, 2, 3, 4, 5, 6])  # N1 N2 N3 N4 Np Ns = CL CR RL RR FL FR
     np.testing.assert_array_equal(es.normal_to_wheels(n), [5, 6, 1, 2, 3, 4])
-    np.testing.assert_array_equal(es.LN_MATRIX @ n, [5.5, 1.5, 5, 6, 1, 2, 3, 4])
+    np.testing.assert_array_equal(es.LN_THESIS @ n, [5.5, 1.5, 5, 6, 1, 2, 3, 4])  # (5.73) printed: axle means
+    np.testing.assert_array_equal(es.LN_MATRIX @ n, [11, 3, 5, 6, 1, 2, 3, 4])  # physical: N_L + N_R

@@ -77,6 +77,8 @@ def _cols(n=5, **over):
         cols[f"truth.force_f.{w}.long"] = np.full(n, 30.0)
         cols[f"truth.force_f.{w}.lat"] = np.full(n, 40.0)
         cols[f"truth.force_f.{w}.normal"] = np.full(n, 100.0)
+        for a, v in (("long", 30.0), ("lat", 40.0), ("normal", 100.0)):  # first step of the hold: the same
+            cols[f"truth.force.{w}.{a}"] = np.full(n, v)
         cols[f"truth.contact.{w}"] = np.ones(n)
     cols.update(over)
     return cols
@@ -142,7 +144,7 @@ def test_relative_error_of_a_near_zero_truth_is_not_applicable():
     n = 50
     cols = _cols(n)
     for w in WHEELS:
-        cols[f"truth.force_f.{w}.lat"] = np.full(n, 0.01)  # straight line: no lateral force
+        cols[f"truth.force.{w}.lat"] = np.full(n, 0.01)  # straight line: no lateral force
         cols[f"ctrl.n_hat.{w}"] = np.full(n, 100.0)
         cols[f"ctrl.lambda_hat.long_{w}"] = np.full(n, 30.0)
     cols["ctrl.lambda_hat.lat_front"] = np.full(n, 0.5)

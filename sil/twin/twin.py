@@ -129,6 +129,8 @@ class Twin:
         self._delay_n = self.settings.delay_steps
         self._steer_fl_q = int(self._steer_q[0])
         self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
+        g = np.array(self._m.opt.gravity, dtype=float)
+        self._g_unit = tuple((g / np.linalg.norm(g)).tolist()) if np.linalg.norm(g) > 0 else (0.0, 0.0, -1.0)
         if self.settings.rear_lateral_force_N:
             self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
         self.reset()
@@ -237,10 +239,19 @@ class Twin:
         wx, wy, wz = qvel[3:6].tolist()  # body-frame angular velocity of the free joint
         # world z component: third row of R(quat) times ω_body
         yaw_rate = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
+        # attitude against the local vertical (an AHRS): the gravity direction in body axes,
+        # ĝ_b = Rᵀ ĝ = (sin β, −sin φ cos β, −cos φ cos β); on an incline the model's gravity is
+        # rotated (settings.TerrainSpec), so this reads the slope although the chassis is level
+        gx, gy, gz = self._g_unit
+        r02, r12, r22 = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+        r01, r11, r21 = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
+        r00, r10, r20 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy + qw * qz), 2.0 * (qx * qz - qw * qy)
+        gbx, gby, gbz = r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz, r02 * gx + r12 * gy + r22 * gz
+        roll_pitch = (math.atan2(-gby, -gbz), math.asin(max(-1.0, min(1.0, gbx))))
         vals = dict(base_xy=qpos[0:2], yaw=yaw, base_vel_xy=qvel[0:2], yaw_rate=yaw_rate,
                     wheel_angle=qpos[self._spin_q], wheel_rate=qvel[self._spin_v],
                     steer_angle=qpos[self._steer_q], steer_rate=qvel[self._steer_v],
-                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc])
+                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc], roll_pitch=roll_pitch)
         nz = self.settings.noise
         if self._noise_on:
             for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
