@@ -166,7 +166,8 @@ def twin_settings(scenario: Any) -> Any:
                              rolling_resistance=t.rolling_resistance, seed=spec.sim.seed,
                              truth_filter_s=spec.output.truth_filter_s,
                              steer_actuation="both" if spec.controller.inputs == 8 else "port",
-                             rear_lateral_force_N=force, wheel_torque_limit_Nm=spec.controller.torque_limit_Nm)
+                             rear_lateral_force_N=force, wheel_torque_limit_Nm=spec.controller.torque_limit_Nm,
+                             wheel_contact=t.wheel_contact)
 
 
 def initial_qhat(scenario: Any, trajectory: Any = None) -> np.ndarray:

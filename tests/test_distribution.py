@@ -171,25 +171,117 @@ def test_tiny_acceleration_falls_back_to_pinv():
     assert dec.fallback == "over-constrained" and np.all(x == 0.0)
 
 
-@given(seed=st.integers(0, 10**6))
-@settings(max_examples=60, deadline=None)
-def test_lateral_stage_is_stationary(seed):
-    """τl∥ (5.53) minimises (pl + Ql τa)ᵀ Λ (pl + Ql τa) (5.51): Qlᵀ Λ (pl + Ql τl∥) = 0.
-    This settles the sign: the print's "Ql τa = pl" would double the cost instead."""
-    rng = np.random.default_rng(seed)
-    _, q2, eta, tau_par = _state(rng)
-    P = _problem(q2, eta, tau_par)
-    pl, Ql, _ = di._lateral_terms(P)
+def _stage_costs(P, ln_rows, xi_l):
+    """The two stated costs of the curve optimum, built here from the thesis' definitions:
+    J1(τa) = ‖Λ^½ (Γ n − Υ λ − κ)‖² (5.46)-(5.51) with Γ = [Υl f Ln; O], Υ = [Ξl Υl; −Υt Υl],
+    κ = [0; 0; h3], Λ = diag(1, 1, υ); and, for a sign vector ξ (6,), J2(τa) = ‖f_f n'_f − Ξfl λ_f‖²
+    (5.58), n'_f the normal force under each longitudinal λ."""
+    from rovertrac.estimation import N_OF_WHEEL
+
+    cp, sp, ss = math.cos(P.delta_p), math.sin(P.delta_p), math.sin(P.delta_s)
+    Ul = np.zeros((2, 8))
+    Ul[0, 0], Ul[0, 2], Ul[0, 3], Ul[1, 1] = cp, sp, ss, 1.0  # (5.76)
+    f = P.f_diag
     lam_w = np.array([1.0, 1.0, P.upsilon])
-    x, dec = di.allocate_optimal(P, OPT)
-    U, s, Vt = np.linalg.svd(np.sqrt(lam_w)[:, None] * Ql)
-    r = int(np.sum(s > OPT.svd_rtol * s[0]))
-    tau_l = -Vt[:r].T @ ((U[:, :r].T @ (np.sqrt(lam_w) * pl)) / s[:r])
-    grad = Ql.T @ (lam_w * (pl + Ql @ tau_l))
-    assert np.max(np.abs(grad)) <= 1e-8 * (1 + np.max(np.abs(Ql.T @ (lam_w * pl))))
-    cost = lambda t: float((pl + Ql @ t) @ (lam_w * (pl + Ql @ t)))
-    assert cost(tau_l) <= cost(np.zeros(5)) + 1e-9
-    assert cost(tau_l) <= cost(-np.linalg.pinv(Ql) @ (-pl)) + 1e-9  # better than the printed sign
+
+    def r1(x):
+        lam, n = P.lam(x), P.normal(x)
+        top = Ul @ (f * (ln_rows @ n)) - xi_l * (Ul @ lam)
+        return np.array([top[0], top[1], P.ups_t @ (Ul @ lam) - P.h[2]])
+
+    def J1(x):
+        r = r1(x)
+        return float(r @ (lam_w * r))
+
+    def J2(x, xi):
+        lam, n = P.lam(x), P.normal(x)
+        return float(np.sum((f[2:] * n[N_OF_WHEEL] - xi * lam[2:]) ** 2))
+
+    return J1, J2, r1, lam_w
+
+
+@pytest.mark.parametrize("ln", ["printed", "physical"])
+def test_curve_optimum_solves_its_stated_two_stage_cost(ln):
+    """On random curve states (δp 0.05-0.4 rad) where the fighting projection kills nothing, the
+    allocator's τa minimises the lateral cost J1 (5.51), and among J1's minimisers the
+    longitudinal cost J2 (5.58)-(5.60): checked against an independent scipy SLSQP solve of
+    min J2 s.t. J1's stationarity (J1 is a convex quadratic: its minimisers are exactly the
+    stationary points). Replaces a check of the allocator's own pseudo-inverse."""
+    from scipy.optimize import minimize
+
+    from rovertrac.estimation import LN_MATRIX, LN_THESIS
+
+    ln_rows = LN_THESIS if ln == "printed" else LN_MATRIX
+    opt = di.AllocationOptions(optimal_ln=ln)
+    rng = np.random.default_rng(42)
+    checked = 0
+    for _ in range(200):
+        _, q2, eta, tau_par = _state(rng, delta=rng.uniform(0.05, 0.4) * rng.choice([-1.0, 1.0]))
+        P = _problem(q2, eta, tau_par)
+        x, dec = di.allocate_optimal(P, opt)
+        if dec.mode != "curve" or dec.fallback is not None or dec.killed:
+            continue
+        xi_l = 1.0 if P.h[1] >= 0 else -1.0  # (5.47)
+        J1, J2, r1, lam_w = _stage_costs(P, ln_rows, xi_l)
+        # J1 = ‖a + B x‖²: its Gram matrix and gradient from three probes (exact for a quadratic)
+        B = np.column_stack([np.sqrt(lam_w) * (r1(e) - r1(np.zeros(5))) for e in np.eye(5)])
+        a = np.sqrt(lam_w) * r1(np.zeros(5))
+        U, sv, Vt = np.linalg.svd(B)
+        # the numerical rank (Ql has rank 1 exactly, test_ql_has_rank_one; the rest is rounding,
+        # ~1e-14 relative, which an untruncated least squares would "use" with a 1e15 torque)
+        rk = int(np.sum(sv > 1e-9 * sv[0]))
+        tau_l = -Vt[:rk].T @ ((U[:, :rk].T @ a) / sv[:rk])  # one minimiser of J1 (the minimum-norm one)
+        # Ξfl by the §5.3.2 rule at the lateral stage's result (the sign of each force's moment about the CoM)
+        lam_l = P.lam(tau_l)
+        cp, sp, ss = math.cos(P.delta_p), math.sin(P.delta_p), math.sin(P.delta_s)
+        lb = np.array([cp * lam_l[0] + sp * lam_l[2] + ss * lam_l[3], lam_l[1]])
+        hl = P.h - P.K @ np.array([cp * lb[0], lb[1], sp * lb[0], ss * lb[0], 0, 0, 0, 0])
+        xi = np.array([(1.0 if arm * np.sign(hl[2] or 1.0) >= 0 else -1.0) if abs(arm) > 1e-9 else
+                       (1.0 if hl[0] >= 0 else -1.0) for arm in P.K[2, 2:]])
+        cons = {"type": "eq", "fun": lambda z: (Vt[:rk] @ z) + (U[:, :rk].T @ a) / sv[:rk],
+                "jac": lambda z: Vt[:rk]}
+        res = minimize(lambda z: J2(z, xi), np.zeros(5), method="SLSQP", constraints=[cons],
+                       options={"ftol": 1e-14, "maxiter": 500})
+        assert res.success, res.message
+        j1_min = J1(tau_l)
+        assert J1(x) <= j1_min * (1 + 1e-9) + 1e-9  # stage 1 optimal
+        assert J2(x, xi) <= J2(res.x, xi) * (1 + 1e-7) + 1e-7  # stage 2 optimal among stage 1's minimisers
+        np.testing.assert_allclose(x, res.x, atol=1e-5 * (1 + np.max(np.abs(x))))  # J2 strictly convex there
+        checked += 1
+    assert checked >= 25  # 29 of the 200 seeded states kill nothing (the rest: the projection, tested above)
+
+
+def _physical_peak(P, x):
+    """max over the 8 tractive ratios with the physical normal force (Assumption 5.8): an axle's
+    lateral λ against μ (N_L + N_R), a longitudinal λ against μ N of its wheel. Written out here,
+    independent of LN_MATRIX."""
+    lam, n = P.lam(x), P.normal(x)  # n: [N1 N2 N3 N4 Np Ns] = [CL CR RL RR FL FR]
+    f = P.f_diag
+    own = [n[4], n[5], n[0], n[1], n[2], n[3]]  # FL FR CL CR RL RR
+    r = [lam[0] / (f[0] * max(n[4] + n[5], 1.0)), lam[1] / (f[1] * max(n[0] + n[1], 1.0))]
+    r += [lam[2 + j] / (f[2 + j] * max(own[j], 1.0)) for j in range(6)]
+    return max(abs(v) for v in r)
+
+
+def test_minimax_has_the_lowest_physical_peak_on_curves():
+    """minimax's physical peak ratio <= every other allocator's (both Ln forms of the optimum)
+    on 150 random curve states (δp 0.05-0.4 rad), 1e-6 relative: the property minimax exists for,
+    on the ratio the SIL measures. (With the printed (5.73) ratio it failed in 50 of 150.)"""
+    rng = np.random.default_rng(150)
+    others = [("pinv", OPT), ("optimal", OPT), ("optimal", di.AllocationOptions(optimal_ln="physical")),
+              ("ratio-nlp", OPT), ("bounded", di.AllocationOptions(tau_max=20.0))]
+    for _ in range(150):
+        _, q2, eta, tau_par = _state(rng, delta=rng.uniform(0.05, 0.4) * rng.choice([-1.0, 1.0]))
+        P = _problem(q2, eta, tau_par)
+        x_m, dec = di.allocate_minimax(P, OPT)
+        assert dec.fallback is None
+        peak_m = _physical_peak(P, x_m)
+        assert peak_m == pytest.approx(di.peak_utilisation(P, x_m), rel=1e-12)
+        for method, opt in others:
+            x, d = di.allocate(P, method, opt)
+            if method == "bounded" and d.fallback == "saturated":
+                continue  # not in the null space, another problem
+            assert peak_m <= _physical_peak(P, x) * (1 + 1e-6), (method, peak_m, _physical_peak(P, x))
 
 
 def test_ql_has_rank_one():
