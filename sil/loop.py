@@ -10,7 +10,7 @@ One control step ``i`` at time ``t_i = i / control_rate_hz``:
 4. the plant's truth *of that hold* (``plant.hold_truth(k)`` where the plant has it: the contact
    force of the hold's first physics step, solved at the state the controller measured with the
    torque it commanded, and the mean over the hold's steps; else ``plant.truth()``) and the
-   controller's Record go into the :class:`sil.record.Recorder` as row ``i`` at ``t_i`` (one
+   controller's Record go into the :class:`sil.recorder.Recorder` as row ``i`` at ``t_i`` (one
    row per control step, preallocated columns). The last row commands no hold: its truth is
    the plant's last step's (not aligned; :mod:`sil.metrics` leaves it out of the estimation).
 
@@ -28,8 +28,6 @@ Runs are deterministic: the only randomness is the sensor noise, drawn from
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import os
 import sys
 import time
@@ -40,6 +38,9 @@ from typing import Any
 import numpy as np
 
 from rovertrac.measurement import Measurement
+from sil import adapters, metrics
+from sil.outputs import write_outputs
+from sil.recorder import Recorder
 from sil.scenario import Scenario
 
 __all__ = ["RunResult", "SensorChannel", "run", "run_pair_dir", "Progress"]
@@ -174,9 +175,6 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     RunResult
         Status (``ok``, ``diverged``, ``interrupted``), reason, the summary dict and the columns.
     """
-    from sil import adapters, metrics
-    from sil.record import Recorder, write_outputs
-
     spec = scenario.spec
     sim = spec.sim
     trajectory = None
@@ -281,27 +279,3 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
 def run_pair_dir(base: str, variant: str | None) -> str:
     """Sub-folder of a comparison for one variant (``base/<variant>`` or ``base/base``)."""
     return os.path.join(base, variant or "base")
-
-
-def dump_json(path: str, obj: Any) -> None:
-    """Write JSON with sorted keys and NaN as null (so the files are byte-stable)."""
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(_clean(obj), fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    return x
