@@ -149,3 +149,34 @@ def test_config_errors_name_the_field():
         ControllerConfig(n_inputs=8, distribution="optimal")
     with pytest.raises(ValueError, match="theta_source"):
         ControllerConfig(theta_source="gps")
+
+
+@pytest.mark.parametrize("dist", ["pinv", "optimal", "minimax"])
+def test_estimator_option_attitude_vs_thesis_flat(dist):
+    """controller.estimator: on level ground (roll_pitch = 0, zcm = 0) "attitude" and
+    "thesis-flat" give the same torques and estimates bit for bit; nose up 10° the attitude
+    form's normal estimates sum to m gu cos 10°, and at the same torque its λ̂_long are larger:
+    the slope holds the rover back, the wheels spin up less, and less of each torque goes into
+    the wheel's own inertia (λ = (τ − Jwy ψ̈)/Rw): more than 0 and far less than the 238 N pull."""
+    import math
+
+    p = P5
+    plant = _plant(p, 7)
+    m0 = plant.sensors()
+    outs = {}
+    for est in ("attitude", "thesis-flat"):
+        ctrl = Controller(p, ControllerConfig(tracking="pid", n_inputs=7, distribution=dist, estimator=est), _traj(p))
+        st = ctrl.initial_state(m0)
+        outs[est] = [ctrl.step(st, m)[1] for m in (m0, dataclasses.replace(m0, roll_pitch=(0.0, -math.radians(10))))]
+    a, f = outs["attitude"], outs["thesis-flat"]
+    np.testing.assert_array_equal(a[0].tau_wheels, f[0].tau_wheels)
+    np.testing.assert_array_equal(a[0].record["traction"]["lambda_hat"], f[0].record["traction"]["lambda_hat"])
+    np.testing.assert_array_equal(f[1].record["traction"]["n_hat"], f[0].record["traction"]["n_hat"])  # flat ignores the tilt
+    W = (p.inertia.mr + 6 * p.inertia.mw) * p.inertia.gu
+    assert a[1].record["traction"]["n_hat"].sum() == pytest.approx(W * math.cos(math.radians(10)), rel=1e-12)
+    if dist == "pinv":  # same torque: the ground must also hold the slope's pull (up to the wheels' spin-up)
+        tr = a[1].record["traction"]
+        d = tr["lambda_hat"][2:].sum() - f[1].record["traction"]["lambda_hat"][2:].sum()
+        assert 5.0 < d < 0.25 * W * math.sin(math.radians(10))
+    with pytest.raises(ValueError, match="estimator"):
+        ControllerConfig(estimator="flat")
