@@ -195,13 +195,14 @@ def _problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par: np.ndarray
 
 
 def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, eta: np.ndarray,
-                       tau_par7: np.ndarray, varpi: float = 0.0) -> AllocationProblem:
-    """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,) and a rear lateral
-    force ϖ [N] (what :func:`traction_step` solves; for tests and benchmarks)."""
+                       tau_par7: np.ndarray, varpi: float = 0.0, g_body=None) -> AllocationProblem:
+    """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,), a rear lateral
+    force ϖ [N] and gravity in body axes g_body (3,) [m/s²] (None: level ground) (what
+    :func:`traction_step` solves; for tests and benchmarks)."""
     est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
     tau_par = np.array(tau_par7, dtype=float).reshape(7)
     s = est.kinematics(float(q[2]), float(q[9]), float(eta[0]), float(eta[1]))
-    return _problem(cfg, est, s, tau_par, float(varpi))
+    return _stacked_problem(cfg, est, s, tau_par, float(varpi), g_body)[0]
 
 
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,

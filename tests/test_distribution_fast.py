@@ -15,9 +15,9 @@ from rovertrac import distribution as di
 from rovertrac.distribution_fast import allocate_optimal_fast, tau_a_of_delta
 from rovertrac.measurement import Measurement
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, traction_initial_state, traction_step
+from rovertrac.traction import TractionConfig, allocation_problem, traction_initial_state, traction_step
 
-from test_distribution import _problem, _state
+from test_distribution import _state
 
 P5 = builtin("thesis-ch5")
 CFG = TractionConfig.from_params(P5)
@@ -25,12 +25,12 @@ EST = CFG.estimator
 CURVE_AT_ZERO = di.AllocationOptions(steer_threshold=0.0)  # the curve stage even at δ = 0 (Ql = 0)
 
 
-def _both(q2, eta, tau_par, varpi, opt):
+def _both(q2, eta, tau_par, varpi, opt, g_body=None):
     """(reference τ⊥ = W τa (7,), reference Decision, fast Δ (6,), fast τa, fast Decision, problem)."""
-    P = _problem(q2, eta, tau_par, varpi)
+    P = allocation_problem(P5, CFG, q2, eta, tau_par, varpi, g_body)
     x, dr = di.allocate(P, "optimal", opt)
     s = EST.kinematics(float(q2[2]), float(q2[9]), float(eta[0]), float(eta[1]))
-    out = allocate_optimal_fast(EST.force_parts(s, np.asarray(tau_par).tolist(), varpi), CFG.f_diag, CFG._ups,
+    out = allocate_optimal_fast(EST.force_parts(s, np.asarray(tau_par).tolist(), varpi, g_body), CFG.f_diag, CFG._ups,
                                 CFG.upsilon, s.dp, s.ds, opt)
     assert out is not None  # the structural check holds on this model
     d, ta, df = out
@@ -47,17 +47,25 @@ def _same_decision(dr, df):
 
 
 @given(seed=st.integers(0, 10**6), kind=st.sampled_from(["straight", "curve", "curve-at-zero", "tiny", "steep"]),
-       varpi=st.sampled_from([0.0, 70.0, -40.0]))
+       varpi=st.sampled_from([0.0, 70.0, -40.0]), ln=st.sampled_from(["printed", "physical"]),
+       tilt=st.sampled_from([None, (0.0, -0.17), (0.17, 0.0), (-0.1, 0.3)]))
 @settings(max_examples=300, deadline=None)
-def test_fast_equals_reference(seed, kind, varpi):
+def test_fast_equals_reference(seed, kind, varpi, ln, tilt):
     """Same τ⊥ to 1e-9 relative (of the largest τ∥), the same mode, kills, fallback, ranks,
-    iterations, and cost; τa in the reference basis the same."""
+    iterations, and cost; τa in the reference basis the same; for both Ln forms of the cost
+    (AllocationOptions.optimal_ln) and with the slope terms (roll, pitch [rad])."""
+    import dataclasses
+
+    from rovertrac.estimation import gravity_in_body
+
     rng = np.random.default_rng(seed)
     delta = {"straight": 0.0, "curve-at-zero": 0.0, "tiny": 1e-4}.get(kind)
     scale = {"tiny": 1e-4, "steep": 3.0}.get(kind, 1.0)
     _, q2, eta, tau_par = _state(rng, delta=delta, accel_scale=scale)
     opt = CURVE_AT_ZERO if kind == "curve-at-zero" else CFG.options
-    wx, dr, d, ta, df, P = _both(q2, eta, tau_par, varpi, opt)
+    opt = dataclasses.replace(opt, optimal_ln=ln)
+    gb = None if tilt is None else gravity_in_body(P5.inertia.gu, *tilt)
+    wx, dr, d, ta, df, P = _both(q2, eta, tau_par, varpi, opt, gb)
     _same_decision(dr, df)
     tol = 1e-9 * (1.0 + np.max(np.abs(tau_par)))
     np.testing.assert_allclose(np.r_[d, 0.0], wx, rtol=0, atol=tol)
