@@ -190,10 +190,6 @@ def _assembled_problem(cfg: TractionConfig, s, assembled):
     return P, z0, D
 
 
-def _problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par: np.ndarray, varpi: float) -> AllocationProblem:
-    return _stacked_problem(cfg, est, s, tau_par, varpi)[0]
-
-
 def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, eta: np.ndarray,
                        tau_par7: np.ndarray, varpi: float = 0.0, g_body=None) -> AllocationProblem:
     """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,), a rear lateral
