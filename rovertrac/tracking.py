@@ -155,28 +155,156 @@ class OptimalManifold:
 def solve_optimal_manifold(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray, tf: float) -> OptimalManifold:
     """Solve Problem 4.1 by the state transition matrix (4.20)-(4.24).
 
+    The gains are those of :func:`optimal_manifold_gains` (sound for any horizon). The
+    transition matrix ``exp(A_L t_f)`` that the open-loop solution needs grows like
+    ``exp(ω t_f / √2)`` (ω = the largest ``(Kv⁻¹Ke)^{1/4}``); beyond ``ω t_f = 20`` its blocks lose
+    every digit of (4.22), so longer horizons are refused here with ``ValueError``.
+
     Parameters
     ----------
     Kv, Ke : (2,) diagonal or (2, 2) SPD weights of (4.16).
     tf : [s] the prescribed convergence time, > 0.
     """
-    if not (math.isfinite(tf) and tf > 0.0):
-        raise ValueError(f"tf: must be a finite number > 0, got {tf!r}")
+    gains = optimal_manifold_gains(Kv, Ke, tf)
     Kvm = _weight(Kv, "Kv")
-    AL = lqr_hamiltonian_matrix(Kvm, Ke)
+    Kem = _weight(Ke, "Ke")
+    omega = float(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(Kvm, Kem))))) ** 0.25
+    if omega * tf > _T_OPEN_LOOP:
+        raise ValueError(f"tf: the open-loop solution by exp(A_L t_f) (4.21) is ill-conditioned for ω t_f = "
+                         f"{omega * tf:.3g} > {_T_OPEN_LOOP:g}; optimal_manifold_gains gives the gains for any t_f")
+    AL = lqr_hamiltonian_matrix(Kvm, Kem)
     BLf = scipy.linalg.expm(AL * tf)  # (4.21), (4.22)
-    B11, B12 = BLf[:6, :6], BLf[:6, 6:]
-    det12 = float(np.linalg.det(B12))
-    sel = np.zeros((2, 6))
-    sel[:, 4:6] = np.eye(2)  # [O_2x4 I_2]
-    gains = -np.linalg.solve(Kvm, sel) @ np.linalg.solve(B12, B11)  # (4.24)
+    det12 = float(np.linalg.det(BLf[:6, 6:]))
     return OptimalManifold(AL=AL, BLf=BLf, gains=gains, det_BLf12=det12, tf=float(tf), Kv=Kvm)
 
 
+_T_OPEN_LOOP = 20.0  # ω t_f up to which exp(A_L t_f) keeps (4.22) to better than ~1e-4
+
+
+# ---- gains for any horizon -----------------------------------------------------------------
+#
+# Problem 4.1 decouples into two scalar problems and, by a change of time unit, into ONE
+# dimensionless problem:
+#
+# * channels: with g = U' Kv^{1/2} e (U the eigenvectors of M = Kv^{-1/2} Ke Kv^{-1/2},
+#   eigenvalues q_i) and v = Kv^{-1/2} U w, the cost (4.16) becomes sum_i (q_i g_i^2 + w_i^2):
+#   two independent triple-integrator problems [∫g_i, g_i, ġ_i] with y_e(t_f) = 0;
+# * time: with s = ω t, ω = q^{1/4}, the problem of weight q and horizon t_f is the unit
+#   problem (q = 1) over T = ω t_f, and its gains are (ω³ k̂_I(T), ω² k̂_p(T), ω k̂_d(T)).
+#
+# k̂(T) of the unit problem is computed by one of two exact formulas:
+#
+# * T <= _T_DIRECT: the thesis' transition matrix (4.21)-(4.24) in the time unit T (horizon 1,
+#   weight T^4): every entry of exp(A_L) is O(1), no cancellation;
+# * T > _T_DIRECT: the difference from the infinite-horizon solution. P∞ = diag(0, P2) solves
+#   the algebraic Riccati equation (P2 = [[√2, 1], [1, √2]]: K∞ = [0, 1, √2]; ∫e is not
+#   weighted, so it stays at 0); D = P(0) - P∞ obeys -Ḋ = Acl'D + D Acl - D W D and
+#   E = D⁻¹ the linear Lyapunov equation Ė = Acl E + E Acl' - W, E(t_f) = 0 (the fixed end
+#   point y_e(t_f) = 0 is P(t_f) = ∞), so D = exp(Acl' T) G(T)⁻¹ exp(Acl T) with the
+#   Gramian G(T) = ∫_0^T exp(Acl u) W exp(Acl' u) du. Acl = A - W P∞ has the simple eigenvalue
+#   0 (∫e) and the stable pair -1/√2 ± i/√2; with the modes split, exp(Acl T) stays bounded and
+#   G(T) grows linearly: nothing overflows for any finite T, and P(0) -> P∞ (algebraically, as
+#   1/T, through the ∫e mode).
+#
+# Both are exact; they agree to ~1e-12 where they meet (tests/test_tracking.py).
+
+_T_DIRECT = 4.0  # dimensionless horizon ω t_f below which the transition-matrix formula is used
+_SQ2 = math.sqrt(2.0)
+_A3 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])  # [∫e, e, ė] chain (4.15)
+_B3 = np.array([0.0, 0.0, 1.0])
+_P_INF = np.array([[0.0, 0.0, 0.0], [0.0, _SQ2, 1.0], [0.0, 1.0, _SQ2]])  # ARE, unit problem
+_ACL = _A3 - np.outer(_B3, _P_INF[2])  # A - B K∞, K∞ = [0, 1, √2]
+_A2CL = _ACL[1:, 1:]  # the stable (e, ė) block
+_X = np.linalg.solve(_A2CL.T, np.array([1.0, 0.0]))  # X A2cl = [1 0]: splits the ∫e mode off
+_TM = np.eye(3)
+_TM[0, 1:] = _X  # Acl = TM diag(0, A2cl) TM⁻¹
+_TM_INV = np.eye(3)
+_TM_INV[0, 1:] = -_X
+_W_MODAL = _TM_INV @ np.outer(_B3, _B3) @ _TM_INV.T  # W = B B' in the modal coordinates
+_LYAP = scipy.linalg.solve_continuous_lyapunov(_A2CL, -_W_MODAL[1:, 1:])  # A2cl L + L A2cl' + Wss = 0
+
+
+def _exp_a2cl(T: float) -> np.ndarray:
+    """exp(A2cl T) in closed form (eigenvalues α ± iβ, α = -β = -1/√2); underflows cleanly to 0."""
+    a = -1.0 / _SQ2
+    b = 1.0 / _SQ2
+    decay = math.exp(a * T)
+    if decay == 0.0:
+        return np.zeros((2, 2))
+    return decay * (math.cos(b * T) * np.eye(2) + (math.sin(b * T) / b) * (_A2CL - a * np.eye(2)))
+
+
+def _unit_gains_direct(T: float) -> np.ndarray:
+    """k̂(T) by the transition matrix (4.21)-(4.24) of the unit problem, in the time unit T."""
+    H = np.zeros((6, 6))
+    H[:3, :3] = _A3
+    H[:3, 3:] = -np.outer(_B3, _B3)  # (4.19) in (4.15)
+    H[4, 1] = -(T ** 4)  # -Q: weight T^4 on e over the unit horizon (4.18)
+    H[3:, 3:] = -_A3.T
+    Phi = scipy.linalg.expm(H)
+    P = -np.linalg.solve(Phi[:3, 3:], Phi[:3, :3])  # p(0) = P y_e(0), (4.22)
+    k = P[2]  # K = R⁻¹ B' P, R = 1
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # overflow is refused by the caller
+        return np.array([k[0] / T ** 3, k[1] / T ** 2, k[2] / T])
+
+
+def _unit_gains_stable(T: float) -> np.ndarray:
+    """k̂(T) = B'(P∞ + exp(Acl' T) G(T)⁻¹ exp(Acl T)) of the unit problem (see above)."""
+    E = _exp_a2cl(T)
+    G = np.empty((3, 3))
+    G[0, 0] = T * _W_MODAL[0, 0]  # the ∫e mode: exp(0 u) = 1
+    # ∫_0^T exp(A2cl u) du = A2cl⁻¹ (exp(A2cl T) - I)
+    G[1:, 0] = np.linalg.solve(_A2CL, (E - np.eye(2)) @ _W_MODAL[1:, 0])
+    G[0, 1:] = G[1:, 0]
+    G[1:, 1:] = _LYAP - E @ _LYAP @ E.T
+    eT = np.zeros((3, 3))
+    eT[0, 0] = 1.0
+    eT[1:, 1:] = E
+    expA = _TM @ eT @ _TM_INV  # exp(Acl T), bounded for every T
+    D = expA.T @ np.linalg.solve(_TM @ G @ _TM.T, expA)
+    D = 0.5 * (D + D.T)
+    return (_P_INF + D)[2]
+
+
+def _unit_gains(T: float) -> np.ndarray:
+    """(k̂_I, k̂_p, k̂_d) of the unit problem (q = r = 1) over the horizon T > 0."""
+    return _unit_gains_direct(T) if T <= _T_DIRECT else _unit_gains_stable(T)
+
+
 def optimal_manifold_gains(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray, tf: float) -> np.ndarray:
-    """``[K_I K_p K_d]`` (2, 6) of (4.24); for ``K_v = K_e = I``, ``t_f = 10 s`` about
-    ``diag 0.139, 1.196, 1.553`` (thesis prints the truncated 0.14, 1.19, 1.55)."""
-    return solve_optimal_manifold(Kv, Ke, tf).gains
+    """``[K_I K_p K_d]`` (2, 6) of (4.24) for any finite ``t_f > 0``.
+
+    For ``K_v = K_e = I``, ``t_f = 10 s``: ``diag 0.138973, 1.196069, 1.552854`` (the thesis
+    prints the truncated 0.14, 1.19, 1.55); as ``t_f`` grows the gains tend to the
+    infinite-horizon LQR gains of the (e, ė) problem, ``K_I -> 0``,
+    ``K_p -> Kv^{-1/2} M^{1/2} Kv^{1/2}``, ``K_d -> √2 Kv^{-1/2} M^{1/4} Kv^{1/2}``,
+    ``M = Kv^{-1/2} Ke Kv^{-1/2}`` (for ``K_v = K_e = I``: 0, 1, √2). Computed stably for every horizon (the comment above);
+    raises ``ValueError`` if ``t_f`` is not a finite number > 0 or so short that the gains
+    overflow.
+    """
+    if isinstance(tf, bool) or not isinstance(tf, (int, float, np.integer, np.floating)) or not (math.isfinite(tf) and tf > 0.0):
+        raise ValueError(f"tf: must be a finite number > 0, got {tf!r}")
+    Kvm = _weight(Kv, "Kv")
+    Kem = _weight(Ke, "Ke")
+    dv, V = np.linalg.eigh(Kvm)
+    half = V @ np.diag(np.sqrt(dv)) @ V.T  # Kv^{1/2}
+    ihalf = V @ np.diag(1.0 / np.sqrt(dv)) @ V.T  # Kv^{-1/2}
+    M = ihalf @ Kem @ ihalf
+    q, U = np.linalg.eigh(0.5 * (M + M.T))
+    k = np.zeros((3, 2))
+    for i, qi in enumerate(q):
+        w = qi ** 0.25
+        T = w * float(tf)
+        if not (math.isfinite(T) and T > 0.0):
+            raise ValueError(f"tf: {tf!r} s is outside the range the gains can be computed for (ω t_f = {T!r})")
+        kh = _unit_gains(T)
+        k[:, i] = (w ** 3 * kh[0], w ** 2 * kh[1], w * kh[2])
+    with np.errstate(over="ignore", invalid="ignore"):
+        blocks = [ihalf @ U @ np.diag(k[j]) @ U.T @ half for j in range(3)]
+        gains = np.hstack(blocks)
+    if not np.all(np.isfinite(gains)):
+        raise ValueError(f"tf: {tf!r} s is too short: the gains of (4.24) overflow")
+    return gains
 
 
 def det_BLf12(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float] | np.ndarray, tf: float) -> float:
@@ -278,12 +406,12 @@ class TrackingLaw:
         if kind == "pid":
             eye = np.eye(2)
             return cls(kind="pid", KI=c.KI * eye, Kp=c.Kp * eye, Kd=c.Kd * eye, start_on_manifold=start_on_manifold)
-        sol = solve_optimal_manifold(c.Kv, c.Ke, c.tf)  # (4.24)
+        K = optimal_manifold_gains(c.Kv, c.Ke, c.tf)  # (4.24)
         return cls(
             kind=kind,
-            KI=sol.K_I,
-            Kp=sol.K_p,
-            Kd=sol.K_d,
+            KI=K[:, 0:2],
+            Kp=K[:, 2:4],
+            Kd=K[:, 4:6],
             eps1=c.eps1,
             eps2=c.eps2,
             beta0=c.beta0,
