@@ -10,17 +10,9 @@ import numpy as np
 
 from rovertrac.params import ParameterError, RoverParams
 from sil.twin import mjcf
-from sil.twin.settings import MIN_CELL_CYLINDER_M, TwinSettings
+from sil.twin.settings import MIN_CELL_CYLINDER_M, TwinSettings, heightfield_shape, load_heightfield_npy
 
 __all__ = ["build_spec", "build_model", "export_xml", "terrain_heights"]
-
-
-def _png_size(path: str) -> tuple[int, int]:
-    with open(path, "rb") as fh:
-        head = fh.read(24)
-    if head[:8] != b"\x89PNG\r\n\x1a\n":
-        raise ParameterError(f"terrain.hfield_path: {path} is not a PNG file")
-    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
 def terrain_heights(settings: TwinSettings) -> np.ndarray | None:
@@ -32,10 +24,7 @@ def terrain_heights(settings: TwinSettings) -> np.ndarray | None:
         n = int(round(t.size_m / t.cell_m)) + 1
         return mjcf.procedural_heights(t.seed, n, t.cell_m, t.amplitude_m, t.flat_radius_m)
     if t.hfield_path.lower().endswith(".npy"):
-        h = np.load(t.hfield_path)
-        if h.ndim != 2 or min(h.shape) < 2 or not np.all(np.isfinite(h)):
-            raise ParameterError(f"terrain.hfield_path: {t.hfield_path} must hold a finite 2-D array")
-        return np.asarray(h, dtype=float)
+        return load_heightfield_npy(t.hfield_path)  # checked header, allow_pickle=False
     return None
 
 
@@ -73,9 +62,7 @@ def build_spec(params: RoverParams, settings: TwinSettings) -> mujoco.MjSpec:
         hf = spec.add_hfield(name="terrain")
         half = 0.5 * t.size_m
         if t.hfield_path is not None and t.hfield_path.lower().endswith(".png"):
-            if not os.path.exists(t.hfield_path):
-                raise ParameterError(f"terrain.hfield_path: {t.hfield_path} does not exist")
-            ncol, nrow = _png_size(t.hfield_path)
+            nrow, ncol = heightfield_shape(t.hfield_path)  # regular file, bounded size, intact PNG
             cell = t.size_m / (max(nrow, ncol) - 1)
             hf.file = os.path.abspath(t.hfield_path)
             hf.size = [half, half, max(t.amplitude_m, 1e-6), 0.5]

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
+import stat
+import struct
+import zlib
 from dataclasses import dataclass, field, fields
 from typing import Literal
 
@@ -10,9 +14,160 @@ import numpy as np
 
 from rovertrac.params import ParameterError
 
-__all__ = ["TerrainSpec", "FrictionPatch", "SensorNoise", "TwinSettings", "MIN_CELL_CYLINDER_M"]
+__all__ = ["TerrainSpec", "FrictionPatch", "SensorNoise", "TwinSettings", "MIN_CELL_CYLINDER_M",
+           "MAX_HFIELD_SIDE", "MAX_HFIELD_FILE_BYTES", "heightfield_shape", "load_heightfield_npy"]
 
 MIN_CELL_CYLINDER_M = 0.2  # [m] smallest heightfield cell for cylinder wheels (mujoco.md: 22% load ripple at 0.05 m)
+MAX_HFIELD_SIDE = 2049  # samples per side of a heightfield (file or procedural): 2049^2 heights = 34 MB
+MAX_HFIELD_FILE_BYTES = 64 << 20  # a heightfield file larger than 64 MiB is refused unread
+
+_HF_KEY = "terrain.hfield_path"
+
+
+def _hf_fail(why: str) -> ParameterError:
+    return ParameterError(f"{_HF_KEY}: {why}")
+
+
+def _read_regular_file(path: str, limit: int) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes; the type is checked on the open
+    descriptor (O_NONBLOCK: a FIFO cannot block) before anything is read."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise _hf_fail(f"{os.path.basename(path)}: no such file") from None
+    except OSError as e:
+        raise _hf_fail(f"{os.path.basename(path)}: cannot open ({e.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise _hf_fail(f"{os.path.basename(path)}: is a directory, not a heightfield file")
+        if not stat.S_ISREG(st.st_mode):
+            raise _hf_fail(f"{os.path.basename(path)}: not a regular file")
+        if st.st_size > limit:
+            raise _hf_fail(f"{os.path.basename(path)}: {st.st_size} bytes, more than the {limit} allowed")
+        chunks, n = [], 0
+        while n <= limit:
+            b = os.read(fd, min(1 << 20, limit + 1 - n))
+            if not b:
+                break
+            chunks.append(b)
+            n += len(b)
+        if n > limit:
+            raise _hf_fail(f"{os.path.basename(path)}: more than the {limit} bytes allowed")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
+def _side_ok(n: int) -> bool:
+    return 2 <= n <= MAX_HFIELD_SIDE
+
+
+def _png_shape(data: bytes, name: str) -> tuple[int, int]:
+    """(nrow, ncol) of a PNG, checked chunk by chunk (CRC, IEND, the inflated size) before any
+    decoding; the dimensions are read from IHDR and bounded first."""
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        raise _hf_fail(f"{name}: not a PNG file")
+    pos, ihdr, idat, end = 8, None, [], False
+    while pos + 12 <= len(data):
+        (length,) = struct.unpack(">I", data[pos:pos + 4])
+        ctype = data[pos + 4:pos + 8]
+        body = data[pos + 8:pos + 8 + length]
+        crc = data[pos + 8 + length:pos + 12 + length]
+        if len(body) != length or len(crc) != 4:
+            raise _hf_fail(f"{name}: truncated PNG")
+        if struct.unpack(">I", crc)[0] != zlib.crc32(ctype + body) & 0xFFFFFFFF:
+            raise _hf_fail(f"{name}: corrupt PNG (bad CRC in a {ctype!r} chunk)")
+        if ihdr is None:
+            if ctype != b"IHDR" or length != 13:
+                raise _hf_fail(f"{name}: corrupt PNG (no IHDR)")
+            ncol, nrow, depth, color, _comp, _filt, interlace = struct.unpack(">IIBBBBB", body)
+            if not (_side_ok(nrow) and _side_ok(ncol)):
+                raise _hf_fail(f"{name}: {ncol} x {nrow} pixels; each side must be 2..{MAX_HFIELD_SIDE}")
+            channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(color)
+            if channels is None or depth not in (1, 2, 4, 8, 16) or interlace not in (0, 1):
+                raise _hf_fail(f"{name}: unsupported PNG format (colour type {color}, bit depth {depth})")
+            ihdr = (nrow, ncol, channels * depth, interlace)
+        elif ctype == b"IDAT":
+            idat.append(body)
+        elif ctype == b"IEND":
+            end = True
+            break
+        pos += 12 + length
+    if ihdr is None or not end or not idat:
+        raise _hf_fail(f"{name}: truncated PNG")
+    nrow, ncol, bits, interlace = ihdr
+    raw = nrow * (1 + (ncol * bits + 7) // 8)
+    bound = raw if interlace == 0 else 2 * raw + 7 * nrow
+    d = zlib.decompressobj()
+    try:
+        out = d.decompress(b"".join(idat), bound + 1)
+    except zlib.error:
+        raise _hf_fail(f"{name}: corrupt PNG image data") from None
+    if (interlace == 0 and len(out) != raw) or len(out) > bound or not d.eof:
+        raise _hf_fail(f"{name}: corrupt PNG image data (size does not match {ncol} x {nrow})")
+    return nrow, ncol
+
+
+def _npy_header(data: bytes, name: str) -> tuple[tuple[int, ...], np.dtype, int]:
+    import io
+
+    fh = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+        elif version in ((2, 0), (3, 0)):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+        else:
+            raise ValueError(f"version {version}")
+    except (ValueError, SyntaxError, TypeError, OverflowError) as e:
+        raise _hf_fail(f"{name}: not a readable .npy file ({' '.join(str(e).split())[:80]})") from None
+    return tuple(shape), dtype, fh.tell()
+
+
+def heightfield_shape(path: str) -> tuple[int, int]:
+    """(nrow, ncol) of a ``.png`` or ``.npy`` heightfield file, checked without decoding it.
+
+    Refused with :class:`ParameterError` (``terrain.hfield_path: ...``, naming the file by its base
+    name only): a missing file, anything but a regular file (a directory, a FIFO: checked on
+    the descriptor before reading), more than :data:`MAX_HFIELD_FILE_BYTES`, a side outside
+    2..:data:`MAX_HFIELD_SIDE` (read from the PNG IHDR / the NPY header), a truncated or corrupt
+    PNG, an NPY that is not a plain 2-D numeric array (pickled object arrays are refused) or
+    whose data is shorter or longer than its header says.
+    """
+    name = os.path.basename(path)
+    data = _read_regular_file(path, MAX_HFIELD_FILE_BYTES)
+    if path.lower().endswith(".png"):
+        return _png_shape(data, name)
+    if not path.lower().endswith(".npy"):
+        raise _hf_fail(f"{name}: must be a .png or .npy file")
+    shape, dtype, offset = _npy_header(data, name)
+    if dtype.hasobject or dtype.kind not in "biuf" or dtype.fields is not None:
+        raise _hf_fail(f"{name}: holds {dtype} values; a heightfield needs plain numbers (pickled data is never loaded)")
+    if len(shape) != 2 or not (_side_ok(shape[0]) and _side_ok(shape[1])):
+        raise _hf_fail(f"{name}: shape {shape}; it must be 2-D with each side 2..{MAX_HFIELD_SIDE}")
+    need = offset + shape[0] * shape[1] * dtype.itemsize
+    if len(data) != need:
+        raise _hf_fail(f"{name}: {'truncated' if len(data) < need else 'trailing data'} ({len(data)} bytes, the header says {need})")
+    return int(shape[0]), int(shape[1])
+
+
+def load_heightfield_npy(path: str) -> np.ndarray:
+    """(nrow, ncol) [m] finite heights of an ``.npy`` file checked by :func:`heightfield_shape`
+    (``np.load`` with ``allow_pickle=False``, from the bytes already read)."""
+    import io
+
+    heightfield_shape(path)
+    data = _read_regular_file(path, MAX_HFIELD_FILE_BYTES)
+    try:
+        h = np.load(io.BytesIO(data), allow_pickle=False)
+    except (ValueError, OSError, EOFError) as e:
+        raise _hf_fail(f"{os.path.basename(path)}: not a readable .npy file ({' '.join(str(e).split())[:80]})") from None
+    h = np.asarray(h, dtype=float)
+    if h.ndim != 2 or not np.all(np.isfinite(h)):
+        raise _hf_fail(f"{os.path.basename(path)}: must hold a finite 2-D array")
+    return h
 
 
 def _chk(cond: bool, name: str, why: str) -> None:
@@ -67,9 +222,12 @@ class TerrainSpec:
         _chk(isinstance(self.seed, int) and not isinstance(self.seed, bool), "terrain.seed", "must be an int")
         if self.hfield_path is not None:
             _chk(str(self.hfield_path).lower().endswith((".png", ".npy")), "terrain.hfield_path", "must be a .png or .npy file")
+        _chk(self.seed >= 0, "terrain.seed", "must be >= 0")
         if self.kind == "heightfield" and self.hfield_path is None:
             n = self.size_m / self.cell_m
             _chk(abs(n - round(n)) < 1e-9 and round(n) >= 2, "terrain.cell_m", "must divide size_m into >= 2 cells")
+            _chk(round(n) + 1 <= MAX_HFIELD_SIDE, "terrain.cell_m",
+                 f"size_m / cell_m = {round(n)} cells; at most {MAX_HFIELD_SIDE - 1} per side")
             if self.wheel_collision == "cylinder":
                 _chk(self.cell_m >= MIN_CELL_CYLINDER_M - 1e-12, "terrain.cell_m",
                      f"{self.cell_m} m cells with cylinder wheels give multi-contact load ripple (mujoco.md); "
