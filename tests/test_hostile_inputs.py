@@ -393,3 +393,34 @@ def test_cli_contract(tmp_path, case):
     assert lines["validate"] == lines["run"]
     assert not out.exists()  # nothing executed, nothing written
     assert not (tmp_path / "pwned").exists()
+
+
+# Valid edge cases: what validates must also build (the run's own builders, before any step).
+VALID = {
+    "twin-npy": (TWIN, []),
+    "twin-png": (TWIN.replace("ground.npy", "ok.png"), []),
+    "twin-procedural-capsule-fine": (TWIN_PROC, ["terrain.wheel_collision=capsule", "terrain.heightfield.cell_m=0.05"]),
+    "twin-incline": (TWIN_PROC.replace("kind: heightfield", "kind: incline\n  incline_deg: 5.0")
+                     .replace("  heightfield: {size_m: 16.0, cell_m: 0.25}\n", ""), ["terrain.incline_heading_deg=-90.0"]),
+    "twin-patch-and-friction": (TWIN_PROC, ["terrain.patches=[{x_m: [0.0, 1.0], y_m: [-1.0, 1.0], mu_long: 0.01}]",
+                                            "terrain.friction.mu_long=0.01"]),
+    "opid-long-horizon": (IDEAL, ["controller.tracking=opid", "rover.control.tf=600.0"]),
+    "ors-short-horizon": (IDEAL, ["controller.tracking=ors", "rover.control.tf=0.5"]),
+    "ideal-rear-force": (IDEAL, ["disturbances.rear_lateral.mode=force", "disturbances.rear_lateral.force_N=1.0e+4"]),
+    "unicode-name": (IDEAL.replace("name: hostile", "name: Überfahrt μ=0.3"), []),
+}
+
+
+@pytest.mark.parametrize("case", sorted(VALID))
+def test_what_validates_also_builds(tmp_path, case):
+    from sil import adapters
+
+    text, sets = VALID[case]
+    with open(tmp_path / "ground.npy", "wb") as fh:
+        np.save(fh, np.zeros((41, 41)))
+    _write(str(tmp_path), "ok.png", _png(41, 41, rows=b"\x00" * (42 * 41)))
+    path = _write(str(tmp_path), "s.yaml", text)
+    for sc in validate_all(path, sets):
+        traj = adapters.build_trajectory(sc.spec, sc.params)
+        adapters.build_controller(sc, traj)
+        adapters.build_plant(sc)
