@@ -70,7 +70,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _fail(msg: str, code: int = EXIT_INPUT) -> int:
-    sys.stderr.write(" ".join(str(msg).split()) + "\n")
+    """Write ONE line (whitespace collapsed, at most 1000 characters) to stderr; return ``code``."""
+    line = " ".join(str(msg).split())
+    sys.stderr.write((line if len(line) <= 1000 else line[:1000] + "...") + "\n")
     return code
 
 

@@ -675,7 +675,9 @@ def load_raw(path: str) -> dict[str, Any]:
     key = str(path)
     data_bytes = _read_scenario_bytes(path)
     if b"\x00" in data_bytes:
-        raise ScenarioError(key, f"not a text file (a NUL byte at offset {data_bytes.index(bytes(1))})")
+        at = data_bytes.index(bytes(1))
+        line = data_bytes.count(b"\n", 0, at) + 1
+        raise ScenarioError(key, f"not a text file (a NUL byte at line {line}, offset {at})")
     try:
         text = data_bytes.decode("utf-8")
     except UnicodeDecodeError as e:
