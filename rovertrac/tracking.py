@@ -209,10 +209,9 @@ _T_OPEN_LOOP = 20.0  # ω t_f up to which exp(A_L t_f) keeps (4.22) to better th
 # Both are exact; they agree to ~1e-12 where they meet (tests/test_tracking.py).
 
 _T_DIRECT = 4.0  # dimensionless horizon ω t_f below which the transition-matrix formula is used
-_SQ2 = math.sqrt(2.0)
 _A3 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])  # [∫e, e, ė] chain (4.15)
 _B3 = np.array([0.0, 0.0, 1.0])
-_P_INF = np.array([[0.0, 0.0, 0.0], [0.0, _SQ2, 1.0], [0.0, 1.0, _SQ2]])  # ARE, unit problem
+_P_INF = np.array([[0.0, 0.0, 0.0], [0.0, _SQRT2, 1.0], [0.0, 1.0, _SQRT2]])  # ARE, unit problem
 _ACL = _A3 - np.outer(_B3, _P_INF[2])  # A - B K∞, K∞ = [0, 1, √2]
 _A2CL = _ACL[1:, 1:]  # the stable (e, ė) block
 _X = np.linalg.solve(_A2CL.T, np.array([1.0, 0.0]))  # X A2cl = [1 0]: splits the ∫e mode off
@@ -226,8 +225,8 @@ _LYAP = scipy.linalg.solve_continuous_lyapunov(_A2CL, -_W_MODAL[1:, 1:])  # A2cl
 
 def _exp_a2cl(T: float) -> np.ndarray:
     """exp(A2cl T) in closed form (eigenvalues α ± iβ, α = -β = -1/√2); underflows cleanly to 0."""
-    a = -1.0 / _SQ2
-    b = 1.0 / _SQ2
+    a = -1.0 / _SQRT2
+    b = 1.0 / _SQRT2
     decay = math.exp(a * T)
     if decay == 0.0:
         return np.zeros((2, 2))

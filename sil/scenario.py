@@ -36,7 +36,7 @@ from typing import Annotated, Any, Literal, Mapping, Sequence, Union
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from rovertrac.params import ParameterError, RoverParams, builtin, BUILTIN_NAMES  # noqa: F401
+from rovertrac.params import ParameterError, RoverParams, builtin, BUILTIN_NAMES
 
 __all__ = [
     "ScenarioError",

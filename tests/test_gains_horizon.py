@@ -63,16 +63,17 @@ def _are_gains(Kv, Ke):
 
 
 def test_thesis_gains_at_10_s():
-    # Thesis §4.5.1 / (4.24) with Kv = Ke = I, t_f = 10 s prints 0.14, 1.19, 1.55: the digits of
-    # 0.138973, 1.196069, 1.552854 truncated. Tolerance 1e-6: the sixth printed digit; the two
-    # exact formulas of tracking.py agree to ~1e-14 here.
+    # Thesis §4.5.1 / (4.24) with Kv = Ke = I, t_f = 10 s prints 0.14, 1.19, 1.55 for
+    # 0.138973, 1.196069, 1.552854 (these six digits: the Riccati ODE below agrees to 1e-7).
+    # Tolerance 1e-6: the sixth digit; the two exact formulas of tracking.py agree to ~1e-14 here.
     K = optimal_manifold_gains((1.0, 1.0), (1.0, 1.0), 10.0)
     for j, want in enumerate((0.138973, 1.196069, 1.552854)):
         G = K[:, 2 * j: 2 * j + 2]
         np.testing.assert_allclose(np.diag(G), [want, want], atol=1e-6)
         assert G[0, 1] == 0.0 and G[1, 0] == 0.0
-        assert math.floor(G[0, 0] * 100) / 100 == (0.13, 1.19, 1.55)[j] or j == 0
-    assert math.floor(K[0, 0] * 100 + 0.5) / 100 == 0.14  # K_I prints rounded: 0.139 -> 0.14
+    # the printed two decimals: K_I 0.139 appears rounded (0.14), K_p 1.196 and K_d 1.553 truncated
+    assert round(K[0, 0], 2) == 0.14
+    assert math.floor(K[0, 2] * 100) / 100 == 1.19 and math.floor(K[0, 4] * 100) / 100 == 1.55
 
 
 @pytest.mark.parametrize("Kv, Ke", [((1.0, 1.0), (1.0, 1.0)), ((0.5, 2.0), (3.0, 1.0)), (KV_C, KE_C)],
