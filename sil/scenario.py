@@ -136,12 +136,13 @@ def _prescan(text: str) -> None:
             raise _Refused(f"more than {MAX_YAML_TEXT_NODES} values in the text")
 
 
-def _check_graph(root: yaml.Node) -> None:
-    """Expanded size and depth of a composed node graph, without expanding it.
+def _graph_size(root: yaml.Node, max_nodes: int = MAX_YAML_NODES) -> tuple[int, int]:
+    """(values, depth) of a composed node graph once its aliases are expanded, without expanding it.
 
     Aliases make the graph a DAG whose tree can be exponentially larger than the text (an alias
-    bomb); sizes are summed with memoisation in one iterative pass, so the cost is that of
-    the text. A recursive alias (a node containing itself) is refused.
+    bomb); sizes are summed with memoisation in one iterative pass, so the cost is that of the
+    text. Stops with :class:`_Refused` as soon as a subtree exceeds ``max_nodes`` values, and on a
+    recursive alias (a node containing itself).
     """
     size: dict[int, int] = {}
     depth: dict[int, int] = {}
@@ -162,10 +163,8 @@ def _check_graph(root: yaml.Node) -> None:
             ch = children(n)
             size[id(n)] = 1 + sum(size[id(c)] for c in ch)
             depth[id(n)] = 1 + max((depth[id(c)] for c in ch), default=0)
-            if size[id(n)] > MAX_YAML_NODES:
-                raise _Refused(f"more than {MAX_YAML_NODES} values after expanding aliases (an alias bomb?)")
-            if depth[id(n)] > MAX_YAML_DEPTH:
-                raise _Refused(f"nesting deeper than {MAX_YAML_DEPTH} levels after expanding aliases")
+            if size[id(n)] > max_nodes:
+                raise _Refused(f"more than {max_nodes} values after expanding aliases (an alias bomb?)")
             continue
         if id(n) in size:
             continue
@@ -178,6 +177,7 @@ def _check_graph(root: yaml.Node) -> None:
                 raise _Refused("a recursive alias (a value that contains itself)")
             if id(c) not in size:
                 stack.append((c, False))
+    return size[id(root)], depth[id(root)]
 
 
 def _safe_yaml(text: str) -> Any:
@@ -189,7 +189,8 @@ def _safe_yaml(text: str) -> Any:
         node = loader.get_single_node()
         if node is None:
             return None
-        _check_graph(node)
+        if _graph_size(node)[1] > MAX_YAML_DEPTH:
+            raise _Refused(f"nesting deeper than {MAX_YAML_DEPTH} levels after expanding aliases")
         try:
             return loader.construct_document(node)
         except (ValueError, OverflowError, TypeError) as e:  # e.g. an integer of more than 4300 digits

@@ -77,7 +77,7 @@ def _alias_bomb(levels: int = 9) -> str:
     lines = ['a0: &a0 ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
     for i in range(1, levels):
         lines.append(f"a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 9) + "]")
-    return "name: bomb\ndescription: *a%d\n" % (levels - 1) + "\n".join(lines) + "\n"
+    return "name: bomb\n" + "\n".join(lines) + "\ndescription: *a%d\n" % (levels - 1)
 
 
 def _write(d, name, content):
@@ -173,8 +173,9 @@ def _variants(n):
 # id -> (maker, key the one line must start with, words it must contain)
 CASES = {
     # the file itself
-    "alias-bomb": (_case_yaml(_alias_bomb()), "", "alias"),
-    "alias-bomb-merge": (_case_yaml("a: &a {x: 1}\nb: &b {<<: [*a, *a], y: 2}\n" + _alias_bomb()), "", "alias"),
+    "alias-bomb": (_case_yaml(_alias_bomb()), "", "after expanding aliases"),
+    "alias-bomb-10": (_case_yaml(_alias_bomb(10)), "", "after expanding aliases"),
+    "alias-bomb-merge": (_case_yaml("a: &a {x: 1}\nb: &b {<<: [*a, *a], y: 2}\n" + _alias_bomb()), "", "after expanding aliases"),
     "recursive-alias": (_case_yaml("name: r\ndescription: &x [*x]\n"), "", "recursive alias"),
     "binary-garbage": (_case_bytes(bytes(np.random.default_rng(7).integers(0, 256, 4096, dtype=np.uint8))), "", "not"),
     "nul-byte-in-file": (_case_bytes(b"name: a\x00b\nplant: ideal\n"), "", "NUL byte"),
@@ -276,7 +277,7 @@ CASES = {
     "set-alias-bomb": (_case_yaml(IDEAL, "description=[&a [1,1,1,1,1,1,1,1,1], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], "
                                   "&c [*b,*b,*b,*b,*b,*b,*b,*b,*b], &d [*c,*c,*c,*c,*c,*c,*c,*c,*c], "
                                   "&e [*d,*d,*d,*d,*d,*d,*d,*d,*d], &f [*e,*e,*e,*e,*e,*e,*e,*e,*e]]"),
-                       "description", "alias"),
+                       "description", "after expanding aliases"),
     "set-mapping": (_case_yaml(IDEAL, "sim={duration_s: 1}"), "sim", "not a mapping"),
     "set-bad-path": (_case_yaml(IDEAL, "sim..duration_s=1.0"), "--set", "bad key path"),
 }
@@ -424,3 +425,31 @@ def test_what_validates_also_builds(tmp_path, case):
         traj = adapters.build_trajectory(sc.spec, sc.params)
         adapters.build_controller(sc, traj)
         adapters.build_plant(sc)
+
+
+def _tree_count(v):
+    """Values of a constructed YAML object counted as a tree (keys included)."""
+    n, stack = 0, [v]
+    while stack:
+        x = stack.pop()
+        n += 1
+        if isinstance(x, dict):
+            for k, y in x.items():
+                stack += [k, y]
+        elif isinstance(x, list):
+            stack += x
+    return n
+
+
+@pytest.mark.parametrize("levels", [1, 2, 3, 4])
+def test_alias_expansion_is_counted_exactly(levels):
+    # the memoised count of the node graph equals the size of the fully expanded tree
+    import yaml
+
+    from sil.scenario import _graph_size
+
+    text = _alias_bomb(levels)
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    size, depth = _graph_size(node)
+    assert size == _tree_count(yaml.safe_load(text))
+    assert depth == levels + 2  # the top mapping, `levels` nested lists, the scalars
