@@ -249,18 +249,24 @@ _YAML11_EXP = re.compile(r"'[-+]?(\d+\.?|\.\d+)\d*[eE][-+]?\d+'")
 
 
 def _yaml11_hint(reason: str) -> str:
-    """YAML 1.1 (PyYAML) reads 1e308 (no dot) as a string: say so."""
+    """YAML 1.1 (PyYAML) reads 1e308 (no dot, or no exponent sign) as a string: say so."""
     m = _YAML11_EXP.search(reason)
-    if m is None or "dot" in reason:
+    if m is None or "YAML 1.1" in reason:
         return reason
     txt = m.group(0).strip("'")
     try:
-        suggestion = f"{float(txt):.1e}".replace("e+0", "e+").replace("e-0", "e-")
+        x = float(txt)
     except ValueError:
         return reason
-    if "." not in txt.split("e")[0].split("E")[0]:
-        return f"{reason} (YAML 1.1 reads {txt} without a dot as a string: write {suggestion})"
-    return f"{reason} (YAML 1.1 needs a signed exponent: write {suggestion})"
+    if "an integer" in reason:
+        if not (math.isfinite(x) and x.is_integer() and abs(x) < 1e18):
+            return reason
+        suggestion = str(int(x))
+    else:  # the same digits in the form YAML 1.1 reads as a float: a dot and a signed exponent
+        mant, exp = re.split("[eE]", txt)
+        suggestion = (mant if "." in mant else mant + ".0") + "e" + (exp if exp[0] in "+-" else "+" + exp)
+    how = "without a dot" if "." not in re.split("[eE]", txt)[0] else "without a sign in the exponent"
+    return f"{reason} (YAML 1.1 reads {txt} {how} as a string: write {suggestion})"
 
 
 # ---- schema --------------------------------------------------------------------------------

@@ -453,3 +453,20 @@ def test_alias_expansion_is_counted_exactly(levels):
     size, depth = _graph_size(node)
     assert size == _tree_count(yaml.safe_load(text))
     assert depth == levels + 2  # the top mapping, `levels` nested lists, the scalars
+
+
+@pytest.mark.parametrize("txt", ["1e308", "1.2345e3", "12e-3", "-1e-3", "+5E2", ".5e3"])
+def test_the_yaml11_hint_suggests_a_float_yaml_reads(txt):
+    import re
+
+    import yaml
+
+    from sil.scenario import _yaml11_hint
+
+    assert isinstance(yaml.safe_load(txt), str)  # the YAML 1.1 trap itself
+    msg = _yaml11_hint(f"sim.duration_s: expected a number, got '{txt}'")
+    suggestion = re.search(r"write (\S+)\)$", msg).group(1)
+    assert yaml.safe_load(suggestion) == float(txt)
+    msg = _yaml11_hint(f"sim.seed: expected an integer, got '{txt}'")
+    if float(txt).is_integer() and abs(float(txt)) < 1e18:  # no integer suggestion beyond that
+        assert yaml.safe_load(re.search(r"write (\S+)\)$", msg).group(1)) == int(float(txt))
