@@ -50,7 +50,9 @@ class Twin:
     joint and base states at the new ``t``; the IMU channels are MuJoCo's gyro and
     accelerometer of the step just taken (computed at its start and during it: one step of
     latency). :meth:`truth` returns the contact forces and slips of the step just taken,
-    stamped with its start time ``t - dt``.
+    stamped with its start time ``t - dt``. :meth:`hold_truth` gives the truth of the last few
+    steps (a control hold): the first step's force and the mean over them (what the SIL loop
+    compares the estimates with, docs/outputs.md).
     """
 
     def __init__(self, params: RoverParams | None = None, settings: TwinSettings | None = None,
@@ -128,6 +130,8 @@ class Twin:
         self._delay_n = self.settings.delay_steps
         self._steer_fl_q = int(self._steer_q[0])
         self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
+        g = np.array(self._m.opt.gravity, dtype=float)
+        self._g_unit = tuple((g / np.linalg.norm(g)).tolist()) if np.linalg.norm(g) > 0 else (0.0, 0.0, -1.0)
         if self.settings.rear_lateral_force_N:
             self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
         self.reset()
@@ -236,10 +240,19 @@ class Twin:
         wx, wy, wz = qvel[3:6].tolist()  # body-frame angular velocity of the free joint
         # world z component: third row of R(quat) times ω_body
         yaw_rate = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
+        # attitude against the local vertical (an AHRS): the gravity direction in body axes,
+        # ĝ_b = Rᵀ ĝ = (sin β, −sin φ cos β, −cos φ cos β); on an incline the model's gravity is
+        # rotated (settings.TerrainSpec), so this reads the slope although the chassis is level
+        gx, gy, gz = self._g_unit
+        r02, r12, r22 = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
+        r01, r11, r21 = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
+        r00, r10, r20 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy + qw * qz), 2.0 * (qx * qz - qw * qy)
+        gbx, gby, gbz = r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz, r02 * gx + r12 * gy + r22 * gz
+        roll_pitch = (math.atan2(-gby, -gbz), math.asin(max(-1.0, min(1.0, gbx))))
         vals = dict(base_xy=qpos[0:2], yaw=yaw, base_vel_xy=qvel[0:2], yaw_rate=yaw_rate,
                     wheel_angle=qpos[self._spin_q], wheel_rate=qvel[self._spin_v],
                     steer_angle=qpos[self._steer_q], steer_rate=qvel[self._steer_v],
-                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc])
+                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc], roll_pitch=roll_pitch)
         nz = self.settings.noise
         if self._noise_on:
             for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
@@ -275,6 +288,35 @@ class Twin:
         self._truth_cache = Truth(t=self._truth_t, force_wheel=force, force_wheel_filtered=filt, slip_vel=slip,
                                   in_contact=inc, base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
         return self._truth_cache
+
+    def hold_truth(self, n_steps: int) -> Truth:
+        """Truth aligned with the torque of the last ``n_steps`` physics steps (one control hold).
+
+        ``force_wheel`` is the contact force of the *first* of those steps: MuJoCo solves it at
+        the state the step starts from (the state the controller measured before the hold)
+        with the held torque. ``force_wheel_filtered`` is the mean of the per-step contact
+        forces over the ``n_steps`` steps (the whole hold interval the torque drives). Both
+        come from the per-step truth ring (``truth_filter_s``): with a window shorter than
+        the hold the mean covers the window only (``extra["hold_steps"]`` says how many
+        steps it holds), and without per-step truth both are the last step's force. Slips,
+        contact and pose are those of the last step. ``extra["hold_complete"]`` is True when
+        the ring held all ``n_steps`` steps.
+        """
+        base = self.truth()
+        if not self._filter_n:
+            extra = dict(base.extra, hold_steps=1, hold_complete=n_steps <= 1)
+            return Truth(t=self._truth_t, force_wheel=base.force_wheel, force_wheel_filtered=base.force_wheel,
+                         slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
+        nxt, fill = int(self._ring_state[0]), int(self._ring_state[1])
+        m = max(1, min(int(n_steps), fill, self._filter_n))
+        idx = (nxt - m + np.arange(m)) % self._filter_n  # the last m per-step records, oldest first
+        seg = self._ring[idx]
+        inst, mean = seg[0].copy(), seg.mean(axis=0)
+        for a in (inst, mean):
+            a.setflags(write=False)
+        extra = dict(base.extra, hold_steps=m, hold_complete=m == int(n_steps))
+        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=inst, force_wheel_filtered=mean,
+                     slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
 
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
