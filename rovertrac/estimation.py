@@ -48,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rovertrac.model.full import ackermann
+from rovertrac.model.kinematics import StateKernel, StateScalars
 from rovertrac.model.traction import Q2Dynamics
 from rovertrac.params import RoverParams
 
@@ -372,54 +373,7 @@ def gravity_generalized_force(p: RoverParams, theta: float, g_body) -> np.ndarra
 
 
 
-class ScalarKinematics(NamedTuple):
-    """Scalars of one Q2 state for the hot path (:meth:`TractionEstimator.kinematics`).
-
-    th, dp, ds : θ, δp, δs [rad] and their sines/cosines; e0, e1 : η [rad/s];
-    n41, w1, w2, dfa : Br2 row entries (N̂ wheel-spin column, fA'); a : Rw/L (L cδ + c sδ);
-    thp : θ̇/ψ̇p; nu_* : Ṅ̂ η entries; m13, m23 : M̂ couplings; cq_x, cq_y : Ĉ q̂̇ [N];
-    Mr00, Mr01, Mr11, Cr0, Cr1 : reduced model (3.8); F00..F11, w0, w1 : output (3.47), (3.20).
-    """
-
-    th: float
-    st: float
-    ct: float
-    dp: float
-    sp: float
-    cp: float
-    ds: float
-    ss: float
-    cs: float
-    e0: float
-    e1: float
-    n41: float
-    w1: float
-    w2: float
-    dfa: float
-    a: float
-    thp: float
-    nu_x: float
-    nu_y: float
-    nu_th: float
-    nu_s: float
-    nu_ds: float
-    nu_1: float
-    nu_2: float
-    m13: float
-    m23: float
-    cq_x: float
-    cq_y: float
-    Mr00: float
-    Mr01: float
-    Mr11: float
-    Cr0: float
-    Cr1: float
-    F00: float
-    F01: float
-    F10: float
-    F11: float
-    w0: float
-    w1o: float
+ScalarKinematics = StateScalars  # the state kernel's result (rovertrac.model.kinematics)
 
 
 class ForceParts(NamedTuple):
@@ -472,19 +426,17 @@ class TractionEstimator:
     Only θ, δp and η enter (positions and wheel angles do not). Built once per parameter set.
     """
 
-    __slots__ = ("p", "nfm", "_c", "_Pi12", "_nPi12", "_k", "_P1", "_P2", "_kl", "_I6c", "_G0")
+    __slots__ = ("p", "nfm", "_kernel", "_c", "_Pi12", "_nPi12", "_k", "_P1", "_P2", "_kl", "_I6c", "_G0")
 
     def __init__(self, p: RoverParams) -> None:
-        from rovertrac.model.full import _mass_terms
-
-        g, m = p.geometry, p.inertia
-        mt, rx, ry, m33 = _mass_terms(p)
+        kernel = StateKernel(p)
         xc, yc = com_position(p)
         nfm = normal_force_model(p)
         object.__setattr__(self, "p", p)
         object.__setattr__(self, "nfm", nfm)
-        object.__setattr__(self, "_c", (g.L, g.L0, g.c, g.Rw, g.l, 2.0 * g.c / g.L, g.Rw / g.L, mt, rx, ry, m33,
-                                        m.Jwz, m.Jwy, xc, yc))
+        object.__setattr__(self, "_kernel", kernel)
+        # (L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy) of the kernel, then the CoM (xc, yc) [m]
+        object.__setattr__(self, "_c", (*kernel.const, xc, yc))
         Pi12 = np.array(nfm.Psi_inv[:, 1:3])
         Pi12.setflags(write=False)
         object.__setattr__(self, "_Pi12", Pi12)
@@ -496,7 +448,7 @@ class TractionEstimator:
         # minus its first column) and the constant wheel-spin rows of G (λ_long = (τ − ...)/Rw)
         nPi12 = -Pi12
         I6c = np.eye(6)[:, 1:].copy()
-        iR = 1.0 / g.Rw
+        iR = 1.0 / p.geometry.Rw
         G0 = np.zeros((14, 6))
         for row, col in ((2, 5), (3, 0), (4, 1), (5, 2), (6, 3), (7, 4)):  # λ FL FR CL CR RL RR ← τ7 column
             G0[row, col] = iR
@@ -514,62 +466,13 @@ class TractionEstimator:
         return cls(p)
 
     def kinematics(self, th: float, dp: float, e0: float, e1: float) -> ScalarKinematics:
-        """All state-only scalars at θ, δp [rad], η = (ψ̇p, δ̇p) [rad/s]."""
-        L, L0, c, Rw, l, k, r, mt, rx, ry, m33, Jwz, Jwy, xc, yc = self._c
-        sp, cp = math.sin(dp), math.cos(dp)
-        st, ct = math.sin(th), math.cos(th)
-        ds = math.atan2(sp, cp + k * sp)  # (3.34)
-        Dd = 1.0 + k * (2.0 * sp * cp) + k * k * sp * sp
-        dfa = 1.0 / Dd
-        d2fa = -(2.0 * k * (cp * cp - sp * sp) + k * k * (2.0 * sp * cp)) / (Dd * Dd)
-        ss, cs = math.sin(ds), math.cos(ds)
-        a = r * (L * cp + c * sp)
-        da = r * (-L * sp + c * cp)
-        thp = r * sp
-        n41 = sp * (k * cs + ss) + cp * cs  # (5.63)
-        dn41 = cp * (k * cs + ss) + sp * (-k * ss + cs) * dfa - sp * cs - cp * ss * dfa
-        w1, w2 = cp, k * sp + cp
-        thd = thp * e0
-        m13 = -rx * st - ry * ct  # Appendix A
-        m23 = rx * ct - ry * st
-        bx, by = a * ct, a * st
-        Mr00 = (mt * (bx * bx + by * by) + 2.0 * thp * (m13 * bx + m23 * by) + m33 * thp * thp
-                + Jwy * (n41 * n41 + 2.0 * w1 * w1 + 2.0 * w2 * w2 + 1.0))  # (3.8)
-        Mr01 = Jwz * thp * (dfa + 1.0)
-        Mr11 = Jwz * (dfa * dfa + 1.0)
-        nu_x = (da * e1 * ct - a * st * thd) * e0  # Ṅ̂ η (3.7)
-        nu_y = (da * e1 * st + a * ct * thd) * e0
-        nu_th = r * cp * e1 * e0
-        nu_s = dn41 * e1 * e0
-        nu_ds = d2fa * e1 * e1
-        nu_1 = -sp * e1 * e0
-        nu_2 = (k * cp - sp) * e1 * e0
-        cq_x = (-rx * ct + ry * st) * thd * thd  # Ĉ q̂̇ (Appendix A, corrected sign); yaw entry 0
-        cq_y = (-rx * st - ry * ct) * thd * thd
-        h_x = mt * nu_x + m13 * nu_th + cq_x
-        h_y = mt * nu_y + m23 * nu_th + cq_y
-        h_th = m13 * nu_x + m23 * nu_y + m33 * nu_th + Jwz * nu_ds
-        Cr0 = bx * h_x + by * h_y + thp * h_th + Jwy * (n41 * nu_s + 2.0 * w1 * nu_1 + 2.0 * w2 * nu_2)  # Cr η
-        Cr1 = dfa * Jwz * (nu_th + nu_ds) + Jwz * nu_th
-        ph = th + dp
-        sa, ca = math.sin(ph), math.cos(ph)
-        F00 = r * (L * ca - l * sa * sp)  # (3.47)
-        F01 = -l * sa
-        F10 = r * (L * sa + l * ca * sp)
-        F11 = l * ca
-        phd = thd + e1
-        w0 = r * (-L * sa * phd - l * (ca * phd * sp + sa * cp * e1)) * e0 - l * ca * phd * e1  # w = Ḟ η (3.20)
-        w1o = r * (L * ca * phd + l * (-sa * phd * sp + ca * cp * e1)) * e0 - l * sa * phd * e1
-        return _tuple_new(ScalarKinematics, (th, st, ct, dp, sp, cp, ds, ss, cs, e0, e1, n41, w1, w2, dfa, a, thp, nu_x,
-                                             nu_y, nu_th, nu_s, nu_ds, nu_1, nu_2, m13, m23, cq_x, cq_y, Mr00, Mr01, Mr11,
-                                             Cr0, Cr1, F00, F01, F10, F11, w0, w1o))  # (the NamedTuple without its __new__ frame)
+        """All state-only scalars at θ, δp [rad], η = (ψ̇p, δ̇p) [rad/s] (the state kernel)."""
+        return self._kernel(th, dp, e0, e1)
 
     @staticmethod
     def reduced_matrices(s: ScalarKinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(Mr (2, 2), Cr η (2,), Br (2, 7)) of (3.8) on Q2 as arrays."""
-        Mr = np.array([[s.Mr00, s.Mr01], [s.Mr01, s.Mr11]])
-        Br = np.array([[s.n41, s.w1, s.w2, s.w1, s.w2, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
-        return Mr, np.array([s.Cr0, s.Cr1]), Br
+        return s.Mr(), s.Cr_eta(), s.Br(7)
 
     def gravity_terms(self, s: ScalarKinematics, g_body) -> tuple[float, float, float, float]:
         """(Q_x, Q_y, Q_θ) of (S1) [N, N, N m] and g_n/gu (S3) for g_body (3,) [m/s²] at the state's θ."""
@@ -583,7 +486,7 @@ class TractionEstimator:
         g_body (3,) [m/s²] gravity in body axes (None: the thesis' flat ground)."""
         L0, r = self._c[1], self._c[6]
         t = tau.tolist() if isinstance(tau, np.ndarray) else tau
-        b0 = s.n41 * t[0] + s.w1 * (t[1] + t[3]) + s.w2 * (t[2] + t[4]) + t[5] - s.Cr0 - varpi * L0 * r * s.sp
+        b0 = s.n41 * t[0] + s.n_left * (t[1] + t[3]) + s.n_right * (t[2] + t[4]) + t[5] - s.Cr0 - varpi * L0 * r * s.sp
         if g_body is not None:  # Nᵀ Q_g: N̂'s ψ̇p column is (a cθ, a sθ, θ̇/ψ̇p) on (xb, yb, θ); δ̇p moves no mass
             qx, qy, qt, _ = self.gravity_terms(s, g_body)
             b0 += s.a * (s.ct * qx + s.st * qy) + s.thp * qt
@@ -635,8 +538,8 @@ class TractionEstimator:
         # Jwy ψ̈ = τ − Rw λ_long (wheel rows of (3.6)); FL FR CL CR RL RR
         lFL = (t[5] - Jwy * mu0) * iR
         lFR = (t[0] - Jwy * (s.nu_s + s.n41 * mu0)) * iR
-        p1 = Jwy * (s.nu_1 + s.w1 * mu0)
-        p2 = Jwy * (s.nu_2 + s.w2 * mu0)
+        p1 = Jwy * (s.nu_1 + s.n_left * mu0)
+        p2 = Jwy * (s.nu_2 + s.n_right * mu0)
         lCL, lCR, lRL, lRR = (t[1] - p1) * iR, (t[2] - p2) * iR, (t[3] - p1) * iR, (t[4] - p2) * iR
         fdx, fdy, fdm = -varpi * st, varpi * ct, -varpi * L0  # Ĵdᵀ ϖ (4.45)
         Fx = mt * xdd + s.m13 * thdd + s.cq_x - fdx - gqx  # planar rows (Assumption 5.4), (6.11)/(6.12), (S2)
@@ -663,7 +566,7 @@ class TractionEstimator:
         n0 = [k_[0] - (a_[0] * m1 + b_[0] * m2), k_[1] - (a_[1] * m1 + b_[1] * m2), k_[2] - (a_[2] * m1 + b_[2] * m2),
               k_[3] - (a_[3] * m1 + b_[3] * m2), k_[4] - (a_[4] * m1 + b_[4] * m2), k_[5] - (a_[5] * m1 + b_[5] * m2)]
         # W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part); rows τ7 order
-        n41, w1, w2 = s.n41, s.w1, s.w2
+        n41, w1, w2 = s.n41, s.n_left, s.n_right
         nu_ = math.sqrt(n41 * n41 + w1 * w1 + w2 * w2 + w1 * w1 + w2 * w2 + 1.0)
         uh = (n41 / nu_, w1 / nu_, w2 / nu_, w1 / nu_, w2 / nu_, 1.0 / nu_)
         v = list(uh)

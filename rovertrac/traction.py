@@ -246,7 +246,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         if e_dot is None or v is None:
             mu0, mu1 = est.mu(s, tp, 0.0, g_body)  # (5.20), (S1)
             sig = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
-            inp = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
+            inp = (s.w_x + s.F00 * mu0 + s.F01 * mu1, s.w_y + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
         else:
             sig, inp = e_dot, v  # ė, v of (6.2)
         if cfg.observer_form == "thesis":

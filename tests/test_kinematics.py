@@ -130,10 +130,9 @@ def test_time_derivatives_by_finite_differences_along_the_motion(pname):
         np.testing.assert_allclose([s.ydot_x, s.ydot_y], yd, rtol=1e-6, atol=1e-7 * (1 + np.abs(yd).max()))
 
 
-def test_from_state_and_legacy_names():
+def test_from_state_is_the_kernel_and_frozen():
     p = builtin("thesis-ch5")
     s = StateScalars.from_state(p, 0.3, -0.2, (2.0, 0.1))
     assert s == StateKernel(p)(0.3, -0.2, 2.0, 0.1)
-    assert (s.w1, s.w2, s.w0, s.w1o) == (s.n_left, s.n_right, s.w_x, s.w_y)
     with pytest.raises(AttributeError):
         s.Mr00 = 1.0

@@ -155,7 +155,7 @@ def test_output_form_needs_the_lagged_input():
         s = est.kinematics(m.yaw, float(m.steer_angle[0]), e0, e1)
         mu = est.mu(s, tau)
         yd = np.array([s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1])
-        u = np.array([s.w0 + s.F00 * mu[0] + s.F01 * mu[1], s.w1o + s.F10 * mu[0] + s.F11 * mu[1]])
+        u = np.array([s.w_x + s.F00 * mu[0] + s.F01 * mu[1], s.w_y + s.F10 * mu[0] + s.F11 * mu[1]])
         d_lit, _, s_lit = ob.observer_step(s_lit, yd, u, p.control.Ko, 1e-3)
         d_lag, s_lag = ob.observer_step_filtered(s_lag, yd, u, p.control.Ko, 1e-3)
         tw, tsp = tau7_to_wheels(tau)

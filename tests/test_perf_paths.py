@@ -42,18 +42,6 @@ def test_from_state_equals_raw(name, n_inputs):
         assert lin.raw(th, dp, e0, e1, u0, u1) == lin.from_state(kern(th, dp, e0, e1), u0, u1)
 
 
-def test_kernel_and_estimator_kinematics_agree():
-    """The estimator's own state scalars (until it reads the kernel) equal the kernel's, all but
-    Cr η row 1 bit for bit (that one is the same product grouped differently: to rounding)."""
-    est, kern = TractionEstimator(P5), StateKernel(P5)
-    for th, dp, e0, e1, _, _ in _states(4, 300):
-        a, b = est.kinematics(th, dp, e0, e1), kern(th, dp, e0, e1)
-        for f in a._fields:
-            if f != "Cr1":
-                assert getattr(a, f) == getattr(b, f), f
-        assert a.Cr1 == pytest.approx(b.Cr1, rel=1e-14, abs=1e-14)
-
-
 @pytest.mark.parametrize("allocator", ["pinv", "optimal", "minimax"])
 def test_traction_step_with_given_kinematics(allocator):
     cfg = TractionConfig.from_params(P5, allocator=allocator, observer=True)

@@ -184,24 +184,6 @@ class StateScalars(NamedTuple):
         return np.array([self.nu_x, self.nu_y, self.nu_th, self.nu_s, self.nu_ds, self.nu_1, self.nu_2, self.nu_1,
                          self.nu_2, 0.0, 0.0])
 
-    # ---- names of rovertrac.estimation.ScalarKinematics, which rovertrac/estimation.py and
-    # rovertrac/traction.py still read (w1, w2 the Br row entries, w0/w1o the drift w)
-    @property
-    def w1(self) -> float:
-        return self.n_left
-
-    @property
-    def w2(self) -> float:
-        return self.n_right
-
-    @property
-    def w0(self) -> float:
-        return self.w_x
-
-    @property
-    def w1o(self) -> float:
-        return self.w_y
-
 
 _new_scalars = tuple.__new__
 
