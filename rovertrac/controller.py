@@ -50,8 +50,6 @@ anti-windup), so that a wheel that has lost traction does not wind the law up wi
 from __future__ import annotations
 
 import math
-from itertools import chain
-from operator import itemgetter
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -64,6 +62,7 @@ from rovertrac.model.kinematics import KernelConstants
 from rovertrac.model.output import decoupling_matrix, look_ahead
 from rovertrac.model.tracking import q1_state_from_measurement
 from rovertrac.params import RoverParams
+from rovertrac.record_layout import RecordLayout
 from rovertrac.tracking import LawState, TrackingLaw
 from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL, WHEELS
 
@@ -83,39 +82,6 @@ def _record_fields(n_inputs: int) -> tuple[tuple[str, tuple[str, ...]], ...]:
             ("y", _XY), ("y_dot", _XY), ("y_d", _XY), ("yd_dot", _XY), ("yd_ddot", _XY), ("e", _XY), ("e_dot", _XY),
             ("v_eq", _XY), ("v_s", _XY), ("v", _XY), ("u", _XY), ("w", _XY), ("mu", _XY), ("u_f", _XY),
             ("tau_wheels", WHEELS), ("tau_steer", ("FL", "FR")), ("tau_par", thesis), ("tau_null", thesis), ("tau", thesis))
-
-
-@dataclass(frozen=True)
-class RecordLayout:
-    """The numeric part of the controller's Record, declared once as (name, labels) pairs.
-
-    ``names`` is the value order of the step's buffer, ``slices[name]`` where each entry sits
-    in it, ``columns`` the flat column names ``<name>.<label>``, ``size`` the buffer length.
-    """
-
-    fields: tuple[tuple[str, tuple[str, ...]], ...]
-    names: tuple[str, ...] = field(init=False)
-    slices: dict = field(init=False, repr=False)
-    _in_order: Any = field(init=False, repr=False)  # parts -> their values in layout order
-    columns: tuple[str, ...] = field(init=False, repr=False)
-    size: int = field(init=False)
-
-    def __post_init__(self) -> None:
-        slices, o = {}, 0
-        for name, labels in self.fields:
-            slices[name] = slice(o, o + len(labels))
-            o += len(labels)
-        object.__setattr__(self, "names", tuple(n for n, _ in self.fields))
-        object.__setattr__(self, "_in_order", itemgetter(*self.names))
-        object.__setattr__(self, "slices", slices)
-        object.__setattr__(self, "columns", tuple(f"{n}.{lab}" for n, labels in self.fields for lab in labels))
-        object.__setattr__(self, "size", o)
-
-    def pack(self, parts: dict) -> tuple[np.ndarray, dict]:
-        """(buffer, {name: read-only view}) from ``parts`` = {name: sequence of floats}, in layout order."""
-        buf = np.fromiter(chain.from_iterable(self._in_order(parts)), float, self.size)
-        buf.setflags(write=False)
-        return buf, {name: buf[sl] for name, sl in self.slices.items()}
 
 
 def record_layout(n_inputs: int) -> RecordLayout:

@@ -13,7 +13,8 @@ API used by :mod:`rovertrac.controller`::
     tau7, trec, ts = traction_step(params, cfg, ts, meas, tau_par7, dt)
 
 ``trec`` (dict) keys — thesis orders unless the name ends in ``_wheels`` (FL..RR); the arrays
-are read-only views into one buffer made fresh for each step (as the controller's record):
+are read-only views into one buffer made fresh for each step, laid out by
+:data:`TRACTION_RECORD` (a :class:`~rovertrac.record_layout.RecordLayout`, as the controller's record):
 
 * ``tau7`` (7,) applied torque [N m] = ``tau_par7`` + ``tau_null``; ``tau_par7`` (7,);
   ``tau_null`` (7,) = W τa; ``tau_a`` (5,); ``tau_wheels`` (6,), ``tau_steer_p`` [N m];
@@ -37,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import NamedTuple
 
 import numpy as np
@@ -48,11 +50,12 @@ from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
 from rovertrac.params import RoverParams
-from rovertrac.wheels import TAU7_OF_WHEEL
+from rovertrac.record_layout import RecordLayout
+from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
 
 ESTIMATOR_FORMS = ("attitude", "thesis-flat")
 
-__all__ = ["ESTIMATOR_FORMS", "TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
+__all__ = ["ESTIMATOR_FORMS", "TRACTION_RECORD", "TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
            "ratios_to_wheels"]
 
 
@@ -164,6 +167,24 @@ assert _LN_TERMS == ((4, 1.0, 5, 1.0), (0, 1.0, 1, 1.0), (4, 1.0, -1, 0.0), (5, 
 
 
 _PINV_DECISION = Decision("pinv", "pinv")  # what allocate_pinv decides
+
+_in_wheel_order_tau7 = itemgetter(*_TAU7_W)  # τ7 -> τ of FL..RR
+_in_wheel_order_n = itemgetter(*_N_W)  # n (5.72) -> n of FL..RR
+
+_TAU7_LABELS = tuple(str(i) for i in range(7))  # τ7 order [τs τ1 τ2 τ3 τ4 τp τδp] (Remark 5.8)
+_LAMBDA_LABELS = ("front_lat", "centre_lat", *WHEELS)  # λ order (5.14): lateral axle totals, then long per wheel
+_WHEEL_LONG_LAT = tuple(f"{w}_{c}" for w in WHEELS for c in ("long", "lat"))
+# The numeric record of traction_step, declared once: value order, slices and column names of its buffer.
+TRACTION_RECORD = RecordLayout((
+    ("tau7", _TAU7_LABELS), ("tau_par7", _TAU7_LABELS), ("tau_null", _TAU7_LABELS),  # τ, τ∥, W τa [N m]
+    ("tau_a", tuple(str(i) for i in range(5))),  # τa, coordinates in ker Br2 (dim 5) [N m]
+    ("tau_wheels", WHEELS),  # τ [N m]
+    ("lambda_hat", _LAMBDA_LABELS), ("lambda_wheels", _WHEEL_LONG_LAT),  # λ [N]
+    ("n_hat", WHEELS), ("n_hat_thesis", ("CL", "CR", "RL", "RR", "FL", "FR")),  # n [N], wheel and (5.72) order
+    ("h", ("x", "y", "mz")),  # required wrench (5.23), body frame [N, N, N m]
+    ("d_hat", ("x", "y")),  # d̂ (6.5) [m/s²], world frame
+    ("ratios", _LAMBDA_LABELS), ("ratios_wheels", _WHEEL_LONG_LAT),  # λ / (μ n') (5.16), physical Ln
+))
 
 
 def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
@@ -287,9 +308,8 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         tm = cfg.options.tau_max
         t7[:6] = np.clip(t7[:6], -tm, tm).tolist()
     # n' = Ln n (5.73) in the physical form (estimation.LN_MATRIX: an axle's lateral λ against
-    # N_L + N_R, Assumption 5.8), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n')
-    # (5.16), written out for the Ln of _LN_TERMS (checked at import; a 6-8 element comprehension
-    # costs several times the expression)
+    # N_L + N_R, Assumption 5.8), floored at n_floor (np.maximum semantics: NaN stays NaN);
+    # ratios λ_i / (f_i n'_i) (5.16), row by row as _LN_TERMS (checked at import)
     nf = cfg.options.n_floor
     fd = cfg.f_diag
     n0_, n1_, n2_, n3_, n4_, n5_ = n
@@ -304,25 +324,24 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         peak = float(np.max(np.abs(np.array(ratios))))
     lF, lC = lam[0], lam[1]
     rF, rC = ratios[0], ratios[1]
-    # one fresh read-only buffer; the record's arrays are views into it (rovertrac.controller does
-    # the same; sil.record.Recorder then copies the whole buffer in one assignment)
-    vals = [*t7, *tp, *tn, *ta,  # 0:7 τ, 7:14 τ∥, 14:21 W τa, 21:26 τa
-            t7[5], t7[0], t7[1], t7[2], t7[3], t7[4],  # 26:32 τ FL..RR (_TAU7_W)
-            *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
-            lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
-            n4_, n5_, n0_, n1_, n2_, n3_, *n,  # 52:58 n FL..RR (_N_W), 58:64 n (5.72)
-            *hh, dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
-            ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0]
-    buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: half the cost of np.array on a list)
-    buf.setflags(write=False)
-    k = 21 + len(ta)
+    # one fresh read-only buffer in TRACTION_RECORD's order; the record's arrays are views into it
+    _, e = TRACTION_RECORD.pack({
+        "tau7": t7, "tau_par7": tp, "tau_null": tn, "tau_a": ta, "tau_wheels": _in_wheel_order_tau7(t7),
+        "lambda_hat": lam,
+        # per wheel [long, lat]: the axle's lateral λ halved on each wheel (Assumption 5.8), none at the rear
+        "lambda_wheels": (lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0,
+                          lam[7], 0.0),
+        "n_hat": _in_wheel_order_n(n), "n_hat_thesis": n, "h": hh, "d_hat": (dh0, dh1), "ratios": ratios,
+        # per wheel [long, lat]: the axle's lateral ratio on both of its wheels
+        "ratios_wheels": (ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0),
+    })
     trec = {
-        "tau7": buf[0:7], "tau_par7": buf[7:14], "tau_null": buf[14:21], "tau_a": buf[21:k],
-        "tau_wheels": buf[k:k + 6], "tau_steer_p": t7[6],
-        "lambda_hat": buf[k + 6:k + 14], "lambda_wheels": buf[k + 14:k + 26].reshape(6, 2),
-        "n_hat": buf[k + 26:k + 32], "n_hat_thesis": buf[k + 32:k + 38],
-        "h": buf[k + 38:k + 41], "d_hat": buf[k + 41:k + 43], "varpi_hat": float(varpi), "pd_guard": bool(guard),
-        "ratios": buf[k + 43:k + 51], "ratios_wheels": buf[k + 51:k + 63].reshape(6, 2),
+        "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
+        "tau_wheels": e["tau_wheels"], "tau_steer_p": t7[6],
+        "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
+        "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
+        "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": float(varpi), "pd_guard": bool(guard),
+        "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
         "peak_ratio": peak,
         "g_body": np.array(g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu)),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
