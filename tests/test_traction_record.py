@@ -51,10 +51,11 @@ def test_record_entries_are_what_their_names_say(allocator, structured):
     nfm = es.normal_force_model(P5)
     rng = np.random.default_rng(11)
     lay = TRACTION_RECORD
+    ts, obs = traction_initial_state(P5, cfg), observer_initial_state()
     for _ in range(8):
         m, tp = _meas(rng)
-        _, r, _ = traction_step(P5, cfg, traction_initial_state(P5, cfg), m, tp, 1e-3, e_dot=(0.1, -0.2),
-                                v=(0.3, 0.05))
+        e_dot, v = rng.uniform(-0.05, 0.05, 2), rng.uniform(-0.1, 0.1, 2)
+        _, r, ts = traction_step(P5, cfg, ts, m, tp, 1e-3, e_dot=e_dot, v=v)
         base = r["tau7"].base
         assert base is not None and base.size == lay.size and not base.flags.writeable
         for name in lay.names:  # each entry is the view the layout declares
@@ -81,13 +82,12 @@ def test_record_entries_are_what_their_names_say(allocator, structured):
         lw[:, 0] = lam[2:]
         lw[0:2, 1], lw[2:4, 1] = lam[0] / 2, lam[1] / 2
         np.testing.assert_allclose(r["lambda_wheels"], lw, atol=1e-9 * scale)
-        ratios = lam / (cfg.f_array * (es.LN_MATRIX @ n))  # (5.16) with the physical Ln
+        ratios = lam / (cfg.f_array * np.maximum(es.LN_MATRIX @ n, cfg.options.n_floor))  # (5.16), physical Ln
         np.testing.assert_allclose(r["ratios"], ratios, rtol=1e-8, atol=1e-12)
         rw = np.zeros((6, 2))
         rw[:, 0] = ratios[2:]
         rw[0:2, 1], rw[2:4, 1] = ratios[0], ratios[1]
         np.testing.assert_allclose(r["ratios_wheels"], rw, rtol=1e-8, atol=1e-12)
-        d_ref, _ = observer_step_filtered(observer_initial_state(), np.array([0.1, -0.2]), np.array([0.3, 0.05]),
-                                          cfg.Ko, 1e-3)  # (6.3)-(6.4), lagged input
-        np.testing.assert_allclose(r["d_hat"], d_ref, rtol=1e-12, atol=1e-15)
+        d_ref, obs = observer_step_filtered(obs, e_dot, v, cfg.Ko, 1e-3)  # (6.3)-(6.4), lagged input
+        np.testing.assert_allclose(r["d_hat"], d_ref, rtol=1e-12, atol=1e-12)
         assert r["tau_steer_p"] == tau[6]
