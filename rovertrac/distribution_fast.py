@@ -43,9 +43,8 @@ from rovertrac.wheels import TAU7_OF_WHEEL
 
 __all__ = ["allocate_optimal_fast", "tau_a_of_delta"]
 
-# Everything below is in τ7 wheel order [FR CL CR RL RR FL] and unrolled: on this kind of machine
-# a 6-element list comprehension costs ~1.5 µs, the same expression written out ~0.3 µs.
-# The orders it hard-codes are checked here against the model's index maps:
+# Everything below is in τ7 wheel order [FR CL CR RL RR FL], each sum over the six wheels written
+# out term by term. The orders it hard-codes are checked here against the model's index maps:
 _T = tuple(int(i) for i in TAU7_OF_WHEEL)  # τ7 index of wheel j (FL..RR)
 assert _T == (5, 0, 1, 2, 3, 4)
 # λ_long of τ7 wheel i is λ[2 + wheel], its normal force n[N_OF_WHEEL[wheel]] (Ln (5.73) rows 2..7),

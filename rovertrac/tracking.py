@@ -20,8 +20,8 @@ Gains
   values (Problem 4.1, Appendix B), :func:`optimal_manifold_gains`.
 
 Everything is a pure function of (law, state, inputs); :class:`TrackingLaw` and
-:class:`LawState` are frozen. ``TrackingLaw.step`` uses plain float arithmetic (the gains are
-2x2) so that a call costs a few microseconds.
+:class:`LawState` are frozen. ``TrackingLaw.step`` works on plain floats: the gains are 2x2, and
+each line writes out in components the equation it cites.
 """
 
 from __future__ import annotations
