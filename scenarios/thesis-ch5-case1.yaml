@@ -14,6 +14,12 @@ plant: mujoco
 terrain:
   kind: flat
   cone: box            # the thesis' "Coulomb Scaled Box" tyre model (§5.5)
+  # The thesis models a thin rigid wheel: each wheel's load acts on its mid-plane. MuJoCo's
+  # rigid cylinders touch at one rim or the other instead (in the turn the centre/rear load sits
+  # 0.075 m off the mid-plane and jumps between rims at ~50 Hz), which no planar estimator can
+  # see: with those rim contacts (`--set terrain.wheel_contact=steered`) case 1's estimation
+  # error is 6.2 % normal / 11.2 % longitudinal, on the mid-plane 1.4 % / 0.08 % (docs/results.md).
+  wheel_contact: centre
 trajectory:
   speed_segments:
     - {kind: sin2_speed, duration_s: 30.0, gain_mps_per_s: 0.065, period_s: 7.5}

@@ -18,6 +18,11 @@ plant: mujoco
 terrain:
   kind: flat
   cone: box
+  # The thesis models a thin rigid wheel: each wheel's load acts on its mid-plane. MuJoCo's
+  # rigid cylinders touch at one rim or the other instead (in the turn the load sits 0.075 m off
+  # the mid-plane and jumps between rims), which no planar estimator can see; the rim-contact
+  # figures (`--set terrain.wheel_contact=steered`) are kept beside these in docs/results.md.
+  wheel_contact: centre
 trajectory:
   speed_segments:
     - {kind: sin2_speed, duration_s: 30.0, gain_mps_per_s: 0.075, period_s: 7.5}

@@ -86,12 +86,17 @@ CASE1_STRAIGHT_S = 30.0  # the (5.77) straight-line phase (first speed segment, 
 # The fourth acceleration cycle of v = g t sin²(π t / 7.5): 22.5 s to 30 s, with the only peak
 # (0.70 m/s² at 24.5 s) that lies between the two splits' limits (docs/scenarios.md).
 CASE1_HIGH_ACCEL_S = (22.5, 30.0)
+# The optimum runs on into the turn (steering command at 40 s, circling to the end): the issue 9
+# estimation criterion of the 90 s run, checked on the straight and the first 6 s of the turn.
+CASE1_TURN_S = 46.0
 
 
 def case1_runs(out_root) -> dict:
-    runs = {v: _run(out_root, CASE1, v, CASE1_STRAIGHT_S) for v in ("pinv", "optimal")}
+    runs = {"pinv": _run(out_root, CASE1, "pinv", CASE1_STRAIGHT_S),
+            "optimal": _run(out_root, CASE1, "optimal", CASE1_TURN_S)}
     sc = runs["optimal"][0]
-    assert sc.spec.plant == "mujoco" and sc.spec.terrain.cone == "box"
+    assert sc.spec.plant == "mujoco" and sc.spec.terrain.cone == "box" and sc.spec.terrain.wheel_contact == "centre"
+    assert sc.spec.trajectory.steer_segments[0].t_start_s == 40.0
     seg = sc.spec.trajectory.speed_segments[0]
     assert seg.kind == "sin2_speed" and seg.duration_s == CASE1_STRAIGHT_S and seg.period_s == 7.5
     return runs
@@ -102,8 +107,9 @@ def case1_estimation(run_: tuple) -> dict[str, dict[str, float]]:
     (twin's filtered truth), on samples where every wheel is in contact and none is in a slip event."""
     _, summary, c = run_
     t = c["t"]
-    mask = _all_contact(c, t.size) & ~_slip_mask(summary, t) & (t <= CASE1_STRAIGHT_S)
-    out = {"_samples": {"used": int(mask.sum()), "of": int(t.size)}}
+    straight = t <= CASE1_STRAIGHT_S
+    mask = _all_contact(c, t.size) & ~_slip_mask(summary, t) & straight
+    out = {"_samples": {"used": int(mask.sum()), "of": int(straight.sum())}}
     for w in WHEELS:
         n_true = c[f"truth.force_f.{w}.normal"][mask]
         l_true = c[f"truth.force_f.{w}.long"][mask]
@@ -132,6 +138,8 @@ def case1_error_difference(runs: dict) -> dict[str, float]:
     the record) over every later sample at which neither run is in a slip event."""
     _, s_pinv, c_pinv = runs["pinv"]
     _, s_opt, c_opt = runs["optimal"]
+    n = min(c_pinv["t"].size, c_opt["t"].size)  # the common part of the two runs
+    c_pinv, c_opt = ({k: v[:n] for k, v in c.items()} for c in (c_pinv, c_opt))
     t = c_pinv["t"]
     assert np.array_equal(t, c_opt["t"])
     firsts = [s["traction"]["first_slip_t_s"] for s in (s_pinv, s_opt) if s["traction"]["first_slip_t_s"] is not None]
@@ -192,6 +200,25 @@ def test_case1_output_errors_agree_while_neither_slips(case1):
     d = case1_error_difference(case1)
     assert d["window_end_s"] > 20.0  # the first three acceleration cycles at least
     assert d["max_before_first_slip_m"] <= 0.01, d
+
+
+def case1_turn_estimation(run_: tuple) -> dict[str, dict[str, float]]:
+    """summary.json → estimation of the optimum's run into the turn: pooled rel. RMSE over the run
+    (slip rows excluded, as the issue's criterion) and over the turning phase, with its samples."""
+    e = run_[1]["estimation"]
+    turn = e["phases"]["turning"]
+    return {"run": {k: e[k]["rel_rmse"] for k in ("normal", "longitudinal")},
+            "turning": {"samples": turn["samples"], **{k: turn[k]["rel_rmse"] for k in ("normal", "longitudinal")}}}
+
+
+def test_case1_optimum_estimates_meet_the_issue9_limits_into_the_turn(case1):
+    """Issue 9: the optimum's estimates against the aligned contact truth, normal rel. RMSE ≤ 3 %,
+    longitudinal ≤ 5 % (slip rows excluded), over the run and over the turn itself (the phase that
+    fails with MuJoCo's rim contacts: 8.3 % / 20.7 % over the 90 s, docs/results.md)."""
+    d = case1_turn_estimation(case1["optimal"])
+    assert d["turning"]["samples"] >= 500, d  # at least 5 s of the turn at 100 Hz
+    for part in ("run", "turning"):
+        assert d[part]["normal"] <= 0.03 and d[part]["longitudinal"] <= 0.05, d
 
 
 # ---- 2. accel-ramp -------------------------------------------------------------------------
@@ -289,7 +316,8 @@ def main() -> None:
             "case1": {"estimation": {v: case1_estimation(runs[v]) for v in runs},
                       "slip_events": {v: runs[v][1]["traction"]["slip_events"] for v in runs},
                       "ratio_rms_long_high_accel": case1_ratio_rms(runs),
-                      "error_difference": case1_error_difference(runs)},
+                      "error_difference": case1_error_difference(runs),
+                      "optimal_into_the_turn": case1_turn_estimation(runs["optimal"])},
             "accel_ramp_optimal": accel_ramp(os.path.join(tmp, "ramp"), "optimal"),
             "ch4_twin": ch4_twin(os.path.join(tmp, "ch4"), require_ok=False),
             "ch6_ideal": ch6_lateral_rmse(os.path.join(tmp, "ch6"), CH6_S),
