@@ -13,7 +13,8 @@ reduced models of §3.4 and §5.4; positions and wheel angles enter none of thes
 
 The result is a frozen :class:`StateScalars` (a NamedTuple of floats), computed once per
 control step and read by the linearisation (:class:`rovertrac.linearize.FastLinearizer`), the
-controller step, the traction hook (handed on by the controller) and the ideal plant. The
+controller step, the estimator (:meth:`rovertrac.estimation.TractionEstimator.kinematics` is this
+kernel; the controller hands its result on to the traction hook) and the ideal plant. The
 matrix modules (:mod:`rovertrac.model.full`, :mod:`~rovertrac.model.tracking`,
 :mod:`~rovertrac.model.traction`, :mod:`~rovertrac.model.output`) stay the readable
 transcription of the thesis and the oracle: tests/test_kinematics.py compares the kernel's
