@@ -106,6 +106,9 @@ typedef struct {
   double* ring_sum;     /* (nw, 3) running sum of the ring (recomputed exactly at each wrap) */
   int* ring_state;      /* [k, fill] */
   int ring_n, root, flat;
+  const int* susp_adr;  /* (nw) qpos address of each suspension slide, or NULL */
+  const int* steer_adr; /* (2) qpos address of steer_FL, steer_FR, or NULL */
+  int chassis;          /* body id of the chassis */
 } rt_truth_t;
 
 /* Wheel axes rows [long, lat, normal] (world) of wheel w at its ground contact. */
@@ -221,4 +224,82 @@ void rt_forward(const mjModel* m, mjData* d, const rt_override_t* o) {
   mj_fwdAcceleration(m, d);
   mj_fwdConstraint(m, d);
   mj_sensorAcc(m, d);
+}
+
+/* ---- one control hold and the truth readout in one call each ------------------------------ */
+
+/* Inputs of a hold: the held torques, the motor limit and the Ackermann refit window. */
+typedef struct {
+  const double* u;    /* (8) wheel torques FL..RR, steering torques FL, FR [N m] */
+  const double* ack;  /* [centre, step]: the refit is due once |δp - centre| >= step [rad] */
+  double* t_start;    /* out: d->time at the start of the last step taken [s] */
+  double lim;         /* wheel motor peak torque [N m]; <= 0: none */
+  int nu;             /* actuators: 6 drives + 1 or 2 steering */
+  int steer_fl;       /* qpos address of δp (steer_FL) */
+} rt_hold_t;
+
+/* Up to nstep physics steps with the torques of h held (wheel torques clipped to +/- lim),
+   the per-step truth recorded when t != NULL. Before every step after the first the Ackermann
+   window is checked as Twin._refit_ackermann does; when a refit is due the hold stops there and
+   the number of steps taken is returned (the caller refits and continues). Returns -1, without
+   stepping, if a torque is not finite. */
+int rt_hold(const mjModel* m, mjData* d, const rt_override_t* o, const rt_truth_t* t,
+            const rt_hold_t* h, int nstep) {
+  for (int i = 0; i < 8; i++)
+    if (!isfinite(h->u[i])) return -1;
+  for (int i = 0; i < 6 && i < h->nu; i++) {
+    double v = h->u[i];
+    if (h->lim > 0) v = v < -h->lim ? -h->lim : (v > h->lim ? h->lim : v);
+    d->ctrl[i] = v;
+  }
+  for (int i = 6; i < h->nu; i++) d->ctrl[i] = h->u[i];
+  int k = 0;
+  for (; k < nstep; k++) {
+    if (k > 0 && !(fabs(d->qpos[h->steer_fl] - h->ack[0]) < h->ack[1])) break;
+    *h->t_start = d->time;
+    step1_edit(m, d, o);
+    mj_step2(m, d);
+    if (t) record(d, o, t);
+  }
+  return k;
+}
+
+/* The truth readout of the last step into out, in the order of cstep.READOUT (nw = 6 wheels):
+   force (nw,3), force_filtered (nw,3), slip (nw,2), in_contact (nw), wheel_axes (nw,3,3),
+   base_pose (4), susp (nw), steer (2), hold_first (nw,3), hold_mean (nw,3).
+   force_filtered is the moving average of the ring (the raw force before the ring holds a
+   record). The hold fields are the ring's oldest of the last nhold records and their mean
+   (the last step's force without a ring). Returns the number of records the hold covers. */
+int rt_readout(const mjModel* m, const mjData* d, const rt_override_t* o, const rt_truth_t* t,
+               int nhold, double* out) {
+  int nw = o->nw, nv = 3 * nw;
+  double *force = out, *filt = force + nv, *slip = filt + nv, *inc = slip + 2 * nw, *axes = inc + nw;
+  double *pose = axes + 9 * nw, *susp = pose + 4, *steer = susp + nw, *first = steer + 2, *mean = first + nv;
+  rt_truth(m, d, o, t, force, slip, inc, axes);
+  int fill = t->ring_n > 0 ? t->ring_state[1] : 0;
+  for (int i = 0; i < nv; i++) filt[i] = fill ? t->ring_sum[i] / fill : force[i];
+  const double* xp = d->xpos + 3 * t->chassis;
+  const double* q = d->xquat + 4 * t->chassis;
+  pose[0] = xp[0]; pose[1] = xp[1]; pose[2] = xp[2];
+  pose[3] = atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));  /* yaw of the body */
+  for (int w = 0; w < nw; w++) susp[w] = t->susp_adr ? d->qpos[t->susp_adr[w]] : 0.0;
+  for (int i = 0; i < 2; i++) steer[i] = t->steer_adr ? d->qpos[t->steer_adr[i]] : 0.0;
+  if (t->ring_n <= 0) {
+    for (int i = 0; i < nv; i++) first[i] = mean[i] = force[i];
+    return 1;
+  }
+  int n = t->ring_n, nxt = t->ring_state[0];
+  int mh = nhold < fill ? nhold : fill;
+  if (mh > n) mh = n;
+  if (mh < 1) mh = 1;
+  /* the last mh records, oldest first; the mean sums them in that order */
+  for (int j = 0; j < mh; j++) {
+    const double* r = t->ring + nv * (((nxt - mh + j) % n + n) % n);
+    for (int i = 0; i < nv; i++) {
+      if (j == 0) first[i] = mean[i] = r[i];
+      else mean[i] += r[i];
+    }
+  }
+  for (int i = 0; i < nv; i++) mean[i] /= mh;
+  return mh;
 }

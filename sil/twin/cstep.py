@@ -27,7 +27,7 @@ import tempfile
 import mujoco
 import numpy as np
 
-__all__ = ["load", "COverride", "TESTED_MUJOCO", "unavailable_reason"]
+__all__ = ["load", "COverride", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason"]
 
 # MuJoCo releases whose mj_step1 the fused C step reproduces bitwise (tests/test_twin_friction.py);
 # pyproject.toml pins mujoco to this range.
@@ -46,7 +46,27 @@ class _Struct(ctypes.Structure):
 
 class _Truth(ctypes.Structure):
     _fields_ = [("sens_adr", ctypes.c_void_p), ("force", ctypes.c_void_p), ("ring", ctypes.c_void_p),
-                ("ring_sum", ctypes.c_void_p), ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int)]
+                ("ring_sum", ctypes.c_void_p), ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int),
+                ("susp_adr", ctypes.c_void_p), ("steer_adr", ctypes.c_void_p), ("chassis", ctypes.c_int)]
+
+
+class _Hold(ctypes.Structure):
+    _fields_ = [("u", ctypes.c_void_p), ("ack", ctypes.c_void_p), ("t_start", ctypes.c_void_p), ("lim", ctypes.c_double),
+                ("nu", ctypes.c_int), ("steer_fl", ctypes.c_int)]
+
+
+# The truth readout of rt_readout, in its order: (name, shape) for the six wheels FL..RR.
+READOUT = (("force", (6, 3)), ("force_filtered", (6, 3)), ("slip", (6, 2)), ("in_contact", (6,)),
+           ("wheel_axes", (6, 3, 3)), ("base_pose", (4,)), ("susp", (6,)), ("steer", (2,)),
+           ("hold_first", (6, 3)), ("hold_mean", (6, 3)))
+READOUT_SLICES = {}
+_o = 0
+for _name, _shape in READOUT:
+    _n = int(np.prod(_shape))
+    READOUT_SLICES[_name] = (slice(_o, _o + _n), _shape)
+    _o += _n
+READOUT_SIZE = _o
+del _o, _n, _name, _shape
 
 
 def _compile() -> str | None:
@@ -104,6 +124,10 @@ def _lib():
         lib.rt_record.argtypes = [ctypes.c_void_p] * 3
         lib.rt_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
         lib.rt_override.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        lib.rt_hold.restype = ctypes.c_int
+        lib.rt_hold.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_int]
+        lib.rt_readout.restype = ctypes.c_int
+        lib.rt_readout.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
     return lib
 
 
@@ -111,7 +135,7 @@ class COverride:
     """The C twin of :class:`sil.twin.override.ContactOverride` for one (model, data) pair."""
 
     def __init__(self, lib, py_override, m: mujoco.MjModel, d: mujoco.MjData, truth: dict,
-                 edit: bool = True, fused: bool | None = None) -> None:
+                 edit: bool = True, fused: bool | None = None, hold: dict | None = None) -> None:
         o = py_override
         self._lib = lib
         self._keep = [np.ascontiguousarray(o.geom_wheel, dtype=np.int32), np.ascontiguousarray(o.geom_sign, dtype=float),
@@ -130,13 +154,31 @@ class COverride:
         self._m, self._d = m, d
         self._pm, self._pd = m._address, d._address
         # truth buffers are owned by the Twin (numpy arrays, contiguous, float64 / int32)
-        self._tk = [np.ascontiguousarray(truth["sens_adr"], dtype=np.int32)]
+        self._tk = [np.ascontiguousarray(truth["sens_adr"], dtype=np.int32),
+                    np.ascontiguousarray(truth.get("susp_adr", np.zeros(6)), dtype=np.int32),
+                    np.ascontiguousarray(truth.get("steer_adr", np.zeros(2)), dtype=np.int32)]
         for k, dt in (("force", np.float64), ("ring", np.float64), ("ring_sum", np.float64), ("ring_state", np.int32)):
             a = truth[k]
             assert a.dtype == dt and a.flags.c_contiguous, k
         self._t = _Truth(self._tk[0].ctypes.data, truth["force"].ctypes.data, truth["ring"].ctypes.data,
-                         truth["ring_sum"].ctypes.data, truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]))
+                         truth["ring_sum"].ctypes.data, truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]),
+                         self._tk[1].ctypes.data, self._tk[2].ctypes.data, int(truth.get("chassis", 0)))
         self._pt = ctypes.addressof(self._t)
+        # hold inputs (owned by the Twin): u (8,) torques, ack [centre, step], t_start (1,)
+        self._hk = None
+        self._ph = None
+        if hold is not None:
+            for k in ("u", "ack", "t_start"):
+                a = hold[k]
+                assert a.dtype == np.float64 and a.flags.c_contiguous, k
+            self._hk = hold
+            lim = hold.get("lim")
+            self._h = _Hold(hold["u"].ctypes.data, hold["ack"].ctypes.data, hold["t_start"].ctypes.data,
+                            float(lim) if lim is not None else 0.0, int(m.nu), int(hold["steer_fl"]))
+            self._ph = ctypes.addressof(self._h)
+        self.readout_buf = np.zeros(READOUT_SIZE)
+        self._prd = self.readout_buf.ctypes.data
+        self._rt_hold, self._rt_readout = lib.rt_hold, lib.rt_readout
         nw = len(self._keep[2])
         self._out = [np.zeros((nw, 3)), np.zeros((nw, 2)), np.zeros(nw), np.zeros((nw, 3, 3))]
         self._out_ptr = [a.ctypes.data for a in self._out]
@@ -144,6 +186,14 @@ class COverride:
 
     def step(self, nstep: int = 1, record: bool = False) -> None:
         self._rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
+
+    def hold(self, nstep: int, record: bool = False) -> int:
+        """Up to ``nstep`` steps with the held inputs (``rt_hold``): the steps taken, -1 if a torque is not finite."""
+        return self._rt_hold(self._pm, self._pd, self._ps, self._pt if record else None, self._ph, nstep)
+
+    def readout(self, nhold: int = 0) -> int:
+        """Fill :attr:`readout_buf` (layout :data:`READOUT`); returns the records the hold fields cover."""
+        return self._rt_readout(self._pm, self._pd, self._ps, self._pt, nhold, self._prd)
 
     def record(self) -> None:
         self._lib.rt_record(self._pd, self._ps, self._pt)

@@ -14,6 +14,7 @@ from rovertrac.params import ParameterError, RoverParams, builtin
 from rovertrac.wheels import WHEELS
 from sil.truth import Truth
 from sil.twin.build import build_model
+from sil.twin.cstep import READOUT_SIZE, READOUT_SLICES
 from sil.twin.mjcf import ackermann_polycoef
 from sil.twin.override import ContactOverride, cross3, rebuild_constraints
 from sil.twin.settings import TwinSettings
@@ -23,12 +24,6 @@ __all__ = ["Twin", "ACKERMANN_REFIT_STEP", "ACKERMANN_REFIT_HALF_WIDTH"]
 ACKERMANN_REFIT_STEP = 0.005  # [rad] refit the Ackermann quartic when δp has moved this far
 ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around δp
 ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
-
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 class Twin:
@@ -104,7 +99,14 @@ class Twin:
         self._ring_state = np.zeros(2, dtype=np.int32)  # [next slot, filled]
         self._force_last = np.zeros((6, 3))
         truth_cfg = dict(sens_adr=cadr, force=self._force_last, ring=self._ring, ring_sum=self._ring_sum, ring_state=self._ring_state,
-                         ring_n=self._filter_n, root=self._root, flat=int(self._flat))
+                         ring_n=self._filter_n, root=self._root, flat=int(self._flat), susp_adr=self._susp_q,
+                         steer_adr=self._steer_q, chassis=self._chassis)
+        # inputs of one hold for the C path: torques (6 wheels, FL, FR steering), Ackermann refit window
+        self._u = np.zeros(8)
+        self._ack = np.array([math.inf, ACKERMANN_REFIT_STEP])
+        self._t_start = np.zeros(1)
+        hold_cfg = dict(u=self._u, ack=self._ack, t_start=self._t_start, lim=self.settings.wheel_torque_limit_Nm,
+                        steer_fl=int(self._steer_q[0]))
         if backend not in ("auto", "c", "python"):
             raise ValueError(f"backend must be auto, c or python, got {backend!r}")
         self._has_external = self.settings.rolling_resistance > 0 or self.settings.rear_lateral_force_N != 0.0
@@ -117,7 +119,7 @@ class Twin:
                 raise RuntimeError("backend 'c': the C override step is not available: "
                                    + (cstep.unavailable_reason() or "it could not be compiled (no C compiler?)"))
             if lib is not None:
-                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg)
+                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg)
         self.backend = "c" if self._c is not None else "python"
         self._rng = np.random.default_rng(self.settings.seed)
         self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
@@ -175,7 +177,7 @@ class Twin:
             xy = d.xpos[self._wheel_body][:, :2]
             h = max(self.ground_height(float(x), float(y)) for x, y in xy)
             d.qpos[2] += max(h, 0.0) + (1e-3 if h > 0 else 0.0)
-        self._ack_center = math.inf
+        self._ack[0] = math.inf
         self._refit_ackermann()
         self._delay = deque(np.zeros(8) for _ in range(self.settings.delay_steps))
         self._rng = np.random.default_rng(self.settings.seed)
@@ -195,14 +197,44 @@ class Twin:
 
     def step(self, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
         """Advance one physics step dt with wheel torques (6,) FL..RR and steering torques (2,) (FL, FR) [N m]."""
+        self.step_hold(tau_wheels, tau_steer, 1)
+
+    def step_hold(self, tau_wheels: np.ndarray, tau_steer: np.ndarray, n_steps: int) -> None:
+        """Advance ``n_steps`` physics steps with the torques held (a control hold); the same as
+        ``n_steps`` calls of :meth:`step` with these torques. :meth:`hold_truth` (``n_steps``)
+        then gives the truth of the hold."""
         tw = np.asarray(tau_wheels, dtype=float).reshape(-1)
         ts = np.asarray(tau_steer, dtype=float).reshape(-1)
         if tw.shape != (6,) or ts.shape != (2,):
             raise ValueError(f"tau_wheels must be (6,) and tau_steer (2,), got {tw.shape} and {ts.shape}")
-        if not math.isfinite(float(tw.sum() + ts.sum())):
-            raise ValueError("torques must be finite")
-        if self._port_only and ts[1] != 0.0:
+        if self._port_only and ts[1] != 0.0 and math.isfinite(float(tw.sum() + ts.sum())):
             raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
+        n = int(n_steps)
+        if self._c is None or self._delay_n or self._has_external:
+            if not math.isfinite(float(tw.sum() + ts.sum())):
+                raise ValueError("torques must be finite")
+            for _ in range(n):
+                self._step_one(tw, ts)
+            self._truth_cache = None
+            return
+        # C path: the whole hold in rt_hold, stopping where the Ackermann quartic is due for a refit
+        u = self._u
+        u[:6] = tw
+        u[6:] = ts
+        done = 0
+        while done < n:
+            self._refit_ackermann()
+            k = self._c.hold(n - done, self._per_step_truth)
+            if k < 0:
+                raise ValueError("torques must be finite")
+            done += k
+        if n > 0:
+            self._truth_t = float(self._t_start[0])
+        self._truth_cache = None
+
+    def _step_one(self, tw: np.ndarray, ts: np.ndarray) -> None:
+        """One physics step, one piece at a time (the reference of rt_hold, and the path with
+        a control delay or external forces)."""
         m, d = self._m, self._d
         lim = self.settings.wheel_torque_limit_Nm
         if lim is not None:  # the motors' peak torque
@@ -227,7 +259,6 @@ class Twin:
             mujoco.mj_step2(m, d)
             if self._per_step_truth:
                 self._record_truth()
-        self._truth_cache = None
 
     def sensors(self) -> "Measurement":
         """The controller's only view of the rover (noise per ``settings.noise``)."""
@@ -267,26 +298,8 @@ class Twin:
 
     def truth(self) -> Truth:
         """Per-wheel contact truth of the last step (see class docstring for the time stamp)."""
-        if self._truth_cache is not None:
-            return self._truth_cache
-        force, slip, inc, axes = self._c.truth() if self._c is not None else self._wheel_truth()
-        if self._filter_n:
-            fill = int(self._ring_state[1])
-            filt = self._ring_sum / fill if fill else force.copy()
-        else:
-            filt = force
-        d = self._d
-        qb = d.xquat[self._chassis]
-        yaw = math.atan2(2.0 * (qb[0] * qb[3] + qb[1] * qb[2]), 1.0 - 2.0 * (qb[2] ** 2 + qb[3] ** 2))
-        dp, ds = d.qpos[self._steer_q]
-        extra = {"ackermann_residual_rad": float(ds - ackermann(self.params, float(dp))[0]),
-                 "ncon": int(d.ncon), "filter_window_s": self._filter_n * self.dt,
-                 "wheel_axes": axes, "susp_m": _ro(d.qpos[self._susp_q])}
-        inc = np.asarray(inc, dtype=bool)
-        for a in (force, filt, slip, inc, axes):  # fresh arrays: freeze without copying
-            a.setflags(write=False)
-        self._truth_cache = Truth(t=self._truth_t, force_wheel=force, force_wheel_filtered=filt, slip_vel=slip,
-                                  in_contact=inc, base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
+        if self._truth_cache is None:
+            self._truth_cache = self._make_truth(0)
         return self._truth_cache
 
     def hold_truth(self, n_steps: int) -> Truth:
@@ -302,21 +315,61 @@ class Twin:
         contact and pose are those of the last step. ``extra["hold_complete"]`` is True when
         the ring held all ``n_steps`` steps.
         """
-        base = self.truth()
+        return self._make_truth(max(int(n_steps), 0), hold=True)
+
+    def _make_truth(self, n_hold: int, hold: bool = False) -> Truth:
+        """The Truth of the last step (``hold=False``) or of the last ``n_hold`` steps, from one readout."""
+        if self._c is not None:
+            m = self._c.readout(n_hold)
+            b = self._c.readout_buf.copy()
+        else:
+            b, m = self._py_readout(n_hold)
+        b.setflags(write=False)  # every view below is read-only
+        sl = READOUT_SLICES
+        view = lambda k: b[sl[k][0]].reshape(sl[k][1])  # noqa: E731
+        dp, ds = b[sl["steer"][0]].tolist()
+        inc = b[sl["in_contact"][0]] > 0
+        inc.setflags(write=False)
+        extra = {"ackermann_residual_rad": ds - ackermann(self.params, dp)[0],
+                 "ncon": int(self._d.ncon), "filter_window_s": self._filter_n * self.dt,
+                 "wheel_axes": view("wheel_axes"), "susp_m": b[sl["susp"][0]]}
+        slip, pose = view("slip"), b[sl["base_pose"][0]]
+        if not hold:
+            return Truth(t=self._truth_t, force_wheel=view("force"), force_wheel_filtered=view("force_filtered"),
+                         slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+        extra["hold_steps"] = m
+        extra["hold_complete"] = (n_hold <= 1) if not self._filter_n else m == n_hold
+        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=view("hold_first"),
+                     force_wheel_filtered=view("hold_mean"), slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+
+    def _py_readout(self, n_hold: int) -> tuple[np.ndarray, int]:
+        """The readout block of ``rt_readout`` (layout ``cstep.READOUT``) in numpy: the reference."""
+        b = np.empty(READOUT_SIZE)
+        put = lambda k, v: b.__setitem__(READOUT_SLICES[k][0], np.asarray(v, dtype=float).reshape(-1))  # noqa: E731
+        force, slip, inc, axes = self._wheel_truth()
+        fill = int(self._ring_state[1]) if self._filter_n else 0
+        put("force", force)
+        put("force_filtered", self._ring_sum / fill if fill else force)
+        put("slip", slip)
+        put("in_contact", inc)
+        put("wheel_axes", axes)
+        d = self._d
+        qb = d.xquat[self._chassis]
+        yaw = math.atan2(2.0 * (qb[0] * qb[3] + qb[1] * qb[2]), 1.0 - 2.0 * (qb[2] ** 2 + qb[3] ** 2))
+        put("base_pose", [*d.xpos[self._chassis], yaw])
+        put("susp", d.qpos[self._susp_q])
+        put("steer", d.qpos[self._steer_q])
         if not self._filter_n:
-            extra = dict(base.extra, hold_steps=1, hold_complete=n_steps <= 1)
-            return Truth(t=self._truth_t, force_wheel=base.force_wheel, force_wheel_filtered=base.force_wheel,
-                         slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
-        nxt, fill = int(self._ring_state[0]), int(self._ring_state[1])
-        m = max(1, min(int(n_steps), fill, self._filter_n))
+            put("hold_first", force)
+            put("hold_mean", force)
+            return b, 1
+        nxt = int(self._ring_state[0])
+        m = max(1, min(n_hold, fill, self._filter_n))
         idx = (nxt - m + np.arange(m)) % self._filter_n  # the last m per-step records, oldest first
         seg = self._ring[idx]
-        inst, mean = seg[0].copy(), seg.mean(axis=0)
-        for a in (inst, mean):
-            a.setflags(write=False)
-        extra = dict(base.extra, hold_steps=m, hold_complete=m == int(n_steps))
-        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=inst, force_wheel_filtered=mean,
-                     slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
+        put("hold_first", seg[0])
+        put("hold_mean", seg.mean(axis=0))
+        return b, m
 
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
@@ -375,9 +428,9 @@ class Twin:
         # The equality holds δs = Σ a_k δp^k; refit the quartic to fA (3.34) on a small window
         # around the current δp, so the residual of the polynomial is ~1e-10 rad.
         dp = float(self._qpos[self._steer_fl_q])
-        if abs(dp - self._ack_center) < ACKERMANN_REFIT_STEP:
+        if abs(dp - self._ack[0]) < ACKERMANN_REFIT_STEP:  # the same test as rt_hold in _cstep.c
             return
-        self._ack_center = dp
+        self._ack[0] = dp
         self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
 
     def _centre_contact_mask(self) -> np.ndarray:
