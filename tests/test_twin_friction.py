@@ -128,21 +128,103 @@ def test_untested_mujoco_version_falls_back_to_the_python_path(monkeypatch):
     assert cstep.unavailable_reason() is None or "ROVERTRAC_NO_C" in cstep.unavailable_reason()
 
 
+def _random_holds(seed: int, n: int):
+    """(tau_wheels, tau_steer, k) control holds: random torques held for 1..7 steps, the port
+    steering torque large enough to move δp past the Ackermann refit step inside holds."""
+    rng = np.random.default_rng(seed)
+    return [(rng.normal(0, 20, 6), np.array([rng.normal(0, 60), 0.0]), int(rng.integers(1, 8))) for _ in range(n)]
+
+
+def _same_truth(ta, tb, exact: bool):
+    for k in ("force_wheel", "force_wheel_filtered", "slip_vel", "base_pose", "in_contact"):
+        a, b = getattr(ta, k), getattr(tb, k)
+        if exact:
+            assert np.array_equal(a, b), k
+        else:
+            assert np.allclose(a, b, rtol=0, atol=1e-6 if k.startswith("force") else 1e-9), k
+    assert (ta.t == tb.t) if exact else ta.t == pytest.approx(tb.t, abs=1e-12)
+    assert ta.extra["hold_steps"] == tb.extra["hold_steps"] and ta.extra["hold_complete"] == tb.extra["hold_complete"]
+    assert np.allclose(ta.extra["wheel_axes"], tb.extra["wheel_axes"], rtol=0, atol=0 if exact else 1e-12)
+    assert np.allclose(ta.extra["susp_m"], tb.extra["susp_m"], rtol=0, atol=0 if exact else 1e-12)
+
+
 def test_c_and_python_paths_agree():
+    """Whole holds in one C call (rt_hold) and the C truth readout (rt_readout) against the Python
+    reference stepping one physics step at a time: states to 1e-9, forces to 1e-6 N, hold truth alike."""
     _need_c()
     p = builtin("thesis-ch5")
     a = Twin(p, TwinSettings(truth_filter_s=0.01), backend="c")
     b = Twin(p, TwinSettings(truth_filter_s=0.01), backend="python")
-    rng = np.random.default_rng(1)
-    for _ in range(300):
-        tw, ts = rng.normal(0, 20, 6), np.array([rng.normal(0, 30), 0.0])
-        a.step(tw, ts)
-        b.step(tw, ts)
+    for tw, ts, k in _random_holds(1, 60):
+        a.step_hold(tw, ts, k)
+        for _ in range(k):
+            b.step(tw, ts)
+        _same_truth(a.hold_truth(k), b.hold_truth(k), exact=False)
     assert np.allclose(a.data.qpos, b.data.qpos, rtol=0, atol=1e-9)
+    assert np.allclose(a.model.eq_data, b.model.eq_data, rtol=0, atol=1e-8)  # the same Ackermann refits
     ta, tb = a.truth(), b.truth()
     assert np.allclose(ta.force_wheel, tb.force_wheel, atol=1e-6)
     assert np.allclose(ta.force_wheel_filtered, tb.force_wheel_filtered, atol=1e-6)
     assert np.allclose(ta.slip_vel, tb.slip_vel, atol=1e-9)
+    assert ta.extra["ackermann_residual_rad"] == pytest.approx(tb.extra["ackermann_residual_rad"], abs=1e-12)
+    _same_truth(a.hold_truth(30), b.hold_truth(30), exact=False)  # longer than the 10-step window
+    assert a.hold_truth(30).extra["hold_steps"] == 10 and not a.hold_truth(30).extra["hold_complete"]
+
+
+def test_one_hold_call_is_bitwise_the_steps_one_at_a_time():
+    """step_hold(k) in C (refits of the Ackermann quartic inside the hold, motor limit) is k
+    calls of step() bit for bit, and so is its hold truth; the holds do stop for refits."""
+    _need_c()
+    p = builtin("thesis-ch5")
+    s = TwinSettings(truth_filter_s=0.01, wheel_torque_limit_Nm=25.0)
+    a, b = Twin(p, s, backend="c"), Twin(p, s, backend="c")
+    taken = []
+    hold = a._c.hold
+    a._c.hold = lambda n, rec=False: taken.append((n, hold(n, rec))) or taken[-1][1]
+    for tw, ts, k in _random_holds(2, 80):
+        a.step_hold(tw, ts, k)
+        for _ in range(k):
+            b.step(tw, ts)
+        _same_truth(a.hold_truth(k), b.hold_truth(k), exact=True)
+        assert a.t == b.t
+    assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
+    assert any(got < asked for asked, got in taken)  # some holds were cut by a refit and resumed
+    assert np.array_equal(a.truth().force_wheel, b.truth().force_wheel)
+
+
+def test_c_readout_matches_the_python_readout_of_the_same_state():
+    """rt_readout against Twin._py_readout on one twin's state and ring: the ring-derived entries
+    (moving average, hold first step and mean) bit for bit, the fresh readout to round-off."""
+    _need_c()
+    from sil.twin.cstep import READOUT, READOUT_SLICES
+
+    tw = Twin(builtin("thesis-ch5"), TwinSettings(truth_filter_s=0.012), backend="c")
+    for u, ts, k in _random_holds(3, 40):
+        tw.step_hold(u, ts, k)
+        for n in (1, k, 5, 40):
+            m = tw._c.readout(n)
+            cb = tw._c.readout_buf.copy()
+            pb, pm = tw._py_readout(n)
+            assert m == pm
+            for name, _ in READOUT:
+                sl = READOUT_SLICES[name][0]
+                if name in ("force_filtered", "hold_first", "hold_mean"):
+                    assert np.array_equal(cb[sl], pb[sl]), name
+                else:
+                    assert np.allclose(cb[sl], pb[sl], rtol=0, atol=1e-9), name
+
+
+def test_hold_rejects_bad_torques_without_stepping():
+    _need_c()
+    tw = Twin(builtin("thesis-ch5"), TwinSettings(), backend="c")
+    q0 = tw.data.qpos.copy()
+    with pytest.raises(ValueError, match="finite"):
+        tw.step_hold(np.array([0, 0, np.nan, 0, 0, 0]), np.zeros(2), 5)
+    with pytest.raises(ValueError, match="FR"):
+        tw.step_hold(np.zeros(6), np.array([0.0, 1.0]), 5)
+    with pytest.raises(ValueError, match="6"):
+        tw.step_hold(np.zeros(5), np.zeros(2), 5)
+    assert np.array_equal(tw.data.qpos, q0) and tw.t == 0.0
 
 
 def test_truth_force_is_the_sum_of_the_edited_contact_forces():

@@ -25,6 +25,11 @@ ACKERMANN_REFIT_STEP = 0.005  # [rad] refit the Ackermann quartic when δp has m
 ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around δp
 ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
 
+# slices of the truth readout block (cstep.READOUT)
+_FORCE, _FILT, _SLIP, _INC, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
+    READOUT_SLICES[k][0] for k in ("force", "force_filtered", "slip", "in_contact", "wheel_axes", "base_pose", "susp",
+                                   "steer", "hold_first", "hold_mean"))
+
 
 class Twin:
     """MuJoCo twin: wheel-frame friction (box, elliptic or pyramidal), Ackermann, springs.
@@ -93,6 +98,7 @@ class Twin:
                                         centre_contact=self._centre_contact_mask())
         nf = int(round(self.settings.truth_filter_s / self.settings.dt_s))
         self._filter_n = nf if nf >= 1 else 0
+        self._filter_window_s = self._filter_n * float(self._m.opt.timestep)
         self._per_step_truth = self._filter_n > 0 or self.settings.rolling_resistance > 0
         self._ring = np.zeros((max(self._filter_n, 1), 6, 3))
         self._ring_sum = np.zeros((6, 3))  # running sum of the ring
@@ -325,22 +331,20 @@ class Twin:
         else:
             b, m = self._py_readout(n_hold)
         b.setflags(write=False)  # every view below is read-only
-        sl = READOUT_SLICES
-        view = lambda k: b[sl[k][0]].reshape(sl[k][1])  # noqa: E731
-        dp, ds = b[sl["steer"][0]].tolist()
-        inc = b[sl["in_contact"][0]] > 0
+        dp, ds = b[_STEER].tolist()
+        inc = b[_INC] > 0
         inc.setflags(write=False)
-        extra = {"ackermann_residual_rad": ds - ackermann(self.params, dp)[0],
-                 "ncon": int(self._d.ncon), "filter_window_s": self._filter_n * self.dt,
-                 "wheel_axes": view("wheel_axes"), "susp_m": b[sl["susp"][0]]}
-        slip, pose = view("slip"), b[sl["base_pose"][0]]
+        extra = {"ackermann_residual_rad": ds - ackermann(self.params, dp)[0],  # δs - fA(δp) (3.34)
+                 "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s,
+                 "wheel_axes": b[_AXES].reshape(6, 3, 3), "susp_m": b[_SUSP]}
+        slip, pose = b[_SLIP].reshape(6, 2), b[_POSE]
         if not hold:
-            return Truth(t=self._truth_t, force_wheel=view("force"), force_wheel_filtered=view("force_filtered"),
+            return Truth(t=self._truth_t, force_wheel=b[_FORCE].reshape(6, 3), force_wheel_filtered=b[_FILT].reshape(6, 3),
                          slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
         extra["hold_steps"] = m
         extra["hold_complete"] = (n_hold <= 1) if not self._filter_n else m == n_hold
-        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=view("hold_first"),
-                     force_wheel_filtered=view("hold_mean"), slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=b[_FIRST].reshape(6, 3),
+                     force_wheel_filtered=b[_MEAN].reshape(6, 3), slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
 
     def _py_readout(self, n_hold: int) -> tuple[np.ndarray, int]:
         """The readout block of ``rt_readout`` (layout ``cstep.READOUT``) in numpy: the reference."""
