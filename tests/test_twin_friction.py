@@ -180,7 +180,7 @@ def test_one_hold_call_is_bitwise_the_steps_one_at_a_time():
     a, b = Twin(p, s, backend="c"), Twin(p, s, backend="c")
     taken = []
     hold = a._c.hold
-    a._c.hold = lambda n, rec=False: taken.append((n, hold(n, rec))) or taken[-1][1]
+    a._c.hold = lambda n: taken.append((n, hold(n))) or taken[-1][1]
     for tw, ts, k in _random_holds(2, 80):
         a.step_hold(tw, ts, k)
         for _ in range(k):

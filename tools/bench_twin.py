@@ -9,7 +9,10 @@ side in one run on the chapter-5 rover, dt 1 ms, zero torques after settling:
   wheel-frame friction override, truth filter off;
 * ``box_with_truth``: ``Twin.step`` + ``Twin.truth()`` every step, 30 ms filter on (what the
   SIL recorder does);
-* ``box_python_reference``: the same as ``override_box`` on the pure-Python override path.
+* ``box_python_reference``: the same as ``override_box`` on the pure-Python override path;
+* ``box_hold5_with_hold_truth``: a 5-step control hold as the SIL loop runs it today, five
+  ``Twin.step`` then ``Twin.hold_truth(5)`` (30 ms filter on), in physics steps/s;
+* ``box_step_hold5_with_hold_truth``: the same hold in one ``Twin.step_hold(..., 5)`` call.
 
 Each figure is the median of several repeats. Pin to one core: ``taskset -c 0 python tools/bench_twin.py``.
 ``python tools/bench_twin.py --errors`` prints the modelling errors quoted in
@@ -79,9 +82,23 @@ def run(quick: bool = False) -> dict:
                 tw.truth()
         return f
 
+    def run_hold(tw, k, one_call):
+        def f(n):
+            for _ in range(n // k):
+                if one_call:
+                    tw.step_hold(Z6, Z2, k)
+                else:
+                    for _ in range(k):
+                        tw.step(Z6, Z2)
+                tw.hold_truth(k)
+        return f
+
     res = {"bare": _rate(run_bare, n, reps)}
     for key, tw in twins.items():
         res[key] = _rate(run_truth(tw) if key == "box_with_truth" else run_twin(tw), n if "python" not in key else n // 2, reps)
+    hold = twins["box_with_truth"]
+    res["box_hold5_with_hold_truth"] = _rate(run_hold(hold, 5, False), n, reps)
+    res["box_step_hold5_with_hold_truth"] = _rate(run_hold(hold, 5, True), n, reps)
     return {"twin_steps_per_s": {k: round(v) for k, v in res.items()}, "twin_backend": twins["override_box"].backend}
 
 

@@ -266,7 +266,8 @@ int rt_hold(const mjModel* m, mjData* d, const rt_override_t* o, const rt_truth_
 
 /* The truth readout of the last step into out, in the order of cstep.READOUT (nw = 6 wheels):
    force (nw,3), force_filtered (nw,3), slip (nw,2), in_contact (nw), wheel_axes (nw,3,3),
-   base_pose (4), susp (nw), steer (2), hold_first (nw,3), hold_mean (nw,3).
+   base_pose (4), susp (nw), steer (2), hold_first (nw,3), hold_mean (nw,3), contact_mask (1):
+   bit w set when wheel w is in contact.
    force_filtered is the moving average of the ring (the raw force before the ring holds a
    record). The hold fields are the ring's oldest of the last nhold records and their mean
    (the last step's force without a ring). Returns the number of records the hold covers. */
@@ -275,7 +276,11 @@ int rt_readout(const mjModel* m, const mjData* d, const rt_override_t* o, const 
   int nw = o->nw, nv = 3 * nw;
   double *force = out, *filt = force + nv, *slip = filt + nv, *inc = slip + 2 * nw, *axes = inc + nw;
   double *pose = axes + 9 * nw, *susp = pose + 4, *steer = susp + nw, *first = steer + 2, *mean = first + nv;
+  double* mask = mean + nv;
   rt_truth(m, d, o, t, force, slip, inc, axes);
+  int bits = 0;
+  for (int w = 0; w < nw; w++) bits |= (inc[w] > 0) << w;
+  *mask = bits;
   int fill = t->ring_n > 0 ? t->ring_state[1] : 0;
   for (int i = 0; i < nv; i++) filt[i] = fill ? t->ring_sum[i] / fill : force[i];
   const double* xp = d->xpos + 3 * t->chassis;
@@ -303,3 +308,18 @@ int rt_readout(const mjModel* m, const mjData* d, const rt_override_t* o, const 
   for (int i = 0; i < nv; i++) mean[i] /= mh;
   return mh;
 }
+
+/* One (model, data) pair with its override, truth and hold configuration and readout block. */
+typedef struct {
+  const mjModel* m;
+  mjData* d;
+  const rt_override_t* o;
+  const rt_truth_t* t;     /* truth configuration (the readout) */
+  const rt_truth_t* trec;  /* the same when every step is recorded, else NULL */
+  const rt_hold_t* h;
+  double* out;             /* readout block */
+} rt_ctx_t;
+
+int rt_hold_ctx(const rt_ctx_t* c, int nstep) { return rt_hold(c->m, c->d, c->o, c->trec, c->h, nstep); }
+
+int rt_readout_ctx(const rt_ctx_t* c, int nhold) { return rt_readout(c->m, c->d, c->o, c->t, nhold, c->out); }

@@ -55,10 +55,15 @@ class _Hold(ctypes.Structure):
                 ("nu", ctypes.c_int), ("steer_fl", ctypes.c_int)]
 
 
+class _Ctx(ctypes.Structure):
+    _fields_ = [("m", ctypes.c_void_p), ("d", ctypes.c_void_p), ("o", ctypes.c_void_p), ("t", ctypes.c_void_p),
+                ("trec", ctypes.c_void_p), ("h", ctypes.c_void_p), ("out", ctypes.c_void_p)]
+
+
 # The truth readout of rt_readout, in its order: (name, shape) for the six wheels FL..RR.
 READOUT = (("force", (6, 3)), ("force_filtered", (6, 3)), ("slip", (6, 2)), ("in_contact", (6,)),
            ("wheel_axes", (6, 3, 3)), ("base_pose", (4,)), ("susp", (6,)), ("steer", (2,)),
-           ("hold_first", (6, 3)), ("hold_mean", (6, 3)))
+           ("hold_first", (6, 3)), ("hold_mean", (6, 3)), ("contact_mask", (1,)))
 READOUT_SLICES = {}
 _o = 0
 for _name, _shape in READOUT:
@@ -128,6 +133,9 @@ def _lib():
         lib.rt_hold.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_int]
         lib.rt_readout.restype = ctypes.c_int
         lib.rt_readout.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
+        for fn in (lib.rt_hold_ctx, lib.rt_readout_ctx):
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_int]
     return lib
 
 
@@ -177,8 +185,10 @@ class COverride:
                             float(lim) if lim is not None else 0.0, int(m.nu), int(hold["steer_fl"]))
             self._ph = ctypes.addressof(self._h)
         self.readout_buf = np.zeros(READOUT_SIZE)
-        self._prd = self.readout_buf.ctypes.data
-        self._rt_hold, self._rt_readout = lib.rt_hold, lib.rt_readout
+        rec = self._pt if hold is not None and hold.get("record") else None
+        self._ctx = _Ctx(self._pm, self._pd, self._ps, self._pt, rec, self._ph, self.readout_buf.ctypes.data)
+        self._pctx = ctypes.addressof(self._ctx)
+        self._rt_hold, self._rt_readout = lib.rt_hold_ctx, lib.rt_readout_ctx
         nw = len(self._keep[2])
         self._out = [np.zeros((nw, 3)), np.zeros((nw, 2)), np.zeros(nw), np.zeros((nw, 3, 3))]
         self._out_ptr = [a.ctypes.data for a in self._out]
@@ -187,13 +197,14 @@ class COverride:
     def step(self, nstep: int = 1, record: bool = False) -> None:
         self._rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
 
-    def hold(self, nstep: int, record: bool = False) -> int:
-        """Up to ``nstep`` steps with the held inputs (``rt_hold``): the steps taken, -1 if a torque is not finite."""
-        return self._rt_hold(self._pm, self._pd, self._ps, self._pt if record else None, self._ph, nstep)
+    def hold(self, nstep: int) -> int:
+        """Up to ``nstep`` steps with the held inputs (``rt_hold``; every step recorded if ``hold["record"]``):
+        the steps taken, -1 if a torque is not finite."""
+        return self._rt_hold(self._pctx, nstep)
 
     def readout(self, nhold: int = 0) -> int:
         """Fill :attr:`readout_buf` (layout :data:`READOUT`); returns the records the hold fields cover."""
-        return self._rt_readout(self._pm, self._pd, self._ps, self._pt, nhold, self._prd)
+        return self._rt_readout(self._pctx, nhold)
 
     def record(self) -> None:
         self._lib.rt_record(self._pd, self._ps, self._pt)

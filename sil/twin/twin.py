@@ -26,9 +26,23 @@ ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around
 ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
 
 # slices of the truth readout block (cstep.READOUT)
-_FORCE, _FILT, _SLIP, _INC, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
-    READOUT_SLICES[k][0] for k in ("force", "force_filtered", "slip", "in_contact", "wheel_axes", "base_pose", "susp",
-                                   "steer", "hold_first", "hold_mean"))
+_FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
+    READOUT_SLICES[k][0] for k in ("force", "force_filtered", "slip", "wheel_axes", "base_pose", "susp", "steer",
+                                   "hold_first", "hold_mean"))
+_MASK = READOUT_SLICES["contact_mask"][0].start
+
+
+def _contact_patterns() -> tuple[np.ndarray, ...]:
+    """The 64 in-contact patterns of six wheels as shared read-only (6,) bool arrays, by bit mask."""
+    out = []
+    for mask in range(64):
+        a = np.array([(mask >> w) & 1 == 1 for w in range(6)])
+        a.setflags(write=False)
+        out.append(a)
+    return tuple(out)
+
+
+_IN_CONTACT = _contact_patterns()
 
 
 class Twin:
@@ -112,7 +126,7 @@ class Twin:
         self._ack = np.array([math.inf, ACKERMANN_REFIT_STEP])
         self._t_start = np.zeros(1)
         hold_cfg = dict(u=self._u, ack=self._ack, t_start=self._t_start, lim=self.settings.wheel_torque_limit_Nm,
-                        steer_fl=int(self._steer_q[0]))
+                        steer_fl=int(self._steer_q[0]), record=self._per_step_truth)
         if backend not in ("auto", "c", "python"):
             raise ValueError(f"backend must be auto, c or python, got {backend!r}")
         self._has_external = self.settings.rolling_resistance > 0 or self.settings.rear_lateral_force_N != 0.0
@@ -127,6 +141,7 @@ class Twin:
             if lib is not None:
                 self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg)
         self.backend = "c" if self._c is not None else "python"
+        self._c_hold = self._c is not None and not self.settings.delay_steps and not self._has_external  # rt_hold applies
         self._rng = np.random.default_rng(self.settings.seed)
         self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
         self._qpos = self._d.qpos
@@ -216,7 +231,7 @@ class Twin:
         if self._port_only and ts[1] != 0.0 and math.isfinite(float(tw.sum() + ts.sum())):
             raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
         n = int(n_steps)
-        if self._c is None or self._delay_n or self._has_external:
+        if not self._c_hold:
             if not math.isfinite(float(tw.sum() + ts.sum())):
                 raise ValueError("torques must be finite")
             for _ in range(n):
@@ -230,7 +245,7 @@ class Twin:
         done = 0
         while done < n:
             self._refit_ackermann()
-            k = self._c.hold(n - done, self._per_step_truth)
+            k = self._c.hold(n - done)
             if k < 0:
                 raise ValueError("torques must be finite")
             done += k
@@ -332,8 +347,7 @@ class Twin:
             b, m = self._py_readout(n_hold)
         b.setflags(write=False)  # every view below is read-only
         dp, ds = b[_STEER].tolist()
-        inc = b[_INC] > 0
-        inc.setflags(write=False)
+        inc = _IN_CONTACT[int(b[_MASK])]
         extra = {"ackermann_residual_rad": ds - ackermann(self.params, dp)[0],  # δs - fA(δp) (3.34)
                  "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s,
                  "wheel_axes": b[_AXES].reshape(6, 3, 3), "susp_m": b[_SUSP]}
@@ -356,6 +370,7 @@ class Twin:
         put("force_filtered", self._ring_sum / fill if fill else force)
         put("slip", slip)
         put("in_contact", inc)
+        put("contact_mask", [sum(1 << w for w in range(6) if inc[w])])
         put("wheel_axes", axes)
         d = self._d
         qb = d.xquat[self._chassis]
@@ -388,6 +403,7 @@ class Twin:
             raise ValueError("force_wheel must be a finite (6, 3) array")
         self._ext_force = f
         self._has_external = True
+        self._c_hold = False
 
     def ground_height(self, x: float, y: float) -> float:
         """[m] terrain height at world (x, y): 0 on a plane, bilinear in the heightfield otherwise."""
