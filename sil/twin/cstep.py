@@ -6,6 +6,11 @@ and ``MjData._address`` give the raw pointers (mujoco.md). The shared object is 
 MuJoCo version. If no C compiler is found, :func:`load` returns ``None`` and the twin uses
 :mod:`sil.twin.override`.
 
+Per call: ``rt_hold`` runs a control hold (up to ``n`` physics steps with the torques held,
+recording every step's wheel forces into the truth ring, stopping where the Ackermann quartic is
+due for a refit); ``rt_readout`` writes the truth of the last step and of the last hold into one
+block laid out as :data:`READOUT`. ``Twin._py_readout`` is the numpy reference of that block.
+
 ``_cstep.c`` inlines MuJoCo's ``mj_step1`` (the fused step), which is MuJoCo-internal and may
 change between releases. The C path is therefore used only with the MuJoCo versions it has been
 tested against (:data:`TESTED_MUJOCO`: ``tests/test_twin_friction.py`` checks the C step bitwise
@@ -123,8 +128,6 @@ def _lib():
             fn.restype = None
         lib.rt_override.restype = ctypes.c_int
         lib.rt_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-        lib.rt_truth.restype = None
-        lib.rt_truth.argtypes = [ctypes.c_void_p] * 8
         lib.rt_record.restype = None
         lib.rt_record.argtypes = [ctypes.c_void_p] * 3
         lib.rt_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
@@ -189,10 +192,7 @@ class COverride:
         self._ctx = _Ctx(self._pm, self._pd, self._ps, self._pt, rec, self._ph, self.readout_buf.ctypes.data)
         self._pctx = ctypes.addressof(self._ctx)
         self._rt_hold, self._rt_readout = lib.rt_hold_ctx, lib.rt_readout_ctx
-        nw = len(self._keep[2])
-        self._out = [np.zeros((nw, 3)), np.zeros((nw, 2)), np.zeros(nw), np.zeros((nw, 3, 3))]
-        self._out_ptr = [a.ctypes.data for a in self._out]
-        self._rt_step, self._rt_truth = lib.rt_step, lib.rt_truth
+        self._rt_step = lib.rt_step
 
     def step(self, nstep: int = 1, record: bool = False) -> None:
         self._rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
@@ -208,12 +208,6 @@ class COverride:
 
     def record(self) -> None:
         self._lib.rt_record(self._pd, self._ps, self._pt)
-
-    def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(force (nw, 3), slip (nw, 2), in_contact (nw,) bool, axes (nw, 3, 3)) of the last step (new arrays)."""
-        f, sl, inc, ax = self._out
-        self._rt_truth(self._pm, self._pd, self._ps, self._pt, *self._out_ptr)
-        return f.copy(), sl.copy(), inc > 0, ax.copy()
 
     def forward(self) -> None:
         self._lib.rt_forward(self._pm, self._pd, self._ps)

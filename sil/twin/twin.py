@@ -54,8 +54,12 @@ class Twin:
     settings : :class:`~sil.twin.settings.TwinSettings`.
     backend : ``"auto"`` (C override step if it compiles, else Python), ``"c"`` or ``"python"``
         (the reference; same states to 1e-9, tests/test_twin_friction.py::test_c_and_python_paths_agree).
+        On the C path a whole control hold (:meth:`step_hold`) is one call of ``rt_hold`` and each
+        truth one call of ``rt_readout``; with a control delay or external wheel forces the hold
+        runs one physics step at a time.
 
-    Besides the plant contract (``reset``, ``step``, ``sensors``, ``truth``, ``t``, ``dt``) the twin
+    Besides the plant contract (``reset``, ``step``, ``step_hold``, ``sensors``, ``truth``, ``hold_truth``,
+    ``t``, ``dt``) the twin
     offers ``model`` / ``data`` (read-only use by the recorder), ``visual_poses()``,
     ``set_wheel_forces()`` (external forces at the contact points), ``ground_height()`` and
     ``ackermann_residual()``. The controller sees only :meth:`sensors`.
