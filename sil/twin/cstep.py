@@ -6,6 +6,11 @@ and ``MjData._address`` give the raw pointers (mujoco.md). The shared object is 
 MuJoCo version. If no C compiler is found, :func:`load` returns ``None`` and the twin uses
 :mod:`sil.twin.override`.
 
+Per call: ``rt_hold`` runs a control hold (up to ``n`` physics steps with the torques held,
+recording every step's wheel forces into the truth ring, stopping where the Ackermann quartic is
+due for a refit); ``rt_readout`` writes the truth of the last step and of the last hold into one
+block laid out as :data:`READOUT`. ``Twin._py_readout`` is the numpy reference of that block.
+
 ``_cstep.c`` inlines MuJoCo's ``mj_step1`` (the fused step), which is MuJoCo-internal and may
 change between releases. The C path is therefore used only with the MuJoCo versions it has been
 tested against (:data:`TESTED_MUJOCO`: ``tests/test_twin_friction.py`` checks the C step bitwise
@@ -27,7 +32,7 @@ import tempfile
 import mujoco
 import numpy as np
 
-__all__ = ["load", "COverride", "TESTED_MUJOCO", "unavailable_reason"]
+__all__ = ["load", "COverride", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason"]
 
 # MuJoCo releases whose mj_step1 the fused C step reproduces bitwise (tests/test_twin_friction.py);
 # pyproject.toml pins mujoco to this range.
@@ -46,7 +51,32 @@ class _Struct(ctypes.Structure):
 
 class _Truth(ctypes.Structure):
     _fields_ = [("sens_adr", ctypes.c_void_p), ("force", ctypes.c_void_p), ("ring", ctypes.c_void_p),
-                ("ring_sum", ctypes.c_void_p), ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int)]
+                ("ring_sum", ctypes.c_void_p), ("ring_state", ctypes.c_void_p), ("ring_n", ctypes.c_int), ("root", ctypes.c_int), ("flat", ctypes.c_int),
+                ("susp_adr", ctypes.c_void_p), ("steer_adr", ctypes.c_void_p), ("chassis", ctypes.c_int)]
+
+
+class _Hold(ctypes.Structure):
+    _fields_ = [("u", ctypes.c_void_p), ("ack", ctypes.c_void_p), ("t_start", ctypes.c_void_p), ("lim", ctypes.c_double),
+                ("nu", ctypes.c_int), ("steer_fl", ctypes.c_int)]
+
+
+class _Ctx(ctypes.Structure):
+    _fields_ = [("m", ctypes.c_void_p), ("d", ctypes.c_void_p), ("o", ctypes.c_void_p), ("t", ctypes.c_void_p),
+                ("trec", ctypes.c_void_p), ("h", ctypes.c_void_p), ("out", ctypes.c_void_p)]
+
+
+# The truth readout of rt_readout, in its order: (name, shape) for the six wheels FL..RR.
+READOUT = (("force", (6, 3)), ("force_filtered", (6, 3)), ("slip", (6, 2)), ("in_contact", (6,)),
+           ("wheel_axes", (6, 3, 3)), ("base_pose", (4,)), ("susp", (6,)), ("steer", (2,)),
+           ("hold_first", (6, 3)), ("hold_mean", (6, 3)), ("contact_mask", (1,)))
+READOUT_SLICES = {}
+_o = 0
+for _name, _shape in READOUT:
+    _n = int(np.prod(_shape))
+    READOUT_SLICES[_name] = (slice(_o, _o + _n), _shape)
+    _o += _n
+READOUT_SIZE = _o
+del _o, _n, _name, _shape
 
 
 def _compile() -> str | None:
@@ -98,12 +128,17 @@ def _lib():
             fn.restype = None
         lib.rt_override.restype = ctypes.c_int
         lib.rt_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-        lib.rt_truth.restype = None
-        lib.rt_truth.argtypes = [ctypes.c_void_p] * 8
         lib.rt_record.restype = None
         lib.rt_record.argtypes = [ctypes.c_void_p] * 3
         lib.rt_forward.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
         lib.rt_override.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        lib.rt_hold.restype = ctypes.c_int
+        lib.rt_hold.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_int]
+        lib.rt_readout.restype = ctypes.c_int
+        lib.rt_readout.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
+        for fn in (lib.rt_hold_ctx, lib.rt_readout_ctx):
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_int]
     return lib
 
 
@@ -111,7 +146,7 @@ class COverride:
     """The C twin of :class:`sil.twin.override.ContactOverride` for one (model, data) pair."""
 
     def __init__(self, lib, py_override, m: mujoco.MjModel, d: mujoco.MjData, truth: dict,
-                 edit: bool = True, fused: bool | None = None) -> None:
+                 edit: bool = True, fused: bool | None = None, hold: dict | None = None) -> None:
         o = py_override
         self._lib = lib
         self._keep = [np.ascontiguousarray(o.geom_wheel, dtype=np.int32), np.ascontiguousarray(o.geom_sign, dtype=float),
@@ -130,29 +165,49 @@ class COverride:
         self._m, self._d = m, d
         self._pm, self._pd = m._address, d._address
         # truth buffers are owned by the Twin (numpy arrays, contiguous, float64 / int32)
-        self._tk = [np.ascontiguousarray(truth["sens_adr"], dtype=np.int32)]
+        self._tk = [np.ascontiguousarray(truth["sens_adr"], dtype=np.int32),
+                    np.ascontiguousarray(truth.get("susp_adr", np.zeros(6)), dtype=np.int32),
+                    np.ascontiguousarray(truth.get("steer_adr", np.zeros(2)), dtype=np.int32)]
         for k, dt in (("force", np.float64), ("ring", np.float64), ("ring_sum", np.float64), ("ring_state", np.int32)):
             a = truth[k]
             assert a.dtype == dt and a.flags.c_contiguous, k
         self._t = _Truth(self._tk[0].ctypes.data, truth["force"].ctypes.data, truth["ring"].ctypes.data,
-                         truth["ring_sum"].ctypes.data, truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]))
+                         truth["ring_sum"].ctypes.data, truth["ring_state"].ctypes.data, int(truth["ring_n"]), int(truth["root"]), int(truth["flat"]),
+                         self._tk[1].ctypes.data, self._tk[2].ctypes.data, int(truth.get("chassis", 0)))
         self._pt = ctypes.addressof(self._t)
-        nw = len(self._keep[2])
-        self._out = [np.zeros((nw, 3)), np.zeros((nw, 2)), np.zeros(nw), np.zeros((nw, 3, 3))]
-        self._out_ptr = [a.ctypes.data for a in self._out]
-        self._rt_step, self._rt_truth = lib.rt_step, lib.rt_truth
+        # hold inputs (owned by the Twin): u (8,) torques, ack [centre, step], t_start (1,)
+        self._hk = None
+        self._ph = None
+        if hold is not None:
+            for k in ("u", "ack", "t_start"):
+                a = hold[k]
+                assert a.dtype == np.float64 and a.flags.c_contiguous, k
+            self._hk = hold
+            lim = hold.get("lim")
+            self._h = _Hold(hold["u"].ctypes.data, hold["ack"].ctypes.data, hold["t_start"].ctypes.data,
+                            float(lim) if lim is not None else 0.0, int(m.nu), int(hold["steer_fl"]))
+            self._ph = ctypes.addressof(self._h)
+        self.readout_buf = np.zeros(READOUT_SIZE)
+        rec = self._pt if hold is not None and hold.get("record") else None
+        self._ctx = _Ctx(self._pm, self._pd, self._ps, self._pt, rec, self._ph, self.readout_buf.ctypes.data)
+        self._pctx = ctypes.addressof(self._ctx)
+        self._rt_hold, self._rt_readout = lib.rt_hold_ctx, lib.rt_readout_ctx
+        self._rt_step = lib.rt_step
 
     def step(self, nstep: int = 1, record: bool = False) -> None:
         self._rt_step(self._pm, self._pd, self._ps, self._pt if record else None, nstep)
 
+    def hold(self, nstep: int) -> int:
+        """Up to ``nstep`` steps with the held inputs (``rt_hold``; every step recorded if ``hold["record"]``):
+        the steps taken, -1 if a torque is not finite."""
+        return self._rt_hold(self._pctx, nstep)
+
+    def readout(self, nhold: int = 0) -> int:
+        """Fill :attr:`readout_buf` (layout :data:`READOUT`); returns the records the hold fields cover."""
+        return self._rt_readout(self._pctx, nhold)
+
     def record(self) -> None:
         self._lib.rt_record(self._pd, self._ps, self._pt)
-
-    def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(force (nw, 3), slip (nw, 2), in_contact (nw,) bool, axes (nw, 3, 3)) of the last step (new arrays)."""
-        f, sl, inc, ax = self._out
-        self._rt_truth(self._pm, self._pd, self._ps, self._pt, *self._out_ptr)
-        return f.copy(), sl.copy(), inc > 0, ax.copy()
 
     def forward(self) -> None:
         self._lib.rt_forward(self._pm, self._pd, self._ps)
