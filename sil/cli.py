@@ -148,13 +148,33 @@ def _get(d: Any, path: Sequence[str]) -> Any:
     return d
 
 
-def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[str, Any]]:
-    """(Markdown table, JSON-able dict) comparing the variants' key figures."""
-    names = list(summaries)
+def md_cell(text: Any) -> str:
+    """One Markdown table cell: pipes escaped, line breaks folded to spaces."""
+    return " ".join(str(text).split()).replace("\\", "\\\\").replace("|", "\\|")
+
+
+NOT_RUN = "not run"
+
+
+def comparison_table(summaries: dict[str, dict[str, Any]],
+                     variants: Sequence[str] | None = None) -> tuple[str, dict[str, Any]]:
+    """(Markdown table, JSON-able dict) comparing the variants' key figures.
+
+    ``variants`` lists every variant of the comparison in order (default: those in
+    ``summaries``); one without a summary (an interrupted ``compare`` never ran it) gets the
+    status ``not run`` and ``-`` in every other row. Cells are escaped (:func:`md_cell`), so
+    the table is valid GitHub/CommonMark table syntax with one cell per column in every row.
+    """
+    names = list(variants) if variants is not None else list(summaries)
     rows, data = [], {}
     for label, path, fmt in _TABLE:
         cells = []
         for n in names:
+            if n not in summaries:
+                v = NOT_RUN if path == ("status",) else None
+                cells.append("-" if v is None else v)
+                data.setdefault(".".join(path), {})[n] = v
+                continue
             v = _get(summaries[n], path)
             if fmt == "n":
                 v = None if v is None else len(v)
@@ -164,8 +184,8 @@ def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[st
             else:
                 cells.append("-" if v is None else format(v, fmt))
             data.setdefault(".".join(path), {})[n] = v
-        rows.append(f"| {label} | " + " | ".join(cells) + " |")
-    head = "| metric | " + " | ".join(names) + " |\n|---|" + "---|" * len(names)
+        rows.append("| " + " | ".join(md_cell(c) for c in (label, *cells)) + " |")
+    head = "| metric | " + " | ".join(md_cell(n) for n in names) + " |\n|---|" + "---|" * len(names)
     return head + "\n" + "\n".join(rows) + "\n", data
 
 
@@ -202,14 +222,18 @@ def cmd_compare(args: argparse.Namespace) -> int:
             worst = max(worst, _status_code(res.status))
             if res.status == "interrupted":
                 break
+    except KeyboardInterrupt:  # between two runs: the report still says what ran and what did not
+        worst = max(worst, EXIT_INTERRUPTED)
     except PieceMissing as e:
         return _fail(f"{args.scenario}: {e}")
     except ParameterError as e:
         return _fail(e)
-    table, data = comparison_table(summaries)
+    not_run = [n for n in names if n not in summaries]
+    table, data = comparison_table(summaries, names)
+    note = (f"**Interrupted**: not run: {', '.join(not_run)} (their columns are `-`).\n\n" if not_run else "")
     with open(os.path.join(out, "comparison.md"), "w", encoding="utf-8") as fh:
-        fh.write(f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{table}")
-    dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": list(summaries),
+        fh.write(f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{note}{table}")
+    dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
                                                       "metrics": data, "summaries": summaries})
     if not args.no_recording and runs:
         write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant)

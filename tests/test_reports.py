@@ -1,0 +1,119 @@
+"""comparison.md is a valid Markdown table (rendered with markdown-it-py), and an interrupted
+compare marks the variants that never ran."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import pytest
+from markdown_it import MarkdownIt
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sil_fakes import LinePlant, RampController  # noqa: E402
+
+from sil import adapters, cli  # noqa: E402
+
+GOOD = """\
+name: report-test
+plant: mujoco
+trajectory:
+  speed_segments:
+    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}
+controller: {tracking: pid, distribution: pinv}
+sim: {duration_s: 0.4, dt_s: 0.002, control_rate_hz: 100.0}
+output: {settle_s: 0.1}
+variants:
+  slow: {sim: {duration_s: 0.3}}
+  fast: {}
+  third: {}
+"""
+
+
+def rendered_tables(md: str) -> list[list[list[str]]]:
+    """Every table of ``md`` as rows of cell texts (header row first), as a CommonMark+GFM-table
+    renderer sees them."""
+    tokens = MarkdownIt("commonmark").enable("table").parse(md)
+    tables, rows, row, inside = [], None, None, False
+    for tok in tokens:
+        if tok.type == "table_open":
+            rows = []
+        elif tok.type == "tr_open":
+            row = []
+        elif tok.type in ("th_open", "td_open"):
+            inside = True
+            row.append("")
+        elif tok.type in ("th_close", "td_close"):
+            inside = False
+        elif tok.type == "inline" and inside:
+            row[-1] = tok.content
+        elif tok.type == "tr_close":
+            rows.append(row)
+        elif tok.type == "table_close":
+            tables.append(rows)
+    return tables
+
+
+@pytest.fixture
+def fakes(monkeypatch):
+    monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
+    monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
+
+
+def _check_table(md: str, variants: list[str]) -> dict[str, list[str]]:
+    tables = rendered_tables(md)
+    assert len(tables) == 1, md
+    head, *rows = tables[0]
+    assert head == ["metric", *variants]
+    assert len(rows) == len(cli._TABLE)
+    for r in rows:
+        assert len(r) == len(head), r  # an unescaped pipe would add cells
+    return {r[0]: r[1:] for r in rows}
+
+
+def test_comparison_md_renders_with_one_cell_per_column(tmp_path, fakes):
+    p = tmp_path / "s.yaml"
+    p.write_text(GOOD)
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    by = _check_table((out / "comparison.md").read_text(), ["slow", "fast", "third"])
+    summaries = json.loads((out / "comparison.json").read_text())["summaries"]
+    for label in ("|e| max [m]", "|e| rms [m]", "|e| max after settle [m]"):
+        assert label in by, sorted(by)  # the pipes of |e| survive as text
+    for j, v in enumerate(["slow", "fast", "third"]):
+        assert float(by["|e| max [m]"][j]) == pytest.approx(summaries[v]["tracking"]["output_error_max_m"], rel=1e-3)
+        assert by["status"][j] == "ok"
+
+
+def test_md_cell_escapes_pipes_and_backslashes():
+    md = "| a | b |\n|---|---|\n| " + cli.md_cell("x|y\\") + " | " + cli.md_cell("p\nq") + " |\n"
+    (head, row), = rendered_tables(md)
+    assert row == ["x|y\\", "p q"]
+
+
+def test_interrupted_compare_marks_the_variants_never_run(tmp_path, fakes, monkeypatch):
+    import sil.loop
+
+    real = sil.loop.run
+    calls = []
+
+    def run_then_ctrl_c(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(sil.loop, "run", run_then_ctrl_c)
+    p = tmp_path / "s.yaml"
+    p.write_text(GOOD)
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-figures"]) == 130
+    md = (out / "comparison.md").read_text()
+    by = _check_table(md, ["slow", "fast", "third"])
+    assert by["status"] == ["ok", "not run", "not run"]
+    assert by["|e| max [m]"][1:] == ["-", "-"]
+    assert "not run: fast, third" in md
+    cmp = json.loads((out / "comparison.json").read_text())
+    assert cmp["variants"] == ["slow", "fast", "third"] and cmp["not_run"] == ["fast", "third"]
+    assert list(cmp["summaries"]) == ["slow"]
