@@ -2,11 +2,13 @@
 
 ::
 
-    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--quiet]
-    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet]
+    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--no-figures] [--quiet]
+    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--no-figures] [--quiet]
     rovertrac validate SCENARIO [--set ...]
+    rovertrac plot RUN_OR_COMPARE_DIR
     rovertrac view RUN_DIR [--web]
     rovertrac model export SCENARIO OUT.xml [--variant NAME] [--set ...]
+    rovertrac --version
 
 Exit codes: 0 ok; 2 bad input (one line on stderr naming the key and the reason, no
 traceback); 3 the run failed (diverged); 130 interrupted (Ctrl-C).
@@ -18,54 +20,87 @@ import argparse
 import os
 import subprocess
 import sys
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 __all__ = ["main", "comparison_table"]
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
+VERSION = "0.1.0"  # the package version (pyproject.toml; tests/test_cli_ux.py keeps them equal)
+
+EPILOG = """\
+exit codes:
+  0    ok
+  2    bad input: one line on stderr naming the key and the reason (no traceback)
+  3    the run diverged (every file is still written, with status: diverged)
+  130  interrupted with Ctrl-C (files written for the steps done, status: interrupted)
+
+Run 'rovertrac COMMAND --help' for the options of one command.
+"""
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
-        sys.stderr.write(f"rovertrac: {message}\n")
+        sys.stderr.write(f"{self.prog}: {message}\n")
         raise SystemExit(EXIT_INPUT)
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).")
-    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    raw = argparse.RawDescriptionHelpFormatter
+    ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).",
+                 epilog=EPILOG, formatter_class=raw)
+    ap.add_argument("--version", action="version", version=f"rovertrac {VERSION}")
+    sub = ap.add_subparsers(dest="cmd", parser_class=_Parser, title="commands", metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("scenario", help="scenario YAML file")
         p.add_argument("--set", dest="sets", action="append", default=[], metavar="key.path=value",
                        help="override one key (value parsed as YAML); repeatable")
 
-    p = sub.add_parser("run", help="run one scenario (one variant)")
+    def add(name: str, help: str, description: str = "") -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=description or help, epilog=EPILOG, formatter_class=raw)
+
+    p = add("run", "run one scenario (one variant)",
+            "Run one scenario. On a scenario with variants, --variant NAME picks one; without it the base "
+            "scenario (the file without any variant's overrides) runs, and a note on stderr says so.")
     common(p)
     p.add_argument("--variant", default=None, help="variant name (see the scenario's variants)")
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>[/<variant>])")
     p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("compare", help="run every variant; one folder each, comparison.md/.json, one overlaid recording")
+    p = add("compare", "run every variant; one folder each, comparison.md/.json, figures, one overlaid recording")
     common(p)
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>-compare)")
     p.add_argument("--no-recording", action="store_true", help="skip the overlaid recording.rrd")
+    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("validate", help="validate a scenario and all its variants")
+    p = add("validate", "validate a scenario and all its variants")
     common(p)
 
-    p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
+    p = add("plot", "(re)build figures/*.png of a run or compare folder from its Parquet files")
+    p.add_argument("run_dir", help="a run folder (timeseries.parquet) or a compare folder (one subfolder per variant)")
+
+    p = add("view", "open a run's recording in the Rerun viewer",
+            "Open a run's recording.rrd in the Rerun viewer: a native window (needs a display: DISPLAY or "
+            "WAYLAND_DISPLAY), or with --web the web viewer served on 127.0.0.1 for a browser.")
     p.add_argument("run_dir", help="run folder (or a .rrd file)")
     p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead of a native window")
 
-    p = sub.add_parser("model", help="MuJoCo model tools")
-    msub = p.add_subparsers(dest="model_cmd", required=True, parser_class=_Parser)
-    e = msub.add_parser("export", help="write the scenario's MuJoCo model (MJCF) to OUT.xml")
+    p = add("model", "MuJoCo model tools (model export)")
+    p.set_defaults(help_text=p.format_help)
+    msub = p.add_subparsers(dest="model_cmd", parser_class=_Parser, title="commands", metavar="COMMAND")
+    e = msub.add_parser("export", help="write the scenario's MuJoCo model (MJCF) to OUT.xml",
+                        description="Write the scenario's compiled MuJoCo model (rover, terrain, incline as gravity, "
+                                    "cone, motor limit; friction patches as visual boxes) to OUT.xml, with a header "
+                                    "naming the scenario.", epilog=EPILOG, formatter_class=raw)
     common(e)
     e.add_argument("out_xml", help="output .xml path")
     e.add_argument("--variant", default=None)
+    ap.set_defaults(help_text=ap.format_help)
     return ap
 
 
@@ -107,6 +142,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
     except ScenarioError as e:
         return _fail(e)
+    if args.variant is None and sc.variant_names:
+        sys.stderr.write(f"note: {sc.name} has variants ({', '.join(sc.variant_names)}); running the base scenario "
+                         "(pick one with --variant NAME, or run them all with 'rovertrac compare')\n")
     out = args.out or _default_out(sc)
     try:
         res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet)
@@ -115,8 +153,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ParameterError as e:  # a plant refused a setting: name the key
         return _fail(e)
     print(_one_line(res.summary))
+    if not args.no_figures:
+        _figures(out)
     print(f"outputs: {out}")
     return _status_code(res.status)
+
+
+def _figures(folder: str) -> None:
+    """figures/*.png of a run or compare folder; a failure to plot never fails the run."""
+    from sil.figures import write_figures
+
+    try:
+        paths = write_figures(folder)
+    except Exception as e:  # the run's own files are written; say why the figures are not
+        sys.stderr.write(f"figures: not written ({type(e).__name__}: {' '.join(str(e).split())})\n")
+        return
+    if paths:
+        print(f"figures: {os.path.join(folder, 'figures')} ({len(paths)} PNG)")
 
 
 # ---- compare -------------------------------------------------------------------------------
@@ -237,6 +290,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                                                       "metrics": data, "summaries": summaries})
     if not args.no_recording and runs:
         write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant)
+    if not args.no_figures and runs:
+        _figures(out)
     print(table, end="")
     print(f"outputs: {out}")
     return worst
@@ -254,12 +309,37 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def has_display(env: Mapping[str, str] | None = None, platform: str | None = None) -> bool:
+    """Whether a native viewer window can open: on Linux and the BSDs an X11 (``DISPLAY``) or
+    Wayland (``WAYLAND_DISPLAY``) display must be set; macOS and Windows always have one."""
+    env = os.environ if env is None else env
+    platform = sys.platform if platform is None else platform
+    if platform.startswith(("darwin", "win", "cygwin")):
+        return True
+    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from sil.figures import FigureInputError, write_figures
+
+    try:
+        paths = write_figures(args.run_dir)
+    except FigureInputError as e:
+        return _fail(e)
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     path = args.run_dir
     if os.path.isdir(path):
         path = os.path.join(path, "recording.rrd")
     if not os.path.isfile(path):
         return _fail(f"{args.run_dir}: no recording.rrd (was the run made with --no-recording?)")
+    if not args.web and not has_display():
+        return _fail("view: no display here (DISPLAY and WAYLAND_DISPLAY are not set); use "
+                     f"'rovertrac view {args.run_dir} --web' and open the address it prints in a browser")
     cmd = [sys.executable, "-m", "rerun", path]
     if args.web:  # loopback only (servers bind 0.0.0.0 by default)
         cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", "9090", "--port", "9877"]
@@ -284,7 +364,9 @@ def cmd_model_export(args: argparse.Namespace) -> int:
     try:
         from sil.twin import export_xml
 
-        export_xml(plant_params(sc), twin_settings(sc), args.out_xml)
+        label = sc.name + (f", variant {sc.variant}" if sc.variant else "")
+        export_xml(plant_params(sc), twin_settings(sc), args.out_xml,
+                   header=f"Model of scenario {label} ({args.scenario})" + (f", with --set {' '.join(args.sets)}" if args.sets else ""))
     except PieceMissing as e:
         return _fail(e)
     except ParameterError as e:
@@ -308,6 +390,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_validate(args)
         if args.cmd == "view":
             return cmd_view(args)
+        if args.cmd == "plot":
+            return cmd_plot(args)
+        if args.cmd is None or (args.cmd == "model" and args.model_cmd is None):
+            sys.stdout.write(args.help_text())  # a command group alone: its help, exit 2 (nothing was done)
+            return EXIT_INPUT
         if args.cmd == "model":
             return cmd_model_export(args)
     except KeyboardInterrupt:

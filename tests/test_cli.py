@@ -83,7 +83,7 @@ def test_run_writes_three_files_and_exits_0(tmp_path, fakes, capsys):
     p.write_text(GOOD)
     out = tmp_path / "out"
     assert cli.main(["run", str(p), "--out", str(out), "--quiet"]) == 0
-    assert sorted(os.listdir(out)) == ["recording.rrd", "summary.json", "timeseries.parquet"]
+    assert sorted(os.listdir(out)) == ["figures", "recording.rrd", "summary.json", "timeseries.parquet"]
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["scenario"] == "cli-test" and s["variant"] is None
     assert "cli-test: ok" in capsys.readouterr().out

@@ -46,8 +46,8 @@ def rendered_tables(md: str) -> list[list[list[str]]]:
             row.append("")
         elif tok.type in ("th_close", "td_close"):
             inside = False
-        elif tok.type == "inline" and inside:
-            row[-1] = tok.content
+        elif tok.type == "inline" and inside:  # the cell's rendered text (escapes resolved)
+            row[-1] = "".join(c.content for c in tok.children or ())
         elif tok.type == "tr_close":
             rows.append(row)
         elif tok.type == "table_close":

@@ -72,7 +72,7 @@ def test_generation_is_deterministic_and_follows_parameters():
 
 
 def test_menagerie_layout():
-    m = mujoco.MjModel.from_xml_path(os.path.join(MODEL_DIR, "scene_flat.xml"))
+    m = mujoco.MjModel.from_xml_path(os.path.join(MODEL_DIR, "scene.xml"))
     text = open(os.path.join(MODEL_DIR, "rover.xml")).read()
     assert '<compiler angle="radian" autolimits="true"' in text
     assert m.key("home").id == 0
@@ -83,7 +83,12 @@ def test_menagerie_layout():
             assert m.geom_group[m.geom(f"{w}_collision_{ab}").id] == 3
     # actuator order = controller input order: FL..RR drives, then steering FL, FR
     assert [m.actuator(i).name for i in range(m.nu)] == [f"drive_{w}" for w in WHEELS] + ["steer_FL", "steer_FR"]
-    assert not m.actuator_ctrllimited.any()
+    # drive motors limited to the committed model's motor peak torque (ctrlrange = forcerange); steering unlimited
+    lim = mjcf.MOTOR_PEAK_TORQUE_NM
+    assert m.actuator_ctrllimited[:6].all() and m.actuator_forcelimited[:6].all()
+    np.testing.assert_array_equal(m.actuator_ctrlrange[:6], np.tile([-lim, lim], (6, 1)))
+    np.testing.assert_array_equal(m.actuator_forcerange[:6], np.tile([-lim, lim], (6, 1)))
+    assert not m.actuator_ctrllimited[6:].any() and not m.actuator_forcelimited[6:].any()
     mujoco.MjModel.from_xml_path(os.path.join(MODEL_DIR, "scene_terrain.xml"))
 
 

@@ -2,7 +2,7 @@
 """Write the MJCF files of the lunar-rover twin from a parameter set.
 
 ``python tools/generate_model.py [--set thesis-ch5] [--out models/lunar_rover]`` writes
-``rover.xml`` (the robot), ``scene_flat.xml`` and ``scene_terrain.xml`` (scenes that include
+``rover.xml`` (the robot), ``scene.xml`` and ``scene_terrain.xml`` (scenes that include
 it). The text comes from :func:`sil.twin.mjcf.generate`, a pure function of the
 :class:`~rovertrac.params.RoverParams`: the same parameters give identical bytes (tested in
 ``tests/test_twin_model.py``).

@@ -95,12 +95,12 @@
     <joint name="ackermann" joint1="steer_FR" joint2="steer_FL" polycoef="0.0027597061872219413 1.0393301347844712 -1.2510968951458559 0.8627485915831777 0.13021905755647722" solref="0.002 1"/>
   </equality>
   <actuator>
-    <motor name="drive_FL" class="rover" joint="spin_FL"/>
-    <motor name="drive_FR" class="rover" joint="spin_FR"/>
-    <motor name="drive_CL" class="rover" joint="spin_CL"/>
-    <motor name="drive_CR" class="rover" joint="spin_CR"/>
-    <motor name="drive_RL" class="rover" joint="spin_RL"/>
-    <motor name="drive_RR" class="rover" joint="spin_RR"/>
+    <motor name="drive_FL" class="rover" joint="spin_FL" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
+    <motor name="drive_FR" class="rover" joint="spin_FR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
+    <motor name="drive_CL" class="rover" joint="spin_CL" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
+    <motor name="drive_CR" class="rover" joint="spin_CR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
+    <motor name="drive_RL" class="rover" joint="spin_RL" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
+    <motor name="drive_RR" class="rover" joint="spin_RR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
     <motor name="steer_FL" class="rover" joint="steer_FL"/>
     <motor name="steer_FR" class="rover" joint="steer_FR"/>
   </actuator>

@@ -45,6 +45,12 @@ TERRAIN_SIZE_M = 16.0  # [m] side of the square heightfield
 TERRAIN_CELL_M = 0.25  # [m] cell size (>= 0.2 m for cylinder wheels, mujoco.md)
 TERRAIN_AMPLITUDE_M = 0.05  # [m] peak-to-peak height of the procedural terrain
 TERRAIN_FLAT_RADIUS_M = 2.0  # [m] flat disc around the start pose
+# [N m] peak torque of each wheel motor in the committed model files (ctrlrange/forcerange of the
+# drive motors). The thesis gives no motor; this is the limit of the shipped scenario
+# thesis-ch5-case2 (above the 86 N m a wheel transmits at mu 0.9 on its static load). A
+# scenario's own controller.torque_limit_Nm replaces it in the twin it builds; without one the
+# twin's motors are unlimited.
+MOTOR_PEAK_TORQUE_NM = 100.0
 
 
 def fmt(x: float) -> str:
@@ -137,7 +143,9 @@ def procedural_heights(seed: int, n: int, cell_m: float, amplitude_m: float, fla
     return h - h0
 
 
-def rover_xml(p: RoverParams) -> str:
+def rover_xml(p: RoverParams, wheel_torque_limit_Nm: float | None = None) -> str:
+    """The robot (``rover.xml``). ``wheel_torque_limit_Nm``: the drive motors' ``ctrlrange`` and
+    ``forcerange`` ± this [N m] (None: unlimited). The steering motors are unlimited."""
     g, m, s = p.geometry, p.inertia, p.suspension
     st = static_state(p)
     k6 = s.stiffness6()
@@ -213,8 +221,12 @@ def rover_xml(p: RoverParams) -> str:
     w(f'    <joint name="ackermann" joint1="steer_FR" joint2="steer_FL" polycoef="{vec(*poly)}" solref="{vec(*ACKERMANN_SOLREF)}"/>')
     w('  </equality>')
     w('  <actuator>')
+    lim = ""
+    if wheel_torque_limit_Nm is not None:
+        r = vec(-wheel_torque_limit_Nm, wheel_torque_limit_Nm)
+        lim = f' ctrllimited="true" ctrlrange="{r}" forcelimited="true" forcerange="{r}"'
     for name in WHEELS:
-        w(f'    <motor name="drive_{name}" class="rover" joint="spin_{name}"/>')
+        w(f'    <motor name="drive_{name}" class="rover" joint="spin_{name}"{lim}/>')
     w('    <motor name="steer_FL" class="rover" joint="steer_FL"/>')
     w('    <motor name="steer_FR" class="rover" joint="steer_FR"/>')
     w('  </actuator>')
@@ -257,7 +269,8 @@ def home_slide(p: RoverParams, st: StaticState, i: int) -> float:
     return -z_mount / Rz_row[2]
 
 
-def scene_flat_xml(p: RoverParams) -> str:
+def scene_xml(p: RoverParams) -> str:
+    """The flat scene (``scene.xml``, the Menagerie name): the rover on a plane."""
     return _scene(p, "lunar_rover flat", [
         '    <geom name="terrain" type="plane" size="0 0 0.05" material="ground" contype="1" conaffinity="2" condim="3" group="0"/>'],
         [])
@@ -304,4 +317,4 @@ def _scene(p: RoverParams, model: str, body: list[str], asset: list[str], commen
 
 def generate(p: RoverParams) -> dict[str, str]:
     """File name -> text of every generated model file."""
-    return {"rover.xml": rover_xml(p), "scene_flat.xml": scene_flat_xml(p), "scene_terrain.xml": scene_terrain_xml(p)}
+    return {"rover.xml": rover_xml(p, MOTOR_PEAK_TORQUE_NM), "scene.xml": scene_xml(p), "scene_terrain.xml": scene_terrain_xml(p)}

@@ -1,0 +1,126 @@
+"""Figures (sil/figures.py): written by run/compare by default, rebuilt by ``plot`` from the
+Parquet files, one colour per variant, legends outside the data, the start not squashing the axes."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import matplotlib
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sil_fakes import LinePlant, RampController  # noqa: E402
+
+from sil import adapters, cli, figures  # noqa: E402
+
+GOOD = """\
+name: fig-test
+plant: mujoco
+trajectory:
+  speed_segments:
+    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}
+controller: {tracking: pid, distribution: pinv}
+sim: {duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}
+variants:
+  a: {}
+  b: {sim: {duration_s: 0.8}}
+  c: {}
+"""
+
+
+@pytest.fixture
+def compared(tmp_path, monkeypatch):
+    monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
+    monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
+    p = tmp_path / "s.yaml"
+    p.write_text(GOOD)
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-recording"]) == 0
+    return out
+
+
+def test_compare_writes_figures_and_plot_rebuilds_them(compared):
+    import matplotlib.image as mpimg
+
+    figdir = compared / "figures"
+    made = sorted(os.listdir(figdir))
+    assert made and set(made) <= set(figures.FIGURES)
+    for name in made:
+        img = mpimg.imread(figdir / name)
+        assert img.shape[1] == 900  # 9 in at 100 dpi: readable at 100 % in a README
+    for name in made:
+        os.remove(figdir / name)
+    assert cli.main(["plot", str(compared)]) == 0
+    assert sorted(os.listdir(figdir)) == made
+    assert cli.main(["plot", str(compared / "a")]) == 0  # one run folder
+    assert sorted(os.listdir(compared / "a" / "figures")) == made
+
+
+def test_no_figures_and_bad_folder(tmp_path, compared, capsys):
+    assert cli.main(["plot", str(tmp_path / "nothing")]) == 2
+    (tmp_path / "empty").mkdir()
+    assert cli.main(["plot", str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "not a run or compare folder" in err[1]
+
+
+def _synthetic_runs(k: int, n: int = 400) -> list[figures.RunData]:
+    t = np.linspace(0.0, 20.0, n)
+    runs = []
+    for j in range(k):
+        cols = {"t": t, "e_norm": 1e-3 * (1 + j) * (1.1 + np.sin(t))}
+        for w in figures.WHEELS:
+            true = 200.0 + 10 * np.sin(t + j)
+            true[0] = 0.0  # the twin's contact force at t = 0
+            cols[f"truth.force_f.{w}.normal"] = true
+            cols[f"ctrl.n_hat.{w}"] = true + 5.0
+            cols[f"truth.force_f.{w}.long"] = 20 * np.sin(t)
+            cols[f"ctrl.lambda_hat.long_{w}"] = 20 * np.sin(t) + 1
+            cols[f"ratio.{w}.long"] = 0.1 * (j + 1) * np.sin(t)
+            cols[f"mu.{w}.long"] = np.full(n, 0.6)
+        ev = [{"wheel": "FL", "axis": "long", "t_start_s": 5.0, "t_end_s": 6.0}] if j == 0 else []
+        runs.append(figures.RunData(f"v{j}", cols, ev))
+    return runs
+
+
+@pytest.mark.parametrize("maker", ["tracking", "normal", "ratios"])
+def test_one_colour_per_variant_and_legend_outside_every_axes(maker):
+    plt = figures._plt()
+    runs = _synthetic_runs(3)
+    colors = figures._colors(3)
+    fig = {"tracking": lambda: figures._tracking_error(plt, runs, colors, "x"),
+           "normal": lambda: figures._est_vs_true(plt, runs, colors, "x", "ctrl.n_hat.{w}", "truth.force_f.{w}.normal",
+                                                  "normal force"),
+           "ratios": lambda: figures._ratios(plt, runs, colors, "x")}[maker]()
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (legend,) = fig.legends
+    lb = legend.get_window_extent(renderer)
+    for ax in fig.axes:
+        assert not lb.overlaps(ax.get_window_extent(renderer)), "legend covers an axes"
+        solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-" and len(ln.get_xdata()) > 2]
+        # the solid lines are the variants' estimates (or ratios, errors), in the variants' order and colours
+        got = [matplotlib.colors.to_rgb(ln.get_color()) for ln in solid]
+        assert got == [matplotlib.colors.to_rgb(c) for c in colors], ax.get_title(loc="left")
+    plt.close(fig)
+
+
+def test_the_start_does_not_squash_the_axes():
+    plt = figures._plt()
+    runs = _synthetic_runs(1)
+    fig = figures._est_vs_true(plt, runs, figures._colors(1), "x", "ctrl.n_hat.{w}", "truth.force_f.{w}.normal", "normal force")
+    for ax in fig.axes:
+        lo, hi = ax.get_ylim()
+        assert 180.0 < lo < 190.0 and 215.0 < hi < 225.0, (lo, hi)  # data 190..215 N; the 0 N at t = 0 is cut
+    plt.close(fig)
+
+
+def test_slip_events_marked_on_their_wheel_only():
+    plt = figures._plt()
+    runs = _synthetic_runs(2)
+    fig = figures._ratios(plt, runs, figures._colors(2), "x")
+    spans = {ax.get_title(loc="left"): len(ax.patches) for ax in fig.axes}
+    assert spans.pop("front left (FL)") == 1 and not any(spans.values())
+    plt.close(fig)
