@@ -157,7 +157,7 @@ class Log:
     """
 
     def __init__(self, scenario: Scenario, capacity: int | None = None) -> None:
-        from sil.record import Recorder
+        from sil.recorder import Recorder
 
         self.scenario = scenario
         self._rec = Recorder(capacity or scenario.spec.sim.control_steps + 1, scenario)
@@ -182,7 +182,7 @@ class Log:
                reason: str = "", recording: bool = False) -> dict[str, Any]:
         """The summary.json dict of the logged steps; with ``out_dir`` also the CLI's files."""
         from sil import metrics
-        from sil.record import write_outputs
+        from sil.outputs import write_outputs
 
         cols = self.columns()
         summary = metrics.summarize(self.scenario, cols, status=status, reason=reason,

@@ -133,7 +133,6 @@ def _one_line(summary: dict[str, Any]) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sil.adapters import PieceMissing
     from sil.loop import run
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
@@ -148,8 +147,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = args.out or _default_out(sc)
     try:
         res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet)
-    except PieceMissing as e:
-        return _fail(f"{args.scenario}: {e}")
     except ParameterError as e:  # a plant refused a setting: name the key
         return _fail(e)
     print(_one_line(res.summary))
@@ -243,9 +240,9 @@ def comparison_table(summaries: dict[str, dict[str, Any]],
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from sil.adapters import PieceMissing
-    from sil.loop import dump_json, run
-    from sil.record import write_rrd
+    from sil.loop import run
+    from sil.outputs import dump_json
+    from sil.rerun_log import write_rrd
     from sil.scenario import ScenarioError, load_raw, resolve, variant_names, _with_variant_sets
     from rovertrac.params import ParameterError
 
@@ -277,8 +274,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 break
     except KeyboardInterrupt:  # between two runs: the report still says what ran and what did not
         worst = max(worst, EXIT_INTERRUPTED)
-    except PieceMissing as e:
-        return _fail(f"{args.scenario}: {e}")
     except ParameterError as e:
         return _fail(e)
     not_run = [n for n in names if n not in summaries]
@@ -351,7 +346,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_model_export(args: argparse.Namespace) -> int:
-    from sil.adapters import PieceMissing, plant_params, twin_settings
+    from sil.adapters import plant_params, twin_settings
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
 
@@ -367,8 +362,6 @@ def cmd_model_export(args: argparse.Namespace) -> int:
         label = sc.name + (f", variant {sc.variant}" if sc.variant else "")
         export_xml(plant_params(sc), twin_settings(sc), args.out_xml,
                    header=f"Model of scenario {label} ({args.scenario})" + (f", with --set {' '.join(args.sets)}" if args.sets else ""))
-    except PieceMissing as e:
-        return _fail(e)
     except ParameterError as e:
         return _fail(e)
     print(f"wrote {args.out_xml}")
