@@ -284,7 +284,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
                                                       "metrics": data, "summaries": summaries})
     if not args.no_recording and runs:
-        write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant)
+        write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant,
+                  events=[(summaries[n].get("traction") or {}).get("slip_events") or [] for n, _ in runs])
     if not args.no_figures and runs:
         _figures(out)
     print(table, end="")

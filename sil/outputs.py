@@ -62,7 +62,8 @@ def write_outputs(out_dir: str, scenario: Scenario, cols: Mapping[str, np.ndarra
     write_parquet(os.path.join(out_dir, "timeseries.parquet"), cols)
     rrd = os.path.join(out_dir, "recording.rrd")
     if recording:
-        write_rrd(rrd, scenario, [(None, cols)], plant=plant)
+        write_rrd(rrd, scenario, [(None, cols)], plant=plant,
+                  events=[(summary.get("traction") or {}).get("slip_events") or []])
     elif os.path.exists(rrd):
         os.remove(rrd)  # never leave a recording of another run next to this summary
     dump_json(os.path.join(out_dir, "summary.json"), summary)

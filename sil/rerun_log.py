@@ -138,10 +138,9 @@ def _terrain_mesh(scenario: Scenario, cols_list: Sequence[Mapping[str, np.ndarra
     lo_x, hi_x = (float(xs.min()) - 5, float(xs.max()) + 5) if xs.size else (-5.0, 5.0)
     lo_y, hi_y = (float(ys.min()) - 5, float(ys.max()) + 5) if ys.size else (-5.0, 5.0)
     z = 0.0 if model is not None else -scenario.params.geometry.Rw  # the twin's plane is z = 0
-    # the twin builds an incline by rotating gravity (world x, y lie on the slope): a plane
-    slope = 0.0 if model is not None else math.tan(math.radians(scenario.spec.terrain.incline_deg))
-    v = np.array([[lo_x, lo_y, z + slope * lo_x], [hi_x, lo_y, z + slope * hi_x],
-                  [hi_x, hi_y, z + slope * hi_x], [lo_x, hi_y, z + slope * lo_x]])
+    # both plants model an incline in slope coordinates (world x, y on the slope, gravity
+    # rotated): the plane is z = const there, and write_rrd tilts all of /world by the incline
+    v = np.array([[lo_x, lo_y, z], [hi_x, lo_y, z], [hi_x, hi_y, z], [lo_x, hi_y, z]])
     f = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
     return v, f
 
@@ -223,6 +222,8 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
                       [f"{tag}estimated", f"{tag}true", f"{tag}true filtered"]))
         specs.append((f"/plots/wheels/{w}/lat{sfx}", [f"_lat_est_{w}", f"truth.force.{w}.lat", f"truth.force_f.{w}.lat"],
                       [f"{tag}estimated (axle λ̂ split by n̂)", f"{tag}true", f"{tag}true filtered"]))
+        for axis in ("normal", "long", "lat"):
+            specs.append((f"/plots/residual/{w}/{axis}{sfx}", [f"_res_{axis}_{w}"], [f"{tag}{w} {axis} est - true filtered"]))
     specs.append((f"/plots/axle_lat/front{sfx}", ["ctrl.lambda_hat.lat_front", "_lat_front_true"], [f"{tag}estimated", f"{tag}true (FL+FR)"]))
     specs.append((f"/plots/axle_lat/centre{sfx}", ["ctrl.lambda_hat.lat_centre", "_lat_centre_true"], [f"{tag}estimated", f"{tag}true (CL+CR)"]))
     specs.append((f"/plots/ratio/long{sfx}", [f"ratio.{w}.long" for w in WHEELS] + ["ratio_rms.long"], [f"{tag}{w}" for w in WHEELS] + [f"{tag}rms"]))
@@ -242,41 +243,142 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
     return specs
 
 
-def blueprint(variants: Sequence[str | None]) -> Any:
-    """Default layout: the 3D scene beside tabs of time series; the time panel on ``sim_time``."""
+# Roles of the per-wheel series, in the order of _series_specs: the estimate (the variant's
+# colour, wide), the raw truth (hidden by default: it is noisy; tick it on in the view) and the
+# filtered truth (a dark shade of the variant's colour, thin), which the estimate is judged by.
+_WIDTH_EST, _WIDTH_TRUE = 2.5, 1.2
+
+
+def _shade(c: Sequence[int], to: float, f: float) -> tuple[int, int, int]:
+    return tuple(int(round(x + (to - x) * f)) for x in c)  # type: ignore[return-value]
+
+
+def _robust_range(arrays: Sequence[np.ndarray], t: Sequence[np.ndarray], pad: float = 0.08) -> tuple[float, float] | None:
+    """y range of a plot: 0.5-99.5 % quantiles of the samples after the first 2 % of the run (at
+    most 0.5 s; the twin's contact forces build up from 0 N at t = 0), padded by ``pad``."""
+    vals = []
+    for y, tt in zip(arrays, t):
+        if tt.size < 3:
+            continue
+        keep = (tt >= tt[0] + min(0.5, 0.02 * (tt[-1] - tt[0]))) & np.isfinite(y)
+        vals.append(np.asarray(y, float)[keep])
+    vals = [v for v in vals if v.size]
+    if not vals:
+        return None
+    v = np.concatenate(vals)
+    lo, hi = (float(x) for x in np.quantile(v, [0.005, 0.995]))
+    span = hi - lo if hi > lo else max(1.0, abs(hi)) * 0.2
+    return lo - pad * span, hi + pad * span
+
+
+def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
+              y_ranges: Mapping[str, tuple[float, float]] | None = None, track: str | None = None,
+              eye: tuple[Sequence[float], Sequence[float]] | None = None) -> Any:
+    """Default layout: the 3D scene (following the rover) above the slip-event log, beside tabs
+    of time series; the time panel on ``sim_time``.
+
+    Every time-series view shows the whole run (``t_end_s``) with its legend hidden: series are
+    named (hover a line to see its name), estimates are wide lines in the variant's colour,
+    truths thin dark lines of the same hue, slip starts crosses. ``y_ranges`` (view origin ->
+    (lo, hi)) sets the y axis of a view (robust ranges, so the t = 0 sample does not squash
+    it). ``track``: the entity the 3D eye follows; ``eye``: its start (position, look target).
+    """
     import rerun.blueprint as rrb
 
-    def ts(origin: str, name: str) -> Any:
-        return rrb.TimeSeriesView(origin=origin, name=name)
+    y_ranges = y_ranges or {}
+    tax = None
+    if t_end_s is not None and t_end_s > 0:
+        tax = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                                                    end=rrb.TimeRangeBoundary.absolute(seconds=float(t_end_s))))
 
-    force_tabs = []
-    for axis, label in (("normal", "normal N"), ("long", "longitudinal F"), ("lat", "lateral F")):
-        force_tabs.append(rrb.Grid(*[ts(f"/plots/wheels/{w}/{axis}", f"{w} {label}") for w in WHEELS],
-                                   grid_columns=2, name=f"{label} per wheel"))
-    force_tabs.append(rrb.Vertical(ts("/plots/axle_lat/front", "front axle lateral λ"),
-                                   ts("/plots/axle_lat/centre", "centre axle lateral λ"), name="lateral per axle"))
-    traction = rrb.Vertical(ts("/plots/ratio/long", "tractive ratio long F/N"), ts("/plots/ratio/lat", "tractive ratio lat F/N"),
-                            ts("/plots/utilization", "friction utilisation F/(μN)"), ts("/plots/slip/long", "slip long [m/s]"),
-                            ts("/plots/slip/lat", "slip lat [m/s]"), name="traction")
-    control = rrb.Vertical(ts("/plots/error/output", "output error [m]"), ts("/plots/torque/wheels", "wheel torque τ [N m]"),
-                           ts("/plots/torque/par", "τ_par [N m]"), ts("/plots/torque/W_tau_a", "Wτa [N m]"),
-                           ts("/plots/torque/steer", "steering torque [N m]"), ts("/plots/control/v", "v_eq, v_s [m/s²]"),
-                           ts("/plots/observer/d_hat", "observer d̂ [m/s²]"), name="control")
+    def ts(origin: str, name: str) -> Any:
+        rng = y_ranges.get(origin)
+        return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=rrb.PlotLegend(visible=False), axis_x=tax,
+                                  axis_y=rrb.ScalarAxis(range=rng) if rng is not None else None)
+
+    def grid(axis: str, root: str, label: str, tab: str) -> Any:
+        return rrb.Grid(*[ts(f"{root}/{w}/{axis}", f"{w} {label}") for w in WHEELS], grid_columns=2, name=tab)
+
+    tabs = []
+    for axis, label in (("normal", "normal N [N]"), ("long", "longitudinal F [N]"), ("lat", "lateral F [N]")):
+        tabs.append(grid(axis, "/plots/wheels", label, f"{axis} force per wheel"))
+        tabs.append(grid(axis, "/plots/residual", f"{axis} est - true [N]", f"{axis} residual"))
+    tabs.append(rrb.Vertical(ts("/plots/axle_lat/front", "front axle lateral λ [N]"),
+                             ts("/plots/axle_lat/centre", "centre axle lateral λ [N]"), name="lateral per axle"))
+    tabs.append(rrb.Vertical(ts("/plots/ratio/long", "tractive ratio long F/N"), ts("/plots/ratio/lat", "tractive ratio lat F/N"),
+                             ts("/plots/utilization", "friction utilisation F/(μN)"), ts("/plots/slip/long", "slip long [m/s]"),
+                             ts("/plots/slip/lat", "slip lat [m/s]"), name="traction"))
+    tabs.append(rrb.Vertical(ts("/plots/error/output", "output error [m]"), ts("/plots/torque/wheels", "wheel torque τ [N m]"),
+                             ts("/plots/torque/par", "τ_par [N m]"), ts("/plots/torque/W_tau_a", "Wτa [N m]"),
+                             ts("/plots/torque/steer", "steering torque [N m]"), ts("/plots/control/v", "v_eq, v_s [m/s²]"),
+                             ts("/plots/observer/d_hat", "observer d̂ [m/s²]"), name="control"))
+    eye_kw: dict[str, Any] = {}
+    if track is not None:
+        eye_kw["tracking_entity"] = track
+    if eye is not None:
+        eye_kw.update(position=list(map(float, eye[0])), look_target=list(map(float, eye[1])), eye_up=[0.0, 0.0, 1.0])
+    scene = rrb.Spatial3DView(origin="/", contents=["/world/**"], name="scene (follows the rover)",
+                              eye_controls=rrb.EyeControls3D(**eye_kw) if eye_kw else None)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="/world", name="scene"),
-            rrb.Tabs(*force_tabs, traction, control),
+            rrb.Vertical(scene, rrb.TextLogView(origin="/events", name="slip events"), row_shares=[4, 1]),
+            rrb.Tabs(*tabs),
             column_shares=[2, 3],
         ),
-        rrb.TimePanel(timeline="sim_time"),
-        collapse_panels=False,
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),  # the play bar only: room for the data
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
 
 
+def _incline_quat_xyzw(scenario: Scenario) -> tuple[float, float, float, float] | None:
+    """The rotation that turns the twin's slope frame (world x, y on the slope, gravity rotated:
+    sil/twin/build.py) so that gravity points down: the scene is drawn tilted by the incline."""
+    t = scenario.spec.terrain
+    if t.kind != "incline" or not t.incline_deg:
+        return None
+    a, h = math.radians(t.incline_deg), math.radians(t.incline_heading_deg)
+    # gravity in slope coordinates is −g (sin a d + cos a z) with d = (cos h, sin h, 0) uphill;
+    # the rotation by −a about u = z × d = (−sin h, cos h, 0) maps it onto −g z (and d onto
+    # d cos a + z sin a: the uphill direction rises)
+    ax = np.array([-math.sin(h), math.cos(h), 0.0])
+    half = -0.5 * a
+    return (ax[0] * math.sin(half), ax[1] * math.sin(half), 0.0, math.cos(half))
+
+
+def _view_ranges(scenario: Scenario, runs: Sequence[tuple[str | None, Mapping[str, np.ndarray]]]) -> dict[str, tuple[float, float]]:
+    """Robust y range per time-series view origin, over every run overlaid in it."""
+    by_view: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+    for variant, cols in runs:
+        if not len(cols.get("t", ())):
+            continue
+        extra = _extra_series(cols)
+        sfx = f"/{variant}" if variant else ""
+        for entity, names, _ in _series_specs(variant):
+            origin = entity[: len(entity) - len(sfx)] if sfx else entity
+            arrs, ts_ = by_view.setdefault(origin, ([], []))
+            for k, c in enumerate(names):
+                if origin.startswith("/plots/wheels/") and k == 1:
+                    continue  # the raw truth is hidden by default: it does not set the range
+                v = cols.get(c, extra.get(c))
+                if v is not None and np.asarray(v).dtype != object:
+                    arrs.append(np.asarray(v, float))
+                    ts_.append(np.asarray(cols["t"], float))
+    out = {}
+    for origin, (arrs, ts_) in by_view.items():
+        r = _robust_range(arrs, ts_)
+        if r is not None:
+            out[origin] = r
+    return out
+
+
 def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Mapping[str, np.ndarray]]],
-              *, plant: Any = None, recording_id: str | None = None) -> str:
+              *, plant: Any = None, recording_id: str | None = None,
+              events: Sequence[Sequence[Mapping[str, Any]]] | None = None) -> str:
     """Write one Rerun recording with one or several runs overlaid (``compare``: one per variant).
 
+    ``events``: per run, its slip events (summary.json ``traction.slip_events``), shown as
+    text-log entries, crosses on the wheel's plots and markers in the scene.
     Returns the recording id. Every entity is sent with one ``send_columns`` call; the stream
     is closed (footer written) in a ``finally``.
     """
@@ -286,23 +388,124 @@ def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Ma
     rec = rr.RecordingStream("rovertrac", recording_id=rid)
     tmp = path + ".tmp"
     variants = [v for v, _ in runs]
+    events = list(events) if events is not None else [[] for _ in runs]
+    t_end = max((float(np.nanmax(c["t"])) for _, c in runs if len(c.get("t", ()))), default=0.0)
+    first = next(((v, c) for v, c in runs if len(c.get("t", ()))), None)
+    track, eye = None, None
+    if first is not None:
+        v0, c0 = first
+        track = f"/world/{v0}/rover" if v0 else "/world/run/rover"
+        # the viewer opens at the end of the timeline: start the eye behind the rover's last pose
+        last = int(np.flatnonzero(np.isfinite(c0["truth.base.x"]))[-1]) if np.isfinite(c0["truth.base.x"]).any() else 0
+        x0, y0, yaw0 = (float(np.nan_to_num(c0[f"truth.base.{a}"][last])) for a in ("x", "y", "yaw"))
+        back = np.array([math.cos(yaw0), math.sin(yaw0)])
+        side = np.array([-back[1], back[0]])
+        pos = np.array([x0, y0]) - 5.5 * back - 3.5 * side  # behind and to starboard, above
+        eye = ((pos[0], pos[1], 3.2), (x0 + 1.0 * back[0], y0 + 1.0 * back[1], 0.3))
     try:
-        rec.save(tmp, default_blueprint=blueprint(variants))
+        rec.save(tmp, default_blueprint=blueprint(variants, t_end_s=t_end, y_ranges=_view_ranges(scenario, runs),
+                                                  track=track, eye=eye))
         rec.send_recording_name(f"{scenario.name}" + (f" [{', '.join(v for v in variants if v)}]" if any(variants) else ""))
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        q = _incline_quat_xyzw(scenario)
+        if q is not None:
+            rec.log("/world", rr.Transform3D(quaternion=q), static=True)
         meshes = rover_meshes(scenario.params)
         model = getattr(plant, "model", None)
         if model is not None:
             meshes["model"] = model_meshes(model, ["chassis", *[f"{w}_wheel" for w in WHEELS]])
         v, f = _terrain_mesh(scenario, [c for _, c in runs], plant)
-        rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f, albedo_factor=(120, 110, 100, 255)),
+        rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f, albedo_factor=(168, 162, 150, 255)),
                 static=True)
+        _log_patches(rec, scenario, v)
         for k, (variant, cols) in enumerate(runs):
-            _log_run(rec, scenario, variant, cols, meshes, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
+            color = _VARIANT_COLORS[k % len(_VARIANT_COLORS)]
+            _log_run(rec, scenario, variant, cols, meshes, color)
+            _log_events(rec, scenario, variant, cols, events[k] if k < len(events) else [], color)
     finally:
         rec.flush()
         rec.disconnect()
     os.replace(tmp, path)
     return rid
+
+
+def _log_patches(rec: Any, scenario: Scenario, terrain_vertices: np.ndarray) -> None:
+    """Friction patches as translucent boxes just above the ground, coloured by μ (darker = more
+    grip), each labelled with its μ; on a heightfield they span its height range."""
+    import rerun as rr
+
+    patches = scenario.spec.terrain.patches
+    if not patches:
+        return
+    z = np.asarray(terrain_vertices, float)[:, 2]
+    zlo, zhi = (float(z.min()), float(z.max())) if z.size else (0.0, 0.0)
+    centers, halves, colors, labels = [], [], [], []
+    for pa in patches:
+        lat = pa.mu_long if pa.mu_lat is None else pa.mu_lat
+        cx, cy = 0.5 * (pa.x_m[0] + pa.x_m[1]), 0.5 * (pa.y_m[0] + pa.y_m[1])
+        hz = 0.5 * (zhi - zlo) + 0.01
+        centers.append((cx, cy, 0.5 * (zhi + zlo) + 0.005))
+        halves.append((0.5 * (pa.x_m[1] - pa.x_m[0]), 0.5 * (pa.y_m[1] - pa.y_m[0]), hz))
+        g = int(round(230 - 150 * min(1.0, pa.mu_long)))
+        colors.append((230, g, 40, 110))
+        labels.append(f"μ {pa.mu_long:g} / {lat:g}")
+    rec.log("/world/patches", rr.Boxes3D(centers=centers, half_sizes=halves, colors=colors, labels=labels,
+                                         fill_mode="solid", show_labels=True), static=True)
+
+
+def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
+                events: Sequence[Mapping[str, Any]], color: tuple[int, int, int]) -> None:
+    """Slip events: one text-log entry each at its start (and the run's end state), a cross on
+    the wheel's force, residual and ratio plots, a marker at the wheel in the scene."""
+    import rerun as rr
+
+    t = np.asarray(cols.get("t", ()), float)
+    if not t.size:
+        return
+    tag = f"{variant}: " if variant else ""
+    sfx = f"/{variant}" if variant else ""
+    ev = sorted(events, key=lambda e: float(e["t_start_s"]))
+    times = [float(e["t_start_s"]) for e in ev] + [float(t[-1])]
+    texts = [f"{tag}{e['wheel']} slips ({e['axis']}) from {float(e['t_start_s']):.2f} to {float(e['t_end_s']):.2f} s"
+             for e in ev] + [f"{tag}run ends at {float(t[-1]):.2f} s with {len(ev)} slip event(s)"]
+    levels = ["WARN"] * len(ev) + ["INFO"]
+    order = np.argsort(times, kind="stable")
+    t_ns = (np.round(np.asarray(times)[order] * 1e9).astype(np.int64)).astype("timedelta64[ns]")
+    rows = np.searchsorted(t, np.asarray(times)[order]).clip(0, t.size - 1)
+    rec.send_columns(f"/events{sfx}", indexes=[rr.TimeColumn("sim_time", duration=t_ns),
+                                               rr.TimeColumn("step", sequence=rows.astype(np.int64))],
+                     columns=rr.TextLog.columns(text=[texts[i] for i in order], level=[levels[i] for i in order]))
+    if not ev:
+        return
+    extra = _extra_series(cols)
+    marker = (230, 30, 30)
+    by_wheel: dict[str, list[int]] = {}
+    for e in ev:
+        by_wheel.setdefault(str(e["wheel"]), []).append(int(min(np.searchsorted(t, float(e["t_start_s"])), t.size - 1)))
+    for w, idx in by_wheel.items():
+        idx_a = np.asarray(sorted(set(idx)), dtype=np.int64)
+        tcol = [rr.TimeColumn("sim_time", duration=np.round(t[idx_a] * 1e9).astype(np.int64).astype("timedelta64[ns]")),
+                rr.TimeColumn("step", sequence=idx_a)]
+        targets = [(f"/plots/wheels/{w}/{a}{sfx}/slip", est) for a, est in
+                   (("normal", f"ctrl.n_hat.{w}"), ("long", f"ctrl.lambda_hat.long_{w}"), ("lat", f"_lat_est_{w}"))]
+        targets += [(f"/plots/residual/{w}/{a}{sfx}/slip", f"_res_{a}_{w}") for a in ("normal", "long", "lat")]
+        targets.append((f"/plots/ratio/long{sfx}/slip_{w}", f"ratio.{w}.long"))
+        for entity, col in targets:
+            y = cols.get(col, extra.get(col))
+            if y is None:
+                continue
+            rec.log(entity, rr.SeriesPoints(colors=[marker], markers=["cross"], marker_sizes=[9.0],
+                                            names=[f"{tag}{w} slip start"]), static=True)
+            rec.send_columns(entity, indexes=tcol, columns=rr.Scalars.columns(scalars=np.nan_to_num(np.asarray(y, float)[idx_a])))
+    # markers in the scene: the slipping wheel's position at each event start (static)
+    p = wheel_world_xy(cols, scenario)
+    pts = []
+    for w, idx in by_wheel.items():
+        j = WHEELS.index(w)
+        for i in sorted(set(idx)):
+            pts.append((float(p[i, j, 0]), float(p[i, j, 1]), 0.05))
+    base = f"/world/{variant}" if variant else "/world/run"
+    rec.log(f"{base}/slip_starts", rr.Points3D(np.nan_to_num(np.asarray(pts)), colors=[marker], radii=[0.12]), static=True)
 
 
 def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
@@ -393,26 +596,48 @@ def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows:
                          columns=rr.Transform3D.columns(translation=tr, quaternion=_quat_zy(steer, ang[rows])))
 
 
+def _extra_series(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Series the plots need beyond the columns: the axle sums of the true lateral forces, the
+    estimated lateral force per wheel (axle λ̂ split by n̂) and the residuals estimate − true
+    filtered per wheel and axis (``_res_<axis>_<W>``)."""
+    extra: dict[str, np.ndarray] = {}
+    if "truth.force_f.FL.lat" in cols:
+        extra["_lat_front_true"] = cols["truth.force_f.FL.lat"] + cols["truth.force_f.FR.lat"]
+        extra["_lat_centre_true"] = cols["truth.force_f.CL.lat"] + cols["truth.force_f.CR.lat"]
+    est = _lambda_per_wheel(cols)
+    if est is not None:
+        for j, w in enumerate(WHEELS[:4]):  # the rear wheels have no lateral constraint (no λ)
+            extra[f"_lat_est_{w}"] = est[1][:, j]
+    for w in WHEELS:
+        for axis, e in (("normal", f"ctrl.n_hat.{w}"), ("long", f"ctrl.lambda_hat.long_{w}"), ("lat", f"_lat_est_{w}")):
+            ev = cols.get(e, extra.get(e))
+            tv = cols.get(f"truth.force_f.{w}.{axis}")
+            if ev is not None and tv is not None and np.any(np.isfinite(tv)):
+                extra[f"_res_{axis}_{w}"] = np.asarray(ev, float) - np.asarray(tv, float)
+    return extra
+
+
+# contact-force arrows [m per N]: the normal force as it is, the tractive part (horizontal)
+# magnified so that tens of newtons show beside hundreds
+ARROW_NORMAL_M_PER_N = 1.0 / 250.0
+ARROW_TRACTIVE_M_PER_N = 1.0 / 50.0
+
+
 def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols: Mapping[str, np.ndarray],
               rows: np.ndarray, idx: list[Any], color: tuple[int, int, int], fin: Any) -> None:
     """Paths, look-ahead points, force arrows and the time series."""
     import rerun as rr
 
     n = len(cols["t"])
-    # paths (static): desired output, actual output, base origin
-    strips, labels, colors = [], [], []
-    for cx, cy, lab, colr in (("ctrl.y_d.x", "ctrl.y_d.y", "desired output y_d", (255, 255, 255)),
-                              ("ctrl.y.x", "ctrl.y.y", "output y", color),
-                              ("truth.base.x", "truth.base.y", "base origin", tuple(int(0.6 * c) for c in color))):
+    # paths (static): desired output, actual output, base origin; named by entity, no labels in the scene
+    for cx, cy, name, colr, radius in (("ctrl.y_d.x", "ctrl.y_d.y", "desired_output", (255, 255, 255), 0.03),
+                                       ("ctrl.y.x", "ctrl.y.y", "output", color, 0.02),
+                                       ("truth.base.x", "truth.base.y", "base_origin", _shade(color, 0.0, 0.45), 0.015)):
         if cx in cols:
-            pts = np.stack([cols[cx], cols[cy], np.zeros(n)], axis=1)
+            pts = np.stack([cols[cx], cols[cy], np.full(n, 0.01)], axis=1)
             pts = pts[np.all(np.isfinite(pts), axis=1)]
             if len(pts) >= 2:
-                strips.append(pts)
-                labels.append(lab)
-                colors.append(colr)
-    if strips:
-        rec.log(f"{base}/paths", rr.LineStrips3D(strips, labels=labels, colors=colors, radii=0.02), static=True)
+                rec.log(f"{base}/paths/{name}", rr.LineStrips3D([pts], colors=[colr], radii=radius), static=True)
     # look-ahead points (actual, desired)
     if "ctrl.y.x" in cols and "ctrl.y_d.x" in cols:
         pts = np.stack([np.stack([fin(cols["ctrl.y.x"][rows]), fin(cols["ctrl.y.y"][rows]), np.zeros(len(rows))], axis=1),
@@ -422,36 +647,52 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
                          columns=[*rr.Points3D.columns(positions=pts).partition(np.full(len(rows), 2)),
                                   *rr.Points3D.columns(colors=np.tile([[*color, 255], [255, 255, 255, 255]], (len(rows), 1)),
                                                        radii=np.full(2 * len(rows), 0.06)).partition(np.full(len(rows), 2))])
-    # contact-force arrows, true and estimated (scale 1 m per 500 N)
+    # contact-force arrows at the contact points: true (red, wide) and estimated (cyan, thin, on top)
     sub = {k: np.asarray(v)[rows] for k, v in cols.items() if v.dtype != object}
     heading, contact = _wheel_frames(sub, scenario)
-    scale = 1.0 / 500.0
     fl = np.stack([sub[f"truth.force_f.{w}.long"] for w in WHEELS], axis=1)
     ft = np.stack([sub[f"truth.force_f.{w}.lat"] for w in WHEELS], axis=1)
     fn = np.stack([sub[f"truth.force_f.{w}.normal"] for w in WHEELS], axis=1)
-    vec = fin(_forces_world(fl, ft, fn, heading)) * scale
-    _send_arrows(rec, f"{base}/forces/true", idx, fin(contact), vec, (255, 80, 80, 255))
+    true_rgba, est_rgba = (230, 40, 40, 255), (40, 210, 240, 255)
+    zero = np.zeros_like(fn)
+    _send_arrows(rec, f"{base}/forces/true", idx, fin(contact), fin(_forces_world(zero, zero, fn, heading)) * ARROW_NORMAL_M_PER_N,
+                 true_rgba, 0.035)
+    _send_arrows(rec, f"{base}/forces/true_tractive", idx, fin(contact),
+                 fin(_forces_world(fl, ft, zero, heading)) * ARROW_TRACTIVE_M_PER_N, true_rgba, 0.035)
     est = _lambda_per_wheel(sub)
     if est is not None and "ctrl.n_hat.FL" in sub:
         nh = np.stack([sub[f"ctrl.n_hat.{w}"] for w in WHEELS], axis=1)
-        vec = fin(_forces_world(est[0], est[1], nh, heading)) * scale
-        _send_arrows(rec, f"{base}/forces/estimated", idx, fin(contact), vec, (80, 160, 255, 255))
+        _send_arrows(rec, f"{base}/forces/estimated", idx, fin(contact),
+                     fin(_forces_world(zero, zero, nh, heading)) * ARROW_NORMAL_M_PER_N, est_rgba, 0.015)
+        _send_arrows(rec, f"{base}/forces/estimated_tractive", idx, fin(contact),
+                     fin(_forces_world(est[0], est[1], zero, heading)) * ARROW_TRACTIVE_M_PER_N, est_rgba, 0.015)
     # time series
-    extra = {}
-    if "truth.force_f.FL.lat" in sub:
-        extra["_lat_front_true"] = sub["truth.force_f.FL.lat"] + sub["truth.force_f.FR.lat"]
-    if est is not None:
-        for j, w in enumerate(WHEELS[:4]):  # the rear wheels have no lateral constraint (no λ)
-            extra[f"_lat_est_{w}"] = est[1][:, j]
-        extra["_lat_centre_true"] = sub["truth.force_f.CL.lat"] + sub["truth.force_f.CR.lat"]
+    extra = {k: v[rows] for k, v in _extra_series(cols).items()}
     for entity, names, series in _series_specs(variant):
         have = [(c, s) for c, s in zip(names, series) if c in sub or c in extra]
         if not have:
             continue
         data = np.stack([sub[c] if c in sub else extra[c] for c, _ in have], axis=1)
         labels = [s for _, s in have]
-        rec.log(entity, rr.SeriesLines(names=labels, colors=_series_colors(labels, color)), static=True)
+        colors, widths, visible = _series_style(labels, color)
+        rec.log(entity, rr.SeriesLines(names=labels, colors=colors, widths=widths, visible_series=visible), static=True)
         rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=data))
+
+
+def _series_style(labels: Sequence[str], color: tuple[int, int, int]) -> tuple[list[tuple[int, int, int]], list[float], list[bool]]:
+    """(colours, widths, visible) per series. Estimate vs truth plots: the estimate wide in the
+    variant's colour, the filtered truth thin and dark (same hue), the raw truth hidden (grey);
+    other plots: :func:`_series_colors` at one width."""
+    cols, widths, vis = [], [], []
+    roles = ["est" if "estimated" in s else "truef" if "true filtered" in s else "true" if "true" in s else None
+             for s in labels]
+    if all(r is not None for r in roles):
+        for r in roles:
+            cols.append(color if r == "est" else _shade(color, 0.0, 0.62) if r == "truef" else (150, 150, 150))
+            widths.append(_WIDTH_EST if r == "est" else _WIDTH_TRUE)
+            vis.append(r != "true" or "truef" not in roles)
+        return cols, widths, vis
+    return _series_colors(labels, color), [1.6] * len(labels), [True] * len(labels)
 
 
 def _series_colors(labels: Sequence[str], color: tuple[int, int, int]) -> list[tuple[int, int, int]]:
@@ -480,11 +721,11 @@ def _series_colors(labels: Sequence[str], color: tuple[int, int, int]) -> list[t
 
 
 def _send_arrows(rec: Any, entity: str, idx: list[Any], origins: np.ndarray, vectors: np.ndarray,
-                 color: tuple[int, int, int, int]) -> None:
+                 color: tuple[int, int, int, int], radius: float = 0.015) -> None:
     import rerun as rr
 
     m = origins.shape[0]
-    rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
+    rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[radius]), static=True)
     rec.send_columns(entity, indexes=idx,
                      columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3), vectors=vectors.reshape(-1, 3)).partition(np.full(m, 6)))
 

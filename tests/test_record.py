@@ -76,7 +76,8 @@ def test_recording_reads_back_with_the_expected_entities(tmp_path):
     sc, res, d = _run(tmp_path)
     chunks = _chunks(os.path.join(d, "recording.rrd"))
     ents = {c.entity_path for c in chunks}
-    expect = {"/world/terrain", "/world/run/rover", "/world/run/rover/body", "/world/run/paths",
+    expect = {"/world/terrain", "/world/run/rover", "/world/run/rover/body", "/world/run/paths/desired_output",
+              "/world/run/paths/output", "/world/run/paths/base_origin",
               "/world/run/lookahead", "/world/run/forces/true", "/world/run/forces/estimated",
               "/plots/ratio/long", "/plots/ratio/lat", "/plots/utilization", "/plots/torque/wheels",
               "/plots/error/output", "/plots/slip/long"}

@@ -1,0 +1,120 @@
+"""The Rerun layout (sil/rerun_log.py): whole-run time axes, hidden legends with named series,
+robust y ranges, residual plots, slip events as text and markers, the scene tilted by the
+incline and following the rover, force arrows at their documented scales."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sil_fakes import LinePlant, RampController  # noqa: E402
+
+from rovertrac.wheels import WHEELS  # noqa: E402
+from sil import rerun_log  # noqa: E402
+from sil.loop import run  # noqa: E402
+from sil.scenario import deep_merge, resolve  # noqa: E402
+from test_record import _chunks, _scalars  # noqa: E402
+
+BASE = {"name": "layout-test", "plant": "mujoco",
+        "sim": {"duration_s": 1.0, "dt_s": 0.002, "control_rate_hz": 100.0},
+        "output": {"recording": True, "decimation": 1}}
+
+
+def _views(bp):
+    """Every view of a blueprint (walking containers)."""
+    import rerun.blueprint as rrb
+
+    out, todo = [], [bp.root_container]
+    while todo:
+        c = todo.pop()
+        if isinstance(c, rrb.View):
+            out.append(c)
+        else:
+            todo.extend(getattr(c, "contents", []) or [])
+    return out
+
+
+def test_every_time_series_view_shows_the_whole_run_without_a_legend():
+    import rerun.blueprint as rrb
+
+    bp = rerun_log.blueprint(["pinv", "optimal"], t_end_s=90.0, y_ranges={"/plots/wheels/FL/normal": (150.0, 250.0)})
+    ts = [v for v in _views(bp) if isinstance(v, rrb.TimeSeriesView)]
+    assert len(ts) >= 6 * 6 + 2  # forces and residuals per wheel and axis, and the rest
+    for v in ts:
+        props = {type(p).__name__: p for p in v.properties.values()} if isinstance(v.properties, dict) else {}
+        legend, axis_x = props.get("PlotLegend"), props.get("TimeAxis")
+        assert legend is not None and not legend.visible.as_arrow_array()[0].as_py(), v.name
+        rng = axis_x.view_range.as_arrow_array()[0].as_py()
+        assert rng == {"start": 0, "end": 90_000_000_000}, rng  # 0 .. 90 s [ns]
+    origins = {str(v.origin) for v in ts}
+    assert {f"/plots/residual/{w}/{a}" for w in WHEELS for a in ("normal", "long", "lat")} <= origins
+
+
+def test_robust_range_ignores_the_start():
+    t = np.linspace(0.0, 90.0, 9001)
+    y = 200.0 + 20.0 * np.sin(t)
+    y[0] = 0.0  # the twin's first contact force
+    lo, hi = rerun_log._robust_range([y], [t])
+    assert 170.0 < lo < 181.0 and 219.0 < hi < 230.0
+
+
+@pytest.mark.parametrize("deg, heading", [(5.0, 0.0), (10.0, 30.0), (20.0, -120.0)])
+def test_the_scene_is_tilted_so_that_the_twins_gravity_points_down(deg, heading):
+    from scipy.spatial.transform import Rotation as R
+
+    sc = resolve(deep_merge(BASE, {"terrain": {"kind": "incline", "incline_deg": deg, "incline_heading_deg": heading}}))
+    q = rerun_log._incline_quat_xyzw(sc)
+    a, h = math.radians(deg), math.radians(heading)
+    g_slope = -np.array([math.sin(a) * math.cos(h), math.sin(a) * math.sin(h), math.cos(a)])  # sil/twin/build.py
+    np.testing.assert_allclose(R.from_quat(q).apply(g_slope), [0.0, 0.0, -1.0], atol=1e-12)
+    assert rerun_log._incline_quat_xyzw(resolve(BASE)) is None
+
+
+def _run(tmp_path, patch=None):
+    sc = resolve(deep_merge(BASE, patch or {}))
+    d = str(tmp_path / "run")
+    res = run(sc, d, plant=LinePlant(sc.params, 0.002), controller=RampController(sc.params, jerk=0.5), progress=False)
+    return sc, res, d
+
+
+def test_residuals_events_and_arrows_read_back(tmp_path):
+    sc, res, _ = _run(tmp_path)
+    cols = res.columns
+    events = [{"wheel": "FL", "axis": "long", "t_start_s": 0.5, "t_end_s": 0.7},
+              {"wheel": "RR", "axis": "long", "t_start_s": 0.2, "t_end_s": 0.3}]
+    path = str(tmp_path / "ev.rrd")
+    rerun_log.write_rrd(path, sc, [(None, cols)], events=[events])
+    chunks = _chunks(path)
+    # residual = estimate − filtered truth, per wheel
+    t, v = _scalars(chunks, "/plots/residual/FL/normal")
+    np.testing.assert_allclose(t, cols["t"], atol=1e-9)
+    np.testing.assert_allclose(v[:, 0], cols["ctrl.n_hat.FL"] - cols["truth.force_f.FL.normal"])
+    # slip starts: a cross on the wheel's plots at the start time, on the estimate
+    t, v = _scalars(chunks, "/plots/wheels/FL/normal/slip")
+    assert t.tolist() == pytest.approx([0.5]) and v[0, 0] == pytest.approx(cols["ctrl.n_hat.FL"][50])
+    # text log: one entry per event plus the end of the run, in time order
+    texts = []
+    for ch in chunks:
+        if ch.entity_path == "/events":
+            rb = ch.to_record_batch()
+            col = [n for n in rb.schema.names if n.endswith("TextLog:text")][0]
+            for x in rb.column(col).to_pylist():
+                while isinstance(x, list) and x:
+                    x = x[0]
+                if x:
+                    texts.append(x)
+    assert len(texts) == 3 and texts[0].startswith("RR slips") and texts[1].startswith("FL slips") and "run ends" in texts[2]
+    # arrows: normal force at ARROW_NORMAL_M_PER_N, vertical
+    for ch in chunks:
+        if ch.entity_path == "/world/run/forces/true" and not ch.is_static:
+            rb = ch.to_record_batch()
+            col = [n for n in rb.schema.names if n.endswith("vectors")][0]
+            last = np.array(rb.column(col).to_pylist()[-1], float).reshape(6, 3)
+            n_last = np.array([cols[f"truth.force_f.{w}.normal"][-1] for w in WHEELS])
+            np.testing.assert_allclose(last[:, 2], n_last * rerun_log.ARROW_NORMAL_M_PER_N, rtol=1e-6)
+            np.testing.assert_allclose(last[:, :2], 0.0, atol=1e-12)
