@@ -1,8 +1,9 @@
 """docs/outputs.md against real runs: every column and summary key documented, nothing documented that is not written.
 
 The column table and the summary table of docs/outputs.md are read as patterns (``{a,b}``
-alternatives, ``<W>`` a wheel, ``<i>`` an index, ``<body>`` a visual body, ``<mode>`` an
-allocator mode, ``[]`` every element of a list) and matched both ways against the Parquet
+alternatives, an empty one for "optional", ``<W>`` a wheel, ``<i>`` an index, ``<body>`` a
+visual body, ``<mode>`` an allocator mode, ``<phase>`` an estimation phase, ``[]`` every
+element of a list) and matched both ways against the Parquet
 columns and the summary.json keys of three short real runs that together produce every kind of
 column: the twin with the thesis optimum (visual poses on), the ideal plant with 8 inputs
 (Ch. 4), the ideal plant with the observer and a friction so low that it "would slip".
@@ -22,7 +23,8 @@ from sil.scenario import load_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOC = os.path.join(ROOT, "docs", "outputs.md")
-HOLES = {"W": "(?:FL|FR|CL|CR|RL|RR)", "i": r"\d+", "body": r"[A-Za-z0-9_]+", "mode": r"[a-z_-]+"}
+HOLES = {"W": "(?:FL|FR|CL|CR|RL|RR)", "i": r"\d+", "body": r"[A-Za-z0-9_]+", "mode": r"[a-z_-]+",
+         "phase": "(?:all|straight|turning|slip)"}
 RUNS = (  # (scenario, variant, extra --set, visual poses)
     ("thesis-ch5-case1", "optimal", [], True),
     ("thesis-ch4-figure8", "ors", [], False),
@@ -30,12 +32,12 @@ RUNS = (  # (scenario, variant, extra --set, visual poses)
 )
 
 
-def pattern_regex(p: str) -> re.Pattern[str]:
+def _regex(p: str) -> str:
     out, i = "", 0
     while i < len(p):
         if p[i] == "{":
             j = p.index("}", i)
-            out += "(?:" + "|".join(re.escape(x) for x in p[i + 1:j].split(",")) + ")"
+            out += "(?:" + "|".join(_regex(x) for x in p[i + 1:j].split(",")) + ")"
             i = j + 1
         elif p[i] == "<":
             j = p.index(">", i)
@@ -44,7 +46,11 @@ def pattern_regex(p: str) -> re.Pattern[str]:
         else:
             out += re.escape(p[i])
             i += 1
-    return re.compile(out + r"\Z")
+    return out
+
+
+def pattern_regex(p: str) -> re.Pattern[str]:
+    return re.compile(_regex(p) + r"\Z")
 
 
 def doc_patterns(section: str) -> list[str]:
@@ -118,4 +124,6 @@ def test_pattern_syntax():
     assert not r.match("truth.force.XX.long") and not r.match("truth.force.FL.normal")
     assert not r.match("truth.force.FL.long.extra")
     assert pattern_regex("traction.slip_events[].wheel").match("traction.slip_events[].wheel")
+    r = pattern_regex("e{,.phases.<phase>}.n")
+    assert r.match("e.n") and r.match("e.phases.slip.n") and not r.match("e.phases.other.n")
     assert leaves({"a": {"b": 1, "c": [{"d": 1}, {"e": 2}]}, "f": []}) == {"a.b", "a.c[].d", "a.c[].e"}
