@@ -2,13 +2,15 @@
 
 ::
 
-    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--quiet]
-    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet] [--workers N]
+    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--no-figures] [--quiet]
+    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--no-figures] [--quiet] [--workers N]
     rovertrac validate SCENARIO [--set ...]
+    rovertrac plot RUN_OR_COMPARE_DIR
     rovertrac view RUN_DIR [--web]
     rovertrac sweep SWEEP.yaml [--workers N] [--engine local|ray] [--address ADDR] [--out DIR] [--dry-run] [--recording] [--no-figures] [--quiet]
     rovertrac sweep-report DIR [--no-figures]
     rovertrac model export SCENARIO OUT.xml [--variant NAME] [--set ...]
+    rovertrac --version
 
 Exit codes: 0 ok; 2 bad input (one line on stderr naming the key and the reason, no
 traceback); 3 the run failed (diverged); 130 interrupted (Ctrl-C).
@@ -20,51 +22,79 @@ import argparse
 import os
 import subprocess
 import sys
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 __all__ = ["main", "comparison_table"]
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
+VERSION = "0.1.0"  # the package version (pyproject.toml; tests/test_cli_ux.py keeps them equal)
+
+EPILOG = """\
+exit codes:
+  0    ok
+  2    bad input: one line on stderr naming the key and the reason (no traceback)
+  3    the run diverged (every file is still written, with status: diverged)
+  130  interrupted with Ctrl-C (files written for the steps done, status: interrupted)
+
+Run 'rovertrac COMMAND --help' for the options of one command.
+"""
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
-        sys.stderr.write(f"rovertrac: {message}\n")
+        sys.stderr.write(f"{self.prog}: {message}\n")
         raise SystemExit(EXIT_INPUT)
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).")
-    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    raw = argparse.RawDescriptionHelpFormatter
+    ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).",
+                 epilog=EPILOG, formatter_class=raw)
+    ap.add_argument("--version", action="version", version=f"rovertrac {VERSION}")
+    sub = ap.add_subparsers(dest="cmd", parser_class=_Parser, title="commands", metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("scenario", help="scenario YAML file")
         p.add_argument("--set", dest="sets", action="append", default=[], metavar="key.path=value",
                        help="override one key (value parsed as YAML); repeatable")
 
-    p = sub.add_parser("run", help="run one scenario (one variant)")
+    def add(name: str, help: str, description: str = "") -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=help, description=description or help, epilog=EPILOG, formatter_class=raw)
+
+    p = add("run", "run one scenario (one variant)",
+            "Run one scenario. On a scenario with variants, --variant NAME picks one; without it the base "
+            "scenario (the file without any variant's overrides) runs, and a note on stderr says so.")
     common(p)
     p.add_argument("--variant", default=None, help="variant name (see the scenario's variants)")
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>[/<variant>])")
     p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
+    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("compare", help="run every variant; one folder each, comparison.md/.json, one overlaid recording")
+    p = add("compare", "run every variant; one folder each, comparison.md/.json, figures, one overlaid recording")
     common(p)
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>-compare)")
     p.add_argument("--no-recording", action="store_true", help="skip the overlaid recording.rrd")
+    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=None,
                    help="variants run in parallel processes (default: the CPU count; 1 = one after another here)")
 
-    p = sub.add_parser("validate", help="validate a scenario and all its variants")
+    p = add("validate", "validate a scenario and all its variants")
     common(p)
 
-    p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
+    p = add("plot", "(re)build figures/*.png of a run or compare folder from its Parquet files")
+    p.add_argument("run_dir", help="a run folder (timeseries.parquet) or a compare folder (one subfolder per variant)")
+
+    p = add("view", "open a run's recording in the Rerun viewer",
+            "Open a run's recording.rrd in the Rerun viewer: a native window (needs a display: DISPLAY or "
+            "WAYLAND_DISPLAY), or with --web the web viewer served on 127.0.0.1 for a browser.")
     p.add_argument("run_dir", help="run folder (or a .rrd file)")
     p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead of a native window")
 
-    p = sub.add_parser("sweep", help="run a campaign (grid / Monte Carlo) of scenario runs; see docs/sweeps.md")
+    p = add("sweep", "run a campaign (grid / Monte Carlo) of scenario runs; see docs/sweeps.md")
     p.add_argument("sweep_file", help="sweep YAML file")
     p.add_argument("--workers", type=int, default=None, help="parallel runs (default: the CPU count)")
     p.add_argument("--engine", choices=("local", "ray"), default="local", help="local process pool or Ray")
@@ -75,16 +105,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
     p.add_argument("--quiet", action="store_true", help="no progress line")
 
-    p = sub.add_parser("sweep-report", help="rebuild sweep.parquet, sweep.md and the figures of a campaign folder")
+    p = add("sweep-report", "rebuild sweep.parquet, sweep.md and the figures of a campaign folder")
     p.add_argument("dir", help="campaign folder")
     p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
 
-    p = sub.add_parser("model", help="MuJoCo model tools")
-    msub = p.add_subparsers(dest="model_cmd", required=True, parser_class=_Parser)
-    e = msub.add_parser("export", help="write the scenario's MuJoCo model (MJCF) to OUT.xml")
+    p = add("model", "MuJoCo model tools (model export)")
+    p.set_defaults(help_text=p.format_help)
+    msub = p.add_subparsers(dest="model_cmd", parser_class=_Parser, title="commands", metavar="COMMAND")
+    e = msub.add_parser("export", help="write the scenario's MuJoCo model (MJCF) to OUT.xml",
+                        description="Write the scenario's compiled MuJoCo model (rover, terrain, incline as gravity, "
+                                    "cone, motor limit; friction patches as visual boxes) to OUT.xml, with a header "
+                                    "naming the scenario.", epilog=EPILOG, formatter_class=raw)
     common(e)
     e.add_argument("out_xml", help="output .xml path")
     e.add_argument("--variant", default=None)
+    ap.set_defaults(help_text=ap.format_help)
     return ap
 
 
@@ -127,14 +162,32 @@ def cmd_run(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
     except ScenarioError as e:
         return _fail(e)
+    if args.variant is None and sc.variant_names:
+        sys.stderr.write(f"note: {sc.name} has variants ({', '.join(sc.variant_names)}); running the base scenario "
+                         "(pick one with --variant NAME, or run them all with 'rovertrac compare')\n")
     out = args.out or _default_out(sc)
     try:
         res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet)
     except ParameterError as e:  # a plant refused a setting: name the key
         return _fail(e)
     print(_one_line(res.summary))
+    if not args.no_figures:
+        _figures(out)
     print(f"outputs: {out}")
     return _status_code(res.status)
+
+
+def _figures(folder: str) -> None:
+    """figures/*.png of a run or compare folder; a failure to plot never fails the run."""
+    from sil.figures import write_figures
+
+    try:
+        paths = write_figures(folder)
+    except Exception as e:  # the run's own files are written; say why the figures are not
+        sys.stderr.write(f"figures: not written ({type(e).__name__}: {' '.join(str(e).split())})\n")
+        return
+    if paths:
+        print(f"figures: {os.path.join(folder, 'figures')} ({len(paths)} PNG)")
 
 
 # ---- compare -------------------------------------------------------------------------------
@@ -166,13 +219,33 @@ def _get(d: Any, path: Sequence[str]) -> Any:
     return d
 
 
-def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[str, Any]]:
-    """(Markdown table, JSON-able dict) comparing the variants' key figures."""
-    names = list(summaries)
+def md_cell(text: Any) -> str:
+    """One Markdown table cell: pipes escaped, line breaks folded to spaces."""
+    return " ".join(str(text).split()).replace("\\", "\\\\").replace("|", "\\|")
+
+
+NOT_RUN = "not run"
+
+
+def comparison_table(summaries: dict[str, dict[str, Any]],
+                     variants: Sequence[str] | None = None) -> tuple[str, dict[str, Any]]:
+    """(Markdown table, JSON-able dict) comparing the variants' key figures.
+
+    ``variants`` lists every variant of the comparison in order (default: those in
+    ``summaries``); one without a summary (an interrupted ``compare`` never ran it) gets the
+    status ``not run`` and ``-`` in every other row. Cells are escaped (:func:`md_cell`), so
+    the table is valid GitHub/CommonMark table syntax with one cell per column in every row.
+    """
+    names = list(variants) if variants is not None else list(summaries)
     rows, data = [], {}
     for label, path, fmt in _TABLE:
         cells = []
         for n in names:
+            if n not in summaries:
+                v = NOT_RUN if path == ("status",) else None
+                cells.append("-" if v is None else v)
+                data.setdefault(".".join(path), {})[n] = v
+                continue
             v = _get(summaries[n], path)
             if fmt == "n":
                 v = None if v is None else len(v)
@@ -182,8 +255,8 @@ def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[st
             else:
                 cells.append("-" if v is None else format(v, fmt))
             data.setdefault(".".join(path), {})[n] = v
-        rows.append(f"| {label} | " + " | ".join(cells) + " |")
-    head = "| metric | " + " | ".join(names) + " |\n|---|" + "---|" * len(names)
+        rows.append("| " + " | ".join(md_cell(c) for c in (label, *cells)) + " |")
+    head = "| metric | " + " | ".join(md_cell(n) for n in names) + " |\n|---|" + "---|" * len(names)
     return head + "\n" + "\n".join(rows) + "\n", data
 
 
@@ -236,15 +309,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 worst = max(worst, _status_code(res.status))
                 if res.status == "interrupted":
                     break
+    except KeyboardInterrupt:  # between two runs: the report still says what ran and what did not
+        worst = max(worst, EXIT_INTERRUPTED)
     except ParameterError as e:
         return _fail(e)
-    table, data = comparison_table(summaries)
+    not_run = [n for n in names if n not in summaries]
+    table, data = comparison_table(summaries, names)
+    note = (f"**Interrupted**: not run: {', '.join(not_run)} (their columns are `-`).\n\n" if not_run else "")
     with open(os.path.join(out, "comparison.md"), "w", encoding="utf-8") as fh:
-        fh.write(f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{table}")
-    dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": list(summaries),
+        fh.write(f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{note}{table}")
+    dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
                                                       "metrics": data, "summaries": summaries})
     if not args.no_recording and runs:
-        write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant)
+        write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant,
+                  events=[(summaries[n].get("traction") or {}).get("slip_events") or [] for n, _ in runs])
+    if not args.no_figures and runs:
+        _figures(out)
     print(table, end="")
     print(f"outputs: {out}")
     return worst
@@ -262,12 +342,37 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def has_display(env: Mapping[str, str] | None = None, platform: str | None = None) -> bool:
+    """Whether a native viewer window can open: on Linux and the BSDs an X11 (``DISPLAY``) or
+    Wayland (``WAYLAND_DISPLAY``) display must be set; macOS and Windows always have one."""
+    env = os.environ if env is None else env
+    platform = sys.platform if platform is None else platform
+    if platform.startswith(("darwin", "win", "cygwin")):
+        return True
+    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from sil.figures import FigureInputError, write_figures
+
+    try:
+        paths = write_figures(args.run_dir)
+    except FigureInputError as e:
+        return _fail(e)
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     path = args.run_dir
     if os.path.isdir(path):
         path = os.path.join(path, "recording.rrd")
     if not os.path.isfile(path):
         return _fail(f"{args.run_dir}: no recording.rrd (was the run made with --no-recording?)")
+    if not args.web and not has_display():
+        return _fail("view: no display here (DISPLAY and WAYLAND_DISPLAY are not set); use "
+                     f"'rovertrac view {args.run_dir} --web' and open the address it prints in a browser")
     cmd = [sys.executable, "-m", "rerun", path]
     if args.web:  # loopback only (servers bind 0.0.0.0 by default)
         cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", "9090", "--port", "9877"]
@@ -292,7 +397,9 @@ def cmd_model_export(args: argparse.Namespace) -> int:
     try:
         from sil.twin import export_xml
 
-        export_xml(plant_params(sc), twin_settings(sc), args.out_xml)
+        label = sc.name + (f", variant {sc.variant}" if sc.variant else "")
+        export_xml(plant_params(sc), twin_settings(sc), args.out_xml,
+                   header=f"Model of scenario {label} ({args.scenario})" + (f", with --set {' '.join(args.sets)}" if args.sets else ""))
     except ParameterError as e:
         return _fail(e)
     print(f"wrote {args.out_xml}")
@@ -362,6 +469,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_validate(args)
         if args.cmd == "view":
             return cmd_view(args)
+        if args.cmd == "plot":
+            return cmd_plot(args)
+        if args.cmd is None or (args.cmd == "model" and args.model_cmd is None):
+            sys.stdout.write(args.help_text())  # a command group alone: its help, exit 2 (nothing was done)
+            return EXIT_INPUT
         if args.cmd == "model":
             return cmd_model_export(args)
         if args.cmd == "sweep":
