@@ -4,7 +4,10 @@ Skipped, and only these: the virtual-environment and pip steps (the test runs in
 environment), ``python -m pytest`` (the suite itself) and ``rovertrac view`` (a viewer that
 waits for a window or a browser). ``rovertrac`` runs as ``python -m sil.cli`` from this
 checkout, in a scratch folder that links ``scenarios/``; the commands run in README order
-(``plot`` reads the folder an earlier ``compare`` wrote).
+(``plot`` reads the folder an earlier ``compare`` wrote). ``rovertrac sweep`` commands run with
+``--dry-run``: every run of the campaign is resolved and validated and the run table printed, but a
+whole campaign is minutes of simulation (tiny campaigns run for real in tests/test_sweep.py and
+tests/test_sweep_ray.py).
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ def shortened(cmd: str) -> list[str]:
     argv = [sys.executable, "-m", "sil.cli", *argv[1:]]
     if len(argv) > 3 and argv[3] in ("run", "compare", "validate"):
         argv += ["--set", SHORT, "--quiet"] if argv[3] != "validate" else ["--set", SHORT]
+    if len(argv) > 3 and argv[3] == "sweep":
+        argv += ["--dry-run"]
     return argv
 
 
@@ -56,6 +61,7 @@ def test_readme_has_the_commands_we_expect():
 @pytest.mark.slow
 def test_every_readme_command_runs(tmp_path):
     os.symlink(os.path.join(ROOT, "scenarios"), tmp_path / "scenarios")
+    os.symlink(os.path.join(ROOT, "sweeps"), tmp_path / "sweeps")
     env = dict(os.environ, PYTHONPATH=ROOT, MPLBACKEND="Agg")
     for cmd in readme_commands():
         r = subprocess.run(shortened(cmd), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
