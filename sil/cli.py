@@ -2,14 +2,17 @@
 
 ::
 
-    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--quiet]
-    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet]
-    rovertrac validate SCENARIO [--set ...]
+    rovertrac run SCENARIO [--variant NAME] [--out DIR] [--set key.path=value ...] [--no-recording] [--quiet] [--force]
+    rovertrac compare SCENARIO [--out DIR] [--set ...] [--no-recording] [--quiet] [--force]
+    rovertrac validate SCENARIO [--set ...]      (or RUN_DIR: is the run folder complete?)
     rovertrac view RUN_DIR [--web]
+    rovertrac summarize RUN_DIR
     rovertrac model export SCENARIO OUT.xml [--variant NAME] [--set ...]
 
-Exit codes: 0 ok; 2 bad input (one line on stderr naming the key and the reason, no
-traceback); 3 the run failed (diverged); 130 interrupted (Ctrl-C).
+Exit codes: 0 ok; 2 bad input, an output folder refused (a file, not writable, an earlier run
+without --force, another process writing into it) or an incomplete run folder (one line on
+stderr naming the key or path and the reason, no traceback); 3 the run failed (diverged); 130
+interrupted by Ctrl-C (SIGINT), 128 + the signal number for SIGTERM (143) and SIGHUP (129).
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import os
 import subprocess
 import sys
 from typing import Any, Sequence
+
+from sil import signals
 
 __all__ = ["main", "comparison_table"]
 
@@ -46,15 +51,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>[/<variant>])")
     p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="replace an earlier run in the output folder (its files are removed first)")
 
     p = sub.add_parser("compare", help="run every variant; one folder each, comparison.md/.json, one overlaid recording")
     common(p)
     p.add_argument("--out", default=None, help="output folder (default runs/<scenario>-compare)")
     p.add_argument("--no-recording", action="store_true", help="skip the overlaid recording.rrd")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="replace an earlier comparison in the output folder")
 
-    p = sub.add_parser("validate", help="validate a scenario and all its variants")
+    p = sub.add_parser("validate", help="validate a scenario and all its variants (or say whether a run folder is complete)")
     common(p)
+
+    p = sub.add_parser("summarize", help="complete a run folder whose run was killed: recompute summary.json from its data")
+    p.add_argument("run_dir", help="run folder")
 
     p = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
     p.add_argument("run_dir", help="run folder (or a .rrd file)")
@@ -75,12 +85,17 @@ def _fail(msg: str, code: int = EXIT_INPUT) -> int:
 
 
 def _default_out(scenario: Any, suffix: str = "") -> str:
-    base = os.path.join("runs", scenario.name + suffix)
-    return os.path.join(base, scenario.variant) if scenario.variant and not suffix else base
+    """``runs/<scenario>[<suffix>][/<variant>]``; each name must be one safe path component."""
+    from sil.rundir import component
+
+    base = os.path.join("runs", component(scenario.name + suffix, "scenario name"))
+    return os.path.join(base, component(scenario.variant, "variant name")) if scenario.variant and not suffix else base
 
 
-def _status_code(status: str) -> int:
-    return {"ok": EXIT_OK, "diverged": EXIT_FAILED, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+def _status_code(status: str, signum: int | None = None) -> int:
+    if status == "interrupted":
+        return signals.exit_code(signum)
+    return {"ok": EXIT_OK, "diverged": EXIT_FAILED}.get(status, EXIT_FAILED)
 
 
 def _one_line(summary: dict[str, Any]) -> str:
@@ -99,21 +114,21 @@ def _one_line(summary: dict[str, Any]) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from sil.loop import run
+    from sil.rundir import RunFolderError
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
 
     try:
         sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
-    except ScenarioError as e:
+        out = args.out or _default_out(sc)
+        res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet, force=args.force)
+    except (ScenarioError, RunFolderError) as e:
         return _fail(e)
-    out = args.out or _default_out(sc)
-    try:
-        res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet)
     except ParameterError as e:  # a plant refused a setting: name the key
         return _fail(e)
     print(_one_line(res.summary))
     print(f"outputs: {out}")
-    return _status_code(res.status)
+    return _status_code(res.status, res.signum)
 
 
 # ---- compare -------------------------------------------------------------------------------
@@ -167,8 +182,9 @@ def comparison_table(summaries: dict[str, dict[str, Any]]) -> tuple[str, dict[st
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from sil.loop import run
-    from sil.outputs import dump_json
+    from sil import rundir
+    from sil.loop import FLUSH_S, run, run_pair_dir
+    from sil.outputs import dump_json, iter_chunks
     from sil.rerun_log import write_rrd
     from sil.scenario import ScenarioError, load_raw, resolve, variant_names, _with_variant_sets
     from rovertrac.params import ParameterError
@@ -179,43 +195,80 @@ def cmd_compare(args: argparse.Namespace) -> int:
         if not names:
             return _fail(f"variants: {args.scenario} has no variants to compare")
         scenarios = {n: resolve(raw, n, args.sets, source=args.scenario) for n in names}
-    except ScenarioError as e:
+        first = scenarios[names[0]]
+        out = args.out or _default_out(first, "-compare")
+        dirs = {n: run_pair_dir(out, n) for n in names}
+        # every folder is checked before the first simulation; --force empties the old comparison first
+        top = rundir.claim(out, force=args.force, subfolders=True)
+    except (ScenarioError, rundir.RunFolderError) as e:
         return _fail(e)
-    first = scenarios[names[0]]
-    out = args.out or _default_out(first, "-compare")
-    os.makedirs(out, exist_ok=True)
     summaries: dict[str, dict[str, Any]] = {}
-    runs = []
+    done: list[str] = []
     plant = None
     worst = EXIT_OK
     try:
-        for n, sc in scenarios.items():
-            res = run(sc, os.path.join(out, n), recording=False, progress=not args.quiet,
-                      visual=not args.no_recording)
-            plant = plant or res.plant
-            summaries[n] = res.summary
-            runs.append((n, res.columns))
-            print(_one_line(res.summary))
-            worst = max(worst, _status_code(res.status))
-            if res.status == "interrupted":
-                break
-    except ParameterError as e:
-        return _fail(e)
-    table, data = comparison_table(summaries)
-    with open(os.path.join(out, "comparison.md"), "w", encoding="utf-8") as fh:
-        fh.write(f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{table}")
-    dump_json(os.path.join(out, "comparison.json"), {"scenario": first.name, "variants": list(summaries),
-                                                      "metrics": data, "summaries": summaries})
-    if not args.no_recording and runs:
-        write_rrd(os.path.join(out, "recording.rrd"), first, runs, plant=plant)
+        try:
+            for d in dirs.values():
+                rundir.check_free(d, force=args.force)
+            man = rundir.manifest(first, kind="compare", extra={"variants": list(names), "variant": None})
+            dump_json(top.file(rundir.MANIFEST), man)
+            for n, sc in scenarios.items():
+                res = run(sc, dirs[n], recording=False, progress=not args.quiet, visual=not args.no_recording,
+                          force=args.force)
+                plant = plant or res.plant
+                summaries[n] = res.summary
+                done.append(n)
+                print(_one_line(res.summary))
+                worst = max(worst, _status_code(res.status, res.signum))
+                if res.status == "interrupted":
+                    break
+        except KeyboardInterrupt as e:  # between two variants
+            worst = max(worst, signals.exit_code(getattr(e, "signum", None)))
+        except (rundir.RunFolderError, ParameterError) as e:
+            if not done:
+                return _fail(e)
+            sys.stderr.write(" ".join(str(e).split()) + "\n")
+            worst = max(worst, EXIT_INPUT)
+        table, data = comparison_table(summaries)
+        with signals.held(raise_after=False):  # the comparison files are written whole
+            md = f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{table}"
+            rundir.write_atomic(top.file("comparison.md"), md.encode("utf-8"))
+            dump_json(top.file("comparison.json"), {"scenario": first.name, "variants": list(summaries),
+                                                    "metrics": data, "summaries": summaries})
+            if not args.no_recording and done:  # replayed from each variant's file, one chunk at a time
+                rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz)))
+                write_rrd(top.file(rundir.RECORDING), first, [(n, iter_chunks(dirs[n], rows)) for n in done], plant=plant)
+            man.update(status="ok" if worst == EXIT_OK else "incomplete" if len(done) < len(names) else "done",
+                       ended_utc=rundir.now_utc(), variants_done=done)
+            dump_json(top.file(rundir.MANIFEST), man)
+    finally:
+        top.release()
     print(table, end="")
     print(f"outputs: {out}")
     return worst
 
 
+def _run_folder_line(path: str) -> tuple[int, str]:
+    """(exit code, one line) about a run folder: complete (its summary line) or incomplete."""
+    from sil.recover import incomplete_message, state
+
+    kind, summary, seconds = state(path)
+    if kind == "complete":
+        return EXIT_OK, f"complete run: {_one_line(summary)}" if "scenario" in summary else f"{path}: complete run"
+    if kind == "incomplete":
+        return EXIT_INPUT, incomplete_message(path, seconds)
+    return EXIT_INPUT, f"{path}: not a run folder (no summary.json, manifest.json or time series)"
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from sil.scenario import ScenarioError, validate_all
 
+    if os.path.isdir(args.scenario):  # a run folder: is it complete?
+        code, line = _run_folder_line(args.scenario)
+        if code != EXIT_OK:
+            return _fail(line, code)
+        print(line)
+        return EXIT_OK
     try:
         scs = validate_all(args.scenario, args.sets)
     except ScenarioError as e:
@@ -228,6 +281,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     path = args.run_dir
     if os.path.isdir(path):
+        code, line = _run_folder_line(path)
+        if code != EXIT_OK and os.path.exists(os.path.join(path, "manifest.json")):
+            return _fail(line, code)
         path = os.path.join(path, "recording.rrd")
     if not os.path.isfile(path):
         return _fail(f"{args.run_dir}: no recording.rrd (was the run made with --no-recording?)")
@@ -237,8 +293,27 @@ def cmd_view(args: argparse.Namespace) -> int:
         print("web viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9877%2Fproxy")
     try:
         return subprocess.call(cmd)
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:
+        return signals.exit_code(getattr(e, "signum", None))
+
+
+def cmd_summarize(args: argparse.Namespace) -> int:
+    """Complete a killed run's folder (sil.recover.recover); a complete one is left as it is."""
+    from sil.recover import recover, state
+    from sil.rundir import RunFolderError
+    from sil.scenario import ScenarioError
+
+    kind, summary, _ = state(args.run_dir) if os.path.isdir(args.run_dir) else ("none", None, None)
+    if kind == "complete":
+        print(f"complete run, summary.json kept: {_one_line(summary)}")
+        return EXIT_OK
+    try:
+        summary = recover(args.run_dir)
+    except (RunFolderError, ScenarioError) as e:
+        return _fail(e)
+    print(_one_line(summary))
+    print(f"outputs: {args.run_dir}")
+    return EXIT_OK
 
 
 def cmd_model_export(args: argparse.Namespace) -> int:
@@ -264,10 +339,13 @@ def cmd_model_export(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rovertrac`` console script; returns the exit code."""
+    signals.install()  # SIGTERM and SIGHUP end a command the way Ctrl-C does, from here on
     try:
         args = _parser().parse_args(argv)
     except SystemExit as e:
         return int(e.code) if isinstance(e.code, int) else EXIT_INPUT
+    except KeyboardInterrupt as e:
+        return _fail("interrupted", signals.exit_code(getattr(e, "signum", None)))
     try:
         if args.cmd == "run":
             return cmd_run(args)
@@ -277,10 +355,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_validate(args)
         if args.cmd == "view":
             return cmd_view(args)
+        if args.cmd == "summarize":
+            return cmd_summarize(args)
         if args.cmd == "model":
             return cmd_model_export(args)
-    except KeyboardInterrupt:
-        return _fail("interrupted", EXIT_INTERRUPTED)
+    except KeyboardInterrupt as e:
+        return _fail("interrupted", signals.exit_code(getattr(e, "signum", None)))
     return _fail(f"unknown command {args.cmd!r}")
 
 

@@ -58,11 +58,11 @@ def normal_source(cols: Mapping[str, np.ndarray]) -> str:
     return "estimate" if "ctrl.n_hat.FL" in cols else "truth"
 
 
-def derive(cols: Mapping[str, np.ndarray], scenario: Scenario) -> dict[str, np.ndarray]:
+def derive(cols: Mapping[str, np.ndarray], scenario: Scenario, *, normal_src: str | None = None) -> dict[str, np.ndarray]:
     """Tractive ratios F/N, friction utilisation F/(mu N) and the true friction per wheel.
 
     Forces are the plant's filtered ones (``truth.force_f``); normal forces per
-    :func:`normal_source`. A ratio is NaN where the wheel is out of contact or carries less
+    :func:`normal_source` (or ``normal_src``: a run written in chunks decides it once). A ratio is NaN where the wheel is out of contact or carries less
     than 1 N. Lateral ratios are per wheel (``ratio.<W>.lat``) and per axle
     (``ratio.front.lat`` = (F_FL + F_FR)/(N_FL + N_FR), likewise ``centre``; the thesis' lateral
     ratio, §5.6: the axle's summed normal force carries its lateral force). Utilisation per axis
@@ -76,7 +76,7 @@ def derive(cols: Mapping[str, np.ndarray], scenario: Scenario) -> dict[str, np.n
         return out
     mu_long, mu_lat = friction_at(cols, scenario)
     cone = scenario.spec.terrain.cone
-    src = normal_source(cols)
+    src = normal_source(cols) if normal_src is None else normal_src
     per_axle_lat = scenario.spec.plant == "ideal"
     N_all, ok_all, Flat = {}, {}, {}
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -7,15 +7,21 @@ One control step ``i`` at time ``t_i = i / control_rate_hz``:
    ``sensing.delay_s`` old (rounded to whole control periods);
 2. the controller maps it to wheel and steering torques and a Record of every term;
 3. the plant's truth at ``t_i`` (contact forces, slips) and the controller's Record go into
-   the :class:`sil.recorder.Recorder` (one row per control step, preallocated columns);
+   the :class:`sil.recorder.Recorder` (one row per control step, preallocated columns); every
+   ``FLUSH_S`` simulated seconds its rows go to disk (a Parquet part file and the Rerun file
+   sink, :class:`sil.outputs.RunWriter`) and it starts over, so memory does not grow with the
+   run's length;
 4. the torques are held for ``physics_per_control`` physics steps.
 
 Divergence (a non-finite torque, measurement or truth value, an output error above
 ``sim.max_error_m``, a plant whose time does not advance by the physics steps (MuJoCo resets
 its data when the simulation becomes unstable), or a numerical exception in the plant or the
 controller) stops the run
-with status ``diverged``; Ctrl-C stops it with ``interrupted``. Either way every output
-(``summary.json``, ``timeseries.parquet``, ``recording.rrd``) is written for the steps done.
+with status ``diverged``; Ctrl-C, SIGTERM or SIGHUP stop it with ``interrupted``
+(:mod:`sil.signals`). Either way every output (``timeseries.parquet``, ``recording.rrd``,
+``manifest.json`` and last ``summary.json``) is written for the steps done; the metrics are
+computed from the written file. A SIGKILL leaves the parts up to the last flush
+(``rovertrac summarize`` completes such a folder).
 
 Runs are deterministic: the only randomness is the sensor noise, drawn from
 ``numpy.random.default_rng(sim.seed)`` in a fixed order.
@@ -23,25 +29,27 @@ Runs are deterministic: the only randomness is the sensor noise, drawn from
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from sil import adapters, metrics
-from sil.outputs import write_outputs
+from sil import adapters, metrics, rundir, signals
+from sil.outputs import RunWriter, Timeseries, dump_json
 from sil.recorder import Recorder
 from sil.scenario import Scenario
 
 __all__ = ["RunResult", "SensorChannel", "run", "run_pair_dir", "Progress"]
 
 _NUMERICAL = (FloatingPointError, ArithmeticError, np.linalg.LinAlgError)
+FLUSH_S = 2.0  # simulated seconds between flushes of a run folder's time series and recording
 
 
 @dataclass(frozen=True)
@@ -50,8 +58,9 @@ class RunResult:
     reason: str
     summary: dict[str, Any]
     out_dir: str | None
-    columns: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    columns: Mapping[str, np.ndarray] = field(repr=False, default_factory=dict)
     plant: Any = field(repr=False, default=None)  # for the meshes of a later comparison recording
+    signum: int | None = None  # the signal that interrupted the run (None: Ctrl-C seen as KeyboardInterrupt, or none)
 
 
 class SensorChannel:
@@ -141,16 +150,21 @@ def _finite(*arrays: Any) -> bool:
 
 def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | None = None,
         progress: bool = True, plant: Any = None, controller: Any = None,
-        timers: dict[str, float] | None = None, label: str | None = None, visual: bool | None = None) -> RunResult:
-    """Run one scenario (one variant) and write its outputs to ``out_dir``.
+        timers: dict[str, float] | None = None, label: str | None = None, visual: bool | None = None,
+        force: bool = False, flush_s: float = FLUSH_S, command_line: list[str] | None = None) -> RunResult:
+    """Run one scenario (one variant) and stream its outputs into ``out_dir``.
 
     Parameters
     ----------
     scenario : Scenario
         Validated scenario (:func:`sil.scenario.load_scenario`).
     out_dir : str or None
-        Folder for ``summary.json``, ``timeseries.parquet`` and ``recording.rrd``; ``None``
-        writes nothing (the summary is still returned).
+        Run folder for ``manifest.json``, ``timeseries.parquet``, ``recording.rrd`` and
+        ``summary.json`` (docs/outputs.md); checked and locked before anything is built
+        (:func:`sil.rundir.claim`: :class:`sil.rundir.RunFolderError` if it is a file, not
+        writable, held by another process, or holds an earlier run and ``force`` is false).
+        ``None`` writes nothing and keeps every step in memory (the summary and columns are
+        still returned).
     recording : bool or None
         Write ``recording.rrd``; ``None`` takes ``output.recording`` of the scenario.
     plant, controller : optional
@@ -159,17 +173,38 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     visual : bool or None
         Store the plant's ``visual_poses()`` (twin) every control step for the 3D scene;
         ``None`` = when recording.
+    force : bool
+        Replace an earlier run in ``out_dir`` (its files are removed first).
+    flush_s : float
+        Simulated time [s] between flushes of the time series (a part file) and the recording
+        to disk; a SIGKILL loses at most this much.
+    command_line : list of str or None
+        For the manifest (default ``sys.argv``).
     timers : dict or None
         If given, filled with the wall time [s] spent in ``physics`` (plant steps and sensor
         reads), ``truth`` (the plant's truth readout), ``controller``, ``logging`` (buffer
-        appends), ``writing`` (the output files) and ``wall`` (the loop), plus step counts
-        (for ``tools/bench_sil.py``).
+        appends and the chunk flushes), ``writing`` (the final files and the metrics) and
+        ``wall`` (the loop), plus step counts (for ``tools/bench_sil.py``).
 
     Returns
     -------
     RunResult
-        Status (``ok``, ``diverged``, ``interrupted``), reason, the summary dict and the columns.
+        Status (``ok``, ``diverged``, ``interrupted``), reason, the summary dict and the columns
+        (for a run folder: read from its ``timeseries.parquet`` when asked for).
     """
+    folder = rundir.claim(out_dir, force=force) if out_dir is not None else None
+    try:
+        with signals.installed():
+            return _run(scenario, folder, recording=recording, progress=progress, plant=plant, controller=controller,
+                        timers=timers, label=label, visual=visual, flush_s=flush_s, command_line=command_line)
+    finally:
+        if folder is not None:  # a folder this call created and never wrote to (refused setting) goes again
+            folder.release(remove_if_unused=True)
+
+
+def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool | None, progress: bool,
+         plant: Any, controller: Any, timers: dict[str, float] | None, label: str | None, visual: bool | None,
+         flush_s: float, command_line: list[str] | None) -> RunResult:
     spec = scenario.spec
     sim = spec.sim
     trajectory = None
@@ -182,7 +217,8 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     n_ctrl = sim.control_steps
     k_phys = sim.physics_per_control
     channel = SensorChannel(scenario)
-    recorder = Recorder(n_ctrl + 1, scenario)
+    chunk = max(1, int(round(flush_s * sim.control_rate_hz)))
+    recorder = Recorder(n_ctrl + 1 if folder is None else min(n_ctrl + 1, chunk), scenario)
     name = label or (f"{scenario.name}:{scenario.variant}" if scenario.variant else scenario.name)
     bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
     fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
@@ -193,82 +229,118 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     want_visual = record_on if visual is None else visual
     visual_fn = getattr(plant, "visual_poses", None)
     visual_fn = visual_fn if callable(visual_fn) and want_visual else None
+    writer = None
+    mj_log = contextlib.nullcontext()
+    if folder is not None:
+        man = rundir.manifest(scenario, kind="run", command_line=command_line,
+                              extra={"recording": bool(record_on), "flush_s": float(flush_s),
+                                     "force_filter": adapters.force_filter_description(plant),
+                                     "sensor_delay_steps": channel.delay_steps})
+        dump_json(folder.file(rundir.MANIFEST), man)
+        writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
+        mj_log = rundir.mujoco_log_into(folder.path)
     wall0 = perf()
     i = 0
     pending: BaseException | None = None
-    try:
-        plant.reset(adapters.initial_qhat(scenario, trajectory))
-        meas = channel.read(plant.sensors())
-        state = controller.initial_state(meas)
-        for i in range(n_ctrl + 1):
-            c0 = perf()
-            state, out = controller.step(state, meas)
-            tau_w = np.asarray(out.tau_wheels, dtype=float)
-            tau_s = np.asarray(out.tau_steer, dtype=float)
-            if fault_step is not None and i >= fault_step:
-                tau_w = np.full(6, np.nan)
-            c1 = perf()
-            truth = plant.truth()
-            c2 = perf()
-            recorder.append(meas, out, truth, tau_w, tau_s, t=plant.t)
-            if visual_fn is not None:
-                recorder.append_visual(*visual_fn())
-            c3 = perf()
-            t_ctrl += c1 - c0
-            t_truth += c2 - c1
-            t_log += c3 - c2
-            bad = recorder.check_last(sim.max_error_m)
-            if bad:
-                status, reason = "diverged", f"t={meas.t:.4f} s: {bad}"
-                break
-            if not _finite(tau_w, tau_s):
-                status, reason = "diverged", f"t={meas.t:.4f} s: non-finite torque command"
-                break
-            if i == n_ctrl:
-                break
-            p0 = perf()
-            t_before = plant.t
-            for _ in range(k_phys):
-                plant.step(tau_w, tau_s)
-            raw = plant.sensors()
-            p1 = perf()
-            t_phys += p1 - p0
-            if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
-                status, reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s to "
-                                              f"{plant.t:.4f} s (it reset itself: simulation unstable)")
-                break
-            meas = channel.read(raw)
-            if not _finite(meas.base_xy, meas.yaw, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle):
-                status, reason = "diverged", f"t={meas.t:.4f} s: non-finite measurement"
+    signum: int | None = None
+    with mj_log:
+        try:
+            plant.reset(adapters.initial_qhat(scenario, trajectory))
+            meas = channel.read(plant.sensors())
+            state = controller.initial_state(meas)
+            for i in range(n_ctrl + 1):
+                c0 = perf()
+                state, out = controller.step(state, meas)
+                tau_w = np.asarray(out.tau_wheels, dtype=float)
+                tau_s = np.asarray(out.tau_steer, dtype=float)
+                if fault_step is not None and i >= fault_step:
+                    tau_w = np.full(6, np.nan)
+                c1 = perf()
                 truth = plant.truth()
-                break
-            bar.update(meas.t)
-    except KeyboardInterrupt:
-        status, reason = "interrupted", f"interrupted by the user at step {i}"
-    except _NUMERICAL as e:
-        status, reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
-    except Exception as e:  # a bug or an unexpected plant failure: still write what we have, then re-raise
-        status, reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
-        pending = e
-    finally:
-        bar.close()
+                c2 = perf()
+                recorder.append(meas, out, truth, tau_w, tau_s, t=plant.t)
+                if visual_fn is not None:
+                    recorder.append_visual(*visual_fn())
+                c3 = perf()
+                t_ctrl += c1 - c0
+                t_truth += c2 - c1
+                t_log += c3 - c2
+                bad = recorder.check_last(sim.max_error_m)
+                if bad:
+                    status, reason = "diverged", f"t={meas.t:.4f} s: {bad}"
+                    break
+                if not _finite(tau_w, tau_s):
+                    status, reason = "diverged", f"t={meas.t:.4f} s: non-finite torque command"
+                    break
+                if i == n_ctrl:
+                    break
+                if writer is not None and recorder.full:  # a few simulated seconds: to disk, start a new chunk
+                    with signals.held():  # a signal waits until the chunk is whole on disk
+                        writer.write(recorder.columns())
+                        recorder.clear()
+                    t_log += perf() - c3
+                p0 = perf()
+                t_before = plant.t
+                for _ in range(k_phys):
+                    plant.step(tau_w, tau_s)
+                raw = plant.sensors()
+                p1 = perf()
+                t_phys += p1 - p0
+                if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
+                    status, reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s to "
+                                                  f"{plant.t:.4f} s (it reset itself: simulation unstable)")
+                    break
+                meas = channel.read(raw)
+                if not _finite(meas.base_xy, meas.yaw, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle):
+                    status, reason = "diverged", f"t={meas.t:.4f} s: non-finite measurement"
+                    truth = plant.truth()
+                    break
+                bar.update(meas.t)
+        except KeyboardInterrupt as e:
+            signum = getattr(e, "signum", None)
+            status, reason = "interrupted", f"interrupted by {signals.name(signum)} at step {i}"
+        except _NUMERICAL as e:
+            status, reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
+        except Exception as e:  # a bug or an unexpected plant failure: still write what we have, then re-raise
+            status, reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
+            pending = e
+        finally:
+            bar.close()
     wall = perf() - wall0
-    cols = recorder.columns()
-    summary = metrics.summarize(scenario, cols, status=status, reason=reason, wall_s=wall,
-                                plant=plant, delay_steps=channel.delay_steps)
-    t_write = 0.0
-    if out_dir is not None:
-        l0 = perf()
-        write_outputs(out_dir, scenario, cols, summary, recording=record_on, plant=plant)
-        t_write = perf() - l0
+    l0 = perf()
+    # the final writes and the metrics: a signal now is noted, the files are completed, the run is marked
+    with signals.held(raise_after=False) as late:
+        if writer is None:
+            cols: Mapping[str, np.ndarray] = recorder.columns()
+        else:
+            writer.write(recorder.columns(), last=True)
+            writer.close()
+            cols = Timeseries(folder.path)
+        summary = metrics.summarize(scenario, cols, status=status, reason=reason, wall_s=wall,
+                                    plant=plant, delay_steps=channel.delay_steps)
+        sig = signals.pending()
+        if sig is not None and status == "ok":
+            status = summary["status"] = "interrupted"
+            reason = summary["reason"] = (f"{signals.name(sig)} while the outputs were written "
+                                          "(the simulation had ended; the files are complete)")
+        if folder is not None:
+            man.update(status=status, ended_utc=rundir.now_utc(), rows=writer.row0)
+            dump_json(folder.file(rundir.MANIFEST), man)
+            dump_json(folder.file(rundir.SUMMARY), summary)  # last: its presence means the rest is complete
+    if signum is None and status == "interrupted":
+        signum = late.signum
+    t_write = perf() - l0
     if timers is not None:
         timers.update(physics=t_phys, truth=t_truth, controller=t_ctrl, logging=t_log, writing=t_write, wall=wall,
-                      control_steps=float(recorder.n), physics_steps=float(max(recorder.n - 1, 0) * k_phys))
+                      control_steps=float(writer.row0 if writer is not None else recorder.n),
+                      physics_steps=float(max((writer.row0 if writer is not None else recorder.n) - 1, 0) * k_phys))
     if pending is not None:
         raise pending
-    return RunResult(status=status, reason=reason, summary=summary, out_dir=out_dir, columns=cols, plant=plant)
+    return RunResult(status=status, reason=reason, summary=summary, out_dir=None if folder is None else folder.path,
+                     columns=cols, plant=plant, signum=signum)
 
 
 def run_pair_dir(base: str, variant: str | None) -> str:
-    """Sub-folder of a comparison for one variant (``base/<variant>`` or ``base/base``)."""
-    return os.path.join(base, variant or "base")
+    """Sub-folder of a comparison for one variant (``base/<variant>`` or ``base/base``); the
+    variant name must be one safe path component (:func:`sil.rundir.inside`)."""
+    return rundir.inside(base, variant or "base", "variant name")

@@ -1,30 +1,43 @@
-"""Files of a run: ``timeseries.parquet``, ``summary.json`` and JSON in general.
+"""Files of a run: the time series streamed as it is produced, ``summary.json``, JSON in general.
 
-Every file is written to a temporary name in its own folder and renamed into place
-(``os.replace``, atomic on one filesystem); ``summary.json`` is written last, so a
-``summary.json`` on disk means the other files are complete (docs/outputs.md).
+While a run goes, :class:`RunWriter` closes one Parquet part file every flush
+(``timeseries.parts/part-000000.parquet``, ...; each complete and readable on its own, so a
+SIGKILL loses at most the rows since the last flush) and sends the same rows to the Rerun file
+sink (:class:`sil.rerun_log.RrdWriter`). At the end the parts are merged into
+``timeseries.parquet`` and the recording is closed (footer) and renamed from
+``recording.rrd.partial`` to ``recording.rrd``. Every file is written to a temporary name in
+its own folder and renamed into place (``os.replace``, atomic on one filesystem), without
+following symlinks (:mod:`sil.rundir`); ``summary.json`` is written last, so a ``summary.json``
+on disk means the other files are complete (docs/outputs.md).
+
+:func:`read_timeseries` is the one reader of a run's time series, complete or not.
 """
 
 from __future__ import annotations
 
+import glob
 import json
 import math
 import os
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 
-from sil.rerun_log import write_rrd
+from sil import rundir
+from sil.rerun_log import RrdWriter, write_rrd
 from sil.scenario import Scenario
 
-__all__ = ["write_outputs", "write_parquet", "read_parquet", "dump_json"]
+__all__ = ["write_outputs", "write_parquet", "read_parquet", "read_timeseries", "timeseries_rows", "Timeseries",
+           "iter_chunks", "PartWriter", "merge_parts", "RunWriter", "dump_json"]
+
+_PARQUET = dict(compression="zstd", use_dictionary=False, write_statistics=False)
+# float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
+_ROW_GROUP_BYTES = 16 * 1024 * 1024  # target size of a row group of the merged file (bounds the merge's memory)
 
 
-def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
-    """One row per control step, one column per entry of ``cols`` (text columns as strings)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
+def _table(cols: Mapping[str, np.ndarray]) -> pa.Table:
     arrays, names = [], []
     for k in cols:
         v = cols[k]
@@ -33,49 +46,265 @@ def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
         else:
             arrays.append(pa.array(np.asarray(v, dtype=np.float64)))
         names.append(k)
-    table = pa.Table.from_arrays(arrays, names=names)
-    tmp = path + ".tmp"
-    # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
-    pq.write_table(table, tmp, compression="zstd", use_dictionary=False, write_statistics=False)
-    os.replace(tmp, path)
+    return pa.Table.from_arrays(arrays, names=names)
 
 
-def read_parquet(path: str) -> dict[str, np.ndarray]:
-    """Inverse of :func:`write_parquet`."""
-    import pyarrow.parquet as pq
+def _write_table(path: str, table: pa.Table, **kw: Any) -> None:
+    """``table`` to ``path`` through a temporary file (exclusive, no symlink followed) renamed into place."""
+    tmp = rundir.tmp_name(path)
+    rundir.unlink_quiet(tmp)
+    fd = rundir.create_exclusive(tmp)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            pq.write_table(table, fh, **_PARQUET, **kw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        rundir.unlink_quiet(tmp)
+        raise
 
-    t = pq.read_table(path)
-    out = {}
-    for name in t.column_names:
-        col = t.column(name)
-        out[name] = np.asarray(col.to_pylist(), dtype=object) if str(col.type) == "string" else col.to_numpy()
-    return out
+
+def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
+    """One row per control step, one column per entry of ``cols`` (text columns as strings)."""
+    _write_table(path, _table(cols))
+
+
+def _to_numpy(col: Any) -> np.ndarray:
+    if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
+        return np.asarray(col.to_pylist(), dtype=object)
+    return col.to_numpy()
+
+
+def read_parquet(path: str, columns: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+    """Inverse of :func:`write_parquet` (optionally only ``columns``)."""
+    t = pq.read_table(path, columns=None if columns is None else list(columns))
+    return {name: _to_numpy(t.column(name)) for name in t.column_names}
+
+
+# ---- part files ----------------------------------------------------------------------------
+
+def _parts(run_dir: str) -> list[str]:
+    return sorted(glob.glob(os.path.join(glob.escape(os.path.join(run_dir, rundir.PARTS)), "part-*.parquet")))
+
+
+class PartWriter:
+    """Numbered Parquet part files in one folder, each complete when it appears."""
+
+    def __init__(self, folder: str) -> None:
+        if os.path.lexists(folder):
+            raise rundir.RunFolderError(folder, "already exists")
+        os.mkdir(folder)
+        self.folder, self.k, self.rows = folder, 0, 0
+
+    def write(self, cols: Mapping[str, np.ndarray]) -> None:
+        _write_table(os.path.join(self.folder, f"part-{self.k:06d}.parquet"), _table(cols))
+        self.k += 1
+        self.rows += len(cols["t"]) if "t" in cols else 0
+
+
+def _schema(paths: Sequence[str]) -> pa.Schema:
+    """Union of the parts' columns in the order of the last part (the recorder never drops a
+    column, so the last part holds every one), then any others in order of appearance."""
+    schemas = [pq.read_schema(p) for p in paths]
+    fields = {f.name: f for f in schemas[-1]}
+    for s in schemas:
+        for f in s:
+            fields.setdefault(f.name, f)
+    return pa.schema(list(fields.values()))
+
+
+def _conform(table: pa.Table, schema: pa.Schema, columns: Sequence[str] | None = None) -> pa.Table:
+    """``table`` with ``schema``'s columns (a column missing from it: NaN, text "")."""
+    n = table.num_rows
+    arrays = []
+    names = [f.name for f in schema] if columns is None else list(columns)
+    for name in names:
+        if name in table.column_names:
+            arrays.append(table.column(name))
+        else:
+            typ = schema.field(name).type
+            arrays.append(pa.array([""] * n, type=typ) if pa.types.is_string(typ) else pa.array(np.full(n, np.nan)))
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def merge_parts(run_dir: str, *, remove: bool = True) -> int:
+    """Merge ``timeseries.parts/`` into ``timeseries.parquet`` part by part (bounded memory:
+    row groups of about 16 MB), then remove the parts. Returns the number of rows."""
+    parts = _parts(run_dir)
+    out = os.path.join(run_dir, rundir.TIMESERIES)
+    pdir = os.path.join(run_dir, rundir.PARTS)
+    if not parts:
+        write_parquet(out, {"t": np.zeros(0)})
+        rows = 0
+    else:
+        schema = _schema(parts)
+        group = max(256, _ROW_GROUP_BYTES // (8 * max(1, len(schema))))
+        tmp = rundir.tmp_name(out)
+        rundir.unlink_quiet(tmp)
+        fd = rundir.create_exclusive(tmp)
+        rows = 0
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                with pq.ParquetWriter(fh, schema, **_PARQUET) as w:
+                    buf: list[pa.Table] = []
+                    held = 0
+                    for p in parts:
+                        t = _conform(pq.read_table(p), schema)
+                        buf.append(t)
+                        held += t.num_rows
+                        if held >= group:
+                            w.write_table(pa.concat_tables(buf), row_group_size=held)
+                            rows += held
+                            buf, held = [], 0
+                    if buf or rows == 0:
+                        tab = pa.concat_tables(buf) if buf else schema.empty_table()
+                        w.write_table(tab, row_group_size=max(1, held))
+                        rows += held
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, out)
+        except BaseException:
+            rundir.unlink_quiet(tmp)
+            raise
+    if remove and os.path.isdir(pdir) and not os.path.islink(pdir):
+        for p in parts:
+            rundir.unlink_quiet(p)
+        for p in glob.glob(os.path.join(glob.escape(pdir), ".*.tmp")):
+            rundir.unlink_quiet(p)
+        try:
+            os.rmdir(pdir)
+        except OSError:
+            pass
+    return rows
+
+
+# ---- readers -------------------------------------------------------------------------------
+
+def read_timeseries(run_dir: str, columns: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+    """Every column (or only ``columns``) of a run's time series as 1-D arrays, text columns as
+    object arrays of str.
+
+    Works on a complete run folder (``timeseries.parquet``) and on one whose run was killed
+    (the part files written up to the last flush, in order; a column that appeared later is NaN
+    / "" before). Raises ``FileNotFoundError`` if the folder holds neither.
+    """
+    full = os.path.join(run_dir, rundir.TIMESERIES)
+    if os.path.isfile(full):
+        return read_parquet(full, columns)
+    parts = _parts(run_dir)
+    if not parts:
+        raise FileNotFoundError(f"{run_dir}: no time series ({rundir.TIMESERIES} or {rundir.PARTS}/)")
+    schema = _schema(parts)
+    names = [f.name for f in schema] if columns is None else [c for c in columns if c in schema.names]
+    tables = []
+    for p in parts:
+        have = pq.read_schema(p).names
+        tables.append(_conform(pq.read_table(p, columns=[c for c in names if c in have]), schema, names))
+    t = pa.concat_tables(tables)
+    return {name: _to_numpy(t.column(name)) for name in names}
+
+
+def timeseries_rows(run_dir: str) -> tuple[int, float | None]:
+    """(rows, last time [s]) of a run's time series, complete or not ((0, None) if none)."""
+    try:
+        t = read_timeseries(run_dir, ["t"]).get("t")
+    except FileNotFoundError:
+        return 0, None
+    if t is None or not len(t):
+        return 0, None
+    return len(t), float(t[-1])
+
+
+class Timeseries(Mapping[str, np.ndarray]):
+    """The columns of a complete run's ``timeseries.parquet``, each read from the file when asked
+    for (a column dict for :func:`sil.metrics.summarize` whose memory does not grow with the
+    run's length beyond the columns in use)."""
+
+    def __init__(self, run_dir: str) -> None:
+        self.path = os.path.join(run_dir, rundir.TIMESERIES)
+        self._file = pq.ParquetFile(self.path)
+        self._names = list(self._file.schema_arrow.names)
+        self._set = set(self._names)
+        self.num_rows = self._file.metadata.num_rows
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._set:
+            raise KeyError(key)
+        return _to_numpy(self._file.read(columns=[key]).column(key))
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._set
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:
+    """A complete run's time series in consecutive chunks of at most ``rows`` rows."""
+    pf = pq.ParquetFile(os.path.join(run_dir, rundir.TIMESERIES))
+    for batch in pf.iter_batches(batch_size=max(1, int(rows))):
+        yield {name: _to_numpy(batch.column(j)) for j, name in enumerate(batch.schema.names)}
+
+
+# ---- one run, streamed -----------------------------------------------------------------------
+
+class RunWriter:
+    """Streams one run into its (claimed) folder: part files and, if ``recording``, the Rerun
+    recording; :meth:`close` merges the parts and closes the recording."""
+
+    def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None) -> None:
+        self.run_dir = run_dir
+        self.parts = PartWriter(os.path.join(run_dir, rundir.PARTS))
+        self.rrd = RrdWriter(os.path.join(run_dir, rundir.RECORDING), scenario, [None], plant=plant) if recording else None
+        self.logger = self.rrd.run(None) if self.rrd is not None else None
+        self.row0 = 0
+
+    def write(self, cols: Mapping[str, np.ndarray], *, last: bool = False) -> None:
+        """One chunk of consecutive rows (with the derived columns); ``last`` for the final one."""
+        self.parts.write(cols)
+        if self.logger is not None:
+            self.logger.send(cols, self.row0, last=last)
+            self.rrd.flush()
+        self.row0 += len(cols["t"])
+
+    def close(self) -> int:
+        """Merge the parts into ``timeseries.parquet``, close the recording; returns the rows."""
+        if self.rrd is not None:
+            self.rrd.close()
+        return merge_parts(self.run_dir)
 
 
 def write_outputs(out_dir: str, scenario: Scenario, cols: Mapping[str, np.ndarray], summary: Mapping[str, Any],
                   *, recording: bool, plant: Any = None) -> None:
-    """Write ``timeseries.parquet``, ``recording.rrd`` (if ``recording``) and ``summary.json``.
-
-    The summary is written last, so a ``summary.json`` on disk means the other files are complete.
-    """
+    """Write in-memory columns as a run folder: ``timeseries.parquet``, ``recording.rrd`` (if
+    ``recording``) and ``summary.json`` last (into an existing folder: a caller's own, not
+    checked; runs use :func:`sil.loop.run`, which claims its folder)."""
     os.makedirs(out_dir, exist_ok=True)
-    write_parquet(os.path.join(out_dir, "timeseries.parquet"), cols)
-    rrd = os.path.join(out_dir, "recording.rrd")
+    write_parquet(os.path.join(out_dir, rundir.TIMESERIES), cols)
+    rrd = os.path.join(out_dir, rundir.RECORDING)
     if recording:
         write_rrd(rrd, scenario, [(None, cols)], plant=plant)
-    elif os.path.exists(rrd):
+    elif os.path.lexists(rrd):
         os.remove(rrd)  # never leave a recording of another run next to this summary
-    dump_json(os.path.join(out_dir, "summary.json"), summary)
+    dump_json(os.path.join(out_dir, rundir.SUMMARY), summary)
 
 
 def dump_json(path: str, obj: Any) -> None:
     """Write JSON with sorted keys and NaN as null (so the files are byte-stable), through a
-    temporary file in the same folder renamed into place."""
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(_clean(obj), fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
-    os.replace(tmp, path)
+    temporary file in the same folder renamed into place (no symlink followed)."""
+    text = json.dumps(_clean(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    rundir.write_atomic(path, text.encode("utf-8"))
+
+
+def load_json(path: str) -> Any:
+    """A JSON file of ours (a symlink is not followed)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    with os.fdopen(fd, "r", encoding="utf-8") as fh:
+        return json.load(fh)
 
 
 def _clean(x: Any) -> Any:

@@ -20,7 +20,7 @@ import numpy as np
 
 from rovertrac.wheels import WHEELS
 from sil import adapters
-from sil.derived import derive
+from sil.derived import derive, normal_source
 from sil.scenario import Scenario
 
 __all__ = ["Recorder", "CTRL_LABELS", "STEER"]
@@ -53,12 +53,16 @@ def _labels(name: str, n: int) -> tuple[str, ...]:
 
 
 class Recorder:
-    """Preallocated per-control-step buffers.
+    """Preallocated per-control-step buffers: a bounded chunk of rows.
+
+    A run written to a folder keeps ``capacity`` rows (a few simulated seconds), hands them to
+    the writer with :meth:`columns` when :attr:`full` and starts over with :meth:`clear`; a run
+    held in memory has room for every step.
 
     Parameters
     ----------
     capacity : int
-        Maximum number of rows (control steps + 1).
+        Maximum number of rows of one chunk (control steps + 1 for a whole run).
     scenario : Scenario
         Used for the wheel geometry and the true friction map (derived columns).
     """
@@ -106,6 +110,25 @@ class Recorder:
         self._scalars = np.full((self.capacity, 0), np.nan)  # the plan's plain numeric scalars, one row per step
         self._grouped: list[tuple[tuple, Any, list]] = []  # (parent path, scalar getter, other entries)
         self._vis3: tuple[np.ndarray, np.ndarray] | None = None  # (n, 3) / (n, 4) row views of vis.pos / vis.quat
+        self._normal_src: str | None = None  # decided by the first chunk (sil.derived.normal_source)
+
+    @property
+    def full(self) -> bool:
+        return self.n >= self.capacity
+
+    def clear(self) -> None:
+        """Forget the rows (after they were written): every buffer back to NaN (text: empty), so a
+        row an entry does not write stays NaN as in a run held whole. The columns and the
+        compiled plan stay."""
+        self._row.fill(np.nan)
+        self._scalars.fill(np.nan)
+        for buf, _ in self._shared:
+            buf.fill(np.nan)
+        for buf in self._num.values():
+            buf.fill(np.nan)
+        for key, col in self._txt.items():
+            col[:] = [""] * self.capacity
+        self.n = 0
 
     def append(self, meas: Any, out: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray,
                t: float | None = None) -> None:
@@ -334,5 +357,7 @@ class Recorder:
         for name, col in self._txt.items():
             out[name] = np.array(col[:n], dtype=object)
         out.update(adapters.thesis_columns(out))
-        out.update(derive(out, self.scenario))
+        if self._normal_src is None and n:
+            self._normal_src = normal_source(out)
+        out.update(derive(out, self.scenario, normal_src=self._normal_src))
         return out

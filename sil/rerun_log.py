@@ -1,7 +1,9 @@
 """The Rerun recording of a run (Rerun 0.41): blueprint, meshes, the 3D scene and the time series.
 
-:func:`write_rrd` writes one recording with one or several runs overlaid; every time-varying
-entity is sent with ``send_columns`` (docs/outputs.md lists the entities).
+:class:`RrdWriter` streams one recording to its file sink as the run goes (one
+:class:`RunLogger` per run, one ``send_columns`` per entity and chunk, explicit close);
+:func:`write_rrd` writes one recording with one or several runs overlaid from columns in memory
+or from chunks read back (docs/outputs.md lists the entities).
 """
 
 from __future__ import annotations
@@ -12,13 +14,20 @@ import uuid
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+import trimesh
+from scipy.spatial.transform import Rotation as R
 
 from rovertrac.wheels import WHEELS
+from sil import rundir
 from sil.derived import wheel_world_xy
 from sil.recorder import STEER
 from sil.scenario import Scenario
 
-__all__ = ["write_rrd", "blueprint", "rover_meshes", "model_meshes", "model_terrain_mesh"]
+__all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_mesh"]
+
+MAX_PATH_POINTS = 200_000  # per path strip (2000 s at 100 Hz); longer runs keep every 2nd, 4th, ... point
 
 
 _COLORS = {
@@ -36,8 +45,6 @@ def rover_meshes(params: Any) -> dict[str, Any]:
     cylinder has radius Rw and width ``wheel_width`` with its axis along the body y axis, and
     vertex colours in two halves so that its spin is visible.
     """
-    import trimesh
-
     g = params.geometry
     length = g.L + g.L0 + 2.0 * g.Rw
     width = 2.0 * g.c - g.wheel_width - 0.1
@@ -58,8 +65,6 @@ def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
     trimesh from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
     ``geom_rgba``. Returns {body: trimesh.Trimesh} for the bodies found.
     """
-    import trimesh
-
     out: dict[str, Any] = {}
     for b in bodies:
         try:
@@ -124,19 +129,18 @@ def model_terrain_mesh(model: Any, max_cells: int = 200) -> tuple[np.ndarray, np
     return None
 
 
-def _terrain_mesh(scenario: Scenario, cols_list: Sequence[Mapping[str, np.ndarray]], plant: Any) -> tuple[np.ndarray, np.ndarray]:
+def _terrain_mesh(scenario: Scenario, bounds: Sequence[Sequence[float]], plant: Any) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, triangles) of the ground: the twin's heightfield if there is one, else a plane
-    through the wheels' contact height (tilted for an ideal-plant incline)."""
+    through the wheels' contact height (tilted for an ideal-plant incline) over the runs' extent
+    ``bounds`` [(x_min, x_max, y_min, y_max) of the finite truth.base x, y per run] plus 5 m."""
     model = getattr(plant, "model", None)
     if model is not None:
         hf = model_terrain_mesh(model)
         if hf is not None:
             return hf
-    xs = np.concatenate([c["truth.base.x"] for c in cols_list if len(c["t"])] or [np.zeros(1)])
-    ys = np.concatenate([c["truth.base.y"] for c in cols_list if len(c["t"])] or [np.zeros(1)])
-    xs, ys = xs[np.isfinite(xs)], ys[np.isfinite(ys)]
-    lo_x, hi_x = (float(xs.min()) - 5, float(xs.max()) + 5) if xs.size else (-5.0, 5.0)
-    lo_y, hi_y = (float(ys.min()) - 5, float(ys.max()) + 5) if ys.size else (-5.0, 5.0)
+    b = np.array([list(x) for x in bounds] or [[math.inf, -math.inf, math.inf, -math.inf]], float)
+    lo_x, hi_x = (float(b[:, 0].min()) - 5, float(b[:, 1].max()) + 5) if np.isfinite(b[:, 0]).any() else (-5.0, 5.0)
+    lo_y, hi_y = (float(b[:, 2].min()) - 5, float(b[:, 3].max()) + 5) if np.isfinite(b[:, 2]).any() else (-5.0, 5.0)
     z = 0.0 if model is not None else -scenario.params.geometry.Rw  # the twin's plane is z = 0
     # the twin builds an incline by rotating gravity (world x, y lie on the slope): a plane
     slope = 0.0 if model is not None else math.tan(math.radians(scenario.spec.terrain.incline_deg))
@@ -204,11 +208,10 @@ def _lambda_per_wheel(cols: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.nd
     return lon, lat
 
 
-def _time_index(cols: Mapping[str, np.ndarray], rows: np.ndarray) -> list[Any]:
-    import rerun as rr
-
+def _time_index(cols: Mapping[str, np.ndarray], rows: np.ndarray, row0: int = 0) -> list[Any]:
+    """``sim_time`` (ns durations) and ``step`` (the run's row index: ``row0`` + chunk row) of ``rows``."""
     t_ns = np.round(cols["t"][rows] * 1e9).astype(np.int64).astype("timedelta64[ns]")
-    return [rr.TimeColumn("sim_time", duration=t_ns), rr.TimeColumn("step", sequence=rows.astype(np.int64))]
+    return [rr.TimeColumn("sim_time", duration=t_ns), rr.TimeColumn("step", sequence=(rows + row0).astype(np.int64))]
 
 
 def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list[str]]]:
@@ -244,8 +247,6 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
 
 def blueprint(variants: Sequence[str | None]) -> Any:
     """Default layout: the 3D scene beside tabs of time series; the time panel on ``sim_time``."""
-    import rerun.blueprint as rrb
-
     def ts(origin: str, name: str) -> Any:
         return rrb.TimeSeriesView(origin=origin, name=name)
 
@@ -277,65 +278,226 @@ def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Ma
               *, plant: Any = None, recording_id: str | None = None) -> str:
     """Write one Rerun recording with one or several runs overlaid (``compare``: one per variant).
 
-    Returns the recording id. Every entity is sent with one ``send_columns`` call; the stream
-    is closed (footer written) in a ``finally``.
+    ``runs`` pairs a variant name with its columns, or with an iterable of consecutive column
+    chunks (e.g. :func:`sil.outputs.iter_chunks`, so that no run is held in memory whole).
+    Returns the recording id. The stream is closed (footer written) in a ``finally``.
     """
-    import rerun as rr
-
-    rid = recording_id or str(uuid.uuid4())
-    rec = rr.RecordingStream("rovertrac", recording_id=rid)
-    tmp = path + ".tmp"
-    variants = [v for v, _ in runs]
+    w = RrdWriter(path, scenario, [v for v, _ in runs], plant=plant, recording_id=recording_id)
     try:
-        rec.save(tmp, default_blueprint=blueprint(variants))
-        rec.send_recording_name(f"{scenario.name}" + (f" [{', '.join(v for v in variants if v)}]" if any(variants) else ""))
-        meshes = rover_meshes(scenario.params)
+        for variant, data in runs:
+            log = w.run(variant)
+            chunks = [data] if isinstance(data, Mapping) else data
+            row0, prev = 0, None
+            for cols in chunks:
+                if prev is not None:
+                    log.send(prev, row0, last=False)
+                    row0 += len(prev["t"])
+                prev = cols
+            if prev is not None:
+                log.send(prev, row0, last=True)
+    except BaseException:
+        w.close(complete=False)
+        raise
+    w.close()
+    return w.recording_id
+
+
+class RrdWriter:
+    """One Rerun recording streamed to its file sink as it is produced.
+
+    Opened on ``path + ".partial"`` with the default blueprint; each run is a
+    :class:`RunLogger` whose chunks go out with ``send_columns`` (and :meth:`flush` makes
+    them readable on disk). :meth:`close` logs the static parts that need the whole run (the
+    paths, the ground plane through its extent), closes the stream (footer) and renames the file
+    to ``path``.
+    """
+
+    def __init__(self, path: str, scenario: Scenario, variants: Sequence[str | None], *, plant: Any = None,
+                 recording_id: str | None = None) -> None:
+        self.path, self.scenario, self.plant = path, scenario, plant
+        self.partial = path + ".partial"
+        self.variants = list(variants)
+        self.recording_id = recording_id or str(uuid.uuid4())
+        rundir.unlink_quiet(self.partial)
+        os.close(rundir.create_exclusive(self.partial))  # a regular file of ours, not a planted link
+        self.rec = rr.RecordingStream("rovertrac", recording_id=self.recording_id)
+        self.rec.save(self.partial, default_blueprint=blueprint(self.variants))
+        self.rec.send_recording_name(f"{scenario.name}" + (f" [{', '.join(v for v in self.variants if v)}]"
+                                                           if any(self.variants) else ""))
+        self.meshes = rover_meshes(scenario.params)
         model = getattr(plant, "model", None)
         if model is not None:
-            meshes["model"] = model_meshes(model, ["chassis", *[f"{w}_wheel" for w in WHEELS]])
-        v, f = _terrain_mesh(scenario, [c for _, c in runs], plant)
-        rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f, albedo_factor=(120, 110, 100, 255)),
-                static=True)
-        for k, (variant, cols) in enumerate(runs):
-            _log_run(rec, scenario, variant, cols, meshes, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
-    finally:
-        rec.flush()
-        rec.disconnect()
-    os.replace(tmp, path)
-    return rid
+            self.meshes["model"] = model_meshes(model, ["chassis", *[f"{w}_wheel" for w in WHEELS]])
+        self.loggers: list[RunLogger] = []
+        self._closed = False
+
+    def run(self, variant: str | None) -> "RunLogger":
+        k = self.variants.index(variant) if variant in self.variants else len(self.loggers)
+        log = RunLogger(self.rec, self.scenario, variant, self.meshes, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
+        self.loggers.append(log)
+        return log
+
+    def flush(self) -> None:
+        self.rec.flush()
+
+    def close(self, complete: bool = True) -> None:
+        """Static parts, footer, rename to ``path`` (also after a failure, with what was sent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            for log in self.loggers:
+                log.finish()
+            v, f = _terrain_mesh(self.scenario, [log.bounds for log in self.loggers], self.plant)
+            self.rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f,
+                                                     albedo_factor=(120, 110, 100, 255)), static=True)
+        finally:
+            self.rec.flush()
+            self.rec.disconnect()
+        if complete:
+            os.replace(self.partial, self.path)
+
+
+class _Path:
+    """Finite points of one path, at most ``cap``: beyond it every other point is dropped and the
+    stride doubles (a run of up to ``cap`` control steps keeps every point)."""
+
+    def __init__(self, cap: int = MAX_PATH_POINTS) -> None:
+        self.cap, self.stride, self.seen = cap, 1, 0
+        self.parts: list[np.ndarray] = []
+        self.n = 0
+
+    def add(self, pts: np.ndarray) -> None:
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        k = np.arange(self.seen, self.seen + len(pts))
+        self.seen += len(pts)
+        pts = pts[k % self.stride == 0]
+        self.parts.append(pts)
+        self.n += len(pts)
+        if self.n > self.cap:
+            allp = np.concatenate(self.parts)
+            self.parts, self.stride = [allp[::2]], 2 * self.stride
+            self.n = len(self.parts[0])
+
+    def points(self) -> np.ndarray:
+        return np.concatenate(self.parts) if self.parts else np.zeros((0, 3))
+
+
+class RunLogger:
+    """One run's entities, sent chunk by chunk (:meth:`send`); :meth:`finish` adds the static paths.
+
+    The decimation keeps every ``output.decimation``-th control step of the whole run and its
+    last one; the wheel spin angle (the trapezoid integral of the measured wheel rate) carries
+    over from chunk to chunk, so the chunks together give what one pass over the run gives.
+    """
+
+    def __init__(self, rec: Any, scenario: Scenario, variant: str | None, meshes: Mapping[str, Any],
+                 color: tuple[int, int, int]) -> None:
+        self.rec, self.scenario, self.variant, self.meshes, self.color = rec, scenario, variant, meshes, color
+        self.base = f"/world/{variant}" if variant else "/world/run"
+        self.bounds = [math.inf, -math.inf, math.inf, -math.inf]  # finite truth.base x, y extent [m]
+        self._static: set[str] = set()
+        self._series: dict[str, list[str]] = {}
+        self._spin: tuple[np.ndarray, float, np.ndarray] | None = None  # last (rate, t, angle) sent
+        self._paths: dict[str, tuple[_Path, tuple[int, ...]]] = {}
+        self._tail: tuple[dict[str, np.ndarray], int, bool] | None = None  # last row, its index, sent?
+
+    def static_once(self, entity: str) -> bool:
+        """True the first time ``entity`` is asked for (log its static components then)."""
+        if entity in self._static:
+            return False
+        self._static.add(entity)
+        return True
+
+    def send(self, cols: Mapping[str, np.ndarray], row0: int, *, last: bool) -> None:
+        """Rows ``row0 .. row0 + n - 1`` of the run; ``last`` for its final chunk."""
+        n = len(cols["t"])
+        if n == 0:
+            if last and self._tail is not None and not self._tail[2]:
+                self._send_rows(self._tail[0], np.array([0]), self._tail[1], spin_new=False)
+            return
+        dec = self.scenario.spec.output.decimation
+        rows = np.arange((-row0) % dec, n, dec)
+        if last and (not rows.size or rows[-1] != n - 1):
+            rows = np.append(rows, n - 1)  # always keep the last step (divergence point)
+        self._extent(cols)
+        for cx, cy, lab, colr in (("ctrl.y_d.x", "ctrl.y_d.y", "desired output y_d", (255, 255, 255)),
+                                  ("ctrl.y.x", "ctrl.y.y", "output y", self.color),
+                                  ("truth.base.x", "truth.base.y", "base origin", tuple(int(0.6 * c) for c in self.color))):
+            if cx in cols:
+                path = self._paths.setdefault(lab, (_Path(), colr))[0]
+                path.add(np.stack([cols[cx], cols[cy], np.zeros(n)], axis=1))
+        self._send_rows(cols, rows, row0, spin_new=True)
+        self._tail = ({k: v[n - 1:] for k, v in cols.items()}, row0 + n - 1, bool(rows.size and rows[-1] == n - 1))
+
+    def _extent(self, cols: Mapping[str, np.ndarray]) -> None:
+        for j, c in ((0, "truth.base.x"), (2, "truth.base.y")):
+            v = np.asarray(cols[c], float)
+            v = v[np.isfinite(v)]
+            if v.size:
+                self.bounds[j] = min(self.bounds[j], float(v.min()))
+                self.bounds[j + 1] = max(self.bounds[j + 1], float(v.max()))
+
+    def _send_rows(self, cols: Mapping[str, np.ndarray], rows: np.ndarray, row0: int, *, spin_new: bool) -> None:
+        ang = self._spin_angles(cols) if spin_new else self._spin[2][None, :]
+        if not rows.size:
+            return
+        idx = _time_index(cols, rows, row0)
+        g = self.scenario.params.geometry
+        model = self.meshes.get("model") or {}
+        if "vis.pos.chassis.x" in cols and "chassis" in model and all(f"{w}_wheel" in model for w in WHEELS):
+            _log_model_rover(self.rec, self.base, cols, rows, idx, model, self)
+        else:
+            _log_simple_rover(self.rec, self.base, cols, rows, idx, self.meshes, self.color, g, _fin, ang, self)
+        _log_rest(self.rec, self.scenario, self.base, self.variant, cols, rows, idx, self.color, _fin, self)
+
+    def _spin_angles(self, cols: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(n, 6) wheel spin angles [rad]: the trapezoid integral of the measured wheel rate from 0
+        at the run's first step, continued from the previous chunk."""
+        t = cols["t"]
+        n = len(t)
+        rate = np.stack([_fin(cols[f"meas.wheel_rate.{w}"]) for w in WHEELS], axis=1)
+        if self._spin is None:
+            inc = 0.5 * (rate[1:] + rate[:-1]) * np.diff(t)[:, None]
+            ang = np.concatenate([np.zeros((1, 6)), np.cumsum(inc, axis=0)]) if n > 1 else np.zeros((1, 6))
+        else:
+            r0, t0, a0 = self._spin
+            inc = 0.5 * (rate + np.vstack([r0, rate[:-1]])) * np.diff(np.concatenate([[t0], t]))[:, None]
+            ang = np.cumsum(np.vstack([a0, inc]), axis=0)[1:]  # sequential: a0 + inc_1 + inc_2 ...
+        self._spin = (rate[-1].copy(), float(t[-1]), ang[-1].copy())
+        return ang
+
+    def finish(self) -> None:
+        """The static paths: desired output y_d, output y, base origin."""
+        strips, labels, colors = [], [], []
+        for lab, (path, colr) in self._paths.items():
+            pts = path.points()
+            if len(pts) >= 2:
+                strips.append(pts)
+                labels.append(lab)
+                colors.append(colr)
+        if strips:
+            self.rec.log(f"{self.base}/paths", rr.LineStrips3D(strips, labels=labels, colors=colors, radii=0.02),
+                         static=True)
+
+
+def _fin(a: np.ndarray) -> np.ndarray:
+    """Finite copy for the scene (a diverged last row must not poison transforms)."""
+    return np.nan_to_num(np.asarray(a, float), nan=0.0, posinf=0.0, neginf=0.0)
 
 
 def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
-             meshes: Mapping[str, Any], color: tuple[int, int, int]) -> None:
-    import rerun as rr
-
-    n = len(cols["t"])
-    base = f"/world/{variant}" if variant else "/world/run"
-    if n == 0:
-        return
-    dec = scenario.spec.output.decimation
-    rows = np.arange(0, n, dec)
-    if rows[-1] != n - 1:
-        rows = np.append(rows, n - 1)  # always keep the last step (divergence point)
-    idx = _time_index(cols, rows)
-    g = scenario.params.geometry
-    # finite copies for the scene (a diverged last row must not poison transforms)
-    def fin(a: np.ndarray) -> np.ndarray:
-        return np.nan_to_num(np.asarray(a, float), nan=0.0, posinf=0.0, neginf=0.0)
-
-    model = meshes.get("model") or {}
-    if "vis.pos.chassis.x" in cols and "chassis" in model and all(f"{w}_wheel" in model for w in WHEELS):
-        _log_model_rover(rec, base, cols, rows, idx, model)
-    else:
-        _log_simple_rover(rec, base, cols, rows, idx, meshes, color, g, fin)
-    _log_rest(rec, scenario, base, variant, cols, rows, idx, color, fin)
+             meshes: Mapping[str, Any], color: tuple[int, int, int]) -> "RunLogger":
+    """One whole run in one pass (the paths included)."""
+    log = RunLogger(rec, scenario, variant, meshes, color)
+    log.send(cols, 0, last=True)
+    log.finish()
+    return log
 
 
 def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
-                     model: Mapping[str, Any]) -> None:
+                     model: Mapping[str, Any], log: "RunLogger") -> None:
     """Chassis and wheels from the twin's own visual geoms, posed by its ``visual_poses()``."""
-    import rerun as rr
-    from scipy.spatial.transform import Rotation as R
 
     def pose(name: str) -> tuple[np.ndarray, np.ndarray]:
         p = np.stack([cols[f"vis.pos.{name}.{a}"][rows] for a in "xyz"], axis=1)
@@ -348,71 +510,51 @@ def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: 
     pc, qc = pose("chassis")
     rc = R.from_quat(qc)
     rec.send_columns(f"{base}/rover", indexes=idx, columns=rr.Transform3D.columns(translation=pc, quaternion=qc))
-    _mesh(rec, f"{base}/rover/body", model["chassis"])
+    if log.static_once(f"{base}/rover/body"):
+        _mesh(rec, f"{base}/rover/body", model["chassis"])
     for w in WHEELS:
         pw, qw = pose(w)
         rel_p = rc.inv().apply(pw - pc)  # wheel pose in the chassis frame
         rel_q = (rc.inv() * R.from_quat(qw)).as_quat()
         rec.send_columns(f"{base}/rover/{w}", indexes=idx, columns=rr.Transform3D.columns(translation=rel_p, quaternion=rel_q))
-        _mesh(rec, f"{base}/rover/{w}/tyre", model[f"{w}_wheel"])
+        if log.static_once(f"{base}/rover/{w}/tyre"):
+            _mesh(rec, f"{base}/rover/{w}/tyre", model[f"{w}_wheel"])
 
 
 def _mesh(rec: Any, entity: str, m: Any) -> None:
-    import rerun as rr
-
     colors = getattr(m.visual, "vertex_colors", None)
     rec.log(entity, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces, vertex_normals=m.vertex_normals,
                               vertex_colors=None if colors is None else np.asarray(colors)[:, :4]), static=True)
 
 
 def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
-                      meshes: Mapping[str, Any], color: tuple[int, int, int], g: Any, fin: Any) -> None:
-    """Box body and cylinder wheels from the parameter set, posed by the planar truth."""
-    import rerun as rr
-
-    n = len(cols["t"])
+                      meshes: Mapping[str, Any], color: tuple[int, int, int], g: Any, fin: Any, ang: np.ndarray,
+                      log: "RunLogger") -> None:
+    """Box body and cylinder wheels from the parameter set, posed by the planar truth; ``ang``
+    (n, 6) the wheels' spin angles at the chunk's rows."""
     body = meshes["body"]
     wheel = meshes["wheel"]
-    rec.log(f"{base}/rover/body", rr.Mesh3D(vertex_positions=body.vertices, triangle_indices=body.faces,
-                                            vertex_normals=body.vertex_normals, albedo_factor=(*color, 255)), static=True)
+    if log.static_once(f"{base}/rover/body"):
+        rec.log(f"{base}/rover/body", rr.Mesh3D(vertex_positions=body.vertices, triangle_indices=body.faces,
+                                                vertex_normals=body.vertex_normals, albedo_factor=(*color, 255)), static=True)
     x, y, z, yaw = (fin(cols[f"truth.base.{a}"][rows]) for a in ("x", "y", "z", "yaw"))
     rec.send_columns(f"{base}/rover", indexes=idx,
                      columns=rr.Transform3D.columns(translation=np.stack([x, y, z], axis=1), quaternion=_quat_z(yaw)))
     wxy = g.wheel_xy()
-    # wheel spin angle: integral of the measured wheel rate (trapezoid), starting at 0
-    t = cols["t"]
     for j, w in enumerate(WHEELS):
-        rate = fin(cols[f"meas.wheel_rate.{w}"])
-        ang = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))]) if n > 1 else np.zeros(1)
         steer = fin(cols[f"meas.steer.{w}"][rows]) if w in STEER else np.zeros(len(rows))
-        rec.log(f"{base}/rover/{w}/tyre", rr.Mesh3D(vertex_positions=wheel.vertices, triangle_indices=wheel.faces,
-                                                    vertex_normals=wheel.vertex_normals,
-                                                    vertex_colors=meshes["wheel_colors"]), static=True)
+        if log.static_once(f"{base}/rover/{w}/tyre"):
+            rec.log(f"{base}/rover/{w}/tyre", rr.Mesh3D(vertex_positions=wheel.vertices, triangle_indices=wheel.faces,
+                                                        vertex_normals=wheel.vertex_normals,
+                                                        vertex_colors=meshes["wheel_colors"]), static=True)
         tr = np.tile([wxy[j, 0], wxy[j, 1], 0.0], (len(rows), 1))
         rec.send_columns(f"{base}/rover/{w}", indexes=idx,
-                         columns=rr.Transform3D.columns(translation=tr, quaternion=_quat_zy(steer, ang[rows])))
+                         columns=rr.Transform3D.columns(translation=tr, quaternion=_quat_zy(steer, ang[rows, j])))
 
 
 def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols: Mapping[str, np.ndarray],
-              rows: np.ndarray, idx: list[Any], color: tuple[int, int, int], fin: Any) -> None:
-    """Paths, look-ahead points, force arrows and the time series."""
-    import rerun as rr
-
-    n = len(cols["t"])
-    # paths (static): desired output, actual output, base origin
-    strips, labels, colors = [], [], []
-    for cx, cy, lab, colr in (("ctrl.y_d.x", "ctrl.y_d.y", "desired output y_d", (255, 255, 255)),
-                              ("ctrl.y.x", "ctrl.y.y", "output y", color),
-                              ("truth.base.x", "truth.base.y", "base origin", tuple(int(0.6 * c) for c in color))):
-        if cx in cols:
-            pts = np.stack([cols[cx], cols[cy], np.zeros(n)], axis=1)
-            pts = pts[np.all(np.isfinite(pts), axis=1)]
-            if len(pts) >= 2:
-                strips.append(pts)
-                labels.append(lab)
-                colors.append(colr)
-    if strips:
-        rec.log(f"{base}/paths", rr.LineStrips3D(strips, labels=labels, colors=colors, radii=0.02), static=True)
+              rows: np.ndarray, idx: list[Any], color: tuple[int, int, int], fin: Any, log: "RunLogger") -> None:
+    """Look-ahead points, force arrows and the time series at the chunk's ``rows``."""
     # look-ahead points (actual, desired)
     if "ctrl.y.x" in cols and "ctrl.y_d.x" in cols:
         pts = np.stack([np.stack([fin(cols["ctrl.y.x"][rows]), fin(cols["ctrl.y.y"][rows]), np.zeros(len(rows))], axis=1),
@@ -430,12 +572,12 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
     ft = np.stack([sub[f"truth.force_f.{w}.lat"] for w in WHEELS], axis=1)
     fn = np.stack([sub[f"truth.force_f.{w}.normal"] for w in WHEELS], axis=1)
     vec = fin(_forces_world(fl, ft, fn, heading)) * scale
-    _send_arrows(rec, f"{base}/forces/true", idx, fin(contact), vec, (255, 80, 80, 255))
+    _send_arrows(rec, f"{base}/forces/true", idx, fin(contact), vec, (255, 80, 80, 255), log)
     est = _lambda_per_wheel(sub)
     if est is not None and "ctrl.n_hat.FL" in sub:
         nh = np.stack([sub[f"ctrl.n_hat.{w}"] for w in WHEELS], axis=1)
         vec = fin(_forces_world(est[0], est[1], nh, heading)) * scale
-        _send_arrows(rec, f"{base}/forces/estimated", idx, fin(contact), vec, (80, 160, 255, 255))
+        _send_arrows(rec, f"{base}/forces/estimated", idx, fin(contact), vec, (80, 160, 255, 255), log)
     # time series
     extra = {}
     if "truth.force_f.FL.lat" in sub:
@@ -450,7 +592,9 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
             continue
         data = np.stack([sub[c] if c in sub else extra[c] for c, _ in have], axis=1)
         labels = [s for _, s in have]
-        rec.log(entity, rr.SeriesLines(names=labels, colors=_series_colors(labels, color)), static=True)
+        if log._series.get(entity) != labels:  # the series' names once (again if the set changes)
+            log._series[entity] = labels
+            rec.log(entity, rr.SeriesLines(names=labels, colors=_series_colors(labels, color)), static=True)
         rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=data))
 
 
@@ -480,11 +624,10 @@ def _series_colors(labels: Sequence[str], color: tuple[int, int, int]) -> list[t
 
 
 def _send_arrows(rec: Any, entity: str, idx: list[Any], origins: np.ndarray, vectors: np.ndarray,
-                 color: tuple[int, int, int, int]) -> None:
-    import rerun as rr
-
+                 color: tuple[int, int, int, int], log: "RunLogger | None" = None) -> None:
     m = origins.shape[0]
-    rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
+    if log is None or log.static_once(entity):
+        rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
     rec.send_columns(entity, indexes=idx,
                      columns=rr.Arrows3D.columns(origins=origins.reshape(-1, 3), vectors=vectors.reshape(-1, 3)).partition(np.full(m, 6)))
 

@@ -83,11 +83,11 @@ def test_run_writes_three_files_and_exits_0(tmp_path, fakes, capsys):
     p.write_text(GOOD)
     out = tmp_path / "out"
     assert cli.main(["run", str(p), "--out", str(out), "--quiet"]) == 0
-    assert sorted(os.listdir(out)) == ["recording.rrd", "summary.json", "timeseries.parquet"]
+    assert sorted(os.listdir(out)) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["scenario"] == "cli-test" and s["variant"] is None
     assert "cli-test: ok" in capsys.readouterr().out
-    assert cli.main(["run", str(p), "--out", str(out), "--no-recording", "--quiet"]) == 0
+    assert cli.main(["run", str(p), "--out", str(out), "--no-recording", "--quiet", "--force"]) == 0
     assert not (out / "recording.rrd").exists()  # no stale recording next to a new summary
 
 
