@@ -1,8 +1,8 @@
 """Files of a run: the time series streamed as it is produced, ``summary.json``, JSON in general.
 
-While a run goes, :class:`RunWriter` closes one Parquet part file every flush
-(``timeseries.parts/part-000000.parquet``, ...; each complete and readable on its own, so a
-SIGKILL loses at most the rows since the last flush) and sends the same rows to the Rerun file
+While a run goes, :class:`RunWriter` appends one Arrow IPC record batch per flush to
+``timeseries.parts/part-000000.arrows`` (every complete batch can be read back after a
+SIGKILL, so a kill loses at most the rows since the last flush) and sends the same rows to the Rerun file
 sink (:class:`sil.rerun_log.RrdWriter`). At the end the parts are merged into
 ``timeseries.parquet`` and the recording is closed (footer) and renamed from
 ``recording.rrd.partial`` to ``recording.rrd``. Every file is written to a temporary name in
@@ -34,7 +34,7 @@ __all__ = ["write_outputs", "write_parquet", "read_parquet", "read_timeseries", 
 
 _PARQUET = dict(compression="zstd", use_dictionary=False, write_statistics=False)
 # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
-_ROW_GROUP_BYTES = 16 * 1024 * 1024  # target size of a row group of the merged file (bounds the merge's memory)
+_ROW_GROUP_BYTES = 4 * 1024 * 1024  # target size of a row group of the merged file (bounds the merge's memory)
 
 
 def _table(cols: Mapping[str, np.ndarray]) -> pa.Table:
@@ -85,60 +85,129 @@ def read_parquet(path: str, columns: Sequence[str] | None = None) -> dict[str, n
 # ---- part files ----------------------------------------------------------------------------
 
 def _parts(run_dir: str) -> list[str]:
-    return sorted(glob.glob(os.path.join(glob.escape(os.path.join(run_dir, rundir.PARTS)), "part-*.parquet")))
+    return sorted(glob.glob(os.path.join(glob.escape(os.path.join(run_dir, rundir.PARTS)), "part-*.arrows")))
 
 
 class PartWriter:
-    """Numbered Parquet part files in one folder, each complete when it appears."""
+    """The time series of a running run as Arrow IPC streams (``part-000000.arrows``, ...).
+
+    Each chunk is one record batch appended to the current stream and flushed to the operating
+    system, so after a SIGKILL every complete batch can be read back (:func:`_read_part`). A
+    chunk with other columns than the stream's (a new entry of the controller's Record) starts
+    the next part file.
+    """
 
     def __init__(self, folder: str) -> None:
         if os.path.lexists(folder):
             raise rundir.RunFolderError(folder, "already exists")
         os.mkdir(folder)
         self.folder, self.k, self.rows = folder, 0, 0
+        self._fh: Any = None
+        self._w: Any = None
+        self._schema: pa.Schema | None = None
 
     def write(self, cols: Mapping[str, np.ndarray]) -> None:
-        _write_table(os.path.join(self.folder, f"part-{self.k:06d}.parquet"), _table(cols))
+        table = _table(cols)
+        if self._w is None or not table.schema.equals(self._schema):
+            self._next(table.schema)
+        self._w.write_table(table)
+        self._fh.flush()
+        self.rows += table.num_rows
+
+    def _next(self, schema: pa.Schema) -> None:
+        self.close()
+        fd = rundir.create_exclusive(os.path.join(self.folder, f"part-{self.k:06d}.arrows"))
+        self._fh = os.fdopen(fd, "wb", buffering=0)
+        self._w = pa.ipc.new_stream(self._fh, schema)
+        self._schema = schema
         self.k += 1
-        self.rows += len(cols["t"]) if "t" in cols else 0
+
+    def close(self) -> None:
+        if self._w is not None:
+            self._w.close()
+            self._fh.close()
+            self._w = self._fh = None
 
 
-def _schema(paths: Sequence[str]) -> pa.Schema:
+def _part_batches(path: str) -> tuple[pa.Schema | None, Iterator[pa.RecordBatch]]:
+    """(schema, complete record batches) of one part, read one batch at a time; a batch cut by
+    a kill ends the stream; (None, nothing) if not even the schema was written."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    fh = os.fdopen(fd, "rb")
+    try:
+        reader = pa.ipc.open_stream(fh)
+    except (pa.ArrowInvalid, OSError):
+        fh.close()
+        return None, iter(())
+
+    def batches() -> Iterator[pa.RecordBatch]:
+        with fh:
+            while True:
+                try:
+                    yield reader.read_next_batch()
+                except StopIteration:
+                    return
+                except (pa.ArrowInvalid, OSError):  # the batch being written when the run was killed
+                    return
+
+    return reader.schema, batches()
+
+
+def _read_part(path: str, columns: Sequence[str] | None = None) -> pa.Table | None:
+    """Every complete record batch of one part (None if not even the schema was written)."""
+    schema, batches = _part_batches(path)
+    if schema is None:
+        return None
+    t = pa.Table.from_batches(list(batches), schema=schema)
+    if columns is not None:
+        t = t.select([c for c in columns if c in t.schema.names])
+    return t
+
+
+def _schema(schemas: Sequence[pa.Schema]) -> pa.Schema:
     """Union of the parts' columns in the order of the last part (the recorder never drops a
     column, so the last part holds every one), then any others in order of appearance."""
-    schemas = [pq.read_schema(p) for p in paths]
     fields = {f.name: f for f in schemas[-1]}
-    for s in schemas:
-        for f in s:
+    for sch in schemas:
+        for f in sch:
             fields.setdefault(f.name, f)
     return pa.schema(list(fields.values()))
 
 
 def _conform(table: pa.Table, schema: pa.Schema, columns: Sequence[str] | None = None) -> pa.Table:
     """``table`` with ``schema``'s columns (a column missing from it: NaN, text "")."""
+    names = [f.name for f in schema] if columns is None else list(columns)
+    have = table.schema.names
+    if have == names:
+        return table
+    pos = {name: j for j, name in enumerate(have)}
     n = table.num_rows
     arrays = []
-    names = [f.name for f in schema] if columns is None else list(columns)
     for name in names:
-        if name in table.column_names:
-            arrays.append(table.column(name))
+        if name in pos:
+            arrays.append(table.column(pos[name]))
         else:
             typ = schema.field(name).type
             arrays.append(pa.array([""] * n, type=typ) if pa.types.is_string(typ) else pa.array(np.full(n, np.nan)))
     return pa.Table.from_arrays(arrays, names=names)
 
 
+def _part_tables(run_dir: str, columns: Sequence[str] | None = None) -> list[pa.Table]:
+    return [t for t in (_read_part(p, columns) for p in _parts(run_dir)) if t is not None]
+
+
 def merge_parts(run_dir: str, *, remove: bool = True) -> int:
-    """Merge ``timeseries.parts/`` into ``timeseries.parquet`` part by part (bounded memory:
-    row groups of about 16 MB), then remove the parts. Returns the number of rows."""
-    parts = _parts(run_dir)
+    """Merge ``timeseries.parts/`` into ``timeseries.parquet`` (row groups of about 4 MB), then
+    remove the parts. Returns the number of rows."""
     out = os.path.join(run_dir, rundir.TIMESERIES)
     pdir = os.path.join(run_dir, rundir.PARTS)
-    if not parts:
+    paths = _parts(run_dir)
+    schemas = [sch for sch in (_part_batches(p)[0] for p in paths) if sch is not None]  # the schemas first
+    if not schemas:
         write_parquet(out, {"t": np.zeros(0)})
         rows = 0
     else:
-        schema = _schema(parts)
+        schema = _schema(schemas)
         group = max(256, _ROW_GROUP_BYTES // (8 * max(1, len(schema))))
         tmp = rundir.tmp_name(out)
         rundir.unlink_quiet(tmp)
@@ -149,17 +218,18 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
                 with pq.ParquetWriter(fh, schema, **_PARQUET) as w:
                     buf: list[pa.Table] = []
                     held = 0
-                    for p in parts:
-                        t = _conform(pq.read_table(p), schema)
-                        buf.append(t)
-                        held += t.num_rows
-                        if held >= group:
+                    for p in paths:  # then the data, one record batch at a time
+                        for batch in _part_batches(p)[1]:
+                            t = _conform(pa.Table.from_batches([batch]), schema)
+                            buf.append(t)
+                            held += t.num_rows
+                            if held < group:
+                                continue
                             w.write_table(pa.concat_tables(buf), row_group_size=held)
                             rows += held
                             buf, held = [], 0
                     if buf or rows == 0:
-                        tab = pa.concat_tables(buf) if buf else schema.empty_table()
-                        w.write_table(tab, row_group_size=max(1, held))
+                        w.write_table(pa.concat_tables(buf) if buf else schema.empty_table(), row_group_size=max(1, held))
                         rows += held
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -168,10 +238,8 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
             rundir.unlink_quiet(tmp)
             raise
     if remove and os.path.isdir(pdir) and not os.path.islink(pdir):
-        for p in parts:
-            rundir.unlink_quiet(p)
-        for p in glob.glob(os.path.join(glob.escape(pdir), ".*.tmp")):
-            rundir.unlink_quiet(p)
+        for name in os.listdir(pdir):
+            rundir.unlink_quiet(os.path.join(pdir, name))
         try:
             os.rmdir(pdir)
         except OSError:
@@ -192,16 +260,12 @@ def read_timeseries(run_dir: str, columns: Sequence[str] | None = None) -> dict[
     full = os.path.join(run_dir, rundir.TIMESERIES)
     if os.path.isfile(full):
         return read_parquet(full, columns)
-    parts = _parts(run_dir)
-    if not parts:
+    tables = _part_tables(run_dir)
+    if not tables:
         raise FileNotFoundError(f"{run_dir}: no time series ({rundir.TIMESERIES} or {rundir.PARTS}/)")
-    schema = _schema(parts)
+    schema = _schema([t.schema for t in tables])
     names = [f.name for f in schema] if columns is None else [c for c in columns if c in schema.names]
-    tables = []
-    for p in parts:
-        have = pq.read_schema(p).names
-        tables.append(_conform(pq.read_table(p, columns=[c for c in names if c in have]), schema, names))
-    t = pa.concat_tables(tables)
+    t = pa.concat_tables([_conform(x, schema, names) for x in tables])
     return {name: _to_numpy(t.column(name)) for name in names}
 
 
@@ -273,6 +337,7 @@ class RunWriter:
 
     def close(self) -> int:
         """Merge the parts into ``timeseries.parquet``, close the recording; returns the rows."""
+        self.parts.close()
         if self.rrd is not None:
             self.rrd.close()
         return merge_parts(self.run_dir)

@@ -6,7 +6,17 @@
     {"sil_realtime_factor": {"with_recording": x, "without_recording": x},
      "sil_step_us": {"physics": us per physics step, "controller": us per control step,
                      "logging": us per control step (buffer append + files, amortised)},
-     "sil_logging_fraction": logging time / loop wall time}
+     "sil_logging_fraction": logging time / loop wall time,
+     "sil_peak_rss_mb": {"60": MB, "600": MB[, "3600": MB]}}
+
+``sil_peak_rss_mb``: peak resident memory of a whole case-1 run (optimum, with recording, into
+a temporary run folder) of 60, 600 and (with ``--rss-3600``, it takes minutes) 3600 simulated
+seconds, each in a fresh interpreter (``ru_maxrss``); not with ``quick``. The 3600 s run is
+opt-in: ``--rss-3600`` or ``ROVERTRAC_BENCH_RSS_3600=1`` (also through ``tools/bench.py``).
+Aims (issue 10): 600 s <= 1.2 x 60 s, 3600 s <= 400 MB. ``--rss-only`` measures just this key.
+``sil_trajectory_rss_mb`` {60, 600[, 3600]}: the part of it that is the desired trajectory alone
+(``rovertrac.trajectory.build_trajectory`` precomputes the whole run on its grid before the
+first step; RSS growth of building it in a fresh interpreter).
 
 Real-time factor = simulated time / wall time of the loop plus the output files (the plant
 and controller construction and the imports are outside). Medians of 3 repetitions (1 with
@@ -19,6 +29,7 @@ from __future__ import annotations
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -51,6 +62,59 @@ def _once(duration_s: float, recording: bool) -> dict[str, float]:
             "logging_fraction": (timers["logging"] + timers["writing"]) / loop_wall}
 
 
+_RSS_CODE = r"""
+import json, resource, sys, tempfile
+sys.path.insert(0, sys.argv[1])
+from sil.loop import run
+from sil.scenario import load_scenario
+sc = load_scenario(sys.argv[2], variant="optimal", sets=[f"sim.duration_s={sys.argv[3]}"])
+with tempfile.TemporaryDirectory() as d:
+    res = run(sc, d + "/run", recording=True, progress=False)
+print(json.dumps({"status": res.status, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+"""
+
+
+def peak_rss_mb(duration_s: float) -> float:
+    """Peak RSS [MB] of one case-1 run of ``duration_s`` simulated seconds with recording, in a fresh interpreter."""
+    res = subprocess.run([sys.executable, "-c", _RSS_CODE, ROOT, SCENARIO, str(duration_s)], capture_output=True,
+                         text=True, check=False)
+    if res.returncode != 0:
+        raise RuntimeError(f"peak-RSS run of {duration_s} s failed: {res.stderr.strip().splitlines()[-1:]}")
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    if out["status"] != "ok":
+        raise RuntimeError(f"peak-RSS run of {duration_s} s ended {out['status']}")
+    return float(out["rss_mb"])
+
+
+_TRAJ_CODE = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from sil import adapters
+from sil.scenario import load_scenario
+def rss():
+    with open("/proc/self/status") as fh:
+        return next(int(l.split()[1]) for l in fh if l.startswith("VmRSS")) / 1024.0
+sc = load_scenario(sys.argv[2], variant="optimal", sets=[f"sim.duration_s={sys.argv[3]}"])
+r0 = rss()
+tr = adapters.build_trajectory(sc.spec, sc.params)
+print(json.dumps({"mb": rss() - r0}))
+"""
+
+
+def trajectory_rss_mb(duration_s: float) -> float:
+    res = subprocess.run([sys.executable, "-c", _TRAJ_CODE, ROOT, SCENARIO, str(duration_s)], capture_output=True,
+                         text=True, check=True)
+    return float(json.loads(res.stdout.strip().splitlines()[-1])["mb"])
+
+
+def rss(long: bool | None = None) -> dict:
+    if long is None:
+        long = "--rss-3600" in sys.argv or os.environ.get("ROVERTRAC_BENCH_RSS_3600") == "1"
+    durations = (60, 600, 3600) if long else (60, 600)
+    return {"sil_peak_rss_mb": {str(d): peak_rss_mb(d) for d in durations},
+            "sil_trajectory_rss_mb": {str(d): trajectory_rss_mb(d) for d in durations}}
+
+
 def run(quick: bool = False) -> dict:
     """Benchmark the SIL loop on thesis-ch5-case1 (optimum); see the module docstring."""
     duration = 5.0 if quick else 20.0
@@ -67,8 +131,10 @@ def run(quick: bool = False) -> dict:
         "sil_step_us": {"physics": med(with_rec, "physics_us"), "controller": med(with_rec, "controller_us"),
                         "logging": med(with_rec, "logging_us")},
         "sil_logging_fraction": med(with_rec, "logging_fraction"),
+        **({} if quick else rss()),
     }
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
+    result = rss() if "--rss-only" in sys.argv else run(quick="--quick" in sys.argv)
+    print(json.dumps(result, indent=2, sort_keys=True))

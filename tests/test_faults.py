@@ -1,0 +1,145 @@
+"""Fault injection through the command line (subprocesses): signals at start-up and mid-run,
+SIGKILL at a random time, two runs into one folder, comparisons into an earlier one."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from sil.outputs import read_timeseries  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCEN = os.path.join(ROOT, "scenarios", "thesis-ch4-figure8.yaml")  # ideal plant: fast, no MuJoCo build
+ENV = {**os.environ, "PYTHONPATH": ROOT}
+
+
+def _cli(*args, duration=0.6):
+    return [sys.executable, "-m", "sil.cli", *args, "--set", f"sim.duration_s={duration}"]
+
+
+def _complete(d):
+    """The invariant of a folder after any signal but SIGKILL: absent, or whole."""
+    if not os.path.isdir(d) or not os.listdir(d):
+        return None
+    names = sorted(os.listdir(d))
+    assert "summary.json" in names and "manifest.json" in names, names
+    assert not [n for n in names if n.endswith((".tmp", ".partial")) or n == "timeseries.parts"], names
+    s = json.loads(open(os.path.join(d, "summary.json")).read())
+    assert s["sim"]["steps"] == len(read_timeseries(d)["t"])
+    return s
+
+
+def _wait_for(path, proc, timeout=120.0):
+    t0 = time.monotonic()
+    while not os.path.exists(path):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout
+        time.sleep(0.01)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_signal_mid_run_writes_everything_and_exits_128_plus_signum(tmp_path, signum):
+    d = str(tmp_path / "r")
+    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=60.0), cwd=tmp_path, env=ENV,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(os.path.join(d, "timeseries.parts"), p)  # in the loop, after the first flush
+    time.sleep(0.3)
+    p.send_signal(signum)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == (130 if signum == signal.SIGINT else 128 + signum), err
+    s = _complete(d)
+    assert s["status"] == "interrupted" and signal.Signals(signum).name in s["reason"]
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("delay_s", [0.05, 0.4, 1.0])
+def test_signal_at_start_up_leaves_nothing_or_a_whole_folder(tmp_path, delay_s):
+    d = str(tmp_path / "r")
+    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=2.0), cwd=tmp_path, env=ENV,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay_s)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode in (143, -signal.SIGTERM, 0), err  # -15: before Python ran at all; 0: the run was done
+    s = _complete(d)
+    if p.returncode == 143 and s is not None:
+        assert s["status"] == "interrupted"
+    assert "Traceback" not in err
+
+
+def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path):
+    """Killed right after the progress line of a random decile (simulated time t_p): at least
+    t_p - 5 s of data can be read, `validate` and `view` name the folder incomplete, and
+    `summarize` completes it (killed-recovered)."""
+    d = str(tmp_path / "r")
+    rng = random.Random()
+    decile = rng.randint(2, 9)
+    p = subprocess.Popen(_cli("run", SCEN, "--out", d, duration=40.0), cwd=tmp_path, env=ENV,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_p = None
+    for line in p.stderr:
+        if f": {10 * decile}% (t=" in line:
+            t_p = float(line.split("(t=")[1].split(" s")[0])
+            p.kill()
+            break
+    p.communicate(timeout=60)
+    assert t_p is not None and p.returncode == -signal.SIGKILL
+    cols = read_timeseries(d)
+    assert cols["t"][-1] >= t_p - 5.0, (decile, t_p, cols["t"][-1])
+    for cmd in ("validate", "view"):
+        r = subprocess.run([sys.executable, "-m", "sil.cli", cmd, d], cwd=tmp_path, env=ENV, capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 2 and r.stderr.startswith(f"{d}: incomplete run: no summary.json, ")
+        assert len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run([sys.executable, "-m", "sil.cli", "summarize", d], cwd=tmp_path, env=ENV, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    s = _complete(d)
+    assert s["status"] == "killed-recovered" and s["sim"]["steps"] == len(cols["t"])
+    assert s["sim"]["duration_s"] == pytest.approx(cols["t"][-1])
+    assert sorted(os.listdir(d)) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
+    r = subprocess.run([sys.executable, "-m", "sil.cli", "validate", d], cwd=tmp_path, env=ENV, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and "killed-recovered" in r.stdout
+
+
+def test_two_runs_into_one_folder_one_refused_one_complete(tmp_path):
+    d = str(tmp_path / "r")
+    procs = [subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=3.0), cwd=tmp_path, env=ENV,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    res = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
+    codes = sorted(c for c, _ in res)
+    assert codes == [0, 2], res
+    err = [e for c, e in res if c == 2][0]
+    assert len(err.strip().splitlines()) == 1 and ("another rovertrac process" in err or "earlier run" in err)
+    assert _complete(d)["status"] == "ok"
+
+
+def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tmp_path):
+    d = tmp_path / "cmp"
+    case = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
+    args = _cli("compare", case, "--out", str(d), "--quiet", "--no-recording", duration=0.3)
+    assert subprocess.run(args, cwd=tmp_path, env=ENV, capture_output=True, timeout=300).returncode == 0
+    (d / "comparison.md").write_text("old comparison")
+    (d / "gone").mkdir()
+    (d / "gone" / "summary.json").write_text("{}")  # a variant folder of an older comparison
+    r = subprocess.run(args, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "earlier run" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert (d / "comparison.md").read_text() == "old comparison"
+    r = subprocess.run(args + ["--force"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(d)) == ["comparison.json", "comparison.md", "manifest.json", "optimal", "pinv"]
+    assert "old comparison" not in (d / "comparison.md").read_text()
+    for v in ("optimal", "pinv"):
+        assert _complete(str(d / v))["status"] == "ok"
+    r = subprocess.run(_cli("run", case, "--variant", "pinv", "--out", str(d / "optimal"), "--quiet", duration=0.3),
+                       cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "earlier run" in r.stderr  # a variant folder is a run: not overwritten
