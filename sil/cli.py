@@ -253,6 +253,8 @@ def _run_folder_line(path: str) -> tuple[int, str]:
     from sil.recover import incomplete_message, state
 
     kind, summary, seconds = state(path)
+    if kind == "comparison":
+        return EXIT_OK, f"complete comparison: {summary.get('scenario')} (variants: {', '.join(summary.get('variants', []))})"
     if kind == "complete":
         return EXIT_OK, f"complete run: {_one_line(summary)}" if "scenario" in summary else f"{path}: complete run"
     if kind == "incomplete":
@@ -307,6 +309,8 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     if kind == "complete":
         print(f"complete run, summary.json kept: {_one_line(summary)}")
         return EXIT_OK
+    if kind == "comparison":
+        return _fail(f"{args.run_dir}: a comparison folder: summarize its variant folders one by one")
     try:
         summary = recover(args.run_dir)
     except (RunFolderError, ScenarioError) as e:

@@ -25,11 +25,15 @@ __all__ = ["state", "recover", "incomplete_message"]
 
 
 def state(run_dir: str) -> tuple[str, dict[str, Any] | None, float | None]:
-    """(``complete`` | ``incomplete`` | ``none``, the summary if complete, seconds of data)."""
+    """(``complete`` | ``comparison`` | ``incomplete`` | ``none``, the summary (of a comparison:
+    comparison.json) if complete, seconds of data)."""
     summ = os.path.join(run_dir, rundir.SUMMARY)
     if os.path.isfile(summ) and not os.path.islink(summ):
         s = load_json(summ)
         return "complete", s, (s.get("sim") or {}).get("duration_s")
+    comp = os.path.join(run_dir, "comparison.json")
+    if os.path.isfile(comp) and not os.path.islink(comp):
+        return "comparison", load_json(comp), None
     if not rundir.is_run_folder(run_dir):
         return "none", None, None
     _, t_last = timeseries_rows(run_dir)

@@ -140,6 +140,9 @@ def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tm
     assert "old comparison" not in (d / "comparison.md").read_text()
     for v in ("optimal", "pinv"):
         assert _complete(str(d / v))["status"] == "ok"
+    r = subprocess.run([sys.executable, "-m", "sil.cli", "validate", str(d)], cwd=tmp_path, env=ENV,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "complete comparison" in r.stdout
     r = subprocess.run(_cli("run", case, "--variant", "pinv", "--out", str(d / "optimal"), "--quiet", duration=0.3),
                        cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "earlier run" in r.stderr  # a variant folder is a run: not overwritten
