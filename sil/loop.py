@@ -183,7 +183,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     timers : dict or None
         If given, filled with the wall time [s] spent in ``physics`` (plant steps and sensor
         reads), ``truth`` (the plant's truth readout), ``controller``, ``logging`` (buffer
-        appends and the chunk flushes), ``writing`` (the final files and the metrics) and
+        appends and the chunk flushes), ``flush`` (the chunk flushes alone), ``writing`` (the final files and the metrics) and
         ``wall`` (the loop), plus step counts (for ``tools/bench_sil.py``).
 
     Returns
@@ -223,7 +223,7 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
     bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
     fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
                   if sim.inject_nan_at_s is not None else None)
-    t_phys = t_ctrl = t_log = t_truth = 0.0
+    t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
     perf = time.perf_counter
     status, reason = "ok", ""
     want_visual = record_on if visual is None else visual
@@ -278,7 +278,7 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                     with signals.held():  # a signal waits until the chunk is whole on disk
                         writer.write(recorder.columns())
                         recorder.clear()
-                    t_log += perf() - c3
+                    t_flush += perf() - c3
                 p0 = perf()
                 t_before = plant.t
                 for _ in range(k_phys):
@@ -331,7 +331,8 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
         signum = late.signum
     t_write = perf() - l0
     if timers is not None:
-        timers.update(physics=t_phys, truth=t_truth, controller=t_ctrl, logging=t_log, writing=t_write, wall=wall,
+        timers.update(physics=t_phys, truth=t_truth, controller=t_ctrl, logging=t_log + t_flush, flush=t_flush,
+                      writing=t_write, wall=wall,
                       control_steps=float(writer.row0 if writer is not None else recorder.n),
                       physics_steps=float(max((writer.row0 if writer is not None else recorder.n) - 1, 0) * k_phys))
     if pending is not None:
