@@ -50,8 +50,6 @@ anti-windup), so that a wheel that has lost traction does not wind the law up wi
 from __future__ import annotations
 
 import math
-from itertools import chain
-from operator import itemgetter
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -64,6 +62,7 @@ from rovertrac.model.kinematics import KernelConstants
 from rovertrac.model.output import decoupling_matrix, look_ahead
 from rovertrac.model.tracking import q1_state_from_measurement
 from rovertrac.params import RoverParams
+from rovertrac.record_layout import RecordLayout
 from rovertrac.tracking import LawState, TrackingLaw
 from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL, WHEELS
 
@@ -83,39 +82,6 @@ def _record_fields(n_inputs: int) -> tuple[tuple[str, tuple[str, ...]], ...]:
             ("y", _XY), ("y_dot", _XY), ("y_d", _XY), ("yd_dot", _XY), ("yd_ddot", _XY), ("e", _XY), ("e_dot", _XY),
             ("v_eq", _XY), ("v_s", _XY), ("v", _XY), ("u", _XY), ("w", _XY), ("mu", _XY), ("u_f", _XY),
             ("tau_wheels", WHEELS), ("tau_steer", ("FL", "FR")), ("tau_par", thesis), ("tau_null", thesis), ("tau", thesis))
-
-
-@dataclass(frozen=True)
-class RecordLayout:
-    """The numeric part of the controller's Record, declared once as (name, labels) pairs.
-
-    ``names`` is the value order of the step's buffer, ``slices[name]`` where each entry sits
-    in it, ``columns`` the flat column names ``<name>.<label>``, ``size`` the buffer length.
-    """
-
-    fields: tuple[tuple[str, tuple[str, ...]], ...]
-    names: tuple[str, ...] = field(init=False)
-    slices: dict = field(init=False, repr=False)
-    _in_order: Any = field(init=False, repr=False)  # parts -> their values in layout order
-    columns: tuple[str, ...] = field(init=False, repr=False)
-    size: int = field(init=False)
-
-    def __post_init__(self) -> None:
-        slices, o = {}, 0
-        for name, labels in self.fields:
-            slices[name] = slice(o, o + len(labels))
-            o += len(labels)
-        object.__setattr__(self, "names", tuple(n for n, _ in self.fields))
-        object.__setattr__(self, "_in_order", itemgetter(*self.names))
-        object.__setattr__(self, "slices", slices)
-        object.__setattr__(self, "columns", tuple(f"{n}.{lab}" for n, labels in self.fields for lab in labels))
-        object.__setattr__(self, "size", o)
-
-    def pack(self, parts: dict) -> tuple[np.ndarray, dict]:
-        """(buffer, {name: read-only view}) from ``parts`` = {name: sequence of floats}, in layout order."""
-        buf = np.fromiter(chain.from_iterable(self._in_order(parts)), float, self.size)
-        buf.setflags(write=False)
-        return buf, {name: buf[sl] for name, sl in self.slices.items()}
 
 
 def record_layout(n_inputs: int) -> RecordLayout:
@@ -163,6 +129,10 @@ class ControllerConfig:
     wheel_torque_limit : [N m] peak torque of each wheel motor, or None (no limit): the wheel
         torques are clipped to ± this and the law's integrals are held in a step that clips
         (module docstring).
+    estimator : force estimates of the traction stage (7 inputs): "attitude" (default; the
+        measured ``roll_pitch`` puts gravity along the body axes into (5.14) and (5.15), the
+        slope terms (S1)-(S4) of :mod:`rovertrac.estimation`, beyond the thesis) or
+        "thesis-flat" (the thesis' level ground). Equal on level ground with zcm = 0.
     """
 
     tracking: str = "ors"
@@ -175,8 +145,11 @@ class ControllerConfig:
     start_on_manifold: bool | None = None
     traction_options: tuple = ()  # extra (name, value) pairs for TractionConfig.from_params (e.g. tau_max)
     wheel_torque_limit: float | None = None
+    estimator: str = "attitude"
 
     def __post_init__(self) -> None:
+        if self.estimator not in ("attitude", "thesis-flat"):
+            raise ValueError(f"estimator: must be 'attitude' or 'thesis-flat', got {self.estimator!r}")
         if self.wheel_torque_limit is not None and not (math.isfinite(self.wheel_torque_limit) and self.wheel_torque_limit > 0):
             raise ValueError(f"wheel_torque_limit: must be > 0 N m or None, got {self.wheel_torque_limit!r}")
         if isinstance(self.traction_options, dict):
@@ -235,8 +208,10 @@ class Controller:
         mod = traction_hook if cfg.n_inputs == 7 else None  # the traction hook (Prop. 6.1), τ7 only
         tcfg = None
         if mod is not None:
+            topts = dict(cfg.traction_options)
+            topts.setdefault("estimator_form", cfg.estimator)
             tcfg = mod.TractionConfig.from_params(self.params, allocator=cfg.distribution, observer=cfg.observer,
-                                                  **dict(cfg.traction_options))
+                                                  **topts)
         object.__setattr__(self, "_traction", mod)
         object.__setattr__(self, "_tcfg", tcfg)
         # The traction hook reads the state terms at θ = the measured yaw: the step's kernel

@@ -13,7 +13,8 @@ API used by :mod:`rovertrac.controller`::
     tau7, trec, ts = traction_step(params, cfg, ts, meas, tau_par7, dt)
 
 ``trec`` (dict) keys — thesis orders unless the name ends in ``_wheels`` (FL..RR); the arrays
-are read-only views into one buffer made fresh for each step (as the controller's record):
+are read-only views into one buffer made fresh for each step, laid out by
+:data:`TRACTION_RECORD` (a :class:`~rovertrac.record_layout.RecordLayout`, as the controller's record):
 
 * ``tau7`` (7,) applied torque [N m] = ``tau_par7`` + ``tau_null``; ``tau_par7`` (7,);
   ``tau_null`` (7,) = W τa; ``tau_a`` (5,); ``tau_wheels`` (6,), ``tau_steer_p`` [N m];
@@ -21,9 +22,13 @@ are read-only views into one buffer made fresh for each step (as the controller'
   ``lambda_wheels`` (6, 2) [long, lat] per wheel (lateral split per Assumption 5.8);
 * ``n_hat`` (6,) [N] normal forces in wheel order FL..RR; ``n_hat_thesis`` (6,) in (5.72) order;
 * ``h`` (3,) [N, N, N m] required wrench at the CoM, body frame (5.23)/(6.12);
+* ``g_body`` (3,) [m/s²] gravity in body axes the estimates used ((S1)-(S4) of
+  :mod:`rovertrac.estimation`; (0, 0, −gu) with ``estimator_form="thesis-flat"``);
 * ``d_hat`` (2,) [m/s²] observed output disturbance (6.5) (zeros without observer);
   ``varpi_hat`` [N] rear lateral force (6.10); ``pd_guard`` bool (Remark 6.2 active);
-* ``ratios`` (8,) λ_i / (μ_i n'_i) signed; ``ratios_wheels`` (6, 2) [long, lat] per wheel;
+* ``ratios`` (8,) λ_i / (μ_i n'_i) signed, n' = Ln n with the physical lateral rows (an axle's
+  λ against N_L + N_R: the per-wheel ratio of Assumption 5.8, :data:`rovertrac.estimation.LN_MATRIX`);
+  ``ratios_wheels`` (6, 2) [long, lat] per wheel (the axle's lateral ratio on both wheels);
   ``peak_ratio`` max |ratio|;
 * ``decision`` (dict): allocator, mode, killed (wheel names), fallback, ranks, iterations, cost;
   also flattened as ``mode``, ``killed``, ``fallback``, ``ranks``.
@@ -33,20 +38,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from operator import itemgetter
 from typing import NamedTuple
 
 import numpy as np
 
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
 from rovertrac.distribution_fast import allocate_optimal_fast
-from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, upsilon_t
+from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
 from rovertrac.params import RoverParams
-from rovertrac.wheels import TAU7_OF_WHEEL
+from rovertrac.record_layout import RecordLayout
+from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
 
-__all__ = ["TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
+ESTIMATOR_FORMS = ("attitude", "thesis-flat")
+
+__all__ = ["ESTIMATOR_FORMS", "TRACTION_RECORD", "TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
            "ratios_to_wheels"]
 
 
@@ -69,6 +78,10 @@ class TractionConfig:
     upsilon : υ of (5.46), from ``params.control.upsilon``; f_diag : (8,) friction f (5.78).
     estimator : the fast estimator (:class:`~rovertrac.estimation.TractionEstimator`) of the
         parameter set; f_array : (8,) read-only copy of f_diag; ups_t : (2,) Υt (5.76).
+    estimator_form : "attitude" (default): the slope-aware estimates of
+        :mod:`rovertrac.estimation` ((S1)-(S4): gravity in body axes from the measured
+        ``Measurement.roll_pitch`` in (5.14) and (5.15)); "thesis-flat": the thesis' level ground
+        (the same numbers when roll = pitch = 0 and zcm = 0).
     structured : True (default): ``pinv`` and ``optimal`` run on the estimator's scalar force
         terms (:mod:`rovertrac.distribution_fast`; the optimum equals the matrix reference to
         rounding, tests/test_distribution_fast.py) and fall back to the matrix problem where
@@ -88,6 +101,7 @@ class TractionConfig:
     f_array: np.ndarray = field(default_factory=lambda: np.array([1.2, 1.2, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6]))
     ups_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
     structured: bool = True
+    estimator_form: str = "attitude"
     _ups: tuple = field(init=False, repr=False, compare=False, default=(0.0, 0.0))  # ups_t as floats
 
     def __post_init__(self) -> None:
@@ -98,6 +112,8 @@ class TractionConfig:
             raise ValueError(f"traction.Ko: must be > 0, got {self.Ko!r}")
         if self.observer_form not in ("lagged-input", "thesis"):
             raise ValueError(f"traction.observer_form: 'lagged-input' or 'thesis', got {self.observer_form!r}")
+        if self.estimator_form not in ESTIMATOR_FORMS:
+            raise ValueError(f"controller.estimator: must be one of {', '.join(ESTIMATOR_FORMS)}, got {self.estimator_form!r}")
         if not (self.pd_sv_tol >= 0):
             raise ValueError(f"traction.pd_sv_tol: must be >= 0, got {self.pd_sv_tol!r}")
 
@@ -106,8 +122,9 @@ class TractionConfig:
                     **options) -> "TractionConfig":
         """Build from a parameter set; ``options`` are fields of AllocationOptions
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or the
-        ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` fields of this class."""
-        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured") if k in options}
+        ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` / ``estimator_form`` fields of this class."""
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form")
+               if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
@@ -117,7 +134,8 @@ class TractionConfig:
                    pd_sv_tol=float(top.get("pd_sv_tol", 1e-5)), observer_form=str(top.get("observer_form", "lagged-input")),
                    upsilon=float(params.control.upsilon),
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
-                   ups_t=upsilon_t(params), structured=bool(top.get("structured", True)))
+                   ups_t=upsilon_t(params), structured=bool(top.get("structured", True)),
+                   estimator_form=str(top.get("estimator_form", "attitude")))
 
 
 class TractionState(NamedTuple):
@@ -144,11 +162,29 @@ _LN_TERMS = tuple(t if len(t) == 4 else t + (-1, 0.0) for t in _LN_TERMS)
 assert all(len(t) == 4 for t in _LN_TERMS)
 # the orders traction_step writes out
 assert _TAU7_W == (5, 0, 1, 2, 3, 4) and _N_W == (4, 5, 0, 1, 2, 3)
-assert _LN_TERMS == ((4, 0.5, 5, 0.5), (0, 0.5, 1, 0.5), (4, 1.0, -1, 0.0), (5, 1.0, -1, 0.0), (0, 1.0, -1, 0.0),
+assert _LN_TERMS == ((4, 1.0, 5, 1.0), (0, 1.0, 1, 1.0), (4, 1.0, -1, 0.0), (5, 1.0, -1, 0.0), (0, 1.0, -1, 0.0),
                      (1, 1.0, -1, 0.0), (2, 1.0, -1, 0.0), (3, 1.0, -1, 0.0))
 
 
 _PINV_DECISION = Decision("pinv", "pinv")  # what allocate_pinv decides
+
+_in_wheel_order_tau7 = itemgetter(*_TAU7_W)  # τ7 -> τ of FL..RR
+_in_wheel_order_n = itemgetter(*_N_W)  # n (5.72) -> n of FL..RR
+
+_TAU7_LABELS = tuple(str(i) for i in range(7))  # τ7 order [τs τ1 τ2 τ3 τ4 τp τδp] (Remark 5.8)
+_LAMBDA_LABELS = ("front_lat", "centre_lat", *WHEELS)  # λ order (5.14): lateral axle totals, then long per wheel
+_WHEEL_LONG_LAT = tuple(f"{w}_{c}" for w in WHEELS for c in ("long", "lat"))
+# The numeric record of traction_step, declared once: value order, slices and column names of its buffer.
+TRACTION_RECORD = RecordLayout((
+    ("tau7", _TAU7_LABELS), ("tau_par7", _TAU7_LABELS), ("tau_null", _TAU7_LABELS),  # τ, τ∥, W τa [N m]
+    ("tau_a", tuple(str(i) for i in range(5))),  # τa, coordinates in ker Br2 (dim 5) [N m]
+    ("tau_wheels", WHEELS),  # τ [N m]
+    ("lambda_hat", _LAMBDA_LABELS), ("lambda_wheels", _WHEEL_LONG_LAT),  # λ [N]
+    ("n_hat", WHEELS), ("n_hat_thesis", ("CL", "CR", "RL", "RR", "FL", "FR")),  # n [N], wheel and (5.72) order
+    ("h", ("x", "y", "mz")),  # required wrench (5.23), body frame [N, N, N m]
+    ("d_hat", ("x", "y")),  # d̂ (6.5) [m/s²], world frame
+    ("ratios", _LAMBDA_LABELS), ("ratios_wheels", _WHEEL_LONG_LAT),  # λ / (μ n') (5.16), physical Ln
+))
 
 
 def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
@@ -161,10 +197,10 @@ def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
     return out
 
 
-def _stacked_problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par, varpi: float):
+def _stacked_problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par, varpi: float, g_body=None):
     """(P, z0, D): the allocation problem whose arrays are views of z0 = [τ∥; λ0; n0] (21,) and
     D = [W; Dl; Dn] (21, 5) (:meth:`~rovertrac.estimation.TractionEstimator.stacked_forces`)."""
-    return _assembled_problem(cfg, s, est.stacked_forces(s, tau_par, varpi))  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
+    return _assembled_problem(cfg, s, est.stacked_forces(s, tau_par, varpi, g_body))  # (5.14)/(6.11), (5.23)/(6.12), (5.24), (5.15)
 
 
 def _assembled_problem(cfg: TractionConfig, s, assembled):
@@ -175,18 +211,15 @@ def _assembled_problem(cfg: TractionConfig, s, assembled):
     return P, z0, D
 
 
-def _problem(cfg: TractionConfig, est: TractionEstimator, s, tau_par: np.ndarray, varpi: float) -> AllocationProblem:
-    return _stacked_problem(cfg, est, s, tau_par, varpi)[0]
-
-
 def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, eta: np.ndarray,
-                       tau_par7: np.ndarray, varpi: float = 0.0) -> AllocationProblem:
-    """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,) and a rear lateral
-    force ϖ [N] (what :func:`traction_step` solves; for tests and benchmarks)."""
+                       tau_par7: np.ndarray, varpi: float = 0.0, g_body=None) -> AllocationProblem:
+    """The allocation problem at a Q2 state (q (10,), η (2,)) for τ∥ (7,), a rear lateral
+    force ϖ [N] and gravity in body axes g_body (3,) [m/s²] (None: level ground) (what
+    :func:`traction_step` solves; for tests and benchmarks)."""
     est = cfg.estimator if cfg.estimator is not None else TractionEstimator(params)
     tau_par = np.array(tau_par7, dtype=float).reshape(7)
     s = est.kinematics(float(q[2]), float(q[9]), float(eta[0]), float(eta[1]))
-    return _problem(cfg, est, s, tau_par, float(varpi))
+    return _stacked_problem(cfg, est, s, tau_par, float(varpi), g_body)[0]
 
 
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
@@ -222,15 +255,19 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     e0, e1 = float(meas.wheel_rate[0]), float(meas.steer_rate[0])
     s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1) if kin is None else kin
 
+    g_body = None
+    if cfg.estimator_form == "attitude":  # (S1)-(S4): gravity in body axes from the measured attitude
+        roll, pitch = meas.roll_pitch.tolist()
+        g_body = gravity_in_body(params.inertia.gu, roll, pitch)
     varpi = 0.0
     guard = False
     new_obs = tstate.obs
     dh0 = dh1 = 0.0
     if cfg.observer:
         if e_dot is None or v is None:
-            mu0, mu1 = est.mu(s, tp)  # (5.20)
+            mu0, mu1 = est.mu(s, tp, 0.0, g_body)  # (5.20), (S1)
             sig = (s.F00 * e0 + s.F01 * e1, s.F10 * e0 + s.F11 * e1)  # ẏ = F η (3.21)
-            inp = (s.w0 + s.F00 * mu0 + s.F01 * mu1, s.w1o + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
+            inp = (s.w_x + s.F00 * mu0 + s.F01 * mu1, s.w_y + s.F10 * mu0 + s.F11 * mu1)  # u = w + F μ (3.22)
         else:
             sig, inp = e_dot, v  # ė, v of (6.2)
         if cfg.observer_form == "thesis":
@@ -242,7 +279,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         varpi, guard = disturbance_magnitude(est.pd(s), (dh0, dh1), cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
     fast = None
     if cfg.structured and cfg.allocator in ("pinv", "optimal"):
-        fp = est.force_parts(s, tp, varpi)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2
+        fp = est.force_parts(s, tp, varpi, g_body)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2, (S1)-(S4)
         if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
             fast = ([0.0] * 5, [0.0] * 7, [*fp.tau, *fp.lam0, *fp.n0], fp.h, _PINV_DECISION)
         else:
@@ -254,7 +291,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         if fast is None:  # the structural check failed: the matrix problem from the same parts
             P, z0, D = _assembled_problem(cfg, s, est.assemble(fp))
     else:
-        P, z0, D = _stacked_problem(cfg, est, s, tp, varpi)
+        P, z0, D = _stacked_problem(cfg, est, s, tp, varpi, g_body)
     if fast is not None:
         ta, tn, z, hh, dec = fast
     else:
@@ -270,13 +307,13 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if cfg.allocator == "bounded" and dec.fallback == "saturated":
         tm = cfg.options.tau_max
         t7[:6] = np.clip(t7[:6], -tm, tm).tolist()
-    # n' = Ln n (5.73), floored (np.maximum semantics: NaN stays NaN); ratios λ / (f n') (5.16),
-    # written out for the Ln of _LN_TERMS (checked at import; a 6-8 element comprehension costs
-    # several times the expression)
+    # n' = Ln n (5.73) in the physical form (estimation.LN_MATRIX: an axle's lateral λ against
+    # N_L + N_R, Assumption 5.8), floored at n_floor (np.maximum semantics: NaN stays NaN);
+    # ratios λ_i / (f_i n'_i) (5.16), row by row as _LN_TERMS (checked at import)
     nf = cfg.options.n_floor
     fd = cfg.f_diag
     n0_, n1_, n2_, n3_, n4_, n5_ = n
-    np0, np1 = 0.5 * n4_ + 0.5 * n5_, 0.5 * n0_ + 0.5 * n1_
+    np0, np1 = n4_ + n5_, n0_ + n1_
     ratios = [lam[0] / (fd[0] * (nf if nf > np0 else np0)), lam[1] / (fd[1] * (nf if nf > np1 else np1)),
               lam[2] / (fd[2] * (nf if nf > n4_ else n4_)), lam[3] / (fd[3] * (nf if nf > n5_ else n5_)),
               lam[4] / (fd[4] * (nf if nf > n0_ else n0_)), lam[5] / (fd[5] * (nf if nf > n1_ else n1_)),
@@ -287,26 +324,26 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         peak = float(np.max(np.abs(np.array(ratios))))
     lF, lC = lam[0], lam[1]
     rF, rC = ratios[0], ratios[1]
-    # one fresh read-only buffer; the record's arrays are views into it (rovertrac.controller does
-    # the same; sil.record.Recorder then copies the whole buffer in one assignment)
-    vals = [*t7, *tp, *tn, *ta,  # 0:7 τ, 7:14 τ∥, 14:21 W τa, 21:26 τa
-            t7[5], t7[0], t7[1], t7[2], t7[3], t7[4],  # 26:32 τ FL..RR (_TAU7_W)
-            *lam,  # 32:40 λ; 40:52 λ per wheel [long, lat], the axle's lateral halved (Assumption 5.8)
-            lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0, lam[7], 0.0,
-            n4_, n5_, n0_, n1_, n2_, n3_, *n,  # 52:58 n FL..RR (_N_W), 58:64 n (5.72)
-            *hh, dh0, dh1, *ratios,  # 64:67 h, 67:69 d̂, 69:77 ratios
-            ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0]
-    buf = np.fromiter(vals, float, len(vals))  # (np.fromiter: half the cost of np.array on a list)
-    buf.setflags(write=False)
-    k = 21 + len(ta)
+    # one fresh read-only buffer in TRACTION_RECORD's order; the record's arrays are views into it
+    _, e = TRACTION_RECORD.pack({
+        "tau7": t7, "tau_par7": tp, "tau_null": tn, "tau_a": ta, "tau_wheels": _in_wheel_order_tau7(t7),
+        "lambda_hat": lam,
+        # per wheel [long, lat]: the axle's lateral λ halved on each wheel (Assumption 5.8), none at the rear
+        "lambda_wheels": (lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0,
+                          lam[7], 0.0),
+        "n_hat": _in_wheel_order_n(n), "n_hat_thesis": n, "h": hh, "d_hat": (dh0, dh1), "ratios": ratios,
+        # per wheel [long, lat]: the axle's lateral ratio on both of its wheels
+        "ratios_wheels": (ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0),
+    })
     trec = {
-        "tau7": buf[0:7], "tau_par7": buf[7:14], "tau_null": buf[14:21], "tau_a": buf[21:k],
-        "tau_wheels": buf[k:k + 6], "tau_steer_p": t7[6],
-        "lambda_hat": buf[k + 6:k + 14], "lambda_wheels": buf[k + 14:k + 26].reshape(6, 2),
-        "n_hat": buf[k + 26:k + 32], "n_hat_thesis": buf[k + 32:k + 38],
-        "h": buf[k + 38:k + 41], "d_hat": buf[k + 41:k + 43], "varpi_hat": float(varpi), "pd_guard": bool(guard),
-        "ratios": buf[k + 43:k + 51], "ratios_wheels": buf[k + 51:k + 63].reshape(6, 2),
+        "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
+        "tau_wheels": e["tau_wheels"], "tau_steer_p": t7[6],
+        "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
+        "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
+        "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": float(varpi), "pd_guard": bool(guard),
+        "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
         "peak_ratio": peak,
+        "g_body": np.array(g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu)),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),
     }

@@ -81,9 +81,12 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
         trajectory = build_trajectory(spec, scenario.params)
     c = spec.controller
     options = () if c.torque_limit_Nm is None else (("tau_max", c.torque_limit_Nm),)
+    if c.inputs == 7:
+        options = options + (("optimal_ln", c.optimal_ln),)
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
                                   n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
-                                  wheel_torque_limit=c.torque_limit_Nm, traction_options=options)
+                                  wheel_torque_limit=c.torque_limit_Nm, traction_options=options,
+                                  estimator=c.estimator)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
     return ctrl
 
@@ -147,7 +150,8 @@ def twin_settings(scenario: Any) -> Any:
                              rolling_resistance=t.rolling_resistance, seed=spec.sim.seed,
                              truth_filter_s=spec.output.truth_filter_s,
                              steer_actuation="both" if spec.controller.inputs == 8 else "port",
-                             rear_lateral_force_N=force, wheel_torque_limit_Nm=spec.controller.torque_limit_Nm)
+                             rear_lateral_force_N=force, wheel_torque_limit_Nm=spec.controller.torque_limit_Nm,
+                             wheel_contact=t.wheel_contact)
 
 
 def initial_qhat(scenario: Any, trajectory: Any = None) -> np.ndarray:

@@ -13,7 +13,8 @@ reduced models of §3.4 and §5.4; positions and wheel angles enter none of thes
 
 The result is a frozen :class:`StateScalars` (a NamedTuple of floats), computed once per
 control step and read by the linearisation (:class:`rovertrac.linearize.FastLinearizer`), the
-controller step, the traction hook (handed on by the controller) and the ideal plant. The
+controller step, the estimator (:meth:`rovertrac.estimation.TractionEstimator.kinematics` is this
+kernel; the controller hands its result on to the traction hook) and the ideal plant. The
 matrix modules (:mod:`rovertrac.model.full`, :mod:`~rovertrac.model.tracking`,
 :mod:`~rovertrac.model.traction`, :mod:`~rovertrac.model.output`) stay the readable
 transcription of the thesis and the oracle: tests/test_kinematics.py compares the kernel's
@@ -183,24 +184,6 @@ class StateScalars(NamedTuple):
         """Ṅ̂ η (11,) (3.7) in q̂ order."""
         return np.array([self.nu_x, self.nu_y, self.nu_th, self.nu_s, self.nu_ds, self.nu_1, self.nu_2, self.nu_1,
                          self.nu_2, 0.0, 0.0])
-
-    # ---- names of rovertrac.estimation.ScalarKinematics, which rovertrac/estimation.py and
-    # rovertrac/traction.py still read (w1, w2 the Br row entries, w0/w1o the drift w)
-    @property
-    def w1(self) -> float:
-        return self.n_left
-
-    @property
-    def w2(self) -> float:
-        return self.n_right
-
-    @property
-    def w0(self) -> float:
-        return self.w_x
-
-    @property
-    def w1o(self) -> float:
-        return self.w_y
 
 
 _new_scalars = tuple.__new__
