@@ -14,6 +14,7 @@ from rovertrac.params import ParameterError, RoverParams, builtin
 from rovertrac.wheels import WHEELS
 from sil.truth import Truth
 from sil.twin.build import build_model
+from sil.twin.cstep import READOUT_SIZE, READOUT_SLICES
 from sil.twin.mjcf import ackermann_polycoef
 from sil.twin.override import ContactOverride, cross3, rebuild_constraints
 from sil.twin.settings import TwinSettings
@@ -24,11 +25,24 @@ ACKERMANN_REFIT_STEP = 0.005  # [rad] refit the Ackermann quartic when δp has m
 ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around δp
 ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
 
+# slices of the truth readout block (cstep.READOUT)
+_FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
+    READOUT_SLICES[k][0] for k in ("force", "force_filtered", "slip", "wheel_axes", "base_pose", "susp", "steer",
+                                   "hold_first", "hold_mean"))
+_MASK = READOUT_SLICES["contact_mask"][0].start
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
+
+def _contact_patterns() -> tuple[np.ndarray, ...]:
+    """The 64 in-contact patterns of six wheels as shared read-only (6,) bool arrays, by bit mask."""
+    out = []
+    for mask in range(64):
+        a = np.array([(mask >> w) & 1 == 1 for w in range(6)])
+        a.setflags(write=False)
+        out.append(a)
+    return tuple(out)
+
+
+_IN_CONTACT = _contact_patterns()
 
 
 class Twin:
@@ -40,8 +54,12 @@ class Twin:
     settings : :class:`~sil.twin.settings.TwinSettings`.
     backend : ``"auto"`` (C override step if it compiles, else Python), ``"c"`` or ``"python"``
         (the reference; same states to 1e-9, tests/test_twin_friction.py::test_c_and_python_paths_agree).
+        On the C path a whole control hold (:meth:`step_hold`) is one call of ``rt_hold`` and each
+        truth one call of ``rt_readout``; with a control delay or external wheel forces the hold
+        runs one physics step at a time.
 
-    Besides the plant contract (``reset``, ``step``, ``sensors``, ``truth``, ``t``, ``dt``) the twin
+    Besides the plant contract (``reset``, ``step``, ``step_hold``, ``sensors``, ``truth``, ``hold_truth``,
+    ``t``, ``dt``) the twin
     offers ``model`` / ``data`` (read-only use by the recorder), ``visual_poses()``,
     ``set_wheel_forces()`` (external forces at the contact points), ``ground_height()`` and
     ``ackermann_residual()``. The controller sees only :meth:`sensors`.
@@ -98,13 +116,21 @@ class Twin:
                                         centre_contact=self._centre_contact_mask())
         nf = int(round(self.settings.truth_filter_s / self.settings.dt_s))
         self._filter_n = nf if nf >= 1 else 0
+        self._filter_window_s = self._filter_n * float(self._m.opt.timestep)
         self._per_step_truth = self._filter_n > 0 or self.settings.rolling_resistance > 0
         self._ring = np.zeros((max(self._filter_n, 1), 6, 3))
         self._ring_sum = np.zeros((6, 3))  # running sum of the ring
         self._ring_state = np.zeros(2, dtype=np.int32)  # [next slot, filled]
         self._force_last = np.zeros((6, 3))
         truth_cfg = dict(sens_adr=cadr, force=self._force_last, ring=self._ring, ring_sum=self._ring_sum, ring_state=self._ring_state,
-                         ring_n=self._filter_n, root=self._root, flat=int(self._flat))
+                         ring_n=self._filter_n, root=self._root, flat=int(self._flat), susp_adr=self._susp_q,
+                         steer_adr=self._steer_q, chassis=self._chassis)
+        # inputs of one hold for the C path: torques (6 wheels, FL, FR steering), Ackermann refit window
+        self._u = np.zeros(8)
+        self._ack = np.array([math.inf, ACKERMANN_REFIT_STEP])
+        self._t_start = np.zeros(1)
+        hold_cfg = dict(u=self._u, ack=self._ack, t_start=self._t_start, lim=self.settings.wheel_torque_limit_Nm,
+                        steer_fl=int(self._steer_q[0]), record=self._per_step_truth)
         if backend not in ("auto", "c", "python"):
             raise ValueError(f"backend must be auto, c or python, got {backend!r}")
         self._has_external = self.settings.rolling_resistance > 0 or self.settings.rear_lateral_force_N != 0.0
@@ -117,8 +143,9 @@ class Twin:
                 raise RuntimeError("backend 'c': the C override step is not available: "
                                    + (cstep.unavailable_reason() or "it could not be compiled (no C compiler?)"))
             if lib is not None:
-                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg)
+                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg)
         self.backend = "c" if self._c is not None else "python"
+        self._c_hold = self._c is not None and not self.settings.delay_steps and not self._has_external  # rt_hold applies
         self._rng = np.random.default_rng(self.settings.seed)
         self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
         self._qpos = self._d.qpos
@@ -175,7 +202,7 @@ class Twin:
             xy = d.xpos[self._wheel_body][:, :2]
             h = max(self.ground_height(float(x), float(y)) for x, y in xy)
             d.qpos[2] += max(h, 0.0) + (1e-3 if h > 0 else 0.0)
-        self._ack_center = math.inf
+        self._ack[0] = math.inf
         self._refit_ackermann()
         self._delay = deque(np.zeros(8) for _ in range(self.settings.delay_steps))
         self._rng = np.random.default_rng(self.settings.seed)
@@ -195,14 +222,44 @@ class Twin:
 
     def step(self, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
         """Advance one physics step dt with wheel torques (6,) FL..RR and steering torques (2,) (FL, FR) [N m]."""
+        self.step_hold(tau_wheels, tau_steer, 1)
+
+    def step_hold(self, tau_wheels: np.ndarray, tau_steer: np.ndarray, n_steps: int) -> None:
+        """Advance ``n_steps`` physics steps with the torques held (a control hold); the same as
+        ``n_steps`` calls of :meth:`step` with these torques. :meth:`hold_truth` (``n_steps``)
+        then gives the truth of the hold."""
         tw = np.asarray(tau_wheels, dtype=float).reshape(-1)
         ts = np.asarray(tau_steer, dtype=float).reshape(-1)
         if tw.shape != (6,) or ts.shape != (2,):
             raise ValueError(f"tau_wheels must be (6,) and tau_steer (2,), got {tw.shape} and {ts.shape}")
-        if not math.isfinite(float(tw.sum() + ts.sum())):
-            raise ValueError("torques must be finite")
-        if self._port_only and ts[1] != 0.0:
+        if self._port_only and ts[1] != 0.0 and math.isfinite(float(tw.sum() + ts.sum())):
             raise ValueError("tau_steer[1] (FR) must be 0 with steer_actuation='port' (Remark 5.8); use 'both' for 8 inputs")
+        n = int(n_steps)
+        if not self._c_hold:
+            if not math.isfinite(float(tw.sum() + ts.sum())):
+                raise ValueError("torques must be finite")
+            for _ in range(n):
+                self._step_one(tw, ts)
+            self._truth_cache = None
+            return
+        # C path: the whole hold in rt_hold, stopping where the Ackermann quartic is due for a refit
+        u = self._u
+        u[:6] = tw
+        u[6:] = ts
+        done = 0
+        while done < n:
+            self._refit_ackermann()
+            k = self._c.hold(n - done)
+            if k < 0:
+                raise ValueError("torques must be finite")
+            done += k
+        if n > 0:
+            self._truth_t = float(self._t_start[0])
+        self._truth_cache = None
+
+    def _step_one(self, tw: np.ndarray, ts: np.ndarray) -> None:
+        """One physics step, one piece at a time (the reference of rt_hold, and the path with
+        a control delay or external forces)."""
         m, d = self._m, self._d
         lim = self.settings.wheel_torque_limit_Nm
         if lim is not None:  # the motors' peak torque
@@ -227,7 +284,6 @@ class Twin:
             mujoco.mj_step2(m, d)
             if self._per_step_truth:
                 self._record_truth()
-        self._truth_cache = None
 
     def sensors(self) -> "Measurement":
         """The controller's only view of the rover (noise per ``settings.noise``)."""
@@ -267,26 +323,8 @@ class Twin:
 
     def truth(self) -> Truth:
         """Per-wheel contact truth of the last step (see class docstring for the time stamp)."""
-        if self._truth_cache is not None:
-            return self._truth_cache
-        force, slip, inc, axes = self._c.truth() if self._c is not None else self._wheel_truth()
-        if self._filter_n:
-            fill = int(self._ring_state[1])
-            filt = self._ring_sum / fill if fill else force.copy()
-        else:
-            filt = force
-        d = self._d
-        qb = d.xquat[self._chassis]
-        yaw = math.atan2(2.0 * (qb[0] * qb[3] + qb[1] * qb[2]), 1.0 - 2.0 * (qb[2] ** 2 + qb[3] ** 2))
-        dp, ds = d.qpos[self._steer_q]
-        extra = {"ackermann_residual_rad": float(ds - ackermann(self.params, float(dp))[0]),
-                 "ncon": int(d.ncon), "filter_window_s": self._filter_n * self.dt,
-                 "wheel_axes": axes, "susp_m": _ro(d.qpos[self._susp_q])}
-        inc = np.asarray(inc, dtype=bool)
-        for a in (force, filt, slip, inc, axes):  # fresh arrays: freeze without copying
-            a.setflags(write=False)
-        self._truth_cache = Truth(t=self._truth_t, force_wheel=force, force_wheel_filtered=filt, slip_vel=slip,
-                                  in_contact=inc, base_pose=_ro([*d.xpos[self._chassis], yaw]), extra=extra)
+        if self._truth_cache is None:
+            self._truth_cache = self._make_truth(0)
         return self._truth_cache
 
     def hold_truth(self, n_steps: int) -> Truth:
@@ -302,21 +340,59 @@ class Twin:
         contact and pose are those of the last step. ``extra["hold_complete"]`` is True when
         the ring held all ``n_steps`` steps.
         """
-        base = self.truth()
+        return self._make_truth(max(int(n_steps), 0), hold=True)
+
+    def _make_truth(self, n_hold: int, hold: bool = False) -> Truth:
+        """The Truth of the last step (``hold=False``) or of the last ``n_hold`` steps, from one readout."""
+        if self._c is not None:
+            m = self._c.readout(n_hold)
+            b = self._c.readout_buf.copy()
+        else:
+            b, m = self._py_readout(n_hold)
+        b.setflags(write=False)  # every view below is read-only
+        dp, ds = b[_STEER].tolist()
+        inc = _IN_CONTACT[int(b[_MASK])]
+        extra = {"ackermann_residual_rad": ds - ackermann(self.params, dp)[0],  # δs - fA(δp) (3.34)
+                 "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s,
+                 "wheel_axes": b[_AXES].reshape(6, 3, 3), "susp_m": b[_SUSP]}
+        slip, pose = b[_SLIP].reshape(6, 2), b[_POSE]
+        if not hold:
+            return Truth(t=self._truth_t, force_wheel=b[_FORCE].reshape(6, 3), force_wheel_filtered=b[_FILT].reshape(6, 3),
+                         slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+        extra["hold_steps"] = m
+        extra["hold_complete"] = (n_hold <= 1) if not self._filter_n else m == n_hold
+        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=b[_FIRST].reshape(6, 3),
+                     force_wheel_filtered=b[_MEAN].reshape(6, 3), slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+
+    def _py_readout(self, n_hold: int) -> tuple[np.ndarray, int]:
+        """The readout block of ``rt_readout`` (layout ``cstep.READOUT``) in numpy: the reference."""
+        b = np.empty(READOUT_SIZE)
+        put = lambda k, v: b.__setitem__(READOUT_SLICES[k][0], np.asarray(v, dtype=float).reshape(-1))  # noqa: E731
+        force, slip, inc, axes = self._wheel_truth()
+        fill = int(self._ring_state[1]) if self._filter_n else 0
+        put("force", force)
+        put("force_filtered", self._ring_sum / fill if fill else force)
+        put("slip", slip)
+        put("in_contact", inc)
+        put("contact_mask", [sum(1 << w for w in range(6) if inc[w])])
+        put("wheel_axes", axes)
+        d = self._d
+        qb = d.xquat[self._chassis]
+        yaw = math.atan2(2.0 * (qb[0] * qb[3] + qb[1] * qb[2]), 1.0 - 2.0 * (qb[2] ** 2 + qb[3] ** 2))
+        put("base_pose", [*d.xpos[self._chassis], yaw])
+        put("susp", d.qpos[self._susp_q])
+        put("steer", d.qpos[self._steer_q])
         if not self._filter_n:
-            extra = dict(base.extra, hold_steps=1, hold_complete=n_steps <= 1)
-            return Truth(t=self._truth_t, force_wheel=base.force_wheel, force_wheel_filtered=base.force_wheel,
-                         slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
-        nxt, fill = int(self._ring_state[0]), int(self._ring_state[1])
-        m = max(1, min(int(n_steps), fill, self._filter_n))
+            put("hold_first", force)
+            put("hold_mean", force)
+            return b, 1
+        nxt = int(self._ring_state[0])
+        m = max(1, min(n_hold, fill, self._filter_n))
         idx = (nxt - m + np.arange(m)) % self._filter_n  # the last m per-step records, oldest first
         seg = self._ring[idx]
-        inst, mean = seg[0].copy(), seg.mean(axis=0)
-        for a in (inst, mean):
-            a.setflags(write=False)
-        extra = dict(base.extra, hold_steps=m, hold_complete=m == int(n_steps))
-        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=inst, force_wheel_filtered=mean,
-                     slip_vel=base.slip_vel, in_contact=base.in_contact, base_pose=base.base_pose, extra=extra)
+        put("hold_first", seg[0])
+        put("hold_mean", seg.mean(axis=0))
+        return b, m
 
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
@@ -331,6 +407,7 @@ class Twin:
             raise ValueError("force_wheel must be a finite (6, 3) array")
         self._ext_force = f
         self._has_external = True
+        self._c_hold = False
 
     def ground_height(self, x: float, y: float) -> float:
         """[m] terrain height at world (x, y): 0 on a plane, bilinear in the heightfield otherwise."""
@@ -375,9 +452,9 @@ class Twin:
         # The equality holds δs = Σ a_k δp^k; refit the quartic to fA (3.34) on a small window
         # around the current δp, so the residual of the polynomial is ~1e-10 rad.
         dp = float(self._qpos[self._steer_fl_q])
-        if abs(dp - self._ack_center) < ACKERMANN_REFIT_STEP:
+        if abs(dp - self._ack[0]) < ACKERMANN_REFIT_STEP:  # the same test as rt_hold in _cstep.c
             return
-        self._ack_center = dp
+        self._ack[0] = dp
         self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
 
     def _centre_contact_mask(self) -> np.ndarray:
