@@ -14,10 +14,6 @@ import uuid
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import rerun as rr
-import rerun.blueprint as rrb
-import trimesh
-from scipy.spatial.transform import Rotation as R
 
 from rovertrac.wheels import WHEELS
 from sil import rundir
@@ -27,6 +23,8 @@ from sil.scenario import Scenario
 
 __all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_mesh"]
 
+# rerun, rerun.blueprint, trimesh and scipy's Rotation are imported by the functions that use
+# them: a command that stops at bad input never pays for them
 MAX_PATH_POINTS = 200_000  # per path strip (2000 s at 100 Hz); longer runs keep every 2nd, 4th, ... point
 
 
@@ -45,6 +43,8 @@ def rover_meshes(params: Any) -> dict[str, Any]:
     cylinder has radius Rw and width ``wheel_width`` with its axis along the body y axis, and
     vertex colours in two halves so that its spin is visible.
     """
+    import trimesh
+
     g = params.geometry
     length = g.L + g.L0 + 2.0 * g.Rw
     width = 2.0 * g.c - g.wheel_width - 0.1
@@ -65,6 +65,8 @@ def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
     trimesh from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
     ``geom_rgba``. Returns {body: trimesh.Trimesh} for the bodies found.
     """
+    import trimesh
+
     out: dict[str, Any] = {}
     for b in bodies:
         try:
@@ -210,6 +212,8 @@ def _lambda_per_wheel(cols: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.nd
 
 def _time_index(cols: Mapping[str, np.ndarray], rows: np.ndarray, row0: int = 0) -> list[Any]:
     """``sim_time`` (ns durations) and ``step`` (the run's row index: ``row0`` + chunk row) of ``rows``."""
+    import rerun as rr
+
     t_ns = np.round(cols["t"][rows] * 1e9).astype(np.int64).astype("timedelta64[ns]")
     return [rr.TimeColumn("sim_time", duration=t_ns), rr.TimeColumn("step", sequence=(rows + row0).astype(np.int64))]
 
@@ -247,6 +251,8 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
 
 def blueprint(variants: Sequence[str | None]) -> Any:
     """Default layout: the 3D scene beside tabs of time series; the time panel on ``sim_time``."""
+    import rerun.blueprint as rrb
+
     def ts(origin: str, name: str) -> Any:
         return rrb.TimeSeriesView(origin=origin, name=name)
 
@@ -314,6 +320,8 @@ class RrdWriter:
 
     def __init__(self, path: str, scenario: Scenario, variants: Sequence[str | None], *, plant: Any = None,
                  recording_id: str | None = None) -> None:
+        import rerun as rr
+
         self.path, self.scenario, self.plant = path, scenario, plant
         self.partial = path + ".partial"
         self.variants = list(variants)
@@ -342,6 +350,8 @@ class RrdWriter:
 
     def close(self, complete: bool = True) -> None:
         """Static parts, footer, rename to ``path`` (also after a failure, with what was sent)."""
+        import rerun as rr
+
         if self._closed:
             return
         self._closed = True
@@ -469,6 +479,8 @@ class RunLogger:
 
     def finish(self) -> None:
         """The static paths: desired output y_d, output y, base origin."""
+        import rerun as rr
+
         strips, labels, colors = [], [], []
         for lab, (path, colr) in self._paths.items():
             pts = path.points()
@@ -498,6 +510,8 @@ def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[st
 def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
                      model: Mapping[str, Any], log: "RunLogger") -> None:
     """Chassis and wheels from the twin's own visual geoms, posed by its ``visual_poses()``."""
+    import rerun as rr
+    from scipy.spatial.transform import Rotation as R
 
     def pose(name: str) -> tuple[np.ndarray, np.ndarray]:
         p = np.stack([cols[f"vis.pos.{name}.{a}"][rows] for a in "xyz"], axis=1)
@@ -522,6 +536,8 @@ def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: 
 
 
 def _mesh(rec: Any, entity: str, m: Any) -> None:
+    import rerun as rr
+
     colors = getattr(m.visual, "vertex_colors", None)
     rec.log(entity, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces, vertex_normals=m.vertex_normals,
                               vertex_colors=None if colors is None else np.asarray(colors)[:, :4]), static=True)
@@ -532,6 +548,8 @@ def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows:
                       log: "RunLogger") -> None:
     """Box body and cylinder wheels from the parameter set, posed by the planar truth; ``ang``
     (n, 6) the wheels' spin angles at the chunk's rows."""
+    import rerun as rr
+
     body = meshes["body"]
     wheel = meshes["wheel"]
     if log.static_once(f"{base}/rover/body"):
@@ -555,6 +573,8 @@ def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows:
 def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols: Mapping[str, np.ndarray],
               rows: np.ndarray, idx: list[Any], color: tuple[int, int, int], fin: Any, log: "RunLogger") -> None:
     """Look-ahead points, force arrows and the time series at the chunk's ``rows``."""
+    import rerun as rr
+
     # look-ahead points (actual, desired)
     if "ctrl.y.x" in cols and "ctrl.y_d.x" in cols:
         pts = np.stack([np.stack([fin(cols["ctrl.y.x"][rows]), fin(cols["ctrl.y.y"][rows]), np.zeros(len(rows))], axis=1),
@@ -625,6 +645,8 @@ def _series_colors(labels: Sequence[str], color: tuple[int, int, int]) -> list[t
 
 def _send_arrows(rec: Any, entity: str, idx: list[Any], origins: np.ndarray, vectors: np.ndarray,
                  color: tuple[int, int, int, int], log: "RunLogger | None" = None) -> None:
+    import rerun as rr
+
     m = origins.shape[0]
     if log is None or log.static_once(entity):
         rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)

@@ -23,10 +23,6 @@ from typing import Any, Iterable
 
 import mujoco
 import numpy as np
-import pyarrow
-import pydantic
-import rerun
-import scipy
 
 __all__ = ["RunFolderError", "RunFolder", "claim", "lock", "check_free", "component", "inside", "create_exclusive", "write_atomic",
            "manifest", "mujoco_log_into", "RUN_ENTRIES", "COMPARE_ENTRIES", "is_run_folder"]
@@ -280,6 +276,11 @@ def _git_revision() -> dict[str, Any] | None:
 
 
 def versions() -> dict[str, str]:
+    import pyarrow
+    import pydantic
+    import rerun
+    import scipy
+
     return {"python": sys.version.split()[0], "numpy": np.__version__, "scipy": scipy.__version__,
             "mujoco": mujoco.__version__, "rerun-sdk": rerun.__version__, "pyarrow": pyarrow.__version__,
             "pydantic": pydantic.VERSION}
