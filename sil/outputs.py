@@ -286,6 +286,7 @@ class Timeseries(Mapping[str, np.ndarray]):
     run's length beyond the columns in use)."""
 
     def __init__(self, run_dir: str) -> None:
+        self.run_dir = run_dir
         self.path = os.path.join(run_dir, rundir.TIMESERIES)
         self._file = pq.ParquetFile(self.path)
         self._names = list(self._file.schema_arrow.names)
@@ -305,6 +306,9 @@ class Timeseries(Mapping[str, np.ndarray]):
 
     def __len__(self) -> int:
         return len(self._names)
+
+    def __reduce__(self) -> tuple:  # sent to another process as the folder it reads (pool workers)
+        return (Timeseries, (self.run_dir,))
 
 
 def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:

@@ -48,10 +48,13 @@ def _wait_for(path, proc, timeout=120.0):
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_signal_mid_run_writes_everything_and_exits_128_plus_signum(tmp_path, signum):
     d = str(tmp_path / "r")
-    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=60.0), cwd=tmp_path, env=ENV,
+    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=600.0), cwd=tmp_path, env=ENV,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_for(os.path.join(d, "timeseries.parts"), p)  # in the loop, after the first flush
-    time.sleep(0.3)
+    part = os.path.join(d, "timeseries.parts", "part-000000.arrows")
+    _wait_for(part, p)
+    while os.path.getsize(part) < 10_000:  # in the loop, after the first flush
+        assert p.poll() is None
+        time.sleep(0.01)
     p.send_signal(signum)
     out, err = p.communicate(timeout=120)
     assert p.returncode == (130 if signum == signal.SIGINT else 128 + signum), err
