@@ -21,7 +21,7 @@ Two ways to close the loop:
       plant = api.build_plant(sc)
       plant.reset(api.initial_qhat(sc))
       log = api.Log(sc)
-      ...  # meas = plant.sensors(); out = ...; log.append(meas, out, plant.truth(), plant.t); plant.step(...)
+      ...  # meas = plant.sensors(); out = ...; t = plant.t; plant.step(...) k times; log.append(meas, out, plant.hold_truth(k), t)
       summary = log.finish(out_dir="runs/mine", plant=plant)
 
 Units and frames as everywhere: SI, REP-103 (x forward, y to port, z up), wheels
@@ -93,6 +93,10 @@ class Plant(Protocol):
 
     def truth(self) -> Truth:
         """Per-wheel contact forces [N] in wheel axes, slip velocities [m/s], contact, base pose."""
+
+    def hold_truth(self, n_steps: int) -> Truth:
+        """The truth of the last ``n_steps`` physics steps (one control hold): ``force_wheel`` of
+        its first step, ``force_wheel_filtered`` its mean; what a row's estimate is compared with."""
 
 
 def load(path: str, variant: str | None = None, sets: Sequence[str] = ()) -> Scenario:

@@ -254,6 +254,7 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
             meas = channel.read(plant.sensors())
             state = controller.initial_state(meas)
             hold_fn = getattr(plant, "hold_truth", None)
+            step_hold = getattr(plant, "step_hold", None)
             for i in range(n_ctrl + 1):
                 c0 = perf()
                 state, out = controller.step(state, meas)
@@ -266,8 +267,11 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                 vis = visual_fn() if visual_fn is not None else None  # the pose at t_i, before the hold
                 held = i < n_ctrl and _finite(tau_w, tau_s)
                 if held:  # the hold first: the row's truth is that of the interval its torque drives
-                    for _ in range(k_phys):
-                        plant.step(tau_w, tau_s)
+                    if step_hold is not None:
+                        step_hold(tau_w, tau_s, k_phys)  # the twin: the whole hold in one call (same steps)
+                    else:
+                        for _ in range(k_phys):
+                            plant.step(tau_w, tau_s)
                     raw = plant.sensors()
                 p1 = perf()
                 truth = hold_fn(k_phys) if (held and callable(hold_fn)) else plant.truth()
