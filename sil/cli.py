@@ -171,16 +171,17 @@ def _one_line(summary: dict[str, Any]) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from sil.loop import run
-    from sil.rundir import RunFolderError
+    from sil.rundir import RunFolderError, check_free
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
 
     try:
         sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
+        out = args.out or _default_out(sc)
+        check_free(out, force=args.force)  # a refused folder is one line, before anything else is said
         if args.variant is None and sc.variant_names:
             sys.stderr.write(f"note: {sc.name} has variants ({', '.join(sc.variant_names)}); running the base scenario "
                              "(pick one with --variant NAME, or run them all with 'rovertrac compare')\n")
-        out = args.out or _default_out(sc)
         res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet, force=args.force)
     except (ScenarioError, RunFolderError) as e:
         return _fail(e)

@@ -350,7 +350,7 @@ class RunWriter:
         """Close the recording (with the slip ``events`` read at ``cols``, if given)."""
         if self.rrd is not None:
             try:
-                if events and cols is not None:
+                if events is not None and cols is not None:
                     self.rrd.log_events(None, cols, events)
             finally:
                 self.rrd.close()

@@ -56,7 +56,7 @@ def test_run_without_variant_says_it_runs_the_base(tmp_path):
     r = _cli("run", str(p), "--out", str(tmp_path / "o"), "--quiet", "--no-recording", "--no-figures")
     assert r.returncode == 0, r.stderr
     assert "running the base scenario" in r.stderr and "a, b" in r.stderr
-    r = _cli("run", str(p), "--variant", "a", "--out", str(tmp_path / "o"), "--quiet", "--no-recording", "--no-figures")
+    r = _cli("run", str(p), "--variant", "a", "--out", str(tmp_path / "o2"), "--quiet", "--no-recording", "--no-figures")
     assert r.returncode == 0 and "base scenario" not in r.stderr
 
 

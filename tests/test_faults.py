@@ -139,7 +139,7 @@ def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tm
     assert (d / "comparison.md").read_text() == "old comparison"
     r = subprocess.run(args + ["--force"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert sorted(os.listdir(d)) == ["comparison.json", "comparison.md", "manifest.json", "optimal", "pinv"]
+    assert sorted(os.listdir(d)) == ["comparison.json", "comparison.md", "figures", "manifest.json", "optimal", "pinv"]
     assert "old comparison" not in (d / "comparison.md").read_text()
     for v in ("optimal", "pinv"):
         assert _complete(str(d / v))["status"] == "ok"

@@ -76,7 +76,7 @@ def test_comparison_md_renders_with_one_cell_per_column(tmp_path, fakes):
     p = tmp_path / "s.yaml"
     p.write_text(GOOD)
     out = tmp_path / "cmp"
-    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-figures", "--workers", "1"]) == 0
     by = _check_table((out / "comparison.md").read_text(), ["slow", "fast", "third"])
     summaries = json.loads((out / "comparison.json").read_text())["summaries"]
     for label in ("|e| max [m]", "|e| rms [m]", "|e| max after settle [m]"):
@@ -108,7 +108,7 @@ def test_interrupted_compare_marks_the_variants_never_run(tmp_path, fakes, monke
     p = tmp_path / "s.yaml"
     p.write_text(GOOD)
     out = tmp_path / "cmp"
-    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-figures"]) == 130
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-figures", "--workers", "1"]) == 130
     md = (out / "comparison.md").read_text()
     by = _check_table(md, ["slow", "fast", "third"])
     assert by["status"] == ["ok", "not run", "not run"]

@@ -177,7 +177,7 @@ def test_nothing_is_written_outside_the_output_folder(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert os.listdir(cwd) == ["out"]
-    assert sorted(os.listdir(cwd / "out")) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
+    assert sorted(os.listdir(cwd / "out")) == ["figures", "manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
 
 
 def test_mujoco_log_goes_into_the_run_folder(tmp_path, monkeypatch):
