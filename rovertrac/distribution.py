@@ -415,7 +415,7 @@ def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, De
     ranks["Qfl_cols"] = Qln.shape[1]
     if Qln.shape[1] == 0:
         return tau_l, Decision("optimal", "curve", (), None, ranks, 0, float("nan")), None
-    # (5.58): pfl, Qfl at τ∥ + W τl∥; "µΠ" in Qfl is ff Π (READING-NOTES item 4).
+    # (5.58): pfl, Qfl at τ∥ + W τl∥; "µΠ" in Qfl is ff Π (thesis-errata item 4).
     pf, Qf = _straight_terms(P, xi)
     pfl = pf + Qf @ tau_l  # (5.58) pfl
     Qfl = Qf @ Qln  # (5.58) Qfl

@@ -3,7 +3,7 @@
 * tractive forces ``λ = V + D τ`` (5.13)-(5.14), optionally with a known-direction
   disturbance force ``J_dᵀ ϖ`` (6.11);
 * normal forces ``n = k + Φ λ + Π τ`` (5.15), derived from (5.64)-(5.69) (the printed (5.70)
-  has typos, READING-NOTES item 3; see :func:`normal_force_terms`);
+  has typos, thesis-errata item 3; see :func:`normal_force_terms`);
 * ``Ln`` (5.73), the required wrench ``h`` (5.23)/(6.12) and ``K`` (5.24), ``Υl``, ``Υt`` (5.76);
 * beyond the thesis, the slope terms (:func:`gravity_in_body`, :func:`gravity_generalized_force`,
   ``TractionEstimator.force_parts(..., g_body=...)``): the measured attitude puts the gravity
@@ -160,7 +160,7 @@ class NormalForceModel:
 def normal_force_model(p: RoverParams) -> NormalForceModel:
     """Build Ψ (5.71) and k from (5.64)-(5.69), column order n = [N1 N2 N3 N4 Np Ns] (5.72).
 
-    Departs from the printed (5.70) where READING-NOTES item 3 says so: the 4th entry of the
+    Departs from the printed (5.70) where thesis-errata item 3 says so: the 4th entry of the
     right-hand side is (−1/kf − L/(L0 kr) + (L+L0)/(L0 kc)) ww, from the first equation of
     (5.69); entries 2, 3 use the main body's xcm, ycm with mr gu, as in (5.65)-(5.66).
     Settled by tests/test_estimation.py::test_normal_forces_satisfy_equilibrium and the static
@@ -210,7 +210,7 @@ def normal_force_terms(nfm: NormalForceModel, p: RoverParams, delta_p: float,
     """k (6,), Φ (6, 8), Π (6, 7) of (5.15) at the steering angle δp [rad].
 
     Φ = Ψ⁻¹ [O; −Rw φ1ᵀ; −Rw φ2ᵀ; O3x8], Π = Ψ⁻¹ [O; −π1ᵀ; −π2ᵀ; O3x7] (5.70) with the row
-    typo of the print fixed (READING-NOTES item 3: the print has −π2ᵀ, −π4ᵀ).
+    typo of the print fixed (thesis-errata item 3: the print has −π2ᵀ, −π4ᵀ).
     ``rear_lateral`` ϖ [N] (§6.3): the observed rear lateral force adds −Rw ϖ to the third
     right-hand side entry (the roll moment of a ground-level lateral force).
     """

@@ -83,7 +83,7 @@ class Geometry:
     xcm: float = 0.05  # [m] main-body CoM x in body frame (Table 5.2)
     ycm: float = 0.0  # [m] main-body CoM y in body frame (Table 5.2)
     zcm: float = 0.0  # [m] main-body CoM height above the axle plane; 0 is the thesis' implicit
-    #                   assumption of the normal-force model (READING-NOTES, §5.4); twin only
+    #                   assumption of the normal-force model (§5.4); twin only
     wheel_width: float = 0.15  # [m] tyre width; not in the thesis (modelling choice, twin only)
 
     def __post_init__(self) -> None:
@@ -100,7 +100,7 @@ class Geometry:
 
 @dataclass(frozen=True)
 class Inertia:
-    """Masses and inertias (Table 4.1/5.1; kg m^2 for J, see READING-NOTES item 5)."""
+    """Masses and inertias (Table 4.1/5.1; kg m^2 for J, see thesis-errata item 5)."""
 
     mr: float = 600.0  # [kg] main body mass (Table 5.1)
     mw: float = 40.0  # [kg] mass of one wheel (Table 5.1)
@@ -125,9 +125,9 @@ class Inertia:
 
 @dataclass(frozen=True)
 class Suspension:
-    """Vertical suspension springs per axle (Table 5.1; kr is N/m, READING-NOTES item 5).
+    """Vertical suspension springs per axle (Table 5.1; kr is N/m, thesis-errata item 5).
 
-    Dampers: the thesis' validation model (§5.5, thesis.txt ~5353) used 10000 / 15000 /
+    Dampers: the thesis' validation model (§5.5) used 10000 / 15000 /
     20000 N s/m for the front / centre / rear wheels, "high damping ratios for satisfaction of
     the quasi-static assumption"; the planar controller model itself has no suspension.
     """
@@ -194,7 +194,7 @@ class ControlGains:
     KI: float = 64.0  # [1/s^3] PID integral gain (Table 5.1)
     Kd: float = 12.0  # [1/s] PID derivative gain (Table 5.1)
     upsilon: float = 2.0  # [-] weight of the lateral stage cost, upsilon in (5.46) (Table 5.2)
-    Ko: float = 10.0  # [1/s] disturbance-observer gain (6.4): "Ko = 10 I2x2" (§6.3, thesis.txt line 6577)
+    Ko: float = 10.0  # [1/s] disturbance-observer gain (6.4): "Ko = 10 I2x2" (§6.3)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "Kv", tuple(float(x) for x in self.Kv))

@@ -21,7 +21,7 @@ start, ``v_s`` the speed at its start:
 * ``{"kind": "hold", "duration_s": T}``: constant speed.
 * ``{"kind": "sin_growing", "duration_s": T, "gain_mps2_per_s": g, "period_s": P}``:
   acceleration ``g τ sin(2π τ / P)``, i.e. periodic acceleration/deceleration of growing
-  amplitude (the shape of (5.77), READING-NOTES item 6). Needs a start speed high enough to
+  amplitude (the shape of (5.77), thesis-errata item 6). Needs a start speed high enough to
   stay forward.
 * ``{"kind": "sin2_speed", "duration_s": T, "gain_mps_per_s": g, "period_s": P}``:
   ``v = v_s + g τ sin²(π τ / P)``, the literal reading of the printed (5.77)

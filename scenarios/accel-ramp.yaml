@@ -5,7 +5,7 @@ description: >
   by 0.025 m/s² every 0.25 s from 0 to 1.3 m/s², beyond mu_long g = 0.98 m/s²; rovertrac.trajectory
   has no jerk segment, so the ramp is a staircase of const_accel steps). traction.max_accel_before_slip_mps2
   in summary.json is the measured forward acceleration reached before the first slip event.
-  Reference (READING-NOTES, measured on a twin of this geometry): equal torques first slip a
+  Reference (measured on a twin of this geometry, docs/results.md): equal torques first slip a
   front wheel at about 0.67 mu g, a split by static loads at about 0.77 mu g, a split by the
   true instantaneous normal loads near 1.0 mu g. One variant per allocator.
 rover:

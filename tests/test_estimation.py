@@ -26,7 +26,7 @@ def _state(seed: int, dmax: float = 0.6):
 @pytest.mark.parametrize("p, loads", [(P5, (190.4, 228.48, 266.56)), (P5b, (152.30912, 228.48, 304.65088))],
                          ids=["table5.2", "table5.3"])
 def test_static_loads(p, loads):
-    """At rest (λ = 0, τ = 0) n = k: front/centre/rear per wheel. READING-NOTES "Facts":
+    """At rest (λ = 0, τ = 0) n = k: front/centre/rear per wheel. from (5.64)-(5.69) (thesis-errata item 3):
     190.4 / 228.5 / 266.6 N (Table 5.2) and ≈152.3 / 228.5 / 304.7 N (Table 5.3). The values
     below are the exact moment balance (e.g. 228.48 = 0.2 * 840 * 1.632 * 5/6 ...); tolerance
     1e-9 relative: pure arithmetic."""

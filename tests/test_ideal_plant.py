@@ -16,7 +16,7 @@ P4 = builtin("thesis-ch4")
 
 @pytest.mark.parametrize("n_inputs", [7, 8])
 def test_zero_torque_conserves_kinetic_energy(n_inputs):
-    """τ = 0, no uncertainty: ½ q̂̇ᵀ M̂ q̂̇ is constant (settles the Ĉ sign, READING-NOTES 2)."""
+    """τ = 0, no uncertainty: ½ q̂̇ᵀ M̂ q̂̇ is constant (settles the Ĉ sign, thesis-errata item 2)."""
     q0 = np.zeros(11)
     q0[10] = 0.3
     pl = IdealPlant(P4, dt=2e-3, n_inputs=n_inputs, qhat0=q0, eta0=[10.0, 0.4])

@@ -74,7 +74,7 @@ def test_dM_dtheta_by_finite_differences():
 
 
 def test_coriolis_is_lagrange():
-    """Ĉ q̂̇ = Ṁ q̂̇ − ½ ∂(q̂̇ᵀ M̂ q̂̇)/∂q̂ (Lagrange; READING-NOTES item 2: minus sign)."""
+    """Ĉ q̂̇ = Ṁ q̂̇ − ½ ∂(q̂̇ᵀ M̂ q̂̇)/∂q̂ (Lagrange; thesis-errata item 2: minus sign)."""
     p = PARAMS[1]
     rng = np.random.default_rng(2)
     for _ in range(5):

@@ -7,7 +7,7 @@ import pytest
 
 from rovertrac.params import BUILTIN_NAMES, ParameterError, RoverParams, builtin, load_yaml, save_yaml
 
-# Table 4.1 (thesis.txt lines ~3440-3480)
+# Table 4.1
 TABLE_4_1 = {
     "geometry": {"L": 1.0, "L0": 0.5, "c": 0.5, "Rw": 0.3, "l": 1.0, "xcm": 0.25, "ycm": 0.0},
     "inertia": {"mr": 600.0, "mw": 40.0, "Jr": 450.0, "Jwy": 1.3, "Jwz": 1.0, "gu": 1.636},

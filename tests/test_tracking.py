@@ -29,7 +29,7 @@ P4 = builtin("thesis-ch4")
 
 def test_gains_match_thesis_table_4_1():
     # §4.5.1 prints [0.14 1.19 1.55] and det(BLf12) = 1.54e12 for Kv = Ke = I, tf = 10 s; the
-    # printed digits are truncated (READING-NOTES item 7), so the bounds are 0.005 / 1 %.
+    # printed digits are truncated (thesis-errata item 7), so the bounds are 0.005 / 1 %.
     K = optimal_manifold_gains((1.0, 1.0), (1.0, 1.0), 10.0)
     assert K.shape == (2, 6)
     for blk, want in zip(range(3), (0.139, 1.196, 1.553)):

@@ -136,7 +136,7 @@ def test_static_loads_on_flat(cone):
     W = p.inertia.m_total * p.inertia.gu
     assert abs(n.sum() - W) <= 1e-3 * W
     est = _static_estimate(p)
-    table = np.array([190.4, 190.4, 228.5, 228.5, 266.6, 266.6])  # READING-NOTES, (5.64)-(5.69) with Table 5.2
+    table = np.array([190.4, 190.4, 228.5, 228.5, 266.6, 266.6])  # (5.64)-(5.69) with Table 5.2 (thesis-errata item 3)
     if est is not None:
         assert np.allclose(est, table, atol=0.06)
     ref = est if est is not None else table
@@ -235,7 +235,7 @@ def test_ground_height_matches_the_procedural_terrain_and_reset_starts_above_it(
 
 @pytest.mark.parametrize("zcm", [0.0, 0.4])
 def test_static_loads_case2_and_independent_of_cog_height(zcm):
-    """Table 5.3 set (xcm -0.0667): about 152.3 / 228.5 / 304.7 N per wheel (READING-NOTES); a raised
+    """Table 5.3 set (xcm -0.0667): about 152.3 / 228.5 / 304.7 N per wheel ((5.64)-(5.69), thesis-errata item 3); a raised
     chassis CoM changes nothing at rest on flat ground (it only matters under acceleration or on slopes)."""
     p = builtin("thesis-ch5-case2")
     tw = Twin(p, TwinSettings(zcm=zcm))

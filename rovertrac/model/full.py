@@ -48,7 +48,7 @@ def _mass_terms(p: RoverParams) -> tuple[float, float, float, float]:
     mt = m.mr + 6.0 * m.mw
     rx = 2.0 * m.mw * (g.L - g.L0) + m.mr * g.xcm  # first moment of mass along body x
     ry = m.mr * g.ycm  # first moment along body y
-    # Appendix A, M̂3,3 with the lost parenthesis restored (READING-NOTES item 1)
+    # Appendix A, M̂3,3 with the lost parenthesis restored (thesis-errata item 1)
     m33 = 6.0 * (m.mw * g.c**2 + m.Jwz) + 2.0 * m.mw * (g.L**2 + g.L0**2) + m.mr * (g.xcm**2 + g.ycm**2) + m.Jr
     return mt, rx, ry, m33
 
@@ -85,7 +85,7 @@ def coriolis_matrix(p: RoverParams, theta: float, qhat_dot: np.ndarray) -> np.nd
     """Ĉ(θ, dq̂), 11x11, so that the Coriolis/centrifugal force is Ĉ dq̂ (Appendix A).
 
     Ĉ = (∂M̂/∂θ) θ̇ − [O₂ₓ₁₁; ½ dq̂ᵀ ∂M̂/∂θ; O₈ₓ₁₁]. The printed sign of the second term is
-    "+"; Lagrange's equations give "−" (READING-NOTES item 2). Settled by the energy test
+    "+"; Lagrange's equations give "−" (thesis-errata item 2). Settled by the energy test
     (zero torque conserves kinetic energy) in tests/test_model_full.py.
     """
     qd = np.asarray(qhat_dot, dtype=float)

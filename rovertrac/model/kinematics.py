@@ -194,7 +194,7 @@ class StateKernel:
 
     ``kernel(θ, δp, ψ̇p, δ̇p)`` with floats [rad], [rad/s]. M̂ enters through its nonzero
     couplings only (Appendix A: the base block, the yaw row and the steering inertia Jwz);
-    Ĉ with the sign of Lagrange's equations (READING-NOTES item 2, tests/test_model_full.py).
+    Ĉ with the sign of Lagrange's equations (thesis-errata item 2, tests/test_model_full.py).
     """
 
     __slots__ = ("const",)
