@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import uuid
 from typing import Any, Mapping, Sequence
 
@@ -453,6 +454,7 @@ class RrdWriter:
         if model is not None:
             self.meshes["model"] = model_meshes(model, ["chassis", *[f"{w}_wheel" for w in WHEELS]])
         self.loggers: list[RunLogger] = []
+        self._range_sources: list[tuple[str | None, Mapping[str, np.ndarray]]] = []
         self._closed = False
 
     def run(self, variant: str | None) -> "RunLogger":
@@ -465,9 +467,21 @@ class RrdWriter:
         self.rec.flush()
 
     def log_events(self, variant: str | None, cols: Mapping[str, np.ndarray], events: Sequence[Mapping[str, Any]]) -> None:
-        """One run's slip events (text log, plot crosses, scene markers), read at ``cols``."""
+        """One run's slip events (text log, plot crosses, scene markers), read at ``cols``; the
+        same columns give the plots' y ranges when the recording is closed."""
         k = self.variants.index(variant) if variant in self.variants else 0
         _log_events(self.rec, self.scenario, variant, cols, events, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
+        self._range_sources.append((variant, cols))
+
+    def _send_ranged_blueprint(self) -> None:
+        """The default blueprint again, now with robust y ranges (:func:`_robust_range`) from at
+        most ``_RANGE_ROWS`` evenly spaced rows of each run, so the first samples do not squash a plot."""
+        srcs = [(v, _EveryKth(c, _RANGE_ROWS)) for v, c in self._range_sources]
+        ranges = _view_ranges(self.scenario, srcs)
+        v0 = self.variants[0] if self.variants else None
+        self.rec.send_blueprint(blueprint(self.variants, t_end_s=self.scenario.spec.sim.duration_s, y_ranges=ranges,
+                                          track=f"/world/{v0}/rover" if v0 else "/world/run/rover"),
+                                make_active=True, make_default=True)
 
     def close(self, complete: bool = True) -> None:
         """Static parts, footer, rename to ``path`` (also after a failure, with what was sent)."""
@@ -483,11 +497,41 @@ class RrdWriter:
             self.rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f,
                                                      albedo_factor=(168, 162, 150, 255)), static=True)
             _log_patches(self.rec, self.scenario, v)
+            if self._range_sources:
+                try:
+                    self._send_ranged_blueprint()
+                except (ValueError, KeyError, TypeError) as e:  # the plots keep the viewer's own ranges
+                    sys.stderr.write(f"recording: y ranges not set ({type(e).__name__}: {e})\n")
         finally:
             self.rec.flush()
             self.rec.disconnect()
         if complete:
             os.replace(self.partial, self.path)
+
+
+_RANGE_ROWS = 20_000  # rows per run the plots' y ranges are computed from
+
+
+class _EveryKth(Mapping):
+    """Every k-th row of a column mapping (at most ``rows`` rows): a bounded sample of a run of any
+    length, read one column at a time (e.g. from :class:`sil.outputs.Timeseries`)."""
+
+    def __init__(self, cols: Mapping[str, np.ndarray], rows: int) -> None:
+        self._cols = cols
+        n = len(cols["t"]) if "t" in cols else 0
+        self._k = max(1, -(-n // max(1, rows)))
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return np.asarray(self._cols[key])[:: self._k]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._cols
+
+    def __iter__(self) -> Any:
+        return iter(self._cols)
+
+    def __len__(self) -> int:
+        return len(self._cols)
 
 
 class _Path:
