@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rovertrac.wheels import WHEELS
-from sil import rundir
+from sil import rundir, signals
 from sil.derived import wheel_world_xy
 from sil.recorder import STEER
 from sil.scenario import Scenario
@@ -439,7 +439,8 @@ class RrdWriter:
         self.recording_id = recording_id or str(uuid.uuid4())
         rundir.unlink_quiet(self.partial)
         os.close(rundir.create_exclusive(self.partial))  # a regular file of ours, not a planted link
-        self.rec = rr.RecordingStream("rovertrac", recording_id=self.recording_id)
+        with signals.held():  # a stream cut in half by a signal prints a traceback when it is collected
+            self.rec = rr.RecordingStream("rovertrac", recording_id=self.recording_id)
         v0 = self.variants[0] if self.variants else None
         self.rec.save(self.partial, default_blueprint=blueprint(self.variants, t_end_s=scenario.spec.sim.duration_s,
                                                                 track=f"/world/{v0}/rover" if v0 else "/world/run/rover"))

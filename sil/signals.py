@@ -4,7 +4,9 @@
 ``KeyboardInterrupt`` that remembers the signal) in the main thread, so the loop stops, writes
 every file for the steps done and marks the run ``interrupted``. Inside :func:`held` a signal is
 only noted, and raised when the block ends: a chunk flush or the final writes are never cut in
-half. The exit code of an interrupted command is 130 for SIGINT and 128 + the signal number
+half. A signal that arrives while a module is being imported is raised right after the import
+(:func:`_retry`, SIGALRM 20 ms later): an exception inside a C extension's initialisation would
+otherwise surface as an ``ImportError`` with a traceback. The exit code of an interrupted command is 130 for SIGINT and 128 + the signal number
 otherwise (SIGTERM 143, SIGHUP 129); docs/outputs.md.
 """
 
@@ -44,12 +46,34 @@ def exit_code(signum: int | None) -> int:
     return 128 + (signal.SIGINT if signum is None else int(signum))
 
 
+_RETRY_S = 0.02  # [s] until a signal that arrived during an import is raised
+
+
+def _importing(frame: Any) -> bool:
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _handler(signum: int, frame: Any) -> None:
     if _state["hold"]:
         if _state["pending"] is None:
             _state["pending"] = signum
         return
+    if _importing(frame):  # raise it once the import is done (_retry), not inside it
+        _state.setdefault("deferred", signum)
+        signal.signal(signal.SIGALRM, _retry)
+        signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
+        return
     raise Interrupted(signum)
+
+
+def _retry(alarm: int, frame: Any) -> None:
+    signum = _state.pop("deferred", None)
+    if signum is not None:
+        _handler(signum, frame)
 
 
 def _main_thread() -> bool:
