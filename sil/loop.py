@@ -197,8 +197,11 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         Status (``ok``, ``diverged``, ``interrupted``), reason, the summary dict and the columns
         (for a run folder: read from its ``timeseries.parquet`` when asked for).
     """
-    folder = rundir.claim(out_dir, force=force) if out_dir is not None else None
+    with signals.held(raise_after=False) as claiming:  # a claim is made whole, or not at all
+        folder = rundir.claim(out_dir, force=force) if out_dir is not None else None
     try:
+        if claiming.signum is not None:
+            raise signals.Interrupted(claiming.signum)
         with signals.installed():
             return _run(scenario, folder, recording=recording, progress=progress, plant=plant, controller=controller,
                         timers=timers, label=label, visual=visual, flush_s=flush_s, command_line=command_line)
@@ -210,40 +213,49 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
 def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool | None, progress: bool,
          plant: Any, controller: Any, timers: dict[str, float] | None, label: str | None, visual: bool | None,
          flush_s: float, command_line: list[str] | None) -> RunResult:
-    spec = scenario.spec
-    sim = spec.sim
-    trajectory = None
-    if controller is None:
-        trajectory = adapters.build_trajectory(spec, scenario.params)
-        controller = adapters.build_controller(scenario, trajectory)
-    if plant is None:
-        plant = adapters.build_plant(scenario)
-    record_on = spec.output.recording if recording is None else recording
-    n_ctrl = sim.control_steps
-    k_phys = sim.physics_per_control
-    channel = SensorChannel(scenario)
-    chunk = max(1, int(round(flush_s * sim.control_rate_hz)))
-    recorder = Recorder(n_ctrl + 1 if folder is None else min(n_ctrl + 1, chunk), scenario)
-    name = label or (f"{scenario.name}:{scenario.variant}" if scenario.variant else scenario.name)
-    bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
-    fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
-                  if sim.inject_nan_at_s is not None else None)
-    t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
-    perf = time.perf_counter
-    status, reason = "ok", ""
-    want_visual = record_on if visual is None else visual
-    visual_fn = getattr(plant, "visual_poses", None)
-    visual_fn = visual_fn if callable(visual_fn) and want_visual else None
-    writer = None
-    mj_log = contextlib.nullcontext()
-    if folder is not None:
-        man = rundir.manifest(scenario, kind="run", command_line=command_line,
-                              extra={"recording": bool(record_on), "flush_s": float(flush_s),
-                                     "force_filter": adapters.force_filter_description(plant),
-                                     "sensor_delay_steps": channel.delay_steps})
-        dump_json(folder.file(rundir.MANIFEST), man)
-        writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
-        mj_log = rundir.mujoco_log_into(folder.path)
+    # start-up (build, manifest, writers) is not cut by a signal: one that arrives here ends the
+    # run before its first step, and the folder is left as it was (nothing of this run in it)
+    with signals.held(raise_after=False) as startup:
+        spec = scenario.spec
+        sim = spec.sim
+        trajectory = None
+        if controller is None:
+            trajectory = adapters.build_trajectory(spec, scenario.params)
+            controller = adapters.build_controller(scenario, trajectory)
+        if plant is None:
+            plant = adapters.build_plant(scenario)
+        record_on = spec.output.recording if recording is None else recording
+        n_ctrl = sim.control_steps
+        k_phys = sim.physics_per_control
+        channel = SensorChannel(scenario)
+        chunk = max(1, int(round(flush_s * sim.control_rate_hz)))
+        recorder = Recorder(n_ctrl + 1 if folder is None else min(n_ctrl + 1, chunk), scenario)
+        name = label or (f"{scenario.name}:{scenario.variant}" if scenario.variant else scenario.name)
+        bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
+        fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
+                      if sim.inject_nan_at_s is not None else None)
+        t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
+        perf = time.perf_counter
+        status, reason = "ok", ""
+        want_visual = record_on if visual is None else visual
+        visual_fn = getattr(plant, "visual_poses", None)
+        visual_fn = visual_fn if callable(visual_fn) and want_visual else None
+        writer = None
+        mj_log = contextlib.nullcontext()
+        if folder is not None:
+            man = rundir.manifest(scenario, kind="run", command_line=command_line,
+                                  extra={"recording": bool(record_on), "flush_s": float(flush_s),
+                                         "force_filter": adapters.force_filter_description(plant),
+                                         "sensor_delay_steps": channel.delay_steps})
+            dump_json(folder.file(rundir.MANIFEST), man)
+            writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
+            mj_log = rundir.mujoco_log_into(folder.path)
+    if startup.signum is not None:
+        if writer is not None:
+            writer.discard()
+        if folder is not None:
+            folder.discard_entries()
+        raise signals.Interrupted(startup.signum)
     wall0 = perf()
     i = 0
     pending: BaseException | None = None

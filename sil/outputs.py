@@ -339,6 +339,15 @@ class RunWriter:
             self.rrd.flush()
         self.row0 += len(cols["t"])
 
+    def discard(self) -> None:
+        """Close the part stream and the recording without completing them (a run stopped before
+        its first step; the folder's entries are then removed by the caller)."""
+        try:
+            self.parts.close()
+        finally:
+            if self.rrd is not None:
+                self.rrd.close(complete=False)
+
     def close_data(self) -> int:
         """Merge the parts into ``timeseries.parquet``; returns the rows (the recording stays open
         for :meth:`close`, which can add the run's slip events once they are known)."""

@@ -134,6 +134,13 @@ class RunFolder:
     def file(self, name: str) -> str:
         return inside(self.path, name, "file name")
 
+    def discard_entries(self) -> None:
+        """Remove every entry a run writes (the folder's other files stay): a run stopped during
+        its start-up leaves the folder as it found it."""
+        for n in sorted(os.listdir(self.path)):
+            if n in RUN_ENTRIES:
+                _remove_entry(os.path.join(self.path, n))
+
     def release(self, *, remove_if_unused: bool = False) -> None:
         """Drop the lock; with ``remove_if_unused`` also remove a folder this claim created and
         nothing was written to (a run refused before it started)."""

@@ -347,25 +347,33 @@ def test_outside_paths_do_not_reveal_whether_a_file_exists(tmp_path):
     assert ma == mb and ma.startswith("terrain.heightfield.file:")
 
 
+# Linux keeps a process's peak RSS across exec, and a child forked from the (large) pytest
+# process starts with the parent's resident pages counted. So the CLI runs as the grandchild
+# of a small launcher, whose own wait4 of it reports only what the CLI itself used.
+_LAUNCHER = """
+import os, subprocess, sys, threading
+p = subprocess.Popen(sys.argv[2:], stdout=subprocess.DEVNULL, stderr=open(sys.argv[1], "wb"))
+timer = threading.Timer(float(os.environ["HANG_S"]), p.kill)
+timer.start()
+_, status, ru = os.wait4(p.pid, 0)
+timer.cancel()
+print(os.waitstatus_to_exitcode(status), ru.ru_utime + ru.ru_stime, ru.ru_maxrss)
+"""
+
+
 def _cli_measured(args, cwd):
-    """(exit code, stderr, wall s, CPU s, peak RSS MB of the child) of ``python -m sil.cli ARGS``
-    (the child's own rusage from ``os.wait4``)."""
-    env = dict(os.environ, PYTHONPATH=ROOT)
+    """(exit code, stderr, wall s, CPU s, peak RSS MB of the CLI process) of ``python -m sil.cli ARGS``
+    (its own rusage from ``os.wait4`` in a small launcher process)."""
+    env = dict(os.environ, PYTHONPATH=ROOT, HANG_S=str(HANG_S))
     err_path = os.path.join(cwd, "stderr.txt")
-    with open(err_path, "wb") as err, open(os.devnull, "wb") as out:
-        t0 = time.perf_counter()
-        p = subprocess.Popen([sys.executable, "-m", "sil.cli", *args], stdout=out, stderr=err, cwd=cwd, env=env)
-        timer = threading.Timer(HANG_S, p.kill)
-        timer.start()
-        try:
-            _, status, ru = os.wait4(p.pid, 0)
-        finally:
-            timer.cancel()
-        wall = time.perf_counter() - t0
-        p.returncode = os.waitstatus_to_exitcode(status)
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", _LAUNCHER, err_path, sys.executable, "-m", "sil.cli", *args],
+                       capture_output=True, text=True, cwd=cwd, env=env, timeout=2 * HANG_S + 30)
+    wall = time.perf_counter() - t0
+    rc, cpu, maxrss_kb = r.stdout.split()
     with open(err_path, encoding="utf-8", errors="replace") as fh:
         stderr = fh.read()
-    return p.returncode, stderr, wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
+    return int(rc), stderr, wall, float(cpu), int(maxrss_kb) / 1024.0
 
 
 CLI_SAMPLE = ["alias-bomb", "set-alias-bomb", "binary-garbage", "nesting-1000-lists", "scenario-is-fifo", "empty-file",
