@@ -237,14 +237,21 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
         except BaseException:
             rundir.unlink_quiet(tmp)
             raise
-    if remove and os.path.isdir(pdir) and not os.path.islink(pdir):
+    if remove:
+        remove_parts(run_dir)
+    return rows
+
+
+def remove_parts(run_dir: str) -> None:
+    """Remove ``timeseries.parts/`` (its files, then the folder; a symlink is not followed)."""
+    pdir = os.path.join(run_dir, rundir.PARTS)
+    if os.path.isdir(pdir) and not os.path.islink(pdir):
         for name in os.listdir(pdir):
             rundir.unlink_quiet(os.path.join(pdir, name))
         try:
             os.rmdir(pdir)
         except OSError:
             pass
-    return rows
 
 
 # ---- readers -------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from types import SimpleNamespace
 from typing import Any
 
 from sil import metrics, rundir
-from sil.outputs import Timeseries, dump_json, load_json, merge_parts, timeseries_rows
+from sil.outputs import Timeseries, dump_json, load_json, merge_parts, remove_parts, timeseries_rows
 from sil.scenario import Scenario, resolve
 
 __all__ = ["state", "recover", "incomplete_message"]
@@ -93,7 +93,7 @@ def recover(run_dir: str) -> dict[str, Any]:
         if not os.path.isfile(os.path.join(run_dir, rundir.TIMESERIES)):
             merge_parts(run_dir)
         else:  # killed after the merge: the parts are already in the file
-            merge_parts_cleanup(run_dir)
+            remove_parts(run_dir)  # parts left beside a complete timeseries.parquet
         rec = _close_recording(run_dir)
         cols = Timeseries(run_dir)
         n = cols.num_rows
@@ -111,15 +111,3 @@ def recover(run_dir: str) -> dict[str, Any]:
         return summary
     finally:
         folder.release()
-
-
-def merge_parts_cleanup(run_dir: str) -> None:
-    """Remove part files left beside a complete ``timeseries.parquet``."""
-    pdir = os.path.join(run_dir, rundir.PARTS)
-    if os.path.isdir(pdir) and not os.path.islink(pdir):
-        for name in os.listdir(pdir):
-            rundir.unlink_quiet(os.path.join(pdir, name))
-        try:
-            os.rmdir(pdir)
-        except OSError:
-            pass
