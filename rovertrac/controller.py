@@ -55,7 +55,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rovertrac import traction as traction_hook
+from rovertrac import traction_hook
 from rovertrac.linearize import FastLinearizer, linearize
 from rovertrac.measurement import Measurement
 from rovertrac.model.kinematics import KernelConstants
@@ -63,7 +63,7 @@ from rovertrac.model.output import decoupling_matrix, look_ahead
 from rovertrac.model.tracking import q1_state_from_measurement
 from rovertrac.params import RoverParams
 from rovertrac.record_layout import RecordLayout
-from rovertrac.tracking import LawState, TrackingLaw
+from rovertrac.control_law import LawState, TrackingLaw
 from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL, WHEELS
 
 _TAU7_OF_WHEEL = tuple(int(i) for i in TAU7_OF_WHEEL)
@@ -115,9 +115,9 @@ class ControllerConfig:
 
     Attributes
     ----------
-    tracking : "pid" | "opid" | "ors" (Ch. 4 / Ch. 5 laws, :mod:`rovertrac.tracking`).
+    tracking : "pid" | "opid" | "ors" (Ch. 4 / Ch. 5 laws, :mod:`rovertrac.control_law`).
     distribution : torque distribution; "pinv" = minimum norm (5.8). Others are allocator
-        names of :mod:`rovertrac.traction` (7 inputs only).
+        names of :mod:`rovertrac.traction_hook` (7 inputs only).
     observer : disturbance observer of Ch. 6 (7 inputs, traction hook).
     n_inputs : 8 (Ch. 4: both steering torques, (3.35)) or 7 (Remark 5.8: port steering only).
     dt : [s] control period; the integral terms of the law advance by dt per step.
@@ -125,7 +125,7 @@ class ControllerConfig:
     fast : closed-form linearisation (True) or the matrix reference (False); same numbers.
     start_on_manifold : None = the law's default (Remark 4.4 for opid/ors).
     traction_options : dict or (name, value) pairs passed on to
-        ``rovertrac.traction.TractionConfig.from_params`` (7 inputs).
+        ``rovertrac.traction_hook.TractionConfig.from_params`` (7 inputs).
     wheel_torque_limit : [N m] peak torque of each wheel motor, or None (no limit): the wheel
         torques are clipped to ± this and the law's integrals are held in a step that clips
         (module docstring).

@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import lapack
 
-from rovertrac.estimation import LN_MATRIX, LN_THESIS
+from rovertrac.wheels import LN_MATRIX, LN_THESIS, WHEELS
 
 __all__ = [
     "METHODS",
@@ -59,7 +59,7 @@ __all__ = [
 
 METHODS = ("pinv", "optimal", "ratio-nlp", "minimax", "bounded")
 MODES = ("pinv", "straight", "curve")
-WHEELS = ("FL", "FR", "CL", "CR", "RL", "RR")  # order of λf = λ[2:]
+# WHEELS (rovertrac.wheels) is the order of λf = λ[2:]
 _LNF = np.array(LN_MATRIX[2:])  # n'_f = Lnf n: the normal force under each longitudinal λ
 _LNF.setflags(write=False)
 # (5.73) rows as floats (scalar math) for the thesis optimum's lateral stage (5.46): "printed" =

@@ -37,9 +37,9 @@ import math
 
 import numpy as np
 
-from rovertrac.distribution import KILL_PIVOT_RTOL, WHEELS, AllocationOptions, Decision
-from rovertrac.estimation import LN_MATRIX, LN_THESIS, N_OF_WHEEL, ForceParts
-from rovertrac.wheels import TAU7_OF_WHEEL
+from rovertrac.distribution import KILL_PIVOT_RTOL, AllocationOptions, Decision
+from rovertrac.estimation import ForceParts
+from rovertrac.wheels import LN_MATRIX, LN_THESIS, N_OF_WHEEL, TAU7_OF_WHEEL, WHEELS
 
 __all__ = ["allocate_optimal_fast", "tau_a_of_delta"]
 

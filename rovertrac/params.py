@@ -25,6 +25,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from rovertrac.wheels import WHEELS
+
 __all__ = [
     "Geometry",
     "Inertia",
@@ -40,7 +42,6 @@ __all__ = [
     "save_yaml",
 ]
 
-WHEELS = ("FL", "FR", "CL", "CR", "RL", "RR")
 
 
 class ParameterError(ValueError):

@@ -2,7 +2,7 @@
 the slice of each entry and the flat column names.
 
 Used by the controller's Record (:func:`rovertrac.controller.record_layout`) and the traction
-hook's record (:data:`rovertrac.traction.TRACTION_RECORD`): each packs one fresh read-only
+hook's record (:data:`rovertrac.traction_hook.TRACTION_RECORD`): each packs one fresh read-only
 float64 buffer per step and hands out views of it, which ``sil`` copies in one assignment.
 """
 

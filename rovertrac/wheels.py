@@ -38,6 +38,31 @@ TAU7_OF_WHEEL = np.array([TAU7_NAMES.index(w) for w in WHEELS])
 TAU8_OF_WHEEL = np.array([TAU8_NAMES.index(w) for w in WHEELS])
 
 
+# Index of each SIL wheel (FL FR CL CR RL RR) in the thesis normal-force vector n (5.72).
+N_OF_WHEEL = np.array([4, 5, 0, 1, 2, 3])
+# Index of each SIL wheel's longitudinal force in λ.
+LAMBDA_LONG_OF_WHEEL = np.array([2, 3, 4, 5, 6, 7])
+
+# (5.73): n' = Ln n (8x6), n in (5.72) order, n' aligned with λ. Two forms of the lateral rows:
+#
+# * LN_THESIS, (5.73) as printed: the axle's lateral λ (a total over both wheels) against the
+#   axle's *mean* normal load (N_L + N_R)/2. The ratio λ/(μ n') it gives is twice the physical one.
+# * LN_MATRIX, the physical form used by every ratio the project computes (minimax, ratio-nlp,
+#   bounded, the record, peak_ratio): by Assumption 5.8 each wheel carries half the axle force,
+#   so the per-wheel ratio is (λ/2)/(μ (N_L + N_R)/2) = λ/(μ (N_L + N_R)): n'_lat = N_L + N_R.
+#
+# The longitudinal rows (a wheel's own normal force) are the same in both. The thesis optimum
+# keeps the printed cost (AllocationOptions.optimal_ln = "printed") or takes the physical one.
+LN_MATRIX = np.zeros((8, 6))
+LN_MATRIX[0, 4] = LN_MATRIX[0, 5] = 1.0  # front lateral: Np + Ns (physical, Assumption 5.8)
+LN_MATRIX[1, 0] = LN_MATRIX[1, 1] = 1.0  # centre lateral: N1 + N2
+LN_MATRIX[2 + np.arange(6), N_OF_WHEEL] = 1.0  # longitudinal FL FR CL CR RL RR
+LN_MATRIX.setflags(write=False)
+LN_THESIS = np.array(LN_MATRIX)
+LN_THESIS[0, 4] = LN_THESIS[0, 5] = 0.5  # (5.73) as printed: (Np + Ns)/2
+LN_THESIS[1, 0] = LN_THESIS[1, 1] = 0.5  # (N1 + N2)/2
+LN_THESIS.setflags(write=False)
+
 def tau7_to_wheels(tau7: np.ndarray) -> tuple[np.ndarray, float]:
     """Split a thesis τ7 into (wheel torques FL..RR [N m], port steering torque [N m])."""
     tau7 = np.asarray(tau7, dtype=float)

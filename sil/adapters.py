@@ -146,7 +146,7 @@ def twin_settings(scenario: Any) -> Any:
         # ϖr is the total lateral force at the rear axle, as the ideal plant applies it (4.45);
         # the twin's setting is per rear wheel (tests/test_adapters.py::test_rear_force_total_matches_ideal_plant)
         force = 0.5 * force
-    return twin.TwinSettings(dt_s=spec.sim.dt_s, cone=t.cone, terrain=twin.TerrainSpec(**kw), friction_patches=patches,
+    return twin.TwinSettings(dt_s=spec.sim.dt_s, cone=t.cone, terrain=twin.TwinTerrain(**kw), friction_patches=patches,
                              rolling_resistance=t.rolling_resistance, seed=spec.sim.seed,
                              truth_filter_s=spec.output.truth_filter_s,
                              steer_actuation="both" if spec.controller.inputs == 8 else "port",

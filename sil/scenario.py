@@ -330,7 +330,7 @@ class PatchSpec(_Model):
 
 
 class HeightfieldSpec(_Model):
-    """Rough ground (mirrors :class:`sil.twin.TerrainSpec`): a file, or seeded procedural terrain."""
+    """Rough ground (mirrors :class:`sil.twin.TwinTerrain`): a file, or seeded procedural terrain."""
 
     file: str | None = None  # .png (grey levels scaled to amplitude_m) or .npy (heights [m]); relative to the scenario file
     seed: int = Field(0, ge=0)  # procedural terrain seed
@@ -997,7 +997,7 @@ def _heightfield_path(sc: Scenario) -> str | None:
 def _preflight(sc: Scenario) -> None:
     """Build, without running, everything that ``run`` builds from the scenario and that can refuse
     it: the plant's parameter set, the twin's settings and heightfield file, the tracking law."""
-    from rovertrac.tracking import TrackingLaw
+    from rovertrac.control_law import TrackingLaw
     from sil import adapters
 
     spec = sc.spec

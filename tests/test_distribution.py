@@ -12,7 +12,7 @@ from rovertrac import distribution as di
 from rovertrac.estimation import LN_MATRIX
 from rovertrac.model import tracking as q1m
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, allocation_problem
+from rovertrac.traction_hook import TractionConfig, allocation_problem
 
 P5 = builtin("thesis-ch5")
 CFG = TractionConfig.from_params(P5)

@@ -15,7 +15,7 @@ from rovertrac import distribution as di
 from rovertrac.distribution_fast import allocate_optimal_fast, tau_a_of_delta
 from rovertrac.measurement import Measurement
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, allocation_problem, traction_initial_state, traction_step
+from rovertrac.traction_hook import TractionConfig, allocation_problem, traction_initial_state, traction_step
 
 from test_distribution import _state
 

@@ -10,8 +10,8 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-from rovertrac import tracking
-from rovertrac.tracking import lqr_hamiltonian_matrix, optimal_manifold_gains, solve_optimal_manifold
+from rovertrac import control_law
+from rovertrac.control_law import lqr_hamiltonian_matrix, optimal_manifold_gains, solve_optimal_manifold
 
 A = np.zeros((6, 6))
 A[0:2, 2:4] = np.eye(2)
@@ -65,7 +65,7 @@ def _are_gains(Kv, Ke):
 def test_thesis_gains_at_10_s():
     # Thesis §4.5.1 / (4.24) with Kv = Ke = I, t_f = 10 s prints 0.14, 1.19, 1.55 for
     # 0.138973, 1.196069, 1.552854 (these six digits: the Riccati ODE below agrees to 1e-7).
-    # Tolerance 1e-6: the sixth digit; the two exact formulas of tracking.py agree to ~1e-14 here.
+    # Tolerance 1e-6: the sixth digit; the two exact formulas of control_law.py agree to ~1e-14 here.
     K = optimal_manifold_gains((1.0, 1.0), (1.0, 1.0), 10.0)
     for j, want in enumerate((0.138973, 1.196069, 1.552854)):
         G = K[:, 2 * j: 2 * j + 2]
@@ -125,9 +125,9 @@ def test_closed_form_limit_of_the_docstring():
 
 
 def test_the_two_formulas_meet_continuously():
-    T = tracking._T_DIRECT
+    T = control_law._T_DIRECT
     for t in (0.5 * T, T, 2.0 * T):
-        np.testing.assert_allclose(tracking._unit_gains_direct(t), tracking._unit_gains_stable(t), rtol=1e-11)
+        np.testing.assert_allclose(control_law._unit_gains_direct(t), control_law._unit_gains_stable(t), rtol=1e-11)
 
 
 @pytest.mark.parametrize("tf", [0.0, -1.0, float("inf"), float("nan"), 1e-200])

@@ -9,7 +9,7 @@ import pytest
 
 from rovertrac import observer as ob
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, traction_initial_state, traction_step
+from rovertrac.traction_hook import TractionConfig, traction_initial_state, traction_step
 from rovertrac.wheels import tau7_to_wheels
 
 P5 = builtin("thesis-ch5")

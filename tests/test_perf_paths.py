@@ -19,7 +19,7 @@ from rovertrac.linearize import FastLinearizer
 from rovertrac.measurement import Measurement
 from rovertrac.model.kinematics import StateKernel
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, traction_initial_state, traction_step
+from rovertrac.traction_hook import TractionConfig, traction_initial_state, traction_step
 from rovertrac.trajectory import build_trajectory, thesis_qhat0
 
 P5 = builtin("thesis-ch5")

@@ -1,4 +1,4 @@
-"""The traction hook (rovertrac.traction): record adds up, wheel maps, determinism, config errors."""
+"""The traction hook (rovertrac.traction_hook): record adds up, wheel maps, determinism, config errors."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from rovertrac import estimation as es
 from rovertrac.measurement import Measurement
 from rovertrac.params import builtin
-from rovertrac.traction import (TractionConfig, ratios_to_wheels, traction_initial_state, traction_step)
+from rovertrac.traction_hook import (TractionConfig, ratios_to_wheels, traction_initial_state, traction_step)
 
 P5 = builtin("thesis-ch5")
 

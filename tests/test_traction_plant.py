@@ -7,7 +7,7 @@ import pytest
 
 from rovertrac.controller import Controller, ControllerConfig
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, traction_initial_state, traction_step
+from rovertrac.traction_hook import TractionConfig, traction_initial_state, traction_step
 from rovertrac.trajectory import build_trajectory, thesis_qhat0
 from rovertrac.wheels import tau7_to_wheels
 from sil.plants.ideal import IdealPlant

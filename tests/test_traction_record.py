@@ -1,4 +1,4 @@
-"""The traction hook's record layout (rovertrac.traction.TRACTION_RECORD) and its values agree.
+"""The traction hook's record layout (rovertrac.traction_hook.TRACTION_RECORD) and its values agree.
 
 The layout is declared once as (name, labels) pairs (rovertrac.record_layout.RecordLayout, the
 same mechanism as the controller's Record); every array of the record must be the view of one
@@ -17,7 +17,7 @@ from rovertrac.measurement import Measurement
 from rovertrac.model.traction import q2_dynamics, q2_state_from_measurement
 from rovertrac.observer import observer_initial_state, observer_step_filtered
 from rovertrac.params import builtin
-from rovertrac.traction import TRACTION_RECORD, TractionConfig, traction_initial_state, traction_step
+from rovertrac.traction_hook import TRACTION_RECORD, TractionConfig, traction_initial_state, traction_step
 from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
 
 P5 = builtin("thesis-ch5")

@@ -13,7 +13,7 @@ import pytest
 from rovertrac.model.full import mass_matrix
 from rovertrac.params import ParameterError, builtin
 from rovertrac.wheels import WHEELS
-from sil.twin import TerrainSpec, Twin, TwinSettings, export_xml
+from sil.twin import TwinTerrain, Twin, TwinSettings, export_xml
 from sil.twin import mjcf
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -151,7 +151,7 @@ def test_static_state_of_generator_is_the_rigid_body_statics():
 
 def test_export_xml_compiles_and_reflects_settings(tmp_path):
     path = tmp_path / "x.xml"
-    text = export_xml(builtin("thesis-ch5"), TwinSettings(cone="pyramidal", terrain=TerrainSpec(kind="heightfield")), str(path))
+    text = export_xml(builtin("thesis-ch5"), TwinSettings(cone="pyramidal", terrain=TwinTerrain(kind="heightfield")), str(path))
     assert path.read_text() == text
     m = mujoco.MjModel.from_xml_string(text)
     assert m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
@@ -172,15 +172,15 @@ def test_settings_errors_name_the_field(kw, field):
 
 def test_fine_heightfield_with_cylinder_wheels_is_rejected():
     with pytest.raises(ParameterError, match=r"terrain\.cell_m"):
-        TerrainSpec(kind="heightfield", cell_m=0.05)
-    TerrainSpec(kind="heightfield", cell_m=0.05, wheel_collision="capsule")  # capsule wheels allowed
+        TwinTerrain(kind="heightfield", cell_m=0.05)
+    TwinTerrain(kind="heightfield", cell_m=0.05, wheel_collision="capsule")  # capsule wheels allowed
 
 
 def test_heightfield_from_npy(tmp_path):
     h = mjcf.procedural_heights(3, 41, 0.25, 0.04, 1.5)
     path = tmp_path / "h.npy"
     np.save(path, h)
-    tw = Twin(settings=TwinSettings(terrain=TerrainSpec(kind="heightfield", hfield_path=str(path), size_m=10.0)))
+    tw = Twin(settings=TwinSettings(terrain=TwinTerrain(kind="heightfield", hfield_path=str(path), size_m=10.0)))
     for _ in range(500):
         tw.step(Z6, Z2)
     assert tw.truth().in_contact.all()
@@ -206,9 +206,9 @@ def test_heightfield_loads_carry_the_weight(tmp_path, terrain):
     if terrain == "png":
         path = tmp_path / "flat.png"
         _write_png(path, np.zeros((41, 41)))
-        spec = TerrainSpec(kind="heightfield", hfield_path=str(path), size_m=10.0)
+        spec = TwinTerrain(kind="heightfield", hfield_path=str(path), size_m=10.0)
     else:
-        spec = TerrainSpec(kind="heightfield", cell_m=0.05, size_m=8.0, wheel_collision="capsule")
+        spec = TwinTerrain(kind="heightfield", cell_m=0.05, size_m=8.0, wheel_collision="capsule")
     p = builtin("thesis-ch5")
     tw = Twin(p, TwinSettings(terrain=spec))
     for _ in range(800):
@@ -219,7 +219,7 @@ def test_heightfield_loads_carry_the_weight(tmp_path, terrain):
 
 
 def test_ground_height_matches_the_procedural_terrain_and_reset_starts_above_it():
-    spec = TerrainSpec(kind="heightfield", seed=4, flat_radius_m=0.0, amplitude_m=0.08)
+    spec = TwinTerrain(kind="heightfield", seed=4, flat_radius_m=0.0, amplitude_m=0.08)
     tw = Twin(settings=TwinSettings(terrain=spec, initial_qhat=(3.0, -2.0) + (0.0,) * 9))
     h = mjcf.procedural_heights(4, 65, 0.25, 0.08, 0.0)
     # grid node (row 40, col 52) lies at x = -8 + 52 * 0.25, y = -8 + 40 * 0.25

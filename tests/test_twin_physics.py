@@ -11,7 +11,7 @@ from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann
 from rovertrac.params import builtin
 from sil.truth import Truth
-from sil.twin import SensorNoise, TerrainSpec, Twin, TwinSettings
+from sil.twin import SensorNoise, TwinTerrain, Twin, TwinSettings
 
 Z6, Z2 = np.zeros(6), np.zeros(2)
 NOF = dict(truth_filter_s=0.0)
@@ -45,7 +45,7 @@ def _hold(tw: Twin, steps: int, record_from: int):
 
 @pytest.mark.slow
 def test_creep_on_10deg_slope_with_wheels_held():
-    tw = Twin(settings=TwinSettings(terrain=TerrainSpec(kind="incline", incline_deg=10.0, incline_heading_deg=30.0), **NOF))
+    tw = Twin(settings=TwinSettings(terrain=TwinTerrain(kind="incline", incline_deg=10.0, incline_heading_deg=30.0), **NOF))
     pa, ta, s = _hold(tw, 5000, 2500)
     creep = np.linalg.norm(s.base_xy - pa) / (s.t - ta)
     assert creep <= 50e-6, creep
@@ -53,7 +53,7 @@ def test_creep_on_10deg_slope_with_wheels_held():
 
 def test_incline_gravity_is_the_slope():
     """On the 10 deg incline the accelerometer (specific force) at rest reads g rotated by the slope."""
-    tw = Twin(settings=TwinSettings(terrain=TerrainSpec(kind="incline", incline_deg=10.0), **NOF))
+    tw = Twin(settings=TwinSettings(terrain=TwinTerrain(kind="incline", incline_deg=10.0), **NOF))
     _, _, s = _hold(tw, 1500, 0)
     g = builtin("thesis-ch5").inertia.gu
     assert np.linalg.norm(s.accel) == pytest.approx(g, rel=1e-3)
@@ -80,8 +80,8 @@ def test_ackermann_residual_over_the_steering_range():
     assert s.steer_angle[1] == pytest.approx(ackermann(tw.params, s.steer_angle[0])[0], abs=1e-4)
 
 
-@pytest.mark.parametrize("terrain", [TerrainSpec(), TerrainSpec(kind="incline", incline_deg=8.0, incline_heading_deg=120.0),
-                                     TerrainSpec(kind="heightfield")], ids=["flat", "incline", "heightfield"])
+@pytest.mark.parametrize("terrain", [TwinTerrain(), TwinTerrain(kind="incline", incline_deg=8.0, incline_heading_deg=120.0),
+                                     TwinTerrain(kind="heightfield")], ids=["flat", "incline", "heightfield"])
 @pytest.mark.parametrize("cone", ["box", "elliptic", "pyramidal"])
 def test_no_mujoco_warning_under_random_torques(terrain, cone):
     tw = Twin(settings=TwinSettings(terrain=terrain, cone=cone, steer_actuation="both", **NOF))

@@ -11,7 +11,7 @@ from rovertrac import estimation as es
 from rovertrac.params import builtin
 from rovertrac.wheels import TAU7_OF_WHEEL
 from sil.twin import Twin
-from sil.twin.settings import TerrainSpec, TwinSettings
+from sil.twin.settings import TwinTerrain, TwinSettings
 
 P5 = builtin("thesis-ch5")
 
@@ -25,7 +25,7 @@ def test_parked_on_a_slope(heading, roll, pitch):
     each wheel within 2 %, each longitudinal force within 2 N), where the thesis-flat ΣN is
     m gu, off by 1 − cos α."""
     alpha = abs(roll) + abs(pitch)
-    terrain = TerrainSpec() if heading is None else TerrainSpec(kind="incline", incline_deg=alpha,
+    terrain = TwinTerrain() if heading is None else TwinTerrain(kind="incline", incline_deg=alpha,
                                                                 incline_heading_deg=heading)
     tw = Twin(P5, TwinSettings(terrain=terrain, truth_filter_s=0.02, wheel_contact="centre"))
     est = es.TractionEstimator.from_params(P5)

@@ -5,7 +5,7 @@
 [µs per call; each sample is the mean over a batch of calls, "min" the fastest batch], for
 
 * ``pid_pinv``, ``ors_pinv``: 7 inputs (Remark 5.8), Ch. 5 parameters; this includes the
-  traction hook (rovertrac.traction, estimates of λ, n, h) that runs for every 7-input step;
+  traction hook (rovertrac.traction_hook, estimates of λ, n, h) that runs for every 7-input step;
 * ``pid_pinv_8in``, ``ors_pinv_8in``: 8 inputs (Ch. 4, Table 4.1), no traction hook: the
   tracking core alone (Q1 state, output, law, linearisation, pseudo-inverse, record).
 

@@ -38,7 +38,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from rovertrac.controller import Controller, ControllerConfig  # noqa: E402
 from rovertrac.params import builtin  # noqa: E402
-from rovertrac.traction import TractionConfig, traction_initial_state, traction_step  # noqa: E402
+from rovertrac.traction_hook import TractionConfig, traction_initial_state, traction_step  # noqa: E402
 from rovertrac.trajectory import build_trajectory, thesis_qhat0  # noqa: E402
 
 

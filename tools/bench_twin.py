@@ -35,7 +35,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rovertrac.params import builtin  # noqa: E402
-from sil.twin import TerrainSpec, Twin, TwinSettings  # noqa: E402
+from sil.twin import TwinTerrain, Twin, TwinSettings  # noqa: E402
 
 Z6, Z2 = np.zeros(6), np.zeros(2)
 
@@ -179,7 +179,7 @@ def errors() -> dict:
         tw.step(Z6, Z2)
     out["parked_drift_10s_m"] = float(np.linalg.norm(tw.sensors().base_xy))
     for cone in ("box", "elliptic", "pyramidal"):
-        tw = Twin(p, TwinSettings(cone=cone, truth_filter_s=0.0, terrain=TerrainSpec(kind="incline", incline_deg=10.0)))
+        tw = Twin(p, TwinSettings(cone=cone, truth_filter_s=0.0, terrain=TwinTerrain(kind="incline", incline_deg=10.0)))
         s0 = tw.sensors()
         w0, d0 = s0.wheel_angle.copy(), s0.steer_angle[0]
         for k in range(6000):

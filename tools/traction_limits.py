@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 
 from rovertrac import distribution as di
 from rovertrac.params import builtin
-from rovertrac.traction import TractionConfig, allocation_problem
+from rovertrac.traction_hook import TractionConfig, allocation_problem
 
 
 def peak_long_ratio(p, cfg, a: float, method: str) -> float:

@@ -35,7 +35,7 @@ import numpy as np
 from rovertrac.model.full import _mass_terms, ackermann_terms
 from rovertrac.params import RoverParams
 
-__all__ = ["fr_spin_ratio", "fr_spin_ratio_at", "KernelConstants", "StateScalars", "StateKernel"]
+__all__ = ["fr_spin_ratio", "fr_spin_ratio_at", "drive_column", "KernelConstants", "StateScalars", "StateKernel"]
 
 
 def fr_spin_ratio(k: float, sp: float, cp: float, ss: float, cs: float, dfa: float) -> tuple[float, float]:
@@ -55,6 +55,27 @@ def fr_spin_ratio_at(p: RoverParams, dp: float) -> tuple[float, float]:
     ds, dfa, _ = ackermann_terms(k, sp, cp)
     return fr_spin_ratio(k, sp, cp, math.sin(ds), math.cos(ds), dfa)
 
+
+
+def drive_column(p: RoverParams, th: float, dp: float, thd: float = 0.0, dpd: float = 0.0
+                 ) -> tuple[tuple[float, float, float, float, float], tuple[float, float, float, float, float]]:
+    """The ψ̇p column of N that Q1 (3.45) and Q2 (5.63) share, and its rate along (θ̇, δ̇p).
+
+    Returns ``(values, rates)``, each ``(ẋb, ẏb, ψ̇s, ψ̇1 = ψ̇3, ψ̇2 = ψ̇4)`` per unit ψ̇p:
+    ẋb = a cos θ, ẏb = a sin θ with a = Rw/L (L cos δp + c sin δp), ψ̇s = n41 (the starboard
+    front spin ratio), ψ̇1 = cos δp, ψ̇2 = 2c/L sin δp + cos δp (matrix models' entry).
+    """
+    g = p.geometry
+    L, c, Rw = g.L, g.c, g.Rw
+    sp, cp = math.sin(dp), math.cos(dp)
+    st, ct = math.sin(th), math.cos(th)
+    a = Rw / L * (L * cp + c * sp)
+    da = Rw / L * (-L * sp + c * cp)
+    n41, dn41 = fr_spin_ratio_at(p, dp)
+    values = (a * ct, a * st, n41, cp, 2.0 * c / L * sp + cp)
+    rates = (da * dpd * ct - a * st * thd, da * dpd * st + a * ct * thd, dn41 * dpd, -sp * dpd,
+             (2.0 * c / L * cp - sp) * dpd)
+    return values, rates
 
 class KernelConstants(NamedTuple):
     """Per-parameter constants of the kernel [m, kg, kg m, kg m²] (Appendix A)."""

@@ -25,7 +25,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
-from rovertrac.model.kinematics import fr_spin_ratio_at
+from rovertrac.model.kinematics import drive_column
 from rovertrac.model.reduction import readonly, restrict
 from rovertrac.params import RoverParams
 
@@ -126,18 +126,9 @@ def constraint_matrix_q1_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -
 
 def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     """N(q) (7x2) (3.45): q̇ = N η, η = [ψ̇p, δ̇p]; θ from (3.41)."""
-    g = p.geometry
-    L, c, Rw = g.L, g.c, g.Rw
-    th, dp = theta_of(p, q), float(q[Q_DELTA_P])
-    sp, cp = math.sin(dp), math.cos(dp)
-    a = Rw / L * (L * cp + c * sp)
-    n41, _ = fr_spin_ratio_at(p, dp)
+    (vx, vy, n41, c1, c2), _ = drive_column(p, theta_of(p, q), float(q[Q_DELTA_P]))
     N = np.zeros((NQ, 2))
-    N[0, 0] = a * math.cos(th)  # (3.45)
-    N[1, 0] = a * math.sin(th)
-    N[2, 0] = n41
-    N[3, 0] = cp
-    N[4, 0] = 2.0 * c / L * sp + cp
+    N[0:5, 0] = (vx, vy, n41, c1, c2)  # (3.45): ẋb, ẏb, ψ̇s, ψ̇1, ψ̇2 per ψ̇p
     N[5, 0] = 1.0
     N[6, 1] = 1.0
     return N
@@ -146,20 +137,10 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
 def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
     """Ṅ = Σ_j ∂N/∂q_j q̇_j (3.7), 7x2. N depends on θ (through ψ1, ψ2) and δp."""
     g = p.geometry
-    L, c, Rw = g.L, g.c, g.Rw
-    th, dp = theta_of(p, q), float(q[Q_DELTA_P])
-    thd = Rw / (2.0 * c) * (q_dot[Q_PSI_2] - q_dot[Q_PSI_1])
-    dpd = float(q_dot[Q_DELTA_P])
-    sp, cp = math.sin(dp), math.cos(dp)
-    a = Rw / L * (L * cp + c * sp)
-    da = Rw / L * (-L * sp + c * cp)
-    _, dn41 = fr_spin_ratio_at(p, dp)
+    thd = g.Rw / (2.0 * g.c) * (q_dot[Q_PSI_2] - q_dot[Q_PSI_1])  # (3.41)
+    _, rates = drive_column(p, theta_of(p, q), float(q[Q_DELTA_P]), float(thd), float(q_dot[Q_DELTA_P]))
     Nd = np.zeros((NQ, 2))
-    Nd[0, 0] = da * dpd * math.cos(th) - a * math.sin(th) * thd
-    Nd[1, 0] = da * dpd * math.sin(th) + a * math.cos(th) * thd
-    Nd[2, 0] = dn41 * dpd
-    Nd[3, 0] = -sp * dpd
-    Nd[4, 0] = (2.0 * c / L * cp - sp) * dpd
+    Nd[0:5, 0] = rates
     return Nd
 
 

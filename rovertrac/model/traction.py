@@ -29,7 +29,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
-from rovertrac.model.kinematics import fr_spin_ratio_at
+from rovertrac.model.kinematics import drive_column
 from rovertrac.model.reduction import readonly, restrict
 from rovertrac.params import RoverParams
 
@@ -119,18 +119,14 @@ def constraint_dot_times_qdot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) 
 def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     """N(q) (10x2) (5.63): q̇ = N η, η = [ψ̇p, δ̇p]."""
     g = p.geometry
-    L, c, Rw = g.L, g.c, g.Rw
-    th, dp = float(q[Q2_TH]), float(q[Q2_DELTA_P])
-    sp, cp = math.sin(dp), math.cos(dp)
-    a = Rw / L * (L * cp + c * sp)
-    n41, _ = fr_spin_ratio_at(p, dp)
+    dp = float(q[Q2_DELTA_P])
+    (vx, vy, n41, c1, c2), _ = drive_column(p, float(q[Q2_TH]), dp)
     N = np.zeros((NQ2, 2))
-    N[0, 0] = a * math.cos(th)  # (5.63)
-    N[1, 0] = a * math.sin(th)
-    N[2, 0] = Rw / L * sp
+    N[0, 0], N[1, 0] = vx, vy  # (5.63)
+    N[2, 0] = g.Rw / g.L * math.sin(dp)  # θ̇ per ψ̇p
     N[3, 0] = n41
-    N[4, 0] = N[6, 0] = cp
-    N[5, 0] = N[7, 0] = 2.0 * c / L * sp + cp
+    N[4, 0] = N[6, 0] = c1
+    N[5, 0] = N[7, 0] = c2
     N[8, 0] = 1.0
     N[9, 1] = 1.0
     return N
@@ -139,20 +135,14 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
 def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
     """Ṅ = Σ_j ∂N/∂q_j q̇_j (3.7), 10x2. N depends on θ and δp."""
     g = p.geometry
-    L, c, Rw = g.L, g.c, g.Rw
-    th, dp = float(q[Q2_TH]), float(q[Q2_DELTA_P])
-    thd, dpd = float(q_dot[Q2_TH]), float(q_dot[Q2_DELTA_P])
-    sp, cp = math.sin(dp), math.cos(dp)
-    a = Rw / L * (L * cp + c * sp)
-    da = Rw / L * (-L * sp + c * cp)
-    _, dn41 = fr_spin_ratio_at(p, dp)
+    dp, dpd = float(q[Q2_DELTA_P]), float(q_dot[Q2_DELTA_P])
+    (_, (dvx, dvy, dn41, dc1, dc2)) = drive_column(p, float(q[Q2_TH]), dp, float(q_dot[Q2_TH]), dpd)
     Nd = np.zeros((NQ2, 2))
-    Nd[0, 0] = da * dpd * math.cos(th) - a * math.sin(th) * thd
-    Nd[1, 0] = da * dpd * math.sin(th) + a * math.cos(th) * thd
-    Nd[2, 0] = Rw / L * cp * dpd
-    Nd[3, 0] = dn41 * dpd
-    Nd[4, 0] = Nd[6, 0] = -sp * dpd
-    Nd[5, 0] = Nd[7, 0] = (2.0 * c / L * cp - sp) * dpd
+    Nd[0, 0], Nd[1, 0] = dvx, dvy
+    Nd[2, 0] = g.Rw / g.L * math.cos(dp) * dpd
+    Nd[3, 0] = dn41
+    Nd[4, 0] = Nd[6, 0] = dc1
+    Nd[5, 0] = Nd[7, 0] = dc2
     return Nd
 
 

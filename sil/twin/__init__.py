@@ -1,4 +1,4 @@
-"""MuJoCo digital twin of the six-wheel lunar rover (issue 3).
+"""MuJoCo digital twin of the six-wheel lunar rover.
 
 ``Twin(params, settings)`` implements the plant contract of ``docs/architecture.md``:
 ``reset``, ``step``, ``sensors`` (a :class:`rovertrac.measurement.Measurement`), ``truth``
@@ -8,7 +8,7 @@ Friction acts in the wheel frame through an override step between ``mj_step1`` a
 """
 
 from sil.twin.build import export_xml
-from sil.twin.settings import FrictionPatch, SensorNoise, TerrainSpec, TwinSettings
+from sil.twin.settings import FrictionPatch, SensorNoise, TwinTerrain, TwinSettings
 from sil.twin.twin import Twin
 
-__all__ = ["Twin", "TwinSettings", "TerrainSpec", "FrictionPatch", "SensorNoise", "export_xml"]
+__all__ = ["Twin", "TwinSettings", "TwinTerrain", "FrictionPatch", "SensorNoise", "export_xml"]

@@ -47,7 +47,7 @@ _I2 = np.array([2, 0, 1])
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (k, 3) arrays (np.cross costs ~40 µs on small arrays)."""
+    """Row-wise cross product of (k, 3) arrays."""
     return a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
 
 

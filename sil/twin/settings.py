@@ -14,7 +14,7 @@ import numpy as np
 
 from rovertrac.params import ParameterError
 
-__all__ = ["TerrainSpec", "FrictionPatch", "SensorNoise", "TwinSettings", "MIN_CELL_CYLINDER_M",
+__all__ = ["TwinTerrain", "FrictionPatch", "SensorNoise", "TwinSettings", "MIN_CELL_CYLINDER_M",
            "MAX_HFIELD_SIDE", "MAX_HFIELD_FILE_BYTES", "heightfield_shape", "load_heightfield_npy"]
 
 MIN_CELL_CYLINDER_M = 0.2  # [m] smallest heightfield cell for cylinder wheels (mujoco.md: 22% load ripple at 0.05 m)
@@ -180,7 +180,7 @@ def _fin(x: float) -> bool:
 
 
 @dataclass(frozen=True)
-class TerrainSpec:
+class TwinTerrain:
     """Ground of the twin.
 
     ``kind``:
@@ -291,7 +291,7 @@ class TwinSettings:
     dt_s : physics step [s].
     cone : ``"box"`` (exact |f_long| <= mu_long N, |f_lat| <= mu_lat N, the thesis' "Scaled Box"),
         ``"elliptic"`` or ``"pyramidal"`` (diamond), all in the wheel frame.
-    terrain : :class:`TerrainSpec`.
+    terrain : :class:`TwinTerrain`.
     friction_patches : rectangles with their own coefficients.
     rolling_resistance : [-] coefficient c_rr; a torque -c_rr N Rw tanh(ω / 0.01) on each spin joint.
     noise : :class:`SensorNoise`.
@@ -316,7 +316,7 @@ class TwinSettings:
 
     dt_s: float = 0.001
     cone: Literal["box", "elliptic", "pyramidal"] = "box"
-    terrain: TerrainSpec = field(default_factory=TerrainSpec)
+    terrain: TwinTerrain = field(default_factory=TwinTerrain)
     friction_patches: tuple[FrictionPatch, ...] = ()
     rolling_resistance: float = 0.0
     noise: SensorNoise = field(default_factory=SensorNoise)
@@ -333,7 +333,7 @@ class TwinSettings:
     def __post_init__(self) -> None:
         _chk(_fin(self.dt_s) and 1e-5 <= self.dt_s <= 0.01, "twin.dt_s", f"must be in [1e-5, 0.01] s, got {self.dt_s!r}")
         _chk(self.cone in ("box", "elliptic", "pyramidal"), "twin.cone", f"must be box, elliptic or pyramidal, got {self.cone!r}")
-        _chk(isinstance(self.terrain, TerrainSpec), "twin.terrain", "must be a TerrainSpec")
+        _chk(isinstance(self.terrain, TwinTerrain), "twin.terrain", "must be a TwinTerrain")
         object.__setattr__(self, "friction_patches", tuple(self.friction_patches))
         for p in self.friction_patches:
             _chk(isinstance(p, FrictionPatch), "twin.friction_patches", "entries must be FrictionPatch")

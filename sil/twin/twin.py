@@ -298,7 +298,7 @@ class Twin:
         yaw_rate = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
         # attitude against the local vertical (an AHRS): the gravity direction in body axes,
         # ĝ_b = Rᵀ ĝ = (sin β, −sin φ cos β, −cos φ cos β); on an incline the model's gravity is
-        # rotated (settings.TerrainSpec), so this reads the slope although the chassis is level
+        # rotated (settings.TwinTerrain), so this reads the slope although the chassis is level
         gx, gy, gz = self._g_unit
         r02, r12, r22 = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
         r01, r11, r21 = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rovertrac.params import builtin
-from rovertrac.tracking import (
+from rovertrac.control_law import (
     LawState,
     TrackingLaw,
     det_BLf12,

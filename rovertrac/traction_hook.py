@@ -45,13 +45,13 @@ import numpy as np
 
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
 from rovertrac.distribution_fast import allocate_optimal_fast
-from rovertrac.estimation import LN_MATRIX, N_OF_WHEEL, ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
+from rovertrac.estimation import ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
 from rovertrac.params import RoverParams
 from rovertrac.record_layout import RecordLayout
-from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
+from rovertrac.wheels import LN_MATRIX, N_OF_WHEEL, TAU7_OF_WHEEL, WHEELS
 
 ESTIMATOR_FORMS = ("attitude", "thesis-flat")
 

@@ -71,7 +71,7 @@ def lqr_hamiltonian_matrix(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float]
     With ``A = A_c³``, ``B = B_c³`` (chain of three integrators, 2 channels) and
     ``Q = blkdiag(0, K_e, 0)``: ``ẏ_e = A y_e - B K_v⁻¹ Bᵀ p`` (4.15), (4.19) and
     ``ṗ = -Q y_e - Aᵀ p`` (4.18). For diagonal ``K_v``, ``K_e`` this is exactly the
-    element list of Appendix B (checked in tests/test_tracking.py).
+    element list of Appendix B (checked in tests/test_control_law.py).
 
     Parameters
     ----------
@@ -206,7 +206,7 @@ _T_OPEN_LOOP = 20.0  # ω t_f up to which exp(A_L t_f) keeps (4.22) to better th
 #   G(T) grows linearly: nothing overflows for any finite T, and P(0) -> P∞ (algebraically, as
 #   1/T, through the ∫e mode).
 #
-# Both are exact; they agree to ~1e-12 where they meet (tests/test_tracking.py).
+# Both are exact; they agree to ~1e-12 where they meet (tests/test_control_law.py).
 
 _T_DIRECT = 4.0  # dimensionless horizon ω t_f below which the transition-matrix formula is used
 _A3 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])  # [∫e, e, ė] chain (4.15)
