@@ -465,7 +465,8 @@ class TrackingLaw:
         ‖·‖ is the Euclidean (Frobenius) norm, the one for which ‖I₂‖ = √2 as used in the
         proof of Theorem 4.1 (Remark 4.1's "square" would break property (i) there).
         """
-        return self._beta(math.hypot(float(v_eq[0]), float(v_eq[1])))
+        v0, v1 = float(v_eq[0]), float(v_eq[1])
+        return self._beta(math.sqrt(v0 * v0 + v1 * v1))
 
     def _beta(self, nv: float) -> float:
         e1 = self.eps1
@@ -508,7 +509,7 @@ class TrackingLaw:
         ve2 = -(ki[2] * a1 + ki[3] * a2 + kp[2] * e1 + kp[3] * e2 + kd[2] * d1 + kd[3] * d2)
         if self.kind == "ors":
             s1, s2 = self._s(lstate, e1, e2, d1, d2)  # (4.26)
-            beta = self._beta(math.hypot(ve1, ve2))  # (4.46)
+            beta = self._beta(math.sqrt(ve1 * ve1 + ve2 * ve2))  # (4.46), ‖v_eq‖ written out as in the C core
             k = self.kappa
             vs1 = -beta * (s1 / k if -k < s1 < k else (1.0 if s1 >= k else -1.0))  # (4.39)
             vs2 = -beta * (s2 / k if -k < s2 < k else (1.0 if s2 >= k else -1.0))

@@ -55,7 +55,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rovertrac import traction_hook
+from rovertrac import ccontrol, traction_hook
 from rovertrac.linearize import FastLinearizer, linearize
 from rovertrac.measurement import Measurement
 from rovertrac.model.kinematics import KernelConstants
@@ -133,6 +133,10 @@ class ControllerConfig:
         measured ``roll_pitch`` puts gravity along the body axes into (5.14) and (5.15), the
         slope terms (S1)-(S4) of :mod:`rovertrac.estimation`, beyond the thesis) or
         "thesis-flat" (the thesis' level ground). Equal on level ground with zcm = 0.
+    compiled : run the numeric part of the step in the C core (:mod:`rovertrac.ccontrol`) where
+        it applies (7 inputs, pinv or optimal, θ from the yaw; a C compiler; ``ROVERTRAC_NO_C``
+        not set), else and per step wherever the core refuses, the Python reference; the same
+        numbers (tests/test_ccontrol.py). ``Controller.compiled_reason`` says why not.
     """
 
     tracking: str = "ors"
@@ -146,6 +150,7 @@ class ControllerConfig:
     traction_options: tuple = ()  # extra (name, value) pairs for TractionConfig.from_params (e.g. tau_max)
     wheel_torque_limit: float | None = None
     estimator: str = "attitude"
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         if self.estimator not in ("attitude", "thesis-flat"):
@@ -200,6 +205,8 @@ class Controller:
     _share: bool = field(init=False, repr=False)  # hand the step's StateScalars to the traction hook
     _theta: tuple = field(init=False, repr=False)  # (c/Rw, Rw/(2c)) of (3.41)
     _sample6: Any = field(init=False, repr=False)  # t -> (y_d, ẏ_d, ÿ_d) as six floats
+    _ccore: Any = field(init=False, repr=False)  # rovertrac.ccontrol.CCore, or None
+    compiled_reason: str | None = field(init=False, repr=False)  # why the C core is not used (None: it is)
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -225,6 +232,9 @@ class Controller:
         g = self.params.geometry
         object.__setattr__(self, "_theta", (g.c / g.Rw, g.Rw / (2.0 * g.c)))
         object.__setattr__(self, "_sample6", _sampler(self.trajectory))
+        core, why = ccontrol.core_for(self, ControllerState, ControlOutput)
+        object.__setattr__(self, "_ccore", core)
+        object.__setattr__(self, "compiled_reason", why)
 
     # ---- pieces ------------------------------------------------------------------------
     def _output(self, meas: Measurement):
@@ -242,8 +252,26 @@ class Controller:
             tstate = self._traction.traction_initial_state(self.params, self._tcfg)
         return ControllerState(law=lstate, traction=tstate, k=0)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step` runs the C core (:mod:`rovertrac.ccontrol`) first."""
+        return self._ccore is not None
+
     def step(self, state: ControllerState, meas: Measurement) -> tuple[ControllerState, ControlOutput]:
         """One control step at ``meas.t`` (module docstring); returns the next state and output.
+
+        The C core (``config.compiled``, :mod:`rovertrac.ccontrol`) computes it where it applies;
+        otherwise, and in any step the core refuses, :meth:`_step_reference` does.
+        """
+        core = self._ccore
+        if core is not None:
+            res = core.step(state, meas)
+            if res is not None:
+                return res
+        return self._step_reference(state, meas)
+
+    def _step_reference(self, state: ControllerState, meas: Measurement) -> tuple[ControllerState, ControlOutput]:
+        """The step in Python, the reference of the C core (tests/test_ccontrol.py).
 
         The state terms come once from the kernel (:mod:`rovertrac.model.kinematics`), the
         chain (3.23) → (3.12) → (5.8) from :meth:`~rovertrac.linearize.FastLinearizer.from_state`;

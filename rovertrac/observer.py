@@ -128,7 +128,7 @@ def disturbance_magnitude(Pd: np.ndarray, d_hat: np.ndarray, sv_tol: float) -> t
     Returns (ϖ̂ [N], whether the guard was active).
     """
     p0, p1 = float(Pd[0]), float(Pd[1])
-    s = math.hypot(p0, p1)
+    s = math.sqrt(p0 * p0 + p1 * p1)  # ‖Pd‖, written out as in the C core (rovertrac/_ccontrol.c)
     if not (s > sv_tol):
         return 0.0, True
     return (p0 * float(d_hat[0]) + p1 * float(d_hat[1])) / (s * s), False  # (6.10)

@@ -1,0 +1,785 @@
+/* The numeric core of one 7-input control step (rovertrac.ccontrol), a transcription of the
+ * Python reference, line for line and in the same order of operations:
+ *
+ *   state kernel      rovertrac/model/kinematics.py  StateKernel.__call__, look_ahead
+ *   tracking law      rovertrac/control_law.py       TrackingLaw.step_scalars, _s, _beta
+ *   linearisation     rovertrac/linearize.py         FastLinearizer.from_state
+ *   traction hook     rovertrac/traction_hook.py     traction_step (pinv, optimal)
+ *   observer          rovertrac/observer.py          observer_step_filtered_scalar,
+ *                                                    disturbance_magnitude; estimation.pd
+ *   estimates         rovertrac/estimation.py        gravity_in_body, gravity_terms, mu,
+ *                                                    force_parts, forces_at
+ *   thesis optimum    rovertrac/distribution_fast.py allocate_optimal_fast, _fight,
+ *                                                    _cholesky_solve, tau_a_of_delta
+ *   controller        rovertrac/controller.py        Controller._step_reference
+ *
+ * Equations are cited as in the Python; the comments there explain them. Whatever this core
+ * does not decide the way the reference does it refuses with a nonzero code and the Python
+ * reference runs instead: a non-finite input or result, a division by zero or the square
+ * root of a negative number (where Python raises), the structural check of the optimum
+ * (distribution_fast fact 2) failing. Built with -ffp-contract=off so that every product and
+ * sum is rounded as in Python; sin, cos, atan2 are the same libm calls as Python's math module
+ * and sqrt is correctly rounded in both: the two paths give the same bits.
+ *
+ * The three tables below name the entries of the constant, input and auxiliary-output arrays;
+ * rovertrac/ccontrol.py reads the names (rc_names) and refuses the library if its own tuples
+ * differ. The two records are written at the offsets rovertrac/ccontrol.py takes from the
+ * RecordLayouts (rovertrac.controller.record_layout(7), rovertrac.traction_hook.TRACTION_RECORD).
+ */
+#include <math.h>
+#include <string.h>
+
+#define CONSTANTS(X) \
+    X(L) X(L0) X(C) X(RW) X(LA) X(K) X(R) X(MT) X(RX) X(RY) X(M33) X(JWZ) X(JWY) X(XC) X(YC) \
+    X(C_RW) X(SQRT2) \
+    X(KI0) X(KI1) X(KI2) X(KI3) X(KP0) X(KP1) X(KP2) X(KP3) X(KD0) X(KD1) X(KD2) X(KD3) \
+    X(ORS) X(EPS1) X(EPS2) X(BETA0) X(KAPPA) X(DT) X(LIM) \
+    X(ATTITUDE) X(GU) X(ZR) \
+    X(KL0) X(KL1) X(KL2) X(KL3) X(KL4) X(KL5) \
+    X(PA0) X(PA1) X(PA2) X(PA3) X(PA4) X(PA5) X(PB0) X(PB1) X(PB2) X(PB3) X(PB4) X(PB5) \
+    X(FD0) X(FD1) X(FD2) X(FD3) X(FD4) X(FD5) X(FD6) X(FD7) X(UPS0) X(UPS1) X(UPSILON) \
+    X(OBSERVER) X(KO) X(PD_SV_TOL) X(OPTIMAL) \
+    X(STEER_THRESHOLD) X(EPS_FIGHT) X(SVD_RTOL) X(SVD_ATOL) X(N_FLOOR) X(LN_LAT) X(KILL_RTOL) X(DN_RTOL)
+
+#define INPUTS(X) \
+    X(YAW) X(WA0) X(WA1) X(WA2) X(WA3) X(WA4) X(WA5) X(DP) X(E0) X(E1) X(XB) X(YB) X(ROLL) X(PITCH) \
+    X(YD0) X(YD1) X(YVD0) X(YVD1) X(YAD0) X(YAD1) X(IA0) X(IA1) X(IB0) X(IB1) \
+    X(OZ0) X(OZ1) X(OF0) X(OF1) X(OSTARTED)
+
+#define AUX(X) \
+    X(NIA0) X(NIA1) X(NIB0) X(NIB1) X(SAT) X(NZ0) X(NZ1) X(NF0) X(NF1) X(VARPI) X(GUARD) X(PEAK) \
+    X(GB0) X(GB1) X(GB2) X(DH0) X(DH1) \
+    X(MODE) X(FALLBACK) X(RANKS) X(RANK) X(ITER) X(COST) X(NKILLED) \
+    X(KILLED0) X(KILLED1) X(KILLED2) X(KILLED3) X(KILLED4) X(KILLED5)
+
+/* record entries (offsets from the layouts): controller record, then traction record */
+#define FIELDS(X) \
+    X(Q, 7) X(ETA, 2) X(Y, 2) X(Y_DOT, 2) X(Y_D, 2) X(YD_DOT, 2) X(YD_DDOT, 2) X(E, 2) X(E_DOT, 2) X(V_EQ, 2) \
+    X(V_S, 2) X(V, 2) X(U, 2) X(W, 2) X(MU, 2) X(U_F, 2) X(TAU_WHEELS, 6) X(TAU_STEER, 2) X(TAU_PAR, 7) \
+    X(TAU_NULL, 7) X(TAU, 7) \
+    X(T_TAU7, 7) X(T_TAU_PAR7, 7) X(T_TAU_NULL, 7) X(T_TAU_A, 5) X(T_TAU_WHEELS, 6) X(T_LAMBDA_HAT, 8) \
+    X(T_LAMBDA_WHEELS, 12) X(T_N_HAT, 6) X(T_N_HAT_THESIS, 6) X(T_H, 3) X(T_D_HAT, 2) X(T_RATIOS, 8) \
+    X(T_RATIOS_WHEELS, 12)
+
+#define ENUM_K(n) K_##n,
+#define ENUM_I(n) I_##n,
+#define ENUM_A(n) A_##n,
+#define ENUM_F(n, w) F_##n,
+#define NAME(n) #n ","
+#define NAMEW(n, w) #n ":" #w ","
+enum { CONSTANTS(ENUM_K) N_K };
+enum { INPUTS(ENUM_I) N_I };
+enum { AUX(ENUM_A) N_A };
+enum { FIELDS(ENUM_F) N_F };
+
+static const char *const NAMES[4] = {CONSTANTS(NAME), INPUTS(NAME), AUX(NAME), FIELDS(NAMEW)};
+
+/* The comma-separated names of table i (0 constants, 1 inputs, 2 aux, 3 record fields as name:width). */
+const char *rc_names(int i) { return (i >= 0 && i < 4) ? NAMES[i] : ""; }
+
+/* return codes */
+#define RC_OK 0
+#define RC_STRUCTURE 1 /* allocate_optimal_fast would return None: the matrix problem decides */
+#define RC_NUMERIC 2   /* non-finite, division by zero, sqrt of a negative: the reference decides */
+
+/* decision codes (rovertrac.ccontrol maps them back to the reference's strings) */
+enum { MODE_PINV, MODE_STRAIGHT, MODE_CURVE };
+enum { FB_NONE, FB_OVER, FB_KILL_RANK, FB_NO_CONV, FB_LAT_FIGHT };
+enum { RANKS_NONE, RANKS_QF, RANKS_QL, RANKS_QL_QFL };
+
+typedef struct { int bad; } guard_t;
+
+/* Python raises on x/0 and sqrt(x < 0): flag it and let the reference run. */
+static inline double dv(guard_t *g, double a, double b) {
+    if (b == 0.0) { g->bad = 1; return 0.0; }
+    return a / b;
+}
+static inline double sq(guard_t *g, double a) {
+    if (a < 0.0) { g->bad = 1; return 0.0; }
+    return sqrt(a);
+}
+static inline double sgn1(double x) { return x >= 0.0 ? 1.0 : -1.0; }
+
+static inline double dot6(const double *a, const double *b) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
+}
+/* (I − u uᵀ) y for a unit u */
+static inline void proj(const double *y, const double *u, double *o) {
+    double d = y[0] * u[0] + y[1] * u[1] + y[2] * u[2] + y[3] * u[3] + y[4] * u[4] + y[5] * u[5];
+    for (int i = 0; i < 6; i++) o[i] = y[i] - d * u[i];
+}
+/* (I − u uᵀ − b bᵀ) y for orthonormal u, b */
+static inline void proj2(const double *y, const double *u, const double *b, double *o) {
+    double d = y[0] * u[0] + y[1] * u[1] + y[2] * u[2] + y[3] * u[3] + y[4] * u[4] + y[5] * u[5];
+    double e = y[0] * b[0] + y[1] * b[1] + y[2] * b[2] + y[3] * b[3] + y[4] * b[4] + y[5] * b[5];
+    for (int i = 0; i < 6; i++) o[i] = y[i] - d * u[i] - e * b[i];
+}
+
+/* τ7 index of wheel j (FL..RR) (TAU7_OF_WHEEL; checked in rovertrac.distribution_fast) */
+static const int T7[6] = {5, 0, 1, 2, 3, 4};
+
+/* The state kernel's terms (StateScalars) that the step reads. */
+typedef struct {
+    double st, ct, sp, cp, ds, ss, cs, e0, e1, n41, n_left, n_right, dfa, a, thp;
+    double nu_x, nu_y, nu_th, nu_s, nu_ds, nu_1, nu_2, m13, m23, cq_x, cq_y, Mr00, Mr01, Mr11, Cr0, Cr1;
+    double sa, ca, F00, F01, F10, F11, ydot_x, ydot_y, w_x, w_y;
+} kin_t;
+
+/* StateKernel.__call__: fA (3.34), N̂ (3.36), Ṅ̂ η (3.7), Mr, Cr η (3.8), F (3.47), ẏ (3.21), w (3.20) */
+static void kernel(const double *k, double th, double dp, double e0, double e1, kin_t *s, guard_t *g) {
+    double L = k[K_L], c = k[K_C], l = k[K_LA], kk = k[K_K], r = k[K_R];
+    double mt = k[K_MT], rx = k[K_RX], ry = k[K_RY], m33 = k[K_M33], Jwz = k[K_JWZ], Jwy = k[K_JWY];
+    double sp = sin(dp), cp = cos(dp), st = sin(th), ct = cos(th);
+    /* ackermann_terms (3.34) */
+    double ds = atan2(sp, cp + kk * sp);
+    double D = 1.0 + kk * (2.0 * sp * cp) + kk * kk * sp * sp;
+    double dD = 2.0 * kk * (cp * cp - sp * sp) + kk * kk * (2.0 * sp * cp);
+    double dfa = dv(g, 1.0, D), d2fa = dv(g, -dD, D * D);
+    double ss = sin(ds), cs = cos(ds);
+    /* first column of N̂ (3.36) and its δp-derivatives */
+    double a = r * (L * cp + c * sp);
+    double da = r * (-L * sp + c * cp);
+    double thp = r * sp;
+    /* fr_spin_ratio: N̂4,1 (3.36) and its derivative */
+    double n41 = sp * (kk * cs + ss) + cp * cs;
+    double dn41 = cp * (kk * cs + ss) + sp * (-kk * ss + cs) * dfa - sp * cs - cp * ss * dfa;
+    double n_left = cp, n_right = kk * sp + cp;
+    double thd = thp * e0;
+    /* M̂ couplings (Appendix A) */
+    double m13 = -rx * st - ry * ct;
+    double m23 = rx * ct - ry * st;
+    double bx = a * ct, by = a * st;
+    double Mr00 = (mt * (bx * bx + by * by) + 2.0 * thp * (m13 * bx + m23 * by) + m33 * thp * thp
+                   + Jwy * (n41 * n41 + 2.0 * n_left * n_left + 2.0 * n_right * n_right + 1.0)); /* (3.8) */
+    double Mr01 = Jwz * thp * (dfa + 1.0);
+    double Mr11 = Jwz * (dfa * dfa + 1.0);
+    /* Ṅ̂ η (3.7) */
+    double nu_x = (da * e1 * ct - a * st * thd) * e0;
+    double nu_y = (da * e1 * st + a * ct * thd) * e0;
+    double nu_th = r * cp * e1 * e0;
+    double nu_s = dn41 * e1 * e0;
+    double nu_ds = d2fa * e1 * e1;
+    double nu_1 = -sp * e1 * e0;
+    double nu_2 = (kk * cp - sp) * e1 * e0;
+    /* Ĉ q̂̇ (Appendix A, corrected sign) */
+    double cq_x = thd * (-rx * ct + ry * st) * thd;
+    double cq_y = thd * (-rx * st - ry * ct) * thd;
+    /* Cr η = N̂ᵀ (M̂ Ṅ̂ η + Ĉ q̂̇) (3.8) */
+    double h_x = mt * nu_x + m13 * nu_th + cq_x;
+    double h_y = mt * nu_y + m23 * nu_th + cq_y;
+    double h_th = m13 * nu_x + m23 * nu_y + m33 * nu_th + Jwz * nu_ds;
+    double h_ds = Jwz * (nu_th + nu_ds);
+    double h_dp = Jwz * nu_th;
+    double Cr0 = bx * h_x + by * h_y + thp * h_th + Jwy * (n41 * nu_s + 2.0 * n_left * nu_1 + 2.0 * n_right * nu_2);
+    double Cr1 = dfa * h_ds + h_dp;
+    /* F (3.47), ẏ = F η (3.21), w = Ḟ η (3.20) */
+    double ph = th + dp;
+    double sa = sin(ph), ca = cos(ph);
+    double F00 = r * (L * ca - l * sa * sp);
+    double F01 = -l * sa;
+    double F10 = r * (L * sa + l * ca * sp);
+    double F11 = l * ca;
+    double phd = thd + e1;
+    double w_x = r * (-L * sa * phd - l * (ca * phd * sp + sa * cp * e1)) * e0 + (-l * ca * phd) * e1;
+    double w_y = r * (L * ca * phd + l * (-sa * phd * sp + ca * cp * e1)) * e0 + (-l * sa * phd) * e1;
+    kin_t o = {st, ct, sp, cp, ds, ss, cs, e0, e1, n41, n_left, n_right, dfa, a, thp,
+               nu_x, nu_y, nu_th, nu_s, nu_ds, nu_1, nu_2, m13, m23, cq_x, cq_y, Mr00, Mr01, Mr11, Cr0, Cr1,
+               sa, ca, F00, F01, F10, F11, F00 * e0 + F01 * e1, F10 * e0 + F11 * e1, w_x, w_y};
+    *s = o;
+}
+
+/* TractionEstimator.force_parts (ForceParts) */
+typedef struct {
+    double tau[7], lam0[8], n0[6], h[3], K[3][8], uh[6], v[6], gF[6], gC[6], r1[6], r2[6], iR;
+} parts_t;
+
+/* (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2 (5.74), (S1)-(S4) */
+static void force_parts(const double *k, const kin_t *s, const double *t, double varpi, const double *gb,
+                        parts_t *fp, guard_t *g) {
+    double L = k[K_L], L0 = k[K_L0], c = k[K_C], Rw = k[K_RW], r = k[K_R], mt = k[K_MT], m33 = k[K_M33];
+    double Jwz = k[K_JWZ], Jwy = k[K_JWY], xc = k[K_XC], yc = k[K_YC];
+    double st = s->st, ct = s->ct, sp = s->sp, cp = s->cp, ss = s->ss, cs = s->cs;
+    double gqx = 0.0, gqy = 0.0, gqt = 0.0, kscale = 1.0, zr = 0.0;
+    if (gb) { /* gravity_terms (S1), (S3) */
+        double gwx = ct * gb[0] - st * gb[1], gwy = st * gb[0] + ct * gb[1];
+        gqx = mt * gwx;
+        gqy = mt * gwy;
+        gqt = s->m13 * gwx + s->m23 * gwy;
+        kscale = dv(g, -gb[2], k[K_GU]);
+        zr = k[K_ZR];
+    }
+    /* μ = Mr⁻¹ (Br τ − Cr η + Nᵀ Jdᵀ ϖ + Nᵀ Q_g) (5.20), (6.12), (S1) */
+    double b0 = s->n41 * t[0] + s->n_left * (t[1] + t[3]) + s->n_right * (t[2] + t[4]) + t[5] - s->Cr0
+                - varpi * L0 * r * sp;
+    if (gb) b0 += s->a * (ct * gqx + st * gqy) + s->thp * gqt;
+    double b1 = t[6] - s->Cr1;
+    double det = s->Mr00 * s->Mr11 - s->Mr01 * s->Mr01;
+    double mu0 = dv(g, s->Mr11 * b0 - s->Mr01 * b1, det), mu1 = dv(g, -s->Mr01 * b0 + s->Mr00 * b1, det);
+    (void)mu1;
+    /* q̂̈ = Ṅ̂ η + N̂ μ (5.18) */
+    double xdd = s->nu_x + s->a * ct * mu0;
+    double ydd = s->nu_y + s->a * st * mu0;
+    double thdd = s->nu_th + s->thp * mu0;
+    double iR = dv(g, 1.0, Rw);
+    /* Jwy ψ̈ = τ − Rw λ_long (wheel rows of (3.6)) */
+    double lFL = (t[5] - Jwy * mu0) * iR;
+    double lFR = (t[0] - Jwy * (s->nu_s + s->n41 * mu0)) * iR;
+    double p1 = Jwy * (s->nu_1 + s->n_left * mu0);
+    double p2 = Jwy * (s->nu_2 + s->n_right * mu0);
+    double lCL = (t[1] - p1) * iR, lCR = (t[2] - p2) * iR, lRL = (t[3] - p1) * iR, lRR = (t[4] - p2) * iR;
+    double fdx = -varpi * st, fdy = varpi * ct, fdm = -varpi * L0; /* Ĵdᵀ ϖ (4.45) */
+    double Fx = mt * xdd + s->m13 * thdd + s->cq_x - fdx - gqx; /* planar rows (Assumption 5.4), (6.11)/(6.12), (S2) */
+    double Fy = mt * ydd + s->m23 * thdd + s->cq_y - fdy - gqy;
+    double Mo = s->m13 * xdd + s->m23 * ydd + m33 * thdd + Jwz * (s->nu_ds + s->dfa * mu1 + mu1) - fdm - gqt;
+    double Fbx = ct * Fx + st * Fy, Fby = -st * Fx + ct * Fy;
+    double aFL = L * sp - c * cp, aFR = L * ss + c * cs; /* θ column of Â rows 4-5 (3.33) */
+    double den = L * cp + c * sp;
+    double lF = dv(g, Mo - aFL * lFL - aFR * lFR - c * (-lCL + lCR - lRL + lRR), den);
+    double lC = Fby - cp * lF - sp * lFL - ss * lFR;
+    fp->h[0] = Fbx; /* (5.23), (6.12) */
+    fp->h[1] = Fby;
+    fp->h[2] = Mo - xc * Fby + yc * Fbx;
+    double K[3][8] = {{-sp, 0.0, cp, cs, 1.0, 1.0, 1.0, 1.0},
+                      {cp, 1.0, sp, ss, 0.0, 0.0, 0.0, 0.0},
+                      {(L - xc) * cp + (c - yc) * sp, -xc, (L - xc) * sp - (c - yc) * cp, (L - xc) * ss + (c + yc) * cs,
+                       -(c - yc), c + yc, -(c - yc), c + yc}}; /* (5.24) */
+    memcpy(fp->K, K, sizeof K);
+    double m1 = -Rw * sp * lF + cs * t[0] + t[1] + t[2] + t[3] + t[4] + cp * t[5]; /* (5.65) moments */
+    double m2 = Rw * (cp * lF + lC) + ss * t[0] + sp * t[5] + Rw * varpi;      /* (5.66), §6.3 */
+    double lam0[8] = {lF, lC, lFL, lFR, lCL, lCR, lRL, lRR}; /* (5.14), (6.11) */
+    memcpy(fp->lam0, lam0, sizeof lam0);
+    double kl[6];
+    for (int i = 0; i < 6; i++) kl[i] = k[K_KL0 + i];
+    if (gb) {
+        m1 += zr * Fbx; /* (S4) */
+        m2 += zr * Fby;
+        for (int i = 0; i < 6; i++) kl[i] = kscale * kl[i]; /* (S3) */
+    }
+    for (int i = 0; i < 6; i++) fp->n0[i] = kl[i] - (k[K_PA0 + i] * m1 + k[K_PB0 + i] * m2); /* (5.15) */
+    /* W (5.74): Householder reflector of u ∝ Br2 row 0 (wheel part), τ7 order */
+    double n41 = s->n41, w1 = s->n_left, w2 = s->n_right;
+    double nu_ = sq(g, n41 * n41 + w1 * w1 + w2 * w2 + w1 * w1 + w2 * w2 + 1.0);
+    fp->uh[0] = dv(g, n41, nu_);
+    fp->uh[1] = dv(g, w1, nu_);
+    fp->uh[2] = dv(g, w2, nu_);
+    fp->uh[3] = dv(g, w1, nu_);
+    fp->uh[4] = dv(g, w2, nu_);
+    fp->uh[5] = dv(g, 1.0, nu_);
+    memcpy(fp->v, fp->uh, sizeof fp->v);
+    fp->v[0] += fp->v[0] >= 0.0 ? 1.0 : -1.0;
+    /* ∂λ/∂τ and ∂(m1, m2)/∂τ on the wheel torques [FR CL CR RL RR FL] */
+    double ciRd = dv(g, c * iR, den);
+    double *gF = fp->gF, *gC = fp->gC;
+    gF[0] = dv(g, -(aFR * iR), den);
+    gF[1] = ciRd;
+    gF[2] = -ciRd;
+    gF[3] = ciRd;
+    gF[4] = -ciRd;
+    gF[5] = dv(g, -(aFL * iR), den);
+    gC[0] = -cp * gF[0] - ss * iR;
+    for (int i = 1; i < 5; i++) gC[i] = -cp * gF[i];
+    gC[5] = -cp * gF[5] - sp * iR;
+    double Rsp = -Rw * sp;
+    fp->r1[0] = Rsp * gF[0] + cs;
+    for (int i = 1; i < 5; i++) fp->r1[i] = Rsp * gF[i] + 1.0;
+    fp->r1[5] = Rsp * gF[5] + cp;
+    fp->r2[0] = Rw * (cp * gF[0] + gC[0]) + ss;
+    for (int i = 1; i < 5; i++) fp->r2[i] = Rw * (cp * gF[i] + gC[i]);
+    fp->r2[5] = Rw * (cp * gF[5] + gC[5]) + sp;
+    memcpy(fp->tau, t, 7 * sizeof(double));
+    fp->iR = iR;
+}
+
+/* TractionEstimator.forces_at: [τ (7); λ (8); n (6)] at τ∥ + Δ */
+static void forces_at(const double *k, const parts_t *fp, const double *d, double *z) {
+    double iR = fp->iR;
+    const double *t = fp->tau, *lam0 = fp->lam0, *gF = fp->gF, *gC = fp->gC, *r1 = fp->r1, *r2 = fp->r2;
+    double m1 = r1[0] * d[0] + r1[1] * d[1] + r1[2] * d[2] + r1[3] * d[3] + r1[4] * d[4] + r1[5] * d[5];
+    double m2 = r2[0] * d[0] + r2[1] * d[1] + r2[2] * d[2] + r2[3] * d[3] + r2[4] * d[4] + r2[5] * d[5];
+    for (int i = 0; i < 6; i++) z[i] = t[i] + d[i];
+    z[6] = t[6];
+    z[7] = lam0[0] + (gF[0] * d[0] + gF[1] * d[1] + gF[2] * d[2] + gF[3] * d[3] + gF[4] * d[4] + gF[5] * d[5]);
+    z[8] = lam0[1] + (gC[0] * d[0] + gC[1] * d[1] + gC[2] * d[2] + gC[3] * d[3] + gC[4] * d[4] + gC[5] * d[5]);
+    z[9] = lam0[2] + d[5] * iR; /* FL FR CL CR RL RR */
+    z[10] = lam0[3] + d[0] * iR;
+    z[11] = lam0[4] + d[1] * iR;
+    z[12] = lam0[5] + d[2] * iR;
+    z[13] = lam0[6] + d[3] * iR;
+    z[14] = lam0[7] + d[4] * iR;
+    for (int i = 0; i < 6; i++) z[15 + i] = fp->n0[i] - (k[K_PA0 + i] * m1 + k[K_PB0 + i] * m2);
+}
+
+/* _cholesky_solve: lower Cholesky as LAPACK dpotrf decides, the pivot-ratio test, G⁻¹ r.
+ * Returns 0 (rank-deficient) or 1 with y filled. G is m x m row-major, m <= 6. */
+static int cholesky_solve(const double *k, const double *G, const double *r, int m, double *y, guard_t *g) {
+    double kr = k[K_KILL_RTOL];
+    if (m == 1) {
+        if (!(G[0] > 0.0)) return 0;
+        y[0] = r[0] / G[0];
+        return 1;
+    }
+    if (m == 2) {
+        double g00 = G[0];
+        if (!(g00 > 0.0)) return 0;
+        double l00 = sqrt(g00);
+        double l10 = G[2] / l00;
+        double s1 = G[3] - l10 * l10;
+        if (!(s1 > 0.0)) return 0;
+        double l11 = sqrt(s1);
+        if (fmin(l00, l11) <= kr * fmax(l00, l11)) return 0;
+        double z0 = r[0] / l00;
+        double z1 = (r[1] - l10 * z0) / l11;
+        double y1 = z1 / l11;
+        y[0] = (z0 - l10 * y1) / l00;
+        y[1] = y1;
+        return 1;
+    }
+    double Lm[6][6] = {{0}};
+    for (int j = 0; j < m; j++) {
+        double s = G[j * m + j];
+        for (int q = 0; q < j; q++) s -= Lm[j][q] * Lm[j][q];
+        if (!(s > 0.0)) return 0;
+        Lm[j][j] = sqrt(s);
+        for (int i = j + 1; i < m; i++) {
+            double t = G[i * m + j];
+            for (int q = 0; q < j; q++) t -= Lm[i][q] * Lm[j][q];
+            Lm[i][j] = t / Lm[j][j];
+        }
+    }
+    double mn = Lm[0][0], mx = Lm[0][0];
+    for (int j = 1; j < m; j++) { /* Python's min/max of positive floats */
+        if (Lm[j][j] < mn) mn = Lm[j][j];
+        if (Lm[j][j] > mx) mx = Lm[j][j];
+    }
+    if (mn <= kr * mx) return 0;
+    for (int i = 0; i < m; i++) { /* L z = r */
+        double t = r[i];
+        for (int q = 0; q < i; q++) t -= Lm[i][q] * y[q];
+        y[i] = t / Lm[i][i];
+    }
+    for (int i = m - 1; i >= 0; i--) { /* Lᵀ y = z */
+        double t = y[i];
+        for (int q = i + 1; q < m; q++) t -= Lm[q][i] * y[q];
+        y[i] = t / Lm[i][i];
+    }
+    (void)g;
+    return 1;
+}
+
+typedef struct {
+    int killed[6], nkilled, iterations, fallback, ok;
+} fight_t;
+
+static void sort_ints(int *a, int n) {
+    for (int i = 1; i < n; i++)
+        for (int j = i; j > 0 && a[j - 1] > a[j]; j--) { int t = a[j]; a[j] = a[j - 1]; a[j - 1] = t; }
+}
+
+/* _fight: (5.34)-(5.41), Fig. 5.2, in Δ (τ7 wheel order); d_out = δ when ok. */
+static void fight(const double *k, const double *kf, const double *base, const double *d_opt, const double *uh,
+                  const double *bh, double iR, double eps, int n, double *d_out, fight_t *f, guard_t *g) {
+    double d[6];
+    memcpy(d, d_opt, sizeof d);
+    double iR2 = iR * iR;
+    f->nkilled = 0;
+    f->fallback = FB_NONE;
+    f->ok = 0;
+    for (int it = 1; it < 8; it++) {
+        double c[6];
+        for (int i = 0; i < 6; i++) c[i] = kf[i] * (base[i] + d[i] * iR); /* (5.36) */
+        f->iterations = it;
+        if (c[0] >= eps && c[1] >= eps && c[2] >= eps && c[3] >= eps && c[4] >= eps && c[5] >= eps) {
+            memcpy(d_out, d, sizeof d);
+            f->ok = 1;
+            return;
+        }
+        int nnew = 0;
+        for (int j = 0; j < 6; j++) { /* wheel order, as the reference */
+            int seen = 0;
+            for (int q = 0; q < f->nkilled; q++) seen |= f->killed[q] == j;
+            if (c[T7[j]] < eps && !seen) { f->killed[f->nkilled + nnew] = j; nnew++; }
+        }
+        if (!nnew) {
+            memcpy(d_out, d, sizeof d);
+            f->ok = 1;
+            return;
+        }
+        f->nkilled += nnew;
+        int m = f->nkilled;
+        if (m >= n) { /* Remark 5.5 */
+            sort_ints(f->killed, m);
+            f->fallback = FB_OVER;
+            return;
+        }
+        double e[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        if (m == 1) {
+            int i = T7[f->killed[0]];
+            double gg = iR2 * (1.0 - uh[i] * uh[i] - (bh ? bh[i] * bh[i] : 0.0));
+            if (!(gg > 0.0)) {
+                sort_ints(f->killed, m);
+                f->fallback = FB_KILL_RANK;
+                return;
+            }
+            e[i] = (base[i] + d_opt[i] * iR) / gg * iR;
+        } else if (m == 2) {
+            int i = T7[f->killed[0]], j = T7[f->killed[1]];
+            double bi = bh ? bh[i] : 0.0, bj = bh ? bh[j] : 0.0;
+            double G[4] = {iR2 * (1.0 - uh[i] * uh[i] - bi * bi), iR2 * (-uh[i] * uh[j] - bi * bj),
+                           iR2 * (-uh[j] * uh[i] - bj * bi), iR2 * (1.0 - uh[j] * uh[j] - bj * bj)};
+            double rr[2] = {base[i] + d_opt[i] * iR, base[j] + d_opt[j] * iR}, y[2];
+            if (!cholesky_solve(k, G, rr, 2, y, g)) {
+                sort_ints(f->killed, m);
+                f->fallback = FB_KILL_RANK;
+                return;
+            }
+            e[i] = y[0] * iR;
+            e[j] = y[1] * iR;
+        } else {
+            int idx[6];
+            double G[36], rr[6], y[6];
+            for (int q = 0; q < m; q++) idx[q] = T7[f->killed[q]];
+            for (int p = 0; p < m; p++)
+                for (int q = 0; q < m; q++) {
+                    int a = idx[p], b = idx[q];
+                    G[p * m + q] = bh ? iR2 * ((a == b ? 1.0 : 0.0) - uh[a] * uh[b] - bh[a] * bh[b])
+                                      : iR2 * ((a == b ? 1.0 : 0.0) - uh[a] * uh[b]);
+                }
+            for (int q = 0; q < m; q++) rr[q] = base[idx[q]] + d_opt[idx[q]] * iR;
+            if (!cholesky_solve(k, G, rr, m, y, g)) {
+                sort_ints(f->killed, m);
+                f->fallback = FB_KILL_RANK;
+                return;
+            }
+            for (int q = 0; q < m; q++) e[idx[q]] = y[q] * iR;
+        }
+        double pe[6];
+        if (bh) proj2(e, uh, bh, pe);
+        else proj(e, uh, pe);
+        for (int i = 0; i < 6; i++) d[i] = d_opt[i] - pe[i]; /* (5.38)-(5.41) */
+    }
+    sort_ints(f->killed, f->nkilled);
+    f->iterations = 8;
+    f->fallback = FB_NO_CONV;
+}
+
+typedef struct {
+    double d[6], ta[5], cost;
+    int mode, fallback, ranks, rank, iterations, nkilled, killed[6];
+} alloc_t;
+
+/* allocate_optimal_fast: the thesis optimum (§5.3) from the force parts; RC_STRUCTURE where
+ * the reference returns None. */
+static int allocate_optimal(const double *k, const parts_t *fp, double delta_p, double delta_s, alloc_t *o,
+                            guard_t *g) {
+    const double *uh = fp->uh, *fd = k + K_FD0;
+    double iR = fp->iR, e[6];
+    proj(fp->r1, uh, e); /* fact 2 */
+    const double *r2 = fp->r2;
+    if (!(sqrt(dot6(e, e)) <= k[K_DN_RTOL] * (1.0 + sqrt(dot6(fp->r1, fp->r1)))
+          && fabs(r2[0]) + fabs(r2[1]) + fabs(r2[2]) + fabs(r2[3]) + fabs(r2[4]) + fabs(r2[5]) <= k[K_DN_RTOL]))
+        return RC_STRUCTURE;
+    const double *lam0 = fp->lam0, *n0 = fp->n0;
+    double h0 = fp->h[0], h1 = fp->h[1], h2 = fp->h[2];
+    const double *K0 = fp->K[0], *K1 = fp->K[1], *K2 = fp->K[2];
+    double Rw = dv(g, 1.0, iR);
+    double lt[6] = {lam0[3], lam0[4], lam0[5], lam0[6], lam0[7], lam0[2]}; /* λ_long at τ∥ */
+    double nt[6] = {fd[3] * n0[5], fd[4] * n0[0], fd[5] * n0[1], fd[6] * n0[2], fd[7] * n0[3], fd[2] * n0[4]};
+    double eps = k[K_EPS_FIGHT];
+    double d[6];
+    fight_t f;
+    memset(o, 0, sizeof *o);
+    if (fabs(delta_p) < k[K_STEER_THRESHOLD]) { /* straight (5.27)-(5.41) */
+        o->mode = MODE_STRAIGHT;
+        double xi = h0 >= 0.0 ? 1.0 : -1.0; /* (5.28) */
+        double pf[6], q[6], d_opt[6], kf[6];
+        for (int i = 0; i < 6; i++) pf[i] = nt[i] - xi * lt[i]; /* (5.31) */
+        double c = xi * Rw;
+        for (int i = 0; i < 6; i++) q[i] = c * pf[i];
+        proj(q, uh, d_opt); /* (5.33) */
+        static const int KI[6] = {3, 4, 5, 6, 7, 2};
+        for (int i = 0; i < 6; i++) kf[i] = h0 * K0[KI[i]] + h1 * K1[KI[i]] + h2 * K2[KI[i]]; /* h · K_i */
+        fight(k, kf, lt, d_opt, uh, NULL, iR, eps, 5, d, &f, g);
+        o->ranks = RANKS_QF;
+        o->nkilled = f.nkilled;
+        memcpy(o->killed, f.killed, sizeof f.killed);
+        o->iterations = f.iterations;
+        if (!f.ok) { /* Remark 5.5: τa = 0 */
+            o->fallback = f.fallback;
+            o->cost = 0.5 * dot6(pf, pf);
+            return RC_OK;
+        }
+        double cc = xi * iR, res[6];
+        for (int i = 0; i < 6; i++) res[i] = pf[i] - cc * d[i];
+        o->cost = 0.5 * dot6(res, res);
+    } else { /* curve (5.42)-(5.60) */
+        o->mode = MODE_CURVE;
+        double sp = sin(delta_p), cp = cos(delta_p), ss = sin(delta_s);
+        double xi_l = h1 >= 0.0 ? 1.0 : -1.0; /* (5.47) */
+        double u0 = k[K_UPS0], u1 = k[K_UPS1];
+        double lat0 = cp * lam0[0] + sp * lam0[2] + ss * lam0[3]; /* Υl,0 λ (5.76) */
+        double lw = k[K_LN_LAT];                                   /* Ln lateral entries (5.73) */
+        double pl0 = cp * fd[0] * (lw * (n0[4] + n0[5])) + sp * fd[2] * n0[4] + ss * fd[3] * n0[5] - xi_l * lat0; /* (5.50) */
+        double pl1 = fd[1] * (lw * (n0[0] + n0[1])) - xi_l * lam0[1];
+        double pl2 = u0 * lat0 + u1 * lam0[1] - h2; /* κ = [O; h3] (5.46) */
+        double su = sq(g, k[K_UPSILON]);
+        double a2 = su * (u1 - u0);
+        double b[6];
+        proj(fp->gC, uh, b);
+        double aa = 2.0 + a2 * a2, bb = dot6(b, b);
+        double sig = sqrt(aa) * sqrt(bb); /* the one singular value of Λ^½ Ql */
+        int rank = (sig > k[K_SVD_RTOL] * sig && sig > k[K_SVD_ATOL]) ? 1 : 0;
+        o->rank = rank;
+        o->ranks = RANKS_QL;
+        double d_l[6] = {0, 0, 0, 0, 0, 0}, bhv[6];
+        const double *bh = NULL;
+        if (rank == 1) {
+            double coef = dv(g, -(xi_l * pl0 - xi_l * pl1 + a2 * su * pl2), aa * bb); /* (5.53) */
+            for (int i = 0; i < 6; i++) d_l[i] = coef * b[i];
+            double bn = sqrt(bb);
+            for (int i = 0; i < 6; i++) bhv[i] = dv(g, b[i], bn);
+            bh = bhv;
+        }
+        double lam_lF = lam0[0] + dot6(fp->gF, d_l);
+        double lam_lC = lam0[1] + dot6(fp->gC, d_l);
+        double ll[6];
+        for (int i = 0; i < 6; i++) ll[i] = lt[i] + d_l[i] * iR; /* λ_long at τl∥ */
+        double lb0 = cp * lam_lF + sp * ll[5] + ss * ll[0], lb1 = lam_lC; /* (5.54) */
+        if ((xi_l * lb0 < 0.0 || xi_l * lb1 < 0.0) && fabs(h1) > 0.0) { /* Remark 5.7 -> pinv */
+            o->fallback = FB_LAT_FIGHT;
+            o->cost = NAN;
+            return RC_OK;
+        }
+        double g0 = cp * lb0, g2 = sp * lb0, g3 = ss * lb0; /* Υlᵀ λlb */
+        double hl0 = h0 - (K0[0] * g0 + K0[1] * lb1 + K0[2] * g2 + K0[3] * g3); /* (5.55) */
+        double hl2 = h2 - (K2[0] * g0 + K2[1] * lb1 + K2[2] * g2 + K2[3] * g3);
+        double s2 = hl2 >= 0.0 ? 1.0 : -1.0, s0 = hl0 >= 0.0 ? 1.0 : -1.0;
+        static const int KI[6] = {3, 4, 5, 6, 7, 2};
+        double xi[6], pfl[6], gg[6], d_opt[6], kf[6];
+        for (int i = 0; i < 6; i++) { /* Ξfl by the sign of each moment arm, else by hl1 */
+            double arm = K2[KI[i]];
+            xi[i] = fabs(arm) > 1e-9 ? (arm * s2 >= 0.0 ? 1.0 : -1.0) : s0;
+        }
+        o->ranks = RANKS_QL_QFL;
+        for (int i = 0; i < 6; i++) pfl[i] = nt[i] - xi[i] * ll[i]; /* (5.58) */
+        for (int i = 0; i < 6; i++) gg[i] = Rw * xi[i] * pfl[i];
+        if (bh) proj2(gg, uh, bh, d_opt); /* (5.60) in ker Q'l */
+        else proj(gg, uh, d_opt);
+        for (int i = 0; i < 6; i++) kf[i] = hl0 * K0[KI[i]] + hl2 * K2[KI[i]]; /* h_c = (hl1, 0, hl3) */
+        double dd[6];
+        fight(k, kf, ll, d_opt, uh, bh, iR, eps, 5 - rank, dd, &f, g);
+        o->nkilled = f.nkilled;
+        memcpy(o->killed, f.killed, sizeof f.killed);
+        o->iterations = f.iterations;
+        if (!f.ok) { /* Remark 5.7 */
+            o->fallback = f.fallback;
+            o->cost = NAN;
+            return RC_OK;
+        }
+        double res[6];
+        for (int i = 0; i < 6; i++) res[i] = pfl[i] - xi[i] * dd[i] * iR;
+        for (int i = 0; i < 6; i++) d[i] = d_l[i] + dd[i];
+        o->cost = 0.5 * dot6(res, res);
+    }
+    /* tau_a_of_delta: τa = Wᵀ Δ */
+    const double *v = fp->v;
+    double c = dv(g, 2.0 * dot6(v, d), dot6(v, v));
+    for (int i = 0; i < 5; i++) o->ta[i] = d[i + 1] - c * v[i + 1];
+    if (!isfinite(o->ta[0] + o->ta[1] + o->ta[2] + o->ta[3] + o->ta[4])) return RC_NUMERIC;
+    memcpy(o->d, d, sizeof d);
+    return RC_OK;
+}
+
+static inline double floor_at(double nf, double x) { return nf > x ? nf : x; }
+
+/* One control step (Controller._step_reference with the traction hook, 7 inputs, θ = yaw).
+ * k: constants, off: record offsets (N_F, into rec), in: inputs, rec: the controller record
+ * then the traction record, aux: N_A outputs. Returns RC_OK or the reason to use the reference. */
+int rc_step(const double *k, const int *off, const double *in, double *rec, double *aux) {
+    guard_t g = {0};
+    for (int i = 0; i < N_I; i++)
+        if (!isfinite(in[i])) return RC_NUMERIC;
+    double dt = k[K_DT];
+    /* Q1 state with ψ1, ψ2 shifted so that (3.41) gives the yaw */
+    double psi1 = in[I_WA2], psi2 = in[I_WA3];
+    double th = in[I_YAW];
+    double mean = 0.5 * (psi1 + psi2), half = k[K_C_RW] * th;
+    psi1 = mean - half;
+    psi2 = mean + half;
+    double dp = in[I_DP], e0 = in[I_E0], e1 = in[I_E1], xb = in[I_XB], yb = in[I_YB];
+    kin_t s;
+    kernel(k, th, dp, e0, e1, &s, &g);
+    double L = k[K_L], c = k[K_C], l = k[K_LA];
+    double y0 = xb + L * s.ct - c * s.st + l * s.ca; /* (3.46) */
+    double y1 = yb + L * s.st + c * s.ct + l * s.sa;
+    double yd0 = in[I_YD0], yd1 = in[I_YD1], yvd0 = in[I_YVD0], yvd1 = in[I_YVD1];
+    double yad0 = in[I_YAD0], yad1 = in[I_YAD1];
+    double ee0 = y0 - yd0, ee1 = y1 - yd1;               /* e = y − y_d */
+    double ed0 = s.ydot_x - yvd0, ed1 = s.ydot_y - yvd1; /* ė = F η − ẏ_d (3.21) */
+    /* tracking law (4.23), (4.26), (4.39), (4.46) */
+    const double *ki = k + K_KI0, *kp = k + K_KP0, *kd = k + K_KD0;
+    double a1 = in[I_IA0], a2 = in[I_IA1], b1 = in[I_IB0], b2 = in[I_IB1];
+    double ve0 = -(ki[0] * a1 + ki[1] * a2 + kp[0] * ee0 + kp[1] * ee1 + kd[0] * ed0 + kd[1] * ed1); /* (4.23) */
+    double ve1 = -(ki[2] * a1 + ki[3] * a2 + kp[2] * ee0 + kp[3] * ee1 + kd[2] * ed0 + kd[3] * ed1);
+    double vs0 = 0.0, vs1 = 0.0;
+    if (k[K_ORS] != 0.0) {
+        double s1 = ed0 + kd[0] * ee0 + kd[1] * ee1 + kp[0] * a1 + kp[1] * a2 + ki[0] * b1 + ki[1] * b2; /* (4.26) */
+        double s2 = ed1 + kd[2] * ee0 + kd[3] * ee1 + kp[2] * a1 + kp[3] * a2 + ki[2] * b1 + ki[3] * b2;
+        double nv = sqrt(ve0 * ve0 + ve1 * ve1), ep1 = k[K_EPS1], sqrt2 = k[K_SQRT2];
+        double alpha = dv(&g, (sqrt2 + ep1) * (nv + k[K_EPS2]) + nv, 1.0 - ep1); /* (4.27) */
+        double k0 = dv(&g, ep1, 1.0 - ep1);                                     /* (4.28) */
+        double beta = dv(&g, alpha, 1.0 - sqrt2 * k0) + k[K_BETA0];              /* (4.46) */
+        double kk = k[K_KAPPA];
+        vs0 = -beta * ((-kk < s1 && s1 < kk) ? dv(&g, s1, kk) : (s1 >= kk ? 1.0 : -1.0)); /* (4.39) */
+        vs1 = -beta * ((-kk < s2 && s2 < kk) ? dv(&g, s2, kk) : (s2 >= kk ? 1.0 : -1.0));
+    }
+    double h = dt;
+    double na1 = a1 + h * ee0, na2 = a2 + h * ee1;
+    double nb1 = b1 + h * a1 + 0.5 * h * h * ee0, nb2 = b2 + h * a2 + 0.5 * h * h * ee1;
+    double v0 = ve0 + vs0, v1 = ve1 + vs1; /* (4.14) */
+    double u0 = yad0 + v0, u1 = yad1 + v1; /* (3.30) */
+    /* FastLinearizer.from_state: μ (3.23), u_f (3.12), τ∥ (5.8) */
+    double det = s.F00 * s.F11 - s.F01 * s.F10;
+    double r0 = u0 - s.w_x, r1 = u1 - s.w_y;
+    double mu0 = dv(&g, s.F11 * r0 - s.F01 * r1, det);
+    double mu1 = dv(&g, -s.F10 * r0 + s.F00 * r1, det);
+    double uf0 = s.Cr0 + s.Mr00 * mu0 + s.Mr01 * mu1;
+    double uf1 = s.Cr1 + s.Mr01 * mu0 + s.Mr11 * mu1;
+    double n41 = s.n41, nl = s.n_left, nr = s.n_right;
+    double a0 = dv(&g, uf0, n41 * n41 + 2.0 * nl * nl + 2.0 * nr * nr + 1.0);
+    double tp[7] = {n41 * a0, nl * a0, nr * a0, nl * a0, nr * a0, a0, uf1}; /* τ7 (Remark 5.8) */
+
+    /* ---- traction hook (Prop. 6.1) ---- */
+    double gbv[3], *gb = NULL;
+    if (k[K_ATTITUDE] != 0.0) { /* gravity_in_body (S1)-(S4) */
+        double gu = k[K_GU], cb = cos(in[I_PITCH]);
+        gbv[0] = gu * sin(in[I_PITCH]);
+        gbv[1] = -gu * sin(in[I_ROLL]) * cb;
+        gbv[2] = -gu * cos(in[I_ROLL]) * cb;
+        gb = gbv;
+    }
+    double varpi = 0.0, guard = 0.0, dh0 = 0.0, dh1 = 0.0;
+    double nz0 = in[I_OZ0], nz1 = in[I_OZ1], nf0 = in[I_OF0], nf1 = in[I_OF1];
+    if (k[K_OBSERVER] != 0.0) { /* (6.3)-(6.4), lagged input, on (ė, v) of (6.2) */
+        double Ko = k[K_KO], z0, z1, f0, f1;
+        if (in[I_OSTARTED] != 0.0) {
+            z0 = in[I_OZ0]; z1 = in[I_OZ1]; f0 = in[I_OF0]; f1 = in[I_OF1];
+        } else { /* start at d̂ = 0 */
+            z0 = ed0 - dv(&g, v0, Ko); z1 = ed1 - dv(&g, v1, Ko); f0 = v0; f1 = v1;
+        }
+        double h0 = Ko * (ed0 - z0), h1 = Ko * (ed1 - z1); /* (6.4) */
+        double aK = dt * Ko;
+        nz0 = z0 + dt * h0; nz1 = z1 + dt * h1; /* (6.3) */
+        nf0 = f0 + aK * (v0 - f0); nf1 = f1 + aK * (v1 - f1);
+        dh0 = h0 - f0; dh1 = h1 - f1;
+        /* Pd (6.9) = F Mr⁻¹ Nᵀ Jᵀ Ĵdᵀ, ϖ̂ (6.10) with the guard of Remark 6.2 */
+        double g0 = -k[K_L0] * k[K_R] * s.sp;
+        double dm = s.Mr00 * s.Mr11 - s.Mr01 * s.Mr01;
+        double zz0 = dv(&g, s.Mr11 * g0, dm), zz1 = dv(&g, -s.Mr01 * g0, dm);
+        double p0 = s.F00 * zz0 + s.F01 * zz1, p1 = s.F10 * zz0 + s.F11 * zz1;
+        double sv = sqrt(p0 * p0 + p1 * p1); /* ‖Pd‖ */
+        if (!(sv > k[K_PD_SV_TOL])) {
+            guard = 1.0;
+        } else {
+            varpi = dv(&g, p0 * dh0 + p1 * dh1, sv * sv);
+        }
+    }
+    parts_t fp;
+    force_parts(k, &s, tp, varpi, gb, &fp, &g);
+    double t7[7], lam[8], n[6], ta[5] = {0, 0, 0, 0, 0}, tn[7] = {0, 0, 0, 0, 0, 0, 0};
+    alloc_t al;
+    memset(&al, 0, sizeof al);
+    al.mode = MODE_PINV;
+    al.cost = NAN;
+    if (k[K_OPTIMAL] != 0.0) {
+        int rc = allocate_optimal(k, &fp, dp, s.ds, &al, &g);
+        if (rc != RC_OK) return rc;
+        double z[21];
+        forces_at(k, &fp, al.d, z);
+        memcpy(ta, al.ta, sizeof ta);
+        memcpy(tn, al.d, 6 * sizeof(double));
+        memcpy(t7, z, sizeof t7);
+        memcpy(lam, z + 7, sizeof lam);
+        memcpy(n, z + 15, sizeof n);
+    } else { /* pinv: τa = 0, λ = λ0, n = n0 */
+        memcpy(t7, fp.tau, sizeof t7);
+        memcpy(lam, fp.lam0, sizeof lam);
+        memcpy(n, fp.n0, sizeof n);
+    }
+    /* ratios λ_i / (f_i n'_i) (5.16), n' = Ln n (5.73) physical, floored at n_floor */
+    double nf = k[K_N_FLOOR];
+    const double *fd = k + K_FD0;
+    double np0 = n[4] + n[5], np1 = n[0] + n[1];
+    double ratios[8] = {dv(&g, lam[0], fd[0] * floor_at(nf, np0)), dv(&g, lam[1], fd[1] * floor_at(nf, np1)),
+                        dv(&g, lam[2], fd[2] * floor_at(nf, n[4])), dv(&g, lam[3], fd[3] * floor_at(nf, n[5])),
+                        dv(&g, lam[4], fd[4] * floor_at(nf, n[0])), dv(&g, lam[5], fd[5] * floor_at(nf, n[1])),
+                        dv(&g, lam[6], fd[6] * floor_at(nf, n[2])), dv(&g, lam[7], fd[7] * floor_at(nf, n[3]))};
+    double peak = fabs(ratios[0]);
+    for (int i = 1; i < 8; i++)
+        if (fabs(ratios[i]) > peak) peak = fabs(ratios[i]);
+    /* ---- the controller's torques ---- */
+    double wheels[6], steer[2] = {t7[6], 0.0};
+    for (int j = 0; j < 6; j++) wheels[j] = t7[T7[j]];
+    double sat = 0.0, lim = k[K_LIM];
+    double mx = fabs(wheels[0]);
+    for (int j = 1; j < 6; j++)
+        if (fabs(wheels[j]) > mx) mx = fabs(wheels[j]);
+    if (mx > lim) { /* motor saturation; anti-windup: hold the integrals */
+        for (int j = 0; j < 6; j++) wheels[j] = fmin(lim, fmax(-lim, wheels[j]));
+        na1 = a1; na2 = a2; nb1 = b1; nb2 = b2;
+        sat = 1.0;
+    }
+    if (g.bad) return RC_NUMERIC;
+    /* ---- the records, at the layouts' offsets ---- */
+    double *R = rec;
+#define PUT(F, ...) do { const double v_[] = {__VA_ARGS__}; \
+        memcpy(R + off[F_##F], v_, sizeof v_); } while (0)
+    PUT(Q, xb, yb, in[I_WA1], psi1, psi2, in[I_WA0], dp);
+    PUT(ETA, e0, e1);
+    PUT(Y, y0, y1);
+    PUT(Y_DOT, s.ydot_x, s.ydot_y);
+    PUT(Y_D, yd0, yd1);
+    PUT(YD_DOT, yvd0, yvd1);
+    PUT(YD_DDOT, yad0, yad1);
+    PUT(E, ee0, ee1);
+    PUT(E_DOT, ed0, ed1);
+    PUT(V_EQ, ve0, ve1);
+    PUT(V_S, vs0, vs1);
+    PUT(V, v0, v1);
+    PUT(U, u0, u1);
+    PUT(W, s.w_x, s.w_y);
+    PUT(MU, mu0, mu1);
+    PUT(U_F, uf0, uf1);
+    memcpy(R + off[F_TAU_WHEELS], wheels, sizeof wheels);
+    memcpy(R + off[F_TAU_STEER], steer, sizeof steer);
+    memcpy(R + off[F_TAU_PAR], tp, sizeof tp);
+    for (int i = 0; i < 7; i++) R[off[F_TAU_NULL] + i] = t7[i] - tp[i]; /* W τa */
+    memcpy(R + off[F_TAU], t7, sizeof t7);
+    memcpy(R + off[F_T_TAU7], t7, sizeof t7);
+    memcpy(R + off[F_T_TAU_PAR7], tp, sizeof tp);
+    memcpy(R + off[F_T_TAU_NULL], tn, sizeof tn);
+    memcpy(R + off[F_T_TAU_A], ta, sizeof ta);
+    for (int j = 0; j < 6; j++) R[off[F_T_TAU_WHEELS] + j] = t7[T7[j]];
+    memcpy(R + off[F_T_LAMBDA_HAT], lam, sizeof lam);
+    double lF = lam[0], lC = lam[1];
+    PUT(T_LAMBDA_WHEELS, lam[2], 0.5 * lF, lam[3], 0.5 * lF, lam[4], 0.5 * lC, lam[5], 0.5 * lC, lam[6], 0.0,
+        lam[7], 0.0); /* Assumption 5.8 */
+    PUT(T_N_HAT, n[4], n[5], n[0], n[1], n[2], n[3]);
+    memcpy(R + off[F_T_N_HAT_THESIS], n, sizeof n);
+    memcpy(R + off[F_T_H], fp.h, sizeof fp.h);
+    PUT(T_D_HAT, dh0, dh1);
+    memcpy(R + off[F_T_RATIOS], ratios, sizeof ratios);
+    double rF = ratios[0], rC = ratios[1];
+    PUT(T_RATIOS_WHEELS, ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0);
+#undef PUT
+    double A[N_A] = {na1, na2, nb1, nb2, sat, nz0, nz1, nf0, nf1, varpi, guard, peak,
+                     gb ? gb[0] : 0.0, gb ? gb[1] : 0.0, gb ? gb[2] : -k[K_GU], dh0, dh1,
+                     al.mode, al.fallback, al.ranks, al.rank, al.iterations, al.cost, al.nkilled};
+    for (int i = 0; i < al.nkilled; i++) A[A_KILLED0 + i] = al.killed[i];
+    /* every number the step hands out is finite, as the reference's (else the reference decides) */
+    for (int i = 0; i < off[N_F]; i++)
+        if (!isfinite(rec[i])) return RC_NUMERIC;
+    for (int i = 0; i < A_MODE; i++)
+        if (!isfinite(A[i])) return RC_NUMERIC;
+    memcpy(aux, A, sizeof A);
+    return RC_OK;
+}

@@ -1,0 +1,241 @@
+"""The controller's C core: the numeric part of a 7-input step in one C call (``_ccontrol.c``).
+
+:meth:`rovertrac.controller.Controller.step` runs, per step, the chain
+
+    state kernel (3.34)-(3.47) → tracking law (4.14)-(4.46) → linearisation (3.23), (3.12), (5.8)
+    → observer (6.3)-(6.10) → estimates (5.14)-(5.24), (S1)-(S4) → pinv or the thesis optimum
+    (§5.3, distribution_fast) → ratios (5.16) → saturation and anti-windup
+
+``_ccontrol.c`` is a transcription of the Python reference of that chain (it cites the same
+equations), with the same order of operations, built with ``-ffp-contract=off`` (no fused
+multiply-add): every operation rounds as in Python and sin, cos, atan2, sqrt are the same libm
+calls, so the two give the same bits (tests/test_ccontrol.py checks that on random states and
+closed loops, and allows 1e-12 of the step's largest magnitude only for a libm whose elementary
+functions differ from the ones CPython calls).
+The C call writes the step's two records straight into a buffer laid out by the existing
+:class:`~rovertrac.record_layout.RecordLayout`\\ s (the controller's ``record_layout(7)`` and
+:data:`~rovertrac.traction_hook.TRACTION_RECORD`); the Python side copies them into one fresh
+read-only buffer per record and builds the same Record, traction record, decision and states
+as the reference.
+
+Where the core does not apply, the Python reference runs (:meth:`Controller._step_reference`):
+
+* per controller (:func:`core_for` says why): ``ControllerConfig.compiled`` False, 8 inputs,
+  ``fast=False``, ``theta_source="wheels"``, an allocator other than pinv/optimal,
+  ``structured=False``, the printed observer form, ``ROVERTRAC_NO_C`` set, no C compiler
+  (``$CC``, cc, gcc) or a failed build (:func:`unavailable_reason`);
+* per step (the C call returns a nonzero code): a non-finite input or result, a division by
+  zero or the square root of a negative number (where Python raises), or the structural check
+  of the optimum failing (:func:`rovertrac.distribution_fast.allocate_optimal_fast` returns
+  None and the matrix problem decides).
+
+The shared object is built and cached by :mod:`rovertrac._cbuild` (the twin's C step uses the
+same helper). tests/test_ccontrol.py compares both paths entry by entry.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import math
+import os
+import threading
+
+import numpy as np
+
+from rovertrac import _cbuild
+from rovertrac.control_law import _SQRT2, LawState
+from rovertrac.distribution import KILL_PIVOT_RTOL
+from rovertrac.distribution_fast import _DN_RTOL, _LAT_LN
+from rovertrac.estimation import com_position
+from rovertrac.model.kinematics import KernelConstants
+from rovertrac.observer import ObserverState
+from rovertrac.traction_hook import TRACTION_RECORD, TractionState
+from rovertrac.wheels import WHEELS
+
+__all__ = ["CCore", "core_for", "load", "unavailable_reason", "CFLAGS"]
+
+_SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_ccontrol.c")
+# no contraction of a*b+c into one rounding (fma): every operation rounds as in Python
+CFLAGS = ("-ffp-contract=off", "-fno-fast-math")
+
+# the input and auxiliary-output arrays of rc_step, in the order _ccontrol.c names them (checked at load)
+_INPUTS = ("YAW", "WA0", "WA1", "WA2", "WA3", "WA4", "WA5", "DP", "E0", "E1", "XB", "YB", "ROLL", "PITCH",
+           "YD0", "YD1", "YVD0", "YVD1", "YAD0", "YAD1", "IA0", "IA1", "IB0", "IB1", "OZ0", "OZ1", "OF0", "OF1",
+           "OSTARTED")
+_AUX = ("NIA0", "NIA1", "NIB0", "NIB1", "SAT", "NZ0", "NZ1", "NF0", "NF1", "VARPI", "GUARD", "PEAK",
+        "GB0", "GB1", "GB2", "DH0", "DH1", "MODE", "FALLBACK", "RANKS", "RANK", "ITER", "COST", "NKILLED",
+        "KILLED0", "KILLED1", "KILLED2", "KILLED3", "KILLED4", "KILLED5")
+_MODES = ("pinv", "straight", "curve")
+_FALLBACKS = (None, "over-constrained", "kill-rank-deficient", "no-convergence", "lateral-fighting")
+
+
+def _names(lib, i: int) -> list[str]:
+    return [n for n in lib.rc_names(i).decode().split(",") if n]
+
+
+def unavailable_reason() -> str | None:
+    """Why the C core cannot be used in this process (None when it can)."""
+    return load()[1]
+
+
+def load():
+    """(the loaded library, None) or (None, why not). ``ROVERTRAC_NO_C`` is read at every call."""
+    if os.environ.get(_cbuild.ENV_NO_C):
+        return None, f"{_cbuild.ENV_NO_C} is set"
+    return _lib()
+
+
+@functools.cache
+def _lib():
+    """Compile (once, cached on disk) and load ``_ccontrol.c``; check its tables against ours."""
+    cc = _cbuild.compiler()
+    if cc is None:
+        return None, "no C compiler found ($CC, cc, gcc)"
+    path = _cbuild.build(_SRC, "ccontrol", CFLAGS)
+    if path is None:
+        return None, f"compiling {os.path.basename(_SRC)} with {cc} failed"
+    lib = ctypes.CDLL(path)
+    lib.rc_names.restype = ctypes.c_char_p
+    lib.rc_names.argtypes = [ctypes.c_int]
+    lib.rc_step.restype = ctypes.c_int
+    if tuple(_names(lib, 1)) != _INPUTS or tuple(_names(lib, 2)) != _AUX:
+        return None, f"{os.path.basename(_SRC)} and rovertrac/ccontrol.py disagree on the input/output tables"
+    return lib, None
+
+
+def _constants(ctrl) -> dict[str, float]:
+    """The named constants of ``_ccontrol.c`` from a controller (its parameters, law and traction config)."""
+    p, cfg, law, tc = ctrl.params, ctrl.config, ctrl.law, ctrl._tcfg
+    kc = KernelConstants.from_params(p)
+    est = tc.estimator
+    xc, yc = com_position(p)
+    opt = tc.options
+    lim = cfg.wheel_torque_limit
+    v = {"L": kc.L, "L0": kc.L0, "C": kc.c, "RW": kc.Rw, "LA": kc.l, "K": kc.k, "R": kc.r, "MT": kc.mt, "RX": kc.rx,
+         "RY": kc.ry, "M33": kc.m33, "JWZ": kc.Jwz, "JWY": kc.Jwy, "XC": xc, "YC": yc,
+         "C_RW": p.geometry.c / p.geometry.Rw, "SQRT2": _SQRT2,
+         "ORS": 1.0 if law.kind == "ors" else 0.0, "EPS1": law.eps1, "EPS2": law.eps2, "BETA0": law.beta0,
+         "KAPPA": law.kappa, "DT": float(cfg.dt), "LIM": math.inf if lim is None else float(lim),
+         "ATTITUDE": 1.0 if tc.estimator_form == "attitude" else 0.0, "GU": p.inertia.gu,
+         "ZR": p.geometry.zcm * p.inertia.mr / kc.mt,  # (S4), as TractionEstimator.force_parts
+         "UPS0": float(tc.ups_t[0]), "UPS1": float(tc.ups_t[1]), "UPSILON": tc.upsilon,
+         "OBSERVER": 1.0 if tc.observer else 0.0, "KO": tc.Ko, "PD_SV_TOL": tc.pd_sv_tol,
+         "OPTIMAL": 1.0 if tc.allocator == "optimal" else 0.0,
+         "STEER_THRESHOLD": opt.steer_threshold, "EPS_FIGHT": opt.eps_fight, "SVD_RTOL": opt.svd_rtol,
+         "SVD_ATOL": opt.svd_atol, "N_FLOOR": opt.n_floor, "LN_LAT": _LAT_LN[opt.optimal_ln],
+         "KILL_RTOL": KILL_PIVOT_RTOL, "DN_RTOL": _DN_RTOL}
+    for name, g in (("KI", law.KI), ("KP", law.Kp), ("KD", law.Kd)):
+        v.update({f"{name}{i}": float(x) for i, x in enumerate(g)})
+    Pi = est.nfm.Psi_inv  # (5.15): n0 = k − Ψ⁻¹[:, 1] m1 − Ψ⁻¹[:, 2] m2
+    for i in range(6):
+        v[f"KL{i}"], v[f"PA{i}"], v[f"PB{i}"] = float(est.nfm.k[i]), float(Pi[i, 1]), float(Pi[i, 2])
+    v.update({f"FD{i}": float(x) for i, x in enumerate(tc.f_diag)})
+    return {k: float(x) for k, x in v.items()}
+
+
+def core_for(ctrl, state_cls, output_cls):
+    """(:class:`CCore` or None, why not) for a :class:`rovertrac.controller.Controller`;
+    ``state_cls``, ``output_cls`` are its ControllerState and ControlOutput classes."""
+    cfg, tc = ctrl.config, ctrl._tcfg
+    why = None
+    if not cfg.compiled:
+        why = "ControllerConfig.compiled is False"
+    elif cfg.n_inputs != 7 or tc is None:
+        why = "the C core covers the 7-input step with the traction hook only"
+    elif not cfg.fast:
+        why = "fast=False runs the matrix reference"
+    elif cfg.theta_source != "yaw" or not ctrl._share or tc.estimator is None or tc.estimator.p is not ctrl.params:
+        why = "the C core takes θ from the measured yaw with the controller's own estimator"
+    elif tc.allocator not in ("pinv", "optimal") or not tc.structured:
+        why = f"allocator {tc.allocator!r} (structured={tc.structured}) runs in Python"
+    elif tc.observer and tc.observer_form != "lagged-input":
+        why = f"observer_form {tc.observer_form!r} runs in Python"
+    if why is not None:
+        return None, why
+    lib, why = load()
+    if lib is None:
+        return None, why
+    return CCore(lib, ctrl, state_cls, output_cls), None
+
+
+class CCore:
+    """The C path of one controller (built by :func:`core_for`). :meth:`step` returns the same
+    (ControllerState, ControlOutput) as the reference, or None where the reference must decide."""
+
+    def __init__(self, lib, ctrl, state_cls, output_cls) -> None:
+        values = _constants(ctrl)
+        knames = _names(lib, 0)
+        if set(knames) != set(values):
+            raise RuntimeError(f"{os.path.basename(_SRC)} and ccontrol._constants name different constants: "
+                               f"{sorted(set(knames) ^ set(values))}")
+        self._k = (ctypes.c_double * len(knames))(*[values[n] for n in knames])
+        rl, tl = ctrl.record_layout, TRACTION_RECORD
+        offs = []
+        for item in _names(lib, 3):  # "NAME:width"; T_ entries are the traction record's
+            name, width = item.split(":")
+            layout, base, key = (tl, rl.size, name[2:].lower()) if name.startswith("T_") else (rl, 0, name.lower())
+            sl = layout.slices[key]
+            if sl.stop - sl.start != int(width):
+                raise RuntimeError(f"record entry {key}: the layout has width {sl.stop - sl.start}, the C core {width}")
+            offs.append(base + sl.start)
+        offs.append(rl.size + tl.size)
+        self._off = (ctypes.c_int * len(offs))(*offs)
+        self._in = (ctypes.c_double * len(_INPUTS))()
+        self._aux = (ctypes.c_double * len(_AUX))()
+        self._buf = np.zeros(rl.size + tl.size)
+        self._pbuf = ctypes.c_void_p(self._buf.ctypes.data)
+        self._rec, self._trec = self._buf[:rl.size], self._buf[rl.size:]
+        self._rsl = tuple(rl.slices.items())
+        self._tsl = tuple(tl.slices.items())
+        self._t7_steer = tl.slices["tau7"].start + 6
+        self._fn = lib.rc_step
+        self._lock = threading.Lock()  # one scratch buffer per controller
+        self._sample6 = ctrl._sample6
+        self._observer = bool(ctrl._tcfg.observer)
+        self._optimal = ctrl._tcfg.allocator == "optimal"
+        self._State, self._Output = state_cls, output_cls
+
+    def step(self, state, meas):
+        """One step (Controller.step's contract), or None: then run the reference."""
+        ls, ts = state.law, state.traction
+        ob = ts.obs
+        (z0, z1), (f0, f1) = ob.e2_dot, ob.u_filt
+        t = meas.t
+        with self._lock:
+            self._in[:] = (meas.yaw, *meas.wheel_angle.tolist(), meas.steer_angle.item(0), meas.wheel_rate.item(0),
+                           meas.steer_rate.item(0), *meas.base_xy.tolist(), *meas.roll_pitch.tolist(), *self._sample6(t),
+                           *ls.int_e, *ls.int2_e, z0, z1, f0, f1, 1.0 if ob.started else 0.0)
+            if self._fn(self._k, self._off, self._in, self._pbuf, self._aux):
+                return None
+            rb, tb = self._rec.copy(), self._trec.copy()
+            (na1, na2, nb1, nb2, sat, nz0, nz1, nf0, nf1, varpi, guard, peak, g0, g1, g2, dh0, dh1,
+             mode, fb, ranks, rank, it, cost, nk, *kill) = self._aux
+        rb.setflags(write=False)
+        tb.setflags(write=False)
+        views = {n: rb[s] for n, s in self._rsl}
+        e = {n: tb[s] for n, s in self._tsl}
+        if self._optimal:
+            rank = int(rank)
+            killed = tuple([WHEELS[int(j)] for j in kill[:int(nk)]])
+            rk = ({}, {"Qf": 5}, {"Ql": rank}, {"Ql": rank, "Qfl_cols": 5 - rank, "Qfl": 5 - rank})[int(ranks)]
+            alloc, mode, fb, it = "optimal", _MODES[int(mode)], _FALLBACKS[int(fb)], int(it)
+        else:  # Decision("pinv", "pinv")
+            killed, rk, alloc, mode, fb, it, cost = (), {}, "pinv", "pinv", None, 0, math.nan
+        trec = {
+            "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
+            "tau_wheels": e["tau_wheels"], "tau_steer_p": tb.item(self._t7_steer),
+            "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
+            "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
+            "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": varpi, "pd_guard": guard != 0.0,
+            "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
+            "peak_ratio": peak, "g_body": np.array((g0, g1, g2)),
+            "decision": {"allocator": alloc, "mode": mode, "killed": list(killed), "fallback": fb, "ranks": dict(rk),
+                         "iterations": it, "cost": cost},
+            "mode": mode, "killed": list(killed), "fallback": fb, "ranks": rk,
+        }
+        rec = {"traction": trec, "t": t, **views, "saturated": sat}
+        law = ls if sat else LawState((na1, na2), (nb1, nb2))
+        obs = ObserverState((nz0, nz1), True, (nf0, nf1)) if self._observer else ob
+        nxt = self._State(law=law, traction=TractionState(obs, (dh0, dh1), varpi, ts.steps + 1), k=state.k + 1)
+        return nxt, self._Output(tau_wheels=views["tau_wheels"], tau_steer=views["tau_steer"], record=rec)
