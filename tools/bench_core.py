@@ -9,6 +9,11 @@
 * ``pid_pinv_8in``, ``ors_pinv_8in``: 8 inputs (Ch. 4, Table 4.1), no traction hook: the
   tracking core alone (Q1 state, output, law, linearisation, pseudo-inverse, record).
 
+The 7-input steps run the C core of the controller (rovertrac.ccontrol) where it is available;
+``*_python`` is the same step on the Python reference (``ControllerConfig.compiled=False``),
+timed in the same run. ``controller_c_core`` says whether the core was used (``available``)
+and, if not, why (``reason``).
+
 ``state_kernel_us`` is the state kernel alone (rovertrac.model.kinematics.StateKernel, the
 terms fA, N̂, Ṅ̂ η, Mr, Cr η, F, ẏ, w that every step evaluates once) at the ``ors_pinv`` state.
 
@@ -34,7 +39,7 @@ from rovertrac.trajectory import build_trajectory, thesis_qhat0  # noqa: E402
 from sil.plants.ideal import IdealPlant  # noqa: E402
 
 
-def _setup(pname: str, kind: str, n_inputs: int):
+def _setup(pname: str, kind: str, n_inputs: int, compiled: bool = True):
     p = builtin(pname)
     traj = build_trajectory(p, [{"kind": "const_accel", "duration_s": 20.0, "accel_mps2": 0.18}],
                             [{"kind": "trapezoid", "t_start_s": 1.0, "rise_s": 1.0, "hold_s": 1.0, "fall_s": 1.0,
@@ -42,7 +47,7 @@ def _setup(pname: str, kind: str, n_inputs: int):
     q0 = thesis_qhat0(p).copy()
     q0[1] += 0.3
     plant = IdealPlant(p, dt=5e-3, n_inputs=n_inputs, qhat0=q0)
-    ctrl = Controller(p, ControllerConfig(tracking=kind, n_inputs=n_inputs, dt=5e-3), traj)
+    ctrl = Controller(p, ControllerConfig(tracking=kind, n_inputs=n_inputs, dt=5e-3, compiled=compiled), traj)
     st = ctrl.initial_state(plant.sensors())
     for _ in range(400):  # 2 s of closed loop
         st, out = ctrl.step(st, plant.sensors())
@@ -79,18 +84,21 @@ def _time_kernel(ctrl, meas, n: int, reps: int) -> dict:
 def run(quick: bool = False) -> dict:
     n, reps = (50, 40) if quick else (100, 400)
     cases = {
-        "pid_pinv": ("thesis-ch5", "pid", 7),
-        "ors_pinv": ("thesis-ch5", "ors", 7),
-        "pid_pinv_8in": ("thesis-ch4", "pid", 8),
-        "ors_pinv_8in": ("thesis-ch4", "ors", 8),
+        "pid_pinv": ("thesis-ch5", "pid", 7, True),
+        "ors_pinv": ("thesis-ch5", "ors", 7, True),
+        "pid_pinv_python": ("thesis-ch5", "pid", 7, False),
+        "ors_pinv_python": ("thesis-ch5", "ors", 7, False),
+        "pid_pinv_8in": ("thesis-ch4", "pid", 8, True),
+        "ors_pinv_8in": ("thesis-ch4", "ors", 8, True),
     }
-    res, kern = {}, None
-    for name, (pname, kind, ni) in cases.items():
-        ctrl, st, meas = _setup(pname, kind, ni)
+    res, kern, core = {}, None, None
+    for name, (pname, kind, ni, compiled) in cases.items():
+        ctrl, st, meas = _setup(pname, kind, ni, compiled)
         res[name] = _time(ctrl, st, meas, n, reps)
         if name == "ors_pinv":
             kern = _time_kernel(ctrl, meas, n, reps)
-    return {"controller_step_us": res, "state_kernel_us": kern}
+            core = {"available": ctrl.compiled, "reason": ctrl.compiled_reason}
+    return {"controller_step_us": res, "state_kernel_us": kern, "controller_c_core": core}
 
 
 if __name__ == "__main__":

@@ -5,10 +5,13 @@
 
     {"controller_step_us": {"ors_optimal": {"median", "p99"}, "ors_optimal_observer": {...},
                             "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...},
-                            "ors_optimal_observer_matrix": {...}},
-     "traction_step_us": {... the traction hook alone, same keys ...},
+                            "ors_optimal_observer_matrix": {...}, "ors_pinv_python": {...},
+                            "ors_optimal_python": {...}, "ors_optimal_observer_python": {...}},
+     "traction_step_us": {... the traction hook alone, same keys but *_python ...},
      "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...,
-                              "structured_over_matrix": ors_optimal_observer / ..._matrix},
+                              "structured_over_matrix": ors_optimal_observer / ..._matrix,
+                              "compiled_over_python": ors_optimal_observer / ..._python},
+     "controller_c_core": {"available": bool, "reason": why not or None},
      "peak_utilisation": {allocator: {"mean", "max"} over the run of max_i |λ_i|/(μ_i n'_i)},
      "calibration_matvec_us": median time of one (8x5)@(5,) numpy product on this machine}
 
@@ -21,7 +24,10 @@ run several times from the same initial state (deterministic, identical work); `
 processes; the first pass alone is reported as ``*_single_pass``. ``*_matrix`` is the same
 step with ``TractionConfig.structured=False`` (the thesis optimum on the matrix problem of
 rovertrac.distribution instead of rovertrac.distribution_fast; same torques to rounding),
-timed in the same run so that the ratio survives the machine's speed swings. Pin to one core:
+timed in the same run so that the ratio survives the machine's speed swings. The steps run
+the controller's C core (rovertrac.ccontrol) where it applies (pinv and optimal, structured);
+``*_python`` is the same step on the Python reference (``ControllerConfig.compiled=False``),
+and ``controller_c_core`` says whether the core was used. Pin to one core:
 ``taskset -c 0 python tools/bench_traction.py``.
 """
 
@@ -76,22 +82,27 @@ def run(quick: bool = False) -> dict:
                             [{"kind": "trapezoid", "t_start_s": 0.4 * n * 1e-3, "rise_s": 0.2, "hold_s": 0.3,
                               "fall_s": 0.2, "angle_rad": 0.2}], t_end_s=t_end, qhat0=thesis_qhat0(p), dt_s=0.01)
     meas, taus = _record_measurements(p, traj, n)
-    variants = {
-        "ors_pinv": ("pinv", False, True),
-        "ors_optimal": ("optimal", False, True),
-        "ors_optimal_observer": ("optimal", True, True),
-        "ors_optimal_observer_matrix": ("optimal", True, False),
-        "ors_ratio_nlp": ("ratio-nlp", False, True),
-        "ors_minimax": ("minimax", False, True),
+    variants = {  # (allocator, observer, structured, compiled)
+        "ors_pinv": ("pinv", False, True, True),
+        "ors_optimal": ("optimal", False, True, True),
+        "ors_optimal_observer": ("optimal", True, True, True),
+        "ors_pinv_python": ("pinv", False, True, False),
+        "ors_optimal_python": ("optimal", False, True, False),
+        "ors_optimal_observer_python": ("optimal", True, True, False),
+        "ors_optimal_observer_matrix": ("optimal", True, False, True),
+        "ors_ratio_nlp": ("ratio-nlp", False, True, True),
+        "ors_minimax": ("minimax", False, True, True),
     }
     slow = {"ors_ratio_nlp", "ors_minimax"}
     reps_fast = 3 if quick else 5
     reps_slow = 1 if quick else 2  # the NLP/LP variants take milliseconds per step
-    ctrl_us, hook_us, peaks = {}, {}, {}
-    for name, (alloc, obs, structured) in variants.items():
+    ctrl_us, hook_us, peaks, core = {}, {}, {}, None
+    for name, (alloc, obs, structured, compiled) in variants.items():
         reps = reps_slow if name in slow else reps_fast
         ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7,
-                                              traction_options={"structured": structured}), traj)
+                                              traction_options={"structured": structured}, compiled=compiled), traj)
+        if name == "ors_optimal_observer":
+            core = {"available": ctrl.compiled, "reason": ctrl.compiled_reason}
         runs, pk = [], []
         for r in range(reps):  # identical deterministic passes; per-sample minimum removes CPU contention
             st = ctrl.initial_state(meas[0])
@@ -104,6 +115,8 @@ def run(quick: bool = False) -> dict:
                     pk.append(o.record["traction"]["peak_ratio"])
             runs.append(ts)
         ctrl_us[name] = _stats(runs)
+        if not compiled:  # the traction hook alone is the same code on both paths
+            continue
         if structured:
             peaks[alloc + ("+observer" if obs else "")] = {"mean": float(np.mean(pk)), "max": float(np.max(pk))}
         cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs, structured=structured)
@@ -131,7 +144,10 @@ def run(quick: bool = False) -> dict:
             "minimax_over_optimal": ctrl_us["ors_minimax"]["median"] / ctrl_us["ors_optimal"]["median"],
             "structured_over_matrix": (ctrl_us["ors_optimal_observer"]["median"]
                                        / ctrl_us["ors_optimal_observer_matrix"]["median"]),
+            "compiled_over_python": (ctrl_us["ors_optimal_observer"]["median"]
+                                     / ctrl_us["ors_optimal_observer_python"]["median"]),
         },
+        "controller_c_core": core,
         "peak_utilisation": peaks,
         "calibration_matvec_us": float(np.median(cal) * 1e6),
     }

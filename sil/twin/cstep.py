@@ -23,14 +23,12 @@ from __future__ import annotations
 import ctypes
 import functools
 import glob
-import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
 
 import mujoco
 import numpy as np
+
+from rovertrac import _cbuild
 
 __all__ = ["load", "COverride", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason"]
 
@@ -80,37 +78,20 @@ del _o, _n, _name, _shape
 
 
 def _compile() -> str | None:
-    cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if cc is None:
-        return None
+    """The shared object of ``_cstep.c`` against this MuJoCo (built and cached by rovertrac._cbuild), or None."""
     mjdir = os.path.dirname(mujoco.__file__)
     libs = sorted(glob.glob(os.path.join(mjdir, "libmujoco.so*")))
     inc = os.path.join(mjdir, "include")
     if not libs or not os.path.isdir(inc):
         return None
-    with open(_SRC, "rb") as fh:
-        key = hashlib.sha256(fh.read() + mujoco.__version__.encode()).hexdigest()[:16]
-    cache = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rovertrac")
-    out = os.path.join(cache, f"cstep_{key}.so")
-    if os.path.exists(out):
-        return out
-    os.makedirs(cache, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".so", dir=cache)
-    os.close(fd)
-    cmd = [cc, "-O2", "-shared", "-fPIC", "-I", inc, _SRC, "-o", tmp, libs[-1], f"-Wl,-rpath,{mjdir}", "-lm"]
-    try:
-        subprocess.run(cmd, check=True, capture_output=True)
-    except (OSError, subprocess.CalledProcessError):
-        os.unlink(tmp)
-        return None
-    os.replace(tmp, out)
-    return out
+    return _cbuild.build(_SRC, "cstep", cflags=("-I", inc), ldflags=(libs[-1], f"-Wl,-rpath,{mjdir}"),
+                         extra_key=mujoco.__version__)
 
 
 def unavailable_reason() -> str | None:
     """Why the C path is not used (``None`` when it may be: the version is tested and it is not disabled)."""
-    if os.environ.get("ROVERTRAC_NO_C"):
-        return "ROVERTRAC_NO_C is set"
+    if os.environ.get(_cbuild.ENV_NO_C):
+        return f"{_cbuild.ENV_NO_C} is set"
     if mujoco.__version__ not in TESTED_MUJOCO:
         return (f"mujoco {mujoco.__version__} is not among the versions the C step is tested against "
                 f"({', '.join(sorted(TESTED_MUJOCO))})")
