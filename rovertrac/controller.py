@@ -236,6 +236,10 @@ class Controller:
         object.__setattr__(self, "_ccore", core)
         object.__setattr__(self, "compiled_reason", why)
 
+    def __reduce__(self):
+        """Pickled as its inputs: the copy builds its own law, kernel and C core."""
+        return (type(self), (self.params, self.config, self.trajectory))
+
     # ---- pieces ------------------------------------------------------------------------
     def _output(self, meas: Measurement):
         """(q, η, y, ẏ) from a measurement."""

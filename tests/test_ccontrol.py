@@ -12,6 +12,7 @@ the stronger result, the same bits (``assert_same`` counts the floats that diffe
 from __future__ import annotations
 
 import os
+import pickle
 
 import numpy as np
 import pytest
@@ -110,6 +111,15 @@ def test_same_path_same_bits(setup):
     a, _ = _closed_loop(p, traj, 150, True, distribution="optimal", observer=True)
     b, _ = _closed_loop(p, traj, 150, True, distribution="optimal", observer=True)
     assert sum(assert_same(x, y, 0.0) for x, y in zip(a, b)) == 0
+
+
+def test_a_pickled_controller_builds_its_own_core(setup):
+    p, traj = setup
+    ctrl = Controller(p, ControllerConfig(distribution="optimal", observer=True), traj)
+    copy = pickle.loads(pickle.dumps(ctrl))
+    assert copy.compiled and copy._ccore is not ctrl._ccore
+    st, meas = random_input(np.random.default_rng(5))
+    assert_same(copy.step(st, meas), ctrl.step(st, meas), 0.0)
 
 
 def test_refused_step_runs_the_reference(setup):
