@@ -72,7 +72,8 @@ def test_controller_shared_kinematics_same_torques(distribution, observer):
     traj = build_trajectory(P5, [{"kind": "const_accel", "duration_s": t_end, "accel_mps2": 0.3}],
                             [{"kind": "trapezoid", "t_start_s": 0.3, "rise_s": 0.2, "hold_s": 0.2, "fall_s": 0.2,
                               "angle_rad": 0.2}], t_end_s=t_end, qhat0=thesis_qhat0(P5), dt_s=0.01)
-    cfg = ControllerConfig(tracking="ors", distribution=distribution, observer=observer, n_inputs=7)
+    # the Python step (compiled=False): the C core always shares (tests/test_ccontrol.py)
+    cfg = ControllerConfig(tracking="ors", distribution=distribution, observer=observer, n_inputs=7, compiled=False)
     shared = Controller(P5, cfg, traj)
     twice = Controller(P5, cfg, traj)
     assert shared._share
