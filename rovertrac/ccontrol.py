@@ -45,12 +45,12 @@ import numpy as np
 
 from rovertrac import _cbuild
 from rovertrac.control_law import _SQRT2, LawState
-from rovertrac.distribution import KILL_PIVOT_RTOL
+from rovertrac.distribution import KILL_PIVOT_RTOL, Decision
 from rovertrac.distribution_fast import _DN_RTOL, _LAT_LN
 from rovertrac.estimation import com_position
 from rovertrac.model.kinematics import KernelConstants
 from rovertrac.observer import ObserverState
-from rovertrac.traction_hook import TRACTION_RECORD, TractionState
+from rovertrac.traction_hook import TRACTION_RECORD, TractionState, traction_record
 from rovertrac.wheels import WHEELS
 
 __all__ = ["CCore", "core_for", "load", "unavailable_reason", "CFLAGS"]
@@ -68,6 +68,7 @@ _AUX = ("NIA0", "NIA1", "NIB0", "NIB1", "SAT", "NZ0", "NZ1", "NF0", "NF1", "VARP
         "KILLED0", "KILLED1", "KILLED2", "KILLED3", "KILLED4", "KILLED5")
 _MODES = ("pinv", "straight", "curve")
 _FALLBACKS = (None, "over-constrained", "kill-rank-deficient", "no-convergence", "lateral-fighting")
+_PINV = Decision("pinv", "pinv")  # what the pinv allocator decides (τa = 0)
 
 
 def _names(lib, i: int) -> list[str]:
@@ -214,26 +215,16 @@ class CCore:
         rb.setflags(write=False)
         tb.setflags(write=False)
         views = {n: rb[s] for n, s in self._rsl}
-        e = {n: tb[s] for n, s in self._tsl}
         if self._optimal:
             rank = int(rank)
-            killed = tuple([WHEELS[int(j)] for j in kill[:int(nk)]])
-            rk = ({}, {"Qf": 5}, {"Ql": rank}, {"Ql": rank, "Qfl_cols": 5 - rank, "Qfl": 5 - rank})[int(ranks)]
-            alloc, mode, fb, it = "optimal", _MODES[int(mode)], _FALLBACKS[int(fb)], int(it)
-        else:  # Decision("pinv", "pinv")
-            killed, rk, alloc, mode, fb, it, cost = (), {}, "pinv", "pinv", None, 0, math.nan
-        trec = {
-            "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
-            "tau_wheels": e["tau_wheels"], "tau_steer_p": tb.item(self._t7_steer),
-            "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
-            "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
-            "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": varpi, "pd_guard": guard != 0.0,
-            "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
-            "peak_ratio": peak, "g_body": np.array((g0, g1, g2)),
-            "decision": {"allocator": alloc, "mode": mode, "killed": list(killed), "fallback": fb, "ranks": dict(rk),
-                         "iterations": it, "cost": cost},
-            "mode": mode, "killed": list(killed), "fallback": fb, "ranks": rk,
-        }
+            dec = Decision("optimal", _MODES[int(mode)], tuple([WHEELS[int(j)] for j in kill[:int(nk)]]),
+                           _FALLBACKS[int(fb)],
+                           ({}, {"Qf": 5}, {"Ql": rank}, {"Ql": rank, "Qfl_cols": 5 - rank, "Qfl": 5 - rank})[int(ranks)],
+                           int(it), cost)
+        else:
+            dec = _PINV
+        trec = traction_record({n: tb[s] for n, s in self._tsl}, tb.item(self._t7_steer), varpi, guard != 0.0, peak,
+                               (g0, g1, g2), dec)
         rec = {"traction": trec, "t": t, **views, "saturated": sat}
         law = ls if sat else LawState((na1, na2), (nb1, nb2))
         obs = ObserverState((nz0, nz1), True, (nf0, nf1)) if self._observer else ob

@@ -55,8 +55,8 @@ from rovertrac.wheels import LN_MATRIX, N_OF_WHEEL, TAU7_OF_WHEEL, WHEELS
 
 ESTIMATOR_FORMS = ("attitude", "thesis-flat")
 
-__all__ = ["ESTIMATOR_FORMS", "TRACTION_RECORD", "TractionConfig", "TractionState", "traction_initial_state", "traction_step", "allocation_problem",
-           "ratios_to_wheels"]
+__all__ = ["ESTIMATOR_FORMS", "TRACTION_RECORD", "TractionConfig", "TractionState", "traction_initial_state", "traction_step",
+           "traction_record", "allocation_problem", "ratios_to_wheels"]
 
 
 @dataclass(frozen=True)
@@ -222,6 +222,23 @@ def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, 
     return _stacked_problem(cfg, est, s, tau_par, float(varpi), g_body)[0]
 
 
+def traction_record(e: dict, tau_steer_p: float, varpi: float, guard: bool, peak: float, g_body, dec: Decision) -> dict:
+    """The record of one traction step (module docstring) from the views ``e`` of its
+    :data:`TRACTION_RECORD` buffer, the port steering torque [N m], ϖ̂ [N], the guard of
+    Remark 6.2, the peak ratio, gravity in body axes (3,) [m/s²] and the allocator's decision."""
+    return {
+        "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
+        "tau_wheels": e["tau_wheels"], "tau_steer_p": tau_steer_p,
+        "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
+        "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
+        "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": varpi, "pd_guard": guard,
+        "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
+        "peak_ratio": peak, "g_body": np.array(g_body),
+        "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
+        "ranks": dict(dec.ranks or {}),
+    }
+
+
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
                   tau_par7: np.ndarray, dt: float, *, e_dot: np.ndarray | None = None,
                   v: np.ndarray | None = None, kin: ScalarKinematics | None = None) -> tuple[np.ndarray, dict, TractionState]:
@@ -335,17 +352,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         # per wheel [long, lat]: the axle's lateral ratio on both of its wheels
         "ratios_wheels": (ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0),
     })
-    trec = {
-        "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
-        "tau_wheels": e["tau_wheels"], "tau_steer_p": t7[6],
-        "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
-        "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
-        "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": float(varpi), "pd_guard": bool(guard),
-        "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
-        "peak_ratio": peak,
-        "g_body": np.array(g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu)),
-        "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
-        "ranks": dict(dec.ranks or {}),
-    }
+    trec = traction_record(e, t7[6], float(varpi), bool(guard), peak,
+                           g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu), dec)
     new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1)
     return trec["tau7"], trec, new_state
