@@ -6,7 +6,8 @@ Used by the controller's C core (:mod:`rovertrac.ccontrol`) and the twin's C ste
 ``~/.cache/rovertrac``) as ``<name>_<key>.so``, the key a hash of the source, the flags and any
 ``extra_key`` (e.g. a library version), written to a temporary file and renamed into place so
 that concurrent processes never load a half-written object. :func:`build` returns ``None``
-where no compiler is found or the compilation fails; the caller then uses its Python path.
+where no compiler is found, the source cannot be read or the compilation fails; the caller then
+uses its Python path.
 """
 
 from __future__ import annotations
@@ -45,8 +46,11 @@ def build(src: str, name: str, cflags: tuple[str, ...] = (), ldflags: tuple[str,
     cc = compiler()
     if cc is None:
         return None
-    with open(src, "rb") as fh:
-        text = fh.read()
+    try:
+        with open(src, "rb") as fh:
+            text = fh.read()
+    except OSError:  # the source is not installed
+        return None
     cmd_flags = ("-O2", "-shared", "-fPIC", *cflags)
     key = hashlib.sha256(text + "\0".join((*cmd_flags, *ldflags, extra_key)).encode()).hexdigest()[:16]
     cache = cache_dir()

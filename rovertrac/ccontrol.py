@@ -93,6 +93,8 @@ def _lib():
     cc = _cbuild.compiler()
     if cc is None:
         return None, "no C compiler found ($CC, cc, gcc)"
+    if not os.path.isfile(_SRC):
+        return None, f"the C source {os.path.basename(_SRC)} is not installed"
     path = _cbuild.build(_SRC, "ccontrol", CFLAGS)
     if path is None:
         return None, f"compiling {os.path.basename(_SRC)} with {cc} failed"

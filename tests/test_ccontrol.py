@@ -182,3 +182,4 @@ def test_build_is_cached_by_source(tmp_path, monkeypatch):
     assert _cbuild.build(str(src), "x", cflags=("-O1",)) != a
     src.write_text("double twice(double x) { return x + x; }\n")
     assert _cbuild.build(str(src), "x") != a
+    assert _cbuild.build(str(tmp_path / "missing.c"), "x") is None  # a source not installed: no object
