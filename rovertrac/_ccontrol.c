@@ -215,7 +215,6 @@ static void force_parts(const double *k, const kin_t *s, const double *t, double
     double b1 = t[6] - s->Cr1;
     double det = s->Mr00 * s->Mr11 - s->Mr01 * s->Mr01;
     double mu0 = dv(g, s->Mr11 * b0 - s->Mr01 * b1, det), mu1 = dv(g, -s->Mr01 * b0 + s->Mr00 * b1, det);
-    (void)mu1;
     /* q̂̈ = Ṅ̂ η + N̂ μ (5.18) */
     double xdd = s->nu_x + s->a * ct * mu0;
     double ydd = s->nu_y + s->a * st * mu0;
@@ -311,7 +310,7 @@ static void forces_at(const double *k, const parts_t *fp, const double *d, doubl
 
 /* _cholesky_solve: lower Cholesky as LAPACK dpotrf decides, the pivot-ratio test, G⁻¹ r.
  * Returns 0 (rank-deficient) or 1 with y filled. G is m x m row-major, m <= 6. */
-static int cholesky_solve(const double *k, const double *G, const double *r, int m, double *y, guard_t *g) {
+static int cholesky_solve(const double *k, const double *G, const double *r, int m, double *y) {
     double kr = k[K_KILL_RTOL];
     if (m == 1) {
         if (!(G[0] > 0.0)) return 0;
@@ -362,7 +361,6 @@ static int cholesky_solve(const double *k, const double *G, const double *r, int
         for (int q = i + 1; q < m; q++) t -= Lm[q][i] * y[q];
         y[i] = t / Lm[i][i];
     }
-    (void)g;
     return 1;
 }
 
@@ -377,7 +375,7 @@ static void sort_ints(int *a, int n) {
 
 /* _fight: (5.34)-(5.41), Fig. 5.2, in Δ (τ7 wheel order); d_out = δ when ok. */
 static void fight(const double *k, const double *kf, const double *base, const double *d_opt, const double *uh,
-                  const double *bh, double iR, double eps, int n, double *d_out, fight_t *f, guard_t *g) {
+                  const double *bh, double iR, double eps, int n, double *d_out, fight_t *f) {
     double d[6];
     memcpy(d, d_opt, sizeof d);
     double iR2 = iR * iR;
@@ -427,7 +425,7 @@ static void fight(const double *k, const double *kf, const double *base, const d
             double G[4] = {iR2 * (1.0 - uh[i] * uh[i] - bi * bi), iR2 * (-uh[i] * uh[j] - bi * bj),
                            iR2 * (-uh[j] * uh[i] - bj * bi), iR2 * (1.0 - uh[j] * uh[j] - bj * bj)};
             double rr[2] = {base[i] + d_opt[i] * iR, base[j] + d_opt[j] * iR}, y[2];
-            if (!cholesky_solve(k, G, rr, 2, y, g)) {
+            if (!cholesky_solve(k, G, rr, 2, y)) {
                 sort_ints(f->killed, m);
                 f->fallback = FB_KILL_RANK;
                 return;
@@ -445,7 +443,7 @@ static void fight(const double *k, const double *kf, const double *base, const d
                                       : iR2 * ((a == b ? 1.0 : 0.0) - uh[a] * uh[b]);
                 }
             for (int q = 0; q < m; q++) rr[q] = base[idx[q]] + d_opt[idx[q]] * iR;
-            if (!cholesky_solve(k, G, rr, m, y, g)) {
+            if (!cholesky_solve(k, G, rr, m, y)) {
                 sort_ints(f->killed, m);
                 f->fallback = FB_KILL_RANK;
                 return;
@@ -498,7 +496,7 @@ static int allocate_optimal(const double *k, const parts_t *fp, double delta_p, 
         proj(q, uh, d_opt); /* (5.33) */
         static const int KI[6] = {3, 4, 5, 6, 7, 2};
         for (int i = 0; i < 6; i++) kf[i] = h0 * K0[KI[i]] + h1 * K1[KI[i]] + h2 * K2[KI[i]]; /* h · K_i */
-        fight(k, kf, lt, d_opt, uh, NULL, iR, eps, 5, d, &f, g);
+        fight(k, kf, lt, d_opt, uh, NULL, iR, eps, 5, d, &f);
         o->ranks = RANKS_QF;
         o->nkilled = f.nkilled;
         memcpy(o->killed, f.killed, sizeof f.killed);
@@ -566,7 +564,7 @@ static int allocate_optimal(const double *k, const parts_t *fp, double delta_p, 
         else proj(gg, uh, d_opt);
         for (int i = 0; i < 6; i++) kf[i] = hl0 * K0[KI[i]] + hl2 * K2[KI[i]]; /* h_c = (hl1, 0, hl3) */
         double dd[6];
-        fight(k, kf, ll, d_opt, uh, bh, iR, eps, 5 - rank, dd, &f, g);
+        fight(k, kf, ll, d_opt, uh, bh, iR, eps, 5 - rank, dd, &f);
         o->nkilled = f.nkilled;
         memcpy(o->killed, f.killed, sizeof f.killed);
         o->iterations = f.iterations;
