@@ -69,24 +69,24 @@ def _parser() -> argparse.ArgumentParser:
     def add(name: str, help: str, description: str = "") -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help, description=description or help, epilog=EPILOG, formatter_class=raw)
 
+    def outputs(p: argparse.ArgumentParser, out_default: str, recording: str, replaced: str) -> None:
+        """The output options of ``run`` and ``compare``: --out, --no-recording, --no-figures, --quiet, --force."""
+        p.add_argument("--out", default=None, help=f"output folder (default {out_default})")
+        p.add_argument("--no-recording", action="store_true", help=f"skip {recording}")
+        p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--force", action="store_true", help=f"replace an earlier {replaced}")
+
     p = add("run", "run one scenario (one variant)",
             "Run one scenario. On a scenario with variants, --variant NAME picks one; without it the base "
             "scenario (the file without any variant's overrides) runs, and a note on stderr says so.")
     common(p)
     p.add_argument("--variant", default=None, help="variant name (see the scenario's variants)")
-    p.add_argument("--out", default=None, help="output folder (default runs/<scenario>[/<variant>])")
-    p.add_argument("--no-recording", action="store_true", help="skip recording.rrd")
-    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--force", action="store_true", help="replace an earlier run in the output folder (its files are removed first)")
+    outputs(p, "runs/<scenario>[/<variant>]", "recording.rrd", "run in the output folder (its files are removed first)")
 
     p = add("compare", "run every variant; one folder each, comparison.md/.json, figures, one overlaid recording")
     common(p)
-    p.add_argument("--out", default=None, help="output folder (default runs/<scenario>-compare)")
-    p.add_argument("--no-recording", action="store_true", help="skip the overlaid recording.rrd")
-    p.add_argument("--no-figures", action="store_true", help="skip figures/*.png")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--force", action="store_true", help="replace an earlier comparison in the output folder")
+    outputs(p, "runs/<scenario>-compare", "the overlaid recording.rrd", "comparison in the output folder")
     p.add_argument("--workers", type=int, default=None,
                    help="variants run in parallel processes (default: the CPU count; 1 = one after another here)")
 
@@ -534,6 +534,11 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+COMMANDS = {"run": cmd_run, "compare": cmd_compare, "validate": cmd_validate, "view": cmd_view,
+            "summarize": cmd_summarize, "plot": cmd_plot, "model": cmd_model_export, "sweep": cmd_sweep,
+            "sweep-report": cmd_sweep_report}  # the subcommand's name -> its handler
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rovertrac`` console script; returns the exit code."""
     signals.install()  # SIGTERM and SIGHUP end a command the way Ctrl-C does, from here on
@@ -544,27 +549,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt as e:
         return _fail("interrupted", signals.exit_code(getattr(e, "signum", None)))
     try:
-        if args.cmd == "run":
-            return cmd_run(args)
-        if args.cmd == "compare":
-            return cmd_compare(args)
-        if args.cmd == "validate":
-            return cmd_validate(args)
-        if args.cmd == "view":
-            return cmd_view(args)
-        if args.cmd == "summarize":
-            return cmd_summarize(args)
-        if args.cmd == "plot":
-            return cmd_plot(args)
         if args.cmd is None or (args.cmd == "model" and args.model_cmd is None):
             sys.stdout.write(args.help_text())  # a command group alone: its help, exit 2 (nothing was done)
             return EXIT_INPUT
-        if args.cmd == "model":
-            return cmd_model_export(args)
-        if args.cmd == "sweep":
-            return cmd_sweep(args)
-        if args.cmd == "sweep-report":
-            return cmd_sweep_report(args)
+        if args.cmd in COMMANDS:
+            return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
         return _fail("interrupted", signals.exit_code(getattr(e, "signum", None)))
     return _fail(f"unknown command {args.cmd!r}")

@@ -36,6 +36,7 @@ resumes. Progress: one line on stderr (done / running / failed, ETA).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -51,6 +52,23 @@ __all__ = ["run_sweep", "execute_run", "run_status", "FINAL", "write_campaign", 
 
 FINAL = ("ok", "diverged")  # statuses of a completed run
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")  # one core per run
+
+
+@contextlib.contextmanager
+def _one_thread_per_worker():
+    """The BLAS/OpenMP thread counts default to 1 for the workers spawned inside the block
+    (a value already set is kept); the environment is restored afterwards."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def run_status(folder: str) -> str | None:
@@ -249,12 +267,9 @@ def _run_local(tasks: list[dict[str, Any]], workers: int, retries: int, finished
     from concurrent.futures.process import BrokenProcessPool
 
     ctx = mp.get_context("spawn")  # no inherited MuJoCo/thread state; works everywhere
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:
-        os.environ.setdefault(k, "1")
     attempts = {t["run_id"]: 0 for t in tasks}
     queue = list(tasks)
-    try:
+    with _one_thread_per_worker():
         while queue:
             ex = ProcessPoolExecutor(max_workers=min(workers, len(queue)), mp_context=ctx, initializer=_worker_init)
             inflight: dict[Any, dict[str, Any]] = {}
@@ -293,12 +308,6 @@ def _run_local(tasks: list[dict[str, Any]], workers: int, retries: int, finished
                               "reason": f"the worker died {attempts[t['run_id']]} times"})
                 else:
                     queue.insert(0, t)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _interrupt_pool(ex: Any, inflight: dict[Any, dict[str, Any]], finished: Callable[[dict[str, Any]], None]) -> None:
@@ -455,18 +464,9 @@ def run_variants(raw: dict[str, Any], source: str, sets: Sequence[str], out_dirs
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:
-        os.environ.setdefault(k, "1")
-    try:
-        with ProcessPoolExecutor(max_workers=min(workers, len(out_dirs)), mp_context=mp.get_context("spawn"),
-                                 initializer=_worker_init) as ex:
-            futs = {n: ex.submit(run_variant, {"raw": raw, "variant": n, "sets": list(sets), "source": source,
-                                               "out_dir": d, "visual": visual}) for n, d in out_dirs.items()}
-            return {n: f.result() for n, f in futs.items()}
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with _one_thread_per_worker(), ProcessPoolExecutor(max_workers=min(workers, len(out_dirs)),
+                                                      mp_context=mp.get_context("spawn"),
+                                                      initializer=_worker_init) as ex:
+        futs = {n: ex.submit(run_variant, {"raw": raw, "variant": n, "sets": list(sets), "source": source,
+                                           "out_dir": d, "visual": visual}) for n, d in out_dirs.items()}
+        return {n: f.result() for n, f in futs.items()}

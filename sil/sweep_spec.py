@@ -30,7 +30,7 @@ import math
 import os
 import zlib
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Literal, Mapping, Sequence, Union
+from typing import Annotated, Any, ClassVar, Literal, Mapping, Sequence, Union
 
 import numpy as np
 import yaml
@@ -55,25 +55,32 @@ class _M(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
-class Uniform(_M):
+class _Bounded(_M):
+    """A distribution with bounds ``low``, ``high`` (either may be None where a subclass allows
+    it); where both are given, low < high is required."""
+
+    _order_note: ClassVar[str] = ""
+
+    @model_validator(mode="after")
+    def _order(self) -> "_Bounded":
+        low, high = self.low, self.high  # declared by each subclass
+        if low is not None and high is not None and not low < high:
+            raise ValueError(f"needs low < high{self._order_note}, got low={low:g}, high={high:g}")
+        return self
+
+
+class Uniform(_Bounded):
     """x ~ U[low, high)."""
 
     dist: Literal["uniform"]
     low: float
     high: float
 
-
-    @model_validator(mode="after")
-    def _order(self) -> "Uniform":
-        if not self.low < self.high:
-            raise ValueError(f"needs low < high, got low={self.low:g}, high={self.high:g}")
-        return self
-
     def sample(self, rng: np.random.Generator) -> float:
         return float(rng.uniform(self.low, self.high))
 
 
-class Normal(_M):
+class Normal(_Bounded):
     """x ~ N(mean, std^2), optionally truncated to [low, high] (inverse-CDF sampling)."""
 
     dist: Literal["normal"]
@@ -81,13 +88,6 @@ class Normal(_M):
     std: float = Field(gt=0.0)
     low: float | None = None  # truncation bounds (either or both)
     high: float | None = None
-
-
-    @model_validator(mode="after")
-    def _order(self) -> "Normal":
-        if self.low is not None and self.high is not None and not self.low < self.high:
-            raise ValueError(f"needs low < high, got low={self.low:g}, high={self.high:g}")
-        return self
 
     def sample(self, rng: np.random.Generator) -> float:
         if self.low is None and self.high is None:
@@ -112,23 +112,17 @@ class LogNormal(_M):
     log_mean: float
     log_std: float = Field(gt=0.0)
 
-
     def sample(self, rng: np.random.Generator) -> float:
         return float(rng.lognormal(self.log_mean, self.log_std))
 
 
-class Integers(_M):
+class Integers(_Bounded):
     """x ~ uniform on the integers low, low + 1, ..., high - 1 (high exclusive, as numpy)."""
 
     dist: Literal["integers"]
     low: int
     high: int
-
-    @model_validator(mode="after")
-    def _order(self) -> "Integers":
-        if not self.low < self.high:
-            raise ValueError(f"needs low < high (high exclusive), got low={self.low}, high={self.high}")
-        return self
+    _order_note: ClassVar[str] = " (high exclusive)"
 
     def sample(self, rng: np.random.Generator) -> int:
         return int(rng.integers(self.low, self.high))

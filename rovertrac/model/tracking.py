@@ -26,7 +26,7 @@ import numpy as np
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
 from rovertrac.model.kinematics import drive_column
-from rovertrac.model.reduction import readonly, restrict
+from rovertrac.model.reduction import Coordinates, ReducedModel, reduced_terms
 from rovertrac.params import RoverParams
 
 __all__ = [
@@ -44,6 +44,7 @@ __all__ = [
     "null_basis_dot",
     "null_basis_hat",
     "null_basis_hat_dot",
+    "Q1_COORDINATES",
     "Q1Dynamics",
     "q1_dynamics",
     "q1_state_from_measurement",
@@ -155,42 +156,16 @@ def null_basis_hat_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.n
             + inclusion_jacobian(p, q) @ null_basis_dot(p, q, q_dot))
 
 
-_ro = readonly
-
-
 @dataclass(frozen=True)
-class Q1Dynamics:
-    """Every term of the reduced model (3.6)-(3.8) at one state (read-only arrays).
+class Q1Dynamics(ReducedModel):
+    """Every term of the reduced model (3.6)-(3.8) of Q1 at one state (read-only arrays).
 
-    Attributes
-    ----------
-    q : (7,) coordinates; eta : (2,) quasi-velocities [rad/s]; q_dot : (7,) = N η.
-    qhat, qhat_dot : (11,) the state on Q̂ via ιQ and J.
-    J, J_dot : (11, 7) inclusion Jacobian (3.43) and its derivative.
-    A : (5, 7) constraint matrix (3.4); N, N_dot : (7, 2) (3.45) and (3.7).
-    M : (7, 7) = Jᵀ M̂ J; C : (7, 7) = Jᵀ (M̂ J̇ + Ĉ J) (3.6).
-    Mr : (2, 2) [kg m²] = Nᵀ M N; Cr : (2, 2) = Nᵀ (M Ṅ + C N); Cr_eta : (2,) [N m] = Cr η (3.8).
-    B : (7, s) = Jᵀ B̂; Br : (2, s) = Nᵀ B (3.8), s = n_inputs (8: (3.35), 7: Remark 5.8).
+    The fields of :class:`~rovertrac.model.reduction.ReducedModel` with n = 7 coordinates:
+    J, J_dot (11, 7) (3.43); A (5, 7) (3.4), (3.44); N, N_dot (7, 2) (3.45), (3.7);
+    B (7, s), Br (2, s), s = ``n_inputs`` (8: (3.35), 7: Remark 5.8).
     """
 
     n_inputs: int
-    q: np.ndarray
-    eta: np.ndarray
-    q_dot: np.ndarray
-    qhat: np.ndarray
-    qhat_dot: np.ndarray
-    J: np.ndarray
-    J_dot: np.ndarray
-    A: np.ndarray
-    N: np.ndarray
-    N_dot: np.ndarray
-    M: np.ndarray
-    C: np.ndarray
-    Mr: np.ndarray
-    Cr: np.ndarray
-    Cr_eta: np.ndarray
-    B: np.ndarray
-    Br: np.ndarray
 
 
 def q1_dynamics(p: RoverParams, q: np.ndarray, eta: np.ndarray, n_inputs: int = 7) -> Q1Dynamics:
@@ -201,20 +176,12 @@ def q1_dynamics(p: RoverParams, q: np.ndarray, eta: np.ndarray, n_inputs: int = 
     p : parameters; q : (7,) coordinates; eta : (2,) [ψ̇p, δ̇p] [rad/s];
     n_inputs : 8 (Ch. 4, both steering torques, (3.35)) or 7 (Remark 5.8).
     """
-    q = np.array(q, dtype=float).reshape(NQ)
-    eta = np.array(eta, dtype=float).reshape(2)
-    N = null_basis(p, q)
-    qd = N @ eta  # (3.6)
-    J = inclusion_jacobian(p, q)
-    Jd = inclusion_jacobian_dot(p, q, qd)
-    qh = inclusion(p, q)
-    qhd = J @ qd  # (3.5)
-    Nd = null_basis_dot(p, q, qd)
-    M, C, Mr, Cr, B, Br = restrict(p, qh, qhd, J, Jd, N, Nd, input_matrix(n_inputs))  # (3.6), (3.8)
-    A = E_MATRIX @ constraint_matrix(p, qh) @ J  # (3.4)
-    return Q1Dynamics(n_inputs=int(n_inputs), q=_ro(q), eta=_ro(eta), q_dot=_ro(qd), qhat=_ro(qh), qhat_dot=_ro(qhd),
-                      J=_ro(J), J_dot=_ro(Jd), A=_ro(A), N=_ro(N), N_dot=_ro(Nd), M=_ro(M), C=_ro(C), Mr=_ro(Mr),
-                      Cr=_ro(Cr), Cr_eta=_ro(Cr @ eta), B=_ro(B), Br=_ro(Br))
+    return Q1Dynamics(n_inputs=int(n_inputs), **reduced_terms(p, Q1_COORDINATES, q, eta, input_matrix(n_inputs)))
+
+
+# Q1 for the restriction: E of (3.44) keeps rows 1..5 of Â.
+Q1_COORDINATES = Coordinates(NQ, inclusion, inclusion_jacobian, inclusion_jacobian_dot, null_basis, null_basis_dot,
+                             slice(1, 6))
 
 
 def q1_state_from_measurement(p: RoverParams, meas: Measurement, theta_source: str = "yaw") -> tuple[np.ndarray, np.ndarray]:

@@ -30,7 +30,7 @@ import numpy as np
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
 from rovertrac.model.kinematics import drive_column
-from rovertrac.model.reduction import readonly, restrict
+from rovertrac.model.reduction import Coordinates, ReducedModel, readonly, reduced_terms
 from rovertrac.params import RoverParams
 
 __all__ = [
@@ -44,6 +44,7 @@ __all__ = [
     "constraint_dot_times_qdot",
     "null_basis",
     "null_basis_dot",
+    "Q2_COORDINATES",
     "Q2Dynamics",
     "q2_dynamics",
     "q2_state_from_measurement",
@@ -146,43 +147,16 @@ def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarr
     return Nd
 
 
-_ro = readonly
-
-
 @dataclass(frozen=True)
-class Q2Dynamics:
+class Q2Dynamics(ReducedModel):
     """Every term of the Q2 model (3.6)-(3.8) at one state (read-only arrays).
 
-    Attributes
-    ----------
-    q : (10,) coordinates; eta : (2,) [rad/s]; q_dot : (10,) = N η.
-    qhat, qhat_dot : (11,) the state on Q̂ via ιQ (5.61) and J.
-    J, J_dot : (11, 10) (5.62) and its time derivative.
-    A : (8, 10) constraint matrix; A_dot_qdot : (8,) Ȧ q̇ (5.12).
-    N, N_dot : (10, 2) (5.63) and (3.7).
-    M : (10, 10) [kg, kg m, kg m²] = Jᵀ M̂ J; C : (10, 10) = Jᵀ (M̂ J̇ + Ĉ J) (3.6).
-    Mr : (2, 2) = Nᵀ M N; Cr : (2, 2) = Nᵀ (M Ṅ + C N); Cr_eta : (2,) = Cr η (3.8).
-    B : (10, 7) = Jᵀ B̂ (Remark 5.8); Br : (2, 7) = Nᵀ B (3.8).
+    The fields of :class:`~rovertrac.model.reduction.ReducedModel` with n = 10 coordinates:
+    J, J_dot (11, 10) (5.62); A (8, 10), E = [O8x1 I8]; N, N_dot (10, 2) (5.63), (3.7);
+    B (10, 7) (Remark 5.8), Br (2, 7); and A_dot_qdot : (8,) Ȧ q̇ (5.12).
     """
 
-    q: np.ndarray
-    eta: np.ndarray
-    q_dot: np.ndarray
-    qhat: np.ndarray
-    qhat_dot: np.ndarray
-    J: np.ndarray
-    J_dot: np.ndarray
-    A: np.ndarray
     A_dot_qdot: np.ndarray
-    N: np.ndarray
-    N_dot: np.ndarray
-    M: np.ndarray
-    C: np.ndarray
-    Mr: np.ndarray
-    Cr: np.ndarray
-    Cr_eta: np.ndarray
-    B: np.ndarray
-    Br: np.ndarray
 
 
 def q2_dynamics(p: RoverParams, q: np.ndarray, eta: np.ndarray) -> Q2Dynamics:
@@ -192,20 +166,13 @@ def q2_dynamics(p: RoverParams, q: np.ndarray, eta: np.ndarray) -> Q2Dynamics:
     ----------
     p : parameters; q : (10,) coordinates; eta : (2,) [ψ̇p, δ̇p] [rad/s].
     """
-    q = np.array(q, dtype=float).reshape(NQ2)
-    eta = np.array(eta, dtype=float).reshape(2)
-    N = null_basis(p, q)
-    qd = N @ eta  # (3.6)
-    J = inclusion_jacobian(p, q)
-    Jd = inclusion_jacobian_dot(p, q, qd)
-    qh = inclusion(p, q)
-    qhd = J @ qd  # (3.5)
-    Nd = null_basis_dot(p, q, qd)
-    M, C, Mr, Cr, B, Br = restrict(p, qh, qhd, J, Jd, N, Nd, input_matrix(7))  # (3.6), (3.8)
-    A = constraint_matrix(p, qh)[1:] @ J  # (3.4), E = [O8x1 I8]
-    return Q2Dynamics(q=_ro(q), eta=_ro(eta), q_dot=_ro(qd), qhat=_ro(qh), qhat_dot=_ro(qhd), J=_ro(J), J_dot=_ro(Jd),
-                      A=_ro(A), A_dot_qdot=_ro(constraint_dot_times_qdot(p, q, qd)), N=_ro(N), N_dot=_ro(Nd),
-                      M=_ro(M), C=_ro(C), Mr=_ro(Mr), Cr=_ro(Cr), Cr_eta=_ro(Cr @ eta), B=_ro(B), Br=_ro(Br))
+    terms = reduced_terms(p, Q2_COORDINATES, q, eta, input_matrix(7))
+    return Q2Dynamics(A_dot_qdot=readonly(constraint_dot_times_qdot(p, terms["q"], terms["q_dot"])), **terms)
+
+
+# Q2 for the restriction: E = [O8x1 I8] keeps rows 1..8 of Â.
+Q2_COORDINATES = Coordinates(NQ2, inclusion, inclusion_jacobian, inclusion_jacobian_dot, null_basis, null_basis_dot,
+                             slice(1, 9))
 
 
 def q2_state_from_measurement(meas: Measurement) -> tuple[np.ndarray, np.ndarray]:
