@@ -38,7 +38,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from rovertrac.model.full import input_matrix
-from rovertrac.model.tracking import inclusion_jacobian, null_basis
+from rovertrac.model.tracking import Q_NAMES, inclusion_jacobian, null_basis
 from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
 from sil.adapters import force_filter_description
@@ -333,7 +333,7 @@ def _distribution(scenario: Scenario, cols: Mapping[str, np.ndarray], n: int, ma
     steps, and how often the allocator was in each mode."""
     out: dict[str, Any] = {"nullspace_residual_max": None, "residual_rows": 0}
     tn = sorted((k for k in cols if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
-    qk = [f"ctrl.q.{l}" for l in ("xb", "yb", "theta", "psi_1", "psi_2", "psi_p", "delta_p")]
+    qk = [f"ctrl.q.{l}" for l in Q_NAMES]  # the Q1 coordinates (3.41)-(3.45)
     if tn and all(k in cols for k in qk) and n:
         rows = np.unique(np.linspace(0, n - 1, min(n, max_rows)).astype(int))
         r = nullspace_residual(scenario.params, np.stack([cols[k][rows] for k in qk], axis=1),

@@ -221,6 +221,15 @@ def test_logged_terms_add_up_with_the_real_pieces():
     assert np.any(np.abs(c["ctrl.W_tau_a.FL"]) > 1e-6)  # the optimum did act
     assert res.summary["distribution"]["nullspace_residual_max"] < 1e-9  # Prop. 6.1
     assert set(c["ctrl.alloc.mode"]) <= {"straight", "curve", "pinv"}  # the allocator's decisions are logged
+    # ctrl.q holds Q1's q = [xb yb ψs ψ1 ψ2 ψp δp]: the spin angles advance at the measured wheel
+    # rates (ψs = FR, ψp = FL; the trapezoid rule, O(Δt²) apart), and (3.41) gives the measured yaw
+    dt = np.diff(c["t"])
+    for q_name, wheel in (("psi_s", "FR"), ("psi_1", "CL"), ("psi_2", "CR"), ("psi_p", "FL")):
+        rate = c[f"meas.wheel_rate.{wheel}"]
+        np.testing.assert_allclose(np.diff(c[f"ctrl.q.{q_name}"]) / dt, 0.5 * (rate[1:] + rate[:-1]),
+                                   atol=1e-4 * np.max(np.abs(rate)))  # seen: 4e-6; a wrong wheel: >= 6e-4
+    g = resolve(REAL).params.geometry
+    np.testing.assert_allclose(g.Rw / (2 * g.c) * (c["ctrl.q.psi_2"] - c["ctrl.q.psi_1"]), c["meas.yaw"], atol=1e-12)
 
 
 class ResettingPlant(LinePlant):

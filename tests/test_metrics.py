@@ -165,3 +165,16 @@ def test_tracking_after_settle_window():
     assert tr["output_error_max_m"] == 1.0
     assert tr["output_error_max_after_settle_m"] == pytest.approx(0.2)
     assert tr["output_error_rms_m"] == pytest.approx(np.sqrt(np.mean(np.array([1, 0.25, 0.01, 0.04, 0]))))
+
+
+def test_q1_column_labels_agree_with_the_model_and_the_controller():
+    """ctrl.q.* are named after Q1's coordinates in order (they fed the null-space residual under
+    the name ``theta`` for ψs before): the recorder, the controller's record and the model agree."""
+    from rovertrac.controller import record_layout
+    from rovertrac.model.tracking import Q_NAMES, Q_PSI_S
+    from sil.recorder import CTRL_LABELS
+
+    assert Q_NAMES[Q_PSI_S] == "psi_s"
+    for n_inputs in (7, 8):
+        assert dict(record_layout(n_inputs).fields)["q"] == Q_NAMES
+    assert CTRL_LABELS["q"] == Q_NAMES

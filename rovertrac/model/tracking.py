@@ -31,7 +31,7 @@ from rovertrac.params import RoverParams
 
 __all__ = [
     "NQ",
-    "Q_X", "Q_Y", "Q_PSI_S", "Q_PSI_1", "Q_PSI_2", "Q_PSI_P", "Q_DELTA_P",
+    "Q_X", "Q_Y", "Q_PSI_S", "Q_PSI_1", "Q_PSI_2", "Q_PSI_P", "Q_DELTA_P", "Q_NAMES",
     "E_MATRIX",
     "theta_of",
     "inclusion",
@@ -52,6 +52,7 @@ __all__ = [
 
 NQ = 7
 Q_X, Q_Y, Q_PSI_S, Q_PSI_1, Q_PSI_2, Q_PSI_P, Q_DELTA_P = range(NQ)
+Q_NAMES = ("xb", "yb", "psi_s", "psi_1", "psi_2", "psi_p", "delta_p")  # q in this order (ψs = FR wheel spin)
 
 # (3.44): E = [O5x1 I5x5 O5x3] keeps rows 2..6 of Â (lateral FL, lateral centre, long FL FR CL).
 E_MATRIX = np.hstack([np.zeros((5, 1)), np.eye(5), np.zeros((5, 3))])
