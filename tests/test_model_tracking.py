@@ -2,31 +2,27 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from rovertrac.measurement import Measurement
 from rovertrac.model import full, tracking as tr
 from rovertrac.params import builtin
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from model_helpers import directional_derivative, over_params_and_seeds, random_state  # noqa: E402
+
 PARAMS = [builtin("thesis-ch4"), builtin("thesis-ch5")]
 
 
 def _state(seed: int):
-    rng = np.random.default_rng(seed)
-    q = np.concatenate([rng.uniform(-5, 5, 2), rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 1), rng.uniform(-0.6, 0.6, 1)])
-    eta = rng.uniform(-3, 3, 2)
-    return q, eta
+    return random_state(seed, [(-5, 5, 2), (-3, 3, 3), (-3, 3, 1), (-0.6, 0.6, 1)], eta_max=3)
 
 
-def _fd(f, x, v, h=1e-6):
-    return (f(x + h * v) - f(x - h * v)) / (2 * h)
-
-
-@pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
-@given(seed=st.integers(0, 10**6))
-@settings(max_examples=40, deadline=None)
+@over_params_and_seeds(PARAMS, max_examples=40)
 def test_null_space_identities(p, seed):
     q, _ = _state(seed)
     A = tr.constraint_matrix_q1(p, q)
@@ -81,14 +77,14 @@ def test_jacobians_and_derivatives_by_finite_differences(seed):
     for j in range(7):
         e = np.zeros(7)
         e[j] = 1
-        np.testing.assert_allclose(tr.inclusion_jacobian(p, q)[:, j], _fd(lambda x: tr.inclusion(p, x), q, e), atol=1e-8)
-    np.testing.assert_allclose(tr.inclusion_jacobian_dot(p, q, qd), _fd(lambda x: tr.inclusion_jacobian(p, x), q, qd), atol=1e-7)
-    np.testing.assert_allclose(tr.null_basis_dot(p, q, qd), _fd(lambda x: tr.null_basis(p, x), q, qd), atol=1e-7)
-    np.testing.assert_allclose(tr.constraint_matrix_q1_dot(p, q, qd), _fd(lambda x: tr.constraint_matrix_q1(p, x), q, qd), atol=1e-7)
+        np.testing.assert_allclose(tr.inclusion_jacobian(p, q)[:, j], directional_derivative(lambda x: tr.inclusion(p, x), q, e), atol=1e-8)
+    np.testing.assert_allclose(tr.inclusion_jacobian_dot(p, q, qd), directional_derivative(lambda x: tr.inclusion_jacobian(p, x), q, qd), atol=1e-7)
+    np.testing.assert_allclose(tr.null_basis_dot(p, q, qd), directional_derivative(lambda x: tr.null_basis(p, x), q, qd), atol=1e-7)
+    np.testing.assert_allclose(tr.constraint_matrix_q1_dot(p, q, qd), directional_derivative(lambda x: tr.constraint_matrix_q1(p, x), q, qd), atol=1e-7)
     qh, qhd = tr.inclusion(p, q), rng.normal(size=11)
     np.testing.assert_allclose(tr.constraint_matrix_hat_dot(p, qh, qhd),
-                               _fd(lambda x: full.constraint_matrix(p, x), qh, qhd), atol=1e-7)
-    np.testing.assert_allclose(tr.null_basis_hat_dot(p, q, qd), _fd(lambda x: tr.null_basis_hat(p, x), q, qd), atol=1e-7)
+                               directional_derivative(lambda x: full.constraint_matrix(p, x), qh, qhd), atol=1e-7)
+    np.testing.assert_allclose(tr.null_basis_hat_dot(p, q, qd), directional_derivative(lambda x: tr.null_basis_hat(p, x), q, qd), atol=1e-7)
 
 
 @pytest.mark.parametrize("n_inputs", [7, 8])
@@ -98,11 +94,13 @@ def test_reduced_dynamics_structure(n_inputs):
         q, eta = _state(seed)
         d = tr.q1_dynamics(p, q, eta, n_inputs)
         assert d.Br.shape == (2, n_inputs)
+        np.testing.assert_array_equal(d.A, tr.constraint_matrix_q1(p, q))  # the rows E keeps (3.44)
+        np.testing.assert_array_equal(d.N, tr.null_basis(p, q))
         np.testing.assert_allclose(d.Mr, d.Mr.T, atol=1e-12)
         assert np.all(np.linalg.eigvalsh(d.Mr) > 0)
         np.testing.assert_allclose(d.M, d.M.T, atol=1e-12)
         # Passivity of the reduced model: d/dt Mr = Cr + Crᵀ (skew-symmetry of Ṁr − 2Cr, projected on η)
-        Mr_dot = _fd(lambda x: tr.q1_dynamics(p, x, eta, n_inputs).Mr, q, d.q_dot)
+        Mr_dot = directional_derivative(lambda x: tr.q1_dynamics(p, x, eta, n_inputs).Mr, q, d.q_dot)
         assert float(eta @ (Mr_dot - 2 * d.Cr) @ eta) == pytest.approx(0.0, abs=1e-6 * (1 + abs(eta @ Mr_dot @ eta)))
         assert np.linalg.matrix_rank(d.Br) == 2
         with pytest.raises(ValueError):

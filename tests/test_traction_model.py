@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -9,24 +12,17 @@ from hypothesis import given, settings, strategies as st
 from rovertrac.model import full, tracking as q1m, traction as q2m
 from rovertrac.params import builtin
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from model_helpers import directional_derivative, over_params_and_seeds, random_state  # noqa: E402
+
 PARAMS = [builtin("thesis-ch5"), builtin("thesis-ch5-case2"), builtin("thesis-ch4")]
 
 
 def _state(seed: int, dmax: float = 0.6):
-    rng = np.random.default_rng(seed)
-    q = np.concatenate([rng.uniform(-5, 5, 2), rng.uniform(-np.pi, np.pi, 1), rng.uniform(-3, 3, 6),
-                        rng.uniform(-dmax, dmax, 1)])
-    eta = rng.uniform(-4, 4, 2)
-    return q, eta
+    return random_state(seed, [(-5, 5, 2), (-np.pi, np.pi, 1), (-3, 3, 6), (-dmax, dmax, 1)], eta_max=4)
 
 
-def _fd(f, x, v, h=1e-6):
-    return (f(x + h * v) - f(x - h * v)) / (2 * h)
-
-
-@pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
-@given(seed=st.integers(0, 10**6))
-@settings(max_examples=30, deadline=None)
+@over_params_and_seeds(PARAMS, max_examples=30)
 def test_constraints_and_basis(p, seed):
     q, eta = _state(seed)
     A = q2m.constraint_matrix_q2(p, q)
@@ -39,20 +35,19 @@ def test_constraints_and_basis(p, seed):
     assert np.max(np.abs(Ah[0] @ J)) <= 1e-12
     # J is the Jacobian of ι
     v = np.random.default_rng(seed).normal(size=10)
-    np.testing.assert_allclose(_fd(lambda x: q2m.inclusion(p, x), q, v), J @ v, atol=1e-8)
+    np.testing.assert_allclose(directional_derivative(lambda x: q2m.inclusion(p, x), q, v), J @ v, atol=1e-8)
 
 
-@pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
-@given(seed=st.integers(0, 10**6))
-@settings(max_examples=30, deadline=None)
+@over_params_and_seeds(PARAMS, max_examples=30)
 def test_time_derivatives_by_finite_differences(p, seed):
     q, eta = _state(seed)
     d = q2m.q2_dynamics(p, q, eta)
     qd = d.q_dot
-    Ad = _fd(lambda x: q2m.constraint_matrix_q2(p, x), q, qd)
+    np.testing.assert_array_equal(d.A, q2m.constraint_matrix_q2(p, q))  # E = [O8x1 I8]
+    Ad = directional_derivative(lambda x: q2m.constraint_matrix_q2(p, x), q, qd)
     np.testing.assert_allclose(d.A_dot_qdot, Ad @ qd, atol=1e-7)  # Ȧ q̇ (5.12)
-    np.testing.assert_allclose(d.N_dot, _fd(lambda x: q2m.null_basis(p, x), q, qd), atol=1e-7)  # Ṅ (3.7)
-    np.testing.assert_allclose(d.J_dot, _fd(lambda x: q2m.inclusion_jacobian(p, x), q, qd), atol=1e-7)
+    np.testing.assert_allclose(d.N_dot, directional_derivative(lambda x: q2m.null_basis(p, x), q, qd), atol=1e-7)  # Ṅ (3.7)
+    np.testing.assert_allclose(d.J_dot, directional_derivative(lambda x: q2m.inclusion_jacobian(p, x), q, qd), atol=1e-7)
 
 
 @pytest.mark.parametrize("p", PARAMS, ids=lambda p: p.name)
@@ -62,13 +57,11 @@ def test_mass_matrix_symmetric_positive_and_coriolis_skew(p):
         q, eta = _state(seed)
         d = q2m.q2_dynamics(p, q, eta)
         assert np.allclose(d.M, d.M.T) and np.min(np.linalg.eigvalsh(d.M)) > 0
-        Mdot = _fd(lambda x: q2m.q2_dynamics(p, x, eta).M, q, d.q_dot)
+        Mdot = directional_derivative(lambda x: q2m.q2_dynamics(p, x, eta).M, q, d.q_dot)
         assert abs(d.q_dot @ (Mdot - 2 * d.C) @ d.q_dot) <= 1e-6 * (1 + abs(d.q_dot @ d.M @ d.q_dot))
 
 
-@pytest.mark.parametrize("p", PARAMS[:2], ids=lambda p: p.name)
-@given(seed=st.integers(0, 10**6))
-@settings(max_examples=30, deadline=None)
+@over_params_and_seeds(PARAMS[:2], max_examples=30)
 def test_reduced_dynamics_equal_q1(p, seed):
     """On a state satisfying the holonomic constraints (3.41), Q1 and Q2 give the same η
     dynamics: Mr, Cr η, and Br (7 inputs) coincide (one physical system, same η)."""
