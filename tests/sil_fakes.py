@@ -139,3 +139,14 @@ class RampController:
                "lambda_hat": lam, "n_hat": self.n_static.copy(), "d_hat": np.zeros(2),
                "alloc_mode": "pinv", "nullspace_residual": 0.0}
         return state, Out(tau_wheels=tau, tau_steer=np.zeros(2), record=rec)
+
+
+def fake_scenario(name: str, sim: str, variants: dict[str, str], extra: str = "") -> str:
+    """A scenario file's text for the test doubles (the ``fakes`` fixture of tests/conftest.py):
+    1 s of 0.2 m/s² acceleration, PID tracking, pinv distribution; ``sim`` and each variant's
+    overrides as YAML flow mappings, ``extra`` more top-level lines before ``variants``."""
+    lines = [f"name: {name}", "plant: mujoco", "trajectory:", "  speed_segments:",
+             "    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}",
+             "controller: {tracking: pid, distribution: pinv}", f"sim: {sim}", *extra.splitlines(), "variants:",
+             *(f"  {k}: {v}" for k, v in variants.items())]
+    return "\n".join(lines) + "\n"

@@ -11,25 +11,15 @@ import sys
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sil_fakes import LinePlant, RampController  # noqa: E402
+from sil_fakes import fake_scenario  # noqa: E402
 
-from sil import adapters, cli  # noqa: E402
+from sil import cli  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIOS = sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml")))
 
-GOOD = """\
-name: cli-test
-plant: mujoco
-trajectory:
-  speed_segments:
-    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}
-controller: {tracking: pid, distribution: pinv}
-sim: {duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}
-variants:
-  slow: {sim: {duration_s: 0.5}}
-  fast: {}
-"""
+GOOD = fake_scenario("cli-test", "{duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}",
+                     {"slow": "{sim: {duration_s: 0.5}}", "fast": "{}"})
 
 BROKEN = {
     "unknown-key": ("sim: {duration_s: 1.0, speed: 3}\n", "sim.speed: unknown key"),
@@ -69,13 +59,6 @@ def test_bad_set_and_bad_variant_exit_2(tmp_path):
     assert cli.main(["validate", str(p), "--set", "controller.distribution=warp"]) == 2
     assert cli.main(["run", str(p), "--variant", "nope", "--out", str(tmp_path / "o")]) == 2
     assert cli.main(["validate", str(p)]) == 0
-
-
-@pytest.fixture
-def fakes(monkeypatch):
-    """The CLI with the straight-line test plant and ramp controller."""
-    monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
-    monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
 
 
 def test_run_writes_three_files_and_exits_0(tmp_path, fakes, capsys):

@@ -11,29 +11,16 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sil_fakes import LinePlant, RampController  # noqa: E402
+from sil_fakes import fake_scenario  # noqa: E402
 
-from sil import adapters, cli, figures  # noqa: E402
+from sil import cli, figures  # noqa: E402
 
-GOOD = """\
-name: fig-test
-plant: mujoco
-trajectory:
-  speed_segments:
-    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}
-controller: {tracking: pid, distribution: pinv}
-sim: {duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}
-variants:
-  a: {}
-  b: {sim: {duration_s: 0.8}}
-  c: {}
-"""
+GOOD = fake_scenario("fig-test", "{duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}",
+                     {"a": "{}", "b": "{sim: {duration_s: 0.8}}", "c": "{}"})
 
 
 @pytest.fixture
-def compared(tmp_path, monkeypatch):
-    monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
-    monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
+def compared(tmp_path, fakes):
     p = tmp_path / "s.yaml"
     p.write_text(GOOD)
     out = tmp_path / "cmp"

@@ -11,24 +11,12 @@ import pytest
 from markdown_it import MarkdownIt
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sil_fakes import LinePlant, RampController  # noqa: E402
+from sil_fakes import fake_scenario  # noqa: E402
 
-from sil import adapters, cli  # noqa: E402
+from sil import cli  # noqa: E402
 
-GOOD = """\
-name: report-test
-plant: mujoco
-trajectory:
-  speed_segments:
-    - {kind: const_accel, duration_s: 1.0, accel_mps2: 0.2}
-controller: {tracking: pid, distribution: pinv}
-sim: {duration_s: 0.4, dt_s: 0.002, control_rate_hz: 100.0}
-output: {settle_s: 0.1}
-variants:
-  slow: {sim: {duration_s: 0.3}}
-  fast: {}
-  third: {}
-"""
+GOOD = fake_scenario("report-test", "{duration_s: 0.4, dt_s: 0.002, control_rate_hz: 100.0}",
+                     {"slow": "{sim: {duration_s: 0.3}}", "fast": "{}", "third": "{}"}, extra="output: {settle_s: 0.1}")
 
 
 def rendered_tables(md: str) -> list[list[list[str]]]:
@@ -53,12 +41,6 @@ def rendered_tables(md: str) -> list[list[list[str]]]:
         elif tok.type == "table_close":
             tables.append(rows)
     return tables
-
-
-@pytest.fixture
-def fakes(monkeypatch):
-    monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
-    monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
 
 
 def _check_table(md: str, variants: list[str]) -> dict[str, list[str]]:
