@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import subprocess
+import time
+from typing import Callable
 
 import yaml
 
@@ -69,3 +73,24 @@ def tables_equal(a, b) -> bool:
         return ["nan" if isinstance(v, float) and math.isnan(v) else v for v in col]
 
     return all(norm(a.column(c).to_pylist()) == norm(b.column(c).to_pylist()) for c in a.column_names)
+
+
+def kill_a_worker(proc: subprocess.Popen, find_worker: Callable[[], int | None], timeout_s: float = 120.0,
+                  poll_s: float = 0.02) -> tuple[int | None, str, str]:
+    """While the campaign ``proc`` runs (at most ``timeout_s``), poll ``find_worker()`` for the pid
+    of a worker inside a run and SIGKILL the first one found; then wait for ``proc`` to finish.
+    Returns (the killed pid or None, stdout, stderr); ``proc`` is killed if it is still running."""
+    killed = None
+    try:
+        t0 = time.monotonic()
+        while killed is None and proc.poll() is None and time.monotonic() - t0 < timeout_s:
+            pid = find_worker()
+            if pid is not None:
+                os.kill(pid, signal.SIGKILL)
+                killed = pid
+            time.sleep(poll_s)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return killed, out, err

@@ -19,8 +19,8 @@ from scipy import stats as sps
 from sil.sweep import FINAL, run_campaign, run_status
 from sil.sweep_report import build_report, stats, unit_of
 from sil.sweep_spec import SweepError, draw, load_sweep, parse_sweep, plan, run_seed
-from sweep_helpers import (ACCEL_RAMP, ROOT, summaries_bytes, summary_without_wall, table_without_wall, tables_equal,
-                           tiny_sweep)
+from sweep_helpers import (ACCEL_RAMP, ROOT, kill_a_worker, summaries_bytes, summary_without_wall,
+                           table_without_wall, tables_equal, tiny_sweep)
 
 
 def _spec(**kw):
@@ -405,23 +405,17 @@ def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--out", out, "--workers", "2",
                              "--no-figures", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    killed = None
-    try:
-        t0 = time.monotonic()
-        while killed is None and proc.poll() is None and time.monotonic() - t0 < 120:
-            if any(run_status(os.path.join(out, "runs", r.run_id)) in FINAL for r in pl.runs):
-                # the first run is done: the pool's workers are inside the next runs
-                for pid in _children(proc.pid):
-                    with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                        if b"spawn_main" in fh.read():
-                            os.kill(pid, signal.SIGKILL)
-                            killed = pid
-                            break
-            time.sleep(0.02)
-        stdout, stderr = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+
+    def pool_worker():
+        if any(run_status(os.path.join(out, "runs", r.run_id)) in FINAL for r in pl.runs):
+            # the first run is done: the pool's workers are inside the next runs
+            for pid in _children(proc.pid):
+                with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                    if b"spawn_main" in fh.read():
+                        return pid
+        return None
+
+    killed, stdout, stderr = kill_a_worker(proc, pool_worker)
     assert killed is not None
     assert proc.returncode == 0, stderr
     assert "executed 4 runs, skipped 0 complete ones\n" in stdout

@@ -22,7 +22,7 @@ import pytest
 from sil.sweep import FINAL, run_campaign, run_status
 from sil.sweep_report import build_report
 from sil.sweep_spec import load_sweep, plan
-from sweep_helpers import ROOT, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
+from sweep_helpers import ROOT, kill_a_worker, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
 
 LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled"}
 
@@ -118,21 +118,15 @@ def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
                              ray_head["address"], "--out", remote, "--no-figures", "--quiet"], cwd=ROOT,
                             env=ray_head["env"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    killed = None
-    try:
-        t0 = time.monotonic()
-        while killed is None and time.monotonic() - t0 < 120 and proc.poll() is None:
-            for pid in _session_pids(ray_head["sid"]):
-                if _cmdline(pid).startswith("ray::rovertrac-run-"):  # a worker inside one of our tasks
-                    time.sleep(0.5)  # well inside the run
-                    os.kill(pid, signal.SIGKILL)
-                    killed = pid
-                    break
-            time.sleep(0.05)
-        out, err = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+
+    def task_worker():
+        for pid in _session_pids(ray_head["sid"]):
+            if _cmdline(pid).startswith("ray::rovertrac-run-"):  # a worker inside one of our tasks
+                time.sleep(0.5)  # well inside the run
+                return pid
+        return None
+
+    killed, out, err = kill_a_worker(proc, task_worker, poll_s=0.05)
     assert killed is not None, "no Ray worker was seen running a task"
     assert proc.returncode == 0, err[-3000:]
     assert "executed 4 runs, skipped 0 complete ones\n" in out  # and no ", N failed"
