@@ -87,14 +87,50 @@ def test_the_split_modules_import_what_they_use():
     assert "sil.record" not in _modules()
 
 
+def _imports(path: str) -> set[str]:
+    """The top-level names of every module a file imports, at module level or inside functions."""
+    out = set()
+    for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+        if isinstance(node, ast.Import):
+            out |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            out.add(node.module.split(".")[0])
+    return out
+
+
+def _uses_importlib(path: str) -> bool:
+    tree = ast.parse(open(path, encoding="utf-8").read())
+    return "importlib" in _imports(path) or any(
+        isinstance(n, ast.Name) and n.id == "__import__" for n in ast.walk(tree))
+
+
+def _tools() -> dict[str, str]:
+    d = os.path.join(ROOT, "tools")
+    return {f"tools.{f[:-3]}": os.path.join(d, f) for f in sorted(os.listdir(d)) if f.endswith(".py")}
+
+
 def test_no_importlib_in_production_code():
-    bad = []
-    for m, path in _modules().items():
-        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
-            if isinstance(node, (ast.Import, ast.ImportFrom)):
-                names = [a.name for a in node.names] + [getattr(node, "module", None) or ""]
-                if any(n.split(".")[0] == "importlib" for n in names):
-                    bad.append(m)
-            elif isinstance(node, ast.Name) and node.id == "__import__":
-                bad.append(m)
+    """rovertrac, sil and the tools import statically (tools/bench.py too: its areas are imported by name)."""
+    bad = [m for m, path in {**_modules(), **_tools()}.items() if _uses_importlib(path)]
     assert not bad, bad
+
+
+def test_the_layers_point_down():
+    """tools -> sil -> rovertrac, nothing climbs back; rovertrac imports no MuJoCo, Rerun, file
+    formats or SIL anywhere, not even inside a function (PyYAML, lazily in params.load_yaml, is the
+    one file format it reads)."""
+    mods = _modules()
+    climbing = {m: _imports(p) & {"sil", "tools", "mujoco", "rerun", "pyarrow", "pydantic", "ray", "matplotlib"}
+                for m, p in mods.items() if m.startswith("rovertrac")}
+    assert not {m: v for m, v in climbing.items() if v}, climbing
+    into_tools = [m for m, p in mods.items() if "tools" in _imports(p)]
+    assert not into_tools, into_tools
+    assert {m for m, p in mods.items() if m.startswith("rovertrac") and "yaml" in _imports(p)} == {"rovertrac.params"}
+
+
+def test_the_import_checks_see_imports_inside_functions(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("def g():\n    import importlib.util\n    from sil.loop import run\n    return __import__('x')\n")
+    assert {"importlib", "sil"} <= _imports(str(f)) and _uses_importlib(str(f))
+    f.write_text("import numpy as np\nfrom . import sibling\n")
+    assert _imports(str(f)) == {"numpy"} and not _uses_importlib(str(f))

@@ -9,12 +9,20 @@ them. Pin to one core for comparable numbers: ``taskset -c 0 python tools/bench.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import os
 import sys
 
-AREAS = ("core", "traction", "twin", "sil", "sweep")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import bench_core  # noqa: E402
+import bench_sil  # noqa: E402
+import bench_sweep  # noqa: E402
+import bench_traction  # noqa: E402
+import bench_twin  # noqa: E402
+
+AREAS = {"core": bench_core.run, "traction": bench_traction.run, "twin": bench_twin.run, "sil": bench_sil.run,
+         "sweep": bench_sweep.run}  # area -> tools/bench_<area>.py's run(quick)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,16 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
     ap.add_argument("--only", choices=AREAS, action="append", help="run only these areas")
     args = ap.parse_args(argv)
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     out: dict = {}
     for area in args.only or AREAS:
-        try:
-            mod = importlib.import_module(f"bench_{area}")
-        except ModuleNotFoundError as e:
-            if e.name == f"bench_{area}":
-                continue
-            raise
-        res = mod.run(quick=args.quick)
+        res = AREAS[area](quick=args.quick)
         for k, v in res.items():
             if isinstance(v, dict) and isinstance(out.get(k), dict):
                 out[k].update(v)
