@@ -94,6 +94,25 @@ class IdealUncertainty:
         return self.payload or self.unbalanced_wheel or self.rear_lateral
 
 
+def _unbalanced_mass(u, t: float) -> tuple[float, float]:
+    """(mu, ṁu) [kg, kg/s] of the unbalanced port-centre wheel mass at t [s] (Table 4.1)."""
+    return u.mu0 - u.mu_amp * math.cos(u.w_mu * t), u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
+
+
+def _payload_inertia(u, t: float) -> tuple[float, float]:
+    """(Izl, İzl) [kg m², kg m²/s] of the moving payload at t [s] (Table 4.1)."""
+    return u.Izl0 - u.Izl_amp * math.cos(u.w_Izl * t), u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
+
+
+def _payload_position(u, t: float):
+    """The payload's body-frame position (xl, yl) [m] at t [s] (Table 4.1) and its first two time
+    derivatives, each an (x, y) pair."""
+    w = u.w_payload
+    cw, sw = math.cos(w * t), math.sin(w * t)
+    r = (u.xl_amp * cw, u.yl_amp * sw)
+    return r, (-u.xl_amp * w * sw, u.yl_amp * w * cw), (-w * w * r[0], -w * w * r[1])
+
+
 def _point_mass(dM, dh, m, mdot, r, rd_t, rdd_t, jr, jrd_qd, th, thd, qd, col=None, z=None):
     """Add the generalised mass and bias of a point mass at body-frame point r(q̂, t) (in place).
 
@@ -159,16 +178,12 @@ def _printed_inertia(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.n
     st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
     ml = mld = xl = xld = yl = yld = Iz = Izd = 0.0
     if unc.payload:
-        w = u.w_payload
         ml = u.ml
-        xl, xld = u.xl_amp * math.cos(w * t), -u.xl_amp * w * math.sin(w * t)
-        yl, yld = u.yl_amp * math.sin(w * t), u.yl_amp * w * math.cos(w * t)
-        Iz = u.Izl0 - u.Izl_amp * math.cos(u.w_Izl * t)
-        Izd = u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
+        (xl, yl), (xld, yld), _ = _payload_position(u, t)
+        Iz, Izd = _payload_inertia(u, t)
     mu = mud = Ru = 0.0
     if unc.unbalanced_wheel:
-        mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
-        mud = u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
+        mu, mud = _unbalanced_mass(u, t)
         Ru = u.Ru
     dM = np.zeros((11, 11))
     b, bd = c * mu + ml * yl, c * mud + ml * yld + mld * yl
@@ -212,22 +227,16 @@ def uncertain_terms(p: RoverParams, unc: IdealUncertainty, t: float, qhat: np.nd
     if unc.inertia_model == "printed" and (unc.payload or unc.unbalanced_wheel):
         dM, dh = _printed_inertia(p, unc, t, qhat, qhat_dot)
         if unc.unbalanced_wheel:
-            mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
+            mu = _unbalanced_mass(u, t)[0]
             Q[5] += mu * p.inertia.gu * u.Ru * math.cos(float(qhat[5]))  # −Δĝ (4.44)
     elif unc.payload:
-        w = u.w_payload
-        cw, sw = math.cos(w * t), math.sin(w * t)
-        r = (u.xl_amp * cw, u.yl_amp * sw)
-        rd = (-u.xl_amp * w * sw, u.yl_amp * w * cw)
-        rdd = (-w * w * r[0], -w * w * r[1])
+        r, rd, rdd = _payload_position(u, t)
         _point_mass(dM, dh, u.ml, 0.0, r, rd, rdd, (0.0, 0.0), (0.0, 0.0), th, thd, qhat_dot)
-        Iz = u.Izl0 - u.Izl_amp * math.cos(u.w_Izl * t)
-        Izd = u.Izl_amp * u.w_Izl * math.sin(u.w_Izl * t)
+        Iz, Izd = _payload_inertia(u, t)
         dM[2, 2] += Iz
         dh[2] += Izd * thd  # d/dt(Izl θ̇) = Izl θ̈ + İzl θ̇ (Table 4.1 İzl)
     if unc.unbalanced_wheel and unc.inertia_model == "kinematic":
-        mu = u.mu0 - u.mu_amp * math.cos(u.w_mu * t)
-        mud = u.mu_amp * u.w_mu * math.sin(u.w_mu * t)
+        mu, mud = _unbalanced_mass(u, t)
         psi, psid = float(qhat[5]), float(qhat_dot[5])
         sp, cp = math.sin(psi), math.cos(psi)
         Ru = u.Ru
