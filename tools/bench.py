@@ -36,6 +36,9 @@ def main(argv: list[str] | None = None) -> int:
         res = AREAS[area](quick=args.quick)
         for k, v in res.items():
             if isinstance(v, dict) and isinstance(out.get(k), dict):
+                clash = [s for s in v if s in out[k] and out[k][s] != v[s]]
+                if clash:  # two areas measuring under one name: a bench bug, not a result to overwrite
+                    raise SystemExit(f"bench.py: {area} reports {k}.{clash[0]} again with another value")
                 out[k].update(v)
             else:
                 out[k] = v

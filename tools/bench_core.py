@@ -4,7 +4,7 @@
 ``run(quick) -> {"controller_step_us": {name: {"median", "p99", "min", "n"}}, "state_kernel_us": {...}}``
 [µs per call; each sample is the mean over a batch of calls, "min" the fastest batch], for
 
-* ``pid_pinv``, ``ors_pinv``: 7 inputs (Remark 5.8), Ch. 5 parameters; this includes the
+* ``pid_pinv``, ``ors_pinv_one_state``: 7 inputs (Remark 5.8), Ch. 5 parameters; this includes the
   traction hook (rovertrac.traction_hook, estimates of λ, n, h) that runs for every 7-input step;
 * ``pid_pinv_8in``, ``ors_pinv_8in``: 8 inputs (Ch. 4, Table 4.1), no traction hook: the
   tracking core alone (Q1 state, output, law, linearisation, pseudo-inverse, record).
@@ -15,7 +15,7 @@ timed in the same run. ``controller_c_core`` says whether the core was used (``a
 and, if not, why (``reason``).
 
 ``state_kernel_us`` is the state kernel alone (rovertrac.model.kinematics.StateKernel, the
-terms fA, N̂, Ṅ̂ η, Mr, Cr η, F, ẏ, w that every step evaluates once) at the ``ors_pinv`` state.
+terms fA, N̂, Ṅ̂ η, Mr, Cr η, F, ẏ, w that every step evaluates once) at the ``ors_pinv_one_state`` state.
 
 The measurement and the controller state are taken from a short closed-loop run on the
 ideal plant, so the step sees a realistic moving state. Pin to one core for comparable
@@ -85,9 +85,9 @@ def run(quick: bool = False) -> dict:
     n, reps = (50, 40) if quick else (100, 400)
     cases = {
         "pid_pinv": ("thesis-ch5", "pid", 7, True),
-        "ors_pinv": ("thesis-ch5", "ors", 7, True),
+        "ors_pinv_one_state": ("thesis-ch5", "ors", 7, True),
         "pid_pinv_python": ("thesis-ch5", "pid", 7, False),
-        "ors_pinv_python": ("thesis-ch5", "ors", 7, False),
+        "ors_pinv_python_one_state": ("thesis-ch5", "ors", 7, False),
         "pid_pinv_8in": ("thesis-ch4", "pid", 8, True),
         "ors_pinv_8in": ("thesis-ch4", "ors", 8, True),
     }
@@ -95,7 +95,7 @@ def run(quick: bool = False) -> dict:
     for name, (pname, kind, ni, compiled) in cases.items():
         ctrl, st, meas = _setup(pname, kind, ni, compiled)
         res[name] = _time(ctrl, st, meas, n, reps)
-        if name == "ors_pinv":
+        if name == "ors_pinv_one_state":
             kern = _time_kernel(ctrl, meas, n, reps)
             core = {"available": ctrl.compiled, "reason": ctrl.compiled_reason}
     return {"controller_step_us": res, "state_kernel_us": kern, "controller_c_core": core}
