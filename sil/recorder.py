@@ -18,12 +18,15 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from rovertrac.controller import record_layout as controller_record_layout
+from rovertrac.record_layout import RecordLayout
+from rovertrac.traction_hook import TRACTION_RECORD
 from rovertrac.wheels import WHEELS
 from sil import adapters
 from sil.derived import derive, normal_source
 from sil.scenario import Scenario
 
-__all__ = ["Recorder", "CTRL_LABELS", "STEER"]
+__all__ = ["Recorder", "CTRL_LABELS", "STEER", "ROW", "RECORD_LAYOUTS"]
 
 AX3 = ("long", "lat", "normal")
 AX2 = ("long", "lat")
@@ -51,6 +54,49 @@ def _labels(name: str, n: int) -> tuple[str, ...]:
     return tuple(str(j) for j in range(n))
 
 
+def _layout_of(node: Mapping[str, Any], layouts: Sequence[RecordLayout]) -> RecordLayout | None:
+    """The layout of ``layouts`` whose fields are all in ``node`` as views of one float64 buffer of
+    its size, each holding that buffer's values at the field's slice (None if none is)."""
+    for layout in layouts:
+        try:
+            base = node[layout.names[0]].base
+            if not (isinstance(base, np.ndarray) and base.dtype == np.float64 and base.shape == (layout.size,)):
+                continue
+            if all(node[n].base is base and np.array_equal(np.ravel(node[n]), base[sl], equal_nan=True)
+                   for n, sl in layout.slices.items()):
+                return layout
+        except (KeyError, AttributeError, TypeError):
+            continue
+    return None
+
+
+# The loop's own part of a row, declared once: (name, labels) in buffer order; width = len(labels).
+ROW = RecordLayout((
+    ("t", ("",)), ("meas.yaw", ("",)), ("meas.yaw_rate", ("",)), ("meas.base_xy", XY), ("meas.base_vel", XY),
+    ("meas.wheel_rate", WHEELS), ("meas.steer", STEER), ("truth.base", ("x", "y", "z", "yaw")),
+    ("truth.force", tuple(f"{w}.{a}" for w in WHEELS for a in AX3)),
+    ("truth.force_f", tuple(f"{w}.{a}" for w in WHEELS for a in AX3)),
+    ("truth.slip", tuple(f"{w}.{a}" for w in WHEELS for a in AX2)), ("truth.contact", WHEELS),
+    ("cmd.tau_wheels", WHEELS), ("cmd.tau_steer", STEER),
+))
+_ROW_PARTS = operator.itemgetter(*ROW.names)
+
+# The records whose numbers arrive as views of one buffer per step, by where they sit in the
+# controller's Record: the controller's own (7 or 8 inputs) at the top, the traction hook's under "traction".
+RECORD_LAYOUTS: tuple[tuple[tuple, tuple[RecordLayout, ...]], ...] = (
+    ((), (controller_record_layout(7), controller_record_layout(8))),
+    (("traction",), (TRACTION_RECORD,)),
+)
+
+
+def _row_parts(t: float, meas: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> dict[str, Any]:
+    """The values of :data:`ROW` by name (each flattened in C order: the (6, 3) forces wheel by wheel)."""
+    return {"t": (t,), "meas.yaw": (meas.yaw,), "meas.yaw_rate": (meas.yaw_rate,), "meas.base_xy": meas.base_xy,
+            "meas.base_vel": meas.base_vel_xy, "meas.wheel_rate": meas.wheel_rate, "meas.steer": meas.steer_angle,
+            "truth.base": truth.base_pose, "truth.force": truth.force_wheel,
+            "truth.force_f": truth.force_wheel_filtered, "truth.slip": truth.slip_vel,
+            "truth.contact": truth.in_contact, "cmd.tau_wheels": tau_wheels, "cmd.tau_steer": tau_steer}
+
 
 class Recorder:
     """Preallocated per-control-step buffers: a bounded chunk of rows.
@@ -59,56 +105,43 @@ class Recorder:
     the writer with :meth:`columns` when :attr:`full` and starts over with :meth:`clear`; a run
     held in memory has room for every step.
 
+    The loop's part of a row (:data:`ROW`) is one buffer filled by one assignment per step. The
+    controller's Record is read by the plan of :func:`sil.adapters.record_plan` (its names and
+    conversions); the entries that are fields of a declared record layout (:data:`RECORD_LAYOUTS`:
+    the controller's and the traction hook's :class:`~rovertrac.record_layout.RecordLayout`) are
+    views of one buffer per layout, filled by one assignment of the step's layout buffer, and the
+    other entries are read one by one. ``reference=True`` reads everything entry by entry instead,
+    the Record through :func:`sil.adapters.record_groups`: the reference the fast path is tested
+    against (tests/test_recorder_paths.py).
+
     Parameters
     ----------
     capacity : int
         Maximum number of rows of one chunk (control steps + 1 for a whole run).
     scenario : Scenario
         Used for the wheel geometry and the true friction map (derived columns).
+    reference : bool
+        Read every entry one by one (slow; for tests).
     """
 
-    def __init__(self, capacity: int, scenario: Scenario) -> None:
+    def __init__(self, capacity: int, scenario: Scenario, *, reference: bool = False) -> None:
         self.capacity = int(capacity)
         self.scenario = scenario
+        self.reference = bool(reference)
         self.visual_names: tuple[str, ...] = ()
         self.n = 0
         self._num: dict[str, np.ndarray] = {}
         self._lab: dict[str, tuple[str, ...]] = {}
         self._txt: dict[str, list[str]] = {}
-        self._groups = adapters.record_groups
-        self._plan_of = adapters.record_plan
-        self._signature = adapters.record_signature
-        self._convert = adapters.convert
-        self._fetch = adapters.fetch
-        self._fast: list | None = None
+        self._row = np.full((self.capacity, ROW.size), np.nan)  # ROW's column groups are views of it
+        for name, labels in ROW.fields:
+            self._num[name] = self._row[:, ROW.slices[name]]
+            self._lab[name] = labels
         self._sig: Any = None
-        self._plan: list[tuple[str, tuple, str, str]] = []
-        self._fixed = (
-            ("t", 1), ("meas.base_xy", 2), ("meas.yaw", 1), ("meas.base_vel", 2), ("meas.yaw_rate", 1),
-            ("meas.wheel_rate", 6), ("meas.steer", 2), ("truth.base", 4), ("truth.force", 18), ("truth.force_f", 18),
-            ("truth.slip", 12), ("truth.contact", 6), ("cmd.tau_wheels", 6), ("cmd.tau_steer", 2),
-        )
-        labs = {"t": ("",), "meas.base_xy": XY, "meas.yaw": ("",), "meas.base_vel": XY, "meas.yaw_rate": ("",),
-                "meas.wheel_rate": WHEELS, "meas.steer": STEER, "truth.base": ("x", "y", "z", "yaw"),
-                "truth.force": tuple(f"{w}.{a}" for w in WHEELS for a in AX3),
-                "truth.force_f": tuple(f"{w}.{a}" for w in WHEELS for a in AX3),
-                "truth.slip": tuple(f"{w}.{a}" for w in WHEELS for a in AX2), "truth.contact": WHEELS,
-                "cmd.tau_wheels": WHEELS, "cmd.tau_steer": STEER}
-        # one row buffer for the fixed columns (one assignment per step); the groups are views
-        order = ("t", "meas.yaw", "meas.yaw_rate", "meas.base_xy", "meas.base_vel", "meas.wheel_rate", "meas.steer",
-                 "truth.base", "truth.force", "truth.force_f", "truth.slip", "truth.contact", "cmd.tau_wheels",
-                 "cmd.tau_steer")
-        width = dict(self._fixed)
-        self._row = np.full((self.capacity, sum(width.values())), np.nan)
-        off = 0
-        for name in order:
-            k = width[name]
-            self._num[name] = self._row[:, off:off + k]
-            self._lab[name] = labs[name]
-            off += k
-        self._shared: list[tuple[np.ndarray, tuple]] = []  # (buffer, path to one view of the controller's buffer)
-        self._scalars = np.full((self.capacity, 0), np.nan)  # the plan's plain numeric scalars, one row per step
-        self._grouped: list[tuple[tuple, Any, list]] = []  # (parent path, scalar getter, other entries)
+        self._plan: list[tuple[str, tuple, str, str]] = []  # (column group, key path, conversion, label name)
+        self._compiled = False
+        self._blocks: list[tuple[np.ndarray, tuple]] = []  # (rows of a layout's buffer, path to one of its views)
+        self._entries: list[tuple[np.ndarray | None, list | None, tuple, str | None]] = []  # the other entries
         self._vis3: tuple[np.ndarray, np.ndarray] | None = None  # (n, 3) / (n, 4) row views of vis.pos / vis.quat
         self._normal_src: str | None = None  # decided by the first chunk (sil.derived.normal_source)
 
@@ -121,12 +154,11 @@ class Recorder:
         row an entry does not write stays NaN as in a run held whole. The columns and the
         compiled plan stay."""
         self._row.fill(np.nan)
-        self._scalars.fill(np.nan)
-        for buf, _ in self._shared:
+        for buf, _ in self._blocks:
             buf.fill(np.nan)
         for buf in self._num.values():
             buf.fill(np.nan)
-        for key, col in self._txt.items():
+        for col in self._txt.values():
             col[:] = [""] * self.capacity
         self.n = 0
 
@@ -137,65 +169,39 @@ class Recorder:
         i = self.n
         if i >= self.capacity:
             raise IndexError("recorder is full")
-        self._row[i] = np.concatenate((  # axis=None flattens every piece (the (6, 3) forces, (6, 2) slips)
-            (truth.t if t is None else t, meas.yaw, meas.yaw_rate), meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle,
-            truth.base_pose, truth.force_wheel, truth.force_wheel_filtered, truth.slip_vel,
-            truth.in_contact, tau_wheels, tau_steer), axis=None)
+        parts = _row_parts(truth.t if t is None else t, meas, truth, tau_wheels, tau_steer)
         rec = getattr(out, "record", None)
+        if self.reference:
+            for name in ROW.names:
+                self._num[name][i] = np.ravel(parts[name])
+            for name, val in adapters.record_groups(rec):
+                self._store("ctrl." + name, val, i, name)
+            self.n = i + 1
+            return
+        self._row[i] = np.concatenate(_ROW_PARTS(parts), axis=None)
         if type(rec) is dict or isinstance(rec, Mapping):
-            sig = self._signature(rec)
-            if sig != self._sig:
-                self._sig, self._plan = sig, self._compile(rec)
-                self._fast = None
-            if self._fast is None:  # first step of a plan: create the buffers, then go fast
-                for key, path, kind, lab in self._plan:
+            sig = adapters.record_signature(rec)
+            if sig != self._sig:  # a new plan: its first step entry by entry, then the layout blocks
+                self._sig, self._compiled = sig, False
+                self._plan = [("ctrl." + name, path, kind, name) for name, path, kind in adapters.record_plan(rec)]
+            if self._compiled:
+                self._append_fast(rec, i)
+            else:
+                for key, path, kind, name in self._plan:
                     try:
-                        self._store(key, self._convert(self._fetch(rec, path), kind), i, lab)
+                        self._store(key, adapters.convert(adapters.fetch(rec, path), kind), i, name)
                     except (KeyError, IndexError, TypeError):
                         continue
-                self._build_fast(rec, i)
-            else:
-                try:
-                    self._append_grouped(rec, i)
-                except (KeyError, IndexError, TypeError, ValueError, AttributeError):
-                    self._append_entries(rec, i)  # entry by entry, skipping what does not fit
+                self._compile(rec, i)
         else:
-            for name, val in self._groups(rec):
+            for name, val in adapters.record_groups(rec):
                 self._store("ctrl." + name, val, i, name)
         self.n = i + 1
 
-    def _append_grouped(self, rec: Mapping[str, Any], i: int) -> None:
-        """The per-step path of a compiled plan: one copy per shared controller buffer, one
-        ``itemgetter`` per parent mapping for the plain numeric scalars, which go into one row
-        buffer with one assignment. Raises on anything unexpected (then :meth:`_append_entries`)."""
-        for buf, path in self._shared:
-            v = rec
-            for p in path:
-                v = v[p]
-            buf[i] = v.base
-        row: list = []
-        conv = self._convert
-        for path, get_scalars, rest in self._grouped:
-            v = rec
-            for p in path:
-                v = v[p]
-            if get_scalars is not None:
-                row.extend(get_scalars(v))
-            for leaf, buf, txt, kind in rest:
-                x = v[leaf]
-                if kind is not None:
-                    x = conv(x, kind)
-                if buf is not None:
-                    buf[i] = x
-                elif txt is not None:
-                    txt[i] = x
-        if row:
-            self._scalars[i] = row
-
-    def _append_entries(self, rec: Mapping[str, Any], i: int) -> None:
-        """Entry by entry (the reference of :meth:`_append_grouped`): an entry whose value is
-        missing or does not fit its buffer leaves its row NaN (text: empty)."""
-        for buf, path in self._shared:
+    def _append_fast(self, rec: Mapping[str, Any], i: int) -> None:
+        """One row of a compiled plan: one copy per layout buffer, then the other entries one by
+        one; an entry whose value is missing or does not fit leaves its row NaN (text: empty)."""
+        for buf, path in self._blocks:
             try:
                 v = rec
                 for p in path:
@@ -203,8 +209,8 @@ class Recorder:
                 buf[i] = v.base
             except (KeyError, IndexError, TypeError, ValueError, AttributeError):
                 continue
-        conv = self._convert
-        for buf, txt, path, kind in self._fast:
+        conv = adapters.convert
+        for buf, txt, path, kind in self._entries:
             try:
                 v = rec
                 for p in path:
@@ -213,10 +219,41 @@ class Recorder:
                     v = conv(v, kind)
                 if buf is not None:
                     buf[i] = v
-                elif txt is not None:
+                else:
                     txt[i] = v
             except (KeyError, IndexError, TypeError, ValueError):
                 continue
+
+    def _compile(self, rec: Mapping[str, Any], i: int) -> None:
+        """After the first step of a plan (its values stored entry by entry): the plan's numeric
+        entries that are fields of a declared layout found in ``rec`` (:data:`RECORD_LAYOUTS`,
+        :func:`_layout_of`) become views of one (capacity, layout.size) buffer at the field's
+        slice; the others stay entries read one by one."""
+        self._blocks, covered = [], set()
+        for parent, layouts in RECORD_LAYOUTS:
+            try:
+                node = adapters.fetch(rec, parent)
+            except (KeyError, IndexError, TypeError):
+                continue
+            layout = _layout_of(node, layouts) if isinstance(node, Mapping) else None
+            if layout is None:
+                continue
+            buf = np.full((self.capacity, layout.size), np.nan)
+            buf[i] = node[layout.names[0]].base
+            for key, path, kind, _ in self._plan:
+                if kind != "num" or path[:-1] != parent or path[-1] not in layout.slices or key not in self._num:
+                    continue
+                view = buf[:, layout.slices[path[-1]]]
+                if view.shape[1] != self._num[key].shape[1]:
+                    continue
+                view[:i] = self._num[key][:i]  # rows written before this plan
+                self._num[key] = view
+                covered.add(key)
+            self._blocks.append((buf, (*parent, layout.names[0])))
+        self._entries = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
+                         for key, path, kind, _ in self._plan
+                         if key not in covered and (key in self._num or key in self._txt)]
+        self._compiled = True
 
     def append_visual(self, names: Sequence[str], pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
         """World poses of the plant's visual bodies at the last appended step (twin ``visual_poses()``)."""
@@ -253,78 +290,6 @@ class Recorder:
             buf[i] = val
         except (ValueError, TypeError):  # a value whose size changed: leave the row NaN
             pass
-
-    def _build_fast(self, rec: Mapping[str, Any], i: int) -> None:
-        """After the first step of a plan: entries that are views of one shared controller buffer
-        (rovertrac.controller hands out views of one fresh array per step) are copied with one
-        assignment of that buffer; the named columns become views of the copy."""
-        groups: dict[int, list] = {}
-        for key, path, kind, _ in self._plan:
-            if kind != "num" or key not in self._num:
-                continue
-            try:
-                v = self._fetch(rec, path)
-            except (KeyError, IndexError, TypeError):
-                continue
-            base = getattr(v, "base", None)
-            if isinstance(v, np.ndarray) and isinstance(base, np.ndarray) and base.ndim == 1 and base.dtype == np.float64 \
-                    and v.ndim == 1 and v.dtype == np.float64 and v.strides == (8,):
-                off = (v.__array_interface__["data"][0] - base.__array_interface__["data"][0]) // 8
-                groups.setdefault(id(base), [base, path, []])[2].append((key, int(off), v.size))
-        self._shared = []
-        grouped = set()
-        for base, path, members in groups.values():
-            if len(members) < 2:
-                continue
-            buf = np.full((self.capacity, base.size), np.nan)
-            buf[i] = base
-            for key, off, size in members:
-                old = self._num[key]
-                view = buf[:, off:off + size]
-                view[:i] = old[:i]  # rows written before this plan
-                self._num[key] = view
-                grouped.add(key)
-            self._shared.append((buf, path))
-        rest = [(key, path, kind) for key, path, kind, _ in self._plan if key not in grouped]
-        # Plain numeric scalars (width-1 columns holding a Python/NumPy scalar now) share one row
-        # buffer, filled parent mapping by parent mapping with one itemgetter each; the columns
-        # become views of it.
-        scalar = set()
-        for key, path, kind in rest:
-            buf = self._num.get(key)
-            if kind != "num" or buf is None or buf.shape[1] != 1:
-                continue
-            try:
-                v = self._fetch(rec, path)
-            except (KeyError, IndexError, TypeError):
-                continue
-            if isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating)):
-                scalar.add(key)
-        by_parent: dict[tuple, list] = {}
-        for entry in rest:
-            by_parent.setdefault(entry[1][:-1], []).append(entry)
-        order = [key for entries in by_parent.values() for key, _, _ in entries if key in scalar]
-        self._scalars = np.full((self.capacity, len(order)), np.nan)
-        for m, key in enumerate(order):
-            self._scalars[:, m] = self._num[key][:, 0]  # rows written so far (this one included)
-            self._num[key] = self._scalars[:, m:m + 1]
-        self._fast = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
-                      for key, path, kind in rest]
-        self._grouped = []
-        for parent, entries in by_parent.items():
-            leaves = [path[-1] for key, path, _ in entries if key in scalar]
-            get = None
-            if len(leaves) > 1:
-                get = operator.itemgetter(*leaves)
-            elif leaves:
-                get = (lambda d, k=leaves[0]: (d[k],))
-            others = [(path[-1], self._num.get(key), self._txt.get(key), None if kind == "num" else kind)
-                      for key, path, kind in entries if key not in scalar
-                      and (self._num.get(key) is not None or self._txt.get(key) is not None)]
-            self._grouped.append((parent, get, others))
-
-    def _compile(self, rec: Mapping[str, Any]) -> list[tuple[str, tuple, str, str]]:
-        return [("ctrl." + name, path, kind, name) for name, path, kind in self._plan_of(rec)]
 
     def check_last(self, max_error_m: float) -> str:
         """Reason string if the last row shows divergence (non-finite truth or a runaway error), else ''."""

@@ -622,11 +622,13 @@ class RunLogger:
         idx = _time_index(cols, rows, row0)
         g = self.scenario.params.geometry
         model = self.meshes.get("model") or {}
+        out = _ChunkBatch(self.rec, idx)  # every entity's columns of these rows, sent at the end as one batch
         if "vis.pos.chassis.x" in cols and "chassis" in model and all(f"{w}_wheel" in model for w in WHEELS):
-            _log_model_rover(self.rec, self.base, cols, rows, idx, model, self)
+            _log_model_rover(out, self.base, cols, rows, idx, model, self)
         else:
-            _log_simple_rover(self.rec, self.base, cols, rows, idx, self.meshes, self.color, g, _fin, ang, self)
-        _log_rest(self.rec, self.scenario, self.base, self.variant, cols, rows, idx, self.color, _fin, self)
+            _log_simple_rover(out, self.base, cols, rows, idx, self.meshes, self.color, g, _fin, ang, self)
+        _log_rest(out, self.scenario, self.base, self.variant, cols, rows, idx, self.color, _fin, self)
+        out.send()
 
     def _spin_angles(self, cols: Mapping[str, np.ndarray]) -> np.ndarray:
         """(n, 6) wheel spin angles [rad]: the trapezoid integral of the measured wheel rate from 0
@@ -654,6 +656,54 @@ class RunLogger:
             if len(pts) >= 2:
                 pts = pts + np.array([0.0, 0.0, 0.01])
                 self.rec.log(f"{self.base}/paths/{name}", rr.LineStrips3D([pts], colors=[colr], radii=radius), static=True)
+
+
+class _ChunkBatch:
+    """The rows of one chunk for every entity, sent as one Arrow record batch.
+
+    Stands in for the recording stream while a chunk is logged: ``send_columns`` with the
+    chunk's time index collects the entity's component columns (Rerun's own serialisation,
+    ``ComponentColumn.as_arrow_array``) and ``log`` (the static parts) goes straight to the
+    stream. :meth:`send` hands them over in one ``send_record_batch``, which Rerun splits into one
+    chunk per entity: the same chunks as one ``send_columns`` per entity, for one call.
+    """
+
+    def __init__(self, rec: Any, idx: Sequence[Any]) -> None:
+        import pyarrow as pa
+
+        self.rec, self.idx, self._pa = rec, idx, pa
+        self.fields: list[Any] = []
+        self.arrays: list[Any] = []
+        for tc in idx:
+            name = tc.timeline_name()
+            arr = tc.as_arrow_array()
+            self.fields.append(pa.field(name, arr.type, metadata={b"rerun:kind": b"index",
+                                                                   b"rerun:index_name": name.encode()}))
+            self.arrays.append(arr)
+        self._n_index = len(self.fields)
+
+    def log(self, *args: Any, **kw: Any) -> None:
+        self.rec.log(*args, **kw)
+
+    def send_columns(self, entity: str, *, indexes: Sequence[Any], columns: Any) -> None:
+        if indexes is not self.idx:
+            raise ValueError(f"{entity}: a chunk's entities share its time index")
+        pa = self._pa
+        for c in columns:
+            d = c.component_descriptor()
+            arr = c.as_arrow_array()
+            meta = {b"rerun:kind": b"data", b"rerun:entity_path": entity.encode(), b"rerun:component": d.component.encode()}
+            if d.archetype:
+                meta[b"rerun:archetype"] = d.archetype.encode()
+            if d.component_type:
+                meta[b"rerun:component_type"] = d.component_type.encode()
+            self.fields.append(pa.field(f"{entity}:{d.component}", arr.type, metadata=meta))
+            self.arrays.append(arr)
+
+    def send(self) -> None:
+        if len(self.fields) > self._n_index:
+            pa = self._pa
+            self.rec.send_record_batch(pa.RecordBatch.from_arrays(self.arrays, schema=pa.schema(self.fields)))
 
 
 def _fin(a: np.ndarray) -> np.ndarray:
