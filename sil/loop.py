@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -146,9 +147,14 @@ class Progress:
             sys.stderr.flush()
 
 
-def _finite(*arrays: Any) -> bool:
-    for a in arrays:
-        if not np.all(np.isfinite(a)):
+def _finite(*values: Any) -> bool:
+    """True if every entry of every value (a number or an array) is finite."""
+    isfinite = math.isfinite
+    for a in values:
+        if type(a) is np.ndarray:
+            if not all(map(isfinite, a.ravel().tolist())):
+                return False
+        elif not (isfinite(a) if isinstance(a, (float, int)) else np.all(np.isfinite(a))):
             return False
     return True
 
@@ -277,7 +283,8 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                 c1 = perf()
                 t_row, t_before = plant.t, plant.t
                 vis = visual_fn() if visual_fn is not None else None  # the pose at t_i, before the hold
-                held = i < n_ctrl and _finite(tau_w, tau_s)
+                finite_cmd = _finite(tau_w, tau_s)
+                held = i < n_ctrl and finite_cmd
                 if held:  # the hold first: the row's truth is that of the interval its torque drives
                     if step_hold is not None:
                         step_hold(tau_w, tau_s, k_phys)  # the twin: the whole hold in one call (same steps)
@@ -300,7 +307,7 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                 if bad:
                     status, reason = "diverged", f"t={meas.t:.4f} s: {bad}"
                     break
-                if not _finite(tau_w, tau_s):
+                if not finite_cmd:
                     status, reason = "diverged", f"t={meas.t:.4f} s: non-finite torque command"
                     break
                 if i == n_ctrl:

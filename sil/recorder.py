@@ -295,9 +295,11 @@ class Recorder:
         """Reason string if the last row shows divergence (non-finite truth or a runaway error), else ''."""
         i = self.n - 1
         num = self._num
-        f = num["truth.force"][i].reshape(6, 3)
+        isfinite = math.isfinite
+        f = num["truth.force"][i].tolist()  # [long, lat, normal] wheel by wheel
         # a planar plant reports NaN normal forces by design: check the tractive components
-        if not (np.all(np.isfinite(f[:, :2])) and np.all(np.isfinite(num["truth.base"][i]))):
+        del f[2::3]
+        if not (all(map(isfinite, f)) and all(map(isfinite, num["truth.base"][i].tolist()))):
             return "non-finite plant state or contact force"
         e = num.get("ctrl.e")
         if e is not None:

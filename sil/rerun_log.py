@@ -455,7 +455,6 @@ class RrdWriter:
         if model is not None:
             self.meshes["model"] = model_meshes(model, ["chassis", *[f"{w}_wheel" for w in WHEELS]])
         self.loggers: list[RunLogger] = []
-        self._range_sources: list[tuple[str | None, Mapping[str, np.ndarray]]] = []
         self._closed = False
 
     def run(self, variant: str | None) -> "RunLogger":
@@ -468,16 +467,15 @@ class RrdWriter:
         self.rec.flush()
 
     def log_events(self, variant: str | None, cols: Mapping[str, np.ndarray], events: Sequence[Mapping[str, Any]]) -> None:
-        """One run's slip events (text log, plot crosses, scene markers), read at ``cols``; the
-        same columns give the plots' y ranges when the recording is closed."""
+        """One run's slip events (text log, plot crosses, scene markers), read at ``cols``."""
         k = self.variants.index(variant) if variant in self.variants else 0
         _log_events(self.rec, self.scenario, variant, cols, events, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
-        self._range_sources.append((variant, cols))
 
     def _send_ranged_blueprint(self) -> None:
         """The default blueprint again, now with robust y ranges (:func:`_robust_range`) from at
-        most ``_RANGE_ROWS`` evenly spaced rows of each run, so the first samples do not squash a plot."""
-        srcs = [(v, _EveryKth(c, _RANGE_ROWS)) for v, c in self._range_sources]
+        most ``_RANGE_ROWS`` evenly spaced rows of each run (kept by its :class:`RunLogger` as the
+        chunks went by), so the first samples do not squash a plot."""
+        srcs = [(log.variant, log.sample.columns()) for log in self.loggers if log.sample.n]
         ranges = _view_ranges(self.scenario, srcs)
         v0 = self.variants[0] if self.variants else None
         self.rec.send_blueprint(blueprint(self.variants, t_end_s=self.scenario.spec.sim.duration_s, y_ranges=ranges,
@@ -498,7 +496,7 @@ class RrdWriter:
             self.rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f,
                                                      albedo_factor=(168, 162, 150, 255)), static=True)
             _log_patches(self.rec, self.scenario, v)
-            if self._range_sources:
+            if any(log.sample.n for log in self.loggers):
                 try:
                     self._send_ranged_blueprint()
                 except (ValueError, KeyError, TypeError) as e:  # the plots keep the viewer's own ranges
@@ -511,28 +509,42 @@ class RrdWriter:
 
 
 _RANGE_ROWS = 20_000  # rows per run the plots' y ranges are computed from
+_RANGE_PREFIXES = ("truth.force_f.", "ctrl.lambda_hat.", "ctrl.n_hat.")  # inputs of _extra_series
 
 
-class _EveryKth(Mapping):
-    """Every k-th row of a column mapping (at most ``rows`` rows): a bounded sample of a run of any
-    length, read one column at a time (e.g. from :class:`sil.outputs.Timeseries`)."""
+class _RowSample:
+    """The rows of a run that set its plots' y ranges, kept as the chunks go by: every row up to
+    ``cap`` rows, beyond that every other kept row is dropped and the stride doubles (at most
+    ``cap`` evenly spaced rows of a run of any length)."""
 
-    def __init__(self, cols: Mapping[str, np.ndarray], rows: int) -> None:
-        self._cols = cols
-        n = len(cols["t"]) if "t" in cols else 0
-        self._k = max(1, -(-n // max(1, rows)))
+    def __init__(self, cap: int = _RANGE_ROWS) -> None:
+        self.cap, self.stride, self.seen, self.n = cap, 1, 0, 0
+        self.parts: list[dict[str, np.ndarray]] = []
 
-    def __getitem__(self, key: str) -> np.ndarray:
-        return np.asarray(self._cols[key])[:: self._k]
+    def add(self, cols: Mapping[str, np.ndarray], names: set[str]) -> None:
+        """The rows of one chunk that fall on the stride, of the numeric columns in ``names``."""
+        n = len(cols["t"])
+        keep = np.flatnonzero(np.arange(self.seen, self.seen + n) % self.stride == 0)
+        self.seen += n
+        part = {}
+        for c in cols:
+            if c in names or c.startswith(_RANGE_PREFIXES):
+                v = np.asarray(cols[c])
+                if v.dtype != object:
+                    part[c] = v[keep]
+        self.parts.append(part)
+        self.n += len(keep)
+        if self.n > self.cap:
+            whole = self.columns()
+            self.parts = [{c: v[::2] for c, v in whole.items()}]
+            self.stride *= 2
+            self.n = len(self.parts[0]["t"])
 
-    def __contains__(self, key: object) -> bool:
-        return key in self._cols
-
-    def __iter__(self) -> Any:
-        return iter(self._cols)
-
-    def __len__(self) -> int:
-        return len(self._cols)
+    def columns(self) -> dict[str, np.ndarray]:
+        """The kept rows, one array per column (NaN where a column came later than its first rows)."""
+        names = list(dict.fromkeys(c for p in self.parts for c in p))
+        return {c: np.concatenate([p[c] if c in p else np.full(len(p["t"]), np.nan) for p in self.parts])
+                for c in names}
 
 
 class _Path:
@@ -578,6 +590,8 @@ class RunLogger:
         self._spin: tuple[np.ndarray, float, np.ndarray] | None = None  # last (rate, t, angle) sent
         self._paths: dict[str, tuple[_Path, tuple[int, ...], float]] = {}
         self._tail: tuple[dict[str, np.ndarray], int, bool] | None = None  # last row, its index, sent?
+        self.sample = _RowSample()  # the rows the plots' y ranges come from
+        self._series_names = {"t", *(c for _, names, _ in _series_specs(variant) for c in names)}
 
     def static_once(self, entity: str) -> bool:
         """True the first time ``entity`` is asked for (log its static components then)."""
@@ -598,6 +612,7 @@ class RunLogger:
         if last and (not rows.size or rows[-1] != n - 1):
             rows = np.append(rows, n - 1)  # always keep the last step (divergence point)
         self._extent(cols)
+        self.sample.add(cols, self._series_names)
         for cx, cy, lab, colr, radius in (("ctrl.y_d.x", "ctrl.y_d.y", "desired_output", (255, 255, 255), 0.03),
                                           ("ctrl.y.x", "ctrl.y.y", "output", self.color, 0.02),
                                           ("truth.base.x", "truth.base.y", "base_origin", _shade(self.color, 0.0, 0.45), 0.015)):
@@ -658,6 +673,32 @@ class RunLogger:
                 self.rec.log(f"{self.base}/paths/{name}", rr.LineStrips3D([pts], colors=[colr], radii=radius), static=True)
 
 
+class _RowsOf(Mapping):
+    """The numeric columns of ``cols`` at ``rows``, each taken when first asked for."""
+
+    def __init__(self, cols: Mapping[str, np.ndarray], rows: np.ndarray) -> None:
+        self._cols, self._rows = cols, rows
+        self._got: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        v = self._got.get(key)
+        if v is None:
+            c = np.asarray(self._cols[key])
+            if c.dtype == object:
+                raise KeyError(key)
+            v = self._got[key] = c[self._rows]
+        return v
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._cols and np.asarray(self._cols[key]).dtype != object
+
+    def __iter__(self) -> Any:
+        return (k for k in self._cols if k in self)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
 class _ChunkBatch:
     """The rows of one chunk for every entity, sent as one Arrow record batch.
 
@@ -688,17 +729,26 @@ class _ChunkBatch:
     def send_columns(self, entity: str, *, indexes: Sequence[Any], columns: Any) -> None:
         if indexes is not self.idx:
             raise ValueError(f"{entity}: a chunk's entities share its time index")
-        pa = self._pa
         for c in columns:
             d = c.component_descriptor()
-            arr = c.as_arrow_array()
-            meta = {b"rerun:kind": b"data", b"rerun:entity_path": entity.encode(), b"rerun:component": d.component.encode()}
-            if d.archetype:
-                meta[b"rerun:archetype"] = d.archetype.encode()
-            if d.component_type:
-                meta[b"rerun:component_type"] = d.component_type.encode()
-            self.fields.append(pa.field(f"{entity}:{d.component}", arr.type, metadata=meta))
-            self.arrays.append(arr)
+            self._add(entity, d.component, d.archetype, d.component_type, c.as_arrow_array())
+
+    def scalars(self, entity: str, data: np.ndarray) -> None:
+        """``Scalars`` of ``data`` (rows, k): k series of the entity, as ``rr.Scalars.columns(scalars=data)``."""
+        pa = self._pa
+        n, k = data.shape
+        arr = pa.ListArray.from_arrays(pa.array(np.arange(0, (n + 1) * k, k, dtype=np.int32)),
+                                       pa.array(np.ascontiguousarray(data, dtype=np.float64).ravel()))
+        self._add(entity, "Scalars:scalars", "rerun.archetypes.Scalars", "rerun.components.Scalar", arr)
+
+    def _add(self, entity: str, component: str, archetype: str | None, component_type: str | None, arr: Any) -> None:
+        meta = {b"rerun:kind": b"data", b"rerun:entity_path": entity.encode(), b"rerun:component": component.encode()}
+        if archetype:
+            meta[b"rerun:archetype"] = archetype.encode()
+        if component_type:
+            meta[b"rerun:component_type"] = component_type.encode()
+        self.fields.append(self._pa.field(f"{entity}:{component}", arr.type, metadata=meta))
+        self.arrays.append(arr)
 
     def send(self) -> None:
         if len(self.fields) > self._n_index:
@@ -904,7 +954,7 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
                                   *rr.Points3D.columns(colors=np.tile([[*color, 255], [255, 255, 255, 255]], (len(rows), 1)),
                                                        radii=np.full(2 * len(rows), 0.06)).partition(np.full(len(rows), 2))])
     # contact-force arrows at the contact points: true (red, wide) and estimated (cyan, thin, on top)
-    sub = {k: np.asarray(v)[rows] for k, v in cols.items() if v.dtype != object}
+    sub = _RowsOf(cols, rows)
     heading, contact = _wheel_frames(sub, scenario)
     fl = np.stack([sub[f"truth.force_f.{w}.long"] for w in WHEELS], axis=1)
     ft = np.stack([sub[f"truth.force_f.{w}.lat"] for w in WHEELS], axis=1)
@@ -934,7 +984,7 @@ def _log_rest(rec: Any, scenario: Scenario, base: str, variant: str | None, cols
             log._series[entity] = labels
             colors, widths, visible = _series_style(labels, color)
             rec.log(entity, rr.SeriesLines(names=labels, colors=colors, widths=widths, visible_series=visible), static=True)
-        rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=data))
+        rec.scalars(entity, data)
 
 
 def _series_style(labels: Sequence[str], color: tuple[int, int, int]) -> tuple[list[tuple[int, int, int]], list[float], list[bool]]:

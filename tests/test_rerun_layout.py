@@ -63,6 +63,32 @@ def test_robust_range_ignores_the_start():
     assert 170.0 < lo < 181.0 and 219.0 < hi < 230.0
 
 
+def test_ranges_from_the_streamed_rows_equal_those_of_the_whole_run():
+    """The y ranges come from the rows a RunLogger kept as the chunks went by: up to the cap
+    every row (the same ranges as from the whole run's columns), beyond it every 2^k-th row."""
+    rng = np.random.default_rng(3)
+    n = 1234
+    cols = {"t": np.arange(n) * 0.01, "ctrl.e.x": rng.normal(size=n), "ctrl.e.y": rng.normal(size=n),
+            "truth.force_f.FL.normal": 200.0 + rng.normal(size=n), "ctrl.n_hat.FL": 190.0 + rng.normal(size=n),
+            "alloc.mode": np.array(["curve"] * n, dtype=object)}
+    cols["e_norm"] = np.hypot(cols["ctrl.e.x"], cols["ctrl.e.y"])
+    names = {"t", *(c for _, ns, _ in rerun_log._series_specs(None) for c in ns)}
+    for cap, stride in ((rerun_log._RANGE_ROWS, 1), (500, 4)):
+        s = rerun_log._RowSample(cap)
+        for r0 in range(0, n, 97):
+            s.add({k: v[r0:r0 + 97] for k, v in cols.items()}, names)
+        got = s.columns()
+        assert "alloc.mode" not in got and set(got) == set(cols) - {"alloc.mode"}
+        assert s.stride == stride and len(got["t"]) <= cap
+        for k, v in got.items():
+            assert np.array_equal(v, cols[k][::stride])
+    whole = rerun_log._view_ranges(None, [(None, cols)])
+    s = rerun_log._RowSample()
+    for r0 in range(0, n, 200):
+        s.add({k: v[r0:r0 + 200] for k, v in cols.items()}, names)
+    assert rerun_log._view_ranges(None, [(None, s.columns())]) == whole and "/plots/error/output" in whole
+
+
 @pytest.mark.parametrize("deg, heading", [(5.0, 0.0), (10.0, 30.0), (20.0, -120.0)])
 def test_the_scene_is_tilted_so_that_the_twins_gravity_points_down(deg, heading):
     from scipy.spatial.transform import Rotation as R
