@@ -741,6 +741,18 @@ class _ChunkBatch:
                                        pa.array(np.ascontiguousarray(data, dtype=np.float64).ravel()))
         self._add(entity, "Scalars:scalars", "rerun.archetypes.Scalars", "rerun.components.Scalar", arr)
 
+    def transforms(self, entity: str, translation: np.ndarray, quaternion_xyzw: np.ndarray) -> None:
+        """One ``Transform3D`` (translation, quaternion xyzw) per row, as ``rr.Transform3D.columns``
+        (float32, one instance per row)."""
+        pa = self._pa
+        for comp, ctype, v in (("Transform3D:translation", "rerun.components.Translation3D", translation),
+                               ("Transform3D:quaternion", "rerun.components.RotationQuat", quaternion_xyzw)):
+            v = np.ascontiguousarray(v, dtype=np.float32)
+            n, k = v.shape
+            inner = pa.FixedSizeListArray.from_arrays(pa.array(v.ravel()), type=pa.list_(pa.field("item", pa.float32(), nullable=False), k))
+            arr = pa.ListArray.from_arrays(pa.array(np.arange(n + 1, dtype=np.int32)), inner)
+            self._add(entity, comp, "rerun.archetypes.Transform3D", ctype, arr)
+
     def _add(self, entity: str, component: str, archetype: str | None, component_type: str | None, arr: Any) -> None:
         meta = {b"rerun:kind": b"data", b"rerun:entity_path": entity.encode(), b"rerun:component": component.encode()}
         if archetype:
@@ -852,7 +864,6 @@ def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[st
 def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
                      model: Mapping[str, Any], log: "RunLogger") -> None:
     """Chassis and wheels from the twin's own visual geoms, posed by its ``visual_poses()``."""
-    import rerun as rr
     from scipy.spatial.transform import Rotation as R
 
     def pose(name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -864,15 +875,17 @@ def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: 
         return p, q
 
     pc, qc = pose("chassis")
-    rc = R.from_quat(qc)
-    rec.send_columns(f"{base}/rover", indexes=idx, columns=rr.Transform3D.columns(translation=pc, quaternion=qc))
+    rec.transforms(f"{base}/rover", pc, qc)
     if log.static_once(f"{base}/rover/body"):
         _mesh(rec, f"{base}/rover/body", model["chassis"])
-    for w in WHEELS:
-        pw, qw = pose(w)
-        rel_p = rc.inv().apply(pw - pc)  # wheel pose in the chassis frame
-        rel_q = (rc.inv() * R.from_quat(qw)).as_quat()
-        rec.send_columns(f"{base}/rover/{w}", indexes=idx, columns=rr.Transform3D.columns(translation=rel_p, quaternion=rel_q))
+    # the six wheel poses in the chassis frame, all wheels' rows at once: p_rel = Rcᵀ (p_w - p_c), q_rel = qc⁻¹ qw
+    m = len(rows)
+    pw, qw = (np.concatenate(a) for a in zip(*(pose(w) for w in WHEELS)))
+    rc_inv = R.from_quat(np.tile(qc, (len(WHEELS), 1))).inv()
+    rel_p = rc_inv.apply(pw - np.tile(pc, (len(WHEELS), 1)))
+    rel_q = (rc_inv * R.from_quat(qw)).as_quat()
+    for j, w in enumerate(WHEELS):
+        rec.transforms(f"{base}/rover/{w}", rel_p[j * m:(j + 1) * m], rel_q[j * m:(j + 1) * m])
         if log.static_once(f"{base}/rover/{w}/tyre"):
             _mesh(rec, f"{base}/rover/{w}/tyre", model[f"{w}_wheel"])
 
@@ -898,8 +911,7 @@ def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows:
         rec.log(f"{base}/rover/body", rr.Mesh3D(vertex_positions=body.vertices, triangle_indices=body.faces,
                                                 vertex_normals=body.vertex_normals, albedo_factor=(*color, 255)), static=True)
     x, y, z, yaw = (fin(cols[f"truth.base.{a}"][rows]) for a in ("x", "y", "z", "yaw"))
-    rec.send_columns(f"{base}/rover", indexes=idx,
-                     columns=rr.Transform3D.columns(translation=np.stack([x, y, z], axis=1), quaternion=_quat_z(yaw)))
+    rec.transforms(f"{base}/rover", np.stack([x, y, z], axis=1), _quat_z(yaw))
     wxy = g.wheel_xy()
     for j, w in enumerate(WHEELS):
         steer = fin(cols[f"meas.steer.{w}"][rows]) if w in STEER else np.zeros(len(rows))
@@ -908,8 +920,7 @@ def _log_simple_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows:
                                                         vertex_normals=wheel.vertex_normals,
                                                         vertex_colors=meshes["wheel_colors"]), static=True)
         tr = np.tile([wxy[j, 0], wxy[j, 1], 0.0], (len(rows), 1))
-        rec.send_columns(f"{base}/rover/{w}", indexes=idx,
-                         columns=rr.Transform3D.columns(translation=tr, quaternion=_quat_zy(steer, ang[rows, j])))
+        rec.transforms(f"{base}/rover/{w}", tr, _quat_zy(steer, ang[rows, j]))
 
 
 def _extra_series(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
