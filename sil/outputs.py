@@ -15,6 +15,7 @@ on disk means the other files are complete (docs/outputs.md).
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import json
 import math
@@ -49,20 +50,29 @@ def _table(cols: Mapping[str, np.ndarray]) -> pa.Table:
     return pa.Table.from_arrays(arrays, names=names)
 
 
-def _write_table(path: str, table: pa.Table, **kw: Any) -> None:
-    """``table`` to ``path`` through a temporary file (exclusive, no symlink followed) renamed into place."""
+@contextlib.contextmanager
+def _atomic_file(path: str) -> Iterator[Any]:
+    """A binary file that becomes ``path`` when the block ends: written to a temporary name in
+    the same folder (created exclusively, no symlink followed), synced and renamed into place;
+    removed if the block raises."""
     tmp = rundir.tmp_name(path)
     rundir.unlink_quiet(tmp)
     fd = rundir.create_exclusive(tmp)
     try:
         with os.fdopen(fd, "wb") as fh:
-            pq.write_table(table, fh, **_PARQUET, **kw)
+            yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         rundir.unlink_quiet(tmp)
         raise
+
+
+def _write_table(path: str, table: pa.Table, **kw: Any) -> None:
+    """``table`` to ``path`` through a temporary file renamed into place (:func:`_atomic_file`)."""
+    with _atomic_file(path) as fh:
+        pq.write_table(table, fh, **_PARQUET, **kw)
 
 
 def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
@@ -200,7 +210,6 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
     """Merge ``timeseries.parts/`` into ``timeseries.parquet`` (row groups of about 4 MB), then
     remove the parts. Returns the number of rows."""
     out = os.path.join(run_dir, rundir.TIMESERIES)
-    pdir = os.path.join(run_dir, rundir.PARTS)
     paths = _parts(run_dir)
     schemas = [sch for sch in (_part_batches(p)[0] for p in paths) if sch is not None]  # the schemas first
     if not schemas:
@@ -209,34 +218,23 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
     else:
         schema = _schema(schemas)
         group = max(256, _ROW_GROUP_BYTES // (8 * max(1, len(schema))))
-        tmp = rundir.tmp_name(out)
-        rundir.unlink_quiet(tmp)
-        fd = rundir.create_exclusive(tmp)
         rows = 0
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                with pq.ParquetWriter(fh, schema, **_PARQUET) as w:
-                    buf: list[pa.Table] = []
-                    held = 0
-                    for p in paths:  # then the data, one record batch at a time
-                        for batch in _part_batches(p)[1]:
-                            t = _conform(pa.Table.from_batches([batch]), schema)
-                            buf.append(t)
-                            held += t.num_rows
-                            if held < group:
-                                continue
-                            w.write_table(pa.concat_tables(buf), row_group_size=held)
-                            rows += held
-                            buf, held = [], 0
-                    if buf or rows == 0:
-                        w.write_table(pa.concat_tables(buf) if buf else schema.empty_table(), row_group_size=max(1, held))
-                        rows += held
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, out)
-        except BaseException:
-            rundir.unlink_quiet(tmp)
-            raise
+        with _atomic_file(out) as fh, pq.ParquetWriter(fh, schema, **_PARQUET) as w:
+            buf: list[pa.Table] = []
+            held = 0
+            for p in paths:  # then the data, one record batch at a time
+                for batch in _part_batches(p)[1]:
+                    t = _conform(pa.Table.from_batches([batch]), schema)
+                    buf.append(t)
+                    held += t.num_rows
+                    if held < group:
+                        continue
+                    w.write_table(pa.concat_tables(buf), row_group_size=held)
+                    rows += held
+                    buf, held = [], 0
+            if buf or rows == 0:
+                w.write_table(pa.concat_tables(buf) if buf else schema.empty_table(), row_group_size=max(1, held))
+                rows += held
     if remove:
         remove_parts(run_dir)
     return rows
