@@ -325,24 +325,59 @@ def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:
 
 # ---- one run, streamed -----------------------------------------------------------------------
 
+RECORDING_EVERY = 5  # chunks of the time series per send of the recording (Rerun's cost is mostly per send)
+
+
+def _concat_chunks(chunks: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Consecutive chunks as one (a column missing from a chunk: NaN, text "", there)."""
+    if len(chunks) == 1:
+        return dict(chunks[0])
+    names = list(dict.fromkeys(k for c in chunks for k in c))
+    out = {}
+    for k in names:
+        like = next(c[k] for c in chunks if k in c)
+        out[k] = np.concatenate([c[k] if k in c else (np.full(len(c["t"]), "", dtype=object) if like.dtype == object
+                                                      else np.full(len(c["t"]), np.nan)) for c in chunks])
+    return out
+
+
 class RunWriter:
     """Streams one run into its (claimed) folder: part files and, if ``recording``, the Rerun
-    recording; :meth:`close` merges the parts and closes the recording."""
+    recording; :meth:`close` merges the parts and closes the recording.
 
-    def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None) -> None:
+    Each chunk goes to its part file at once; the recording gets the chunks ``recording_every``
+    at a time (one send of their rows, flushed), and whatever is left at the last chunk or at
+    :meth:`close`.
+    """
+
+    def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None,
+                 recording_every: int = RECORDING_EVERY) -> None:
         self.run_dir = run_dir
         self.parts = PartWriter(os.path.join(run_dir, rundir.PARTS))
         self.rrd = RrdWriter(os.path.join(run_dir, rundir.RECORDING), scenario, [None], plant=plant) if recording else None
         self.logger = self.rrd.run(None) if self.rrd is not None else None
+        self.recording_every = max(1, int(recording_every))
         self.row0 = 0
+        self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
+        self._sent = 0  # rows in the recording
 
     def write(self, cols: Mapping[str, np.ndarray], *, last: bool = False) -> None:
         """One chunk of consecutive rows (with the derived columns); ``last`` for the final one."""
         self.parts.write(cols)
-        if self.logger is not None:
-            self.logger.send(cols, self.row0, last=last)
-            self.rrd.flush()
         self.row0 += len(cols["t"])
+        if self.logger is not None:
+            self._pending.append(cols)
+            if last or len(self._pending) >= self.recording_every:
+                self._send_pending(last=last)
+
+    def _send_pending(self, *, last: bool) -> None:
+        if not self._pending:
+            return
+        cols = _concat_chunks(self._pending)
+        self._pending = []
+        self.logger.send(cols, self._sent, last=last)
+        self.rrd.flush()
+        self._sent += len(cols["t"])
 
     def discard(self) -> None:
         """Close the part stream and the recording without completing them (a run stopped before
@@ -364,6 +399,7 @@ class RunWriter:
         """Close the recording (with the slip ``events`` read at ``cols``, if given)."""
         if self.rrd is not None:
             try:
+                self._send_pending(last=True)
                 if events is not None and cols is not None:
                     self.rrd.log_events(None, cols, events)
             finally:
