@@ -90,6 +90,8 @@ class Twin:
         self._susp_q = np.array([m.jnt_qposadr[jid(f"susp_{w}")] for w in WHEELS])
         self._wheel_body = np.array([m.body(f"{w}_wheel").id for w in WHEELS])
         self._chassis = m.body("chassis").id
+        self._visual_ids = np.array([self._chassis, *self._wheel_body])  # bodies of visual_poses()
+        self._visual_names = ("chassis", *WHEELS)
         self._root = int(m.body_rootid[self._chassis])
         names = [m.actuator(i).name for i in range(m.nu)]
         expect = [f"drive_{w}" for w in WHEELS] + ["steer_FL"] + (["steer_FR"] if self.settings.steer_actuation == "both" else [])
@@ -396,8 +398,8 @@ class Twin:
 
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
-        ids = np.concatenate([[self._chassis], self._wheel_body])
-        return ("chassis", *WHEELS), self._d.xpos[ids].copy(), self._d.xquat[ids].copy()
+        ids = self._visual_ids
+        return self._visual_names, self._d.xpos[ids], self._d.xquat[ids]  # fancy indexing copies
 
     def set_wheel_forces(self, force_wheel: np.ndarray) -> None:
         """Constant external force (6, 3) [N] per wheel in wheel axes [long, lat, normal], applied at the
