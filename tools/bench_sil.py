@@ -5,7 +5,9 @@
 
     {"sil_realtime_factor": {"with_recording": x, "without_recording": x},
      "sil_step_us": {"physics": us per physics step, "controller": us per control step,
-                     "logging": us per control step (buffer append + files, amortised)},
+                     "logging": us per control step (buffer append + files, amortised),
+                     "flush": us per control step of the chunk flushes alone (parts + recording),
+                     "writing": us per control step of the final files and the metrics},
      "sil_logging_fraction": logging time / loop wall time,
      "sil_peak_rss_mb": {"60": MB, "600": MB[, "3600": MB]}}
 
@@ -21,7 +23,8 @@ first step; RSS growth of building it in a fresh interpreter).
 Real-time factor = simulated time / wall time of the loop plus the output files (the plant
 and controller construction and the imports are outside). Medians of 3 repetitions (1 with
 ``quick``). Pin to one core for comparable numbers: ``taskset -c 0 python tools/bench_sil.py``.
-Aims (issue 5): >= 5x real time with recording, logging <= 10 % of the loop.
+Aims (issue 13): >= 20x real time with recording (stretch 30x), logging <= 5 % of the loop, where
+``sil_logging_fraction`` = (per-step appends + chunk flushes + final files + metrics) / (loop + final files).
 """
 
 from __future__ import annotations
@@ -59,6 +62,8 @@ def _once(duration_s: float, recording: bool) -> dict[str, float]:
             "physics_us": 1e6 * timers["physics"] / max(timers["physics_steps"], 1),
             "controller_us": 1e6 * timers["controller"] / max(timers["control_steps"], 1),
             "logging_us": 1e6 * (timers["logging"] + timers["writing"]) / max(timers["control_steps"], 1),
+            "flush_us": 1e6 * timers["flush"] / max(timers["control_steps"], 1),
+            "writing_us": 1e6 * timers["writing"] / max(timers["control_steps"], 1),
             "logging_fraction": (timers["logging"] + timers["writing"]) / loop_wall}
 
 
@@ -129,7 +134,8 @@ def run(quick: bool = False) -> dict:
     return {
         "sil_realtime_factor": {"with_recording": med(with_rec, "rtf"), "without_recording": med(without, "rtf")},
         "sil_step_us": {"physics": med(with_rec, "physics_us"), "controller": med(with_rec, "controller_us"),
-                        "logging": med(with_rec, "logging_us")},
+                        "logging": med(with_rec, "logging_us"), "flush": med(with_rec, "flush_us"),
+                        "writing": med(with_rec, "writing_us")},
         "sil_logging_fraction": med(with_rec, "logging_fraction"),
         **({} if quick else rss()),
     }
