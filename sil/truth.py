@@ -27,3 +27,17 @@ class Truth:
     in_contact: np.ndarray  # (6,) bool
     base_pose: np.ndarray  # (4,) [m, m, m, rad]: x, y, z, yaw of the body origin
     extra: dict[str, Any] = field(default_factory=dict)  # plant-specific (e.g. ideal plant's λ)
+
+    @classmethod
+    def _of(cls, t: float, force_wheel: np.ndarray, force_wheel_filtered: np.ndarray, slip_vel: np.ndarray,
+            in_contact: np.ndarray, base_pose: np.ndarray, extra: dict[str, Any]) -> "Truth":
+        """The same Truth as ``Truth(...)`` with these fields (stored as given), for a plant's
+        per-step readout: it fills the instance dict in one update instead of the frozen
+        ``__init__``'s one ``object.__setattr__`` per field."""
+        o = _new(cls)
+        o.__dict__.update(t=t, force_wheel=force_wheel, force_wheel_filtered=force_wheel_filtered, slip_vel=slip_vel,
+                          in_contact=in_contact, base_pose=base_pose, extra=extra)
+        return o
+
+
+_new = object.__new__

@@ -30,6 +30,7 @@ _FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
     READOUT_SLICES[k][0] for k in ("force", "force_filtered", "slip", "wheel_axes", "base_pose", "susp", "steer",
                                    "hold_first", "hold_mean"))
 _MASK = READOUT_SLICES["contact_mask"][0].start
+_S6, _S2 = (6,), (2,)
 
 
 def _contact_patterns() -> tuple[np.ndarray, ...]:
@@ -147,6 +148,7 @@ class Twin:
             if lib is not None:
                 self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg)
         self.backend = "c" if self._c is not None else "python"
+        self._ack_k = 2.0 * self.params.geometry.c / self.params.geometry.L  # k = 2c/L of fA (3.34)
         self._c_hold = self._c is not None and not self.settings.delay_steps and not self._has_external  # rt_hold applies
         self._rng = np.random.default_rng(self.settings.seed)
         self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
@@ -230,6 +232,14 @@ class Twin:
         """Advance ``n_steps`` physics steps with the torques held (a control hold); the same as
         ``n_steps`` calls of :meth:`step` with these torques. :meth:`hold_truth` (``n_steps``)
         then gives the truth of the hold."""
+        if (self._c_hold and tau_wheels.__class__ is np.ndarray and tau_steer.__class__ is np.ndarray
+                and tau_wheels.shape == _S6 and tau_steer.shape == _S2 and (not self._port_only or tau_steer[1] == 0.0)):
+            # C path, (6,) and (2,) arrays given: the hold buffer casts to float64 as np.asarray(dtype=float) does
+            u = self._u
+            u[:6] = tau_wheels
+            u[6:] = tau_steer
+            self._c_run(int(n_steps))
+            return
         tw = np.asarray(tau_wheels, dtype=float).reshape(-1)
         ts = np.asarray(tau_steer, dtype=float).reshape(-1)
         if tw.shape != (6,) or ts.shape != (2,):
@@ -244,13 +254,19 @@ class Twin:
                 self._step_one(tw, ts)
             self._truth_cache = None
             return
-        # C path: the whole hold in rt_hold, stopping where the Ackermann quartic is due for a refit
         u = self._u
         u[:6] = tw
         u[6:] = ts
+        self._c_run(n)
+
+    def _c_run(self, n: int) -> None:
+        """C path: the whole hold of ``n`` steps with the torques in ``self._u`` in rt_hold, which
+        stops where the Ackermann quartic is due for a refit (refitted here before each call)."""
         done = 0
+        qpos, q, ack = self._qpos, self._steer_fl_q, self._ack
         while done < n:
-            self._refit_ackermann()
+            if not abs(float(qpos[q]) - ack[0]) < ACKERMANN_REFIT_STEP:  # the test of _refit_ackermann
+                self._refit_ackermann()
             k = self._c.hold(n - done)
             if k < 0:
                 raise ValueError("torques must be finite")
@@ -353,18 +369,19 @@ class Twin:
             b, m = self._py_readout(n_hold)
         b.setflags(write=False)  # every view below is read-only
         dp, ds = b[_STEER].tolist()
+        sp = math.sin(dp)
         inc = _IN_CONTACT[int(b[_MASK])]
-        extra = {"ackermann_residual_rad": ds - ackermann(self.params, dp)[0],  # δs - fA(δp) (3.34)
+        # δs - fA(δp) with fA = atan2(sin δp, cos δp + k sin δp), k = 2c/L (3.34), as rovertrac.model.full.ackermann
+        extra = {"ackermann_residual_rad": ds - math.atan2(sp, math.cos(dp) + self._ack_k * sp),
                  "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s,
                  "wheel_axes": b[_AXES].reshape(6, 3, 3), "susp_m": b[_SUSP]}
         slip, pose = b[_SLIP].reshape(6, 2), b[_POSE]
         if not hold:
-            return Truth(t=self._truth_t, force_wheel=b[_FORCE].reshape(6, 3), force_wheel_filtered=b[_FILT].reshape(6, 3),
-                         slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+            return Truth._of(self._truth_t, b[_FORCE].reshape(6, 3), b[_FILT].reshape(6, 3), slip, inc, pose, extra)
         extra["hold_steps"] = m
         extra["hold_complete"] = (n_hold <= 1) if not self._filter_n else m == n_hold
-        return Truth(t=self._truth_t - (m - 1) * self.dt, force_wheel=b[_FIRST].reshape(6, 3),
-                     force_wheel_filtered=b[_MEAN].reshape(6, 3), slip_vel=slip, in_contact=inc, base_pose=pose, extra=extra)
+        return Truth._of(self._truth_t - (m - 1) * self.dt, b[_FIRST].reshape(6, 3), b[_MEAN].reshape(6, 3),
+                         slip, inc, pose, extra)
 
     def _py_readout(self, n_hold: int) -> tuple[np.ndarray, int]:
         """The readout block of ``rt_readout`` (layout ``cstep.READOUT``) in numpy: the reference."""
