@@ -9,6 +9,7 @@ import pytest
 
 from rovertrac.params import builtin
 from sil.twin import FrictionPatch, Twin, TwinSettings
+from sil.twin.cstep import READOUT_SLICES
 from sil.twin.rig import WheelRig, cone_limit
 
 MU_LONG, MU_LAT = 0.6, 1.2  # (5.78)
@@ -190,6 +191,49 @@ def test_one_hold_call_is_bitwise_the_steps_one_at_a_time():
     assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
     assert any(got < asked for asked, got in taken)  # some holds were cut by a refit and resumed
     assert np.array_equal(a.truth().force_wheel, b.truth().force_wheel)
+
+
+def test_a_kept_truth_is_a_snapshot_while_the_readout_blocks_are_reused():
+    """The C path cycles its truth readout through a pool of blocks: a Truth (or only a view of
+    one) a caller keeps never changes later, every truth equals the readout of its own step, the
+    Ackermann residual is δs - fA(δp) (3.34), and with nothing kept the pool allocates nothing."""
+    _need_c()
+    from rovertrac.model.full import ackermann
+
+    p = builtin("thesis-ch5")
+    tw = Twin(p, TwinSettings(truth_filter_s=0.01), backend="c")
+    kept, views = [], []
+    for j, (u, ts, k) in enumerate(_random_holds(4, 40)):
+        tw.step_hold(u, ts, k)
+        tr = tw.hold_truth(k) if j % 2 else tw.truth()
+        n = tw._c.readout(k if j % 2 else 0)
+        b = tw._c.readout_buf
+        assert np.array_equal(tr.force_wheel.ravel(), b[READOUT_SLICES["hold_first" if j % 2 else "force"][0]])
+        dp, ds = b[READOUT_SLICES["steer"][0]]
+        assert tr.extra["ackermann_residual_rad"] == ds - ackermann(p, float(dp))[0]
+        assert n == tr.extra.get("hold_steps", n)
+        if j % 3 == 0:
+            kept.append((tr, {f: np.array(getattr(tr, f)) for f in ("force_wheel", "force_wheel_filtered", "slip_vel", "base_pose")},
+                         np.array(tr.extra["wheel_axes"])))
+        elif j % 3 == 1:
+            views.append((tr.force_wheel_filtered[:, 2], tr.force_wheel_filtered[:, 2].copy()))
+        with pytest.raises(ValueError):
+            tr.force_wheel[0, 0] = 1.0
+    last = tw.truth()
+    for tr, copies, axes in kept:
+        for f, c in copies.items():
+            assert np.array_equal(getattr(tr, f), c), f
+        assert np.array_equal(tr.extra["wheel_axes"], axes)
+    for v, c in views:
+        assert np.array_equal(v, c)
+    assert not all(np.array_equal(last.force_wheel, c["force_wheel"]) for _, c, _ in kept)  # the state did move
+    del kept, views, tr, last, v  # nothing refers to a block any more
+    tw._truth_cache = None
+    pool = [id(blk[0]) for blk in tw._blocks]
+    for u, ts, k in _random_holds(5, 20):
+        tw.step_hold(u, ts, k)
+        tw.hold_truth(k)
+    assert [id(blk[0]) for blk in tw._blocks] == pool
 
 
 def test_c_readout_matches_the_python_readout_of_the_same_state():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from collections import deque
 
 import mujoco
@@ -31,6 +32,17 @@ _FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
                                    "hold_first", "hold_mean"))
 _MASK = READOUT_SLICES["contact_mask"][0].start
 _S6, _S2 = (6,), (2,)
+_POOL_N = 4  # readout blocks the C path cycles through (Twin._free_block)
+
+
+def _readout_block(b: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(b, force, filtered, slip, wheel_axes, base_pose, susp, hold_first, hold_mean): read-only
+    views of one readout block ``b`` (layout cstep.READOUT) in the shapes of :class:`Truth`."""
+    v = (b[_FORCE].reshape(6, 3), b[_FILT].reshape(6, 3), b[_SLIP].reshape(6, 2), b[_AXES].reshape(6, 3, 3),
+         b[_POSE], b[_SUSP], b[_FIRST].reshape(6, 3), b[_MEAN].reshape(6, 3))
+    for a in v:
+        a.setflags(write=False)
+    return (b, *v)
 
 
 def _contact_patterns() -> tuple[np.ndarray, ...]:
@@ -149,6 +161,9 @@ class Twin:
                 self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg)
         self.backend = "c" if self._c is not None else "python"
         self._ack_k = 2.0 * self.params.geometry.c / self.params.geometry.L  # k = 2c/L of fA (3.34)
+        self._blocks = [_readout_block(np.empty(READOUT_SIZE)) for _ in range(_POOL_N)]
+        self._block_i = 0
+        self._block_free = sum(map(sys.getrefcount, self._blocks[0]))  # the counts with no Truth out
         self._c_hold = self._c is not None and not self.settings.delay_steps and not self._has_external  # rt_hold applies
         self._rng = np.random.default_rng(self.settings.seed)
         self._ctrl = self._d.ctrl  # cached views (attribute access builds a new wrapper each time)
@@ -364,24 +379,35 @@ class Twin:
         """The Truth of the last step (``hold=False``) or of the last ``n_hold`` steps, from one readout."""
         if self._c is not None:
             m = self._c.readout(n_hold)
-            b = self._c.readout_buf.copy()
+            blk = self._free_block()
+            b = blk[0]
+            np.copyto(b, self._c.readout_buf)
         else:
             b, m = self._py_readout(n_hold)
-        b.setflags(write=False)  # every view below is read-only
+            b.setflags(write=False)
+            blk = _readout_block(b)
+        _, force, filt, slip, axes, pose, susp, first, mean = blk
         dp, ds = b[_STEER].tolist()
         sp = math.sin(dp)
         inc = _IN_CONTACT[int(b[_MASK])]
         # δs - fA(δp) with fA = atan2(sin δp, cos δp + k sin δp), k = 2c/L (3.34), as rovertrac.model.full.ackermann
         extra = {"ackermann_residual_rad": ds - math.atan2(sp, math.cos(dp) + self._ack_k * sp),
-                 "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s,
-                 "wheel_axes": b[_AXES].reshape(6, 3, 3), "susp_m": b[_SUSP]}
-        slip, pose = b[_SLIP].reshape(6, 2), b[_POSE]
+                 "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s, "wheel_axes": axes, "susp_m": susp}
         if not hold:
-            return Truth._of(self._truth_t, b[_FORCE].reshape(6, 3), b[_FILT].reshape(6, 3), slip, inc, pose, extra)
+            return Truth._of(self._truth_t, force, filt, slip, inc, pose, extra)
         extra["hold_steps"] = m
         extra["hold_complete"] = (n_hold <= 1) if not self._filter_n else m == n_hold
-        return Truth._of(self._truth_t - (m - 1) * self.dt, b[_FIRST].reshape(6, 3), b[_MEAN].reshape(6, 3),
-                         slip, inc, pose, extra)
+        return Truth._of(self._truth_t - (m - 1) * self.dt, first, mean, slip, inc, pose, extra)
+
+    def _free_block(self) -> tuple[np.ndarray, ...]:
+        """The next readout block of the pool that nothing outside the pool refers to (no Truth
+        handed out, no view of one is alive: every reference count at its pool-only value), else
+        a new block in its place; so a Truth, once returned, is never written again."""
+        i = self._block_i = (self._block_i + 1) % _POOL_N
+        blk = self._blocks[i]
+        if sum(map(sys.getrefcount, blk)) != self._block_free:
+            blk = self._blocks[i] = _readout_block(np.empty(READOUT_SIZE))
+        return blk
 
     def _py_readout(self, n_hold: int) -> tuple[np.ndarray, int]:
         """The readout block of ``rt_readout`` (layout ``cstep.READOUT``) in numpy: the reference."""
