@@ -43,14 +43,19 @@ Sampling
 --------
 :meth:`DesiredTrajectory.sample` evaluates a C² piecewise quintic Hermite interpolant of the
 grid values (y_d, ẏ_d, ÿ_d), exact at the grid nodes; segment boundaries are grid nodes and
-ÿ_d jumps there as the profile's acceleration does.
+ÿ_d jumps there as the profile's acceleration does. The grid is integrated in blocks of
+:data:`BLOCK_SEGMENTS` intervals when they are first sampled and at most :data:`CACHE_BLOCKS`
+are kept, so a trajectory's memory is its grid times (8 bytes per node) plus a few blocks
+(about 1 MB each), whatever its length; the profiles are checked over the whole grid when it
+is built.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -262,6 +267,9 @@ def _q_of_qhat(params: RoverParams, qhat0: np.ndarray) -> np.ndarray:
 
 # ---- the trajectory ---------------------------------------------------------------------
 
+BLOCK_SEGMENTS = 1024  # grid intervals per block of the piecewise interpolant
+CACHE_BLOCKS = 3  # blocks held at a time (the current one and the two last used)
+
 
 def _ro(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
@@ -269,33 +277,209 @@ def _ro(a: np.ndarray) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True, eq=False)
+class _Profile:
+    """η(t) of the profiles (3.45): the forward speed and steering segments on the geometry."""
+
+    __slots__ = ("params", "g", "sp", "sp_starts", "st", "delta0")
+
+    def __init__(self, params: RoverParams, sp: list[_SpeedSeg], st: list[_SteerSeg], delta0: float) -> None:
+        self.params, self.g = params, params.geometry
+        self.sp, self.sp_starts, self.st, self.delta0 = sp, [s.t0 for s in sp], st, delta0
+
+    def speed(self, t: float, mid: float) -> tuple[float, float, str]:
+        s = self.sp[bisect.bisect_right(self.sp_starts, mid) - 1]
+        v, a = s.eval(t)
+        return v, a, s.where
+
+    def steer(self, t: float, mid: float) -> tuple[float, float, float, str]:
+        d, dd, ddd, where = self.delta0, 0.0, 0.0, ""
+        for s in self.st:
+            c = s.corners()
+            piece = 0 if mid < c[0] else 1 if mid < c[1] else 2 if mid < c[2] else 3 if mid < c[3] else 4
+            a, b, cc = s.eval(t, piece)
+            d += a
+            dd += b
+            ddd += cc
+            if piece >= 1:
+                where = s.where  # the latest command that has started
+        return d, dd, ddd, where
+
+    def checked(self, t: float, mid: float) -> tuple[float, float, float, float, float, float]:
+        """(v, a, δp, δ̇p, δ̈p, D = L cos δp + c sin δp) at t using the segments active at time
+        ``mid``; raises :class:`TrajectoryError` where the body cannot move forward."""
+        g = self.g
+        v, a, wv = self.speed(t, mid)
+        d, dd, ddd, wd = self.steer(t, mid)
+        if v < -1e-9:
+            raise TrajectoryError(f"{wv}: the forward speed becomes negative ({v:.6g} m/s at t = {t:.6g} s); {_BACKWARD}")
+        D = g.L * math.cos(d) + g.c * math.sin(d)
+        if abs(d) >= 0.5 * math.pi or D <= 1e-3 * g.L:
+            raise TrajectoryError(f"{wd or 'qhat0[delta_p]'}: port steering {d:.6g} rad at t = {t:.6g} s is out of range "
+                                  "(needs |δp| < π/2 and L cos δp + c sin δp > 0 for forward motion, (3.45))")
+        return v, a, d, dd, ddd, D
+
+    def eta_at(self, t: float, mid: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """(η, η̇, speed, δp) at t using the segments active at time ``mid``."""
+        g = self.g
+        v, a, d, dd, ddd, D = self.checked(t, mid)
+        av = g.Rw / g.L * D  # body speed per ψ̇p, rows 1-2 of (3.45)
+        dav = g.Rw / g.L * (-g.L * math.sin(d) + g.c * math.cos(d)) * dd
+        eta = np.array((v / av, dd))
+        eta_dot = np.array(((a * av - v * dav) / (av * av), ddd))
+        return eta, eta_dot, v, d
+
+
+def _rk4(p: _Profile, tn: np.ndarray, k: int, q: np.ndarray, eta_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RK4 of q̇ = N(q) η(t) (3.45) over [t_k, t_k+1] from q with η(t_k) = ``eta_r``: (q at
+    t_k+1, η̇ at t_k+1 from the left)."""
+    params = p.params
+    t = float(tn[k])
+    t1 = float(tn[k + 1])
+    h = t1 - t
+    tm = t + 0.5 * h
+    em = p.eta_at(tm, tm)[0]
+    e1, left, _, _ = p.eta_at(t1, tm)
+    k1 = null_basis(params, q) @ eta_r
+    k2 = null_basis(params, q + 0.5 * h * k1) @ em
+    k3 = null_basis(params, q + 0.5 * h * k2) @ em
+    k4 = null_basis(params, q + h * k3) @ e1
+    return q + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), left
+
+
+def _mid_right(tn: np.ndarray, k: int) -> float:
+    """The time whose segments give node k's right limits (the last node takes its left limit;
+    η is continuous, speed and steering rate are; only η̇ jumps at the corners)."""
+    t = float(tn[k])
+    return 0.5 * (t + tn[k + 1]) if k < tn.size - 1 else 0.5 * (tn[k - 1] + t)
+
+
+class _Block:
+    """Nodes k0..k1 (k1 included) of the grid: their values and the interpolant of the
+    intervals k0..k1-1."""
+
+    __slots__ = ("nodes", "coef", "Q", "eta", "speed", "y", "yd", "ydd")
+
+    def __init__(self, nodes, coef, Q, eta, speed, y, yd, ydd) -> None:
+        self.nodes, self.coef, self.Q, self.eta, self.speed, self.y, self.yd, self.ydd = nodes, coef, Q, eta, speed, y, yd, ydd
+
+
+def _build_block(p: _Profile, tn: np.ndarray, k0: int, k1: int, q: np.ndarray, left: np.ndarray | None) -> tuple[_Block, np.ndarray, np.ndarray]:
+    """Integrate nodes k0..k1 from q at node k0 (``left``: η̇ there from the left, None at t = 0).
+    Returns the block and (q, left) at node k1 (the start of the next block)."""
+    params = p.params
+    m = k1 - k0 + 1
+    Q = np.empty((m, NQ))
+    ETA = np.empty((m, 2))
+    V = np.empty(m)
+    Y = np.empty((m, 2))
+    YD = np.empty((m, 2))
+    YDD_R = np.empty((m, 2))  # right limit at the node (start of the next interval)
+    YDD_L = np.empty((m, 2))  # left limit (end of the previous interval)
+    Q[0] = q
+    for i in range(m):
+        k = k0 + i
+        eta_r, etad_r, v, _ = p.eta_at(float(tn[k]), _mid_right(tn, k))
+        F = decoupling_matrix(params, q)
+        w = drift_w(params, q, eta_r)  # (3.20)
+        ETA[i] = eta_r
+        V[i] = v
+        Y[i] = look_ahead(params, q)  # (3.46)
+        YD[i] = F @ eta_r  # (3.21)
+        YDD_R[i] = F @ etad_r + w  # (3.22)
+        YDD_L[i] = YDD_R[i] if left is None else F @ left + w  # (3.22), left limit
+        if i == m - 1:
+            break
+        q, left = _rk4(p, tn, k, q, eta_r)
+        Q[i + 1] = q
+    coef = []
+    for i in range(m - 1):
+        k = k0 + i
+        h = float(tn[k + 1] - tn[k])
+        cx = _quintic(h, Y[i, 0], YD[i, 0], YDD_R[i, 0], Y[i + 1, 0], YD[i + 1, 0], YDD_L[i + 1, 0])
+        cy = _quintic(h, Y[i, 1], YD[i, 1], YDD_R[i, 1], Y[i + 1, 1], YD[i + 1, 1], YDD_L[i + 1, 1])
+        coef.append(_record(float(tn[k]), h, cx, cy))
+    return _Block(tn[k0:k1].tolist(), coef, Q, ETA, V, Y, YD, YDD_R), q, left
+
+
 class DesiredTrajectory:
-    """A desired trajectory on a time grid; all arrays read-only.
+    """A desired trajectory on a time grid, integrated block by block when first asked for.
+
+    The grid is integrated in blocks of :data:`BLOCK_SEGMENTS` intervals, each from the
+    configuration where the previous one ended (the same RK4 steps in the same order as one
+    pass over the whole grid, so every value is the same to the bit); at most
+    :data:`CACHE_BLOCKS` blocks are held, so memory does not grow with the trajectory's length
+    beyond the grid times (8 bytes per node) and one configuration per block.
 
     Attributes
     ----------
     t : (n,) [s] grid nodes, ``t[0] = 0``, ``t[-1] = t_end``; includes every segment corner.
+    t_end : [s] trajectory length.
+
+    The whole-grid arrays (read-only, assembled on first access and then kept: memory
+    proportional to the grid, for analysis and plots; the control loop does not use them):
     q : (n, 7) desired Q1 coordinates; qhat : (n, 11) the same on Q̂ (3.42).
     eta : (n, 2) [rad/s] ``[ψ̇p, δ̇p]``. speed : (n,) [m/s] body-origin forward speed.
     delta_p, delta_s : (n,) [rad] port / starboard steering (3.34). theta : (n,) [rad] yaw.
     y_d, yd_dot : (n, 2) [m], [m/s]; yd_ddot : (n, 2) [m/s²] (right limits at corners).
     """
 
-    t: np.ndarray
-    q: np.ndarray
-    qhat: np.ndarray
-    eta: np.ndarray
-    speed: np.ndarray
-    delta_p: np.ndarray
-    delta_s: np.ndarray
-    theta: np.ndarray
-    y_d: np.ndarray
-    yd_dot: np.ndarray
-    yd_ddot: np.ndarray
-    t_end: float
-    _nodes: list = field(repr=False)
-    _coef: list = field(repr=False)
+    def __init__(self, profile: _Profile, tn: np.ndarray, t_end: float, q0: np.ndarray) -> None:
+        self._p = profile
+        self.t = _ro(tn)
+        self.t_end = t_end
+        self._hi = t_end * (1.0 + 1e-12) + 1e-9
+        n = tn.size
+        self._nb = max(1, -(-(n - 1) // BLOCK_SEGMENTS))
+        self._starts = [float(tn[j * BLOCK_SEGMENTS]) for j in range(self._nb)]
+        self._ckpt: list[tuple[np.ndarray, np.ndarray | None]] = [(q0.copy(), None)]  # (q, left η̇) at each block's start
+        self._cache: OrderedDict[int, _Block] = OrderedDict()
+        self._full: dict[str, np.ndarray] = {}
+        b = self._block(0)
+        self._cur = (-math.inf, self._starts[1] if self._nb > 1 else math.inf, b.nodes, b.coef)
+
+    # ---- blocks
+
+    def _range(self, j: int) -> tuple[int, int]:
+        return j * BLOCK_SEGMENTS, min((j + 1) * BLOCK_SEGMENTS, self.t.size - 1)
+
+    def _compute(self, j: int) -> _Block:
+        """Block j, integrated from the configuration at its start (the blocks before it are
+        integrated first if that is not known yet; RK4 only)."""
+        tn, p = self.t, self._p
+        while len(self._ckpt) <= j:
+            jj = len(self._ckpt) - 1
+            k0, k1 = self._range(jj)
+            q, left = self._ckpt[jj]
+            for k in range(k0, k1):
+                q, left = _rk4(p, tn, k, q, p.eta_at(float(tn[k]), _mid_right(tn, k))[0])
+            self._ckpt.append((q, left))
+        b, q1, left1 = _build_block(p, tn, *self._range(j), *self._ckpt[j])
+        if len(self._ckpt) == j + 1 and j + 1 < self._nb:
+            self._ckpt.append((q1, left1))
+        return b
+
+    def _block(self, j: int) -> _Block:
+        b = self._cache.get(j)
+        if b is not None:
+            self._cache.move_to_end(j)
+            return b
+        b = self._cache[j] = self._compute(j)
+        while len(self._cache) > CACHE_BLOCKS:
+            self._cache.popitem(last=False)
+        return b
+
+    def _block_at(self, t: float) -> tuple[int, _Block]:
+        j = bisect.bisect_right(self._starts, t) - 1
+        j = 0 if j < 0 else self._nb - 1 if j >= self._nb else j
+        return j, self._block(j)
+
+    def _locate(self, t: float) -> tuple:
+        j, b = self._block_at(t)
+        self._cur = cur = (self._starts[j] if j > 0 else -math.inf, self._starts[j + 1] if j + 1 < self._nb else math.inf,
+                           b.nodes, b.coef)
+        return cur
+
+    # ---- sampling
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(y_d (2,) [m], ẏ_d (2,) [m/s], ÿ_d (2,) [m/s²]) at time ``t`` in ``[0, t_end]`` [s].
@@ -308,18 +492,18 @@ class DesiredTrajectory:
         """:meth:`sample` as six floats (y_d x, y_d y, ẏ_d x, ẏ_d y, ÿ_d x, ÿ_d y) (the control
         loop's hot path)."""
         t = float(t)
-        if not (-1e-9 <= t <= self.t_end * (1.0 + 1e-12) + 1e-9):
+        if not (-1e-9 <= t <= self._hi):
             raise TrajectoryError(f"t: {t} s is outside the trajectory [0, {self.t_end}] s")
-        nodes = self._nodes
-        k = bisect.bisect_right(nodes, t) - 1
+        cur = self._cur
+        if not (cur[0] <= t < cur[1]):
+            cur = self._locate(t)
+        k = bisect.bisect_right(cur[2], t) - 1
         if k < 0:
             k = 0
-        elif k >= len(nodes) - 1:
-            k = len(nodes) - 2
-        # per segment: t0, 1/h, the quintic of y_d (x, y) and its derivative polynomials in s
+        # per interval: t0, 1/h, the quintic of y_d (x, y) and its derivative polynomials in s
         # (ẏ_d: vx, vy; ÿ_d: ax, ay)
         (t0, ih, x0, x1, x2, x3, x4, x5, y0, y1, y2, y3, y4, y5,
-         vx0, vx1, vx2, vx3, vx4, vy0, vy1, vy2, vy3, vy4, ax0, ax1, ax2, ax3, ay0, ay1, ay2, ay3) = self._coef[k]
+         vx0, vx1, vx2, vx3, vx4, vy0, vy1, vy2, vy3, vy4, ax0, ax1, ax2, ax3, ay0, ay1, ay2, ay3) = cur[3][k]
         s = (t - t0) * ih
         if s < 0.0:
             s = 0.0
@@ -334,13 +518,60 @@ class DesiredTrajectory:
             ay0 + s * (ay1 + s * (ay2 + s * ay3)),
         )
 
+    def _interp(self, t: float, get) -> np.ndarray:
+        """Linear interpolation between the nodes of ``get(block)`` (n_block, ...) at t."""
+        j, b = self._block_at(float(t))
+        k0, k1 = self._range(j)
+        tt = self.t[k0:k1 + 1]
+        v = get(b)
+        if v.ndim == 1:
+            return np.interp(t, tt, v)
+        return np.array([np.interp(t, tt, v[:, c]) for c in range(v.shape[1])])
+
     def qhat_at(self, t: float) -> np.ndarray:
         """Desired q̂ (11,) at ``t``, linear between nodes (for plots and initial states)."""
-        return np.array([np.interp(t, self.t, self.qhat[:, j]) for j in range(11)])
+        return self._interp(t, lambda b: np.array([inclusion(self._p.params, qq) for qq in b.Q]))
 
     def speed_at(self, t: float) -> float:
         """Desired forward speed [m/s] at ``t`` (linear between nodes)."""
-        return float(np.interp(t, self.t, self.speed))
+        return float(self._interp(t, lambda b: b.speed))
+
+    @property
+    def qhat0(self) -> np.ndarray:
+        """Desired q̂ (11,) at t = 0 (3.42)."""
+        return inclusion(self._p.params, self._ckpt[0][0])
+
+    # ---- the whole grid
+
+    def _whole(self, name: str) -> np.ndarray:
+        if not self._full:
+            parts: dict[str, list] = {k: [] for k in ("q", "eta", "speed", "y_d", "yd_dot", "yd_ddot")}
+            for j in range(self._nb):
+                b = self._cache.get(j) or self._compute(j)
+                last = j == self._nb - 1
+                for key, v in (("q", b.Q), ("eta", b.eta), ("speed", b.speed), ("y_d", b.y), ("yd_dot", b.yd),
+                               ("yd_ddot", b.ydd)):
+                    parts[key].append(v if last else v[:-1])  # a block's last node is the next one's first
+            full = {k: np.concatenate(v) for k, v in parts.items()}
+            params = self._p.params
+            Q = full["q"]
+            full["qhat"] = np.array([inclusion(params, qq) for qq in Q])
+            full["delta_p"] = Q[:, Q_DELTA_P]
+            full["delta_s"] = np.array([ackermann(params, d)[0] for d in Q[:, Q_DELTA_P]])
+            full["theta"] = np.array([theta_of(params, qq) for qq in Q])
+            self._full = {k: _ro(v) for k, v in full.items()}
+        return self._full[name]
+
+    q = property(lambda self: self._whole("q"))
+    qhat = property(lambda self: self._whole("qhat"))
+    eta = property(lambda self: self._whole("eta"))
+    speed = property(lambda self: self._whole("speed"))
+    delta_p = property(lambda self: self._whole("delta_p"))
+    delta_s = property(lambda self: self._whole("delta_s"))
+    theta = property(lambda self: self._whole("theta"))
+    y_d = property(lambda self: self._whole("y_d"))
+    yd_dot = property(lambda self: self._whole("yd_dot"))
+    yd_ddot = property(lambda self: self._whole("yd_ddot"))
 
 
 def _quintic(h: float, p0, v0, a0, p1, v1, a1) -> tuple[float, ...]:
@@ -378,6 +609,10 @@ def build_trajectory(
 ) -> DesiredTrajectory:
     """Integrate the profiles through the Q1 kinematics (3.45) into a desired trajectory.
 
+    The profiles are checked at every time the integration evaluates them (nodes and RK4
+    midpoints) here; the integration itself runs block by block as the trajectory is sampled
+    (:class:`DesiredTrajectory`).
+
     Parameters
     ----------
     params : parameter set (geometry).
@@ -400,8 +635,8 @@ def build_trajectory(
     sp = _speed_segments(speed_segments, v0)
     st = _steer_segments(steer_segments)
     q0 = _q_of_qhat(params, thesis_qhat0(params) if qhat0 is None else qhat0)
-    g = params.geometry
     delta0 = float(q0[Q_DELTA_P])
+    p = _Profile(params, sp, st, delta0)
 
     # grid: uniform nodes plus every corner of the profiles
     n_uni = max(1, int(math.ceil(t_end / dt - 1e-9)))
@@ -413,82 +648,18 @@ def build_trajectory(
             nodes = {x for x in nodes if abs(x - c) > 1e-6 * dt}
             nodes.add(c)
     tn = np.array(sorted(nodes))
-    sp_starts = [s.t0 for s in sp]
-
-    def speed(t: float, mid: float) -> tuple[float, float, str]:
-        s = sp[bisect.bisect_right(sp_starts, mid) - 1]
-        v, a = s.eval(t)
-        return v, a, s.where
-
-    def steer(t: float, mid: float) -> tuple[float, float, float, str]:
-        d, dd, ddd, where = delta0, 0.0, 0.0, ""
-        for s in st:
-            c = s.corners()
-            piece = 0 if mid < c[0] else 1 if mid < c[1] else 2 if mid < c[2] else 3 if mid < c[3] else 4
-            a, b, cc = s.eval(t, piece)
-            d += a
-            dd += b
-            ddd += cc
-            if piece >= 1:
-                where = s.where  # the latest command that has started
-        return d, dd, ddd, where
-
-    def eta_at(t: float, mid: float) -> tuple[np.ndarray, np.ndarray, float, float]:
-        """(η, η̇, speed, δp) at t using the segments active at time ``mid``."""
-        v, a, wv = speed(t, mid)
-        d, dd, ddd, wd = steer(t, mid)
-        if v < -1e-9:
-            raise TrajectoryError(f"{wv}: the forward speed becomes negative ({v:.6g} m/s at t = {t:.6g} s); {_BACKWARD}")
-        D = g.L * math.cos(d) + g.c * math.sin(d)
-        if abs(d) >= 0.5 * math.pi or D <= 1e-3 * g.L:
-            raise TrajectoryError(f"{wd or 'qhat0[delta_p]'}: port steering {d:.6g} rad at t = {t:.6g} s is out of range "
-                                  "(needs |δp| < π/2 and L cos δp + c sin δp > 0 for forward motion, (3.45))")
-        av = g.Rw / g.L * D  # body speed per ψ̇p, rows 1-2 of (3.45)
-        dav = g.Rw / g.L * (-g.L * math.sin(d) + g.c * math.cos(d)) * dd
-        eta = np.array((v / av, dd))
-        eta_dot = np.array(((a * av - v * dav) / (av * av), ddd))
-        return eta, eta_dot, v, d
-
+    del nodes
     n = tn.size
-    Q = np.empty((n, NQ))
-    ETA = np.empty((n, 2))
-    V = np.empty(n)
-    Y = np.empty((n, 2))
-    YD = np.empty((n, 2))
-    YDD_R = np.empty((n, 2))  # right limit at the node (start of the next interval)
-    YDD_L = np.empty((n, 2))  # left limit (end of the previous interval)
-    q = q0.copy()
-    Q[0] = q
-    coef: list = []
-    left: tuple | None = None  # (η̇) at node k from the left, carried over from the RK4 step
+    # the profiles at every time the integration evaluates them, in its order: node k's right
+    # limit, then the RK4 midpoint and end of interval k
     for k in range(n):
         t = float(tn[k])
-        # right-limit quantities (start of interval k); the last node takes its left limit.
-        # η is continuous (speed and steering rate are); only η̇ jumps at the corners.
-        mid_r = 0.5 * (t + tn[k + 1]) if k < n - 1 else 0.5 * (tn[k - 1] + t)
-        eta_r, etad_r, v, _ = eta_at(t, mid_r)
-        F = decoupling_matrix(params, q)
-        w = drift_w(params, q, eta_r)  # (3.20)
-        ETA[k] = eta_r
-        V[k] = v
-        Y[k] = look_ahead(params, q)  # (3.46)
-        YD[k] = F @ eta_r  # (3.21)
-        YDD_R[k] = F @ etad_r + w  # (3.22)
-        YDD_L[k] = YDD_R[k] if left is None else F @ left + w  # (3.22), left limit
-        if k == n - 1:
-            break
-        # RK4 of q̇ = N(q) η(t) (3.45) over [t, t1]
-        t1 = float(tn[k + 1])
-        h = t1 - t
-        tm = t + 0.5 * h
-        em = eta_at(tm, tm)[0]
-        e1, left, _, _ = eta_at(t1, tm)
-        k1 = null_basis(params, q) @ eta_r
-        k2 = null_basis(params, q + 0.5 * h * k1) @ em
-        k3 = null_basis(params, q + 0.5 * h * k2) @ em
-        k4 = null_basis(params, q + h * k3) @ e1
-        q = q + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        Q[k + 1] = q
+        p.checked(t, _mid_right(tn, k))
+        if k < n - 1:
+            t1 = float(tn[k + 1])
+            tm = t + 0.5 * (t1 - t)
+            p.checked(tm, tm)
+            p.checked(t1, tm)
     # the steering and speed checks on the nodes cover the half steps through RK4's midpoints;
     # check a denser sampling of oscillating speed segments too (a dip between nodes)
     for s in sp:
@@ -499,16 +670,4 @@ def build_trajectory(
                 v, _ = s.eval(float(tt))
                 if v < -1e-9:
                     raise TrajectoryError(f"{s.where}: the forward speed becomes negative ({v:.6g} m/s at t = {tt:.6g} s); {_BACKWARD}")
-    for k in range(n - 1):
-        h = float(tn[k + 1] - tn[k])
-        cx = _quintic(h, Y[k, 0], YD[k, 0], YDD_R[k, 0], Y[k + 1, 0], YD[k + 1, 0], YDD_L[k + 1, 0])
-        cy = _quintic(h, Y[k, 1], YD[k, 1], YDD_R[k, 1], Y[k + 1, 1], YD[k + 1, 1], YDD_L[k + 1, 1])
-        coef.append(_record(float(tn[k]), h, cx, cy))
-    qhat = np.array([inclusion(params, qq) for qq in Q])
-    ds = np.array([ackermann(params, d)[0] for d in Q[:, Q_DELTA_P]])
-    th = np.array([theta_of(params, qq) for qq in Q])
-    return DesiredTrajectory(
-        t=_ro(tn), q=_ro(Q), qhat=_ro(qhat), eta=_ro(ETA), speed=_ro(V), delta_p=_ro(Q[:, Q_DELTA_P]), delta_s=_ro(ds),
-        theta=_ro(th), y_d=_ro(Y), yd_dot=_ro(YD), yd_ddot=_ro(YDD_R), t_end=t_end, _nodes=tn.tolist(), _coef=coef,
-    )
-
+    return DesiredTrajectory(p, tn, t_end, q0)

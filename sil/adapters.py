@@ -160,8 +160,11 @@ def initial_qhat(scenario: Any, trajectory: Any = None) -> np.ndarray:
     g = scenario.params.geometry
     q = np.zeros(11)
     q[0], q[1] = -g.L - g.l, -g.c  # q̂_d(0) of §4.5: y_d(0) = 0
-    if trajectory is not None and getattr(trajectory, "qhat", None) is not None:
-        q = np.array(trajectory.qhat[0], dtype=float).reshape(11)
+    q_start = getattr(trajectory, "qhat0", None) if trajectory is not None else None  # (not the whole grid's qhat)
+    if q_start is None and trajectory is not None and getattr(trajectory, "qhat", None) is not None:
+        q_start = trajectory.qhat[0]
+    if q_start is not None:
+        q = np.array(q_start, dtype=float).reshape(11)
     dx, dy = scenario.spec.trajectory.initial_error_m
     q[0] += dx
     q[1] += dy
