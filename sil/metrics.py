@@ -112,7 +112,7 @@ PHASES = ("all", "straight", "turning", "slip")
 
 # ---- the metrics pass, chunk by chunk ----------------------------------------------------------
 
-CHUNK_ROWS = 8192  # rows per chunk of the metrics pass (about 10 MB of the ~150 columns it reads)
+CHUNK_ROWS = 4096  # rows per chunk of the metrics pass at most (~5 MB of the ~150 columns it reads); a file: its row groups
 
 
 def _needed(names: Any) -> list[str]:
@@ -134,8 +134,9 @@ _QK = ("xb", "yb", "theta", "psi_1", "psi_2", "psi_p", "delta_p")
 
 
 class _Source:
-    """The columns of a run as consecutive chunks (a run folder's ``timeseries.parquet`` read
-    in batches of its row groups, or slices of in-memory arrays); iterable more than once."""
+    """The columns of a run as consecutive chunks of at most ``rows`` rows (a run folder's
+    ``timeseries.parquet`` read one row group at a time, or slices of in-memory arrays);
+    iterable more than once."""
 
     def __init__(self, cols: Mapping[str, np.ndarray], rows: int) -> None:
         self.cols, self.rows = cols, max(3, int(rows))
@@ -155,9 +156,16 @@ class _Source:
 
             from sil.outputs import _to_numpy
 
-            pf = pq.ParquetFile(self.path)
-            for batch in pf.iter_batches(batch_size=self.rows, columns=self.names):
-                yield {name: _to_numpy(batch.column(j)) for j, name in enumerate(batch.schema.names)}
+            # one row group at a time (split to `rows`), without pre-buffering: with it, with
+            # iter_batches or with several row groups per read, pyarrow's resident memory grows
+            # with the rows read
+            pf = pq.ParquetFile(self.path, pre_buffer=False)
+            for g in range(pf.num_row_groups):
+                table = pf.read_row_group(g, columns=self.names, use_threads=False)
+                for a in range(0, table.num_rows, self.rows):
+                    part = table.slice(a, self.rows)
+                    yield {name: _to_numpy(part.column(name)) for name in part.column_names}
+                del table
         else:
             arrays = {k: self.cols[k] for k in self.names}
             for a in range(0, self.n, self.rows):

@@ -523,7 +523,7 @@ class _EveryKth(Mapping):
         self._k = max(1, -(-n // max(1, rows)))
 
     def __getitem__(self, key: str) -> np.ndarray:
-        return np.asarray(self._cols[key])[:: self._k]
+        return np.asarray(self._cols[key])[:: self._k].copy()  # a copy: a view would keep the whole column
 
     def __contains__(self, key: object) -> bool:
         return key in self._cols
