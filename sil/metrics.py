@@ -42,6 +42,7 @@ from rovertrac.model.tracking import inclusion_jacobian, null_basis
 from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
 from sil.adapters import force_filter_description
+from sil.derived import normal_source
 from sil.scenario import Scenario
 
 __all__ = ["summarize", "slip_events", "moving_average", "EXCLUDED_FROM_DETERMINISM"]
@@ -361,8 +362,8 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     wr = {w: {"long": _Rms(), "lat": _Rms(), "util": None, "nmin": None, "nmax": None, "contact": 0} for w in WHEELS}
     pool_long, pool_lat = _Rms(), _Rms()
     util_peak = None
-    any_normal = False
-    t_first = t_last = 0.0
+    sources: set[str] = set()  # sil.derived.normal_source of each chunk
+    t_last = 0.0
     dt0: float | None = None
     uniform = True
     t_prev: float | None = None
@@ -377,8 +378,6 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     for ch in src:
         t = np.asarray(ch["t"], float)
         m = t.size
-        if r0 == 0:
-            t_first = float(t[0])
         t_last = float(t[-1])
         # the spacing test of np.gradient over the whole run (diff of t all equal to the first)
         tx = t if t_prev is None else np.concatenate([[t_prev], t])
@@ -427,8 +426,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
             pool_long.add(rl)
         for c in ("ratio.front.lat", "ratio.centre.lat"):
             pool_lat.add(col(c))
-        fn = ch.get("truth.force_f.FL.normal")
-        any_normal = any_normal or (fn is not None and bool(np.any(np.isfinite(fn))))
+        sources.add(normal_source(ch))
         if use_residual:
             rows = res_rows[(res_rows >= r0) & (res_rows < r0 + m)] - r0
             if rows.size:
@@ -601,8 +599,10 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
             "normal_max_N": acc["nmax"],
             "contact_fraction": float(acc["contact"] / n) if n else None,
         }
-    # sil.derived.normal_source over the whole run
-    src_name = "truth" if any_normal else ("estimate" if "ctrl.n_hat.FL" in has else "truth")
+    # sil.derived.normal_source of the whole run: "truth" if one chunk has a finite true normal
+    # force, else what every chunk says (the same columns in each)
+    src_name = (("truth" if "truth" in sources else "estimate") if sources else
+                normal_source({k: np.zeros(0) for k in has}))
     summary["traction"] = {
         "normal_force_source": ("true contact forces" if src_name == "truth" else
                                 "estimated n̂ (5.64)-(5.70): the plant has no normal forces"),

@@ -14,9 +14,10 @@ a temporary run folder) of 60, 600 and (with ``--rss-3600``, it takes minutes) 3
 seconds, each in a fresh interpreter (``ru_maxrss``); not with ``quick``. The 3600 s run is
 opt-in: ``--rss-3600`` or ``ROVERTRAC_BENCH_RSS_3600=1`` (also through ``tools/bench.py``).
 Aims (issue 10): 600 s <= 1.2 x 60 s, 3600 s <= 400 MB. ``--rss-only`` measures just this key.
-``sil_trajectory_rss_mb`` {60, 600[, 3600]}: the part of it that is the desired trajectory alone
-(``rovertrac.trajectory.build_trajectory`` precomputes the whole run on its grid before the
-first step; RSS growth of building it in a fresh interpreter).
+``sil_trajectory_rss_mb`` {60, 600[, 3600]}: the part of it that is the desired trajectory alone:
+growth of the peak RSS of building it and sampling it at every control step, in order, as the
+loop does, in a fresh interpreter (``rovertrac.trajectory`` integrates its grid block by block
+as it is sampled and keeps a few blocks: about 1 MB whatever the length).
 
 Real-time factor = simulated time / wall time of the loop plus the output files (the plant
 and controller construction and the imports are outside). Medians of 3 repetitions (1 with
@@ -91,13 +92,16 @@ import json, sys
 sys.path.insert(0, sys.argv[1])
 from sil import adapters
 from sil.scenario import load_scenario
-def rss():
+def peak():
     with open("/proc/self/status") as fh:
-        return next(int(l.split()[1]) for l in fh if l.startswith("VmRSS")) / 1024.0
+        return next(int(l.split()[1]) for l in fh if l.startswith("VmHWM")) / 1024.0
 sc = load_scenario(sys.argv[2], variant="optimal", sets=[f"sim.duration_s={sys.argv[3]}"])
-r0 = rss()
+r0 = peak()
 tr = adapters.build_trajectory(sc.spec, sc.params)
-print(json.dumps({"mb": rss() - r0}))
+rate = sc.spec.sim.control_rate_hz
+for i in range(sc.spec.sim.control_steps + 1):
+    tr.sample_scalars(i / rate)
+print(json.dumps({"mb": peak() - r0}))
 """
 
 
