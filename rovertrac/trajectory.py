@@ -639,15 +639,15 @@ def build_trajectory(
     p = _Profile(params, sp, st, delta0)
 
     # grid: uniform nodes plus every corner of the profiles
+    # (one float64 array: a Python set of the nodes peaked at ~50 MB for an hour's grid)
     n_uni = max(1, int(math.ceil(t_end / dt - 1e-9)))
-    nodes = set(np.linspace(0.0, t_end, n_uni + 1).tolist())
+    nodes = np.linspace(0.0, t_end, n_uni + 1)
     corners = [s.t0 for s in sp[1:]] + [c for s in st for c in s.corners()]
     tol = 1e-9 * max(1.0, t_end)
     for c in corners:
-        if tol < c < t_end - tol:
-            nodes = {x for x in nodes if abs(x - c) > 1e-6 * dt}
-            nodes.add(c)
-    tn = np.array(sorted(nodes))
+        if tol < c < t_end - tol:  # a corner replaces the nodes within 1e-6 dt of it
+            nodes = np.append(nodes[np.abs(nodes - c) > 1e-6 * dt], c)
+    tn = np.unique(nodes)  # sorted, each time once
     del nodes
     n = tn.size
     # the profiles at every time the integration evaluates them, in its order: node k's right
