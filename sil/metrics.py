@@ -38,7 +38,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from rovertrac.model.full import input_matrix
-from rovertrac.model.tracking import inclusion_jacobian, null_basis
+from rovertrac.model.tracking import Q_NAMES, inclusion_jacobian, null_basis
 from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
 from sil.adapters import force_filter_description
@@ -127,11 +127,9 @@ def _needed(names: Any) -> list[str]:
                  f"ctrl.n_hat.{w}", f"ctrl.lambda_hat.long_{w}"}
         for src in ("force", "force_f"):
             want |= {f"truth.{src}.{w}.{a}" for a in ("normal", "long", "lat")}
-    want |= {f"ctrl.q.{l}" for l in _QK}
+    want |= {f"ctrl.q.{l}" for l in Q_NAMES}
     return [k for k in names if k in want or k.startswith("ctrl.tau_null_thesis.")]
 
-
-_QK = ("xb", "yb", "theta", "psi_1", "psi_2", "psi_p", "delta_p")
 
 
 class _Source:
@@ -368,7 +366,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     uniform = True
     t_prev: float | None = None
     tn = sorted((k for k in has if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
-    qk = [f"ctrl.q.{l}" for l in _QK]
+    qk = [f"ctrl.q.{l}" for l in Q_NAMES]  # the Q1 coordinates (3.41)-(3.45)
     use_residual = bool(tn) and all(k in has for k in qk) and n > 0
     res_rows = np.unique(np.linspace(0, n - 1, min(n, 2000)).astype(int)) if use_residual else np.zeros(0, int)
     res_max, res_count = None, 0
