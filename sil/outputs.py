@@ -15,6 +15,7 @@ on disk means the other files are complete (docs/outputs.md).
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import json
 import math
@@ -49,20 +50,29 @@ def _table(cols: Mapping[str, np.ndarray]) -> pa.Table:
     return pa.Table.from_arrays(arrays, names=names)
 
 
-def _write_table(path: str, table: pa.Table, **kw: Any) -> None:
-    """``table`` to ``path`` through a temporary file (exclusive, no symlink followed) renamed into place."""
+@contextlib.contextmanager
+def _atomic_file(path: str) -> Iterator[Any]:
+    """A binary file that becomes ``path`` when the block ends: written to a temporary name in
+    the same folder (created exclusively, no symlink followed), synced and renamed into place;
+    removed if the block raises."""
     tmp = rundir.tmp_name(path)
     rundir.unlink_quiet(tmp)
     fd = rundir.create_exclusive(tmp)
     try:
         with os.fdopen(fd, "wb") as fh:
-            pq.write_table(table, fh, **_PARQUET, **kw)
+            yield fh
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         rundir.unlink_quiet(tmp)
         raise
+
+
+def _write_table(path: str, table: pa.Table, **kw: Any) -> None:
+    """``table`` to ``path`` through a temporary file renamed into place (:func:`_atomic_file`)."""
+    with _atomic_file(path) as fh:
+        pq.write_table(table, fh, **_PARQUET, **kw)
 
 
 def write_parquet(path: str, cols: Mapping[str, np.ndarray]) -> None:
@@ -200,7 +210,6 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
     """Merge ``timeseries.parts/`` into ``timeseries.parquet`` (row groups of about 4 MB), then
     remove the parts. Returns the number of rows."""
     out = os.path.join(run_dir, rundir.TIMESERIES)
-    pdir = os.path.join(run_dir, rundir.PARTS)
     paths = _parts(run_dir)
     schemas = [sch for sch in (_part_batches(p)[0] for p in paths) if sch is not None]  # the schemas first
     if not schemas:
@@ -209,34 +218,23 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
     else:
         schema = _schema(schemas)
         group = max(256, _ROW_GROUP_BYTES // (8 * max(1, len(schema))))
-        tmp = rundir.tmp_name(out)
-        rundir.unlink_quiet(tmp)
-        fd = rundir.create_exclusive(tmp)
         rows = 0
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                with pq.ParquetWriter(fh, schema, **_PARQUET) as w:
-                    buf: list[pa.Table] = []
-                    held = 0
-                    for p in paths:  # then the data, one record batch at a time
-                        for batch in _part_batches(p)[1]:
-                            t = _conform(pa.Table.from_batches([batch]), schema)
-                            buf.append(t)
-                            held += t.num_rows
-                            if held < group:
-                                continue
-                            w.write_table(pa.concat_tables(buf), row_group_size=held)
-                            rows += held
-                            buf, held = [], 0
-                    if buf or rows == 0:
-                        w.write_table(pa.concat_tables(buf) if buf else schema.empty_table(), row_group_size=max(1, held))
-                        rows += held
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, out)
-        except BaseException:
-            rundir.unlink_quiet(tmp)
-            raise
+        with _atomic_file(out) as fh, pq.ParquetWriter(fh, schema, **_PARQUET) as w:
+            buf: list[pa.Table] = []
+            held = 0
+            for p in paths:  # then the data, one record batch at a time
+                for batch in _part_batches(p)[1]:
+                    t = _conform(pa.Table.from_batches([batch]), schema)
+                    buf.append(t)
+                    held += t.num_rows
+                    if held < group:
+                        continue
+                    w.write_table(pa.concat_tables(buf), row_group_size=held)
+                    rows += held
+                    buf, held = [], 0
+            if buf or rows == 0:
+                w.write_table(pa.concat_tables(buf) if buf else schema.empty_table(), row_group_size=max(1, held))
+                rows += held
     if remove:
         remove_parts(run_dir)
     return rows
@@ -327,24 +325,59 @@ def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:
 
 # ---- one run, streamed -----------------------------------------------------------------------
 
+RECORDING_EVERY = 5  # chunks of the time series per send of the recording (Rerun's cost is mostly per send)
+
+
+def _concat_chunks(chunks: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Consecutive chunks as one (a column missing from a chunk: NaN, text "", there)."""
+    if len(chunks) == 1:
+        return dict(chunks[0])
+    names = list(dict.fromkeys(k for c in chunks for k in c))
+    out = {}
+    for k in names:
+        like = next(c[k] for c in chunks if k in c)
+        out[k] = np.concatenate([c[k] if k in c else (np.full(len(c["t"]), "", dtype=object) if like.dtype == object
+                                                      else np.full(len(c["t"]), np.nan)) for c in chunks])
+    return out
+
+
 class RunWriter:
     """Streams one run into its (claimed) folder: part files and, if ``recording``, the Rerun
-    recording; :meth:`close` merges the parts and closes the recording."""
+    recording; :meth:`close` merges the parts and closes the recording.
 
-    def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None) -> None:
+    Each chunk goes to its part file at once; the recording gets the chunks ``recording_every``
+    at a time (one send of their rows, flushed), and whatever is left at the last chunk or at
+    :meth:`close`.
+    """
+
+    def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None,
+                 recording_every: int = RECORDING_EVERY) -> None:
         self.run_dir = run_dir
         self.parts = PartWriter(os.path.join(run_dir, rundir.PARTS))
         self.rrd = RrdWriter(os.path.join(run_dir, rundir.RECORDING), scenario, [None], plant=plant) if recording else None
         self.logger = self.rrd.run(None) if self.rrd is not None else None
+        self.recording_every = max(1, int(recording_every))
         self.row0 = 0
+        self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
+        self._sent = 0  # rows in the recording
 
     def write(self, cols: Mapping[str, np.ndarray], *, last: bool = False) -> None:
         """One chunk of consecutive rows (with the derived columns); ``last`` for the final one."""
         self.parts.write(cols)
-        if self.logger is not None:
-            self.logger.send(cols, self.row0, last=last)
-            self.rrd.flush()
         self.row0 += len(cols["t"])
+        if self.logger is not None:
+            self._pending.append(cols)
+            if last or len(self._pending) >= self.recording_every:
+                self._send_pending(last=last)
+
+    def _send_pending(self, *, last: bool) -> None:
+        if not self._pending:
+            return
+        cols = _concat_chunks(self._pending)
+        self._pending = []
+        self.logger.send(cols, self._sent, last=last)
+        self.rrd.flush()
+        self._sent += len(cols["t"])
 
     def discard(self) -> None:
         """Close the part stream and the recording without completing them (a run stopped before
@@ -366,6 +399,7 @@ class RunWriter:
         """Close the recording (with the slip ``events`` read at ``cols``, if given)."""
         if self.rrd is not None:
             try:
+                self._send_pending(last=True)
                 if events is not None and cols is not None:
                     self.rrd.log_events(None, cols, events)
             finally:
