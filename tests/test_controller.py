@@ -86,12 +86,15 @@ def test_fast_path_equals_matrix_reference(n_inputs, p):
     np.testing.assert_allclose(a.record["q"], q, atol=1e-12)
 
 
+def _first_output(p, kind: str, n_inputs: int):
+    """The output of a controller's first step on a fresh plant."""
+    ctrl = Controller(p, ControllerConfig(tracking=kind, n_inputs=n_inputs), _traj(p))
+    plant = _plant(p, n_inputs)
+    return ctrl.step(ctrl.initial_state(plant.sensors()), plant.sensors())[1]
+
+
 def test_wheel_order_of_the_output():
-    p = P4
-    ctrl = Controller(p, ControllerConfig(tracking="pid", n_inputs=8), _traj(p))
-    plant = _plant(p, 8)
-    st = ctrl.initial_state(plant.sensors())
-    _, o = ctrl.step(st, plant.sensors())
+    o = _first_output(P4, "pid", 8)
     tau8 = o.record["tau"]  # [τs τδs τ1 τ2 τ3 τ4 τp τδp]
     np.testing.assert_array_equal(o.tau_wheels, tau8[[6, 0, 2, 3, 4, 5]])  # FL FR CL CR RL RR
     np.testing.assert_array_equal(o.tau_steer, tau8[[7, 1]])  # FL, FR
@@ -127,15 +130,9 @@ def test_ors_starts_on_the_manifold_and_is_deterministic():
 
 
 def test_traction_hook_is_called_for_seven_inputs():
-    p = P5
-    ctrl = Controller(p, ControllerConfig(tracking="pid", n_inputs=7), _traj(p))
-    plant = _plant(p, 7)
-    st = ctrl.initial_state(plant.sensors())
-    _, o = ctrl.step(st, plant.sensors())
+    o = _first_output(P5, "pid", 7)
     assert "traction" in o.record and "lambda_hat" in o.record["traction"]
-    ctrl8 = Controller(P4, ControllerConfig(tracking="pid", n_inputs=8), _traj(P4))
-    _, o8 = ctrl8.step(ctrl8.initial_state(_plant(P4, 8).sensors()), _plant(P4, 8).sensors())
-    assert "traction" not in o8.record
+    assert "traction" not in _first_output(P4, "pid", 8).record
 
 
 def test_config_errors_name_the_field():
