@@ -35,7 +35,9 @@ __all__ = ["write_outputs", "write_parquet", "read_parquet", "read_timeseries", 
 
 _PARQUET = dict(compression="zstd", use_dictionary=False, write_statistics=False)
 # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
-_ROW_GROUP_BYTES = 4 * 1024 * 1024  # target size of a row group of the merged file (bounds the merge's memory)
+# Target size of a row group of the merged file. It bounds the merge's buffer; pyarrow keeps
+# ~0.25 MB of metadata per row group of ~300 columns until the file is closed (docs/outputs.md, Memory).
+_ROW_GROUP_BYTES = 8 * 1024 * 1024
 
 
 def _table(cols: Mapping[str, np.ndarray]) -> pa.Table:
@@ -207,7 +209,7 @@ def _part_tables(run_dir: str, columns: Sequence[str] | None = None) -> list[pa.
 
 
 def merge_parts(run_dir: str, *, remove: bool = True) -> int:
-    """Merge ``timeseries.parts/`` into ``timeseries.parquet`` (row groups of about 4 MB), then
+    """Merge ``timeseries.parts/`` into ``timeseries.parquet`` (row groups of about 8 MB), then
     remove the parts. Returns the number of rows."""
     out = os.path.join(run_dir, rundir.TIMESERIES)
     paths = _parts(run_dir)
@@ -325,7 +327,7 @@ def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:
 
 # ---- one run, streamed -----------------------------------------------------------------------
 
-RECORDING_EVERY = 5  # chunks of the time series per send of the recording (Rerun's cost is mostly per send)
+RECORDING_EVERY = 10  # chunks of the time series per send of the recording (Rerun's cost and memory are per send)
 
 
 def _concat_chunks(chunks: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:

@@ -508,7 +508,7 @@ class RrdWriter:
             os.replace(self.partial, self.path)
 
 
-_RANGE_ROWS = 20_000  # rows per run the plots' y ranges are computed from
+_RANGE_ROWS = 5_000  # rows per run the plots' y ranges are computed from (evenly spaced; the robust range is a percentile)
 _RANGE_PREFIXES = ("truth.force_f.", "ctrl.lambda_hat.", "ctrl.n_hat.")  # inputs of _extra_series
 
 
