@@ -179,10 +179,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario, variant=args.variant, sets=args.sets)
         out = args.out or _default_out(sc)
         check_free(out, force=args.force)  # a refused folder is one line, before anything else is said
-        if args.variant is None and sc.variant_names:
-            sys.stderr.write(f"note: {sc.name} has variants ({', '.join(sc.variant_names)}); running the base scenario "
-                             "(pick one with --variant NAME, or run them all with 'rovertrac compare')\n")
-        res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet, force=args.force)
+
+        def note() -> None:  # once the folder is ours: a process refused by the claim says one line only
+            if args.variant is None and sc.variant_names:
+                sys.stderr.write(f"note: {sc.name} has variants ({', '.join(sc.variant_names)}); running the base "
+                                 "scenario (pick one with --variant NAME, or run them all with 'rovertrac compare')\n")
+        res = run(sc, out, recording=False if args.no_recording else None, progress=not args.quiet, force=args.force,
+                  on_claimed=note)
     except (ScenarioError, RunFolderError) as e:
         return _fail(e)
     except ParameterError as e:  # a plant refused a setting: name the key

@@ -41,7 +41,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -162,7 +162,8 @@ def _finite(*values: Any) -> bool:
 def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | None = None,
         progress: bool = True, plant: Any = None, controller: Any = None,
         timers: dict[str, float] | None = None, label: str | None = None, visual: bool | None = None,
-        force: bool = False, flush_s: float = FLUSH_S, command_line: list[str] | None = None) -> RunResult:
+        force: bool = False, flush_s: float = FLUSH_S, command_line: list[str] | None = None,
+        on_claimed: Callable[[], None] | None = None) -> RunResult:
     """Run one scenario (one variant) and stream its outputs into ``out_dir``.
 
     Parameters
@@ -191,6 +192,9 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         to disk; a SIGKILL loses at most this much.
     command_line : list of str or None
         For the manifest (default ``sys.argv``).
+    on_claimed : callable or None
+        Called once the folder is claimed, before anything is built (the CLI's notes: a process
+        refused the folder says one line only).
     timers : dict or None
         If given, filled with the wall time [s] spent in ``physics`` (plant steps and sensor
         reads), ``truth`` (the plant's truth readout), ``controller``, ``logging`` (buffer
@@ -208,6 +212,8 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     try:
         if claiming.signum is not None:
             raise signals.Interrupted(claiming.signum)
+        if on_claimed is not None:
+            on_claimed()
         with signals.installed():
             return _run(scenario, folder, recording=recording, progress=progress, plant=plant, controller=controller,
                         timers=timers, label=label, visual=visual, flush_s=flush_s, command_line=command_line)
