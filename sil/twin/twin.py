@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from rovertrac.model.full import ackermann
+from rovertrac.model.full import ackermann, ackermann_terms
 from rovertrac.params import ParameterError, RoverParams, builtin
 from rovertrac.wheels import WHEELS
 from sil.truth import Truth
@@ -388,10 +388,8 @@ class Twin:
             blk = _readout_block(b)
         _, force, filt, slip, axes, pose, susp, first, mean = blk
         dp, ds = b[_STEER].tolist()
-        sp = math.sin(dp)
         inc = _IN_CONTACT[int(b[_MASK])]
-        # δs - fA(δp) with fA = atan2(sin δp, cos δp + k sin δp), k = 2c/L (3.34), as rovertrac.model.full.ackermann
-        extra = {"ackermann_residual_rad": ds - math.atan2(sp, math.cos(dp) + self._ack_k * sp),
+        extra = {"ackermann_residual_rad": ds - ackermann_terms(self._ack_k, math.sin(dp), math.cos(dp))[0],  # δs - fA(δp) (3.34)
                  "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s, "wheel_axes": axes, "susp_m": susp}
         if not hold:
             return Truth._of(self._truth_t, force, filt, slip, inc, pose, extra)
