@@ -21,10 +21,11 @@ Resume: a run whose ``summary.json`` has the final status ``ok`` or ``diverged``
 skipped; any other state (no folder, no summary, status ``running`` or ``interrupted``, a
 folder left by a killed worker) is cleared and run again. Diverged runs are results.
 
-Engines. ``local``: a ``spawn`` process pool of ``workers`` processes (default: the CPU count);
-each worker runs one scenario at a time with :func:`sil.loop.run` and writes its folder. A
-worker that dies (killed, out of memory) breaks the pool: the pool is rebuilt and the runs
-that were in flight are submitted again, at most ``retries`` times each. ``ray``: one Ray task
+Engines. ``local``: a ``spawn`` process pool of ``workers`` processes (default: the CPU count,
+:class:`sil.workers.WorkerPool`); each worker runs one scenario at a time with
+:func:`sil.loop.run` and writes its folder. A worker that dies (killed, out of memory) loses
+only its own run: a fresh worker replaces it and the run is done again (its folder cleared),
+at most ``retries`` times; then it is reported ``lost``. ``ray``: one Ray task
 per run (``num_cpus=1``, ``max_retries`` = ``retries``: Ray re-executes a task whose worker or
 node was lost); the task runs in a scratch folder on its node and returns the files, which
 the driver writes into ``DIR/runs/<id>/`` (so a multi-node cluster needs no shared disk).
@@ -47,6 +48,7 @@ import time
 from typing import Any, Callable, Sequence
 
 from sil.sweep_spec import Plan, RunPlan, SweepError, SweepSpec, plan
+from sil.workers import WorkerDied, WorkerPool
 
 __all__ = ["run_sweep", "execute_run", "run_status", "FINAL", "write_campaign", "CampaignResult", "run_campaign"]
 
@@ -262,77 +264,42 @@ def run_campaign(pl: Plan, out_dir: str, *, engine: str = "local", workers: int 
 
 def _run_local(tasks: list[dict[str, Any]], workers: int, retries: int, finished: Callable[[dict[str, Any]], None],
                bar: CampaignProgress, res: CampaignResult) -> None:
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-
-    ctx = mp.get_context("spawn")  # no inherited MuJoCo/thread state; works everywhere
     attempts = {t["run_id"]: 0 for t in tasks}
     queue = list(tasks)
-    with _one_thread_per_worker():
-        while queue:
-            ex = ProcessPoolExecutor(max_workers=min(workers, len(queue)), mp_context=ctx, initializer=_worker_init)
-            inflight: dict[Any, dict[str, Any]] = {}
-            lost: list[dict[str, Any]] = []
-            try:
-                while queue or inflight:
-                    while queue and len(inflight) < workers:
-                        t = queue.pop(0)
-                        attempts[t["run_id"]] += 1
-                        inflight[ex.submit(execute_run, t)] = t
-                    bar.running = len(inflight)
-                    bar.update()
-                    done, _ = wait(list(inflight), timeout=0.5, return_when=FIRST_COMPLETED)
-                    for f in done:
-                        t = inflight.pop(f)
-                        try:
-                            out = f.result()
-                        except BrokenProcessPool:
-                            lost.append(t)
-                            continue
-                        bar.running = len(inflight)
+    with _one_thread_per_worker(), WorkerPool(min(workers, len(queue)), initializer=_worker_init) as pool:
+        try:
+            while queue or pool.busy:
+                while queue and pool.free:
+                    t = queue.pop(0)
+                    attempts[t["run_id"]] += 1
+                    pool.submit(execute_run, t, tag=t)
+                bar.running = pool.busy
+                bar.update()
+                for t, ok, out in pool.wait(0.5):
+                    bar.running = pool.busy
+                    if ok:
                         finished(out)
-                    if lost:  # a worker died: every run in flight is lost with it
-                        lost += list(inflight.values())
-                        inflight.clear()
-                        break
-            except KeyboardInterrupt:
-                res.interrupted = True
-                _interrupt_pool(ex, inflight, finished)
-                raise
-            finally:
-                ex.shutdown(wait=True, cancel_futures=True)
-            for t in lost:
-                if attempts[t["run_id"]] > retries:
-                    finished({"run_id": t["run_id"], "status": "lost",
-                              "reason": f"the worker died {attempts[t['run_id']]} times"})
-                else:
-                    queue.insert(0, t)
+                    elif not isinstance(out, WorkerDied):  # execute_run returns its errors: not expected
+                        finished({"run_id": t["run_id"], "status": "error", "reason": f"{type(out).__name__}: {out}"})
+                    elif attempts[t["run_id"]] > retries:
+                        finished({"run_id": t["run_id"], "status": "lost",
+                                  "reason": f"the worker died {attempts[t['run_id']]} times ({out})"})
+                    else:  # its folder is cleared and the run done again, first in the queue
+                        queue.insert(0, t)
+        except KeyboardInterrupt:
+            res.interrupted = True
+            _interrupt_pool(pool, finished)
+            raise
 
 
-def _interrupt_pool(ex: Any, inflight: dict[Any, dict[str, Any]], finished: Callable[[dict[str, Any]], None]) -> None:
+def _interrupt_pool(pool: WorkerPool, finished: Callable[[dict[str, Any]], None]) -> None:
     """Ctrl-C: interrupt the runs in flight (SIGINT to each worker: the loop writes status
-    ``interrupted``), collect them for up to 30 s, then stop the workers."""
-    from concurrent.futures import wait
-
-    procs = list(getattr(ex, "_processes", {}).values())  # the executor's worker processes
-    for p in procs:
-        try:
-            os.kill(p.pid, signal.SIGINT)
-        except (OSError, AttributeError):
-            pass
-    done, pending = wait(list(inflight), timeout=30.0)
-    for f in done:
-        try:
-            finished(f.result())
-        except Exception:  # noqa: BLE001 - a lost worker: the folder stays incomplete, resume reruns it
-            pass
-    if pending:
-        for p in procs:
-            try:
-                p.terminate()
-            except (OSError, AttributeError):
-                pass
+    ``interrupted``) and collect them for up to 30 s; the pool then kills what is left."""
+    pool.interrupt()
+    for _t, ok, out in pool.drain(30.0):
+        if ok:
+            finished(out)
+        # a lost worker: the folder stays incomplete, resume reruns it
 
 
 def _probe(address: str, timeout_s: float = 5.0) -> None:
@@ -461,12 +428,7 @@ def run_variants(raw: dict[str, Any], source: str, sets: Sequence[str], out_dirs
                  visual: bool) -> dict[str, dict[str, Any]]:
     """Run the variants ``out_dirs`` names on a ``spawn`` pool of ``workers`` processes; results
     by variant name, in the given order (exceptions of a run are raised here, as in-process)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    with _one_thread_per_worker(), ProcessPoolExecutor(max_workers=min(workers, len(out_dirs)),
-                                                      mp_context=mp.get_context("spawn"),
-                                                      initializer=_worker_init) as ex:
-        futs = {n: ex.submit(run_variant, {"raw": raw, "variant": n, "sets": list(sets), "source": source,
-                                           "out_dir": d, "visual": visual}) for n, d in out_dirs.items()}
-        return {n: f.result() for n, f in futs.items()}
+    tasks = [{"raw": raw, "variant": n, "sets": list(sets), "source": source, "out_dir": d, "visual": visual}
+             for n, d in out_dirs.items()]
+    with _one_thread_per_worker(), WorkerPool(min(workers, len(tasks)), initializer=_worker_init) as pool:
+        return dict(zip(out_dirs, pool.map(run_variant, tasks)))
