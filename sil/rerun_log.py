@@ -397,6 +397,12 @@ def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Ma
     w = RrdWriter(path, scenario, [v for v, _ in runs], plant=plant, recording_id=recording_id)
     events = list(events) if events is not None else [[] for _ in runs]
     try:
+        # the events first: a viewer shows what it has read, and a long recording takes minutes to
+        # load in a browser without a GPU; the slip log should not wait for the whole file
+        for k, (variant, data) in enumerate(runs):
+            src = (event_columns[k] if event_columns is not None else data if isinstance(data, Mapping) else None)
+            if src is not None and k < len(events):
+                w.log_events(variant, src, events[k])
         for variant, data in runs:
             log = w.run(variant)
             chunks = [data] if isinstance(data, Mapping) else data
@@ -408,10 +414,6 @@ def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Ma
                 prev = cols
             if prev is not None:
                 log.send(prev, row0, last=True)
-        for k, (variant, data) in enumerate(runs):
-            src = (event_columns[k] if event_columns is not None else data if isinstance(data, Mapping) else None)
-            if src is not None and k < len(events):
-                w.log_events(variant, src, events[k])
     except BaseException:
         w.close(complete=False)
         raise

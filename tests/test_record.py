@@ -116,6 +116,21 @@ def test_compare_overlays_variants_in_one_recording(tmp_path):
     assert t_fast[-1] == pytest.approx(0.5)
 
 
+def test_compare_recording_sends_the_slip_log_before_the_series(tmp_path):
+    """A viewer shows what it has read so far (minutes for a long recording in a browser without
+    a GPU): the events of every variant are at the head of the file, before any time series."""
+    sc, ra, _ = _run(tmp_path, name="a")
+    _, rb, _ = _run(tmp_path, name="b")
+    events = [[{"wheel": "FL", "axis": "long", "t_start_s": 0.4, "t_end_s": 0.5}], []]
+    path = str(tmp_path / "cmp.rrd")
+    write_rrd(path, sc, [("a", ra.columns), ("b", rb.columns)], events=events)
+    order = [c.entity_path for c in _chunks(path)]
+    first_series = min(i for i, e in enumerate(order) if e.startswith("/plots/error/output/"))
+    for v in ("a", "b"):
+        assert order.index(f"/events/{v}") < first_series, v
+    assert order.index("/plots/wheels/FL/normal/a/slip") < first_series  # the crosses too
+
+
 def test_each_recording_has_its_own_id(tmp_path):
     from rerun.chunk import RrdReader
 
