@@ -113,6 +113,10 @@ PHASES = ("all", "straight", "turning", "slip")
 
 # ---- the metrics pass, chunk by chunk ----------------------------------------------------------
 
+# run folders written before a record column was renamed: its name then (ctrl.q.psi_s, the
+# starboard front wheel angle of Q1, was written as ctrl.q.theta)
+OLD_COLUMN = {"ctrl.q.psi_s": "ctrl.q.theta"}
+
 CHUNK_ROWS = 4096  # rows per chunk of the metrics pass at most (~5 MB of the ~150 columns it reads); a file: its row groups
 
 
@@ -127,7 +131,7 @@ def _needed(names: Any) -> list[str]:
                  f"ctrl.n_hat.{w}", f"ctrl.lambda_hat.long_{w}"}
         for src in ("force", "force_f"):
             want |= {f"truth.{src}.{w}.{a}" for a in ("normal", "long", "lat")}
-    want |= {f"ctrl.q.{l}" for l in Q_NAMES}
+    want |= {f"ctrl.q.{l}" for l in Q_NAMES} | set(OLD_COLUMN.values())
     return [k for k in names if k in want or k.startswith("ctrl.tau_null_thesis.")]
 
 
@@ -366,7 +370,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     uniform = True
     t_prev: float | None = None
     tn = sorted((k for k in has if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
-    qk = [f"ctrl.q.{l}" for l in Q_NAMES]  # the Q1 coordinates (3.41)-(3.45)
+    qk = [k if k in has else OLD_COLUMN.get(k, k) for k in (f"ctrl.q.{l}" for l in Q_NAMES)]  # Q1 (3.41)-(3.45)
     use_residual = bool(tn) and all(k in has for k in qk) and n > 0
     res_rows = np.unique(np.linspace(0, n - 1, min(n, 2000)).astype(int)) if use_residual else np.zeros(0, int)
     res_max, res_count = None, 0

@@ -107,3 +107,23 @@ def test_empty_and_tiny_runs_match():
         want = ref.summarize(sc, cols, status="ok", reason="", wall_s=1.0)
         for rows in (1, 3, 100):
             _compare(want, metrics.summarize(sc, cols, status="ok", reason="", wall_s=1.0, chunk_rows=rows))
+
+
+def test_a_folder_from_before_the_psi_s_rename_gives_the_same_residual(tmp_path):
+    """Run folders written before ``ctrl.q.psi_s`` had its name call it ``ctrl.q.theta``
+    (metrics.OLD_COLUMN); re-summarising one (``rovertrac summarize`` of a killed run) still checks
+    the null-space residual on the same rows, with the same result."""
+    from sil.scenario import load_scenario
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sc = load_scenario(os.path.join(root, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
+                       sets=["plant=ideal", "sim.duration_s=2", "output.recording=false"])
+    res = run(sc, str(tmp_path / "run"), progress=False)
+    ts = Timeseries(res.out_dir)
+    new = {k: ts[k] for k in ts}
+    old = {("ctrl.q.theta" if k == "ctrl.q.psi_s" else k): v for k, v in new.items()}
+    assert "ctrl.q.psi_s" in new and "ctrl.q.psi_s" not in old
+    kw = dict(status=res.status, reason=res.reason, wall_s=1.0)
+    want = metrics.summarize(sc, new, **kw)["distribution"]
+    assert want["residual_rows"] > 0 and want["nullspace_residual_max"] is not None
+    assert metrics.summarize(sc, old, **kw)["distribution"] == want
