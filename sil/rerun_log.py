@@ -279,6 +279,17 @@ def _robust_range(arrays: Sequence[np.ndarray], t: Sequence[np.ndarray], pad: fl
     return lo - pad * span, hi + pad * span
 
 
+def eye_behind(pose: tuple[float, float, float]) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(eye position, look target) [m], world frame, behind the rover at ``pose`` = (x, y, yaw)
+    and to its starboard, 3.2 m up, looking at a point 1 m ahead of it: where the viewer, which
+    opens at the end of the timeline, starts the eye that then tracks the rover."""
+    x0, y0, yaw0 = pose
+    back = np.array([math.cos(yaw0), math.sin(yaw0)])
+    side = np.array([-back[1], back[0]])
+    pos = np.array([x0, y0]) - 5.5 * back - 3.5 * side
+    return (float(pos[0]), float(pos[1]), 3.2), (x0 + 1.0 * float(back[0]), y0 + 1.0 * float(back[1]), 0.3)
+
+
 def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
               y_ranges: Mapping[str, tuple[float, float]] | None = None, track: str | None = None,
               eye: tuple[Sequence[float], Sequence[float]] | None = None) -> Any:
@@ -480,8 +491,10 @@ class RrdWriter:
         srcs = [(log.variant, log.sample.columns()) for log in self.loggers if log.sample.n]
         ranges = _view_ranges(self.scenario, srcs)
         v0 = self.variants[0] if self.variants else None
+        pose = self.loggers[0].last_pose if self.loggers else None
         self.rec.send_blueprint(blueprint(self.variants, t_end_s=self.scenario.spec.sim.duration_s, y_ranges=ranges,
-                                          track=f"/world/{v0}/rover" if v0 else "/world/run/rover"),
+                                          track=f"/world/{v0}/rover" if v0 else "/world/run/rover",
+                                          eye=eye_behind(pose) if pose is not None else None),
                                 make_active=True, make_default=True)
 
     def close(self, complete: bool = True) -> None:
@@ -592,6 +605,7 @@ class RunLogger:
         self._spin: tuple[np.ndarray, float, np.ndarray] | None = None  # last (rate, t, angle) sent
         self._paths: dict[str, tuple[_Path, tuple[int, ...], float]] = {}
         self._tail: tuple[dict[str, np.ndarray], int, bool] | None = None  # last row, its index, sent?
+        self.last_pose: tuple[float, float, float] | None = None  # the last finite truth (x, y [m], yaw [rad])
         self.sample = _RowSample()  # the rows the plots' y ranges come from
         self._series_names = {"t", *(c for _, names, _ in _series_specs(variant) for c in names)}
 
@@ -614,6 +628,7 @@ class RunLogger:
         if last and (not rows.size or rows[-1] != n - 1):
             rows = np.append(rows, n - 1)  # always keep the last step (divergence point)
         self._extent(cols)
+        self._last_pose(cols)
         self.sample.add(cols, self._series_names)
         for cx, cy, lab, colr, radius in (("ctrl.y_d.x", "ctrl.y_d.y", "desired_output", (255, 255, 255), 0.03),
                                           ("ctrl.y.x", "ctrl.y.y", "output", self.color, 0.02),
@@ -623,6 +638,14 @@ class RunLogger:
                 path.add(np.stack([cols[cx], cols[cy], np.zeros(n)], axis=1))
         self._send_rows(cols, rows, row0, spin_new=True)
         self._tail = ({k: v[n - 1:] for k, v in cols.items()}, row0 + n - 1, bool(rows.size and rows[-1] == n - 1))
+
+    def _last_pose(self, cols: Mapping[str, np.ndarray]) -> None:
+        if "truth.base.yaw" not in cols:
+            return
+        ok = np.flatnonzero(np.isfinite(np.asarray(cols["truth.base.x"], float)))
+        if ok.size:
+            i = int(ok[-1])
+            self.last_pose = tuple(float(np.nan_to_num(cols[f"truth.base.{a}"][i])) for a in ("x", "y", "yaw"))
 
     def _extent(self, cols: Mapping[str, np.ndarray]) -> None:
         for j, c in ((0, "truth.base.x"), (2, "truth.base.y")):

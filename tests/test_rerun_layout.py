@@ -144,3 +144,26 @@ def test_residuals_events_and_arrows_read_back(tmp_path):
             n_last = np.array([cols[f"truth.force_f.{w}.normal"][-1] for w in WHEELS])
             np.testing.assert_allclose(last[:, 2], n_last * rerun_log.ARROW_NORMAL_M_PER_N, rtol=1e-6)
             np.testing.assert_allclose(last[:, :2], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 1.2, -2.5])
+def test_the_eye_starts_behind_the_rover_to_starboard(yaw):
+    x0, y0 = 3.0, -1.0
+    (px, py, pz), (tx, ty, tz) = rerun_log.eye_behind((x0, y0, yaw))
+    fwd, left = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+    d = np.array([px - x0, py - y0])
+    assert d @ fwd == pytest.approx(-5.5) and d @ left == pytest.approx(-3.5) and pz == 3.2  # behind, starboard
+    assert np.array([tx - x0, ty - y0]) @ fwd == pytest.approx(1.0) and tz == 0.3  # 1 m ahead of it
+
+
+def test_the_streamed_recording_opens_its_eye_behind_the_last_pose(tmp_path, monkeypatch):
+    """The run's recording is streamed, so its final blueprint (sent at close, with the y ranges)
+    starts the eye behind the rover's last finite pose; the first one (sent at open) cannot."""
+    seen = []
+    real = rerun_log.blueprint
+    monkeypatch.setattr(rerun_log, "blueprint", lambda *a, **kw: seen.append(kw) or real(*a, **kw))
+    sc, res, _ = _run(tmp_path)
+    cols = res.columns
+    last = (float(cols["truth.base.x"][-1]), float(cols["truth.base.y"][-1]), float(cols["truth.base.yaw"][-1]))
+    assert seen[0].get("eye") is None and seen[-1]["eye"] == rerun_log.eye_behind(last)
+    assert seen[-1]["track"] == "/world/run/rover"
