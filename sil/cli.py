@@ -41,7 +41,8 @@ EPILOG = """\
 exit codes:
   0    ok
   2    bad input: one line on stderr naming the key and the reason (no traceback)
-  3    the run diverged (every file is still written, with status: diverged)
+  3    the run diverged (every file is still written, with status: diverged), or a variant's
+       worker process of compare died (its folder is incomplete)
   130  interrupted with Ctrl-C (files written for the steps done, status: interrupted)
 
 Run 'rovertrac COMMAND --help' for the options of one command.
@@ -303,6 +304,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return _fail(e)
     summaries: dict[str, dict[str, Any]] = {}
     done: list[str] = []
+    died: dict[str, str] = {}  # variants whose pool worker died
     plant = None
     worst = EXIT_OK
     workers = args.workers or os.cpu_count() or 1
@@ -319,12 +321,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 from sil.adapters import build_plant
                 from sil.sweep import run_variants
 
-                results = run_variants(raw, args.scenario, args.sets, dirs, workers, visual=not args.no_recording)
+                results, died = run_variants(raw, args.scenario, args.sets, dirs, workers, visual=not args.no_recording)
                 for n, r in results.items():
                     summaries[n] = r["summary"]
                     done.append(n)
                     print(_one_line(r["summary"]))
                     worst = max(worst, _status_code(r["status"]))
+                for n, why in died.items():  # killed, out of memory: that variant only
+                    sys.stderr.write(f"{n}: {why}; its folder {dirs[n]} is incomplete (rovertrac summarize recovers it)\n")
+                    worst = max(worst, EXIT_FAILED)
                 plant = build_plant(first) if not args.no_recording else None  # for the meshes of the recording
             else:
                 for n, sc in scenarios.items():
@@ -346,7 +351,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
             worst = max(worst, EXIT_INPUT)
         not_run = [n for n in names if n not in summaries]
         table, data = comparison_table(summaries, names)
-        note = (f"**Interrupted**: not run: {', '.join(not_run)} (their columns are `-`).\n\n" if not_run else "")
+        stopped = [n for n in not_run if n not in died]
+        note = (f"**Interrupted**: not run: {', '.join(stopped)} (their columns are `-`).\n\n" if stopped else "")
+        note += "".join(f"**Incomplete**: {n}: {why} (its columns are `-`).\n\n" for n, why in died.items())
         with signals.held(raise_after=False):  # the comparison files are written whole
             md = f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{note}{table}"
             rundir.write_atomic(top.file("comparison.md"), md.encode("utf-8"))

@@ -425,10 +425,22 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_variants(raw: dict[str, Any], source: str, sets: Sequence[str], out_dirs: dict[str, str], workers: int,
-                 visual: bool) -> dict[str, dict[str, Any]]:
-    """Run the variants ``out_dirs`` names on a ``spawn`` pool of ``workers`` processes; results
-    by variant name, in the given order (exceptions of a run are raised here, as in-process)."""
+                 visual: bool) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+    """Run the variants ``out_dirs`` names on a ``spawn`` pool of ``workers`` processes.
+
+    Returns (results by variant name, in the given order; {variant: why} for those whose worker
+    died, their folders left incomplete). Other exceptions of a run are raised here, as in-process.
+    """
     tasks = [{"raw": raw, "variant": n, "sets": list(sets), "source": source, "out_dir": d, "visual": visual}
              for n, d in out_dirs.items()]
     with _one_thread_per_worker(), WorkerPool(min(workers, len(tasks)), initializer=_worker_init) as pool:
-        return dict(zip(out_dirs, pool.map(run_variant, tasks)))
+        outs = pool.run_all(run_variant, tasks)
+    results, died = {}, {}
+    for name, (ok, value) in zip(out_dirs, outs):
+        if ok:
+            results[name] = value
+        elif isinstance(value, WorkerDied):
+            died[name] = str(value)
+        else:
+            raise value
+    return results, died

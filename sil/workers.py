@@ -150,8 +150,9 @@ class WorkerPool:
             self._idle.append(w)
         return out
 
-    def map(self, fn: Callable[[Any], Any], args: Sequence[Any]) -> list[Any]:
-        """``[fn(a) for a in args]`` on the pool; the first failure in ``args``' order is raised."""
+    def run_all(self, fn: Callable[[Any], Any], args: Sequence[Any]) -> list[tuple[bool, Any]]:
+        """``fn(a)`` for every ``a`` of ``args`` on the pool, as ``(ok, result or exception)`` in
+        ``args``' order (a task whose worker died: ``(False, WorkerDied)``; nothing is raised)."""
         results: dict[int, tuple[bool, Any]] = {}
         pending = list(enumerate(args))
         while pending or self._busy:
@@ -160,11 +161,15 @@ class WorkerPool:
                 self.submit(fn, a, tag=i)
             for i, ok, value in self.wait(None):
                 results[i] = (ok, value)
-        for i in range(len(args)):
-            ok, value = results[i]
+        return [results[i] for i in range(len(args))]
+
+    def map(self, fn: Callable[[Any], Any], args: Sequence[Any]) -> list[Any]:
+        """``[fn(a) for a in args]`` on the pool; the first failure in ``args``' order is raised."""
+        out = self.run_all(fn, args)
+        for ok, value in out:
             if not ok:
                 raise value
-        return [results[i][1] for i in range(len(args))]
+        return [value for _, value in out]
 
     def interrupt(self) -> None:
         """SIGINT to every worker running a task (idle workers ignore it if their initializer says so)."""

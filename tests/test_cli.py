@@ -150,3 +150,42 @@ def test_same_scenario_and_seed_give_identical_summaries(tmp_path, name):
             s[a].pop(b)
         out.append(s)
     assert out[0] == out[1]
+
+
+def test_compare_reports_a_killed_variant_worker_in_one_line(tmp_path):
+    """``compare`` runs its variants on sil.workers.WorkerPool: a worker SIGKILLed inside its run
+    costs that variant only (one line on stderr, exit 3, marked in comparison.md); the other
+    variant completes. Before, the pool's exception came out as a traceback."""
+    import signal
+    import time
+
+    from sweep_helpers import kill_a_worker
+    from test_sweep import _children
+
+    out = tmp_path / "c"
+    path = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
+    proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "compare", path, "--out", str(out), "--workers", "2",
+                             "--set", "plant=ideal", "--set", "sim.duration_s=8", "--no-recording", "--no-figures",
+                             "--quiet"], cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    names = ("pinv", "optimal")
+
+    def busy_worker():
+        if all((out / n / "manifest.json").exists() for n in names):  # both variants are inside their runs
+            time.sleep(0.2)
+            for pid in _children(proc.pid):
+                with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                    if b"spawn_main" in fh.read():
+                        return pid
+        return None
+
+    killed, stdout, stderr = kill_a_worker(proc, busy_worker)
+    assert killed is not None
+    lines = stderr.strip().splitlines()
+    assert proc.returncode == 3 and len(lines) == 1, stderr
+    victim = lines[0].split(":")[0]
+    other = next(n for n in names if n != victim)
+    assert victim in names and f"the worker process died (killed by signal {int(signal.SIGKILL)})" in lines[0]
+    assert not (out / victim / "summary.json").exists()
+    assert json.loads((out / other / "summary.json").read_text())["status"] == "ok"
+    assert f"**Incomplete**: {victim}: the worker process died" in (out / "comparison.md").read_text()

@@ -26,6 +26,10 @@ and controller construction and the imports are outside). Medians of 3 repetitio
 ``quick``). Pin to one core for comparable numbers: ``taskset -c 0 python tools/bench_sil.py``.
 Aims (issue 13): >= 20x real time with recording (stretch 30x), logging <= 5 % of the loop, where
 ``sil_logging_fraction`` = (per-step appends + chunk flushes + final files + metrics) / (loop + final files).
+
+``--breakdown``: where that logging time goes, on one 20 s run after a warm-up: the wall time
+[ms] inside each of the functions in ``BREAKDOWN`` (wrapped with a timer for the run; nested
+entries are marked "of which"). Not a key of ``tools/bench.py``.
 """
 
 from __future__ import annotations
@@ -145,6 +149,62 @@ def run(quick: bool = False) -> dict:
     }
 
 
+# (label, module, attribute path) of the functions the logging time is spent in
+BREAKDOWN = (
+    ("per-step appends (Recorder.append)", "sil.recorder", "Recorder.append"),
+    ("chunk columns (Recorder.columns)", "sil.recorder", "Recorder.columns"),
+    ("part files, per flush (PartWriter.write)", "sil.outputs", "PartWriter.write"),
+    ("recording sends (RunLogger.send)", "sil.rerun_log", "RunLogger.send"),
+    ("Parquet merge (merge_parts)", "sil.outputs", "merge_parts"),
+    ("metrics (summarize)", "sil.metrics", "summarize"),
+    ("  of which the null-space residual check", "sil.metrics", "nullspace_residual"),
+    ("recording close (RrdWriter.close)", "sil.rerun_log", "RrdWriter.close"),
+    ("  of which the blueprint with y ranges", "sil.rerun_log", "RrdWriter._send_ranged_blueprint"),
+    ("manifest and summary JSON (dump_json)", "sil.loop", "dump_json"),
+)
+
+
+def breakdown(duration_s: float = 20.0) -> dict:
+    """``--breakdown`` (module docstring)."""
+    import functools
+
+    from sil import loop, metrics, outputs, recorder, rerun_log
+
+    modules = {"sil.loop": loop, "sil.metrics": metrics, "sil.outputs": outputs, "sil.recorder": recorder,
+               "sil.rerun_log": rerun_log}
+    spent = {label: 0.0 for label, _, _ in BREAKDOWN}
+    undo = []
+    _once(0.2, True)
+    for label, mod, attr in BREAKDOWN:
+        owner = modules[mod]
+        *path, name = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        f = getattr(owner, name)
+
+        def timed(*a, _f=f, _label=label, **kw):
+            t0 = time.perf_counter()
+            try:
+                return _f(*a, **kw)
+            finally:
+                spent[_label] += time.perf_counter() - t0
+
+        setattr(owner, name, functools.wraps(f)(timed))
+        undo.append((owner, name, f))
+    try:
+        one = _once(duration_s, True)
+    finally:
+        for owner, name, f in reversed(undo):
+            setattr(owner, name, f)
+    return {"sil_logging_breakdown_ms": {k: round(1e3 * v, 1) for k, v in spent.items()},
+            "sil_logging_fraction": one["logging_fraction"], "duration_s": duration_s}
+
+
 if __name__ == "__main__":
-    result = rss() if "--rss-only" in sys.argv else run(quick="--quick" in sys.argv)
+    if "--breakdown" in sys.argv:
+        result = breakdown()
+    elif "--rss-only" in sys.argv:
+        result = rss()
+    else:
+        result = run(quick="--quick" in sys.argv)
     print(json.dumps(result, indent=2, sort_keys=True))
