@@ -80,7 +80,7 @@ def web_screenshot(rrd: str, png: str, wait: float = 30.0, width: int = 1600, he
     web, grpc, dbg = _free_port(), _free_port(), _free_port()
     viewer = subprocess.Popen([sys.executable, "-m", "rerun", os.path.abspath(rrd), "--web-viewer", "--bind", "127.0.0.1",
                                "--web-viewer-port", str(web), "--port", str(grpc)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     profile = tempfile.mkdtemp(prefix="rovertrac-chromium-")
     browser = None
     try:
@@ -89,21 +89,39 @@ def web_screenshot(rrd: str, png: str, wait: float = 30.0, width: int = 1600, he
                                     "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--ignore-gpu-blocklist",
                                     f"--remote-debugging-port={dbg}", "--remote-debugging-address=127.0.0.1",
                                     f"--user-data-dir={profile}", f"--window-size={width},{height}", "about:blank"],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         _wait_http(f"http://127.0.0.1:{dbg}/json/version", 60)
         with urllib.request.urlopen(f"http://127.0.0.1:{dbg}/json/list") as r:
             pages = [p for p in json.load(r) if p.get("type") == "page"]
         page = (f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy")
         asyncio.run(_devtools_shot(pages[0]["webSocketDebuggerUrl"], page, png, wait, width, height))
     finally:
+        # each in a session of its own, ended as a whole: `python -m rerun` runs the viewer binary as
+        # a child, which outlived a terminate() of the wrapper (and kept a core busy)
         for p in (browser, viewer):
             if p is not None:
-                p.terminate()
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+                _end_group(p)
         shutil.rmtree(profile, ignore_errors=True)
+
+
+def _end_group(p: subprocess.Popen) -> None:
+    """End the process group of ``p`` (started with ``start_new_session``): SIGTERM, then SIGKILL
+    to whatever of it is left after 10 s."""
+    import signal
+
+    for sig, grace in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(p.pid, sig)
+        except ProcessLookupError:
+            return
+        end = time.time() + grace
+        while time.time() < end:
+            p.poll()  # reap the leader, so that only live members keep the group
+            try:
+                os.killpg(p.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.2)
 
 
 def native_screenshot(rrd: str, png: str, wait: float, port: int) -> None:
