@@ -6,7 +6,8 @@
 Default (``--web``): serves the recording with Rerun's web viewer on loopback
 (``rerun FILE --web-viewer --bind 127.0.0.1``), opens it in headless Chromium driven over the
 DevTools protocol (``websockets``), waits ``--wait`` seconds for the viewer to load and paint
-(about 30 s on a 2-core machine with software WebGL), and saves the page. Needs ``chromium``
+(the default 30 s suits a small recording; the 14 MB case-1 comparison needed about 240 s
+on an otherwise idle 2-core machine with software WebGL), and saves the page. Needs ``chromium``
 (Debian: ``apt-get install chromium``). The viewer shows the recording's default blueprint
 (the first tab of the time-series panel).
 
