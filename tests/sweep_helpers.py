@@ -75,6 +75,25 @@ def tables_equal(a, b) -> bool:
     return all(norm(a.column(c).to_pylist()) == norm(b.column(c).to_pylist()) for c in a.column_names)
 
 
+def spawned_workers(pid: int) -> list[int]:
+    """The pids of the ``multiprocessing`` spawn workers (``spawn_main`` in their command line)
+    among the children of ``pid``."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                if int(fh.read().rsplit(")", 1)[1].split()[1]) != pid:
+                    continue
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                if b"spawn_main" in fh.read():
+                    out.append(int(d))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
 def kill_a_worker(proc: subprocess.Popen, find_worker: Callable[[], int | None], timeout_s: float = 120.0,
                   poll_s: float = 0.02) -> tuple[int | None, str, str]:
     """While the campaign ``proc`` runs (at most ``timeout_s``), poll ``find_worker()`` for the pid

@@ -159,8 +159,7 @@ def test_compare_reports_a_killed_variant_worker_in_one_line(tmp_path):
     import signal
     import time
 
-    from sweep_helpers import kill_a_worker
-    from test_sweep import _children
+    from sweep_helpers import kill_a_worker, spawned_workers
 
     out = tmp_path / "c"
     path = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
@@ -173,10 +172,7 @@ def test_compare_reports_a_killed_variant_worker_in_one_line(tmp_path):
     def busy_worker():
         if all((out / n / "manifest.json").exists() for n in names):  # both variants are inside their runs
             time.sleep(0.2)
-            for pid in _children(proc.pid):
-                with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                    if b"spawn_main" in fh.read():
-                        return pid
+            return next(iter(spawned_workers(proc.pid)), None)
         return None
 
     killed, stdout, stderr = kill_a_worker(proc, busy_worker)

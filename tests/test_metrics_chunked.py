@@ -81,16 +81,21 @@ def test_chunked_summary_equals_the_whole_run(ramp_run, rows):
     assert got_file["traction"]["max_accel_before_slip_mps2"] == want["traction"]["max_accel_before_slip_mps2"]
 
 
-def test_chunked_summary_of_the_ideal_plant_with_the_real_controller(tmp_path):
-    """Case 1 on the ideal plant for 4 s with the optimal allocator (the utilisation slip rule,
-    the null-space residual rows, the allocator modes, n̂ as the normal source); ~1 s."""
+def _case1_ideal(tmp_path, duration_s):
+    """(scenario, RunResult, Timeseries) of thesis case 1, optimum, on the ideal plant, into a folder."""
     from sil.scenario import load_scenario
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sc = load_scenario(os.path.join(root, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
-                       sets=["plant=ideal", "sim.duration_s=4", "output.recording=false"])
+                       sets=["plant=ideal", f"sim.duration_s={duration_s}", "output.recording=false"])
     res = run(sc, str(tmp_path / "run"), progress=False)
-    ts = Timeseries(res.out_dir)
+    return sc, res, Timeseries(res.out_dir)
+
+
+def test_chunked_summary_of_the_ideal_plant_with_the_real_controller(tmp_path):
+    """Case 1 on the ideal plant for 4 s with the optimal allocator (the utilisation slip rule,
+    the null-space residual rows, the allocator modes, n̂ as the normal source); ~1 s."""
+    sc, res, ts = _case1_ideal(tmp_path, 4.0)
     whole = {k: ts[k] for k in ts}
     want = ref.summarize(sc, whole, status=res.status, reason=res.reason, wall_s=res.summary["sim"]["wall_s"])
     for rows in (7, 64, 1000):
@@ -113,13 +118,7 @@ def test_a_folder_from_before_the_psi_s_rename_gives_the_same_residual(tmp_path)
     """Run folders written before ``ctrl.q.psi_s`` had its name call it ``ctrl.q.theta``
     (metrics.OLD_COLUMN); re-summarising one (``rovertrac summarize`` of a killed run) still checks
     the null-space residual on the same rows, with the same result."""
-    from sil.scenario import load_scenario
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    sc = load_scenario(os.path.join(root, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
-                       sets=["plant=ideal", "sim.duration_s=2", "output.recording=false"])
-    res = run(sc, str(tmp_path / "run"), progress=False)
-    ts = Timeseries(res.out_dir)
+    sc, res, ts = _case1_ideal(tmp_path, 2.0)
     new = {k: ts[k] for k in ts}
     old = {("ctrl.q.theta" if k == "ctrl.q.psi_s" else k): v for k, v in new.items()}
     assert "ctrl.q.psi_s" in new and "ctrl.q.psi_s" not in old

@@ -19,7 +19,7 @@ from scipy import stats as sps
 from sil.sweep import FINAL, run_campaign, run_status
 from sil.sweep_report import build_report, stats, unit_of
 from sil.sweep_spec import SweepError, draw, load_sweep, parse_sweep, plan, run_seed
-from sweep_helpers import (ACCEL_RAMP, ROOT, kill_a_worker, summaries_bytes, summary_without_wall,
+from sweep_helpers import (ACCEL_RAMP, ROOT, kill_a_worker, spawned_workers, summaries_bytes, summary_without_wall,
                            table_without_wall, tables_equal, tiny_sweep)
 
 
@@ -382,19 +382,6 @@ def test_ray_address_without_a_head_is_bad_input(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith(f"--address: no Ray head reachable at 127.0.0.1:{port}")
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as fh:
-                    if int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
-                        out.append(int(d))
-            except (OSError, IndexError, ValueError):
-                continue
-    return out
-
-
 def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path):
     path = tiny_sweep(tmp_path, duration_s=3.0, samples=1)  # 4 runs
     spec, scen = load_sweep(path)
@@ -409,10 +396,7 @@ def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path):
     def pool_worker():
         if any(run_status(os.path.join(out, "runs", r.run_id)) in FINAL for r in pl.runs):
             # the first run is done: the pool's workers are inside the next runs
-            for pid in _children(proc.pid):
-                with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                    if b"spawn_main" in fh.read():
-                        return pid
+            return next(iter(spawned_workers(proc.pid)), None)
         return None
 
     killed, stdout, stderr = kill_a_worker(proc, pool_worker)
