@@ -75,22 +75,30 @@ def tables_equal(a, b) -> bool:
     return all(norm(a.column(c).to_pylist()) == norm(b.column(c).to_pylist()) for c in a.column_names)
 
 
+def processes():
+    """(pid, the fields of /proc/<pid>/stat after the command name: state, ppid, pgrp, session, ...)
+    of every process that can be read."""
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    yield int(d), fh.read().rsplit(")", 1)[1].split()
+            except (OSError, IndexError):
+                continue
+
+
 def spawned_workers(pid: int) -> list[int]:
     """The pids of the ``multiprocessing`` spawn workers (``spawn_main`` in their command line)
     among the children of ``pid``."""
     out = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/stat") as fh:
-                if int(fh.read().rsplit(")", 1)[1].split()[1]) != pid:
-                    continue
-            with open(f"/proc/{d}/cmdline", "rb") as fh:
-                if b"spawn_main" in fh.read():
-                    out.append(int(d))
-        except (OSError, IndexError, ValueError):
-            continue
+    for child, fields in processes():
+        if int(fields[1]) == pid:
+            try:
+                with open(f"/proc/{child}/cmdline", "rb") as fh:
+                    if b"spawn_main" in fh.read():
+                        out.append(child)
+            except OSError:
+                continue
     return out
 
 

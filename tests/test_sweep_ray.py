@@ -22,7 +22,7 @@ import pytest
 from sil.sweep import FINAL, run_campaign, run_status
 from sil.sweep_report import build_report
 from sil.sweep_spec import load_sweep, plan
-from sweep_helpers import ROOT, kill_a_worker, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
+from sweep_helpers import ROOT, kill_a_worker, processes, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
 
 LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled"}
 
@@ -35,18 +35,7 @@ def _free_port() -> int:
 
 def _session_pids(sid: int) -> list[int]:
     """Live processes of session ``sid`` (Ray workers get their own process group, not session)."""
-    out = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/stat") as fh:
-                fields = fh.read().rsplit(")", 1)[1].split()
-            if int(fields[3]) == sid and fields[0] != "Z":  # (state, ppid, pgrp, session, ...); zombies hold nothing
-                out.append(int(d))
-        except (OSError, IndexError, ValueError):
-            continue
-    return out
+    return [pid for pid, f in processes() if int(f[3]) == sid and f[0] != "Z"]  # zombies hold nothing
 
 
 def _cmdline(pid: int) -> str:
