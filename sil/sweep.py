@@ -294,12 +294,13 @@ def _run_local(tasks: list[dict[str, Any]], workers: int, retries: int, finished
 
 def _interrupt_pool(pool: WorkerPool, finished: Callable[[dict[str, Any]], None]) -> None:
     """Ctrl-C: interrupt the runs in flight (SIGINT to each worker: the loop writes status
-    ``interrupted``) and collect them for up to 30 s; the pool then kills what is left."""
+    ``interrupted``) and collect them for up to 30 s; then kill what is left (its folder stays
+    incomplete: resume reruns it)."""
     pool.interrupt()
     for _t, ok, out in pool.drain(30.0):
         if ok:
             finished(out)
-        # a lost worker: the folder stays incomplete, resume reruns it
+    pool.close()  # no second grace period when the pool's block exits
 
 
 def _probe(address: str, timeout_s: float = 5.0) -> None:
