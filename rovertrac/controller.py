@@ -58,7 +58,7 @@ import numpy as np
 from rovertrac import ccontrol, traction_hook
 from rovertrac.linearize import FastLinearizer, linearize
 from rovertrac.measurement import Measurement
-from rovertrac.model.kinematics import KernelConstants
+from rovertrac.model.kinematics import KernelConstants, spins_at_yaw, yaw_of_spins
 from rovertrac.model.output import decoupling_matrix, look_ahead
 from rovertrac.model.tracking import q1_state_from_measurement
 from rovertrac.params import RoverParams
@@ -288,10 +288,9 @@ class Controller:
         c_Rw, Rw_2c = self._theta
         if cfg.theta_source == "yaw":  # as rovertrac.model.tracking.q1_state_from_measurement
             th = float(meas.yaw)
-            mean, half = 0.5 * (psi1 + psi2), c_Rw * th  # ψ1, ψ2 shifted so that (3.41) gives the yaw
-            psi1, psi2 = mean - half, mean + half
+            psi1, psi2 = spins_at_yaw(c_Rw, psi1, psi2, th)  # ψ1, ψ2 shifted so that (3.41) gives the yaw
         else:
-            th = Rw_2c * (psi2 - psi1)  # (3.41)
+            th = yaw_of_spins(Rw_2c, psi1, psi2)  # (3.41)
         dp = meas.steer_angle.item(0)
         e0, e1 = meas.wheel_rate.item(0), meas.steer_rate.item(0)  # η = [ψ̇p, δ̇p]
         xb, yb = meas.base_xy.tolist()

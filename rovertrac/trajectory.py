@@ -61,6 +61,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rovertrac.model.full import ackermann
+from rovertrac.model.kinematics import drive_speed, spins_at_yaw
 from rovertrac.model.output import decoupling_matrix, drift_w, look_ahead
 from rovertrac.model.tracking import NQ, Q_DELTA_P, inclusion, null_basis, theta_of
 from rovertrac.params import RoverParams
@@ -238,8 +239,8 @@ def qhat_from_pose(params: RoverParams, x: float, y: float, yaw: float, delta_p:
     satisfies the holonomic constraints (3.34), (3.41) with zero integration constants
     (Assumption 3.7): ψ1 = ψ3 = -c θ / Rw, ψ2 = ψ4 = c θ / Rw, other wheel angles 0."""
     g = params.geometry
-    half = g.c / g.Rw * yaw
-    q = np.array([x, y, 0.0, -half, half, 0.0, delta_p])
+    psi1, psi2 = spins_at_yaw(g.c / g.Rw, 0.0, 0.0, yaw)  # (3.41) about a zero mean
+    q = np.array([x, y, 0.0, psi1, psi2, 0.0, delta_p])
     return inclusion(params, q)
 
 
@@ -305,25 +306,26 @@ class _Profile:
         return d, dd, ddd, where
 
     def checked(self, t: float, mid: float) -> tuple[float, float, float, float, float, float]:
-        """(v, a, δp, δ̇p, δ̈p, D = L cos δp + c sin δp) at t using the segments active at time
-        ``mid``; raises :class:`TrajectoryError` where the body cannot move forward."""
+        """(v, a, δp, δ̇p, δ̈p, av, ∂av/∂δp) at t using the segments active at time ``mid``, where
+        av = (Rw/L)(L cos δp + c sin δp) is the body speed per ψ̇p (rows 1-2 of (3.45),
+        :func:`rovertrac.model.kinematics.drive_speed`); raises :class:`TrajectoryError` where the
+        body cannot move forward."""
         g = self.g
         v, a, wv = self.speed(t, mid)
         d, dd, ddd, wd = self.steer(t, mid)
         if v < -1e-9:
             raise TrajectoryError(f"{wv}: the forward speed becomes negative ({v:.6g} m/s at t = {t:.6g} s); {_BACKWARD}")
-        D = g.L * math.cos(d) + g.c * math.sin(d)
-        if abs(d) >= 0.5 * math.pi or D <= 1e-3 * g.L:
+        av, dav = drive_speed(g.Rw / g.L, g.L, g.c, math.sin(d), math.cos(d))
+        if abs(d) >= 0.5 * math.pi or av <= 1e-3 * g.Rw:
             raise TrajectoryError(f"{wd or 'qhat0[delta_p]'}: port steering {d:.6g} rad at t = {t:.6g} s is out of range "
                                   "(needs |δp| < π/2 and L cos δp + c sin δp > 0 for forward motion, (3.45))")
-        return v, a, d, dd, ddd, D
+        return v, a, d, dd, ddd, av, dav
 
     def eta_at(self, t: float, mid: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """(η, η̇, speed, δp) at t using the segments active at time ``mid``."""
         g = self.g
-        v, a, d, dd, ddd, D = self.checked(t, mid)
-        av = g.Rw / g.L * D  # body speed per ψ̇p, rows 1-2 of (3.45)
-        dav = g.Rw / g.L * (-g.L * math.sin(d) + g.c * math.cos(d)) * dd
+        v, a, d, dd, ddd, av, dav = self.checked(t, mid)
+        dav = dav * dd  # d(av)/dt
         eta = np.array((v / av, dd))
         eta_dot = np.array(((a * av - v * dav) / (av * av), ddd))
         return eta, eta_dot, v, d

@@ -136,3 +136,36 @@ def test_from_state_is_the_kernel_and_frozen():
     assert s == StateKernel(p)(0.3, -0.2, 2.0, 0.1)
     with pytest.raises(AttributeError):
         s.Mr00 = 1.0
+
+
+@pytest.mark.parametrize("name", PARAMS)
+def test_spins_at_yaw_keep_the_mean_and_give_the_yaw_by_3_41(name):
+    """(3.41) solved for (ψ1, ψ2) and read back: the mean is kept and θ = Rw/(2c)(ψ2 − ψ1)."""
+    from rovertrac.model.kinematics import spins_at_yaw, yaw_of_spins
+
+    g = builtin(name).geometry
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        p1, p2, th = rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-3 * math.pi, 3 * math.pi)
+        s1, s2 = spins_at_yaw(g.c / g.Rw, p1, p2, th)
+        assert 0.5 * (s1 + s2) == pytest.approx(0.5 * (p1 + p2), abs=1e-12)
+        assert yaw_of_spins(g.Rw / (2.0 * g.c), s1, s2) == pytest.approx(th, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", PARAMS)
+def test_drive_speed_is_the_base_row_of_the_null_basis_and_its_derivative(name):
+    """a(δp) = |[ẋb, ẏb]| / ψ̇p of the matrix null basis (3.45) and ∂a/∂δp by central differences."""
+    from rovertrac.model.kinematics import drive_speed
+
+    p = builtin(name)
+    g = p.geometry
+    rng = np.random.default_rng(8)
+    for th, dp, _, _ in _states(9, 30):
+        a, da = drive_speed(g.Rw / g.L, g.L, g.c, math.sin(dp), math.cos(dp))
+        N = q1.null_basis(p, _q1(p, th, dp, rng))
+        assert a * math.cos(th) == pytest.approx(N[0, 0], rel=1e-12, abs=1e-15)
+        assert a * math.sin(th) == pytest.approx(N[1, 0], rel=1e-12, abs=1e-15)
+        h = 1e-6
+        ap = drive_speed(g.Rw / g.L, g.L, g.c, math.sin(dp + h), math.cos(dp + h))[0]
+        am = drive_speed(g.Rw / g.L, g.L, g.c, math.sin(dp - h), math.cos(dp - h))[0]
+        assert da == pytest.approx((ap - am) / (2 * h), rel=1e-6, abs=1e-9)

@@ -209,3 +209,16 @@ def test_rolling_resistance_decelerates_a_coasting_rover():
     W = p.inertia.m_total * p.inertia.gu
     m_eff = p.inertia.m_total + 6 * p.inertia.Jwy / p.geometry.Rw**2
     assert v[0] - v[1] == pytest.approx(0.05 * W / m_eff * 2.0, rel=0.02)
+
+
+def test_yaw_of_quat_is_the_z_angle_of_the_zyx_euler_decomposition():
+    """The twin's one yaw formula (sensors and truth) against scipy's intrinsic Z-Y-X angles."""
+    from scipy.spatial.transform import Rotation
+
+    from sil.twin.twin import yaw_of_quat
+
+    rng = np.random.default_rng(3)
+    eul = np.column_stack([rng.uniform(-np.pi, np.pi, 300), rng.uniform(-1.4, 1.4, 300), rng.uniform(-np.pi, np.pi, 300)])
+    quat = Rotation.from_euler("ZYX", eul).as_quat(scalar_first=True)
+    got = np.array([yaw_of_quat(*q) for q in quat.tolist()])
+    np.testing.assert_allclose(np.angle(np.exp(1j * (got - eul[:, 0]))), 0.0, atol=1e-9)

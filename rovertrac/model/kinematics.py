@@ -35,7 +35,27 @@ import numpy as np
 from rovertrac.model.full import _mass_terms, ackermann_terms
 from rovertrac.params import RoverParams
 
-__all__ = ["fr_spin_ratio", "fr_spin_ratio_at", "drive_column", "KernelConstants", "StateScalars", "StateKernel"]
+__all__ = ["yaw_of_spins", "spins_at_yaw", "drive_speed", "fr_spin_ratio", "fr_spin_ratio_at", "drive_column",
+           "KernelConstants", "StateScalars", "StateKernel"]
+
+
+def yaw_of_spins(Rw_2c: float, psi1: float, psi2: float) -> float:
+    """Yaw θ [rad] from the centre wheel spins ψ1 (CL), ψ2 (CR) [rad]: θ = Rw/(2c) (ψ2 − ψ1)
+    (3.41), with ``Rw_2c`` = Rw/(2c) held by the caller."""
+    return Rw_2c * (psi2 - psi1)  # (3.41)
+
+
+def spins_at_yaw(c_Rw: float, psi1: float, psi2: float, yaw: float) -> tuple[float, float]:
+    """(ψ1, ψ2) [rad] shifted symmetrically about their mean so that (3.41) gives ``yaw`` [rad]:
+    ψ2 − ψ1 = 2c/Rw θ, with ``c_Rw`` = c/Rw held by the caller."""
+    mean, half = 0.5 * (psi1 + psi2), c_Rw * yaw  # (3.41) solved for ψ2 − ψ1, halved
+    return mean - half, mean + half
+
+
+def drive_speed(r: float, L: float, c: float, sp: float, cp: float) -> tuple[float, float]:
+    """(a, ∂a/∂δp) [m]: the base speed per unit ψ̇p of rows 1-2 of (3.36)/(3.45),
+    a = (Rw/L)(L cos δp + c sin δp), with ``r`` = Rw/L and ``sp, cp`` = sin, cos δp."""
+    return r * (L * cp + c * sp), r * (-L * sp + c * cp)  # (3.36)
 
 
 def fr_spin_ratio(k: float, sp: float, cp: float, ss: float, cs: float, dfa: float) -> tuple[float, float]:
@@ -66,11 +86,10 @@ def drive_column(p: RoverParams, th: float, dp: float, thd: float = 0.0, dpd: fl
     front spin ratio), ψ̇1 = cos δp, ψ̇2 = 2c/L sin δp + cos δp (matrix models' entry).
     """
     g = p.geometry
-    L, c, Rw = g.L, g.c, g.Rw
+    L, c = g.L, g.c
     sp, cp = math.sin(dp), math.cos(dp)
     st, ct = math.sin(th), math.cos(th)
-    a = Rw / L * (L * cp + c * sp)
-    da = Rw / L * (-L * sp + c * cp)
+    a, da = drive_speed(g.Rw / L, L, c, sp, cp)
     n41, dn41 = fr_spin_ratio_at(p, dp)
     values = (a * ct, a * st, n41, cp, 2.0 * c / L * sp + cp)
     rates = (da * dpd * ct - a * st * thd, da * dpd * st + a * ct * thd, dn41 * dpd, -sp * dpd,
@@ -243,8 +262,7 @@ class StateKernel:
         ds, dfa, d2fa = ackermann_terms(k, sp, cp)  # (3.34)
         ss, cs = math.sin(ds), math.cos(ds)
         # first column of N̂ (3.36) and its δp-derivatives
-        a = r * (L * cp + c * sp)
-        da = r * (-L * sp + c * cp)
+        a, da = drive_speed(r, L, c, sp, cp)
         thp = r * sp
         n41, dn41 = fr_spin_ratio(k, sp, cp, ss, cs, dfa)
         n_left, n_right = cp, k * sp + cp

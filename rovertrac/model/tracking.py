@@ -25,7 +25,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
-from rovertrac.model.kinematics import drive_column
+from rovertrac.model.kinematics import drive_column, spins_at_yaw, yaw_of_spins
 from rovertrac.model.reduction import Coordinates, ReducedModel, reduced_terms
 from rovertrac.params import RoverParams
 
@@ -62,7 +62,7 @@ E_MATRIX.setflags(write=False)
 def theta_of(p: RoverParams, q: np.ndarray) -> float:
     """Yaw θ [rad] on Q1: ``Rw/(2c) (ψ2 − ψ1)`` (3.41)."""
     g = p.geometry
-    return g.Rw / (2.0 * g.c) * (q[Q_PSI_2] - q[Q_PSI_1])  # (3.41)
+    return yaw_of_spins(g.Rw / (2.0 * g.c), q[Q_PSI_1], q[Q_PSI_2])
 
 
 def inclusion(p: RoverParams, q: np.ndarray) -> np.ndarray:
@@ -205,9 +205,7 @@ def q1_state_from_measurement(p: RoverParams, meas: Measurement, theta_source: s
     psi1, psi2 = float(w[2]), float(w[3])
     if theta_source == "yaw":
         g = p.geometry
-        mean = 0.5 * (psi1 + psi2)
-        half = g.c / g.Rw * meas.yaw  # (3.41) solved for ψ2 − ψ1, halved
-        psi1, psi2 = mean - half, mean + half
+        psi1, psi2 = spins_at_yaw(g.c / g.Rw, psi1, psi2, meas.yaw)  # (3.41)
     elif theta_source != "wheels":
         raise ValueError(f"theta_source must be 'yaw' or 'wheels', got {theta_source!r}")
     q = np.array([meas.base_xy[0], meas.base_xy[1], w[1], psi1, psi2, w[0], meas.steer_angle[0]])

@@ -35,6 +35,12 @@ _S6, _S2 = (6,), (2,)
 _POOL_N = 4  # readout blocks the C path cycles through (Twin._free_block)
 
 
+def yaw_of_quat(qw: float, qx: float, qy: float, qz: float) -> float:
+    """Yaw [rad] (rotation about world z, REP-103) of the unit quaternion (w, x, y, z) of a body,
+    in (−π, π]."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 def _readout_block(b: np.ndarray) -> tuple[np.ndarray, ...]:
     """(b, force, filtered, slip, wheel_axes, base_pose, susp, hold_first, hold_mean): read-only
     views of one readout block ``b`` (layout cstep.READOUT) in the shapes of :class:`Truth`."""
@@ -322,7 +328,7 @@ class Twin:
         """The controller's only view of the rover (noise per ``settings.noise``)."""
         qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
         qw, qx, qy, qz = qpos[3:7].tolist()
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        yaw = yaw_of_quat(qw, qx, qy, qz)
         if self._yaw_prev is not None:  # continuous yaw (no wrap at +/- pi)
             yaw += 2.0 * math.pi * round((self._yaw_prev - yaw) / (2.0 * math.pi))
         self._yaw_prev = yaw
@@ -420,8 +426,7 @@ class Twin:
         put("contact_mask", [sum(1 << w for w in range(6) if inc[w])])
         put("wheel_axes", axes)
         d = self._d
-        qb = d.xquat[self._chassis]
-        yaw = math.atan2(2.0 * (qb[0] * qb[3] + qb[1] * qb[2]), 1.0 - 2.0 * (qb[2] ** 2 + qb[3] ** 2))
+        yaw = yaw_of_quat(*d.xquat[self._chassis].tolist())
         put("base_pose", [*d.xpos[self._chassis], yaw])
         put("susp", d.qpos[self._susp_q])
         put("steer", d.qpos[self._steer_q])
