@@ -30,6 +30,10 @@ Aims (issue 13): >= 20x real time with recording (stretch 30x), logging <= 5 % o
 ``--breakdown``: where that logging time goes, on one 20 s run after a warm-up: the wall time
 [ms] inside each of the functions in ``BREAKDOWN`` (wrapped with a timer for the run; nested
 entries are marked "of which"). Not a key of ``tools/bench.py``.
+
+``--floors``: the least the libraries need to write that run's outputs (the Parquet file, the
+part files, the metrics' read-back, the Rerun SDK's share), beside the time the 5 % aim leaves
+(:func:`floors`). Not a key of ``tools/bench.py``.
 """
 
 from __future__ import annotations
@@ -200,9 +204,122 @@ def breakdown(duration_s: float = 20.0) -> dict:
             "sil_logging_fraction": one["logging_fraction"], "duration_s": duration_s}
 
 
+# the calls into the Rerun SDK a run's recording makes (timed by ``--floors``)
+SDK_CALLS = ("save", "send_recording_name", "log", "send_record_batch", "send_blueprint", "flush", "disconnect")
+
+
+def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
+    """``--floors``: what the outputs of one 20 s case-1 run (optimum, with recording) cost at
+    least in the libraries that write them, beside the budget the 5 % aim leaves.
+
+    Budget: ``sil_logging_fraction`` <= 0.05 means logging <= 0.05 / 0.95 of the rest of the loop
+    (physics, truth, controller and the loop itself); the median of 3 runs. Floors, each the
+    median of ``reps`` repetitions on the first run's own ``timeseries.parquet`` (303 columns):
+
+    * ``parquet_write``: the final file written once by ``pyarrow.parquet.write_table`` with
+      the project's options (zstd, no dictionary, no statistics), into memory;
+    * ``part_files``: the Arrow IPC part files of the run's flushes (``FLUSH_S`` each), into memory;
+    * ``rerun_sdk``: the time spent inside the Rerun SDK's calls (``SDK_CALLS``) from the first
+      control step on (the file sink and the static scene are opened before the loop, outside
+      the fraction), for the recording's content as the project sends it (one record batch per send).
+
+    Their sum leaves out all of the project's own work (the per-step row copy, building the
+    columns and the batches, the metrics, the JSON), so it is a lower bound of the logging time
+    for these outputs. ``metrics_read_ms`` (reading back the columns ``summarize`` needs,
+    ``sil.metrics._needed``) is reported beside it, not in the sum: a design that computed the
+    metrics from the chunks in memory would not pay it.
+    """
+    import functools
+    import io
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    import rerun as rr
+
+    from sil import loop, metrics, outputs
+    from sil.scenario import load_scenario
+
+    def med(f) -> float:
+        xs = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            f()
+            xs.append(time.perf_counter() - t0)
+        return 1e3 * statistics.median(xs)
+
+    _once(0.2, True)
+    from sil.recorder import Recorder
+
+    spent = {"rerun_sdk": 0.0}
+    started = []  # non-empty from the first control step on
+    undo = []
+    append = Recorder.append
+
+    def first_append(*a, **kw):
+        started.append(True)
+        Recorder.append = append
+        return append(*a, **kw)
+
+    Recorder.append = first_append
+    for name in SDK_CALLS:
+        f = getattr(rr.RecordingStream, name)
+
+        def timed(*a, _f=f, **kw):
+            t0 = time.perf_counter()
+            try:
+                return _f(*a, **kw)
+            finally:
+                if started:
+                    spent["rerun_sdk"] += time.perf_counter() - t0
+
+        setattr(rr.RecordingStream, name, functools.wraps(f)(timed))
+        undo.append((name, f))
+    sc = load_scenario(SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
+    runs = []  # (timers, SDK seconds) of each of 3 runs
+    with tempfile.TemporaryDirectory() as d:
+        try:
+            for k in range(3):
+                timers: dict[str, float] = {}
+                started.clear()
+                spent["rerun_sdk"] = 0.0
+                Recorder.append = first_append
+                res = loop.run(sc, os.path.join(d, f"run{k}"), recording=True, progress=False, timers=timers)
+                if res.status != "ok":
+                    raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")
+                runs.append((timers, spent["rerun_sdk"]))
+        finally:
+            Recorder.append = append
+            for name, f in undo:
+                setattr(rr.RecordingStream, name, f)
+        path = os.path.join(d, "run0", "timeseries.parquet")
+        table = pq.read_table(path)
+        chunk = max(1, int(round(loop.FLUSH_S * sc.spec.sim.control_rate_hz)))
+        parts = [table.slice(a, chunk) for a in range(0, table.num_rows, chunk)]
+
+        def write_parts() -> None:
+            with pa.ipc.new_stream(io.BytesIO(), table.schema) as w:
+                for part in parts:
+                    w.write_table(part)
+
+        needed = metrics._needed(table.column_names)
+        fl = {"parquet_write": med(lambda: pq.write_table(table, io.BytesIO(), **outputs._PARQUET)),
+              "part_files": med(write_parts), "rerun_sdk": 1e3 * statistics.median(sdk for _, sdk in runs)}
+        read_ms = med(lambda: pq.read_table(path, columns=needed, use_threads=False))
+    logging_ms = 1e3 * statistics.median(t["logging"] + t["writing"] for t, _ in runs)
+    rest_ms = 1e3 * statistics.median(t["wall"] - t["logging"] for t, _ in runs)
+    return {"sil_logging_floors_ms": {k: round(v, 1) for k, v in fl.items()},
+            "floor_sum_ms": round(sum(fl.values()), 1), "metrics_read_ms": round(read_ms, 1),
+            "budget_ms": round(0.05 / 0.95 * rest_ms, 1),
+            "rest_of_loop_ms": round(rest_ms, 1), "logging_ms": round(logging_ms, 1),
+            "sil_logging_fraction": round(logging_ms / (rest_ms + logging_ms), 3),
+            "columns": table.num_columns, "rows": table.num_rows, "duration_s": duration_s}
+
+
 if __name__ == "__main__":
     if "--breakdown" in sys.argv:
         result = breakdown()
+    elif "--floors" in sys.argv:
+        result = floors()
     elif "--rss-only" in sys.argv:
         result = rss()
     else:
