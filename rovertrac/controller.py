@@ -72,15 +72,16 @@ _TAU8_OF_WHEEL = tuple(int(i) for i in TAU8_OF_WHEEL)
 __all__ = ["Trajectory", "ControllerConfig", "ControllerState", "ControlOutput", "Controller", "RecordLayout",
            "record_layout"]
 
-_XY = ("x", "y")
+_XY = ("x", "y")  # world-frame components of the output terms
+_ETA = ("psi_p", "delta_p")  # components along η = [ψ̇p, δ̇p]: η itself, μ = η̇ (3.23), u_f (3.12)
 
 
 def _record_fields(n_inputs: int) -> tuple[tuple[str, tuple[str, ...]], ...]:
     """The numeric entries of the Record in buffer order: (name, labels), width = len(labels)."""
     thesis = tuple(str(i) for i in range(n_inputs))  # τ7 (Remark 5.8) or τ8 (3.35) order
-    return (("q", ("xb", "yb", "psi_s", "psi_1", "psi_2", "psi_p", "delta_p")), ("eta", ("psi_p", "delta_p")),
+    return (("q", ("xb", "yb", "psi_s", "psi_1", "psi_2", "psi_p", "delta_p")), ("eta", _ETA),
             ("y", _XY), ("y_dot", _XY), ("y_d", _XY), ("yd_dot", _XY), ("yd_ddot", _XY), ("e", _XY), ("e_dot", _XY),
-            ("v_eq", _XY), ("v_s", _XY), ("v", _XY), ("u", _XY), ("w", _XY), ("mu", _XY), ("u_f", _XY),
+            ("v_eq", _XY), ("v_s", _XY), ("v", _XY), ("u", _XY), ("w", _XY), ("mu", _ETA), ("u_f", _ETA),
             ("tau_wheels", WHEELS), ("tau_steer", ("FL", "FR")), ("tau_par", thesis), ("tau_null", thesis), ("tau", thesis))
 
 

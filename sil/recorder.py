@@ -31,13 +31,14 @@ __all__ = ["Recorder", "CTRL_LABELS", "STEER", "ROW", "RECORD_LAYOUTS"]
 AX3 = ("long", "lat", "normal")
 AX2 = ("long", "lat")
 XY = ("x", "y")
+ETA = ("psi_p", "delta_p")  # components along η = [ψ̇p, δ̇p] (μ, u_f, η)
 STEER = ("FL", "FR")
 LAMBDA = ("lat_front", "lat_centre") + tuple(f"long_{w}" for w in WHEELS)  # λ (Q2) in SIL names
 
 # Labels of the controller-record groups the SIL knows (sil.adapters.record_groups gives them).
 CTRL_LABELS: dict[str, tuple[str, ...]] = {
     "y": XY, "y_d": XY, "e": XY, "e_dot": XY, "y_dot": XY, "yd_dot": XY, "yd_ddot": XY, "v_eq": XY, "v_s": XY,
-    "v": XY, "u": XY, "w": XY, "mu": XY, "u_f": XY, "eta": ("psi_p", "delta_p"), "d_hat": XY,
+    "v": XY, "u": XY, "w": XY, "mu": ETA, "u_f": ETA, "eta": ETA, "d_hat": XY,
     "q": ("xb", "yb", "psi_s", "psi_1", "psi_2", "psi_p", "delta_p"), "h": ("Fx", "Fy", "Mz"), "ratios": LAMBDA, "tau": WHEELS, "tau_par": WHEELS, "W_tau_a": WHEELS, "tau_steer": STEER,
     "tau_par_steer": STEER, "W_tau_a_steer": STEER, "lambda_hat": LAMBDA, "n_hat": WHEELS,
 }
