@@ -240,8 +240,14 @@ def test_curve_optimum_solves_its_stated_two_stage_cost(ln):
                        (1.0 if hl[0] >= 0 else -1.0) for arm in P.K[2, 2:]])
         cons = {"type": "eq", "fun": lambda z: (Vt[:rk] @ z) + (U[:, :rk].T @ a) / sv[:rk],
                 "jac": lambda z: Vt[:rk]}
-        res = minimize(lambda z: J2(z, xi), np.zeros(5), method="SLSQP", constraints=[cons],
-                       options={"ftol": 1e-14, "maxiter": 500})
+        # from the feasible start τl (a minimiser of J1), else from 0: on some machines' BLAS
+        # rounding SLSQP's equality subproblem (HFTI) reports rank deficiency from one start
+        # (seen from 0 on one of these states, AMD EPYC, OpenBLAS 0.3.31), not from the other
+        for z0 in (tau_l, np.zeros(5)):
+            res = minimize(lambda z: J2(z, xi), z0, method="SLSQP", constraints=[cons],
+                           options={"ftol": 1e-14, "maxiter": 500})
+            if res.success:
+                break
         assert res.success, res.message
         j1_min = J1(tau_l)
         assert J1(x) <= j1_min * (1 + 1e-9) + 1e-9  # stage 1 optimal
