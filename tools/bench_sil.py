@@ -204,8 +204,10 @@ def breakdown(duration_s: float = 20.0) -> dict:
             "sil_logging_fraction": one["logging_fraction"], "duration_s": duration_s}
 
 
-# the calls into the Rerun SDK a run's recording makes (timed by ``--floors``)
+# the calls into the Rerun SDK a run's recording makes (timed by ``--floors``); of them, those
+# that carry the time series to the file: the record batches and the final flush and close
 SDK_CALLS = ("save", "send_recording_name", "log", "send_record_batch", "send_blueprint", "flush", "disconnect")
+SDK_DATA_CALLS = ("send_record_batch", "flush", "disconnect")
 
 
 def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
@@ -219,9 +221,12 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     * ``parquet_write``: the final file written once by ``pyarrow.parquet.write_table`` with
       the project's options (zstd, no dictionary, no statistics), into memory;
     * ``part_files``: the Arrow IPC part files of the run's flushes (``FLUSH_S`` each), into memory;
-    * ``rerun_sdk``: the time spent inside the Rerun SDK's calls (``SDK_CALLS``) from the first
-      control step on (the file sink and the static scene are opened before the loop, outside
-      the fraction), for the recording's content as the project sends it (one record batch per send).
+    * ``rerun_data``: the time spent inside the Rerun SDK's calls that carry the time series
+      to the file (``SDK_DATA_CALLS``: the record batches, one per send, and the final flush
+      and close, which wait for the SDK's encoder thread), from the first control step on (the
+      file sink and the static scene are opened before the loop, outside the fraction).
+      ``rerun_sdk_by_call_ms`` lists every SDK call's time; the blueprint and the static
+      ``log`` calls are choices of content and are not in the floor.
 
     Their sum leaves out all of the project's own work (the per-step row copy, building the
     columns and the batches, the metrics, the JSON), so it is a lower bound of the logging time
@@ -250,7 +255,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     _once(0.2, True)
     from sil.recorder import Recorder
 
-    spent = {"rerun_sdk": 0.0}
+    spent = {name: 0.0 for name in SDK_CALLS}
     started = []  # non-empty from the first control step on
     undo = []
     append = Recorder.append
@@ -264,29 +269,29 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     for name in SDK_CALLS:
         f = getattr(rr.RecordingStream, name)
 
-        def timed(*a, _f=f, **kw):
+        def timed(*a, _f=f, _name=name, **kw):
             t0 = time.perf_counter()
             try:
                 return _f(*a, **kw)
             finally:
                 if started:
-                    spent["rerun_sdk"] += time.perf_counter() - t0
+                    spent[_name] += time.perf_counter() - t0
 
         setattr(rr.RecordingStream, name, functools.wraps(f)(timed))
         undo.append((name, f))
     sc = load_scenario(SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
-    runs = []  # (timers, SDK seconds) of each of 3 runs
+    runs = []  # (timers, seconds in each SDK call) of each of 3 runs
     with tempfile.TemporaryDirectory() as d:
         try:
             for k in range(3):
                 timers: dict[str, float] = {}
                 started.clear()
-                spent["rerun_sdk"] = 0.0
+                spent.update(dict.fromkeys(spent, 0.0))
                 Recorder.append = first_append
                 res = loop.run(sc, os.path.join(d, f"run{k}"), recording=True, progress=False, timers=timers)
                 if res.status != "ok":
                     raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")
-                runs.append((timers, spent["rerun_sdk"]))
+                runs.append((timers, dict(spent)))
         finally:
             Recorder.append = append
             for name, f in undo:
@@ -303,12 +308,15 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
 
         needed = metrics._needed(table.column_names)
         fl = {"parquet_write": med(lambda: pq.write_table(table, io.BytesIO(), **outputs._PARQUET)),
-              "part_files": med(write_parts), "rerun_sdk": 1e3 * statistics.median(sdk for _, sdk in runs)}
+              "part_files": med(write_parts),
+              "rerun_data": 1e3 * statistics.median(sum(sdk[name] for name in SDK_DATA_CALLS) for _, sdk in runs)}
+        by_call = {name: round(1e3 * statistics.median(sdk[name] for _, sdk in runs), 1) for name in SDK_CALLS}
         read_ms = med(lambda: pq.read_table(path, columns=needed, use_threads=False))
     logging_ms = 1e3 * statistics.median(t["logging"] + t["writing"] for t, _ in runs)
     rest_ms = 1e3 * statistics.median(t["wall"] - t["logging"] for t, _ in runs)
     return {"sil_logging_floors_ms": {k: round(v, 1) for k, v in fl.items()},
             "floor_sum_ms": round(sum(fl.values()), 1), "metrics_read_ms": round(read_ms, 1),
+            "rerun_sdk_by_call_ms": {k: v for k, v in by_call.items() if v},
             "budget_ms": round(0.05 / 0.95 * rest_ms, 1),
             "rest_of_loop_ms": round(rest_ms, 1), "logging_ms": round(logging_ms, 1),
             "sil_logging_fraction": round(logging_ms / (rest_ms + logging_ms), 3),
