@@ -9,7 +9,7 @@
   filtered contact force [N], the band between them shaded (the estimation error);
 * ``tractive_forces.png`` — the same for the longitudinal tractive force λ̂ (5.14)/(6.11);
 * ``tractive_ratios.png`` — per wheel, the longitudinal tractive ratio F/N against ± the true
-  friction coefficient μ under the wheel (the slip limit, §5.6), slip events shaded.
+  friction coefficient μ under the wheel (the slip limit, §5.6), slip events hatched.
 
 Every variant has one colour in every figure (the order of ``comparison.json``, matplotlib's
 ``tab10`` cycle, which is also the recording's); estimates are solid, truths dashed. Legends sit
@@ -155,6 +155,9 @@ def _wheel_axes(plt: Any, title: str, ylabel: str) -> tuple[Any, dict[str, Any]]
     return fig, by
 
 
+_SLIP_HATCH = "////"
+
+
 def _shade_slips(ax: Any, events: Sequence[dict[str, Any]], wheel: str | None, color: Any) -> bool:
     """Shade the slip events (of ``wheel``, or all) and mark their starts; True if any."""
     any_ = False
@@ -162,7 +165,8 @@ def _shade_slips(ax: Any, events: Sequence[dict[str, Any]], wheel: str | None, c
         if wheel is not None and ev.get("wheel") != wheel:
             continue
         a, b = float(ev["t_start_s"]), float(ev["t_end_s"])
-        ax.axvspan(a, max(b, a + 1e-3), color=color, alpha=0.13, lw=0)
+        # hatched, so that the event reads apart from the (filled) error bands of overlaid variants
+        ax.axvspan(a, max(b, a + 1e-3), facecolor="none", edgecolor=color, hatch=_SLIP_HATCH, alpha=0.45, lw=0)
         ax.plot([a], [1.0], marker="v", color=color, ms=6, transform=ax.get_xaxis_transform(), clip_on=False, zorder=5)
         any_ = True
     return any_
@@ -178,7 +182,7 @@ def _legend_below(fig: Any, handles: list[Any], labels: list[str], ncol: int, ro
 def _slip_handle(plt: Any) -> Any:
     from matplotlib.patches import Patch
 
-    return Patch(color="0.5", alpha=0.3, label="slip event (▼ start)")
+    return Patch(facecolor="none", edgecolor="0.35", hatch=_SLIP_HATCH, label="slip event (▼ start)")
 
 
 # ---- the figures ----------------------------------------------------------------------------
