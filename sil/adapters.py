@@ -86,7 +86,7 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
                                   n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
                                   wheel_torque_limit=c.torque_limit_Nm, traction_options=options,
-                                  estimator=c.estimator)
+                                  estimator=c.estimator, compiled=c.compiled)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
     return ctrl
 

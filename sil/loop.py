@@ -159,6 +159,14 @@ def _finite(*values: Any) -> bool:
     return True
 
 
+def _core_of(controller: Any) -> dict[str, Any]:
+    """How the controller steps, for the manifest: ``{"compiled": bool, "reason": str | None}``
+    (:attr:`rovertrac.controller.Controller.compiled` and ``compiled_reason``; a controller
+    without them counts as not compiled)."""
+    return {"compiled": bool(getattr(controller, "compiled", False)),
+            "reason": getattr(controller, "compiled_reason", None)}
+
+
 def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | None = None,
         progress: bool = True, plant: Any = None, controller: Any = None,
         timers: dict[str, float] | None = None, label: str | None = None, visual: bool | None = None,
@@ -258,7 +266,8 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
             man = rundir.manifest(scenario, kind="run", command_line=command_line,
                                   extra={"recording": bool(record_on), "flush_s": float(flush_s),
                                          "force_filter": adapters.force_filter_description(plant),
-                                         "sensor_delay_steps": channel.delay_steps})
+                                         "sensor_delay_steps": channel.delay_steps,
+                                         "controller_core": _core_of(controller)})
             dump_json(folder.file(rundir.MANIFEST), man)
             writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
             mj_log = rundir.mujoco_log_into(folder.path)

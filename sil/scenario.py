@@ -459,6 +459,9 @@ class ControllerSpec(_Model):
     estimator: Literal["attitude", "thesis-flat"] = "attitude"
     # lateral rows of Ln (5.73) in the thesis optimum's cost: "printed" (as published) or "physical"
     optimal_ln: Literal["printed", "physical"] = "printed"
+    # run the controller's C core where it applies (rovertrac/ccontrol.py); false: the Python
+    # reference step throughout (the same numbers, tests/test_ccontrol.py)
+    compiled: bool = True
 
 
 class RearLateralSpec(_Model):
