@@ -305,7 +305,7 @@ class _Profile:
                 where = s.where  # the latest command that has started
         return d, dd, ddd, where
 
-    def checked(self, t: float, mid: float) -> tuple[float, float, float, float, float, float]:
+    def checked(self, t: float, mid: float) -> tuple[float, float, float, float, float, float, float]:
         """(v, a, δp, δ̇p, δ̈p, av, ∂av/∂δp) at t using the segments active at time ``mid``, where
         av = (Rw/L)(L cos δp + c sin δp) is the body speed per ψ̇p (rows 1-2 of (3.45),
         :func:`rovertrac.model.kinematics.drive_speed`); raises :class:`TrajectoryError` where the
@@ -323,7 +323,6 @@ class _Profile:
 
     def eta_at(self, t: float, mid: float) -> tuple[np.ndarray, np.ndarray, float, float]:
         """(η, η̇, speed, δp) at t using the segments active at time ``mid``."""
-        g = self.g
         v, a, d, dd, ddd, av, dav = self.checked(t, mid)
         dav = dav * dd  # d(av)/dt
         eta = np.array((v / av, dd))

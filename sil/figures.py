@@ -159,7 +159,7 @@ _SLIP_HATCH = "////"
 
 
 def _shade_slips(ax: Any, events: Sequence[dict[str, Any]], wheel: str | None, color: Any) -> bool:
-    """Shade the slip events (of ``wheel``, or all) and mark their starts; True if any."""
+    """Hatch the slip events (of ``wheel``, or all) and mark their starts; True if any."""
     any_ = False
     for ev in events:
         if wheel is not None and ev.get("wheel") != wheel:
