@@ -129,7 +129,7 @@ class PartWriter:
     def _next(self, schema: pa.Schema) -> None:
         self.close()
         fd = rundir.create_exclusive(os.path.join(self.folder, f"part-{self.k:06d}.arrows"))
-        self._fh = os.fdopen(fd, "wb", buffering=0)
+        self._fh = os.fdopen(fd, "wb", buffering=1 << 20)  # one write per batch at flush(), not one per Arrow buffer
         self._w = pa.ipc.new_stream(self._fh, schema)
         self._schema = schema
         self.k += 1
