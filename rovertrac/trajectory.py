@@ -61,9 +61,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rovertrac.model.full import ackermann
-from rovertrac.model.kinematics import drive_column, drive_speed, spins_at_yaw
+from rovertrac.model.kinematics import drive_speed, spins_at_yaw
 from rovertrac.model.output import decoupling_matrix, drift_w, look_ahead
-from rovertrac.model.tracking import NQ, Q_DELTA_P, inclusion, theta_of
+from rovertrac.model.tracking import NQ, Q_DELTA_P, inclusion, q1_velocity, theta_of
 from rovertrac.params import RoverParams
 
 __all__ = ["TrajectoryError", "DesiredTrajectory", "build_trajectory", "thesis_qhat0", "qhat_from_pose", "SPEED_KINDS", "STEER_KINDS"]
@@ -341,19 +341,11 @@ def _rk4(p: _Profile, tn: np.ndarray, k: int, q: np.ndarray, eta_r: np.ndarray) 
     em = p.eta_at(tm, tm)[0]
     e1, left, _, _ = p.eta_at(t1, tm)
     x = q.tolist()
-    k1 = _q_dot(params, x, eta_r)
-    k2 = _q_dot(params, [a + 0.5 * h * b for a, b in zip(x, k1)], em)
-    k3 = _q_dot(params, [a + 0.5 * h * b for a, b in zip(x, k2)], em)
-    k4 = _q_dot(params, [a + h * b for a, b in zip(x, k3)], e1)
+    k1 = q1_velocity(params, x, eta_r)  # q̇ = N(q) η (3.45)
+    k2 = q1_velocity(params, [a + 0.5 * h * b for a, b in zip(x, k1)], em)
+    k3 = q1_velocity(params, [a + 0.5 * h * b for a, b in zip(x, k2)], em)
+    k4 = q1_velocity(params, [a + h * b for a, b in zip(x, k3)], e1)
     return np.array([a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]), left
-
-
-def _q_dot(params: RoverParams, q: Sequence[float], eta: np.ndarray) -> tuple[float, ...]:
-    """q̇ = N(q) η (3.45) as seven floats: the ψ̇p column of N (:func:`drive_column`, as in
-    :func:`rovertrac.model.tracking.null_basis`) times ψ̇p, and δ̇p on δp."""
-    e0, e1 = eta.tolist()
-    (vx, vy, n41, c1, c2), _ = drive_column(params, theta_of(params, q), q[Q_DELTA_P])
-    return vx * e0, vy * e0, n41 * e0, c1 * e0, c2 * e0, e0, e1
 
 
 def _mid_right(tn: np.ndarray, k: int) -> float:

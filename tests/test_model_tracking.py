@@ -142,3 +142,15 @@ def test_measurement_theta_sources_agree_without_slip():
     assert q3[3] + q3[4] == pytest.approx(q[3] + q[4], abs=1e-12)
     with pytest.raises(ValueError):
         tr.q1_state_from_measurement(p, meas2, theta_source="gyro")
+
+
+def test_q1_velocity_is_the_null_basis_times_eta():
+    """q1_velocity (the trajectory's RK4) equals N(q) η (3.45) with N formed, on random states."""
+    from rovertrac.model.tracking import null_basis, q1_velocity
+
+    p = builtin("thesis-ch5")
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        q = np.concatenate([rng.uniform(-5, 5, 2), rng.uniform(-20, 20, 4), rng.uniform(-0.7, 0.7, 1)])
+        eta = rng.uniform(-8, 8, 2)
+        np.testing.assert_allclose(q1_velocity(p, q.tolist(), eta), null_basis(p, q) @ eta, rtol=1e-14, atol=1e-14)

@@ -34,6 +34,7 @@ __all__ = [
     "Q_X", "Q_Y", "Q_PSI_S", "Q_PSI_1", "Q_PSI_2", "Q_PSI_P", "Q_DELTA_P", "Q_NAMES",
     "E_MATRIX",
     "theta_of",
+    "q1_velocity",
     "inclusion",
     "inclusion_jacobian",
     "inclusion_jacobian_dot",
@@ -134,6 +135,14 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     N[5, 0] = 1.0
     N[6, 1] = 1.0
     return N
+
+
+def q1_velocity(p: RoverParams, q, eta: np.ndarray) -> tuple[float, ...]:
+    """q̇ = N(q) η (3.45) as seven floats, η = [ψ̇p, δ̇p]: the product with :func:`null_basis`
+    without forming N (``q`` any sequence of the 7 coordinates)."""
+    e0, e1 = eta.tolist()
+    (vx, vy, n41, c1, c2), _ = drive_column(p, theta_of(p, q), q[Q_DELTA_P])
+    return vx * e0, vy * e0, n41 * e0, c1 * e0, c2 * e0, e0, e1  # (3.45)
 
 
 def null_basis_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
