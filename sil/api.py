@@ -38,9 +38,9 @@ from typing import Any, Mapping, Protocol, Sequence, TypeVar
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from sil.loop import RunResult
+from sil.run.loop import RunResult
 from sil.scenario import Scenario
-from sil.truth import Truth
+from sil.plants.truth import Truth
 
 __all__ = ["ControlOutput", "Controller", "Plant", "Log", "RunResult", "Scenario", "load", "build_plant",
            "trajectory", "initial_qhat", "run"]
@@ -111,7 +111,7 @@ def load(path: str, variant: str | None = None, sets: Sequence[str] = ()) -> Sce
 def build_plant(scenario: Scenario) -> Plant:
     """The plant the scenario names: the MuJoCo twin (``plant: mujoco``: terrain, patches,
     cone, motor limit) or the ideal plant (``plant: ideal``), with the ground's true friction."""
-    from sil import adapters
+    from sil.scenario import adapters
 
     return adapters.build_plant(scenario)
 
@@ -120,7 +120,7 @@ def trajectory(scenario: Scenario) -> Any:
     """The scenario's desired trajectory (:class:`rovertrac.trajectory.Trajectory`):
     ``sample(t)`` gives (y_d (2,) [m], ẏ_d (2,) [m/s], ÿ_d (2,) [m/s²]) of the look-ahead output
     (3.46) at ``t`` in [0, sim.duration_s]."""
-    from sil import adapters
+    from sil.scenario import adapters
 
     return adapters.build_trajectory(scenario.spec, scenario.params)
 
@@ -128,7 +128,7 @@ def trajectory(scenario: Scenario) -> Any:
 def initial_qhat(scenario: Scenario) -> np.ndarray:
     """The start pose q̂ (3.32) (11,) the CLI resets the plant to (desired start plus
     ``trajectory.initial_error_m``)."""
-    from sil import adapters
+    from sil.scenario import adapters
 
     return adapters.initial_qhat(scenario, trajectory(scenario))
 
@@ -142,11 +142,11 @@ def run(scenario: Scenario, controller: Controller[Any], out_dir: str | None = N
     defaults to :func:`build_plant`. The result's ``status`` is ``ok``, ``diverged`` or
     ``interrupted``; ``summary`` is the summary.json dict, ``columns`` every column.
     """
-    from sil import loop
+    from sil.run import loop
 
     res = loop.run(scenario, out_dir, recording=recording, progress=progress, plant=plant, controller=controller)
     if figures and out_dir is not None:
-        from sil.figures import write_figures
+        from sil.view.figures import write_figures
 
         write_figures(out_dir)
     return res
@@ -161,7 +161,7 @@ class Log:
     """
 
     def __init__(self, scenario: Scenario, capacity: int | None = None) -> None:
-        from sil.recorder import Recorder
+        from sil.data.recorder import Recorder
 
         self.scenario = scenario
         self._rec = Recorder(capacity or scenario.spec.sim.control_steps + 1, scenario)
@@ -185,8 +185,8 @@ class Log:
     def finish(self, out_dir: str | None = None, *, plant: Plant | None = None, status: str = "ok",
                reason: str = "", recording: bool = False) -> dict[str, Any]:
         """The summary.json dict of the logged steps; with ``out_dir`` also the CLI's files."""
-        from sil import metrics
-        from sil.outputs import write_outputs
+        from sil.run import metrics
+        from sil.run.outputs import write_outputs
 
         cols = self.columns()
         summary = metrics.summarize(self.scenario, cols, status=status, reason=reason,

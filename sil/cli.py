@@ -28,7 +28,7 @@ import subprocess
 import sys
 from typing import Any, Mapping, Sequence
 
-from sil import signals
+from sil.safety import signals
 
 __all__ = ["main", "comparison_table"]
 
@@ -144,7 +144,7 @@ def _fail(msg: str, code: int = EXIT_INPUT) -> int:
 
 def _default_out(scenario: Any, suffix: str = "") -> str:
     """``runs/<scenario>[<suffix>][/<variant>]``; each name must be one safe path component."""
-    from sil.rundir import component
+    from sil.safety.rundir import component
 
     base = os.path.join("runs", component(scenario.name + suffix, "scenario name"))
     return os.path.join(base, component(scenario.variant, "variant name")) if scenario.variant and not suffix else base
@@ -171,8 +171,8 @@ def _one_line(summary: dict[str, Any]) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sil.loop import run
-    from sil.rundir import RunFolderError, check_free
+    from sil.run.loop import run
+    from sil.safety.rundir import RunFolderError, check_free
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
 
@@ -200,7 +200,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _figures(folder: str) -> None:
     """figures/*.png of a run or compare folder; a failure to plot never fails the run."""
-    from sil.figures import write_figures
+    from sil.view.figures import write_figures
 
     try:
         paths = write_figures(folder)
@@ -282,11 +282,12 @@ def comparison_table(summaries: dict[str, dict[str, Any]],
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from sil import rundir
-    from sil.loop import FLUSH_S, run, run_pair_dir
-    from sil.outputs import Timeseries, dump_json, iter_chunks
-    from sil.rerun_log import write_rrd
-    from sil.scenario import ScenarioError, load_raw, resolve, variant_names, _with_variant_sets
+    from sil.safety import rundir
+    from sil.run.loop import FLUSH_S, run, run_pair_dir
+    from sil.data.tables import Timeseries, dump_json, iter_chunks
+    from sil.view.recording import write_rrd
+    from sil.scenario import ScenarioError, load_raw, resolve, variant_names
+    from sil.scenario.load import _with_variant_sets
     from rovertrac.params import ParameterError
 
     try:
@@ -317,9 +318,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 rundir.check_free(d, force=args.force)
             man = rundir.manifest(first, kind="compare", extra={"variants": list(names), "variant": None})
             dump_json(top.file(rundir.MANIFEST), man)
-            if workers > 1 and len(scenarios) > 1:  # same outputs, variants in parallel (sil.sweep's pool)
-                from sil.adapters import build_plant
-                from sil.sweep import run_variants
+            if workers > 1 and len(scenarios) > 1:  # same outputs, variants in parallel (sil.campaign.sweep's pool)
+                from sil.scenario.adapters import build_plant
+                from sil.campaign.sweep import run_variants
 
                 results, died = run_variants(raw, args.scenario, args.sets, dirs, workers, visual=not args.no_recording)
                 for n, r in results.items():
@@ -378,7 +379,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def _run_folder_line(path: str) -> tuple[int, str]:
     """(exit code, one line) about a run folder: complete (its summary line) or incomplete."""
-    from sil.recover import incomplete_message, state
+    from sil.run.recover import incomplete_message, state
 
     kind, summary, seconds = state(path)
     if kind == "comparison":
@@ -419,7 +420,7 @@ def has_display(env: Mapping[str, str] | None = None, platform: str | None = Non
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from sil.figures import FigureInputError, write_figures
+    from sil.view.figures import FigureInputError, write_figures
 
     try:
         paths = write_figures(args.run_dir)
@@ -453,9 +454,9 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_summarize(args: argparse.Namespace) -> int:
-    """Complete a killed run's folder (sil.recover.recover); a complete one is left as it is."""
-    from sil.recover import recover, state
-    from sil.rundir import RunFolderError
+    """Complete a killed run's folder (sil.run.recover.recover); a complete one is left as it is."""
+    from sil.run.recover import recover, state
+    from sil.safety.rundir import RunFolderError
     from sil.scenario import ScenarioError
 
     kind, summary, _ = state(args.run_dir) if os.path.isdir(args.run_dir) else ("none", None, None)
@@ -474,7 +475,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
 
 
 def cmd_model_export(args: argparse.Namespace) -> int:
-    from sil.adapters import plant_params, twin_settings
+    from sil.scenario.adapters import plant_params, twin_settings
     from sil.scenario import ScenarioError, load_scenario
     from rovertrac.params import ParameterError
 
@@ -497,9 +498,9 @@ def cmd_model_export(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from sil.sweep import FINAL, default_out, run_campaign, runs_to_execute
-    from sil.sweep_report import build_report
-    from sil.sweep_spec import SweepError, load_sweep, plan
+    from sil.campaign.sweep import FINAL, default_out, run_campaign, runs_to_execute
+    from sil.campaign.report import build_report
+    from sil.campaign.spec import SweepError, load_sweep, plan
 
     try:
         spec, scenario = load_sweep(args.sweep_file)
@@ -532,8 +533,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:
-    from sil.sweep_report import build_report
-    from sil.sweep_spec import SweepError
+    from sil.campaign.report import build_report
+    from sil.campaign.spec import SweepError
 
     try:
         table = build_report(args.dir, figures=not args.no_figures)

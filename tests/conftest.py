@@ -12,9 +12,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 @pytest.fixture
 def fakes(monkeypatch):
-    """``sil.adapters`` builds the straight-line test plant and the ramp controller (jerk 0.2
+    """``sil.scenario.adapters`` builds the straight-line test plant and the ramp controller (jerk 0.2
     m/s³) for every scenario: the CLI runs in this process without MuJoCo or the real controller."""
-    from sil import adapters
+    from sil.scenario import adapters
     from sil_fakes import LinePlant, RampController
 
     monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))

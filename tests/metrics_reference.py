@@ -1,4 +1,4 @@
-"""The whole-run metrics of sil/metrics.py as they were before the chunked pass (kept verbatim as
+"""The whole-run metrics of sil/run/metrics.py as they were before the chunked pass (kept verbatim as
 the reference of tests/test_metrics_chunked.py: every column of the run at once)."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from rovertrac.model.full import input_matrix
 from rovertrac.model.tracking import Q_NAMES, inclusion_jacobian, null_basis
 from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
-from sil.adapters import force_filter_description
-from sil.derived import normal_source
+from sil.scenario.adapters import force_filter_description
+from sil.data.derived import normal_source
 from sil.scenario import Scenario
 
 __all__ = ["summarize", "slip_events", "moving_average", "EXCLUDED_FROM_DETERMINISM"]
@@ -130,7 +130,7 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
                        plant: Any = None) -> dict[str, Any]:
     """The ``estimation`` block of summary.json (definitions in the module docstring).
 
-    Truth of row i (:mod:`sil.loop`): ``truth.force`` = the contact force of the first physics
+    Truth of row i (:mod:`sil.run.loop`): ``truth.force`` = the contact force of the first physics
     step of the hold interval that row i's torque drives, solved at the state the controller
     measured with that torque (the same state and torque as the estimate: the main figures);
     ``truth.force_f`` = the mean over the physics steps of that hold interval (the block

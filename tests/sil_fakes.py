@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from sil.truth import Truth
+from sil.plants.truth import Truth
 
 
 class LinePlant:

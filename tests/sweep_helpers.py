@@ -56,7 +56,7 @@ def summaries_bytes(out_dir: str) -> dict[str, bytes]:
 def table_without_wall(out_dir: str):
     import pyarrow.parquet as pq
 
-    from sil.sweep_report import WALL_COLUMNS
+    from sil.campaign.report import WALL_COLUMNS
 
     t = pq.read_table(os.path.join(out_dir, "sweep.parquet"))
     return t.drop_columns([c for c in WALL_COLUMNS if c in t.column_names])

@@ -2,7 +2,7 @@
 
 Every test loads a shipped scenario file with :func:`sil.scenario.load_scenario` (only
 ``sim.duration_s`` is shortened, and ``plant`` / ``sim.dt_s`` where a test says so), runs it
-with :func:`sil.loop.run` (the loop the CLI uses), and reads the per-control-step columns back
+with :func:`sil.run.loop.run` (the loop the CLI uses), and reads the per-control-step columns back
 from the ``timeseries.parquet`` it wrote (docs/outputs.md). Tolerances are the issue's.
 
 Run: ``python -m pytest tests/test_acceptance.py -q`` (marked ``slow``; about 65 s of CPU on one core).
@@ -26,7 +26,7 @@ if ROOT not in sys.path:  # `python tests/test_acceptance.py` from anywhere
 pq = pytest.importorskip("pyarrow.parquet")
 pytest.importorskip("mujoco")
 
-from sil.loop import run  # noqa: E402
+from sil.run.loop import run  # noqa: E402
 from sil.scenario import load_scenario  # noqa: E402
 
 pytestmark = pytest.mark.slow
@@ -57,7 +57,7 @@ def _run(out_root, name: str, variant: str, duration_s: float, *sets: str, requi
 def _slip_mask(summary: dict, t: np.ndarray) -> np.ndarray:
     """True at the control steps inside a slip event of summary.json (any wheel, any axis).
 
-    An event's ``t_end_s`` is the first step after it (sil/metrics.py), hence the half-open interval.
+    An event's ``t_end_s`` is the first step after it (sil/run/metrics.py), hence the half-open interval.
     """
     m = np.zeros(t.size, bool)
     for e in summary["traction"]["slip_events"]:

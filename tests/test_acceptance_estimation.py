@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from sil.loop import run  # noqa: E402
+from sil.run.loop import run  # noqa: E402
 from sil.scenario import load_scenario  # noqa: E402
 
 pytestmark = pytest.mark.slow

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sil import adapters
+from sil.scenario import adapters
 from sil.scenario import load_scenario
 
 SCEN = Path(__file__).parents[1] / "scenarios"

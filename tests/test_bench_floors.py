@@ -11,7 +11,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tools"))
 
 import bench_sil  # noqa: E402
-from sil.recorder import Recorder  # noqa: E402
+from sil.data.recorder import Recorder  # noqa: E402
 
 
 def test_floors_of_a_short_run_are_positive_and_the_timers_are_removed():

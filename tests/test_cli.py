@@ -12,7 +12,7 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import fake_scenario  # noqa: E402
-
+  # noqa: E402
 from sil import cli  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -136,7 +136,7 @@ def test_shipped_scenarios_run_to_ok(tmp_path, path):
 @pytest.mark.parametrize("name", ["thesis-ch5-case1", "thesis-ch6-observer"])
 def test_same_scenario_and_seed_give_identical_summaries(tmp_path, name):
     """Real pieces (twin / ideal plant): two runs of one scenario and seed agree exactly, wall time aside."""
-    from sil.metrics import EXCLUDED_FROM_DETERMINISM
+    from sil.run.metrics import EXCLUDED_FROM_DETERMINISM
 
     path = os.path.join(ROOT, "scenarios", f"{name}.yaml")
     out = []
@@ -153,7 +153,7 @@ def test_same_scenario_and_seed_give_identical_summaries(tmp_path, name):
 
 
 def test_compare_reports_a_killed_variant_worker_in_one_line(tmp_path):
-    """``compare`` runs its variants on sil.workers.WorkerPool: a worker SIGKILLed inside its run
+    """``compare`` runs its variants on sil.campaign.workers.WorkerPool: a worker SIGKILLed inside its run
     costs that variant only (one line on stderr, exit 3, marked in comparison.md); the other
     variant completes. Before, the pool's exception came out as a traceback."""
     import signal

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from rovertrac import ccontrol
-from sil.loop import run
+from sil.run.loop import run
 from sil.scenario import ScenarioError, load_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -17,8 +17,8 @@ import re
 
 import pytest
 
-from sil.figures import read_columns
-from sil.loop import run
+from sil.view.figures import read_columns
+from sil.run.loop import run
 from sil.scenario import load_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -14,7 +14,7 @@ import time
 import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sil.outputs import read_timeseries  # noqa: E402
+from sil.data.tables import read_timeseries  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCEN = os.path.join(ROOT, "scenarios", "thesis-ch4-figure8.yaml")  # ideal plant: fast, no MuJoCo build

@@ -1,4 +1,4 @@
-"""Figures (sil/figures.py): written by run/compare by default, rebuilt by ``plot`` from the
+"""Figures (sil/view/figures.py): written by run/compare by default, rebuilt by ``plot`` from the
 Parquet files, one colour per variant, legends outside the data, the start not squashing the axes."""
 
 from __future__ import annotations
@@ -12,8 +12,10 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import fake_scenario  # noqa: E402
-
-from sil import cli, figures  # noqa: E402
+  # noqa: E402
+from sil import cli  # noqa: E402
+  # noqa: E402
+from sil.view import figures  # noqa: E402
 
 GOOD = fake_scenario("fig-test", "{duration_s: 1.0, dt_s: 0.002, control_rate_hz: 100.0}",
                      {"a": "{}", "b": "{sim: {duration_s: 0.8}}", "c": "{}"})

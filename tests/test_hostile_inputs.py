@@ -422,7 +422,7 @@ VALID = {
 
 @pytest.mark.parametrize("case", sorted(VALID))
 def test_what_validates_also_builds(tmp_path, case):
-    from sil import adapters
+    from sil.scenario import adapters
 
     text, sets = VALID[case]
     with open(tmp_path / "ground.npy", "wb") as fh:
@@ -454,7 +454,7 @@ def test_alias_expansion_is_counted_exactly(levels):
     # the memoised count of the node graph equals the size of the fully expanded tree
     import yaml
 
-    from sil.scenario import _graph_size
+    from sil.scenario.yamlsafe import _graph_size
 
     text = _alias_bomb(levels)
     node = yaml.compose(text, Loader=yaml.SafeLoader)
@@ -469,7 +469,7 @@ def test_the_yaml11_hint_suggests_a_float_yaml_reads(txt):
 
     import yaml
 
-    from sil.scenario import _yaml11_hint
+    from sil.scenario.yamlsafe import _yaml11_hint
 
     assert isinstance(yaml.safe_load(txt), str)  # the YAML 1.1 trap itself
     msg = _yaml11_hint(f"sim.duration_s: expected a number, got '{txt}'")

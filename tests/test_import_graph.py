@@ -82,9 +82,39 @@ def test_the_checker_finds_a_circle():
 
 def test_the_split_modules_import_what_they_use():
     g = _edges(_modules())
-    assert "sil.derived" in g["sil.metrics"] and "sil.adapters" in g["sil.metrics"]
-    assert {"sil.recorder", "sil.outputs", "sil.metrics", "sil.adapters"} <= g["sil.loop"]
+    assert "sil.data.derived" in g["sil.run.metrics"] and "sil.scenario.adapters" in g["sil.run.metrics"]
+    assert {"sil.data.recorder", "sil.run.outputs", "sil.run.metrics", "sil.scenario.adapters"} <= g["sil.run.loop"]
     assert "sil.record" not in _modules()
+
+
+# sil's sub-packages from the bottom up (docs/architecture.md): each imports only from those before it
+SIL_LAYERS = ("sil.safety", "sil.plants", "sil.twin", "sil.scenario", "sil.data", "sil.view", "sil.run", "sil.campaign")
+
+
+def _group(m: str) -> str:
+    parts = m.split(".")
+    return ".".join(parts[:2]) if parts[0] == "sil" and len(parts) > 2 else m
+
+
+def test_sil_sub_packages_import_only_downwards():
+    """Between sil's sub-packages every arrow points down the layers (no circle between folders,
+    no arrow back up); the public faces sil.api and sil.cli sit on top and nothing imports them."""
+    g = _edges(_modules())
+    rank = {p: i for i, p in enumerate(SIL_LAYERS)}
+    up = []
+    for m, deps in g.items():
+        src = _group(m)
+        for d in deps:
+            dst = _group(d)
+            if src == dst or not dst.startswith("sil"):
+                continue
+            if dst in ("sil.api", "sil.cli"):
+                up.append(f"{m} -> {d}")
+            elif src in rank and (dst not in rank or rank[dst] > rank[src]):
+                up.append(f"{m} -> {d}")
+    assert not up, up
+    modules = {m for m in _modules() if m.startswith("sil.")}
+    assert {_group(m) for m in modules} <= set(SIL_LAYERS) | {"sil.api", "sil.cli"}, "a module outside the layers"
 
 
 def _imports(path: str) -> set[str]:
@@ -130,7 +160,7 @@ def test_the_layers_point_down():
 
 def test_the_import_checks_see_imports_inside_functions(tmp_path):
     f = tmp_path / "m.py"
-    f.write_text("def g():\n    import importlib.util\n    from sil.loop import run\n    return __import__('x')\n")
+    f.write_text("def g():\n    import importlib.util\n    from sil.run.loop import run\n    return __import__('x')\n")
     assert {"importlib", "sil"} <= _imports(str(f)) and _uses_importlib(str(f))
     f.write_text("import numpy as np\nfrom . import sibling\n")
     assert _imports(str(f)) == {"numpy"} and not _uses_importlib(str(f))

@@ -13,9 +13,9 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import LinePlant, RampController  # noqa: E402
 
-from sil.loop import run  # noqa: E402
-from sil.metrics import EXCLUDED_FROM_DETERMINISM  # noqa: E402
-from sil.outputs import read_parquet  # noqa: E402
+from sil.run.loop import run  # noqa: E402
+from sil.run.metrics import EXCLUDED_FROM_DETERMINISM  # noqa: E402
+from sil.data.tables import read_parquet  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 
 BASE = {"name": "loop-test", "plant": "mujoco",

@@ -12,9 +12,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import LinePlant, RampController  # noqa: E402
 
 from rovertrac.wheels import WHEELS  # noqa: E402
-from sil.loop import run  # noqa: E402
-from sil.metrics import slip_events  # noqa: E402
-from sil.derived import derive  # noqa: E402
+from sil.run.loop import run  # noqa: E402
+from sil.run.metrics import slip_events  # noqa: E402
+from sil.data.derived import derive  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 
 BASE = {"name": "metrics-test", "plant": "mujoco", "rover": {"set": "thesis-ch5"},
@@ -104,7 +104,7 @@ def test_friction_patch_changes_the_limit_under_the_wheel():
 
 
 def test_estimation_statistics_over_no_slip_samples():
-    from sil.metrics import summarize
+    from sil.run.metrics import summarize
 
     sc = resolve(BASE)
     n = 50
@@ -138,7 +138,7 @@ def test_estimation_statistics_over_no_slip_samples():
 
 
 def test_relative_error_of_a_near_zero_truth_is_not_applicable():
-    from sil.metrics import summarize
+    from sil.run.metrics import summarize
 
     sc = resolve(BASE)
     n = 50
@@ -156,7 +156,7 @@ def test_relative_error_of_a_near_zero_truth_is_not_applicable():
 
 
 def test_tracking_after_settle_window():
-    from sil.metrics import summarize
+    from sil.run.metrics import summarize
 
     sc = resolve(deep_merge(BASE, {"output": {"settle_s": 0.02}}))
     cols = _cols(5, **{"ctrl.e.x": np.array([1.0, 0.5, 0.1, 0.2, 0.0]), "ctrl.e.y": np.zeros(5)})
@@ -172,7 +172,7 @@ def test_q1_column_labels_agree_with_the_model_and_the_controller():
     the name ``theta`` for ψs before): the recorder, the controller's record and the model agree."""
     from rovertrac.controller import record_layout
     from rovertrac.model.tracking import Q_NAMES, Q_PSI_S
-    from sil.recorder import CTRL_LABELS
+    from sil.data.recorder import CTRL_LABELS
 
     assert Q_NAMES[Q_PSI_S] == "psi_s"
     for n_inputs in (7, 8):

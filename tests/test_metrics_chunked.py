@@ -1,4 +1,4 @@
-"""The chunked metrics pass (sil.metrics.summarize) against the whole-run computation it replaced
+"""The chunked metrics pass (sil.run.metrics.summarize) against the whole-run computation it replaced
 (tests/metrics_reference.py, every column at once).
 
 Maxima, minima, counts, event times, the slip time's rows and the acceleration before the first
@@ -20,10 +20,10 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import metrics_reference as ref  # noqa: E402
 from sil_fakes import LinePlant, RampController  # noqa: E402
-
-from sil import metrics  # noqa: E402
-from sil.loop import run  # noqa: E402
-from sil.outputs import Timeseries  # noqa: E402
+  # noqa: E402
+from sil.run import metrics  # noqa: E402
+from sil.run.loop import run  # noqa: E402
+from sil.data.tables import Timeseries  # noqa: E402
 from sil.scenario import resolve  # noqa: E402
 
 REL = 1e-12

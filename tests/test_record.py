@@ -12,9 +12,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import LinePlant, RampController  # noqa: E402
 
 from rovertrac.wheels import WHEELS  # noqa: E402
-from sil.loop import run  # noqa: E402
-from sil.outputs import read_parquet  # noqa: E402
-from sil.rerun_log import _quat_zy, write_rrd  # noqa: E402
+from sil.run.loop import run  # noqa: E402
+from sil.data.tables import read_parquet  # noqa: E402
+from sil.view.recording import _quat_zy, write_rrd  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 
 BASE = {"name": "record-test", "plant": "mujoco",
@@ -166,7 +166,7 @@ def test_twin_recording_uses_the_model_meshes_and_poses(tmp_path):
     res = run(sc, d, progress=False)
     assert res.status == "ok"
     chunks = _chunks(os.path.join(d, "recording.rrd"))
-    from sil.rerun_log import model_meshes
+    from sil.view.recording import model_meshes
 
     mesh = model_meshes(res.plant.model, ["chassis"])["chassis"]
     for ch in chunks:

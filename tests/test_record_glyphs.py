@@ -40,7 +40,7 @@ def _bad_chars(texts):
 
 @pytest.mark.parametrize("variants", [[None], ["pinv", "optimal"]])
 def test_blueprint_labels_use_drawable_glyphs(variants):
-    from sil.rerun_log import blueprint
+    from sil.view.recording import blueprint
 
     texts = list(_strings(blueprint(variants)))
     assert any(f"{WHEELS[0]} " in t for t in texts), "blueprint walk found no view names"

@@ -1,10 +1,10 @@
 """The Recorder's fast path against its reference, entry by entry, on several scenarios.
 
-The fast path (sil.recorder.Recorder) fills the loop's part of a row (sil.recorder.ROW) with one
+The fast path (sil.data.recorder.Recorder) fills the loop's part of a row (sil.data.recorder.ROW) with one
 assignment and the fields of the declared record layouts (the controller's Record and the traction
 hook's record, rovertrac.record_layout.RecordLayout) with one assignment of each step's layout
 buffer. The reference (``reference=True``) stores every entry on its own, the Record through
-sil.adapters.record_groups. Both get the same steps of a real closed loop; every column of every
+sil.scenario.adapters.record_groups. Both get the same steps of a real closed loop; every column of every
 chunk (derived ones included) must be bitwise the same, NaN where NaN, text equal.
 """
 
@@ -15,8 +15,8 @@ import os
 import numpy as np
 import pytest
 
-from sil import adapters
-from sil.recorder import RECORD_LAYOUTS, ROW, Recorder
+from sil.scenario import adapters
+from sil.data.recorder import RECORD_LAYOUTS, ROW, Recorder
 from sil.scenario import load_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

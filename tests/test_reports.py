@@ -12,7 +12,7 @@ from markdown_it import MarkdownIt
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import fake_scenario  # noqa: E402
-
+  # noqa: E402
 from sil import cli  # noqa: E402
 
 GOOD = fake_scenario("report-test", "{duration_s: 0.4, dt_s: 0.002, control_rate_hz: 100.0}",
@@ -75,9 +75,9 @@ def test_md_cell_escapes_pipes_and_backslashes():
 
 
 def test_interrupted_compare_marks_the_variants_never_run(tmp_path, fakes, monkeypatch):
-    import sil.loop
+    import sil.run.loop
 
-    real = sil.loop.run
+    real = sil.run.loop.run
     calls = []
 
     def run_then_ctrl_c(*a, **k):
@@ -86,7 +86,7 @@ def test_interrupted_compare_marks_the_variants_never_run(tmp_path, fakes, monke
             raise KeyboardInterrupt
         return real(*a, **k)
 
-    monkeypatch.setattr(sil.loop, "run", run_then_ctrl_c)
+    monkeypatch.setattr(sil.run.loop, "run", run_then_ctrl_c)
     p = tmp_path / "s.yaml"
     p.write_text(GOOD)
     out = tmp_path / "cmp"

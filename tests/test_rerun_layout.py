@@ -1,4 +1,4 @@
-"""The Rerun layout (sil/rerun_log.py): whole-run time axes, hidden legends with named series,
+"""The Rerun layout (sil/view/recording.py): whole-run time axes, hidden legends with named series,
 robust y ranges, residual plots, slip events as text and markers, the scene tilted by the
 incline and following the rover, force arrows at their documented scales."""
 
@@ -15,8 +15,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import LinePlant, RampController  # noqa: E402
 
 from rovertrac.wheels import WHEELS  # noqa: E402
-from sil import rerun_log  # noqa: E402
-from sil.loop import run  # noqa: E402
+from sil.view import recording as rerun_log  # noqa: E402
+from sil.run.loop import run  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 from test_record import _chunks, _scalars  # noqa: E402
 

@@ -15,11 +15,11 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from sil_fakes import LinePlant, RampController  # noqa: E402
-from sil import rundir  # noqa: E402
-from sil.loop import run, run_pair_dir  # noqa: E402
-from sil.metrics import EXCLUDED_FROM_DETERMINISM  # noqa: E402
-from sil.outputs import read_timeseries, timeseries_rows  # noqa: E402
-from sil.rerun_log import write_rrd  # noqa: E402
+from sil.safety import rundir  # noqa: E402
+from sil.run.loop import run, run_pair_dir  # noqa: E402
+from sil.run.metrics import EXCLUDED_FROM_DETERMINISM  # noqa: E402
+from sil.data.tables import read_timeseries, timeseries_rows  # noqa: E402
+from sil.view.recording import write_rrd  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -148,7 +148,7 @@ def test_a_folder_held_by_another_process_is_refused(tmp_path):
     """The lock is an flock held by the claim: a second process (here a child) is refused."""
     out = str(tmp_path / "r")
     held = rundir.claim(out)
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); from sil import rundir\n"
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); from sil.safety import rundir\n"
             "try:\n    rundir.claim(sys.argv[2])\nexcept rundir.RunFolderError as e:\n    print(e); sys.exit(2)\n")
     res = subprocess.run([sys.executable, "-c", code, ROOT, out], capture_output=True, text=True, timeout=120)
     held.release()
@@ -197,7 +197,7 @@ def test_mujoco_log_goes_into_the_run_folder(tmp_path, monkeypatch):
 def test_reader_on_a_killed_folder_keeps_every_complete_batch(tmp_path):
     """A part file cut in the middle of a batch (as a kill leaves it) reads back up to the last
     complete batch; timeseries_rows says how much."""
-    from sil.outputs import PartWriter
+    from sil.data.tables import PartWriter
 
     pw = PartWriter(str(tmp_path / "timeseries.parts"))
     for k in range(5):
@@ -219,7 +219,7 @@ def test_reader_on_a_killed_folder_keeps_every_complete_batch(tmp_path):
 def test_signal_during_the_final_writes_completes_the_files(tmp_path, monkeypatch):
     """A SIGTERM while the outputs are merged is held: the files are completed, the run is
     marked interrupted and remembers the signal (exit code 143 in the CLI)."""
-    import sil.outputs as outputs
+    import sil.run.outputs as outputs
 
     real = outputs.merge_parts
 

@@ -141,7 +141,7 @@ def test_controller_keeps_its_model_of_friction_while_the_ground_changes():
     sc = resolve(deep_merge(BASE, {"terrain": {"friction": {"mu_long": 0.3}}}))
     assert sc.params.friction.mu_long == (0.6,) * 6  # the controller's model (5.78)
     assert sc.true_friction()[0] == (0.3,) * 6  # the ground
-    from sil.adapters import plant_params
+    from sil.scenario.adapters import plant_params
 
     assert plant_params(sc).friction.mu_long == (0.3,) * 6
 

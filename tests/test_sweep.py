@@ -16,9 +16,9 @@ import pytest
 import yaml
 from scipy import stats as sps
 
-from sil.sweep import FINAL, run_campaign, run_status
-from sil.sweep_report import build_report, stats, unit_of
-from sil.sweep_spec import SweepError, draw, load_sweep, parse_sweep, plan, run_seed
+from sil.campaign.sweep import FINAL, run_campaign, run_status
+from sil.campaign.report import build_report, stats, unit_of
+from sil.campaign.spec import SweepError, draw, load_sweep, parse_sweep, plan, run_seed
 from sweep_helpers import (ACCEL_RAMP, ROOT, kill_a_worker, spawned_workers, summaries_bytes, summary_without_wall,
                            table_without_wall, tables_equal, tiny_sweep)
 
@@ -296,7 +296,7 @@ def test_dry_run_prints_the_run_table_and_runs_nothing(tmp_path):
 
 
 def test_run_sweep_api_returns_the_table(tmp_path):
-    from sil.sweep import run_sweep
+    from sil.campaign.sweep import run_sweep
 
     spec, scen = load_sweep(tiny_sweep(tmp_path, samples=1))
     t = run_sweep(spec, scenario_path=scen, workers=2)

@@ -19,9 +19,9 @@ import time
 
 import pytest
 
-from sil.sweep import FINAL, run_campaign, run_status
-from sil.sweep_report import build_report
-from sil.sweep_spec import load_sweep, plan
+from sil.campaign.sweep import FINAL, run_campaign, run_status
+from sil.campaign.report import build_report
+from sil.campaign.spec import load_sweep, plan
 from sweep_helpers import ROOT, kill_a_worker, processes, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
 
 LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled"}

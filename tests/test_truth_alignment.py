@@ -1,11 +1,11 @@
-"""The SIL compares each estimate with the truth of the same state and torque (sil/loop.py)."""
+"""The SIL compares each estimate with the truth of the same state and torque (sil/run/loop.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from rovertrac.params import builtin
-from sil.loop import run
+from sil.run.loop import run
 from sil.scenario import resolve
 from sil.twin import Twin
 from sil.twin.settings import TwinSettings

@@ -10,7 +10,7 @@ import pytest
 from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann
 from rovertrac.params import builtin
-from sil.truth import Truth
+from sil.plants.truth import Truth
 from sil.twin import SensorNoise, TwinTerrain, Twin, TwinSettings
 
 Z6, Z2 = np.zeros(6), np.zeros(2)

@@ -66,7 +66,7 @@ def test_lateral_load_transfer_in_a_steady_turn_on_the_twin():
     ΔT = Σ Jwy ψ̇_i θ̇ / (2c) more on the outer side: the twin's T equals the model's plus ΔT
     within 2 N, and differs from the model's alone by more than 8 N."""
     from rovertrac.wheels import WHEELS
-    from sil.loop import run
+    from sil.run.loop import run
     from sil.scenario import resolve
 
     raw = {"name": "turn", "plant": "mujoco", "rover": {"set": "thesis-ch5"},

@@ -1,4 +1,4 @@
-"""sil.workers.WorkerPool: a worker that dies loses only its own task and never stalls the pool.
+"""sil.campaign.workers.WorkerPool: a worker that dies loses only its own task and never stalls the pool.
 
 The campaign test in test_sweep.py kills one worker of a real sweep; these tests kill workers
 at every stage of a task (running, sending a large result, idle) many times over, with a
@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from sil.workers import WorkerDied, WorkerPool
+from sil.campaign.workers import WorkerDied, WorkerPool
 from tests import pool_tasks as pt
 
 

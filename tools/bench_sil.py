@@ -54,7 +54,7 @@ SCENARIO = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
 
 
 def _once(duration_s: float, recording: bool) -> dict[str, float]:
-    from sil.loop import run
+    from sil.run.loop import run
     from sil.scenario import load_scenario
 
     sc = load_scenario(SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
@@ -79,7 +79,7 @@ def _once(duration_s: float, recording: bool) -> dict[str, float]:
 _RSS_CODE = r"""
 import json, resource, sys, tempfile
 sys.path.insert(0, sys.argv[1])
-from sil.loop import run
+from sil.run.loop import run
 from sil.scenario import load_scenario
 sc = load_scenario(sys.argv[2], variant="optimal", sets=[f"sim.duration_s={sys.argv[3]}"])
 with tempfile.TemporaryDirectory() as d:
@@ -103,7 +103,7 @@ def peak_rss_mb(duration_s: float) -> float:
 _TRAJ_CODE = r"""
 import json, sys
 sys.path.insert(0, sys.argv[1])
-from sil import adapters
+from sil.scenario import adapters
 from sil.scenario import load_scenario
 def peak():
     with open("/proc/self/status") as fh:
@@ -155,16 +155,16 @@ def run(quick: bool = False) -> dict:
 
 # (label, module, attribute path) of the functions the logging time is spent in
 BREAKDOWN = (
-    ("per-step appends (Recorder.append)", "sil.recorder", "Recorder.append"),
-    ("chunk columns (Recorder.columns)", "sil.recorder", "Recorder.columns"),
-    ("part files, per flush (PartWriter.write)", "sil.outputs", "PartWriter.write"),
-    ("recording sends (RunLogger.send)", "sil.rerun_log", "RunLogger.send"),
-    ("Parquet merge (merge_parts)", "sil.outputs", "merge_parts"),
-    ("metrics (summarize)", "sil.metrics", "summarize"),
-    ("  of which the null-space residual check", "sil.metrics", "nullspace_residual"),
-    ("recording close (RrdWriter.close)", "sil.rerun_log", "RrdWriter.close"),
-    ("  of which the blueprint with y ranges", "sil.rerun_log", "RrdWriter._send_ranged_blueprint"),
-    ("manifest and summary JSON (dump_json)", "sil.loop", "dump_json"),
+    ("per-step appends (Recorder.append)", "sil.data.recorder", "Recorder.append"),
+    ("chunk columns (Recorder.columns)", "sil.data.recorder", "Recorder.columns"),
+    ("part files, per flush (PartWriter.write)", "sil.data.tables", "PartWriter.write"),
+    ("recording sends (RunLogger.send)", "sil.view.recording", "RunLogger.send"),
+    ("Parquet merge (merge_parts)", "sil.run.outputs", "merge_parts"),
+    ("metrics (summarize)", "sil.run.metrics", "summarize"),
+    ("  of which the null-space residual check", "sil.run.metrics", "nullspace_residual"),
+    ("recording close (RrdWriter.close)", "sil.view.recording", "RrdWriter.close"),
+    ("  of which the blueprint with y ranges", "sil.view.recording", "RrdWriter._send_ranged_blueprint"),
+    ("manifest and summary JSON (dump_json)", "sil.run.loop", "dump_json"),
 )
 
 
@@ -172,10 +172,12 @@ def breakdown(duration_s: float = 20.0) -> dict:
     """``--breakdown`` (module docstring)."""
     import functools
 
-    from sil import loop, metrics, outputs, recorder, rerun_log
+    from sil.data import recorder, tables
+    from sil.run import loop, metrics, outputs
+    from sil.view import recording
 
-    modules = {"sil.loop": loop, "sil.metrics": metrics, "sil.outputs": outputs, "sil.recorder": recorder,
-               "sil.rerun_log": rerun_log}
+    modules = {"sil.run.loop": loop, "sil.run.metrics": metrics, "sil.run.outputs": outputs, "sil.data.recorder": recorder,
+               "sil.data.tables": tables, "sil.view.recording": recording}
     spent = {label: 0.0 for label, _, _ in BREAKDOWN}
     undo = []
     _once(0.2, True)
@@ -231,7 +233,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     Their sum leaves out all of the project's own work (the per-step row copy, building the
     columns and the batches, the metrics, the JSON), so it is a lower bound of the logging time
     for these outputs. ``metrics_read_ms`` (reading back the columns ``summarize`` needs,
-    ``sil.metrics._needed``) is reported beside it, not in the sum: a design that computed the
+    ``sil.run.metrics._needed``) is reported beside it, not in the sum: a design that computed the
     metrics from the chunks in memory would not pay it.
     """
     import functools
@@ -241,7 +243,8 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     import pyarrow.parquet as pq
     import rerun as rr
 
-    from sil import loop, metrics, outputs
+    from sil.data import tables
+    from sil.run import loop, metrics
     from sil.scenario import load_scenario
 
     def med(f) -> float:
@@ -253,7 +256,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
         return 1e3 * statistics.median(xs)
 
     _once(0.2, True)
-    from sil.recorder import Recorder
+    from sil.data.recorder import Recorder
 
     spent = {name: 0.0 for name in SDK_CALLS}
     started = []  # non-empty from the first control step on
@@ -307,7 +310,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
                     w.write_table(part)
 
         needed = metrics._needed(table.column_names)
-        fl = {"parquet_write": med(lambda: pq.write_table(table, io.BytesIO(), **outputs._PARQUET)),
+        fl = {"parquet_write": med(lambda: pq.write_table(table, io.BytesIO(), **tables._PARQUET)),
               "part_files": med(write_parts),
               "rerun_data": 1e3 * statistics.median(sum(sdk[name] for name in SDK_DATA_CALLS) for _, sdk in runs)}
         by_call = {name: round(1e3 * statistics.median(sdk[name] for _, sdk in runs), 1) for name in SDK_CALLS}

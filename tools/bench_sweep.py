@@ -43,7 +43,7 @@ RAMP = os.path.join(ROOT, "scenarios", "accel-ramp.yaml")
 
 
 def _one_run_wall(duration_s: float) -> float:
-    from sil.loop import run
+    from sil.run.loop import run
     from sil.scenario import load_scenario
 
     sc = load_scenario(CASE1, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
@@ -53,8 +53,8 @@ def _one_run_wall(duration_s: float) -> float:
 
 
 def _campaign(spec_doc: dict, workers: int, engine: str = "local") -> tuple[float, int]:
-    from sil.sweep import run_campaign
-    from sil.sweep_spec import parse_sweep, plan
+    from sil.campaign.sweep import run_campaign
+    from sil.campaign.spec import parse_sweep, plan
 
     spec = parse_sweep(spec_doc)
     pl = plan(spec, spec_doc["scenario"])
@@ -90,8 +90,8 @@ def speedup(quick: bool) -> dict:
 def ray_overhead() -> dict:
     import ray
 
-    from sil.sweep import execute_run
-    from sil.sweep_spec import parse_sweep, plan
+    from sil.campaign.sweep import execute_run
+    from sil.campaign.spec import parse_sweep, plan
 
     os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     doc = {"scenario": RAMP, "variants": ["pinv"], "samples": 16, "seed": 2,

@@ -58,7 +58,7 @@ from rovertrac.model import full
 from rovertrac.model.kinematics import StateKernel
 from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU8_OF_WHEEL
-from sil.truth import Truth
+from sil.plants.truth import Truth
 
 __all__ = ["IdealUncertainty", "IdealPlant", "uncertain_terms"]
 

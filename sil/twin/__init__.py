@@ -2,7 +2,7 @@
 
 ``Twin(params, settings)`` implements the plant contract of ``docs/architecture.md``:
 ``reset``, ``step``, ``sensors`` (a :class:`rovertrac.measurement.Measurement`), ``truth``
-(a :class:`sil.truth.Truth`), ``t``, ``dt``, ``model``, ``data``, ``visual_poses``.
+(a :class:`sil.plants.truth.Truth`), ``t``, ``dt``, ``model``, ``data``, ``visual_poses``.
 Friction acts in the wheel frame through an override step between ``mj_step1`` and
 ``mj_step2`` (:mod:`sil.twin.override`).
 """

@@ -13,7 +13,7 @@ from rovertrac.measurement import Measurement
 from rovertrac.model.full import ackermann, ackermann_terms
 from rovertrac.params import ParameterError, RoverParams, builtin
 from rovertrac.wheels import WHEELS
-from sil.truth import Truth
+from sil.plants.truth import Truth
 from sil.twin.build import build_model
 from sil.twin.cstep import READOUT_SIZE, READOUT_SLICES
 from sil.twin.mjcf import ackermann_polycoef

@@ -121,7 +121,7 @@ def build_plant(scenario: Any) -> Any:
 def twin_settings(scenario: Any) -> Any:
     """``sil.twin.TwinSettings`` from the terrain, disturbance, output and sim sections.
 
-    Sensor noise and delay are applied by the loop (:class:`sil.loop.SensorChannel`) for every
+    Sensor noise and delay are applied by the loop (:class:`sil.run.loop.SensorChannel`) for every
     plant alike, so the twin's own noise and delay stay off. The Ch. 4 payload and unbalanced
     wheel exist only in the ideal plant (the scenario validation refuses them on the twin).
     """
@@ -191,7 +191,7 @@ _MAX_SIZE = 32  # larger arrays (matrices) are not logged per step
 
 
 def record_groups(record: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    """The controller's Record as ``(name, value)`` pairs for :class:`sil.recorder.Recorder`.
+    """The controller's Record as ``(name, value)`` pairs for :class:`sil.data.recorder.Recorder`.
 
     For the Record of :mod:`rovertrac.controller`: the thesis-order torques ``tau_par``,
     ``tau_null`` (= W τa) and ``tau`` are kept as ``*_thesis`` (τ7 / τ8); the recorder adds

@@ -1,10 +1,10 @@
 """The row recorder of a run: one preallocated row per control step.
 
 :class:`Recorder` keeps the measurement the controller saw, its output (the controller's
-Record, read through :mod:`sil.adapters`), the plant's truth and the commanded torques, with no
+Record, read through :mod:`sil.scenario.adapters`), the plant's truth and the commanded torques, with no
 per-step allocation beyond the controller's own Record. :meth:`Recorder.columns` gives every
-column as a 1-D array plus the derived ones (:func:`sil.derived.derive`); the files are written by
-:mod:`sil.outputs` and :mod:`sil.rerun_log`.
+column as a 1-D array plus the derived ones (:func:`sil.data.derived.derive`); the files are written by
+:mod:`sil.run.outputs` and :mod:`sil.view.recording`.
 
 Column names are ``<group>.<label>``: e.g. ``truth.force.FL.normal`` [N], ``ctrl.e.x`` [m],
 ``cmd.tau_wheels.RR`` [N m] (docs/outputs.md).
@@ -22,8 +22,8 @@ from rovertrac.controller import record_layout as controller_record_layout
 from rovertrac.record_layout import RecordLayout
 from rovertrac.traction_hook import TRACTION_RECORD
 from rovertrac.wheels import WHEELS
-from sil import adapters
-from sil.derived import derive, normal_source
+from sil.scenario import adapters
+from sil.data.derived import derive, normal_source
 from sil.scenario import Scenario
 
 __all__ = ["Recorder", "CTRL_LABELS", "STEER", "ROW", "RECORD_LAYOUTS"]
@@ -35,7 +35,7 @@ ETA = ("psi_p", "delta_p")  # components along η = [ψ̇p, δ̇p] (μ, u_f, η)
 STEER = ("FL", "FR")
 LAMBDA = ("lat_front", "lat_centre") + tuple(f"long_{w}" for w in WHEELS)  # λ (Q2) in SIL names
 
-# Labels of the controller-record groups the SIL knows (sil.adapters.record_groups gives them).
+# Labels of the controller-record groups the SIL knows (sil.scenario.adapters.record_groups gives them).
 CTRL_LABELS: dict[str, tuple[str, ...]] = {
     "y": XY, "y_d": XY, "e": XY, "e_dot": XY, "y_dot": XY, "yd_dot": XY, "yd_ddot": XY, "v_eq": XY, "v_s": XY,
     "v": XY, "u": XY, "w": XY, "mu": ETA, "u_f": ETA, "eta": ETA, "d_hat": XY,
@@ -107,12 +107,12 @@ class Recorder:
     held in memory has room for every step.
 
     The loop's part of a row (:data:`ROW`) is one buffer filled by one assignment per step. The
-    controller's Record is read by the plan of :func:`sil.adapters.record_plan` (its names and
+    controller's Record is read by the plan of :func:`sil.scenario.adapters.record_plan` (its names and
     conversions); the entries that are fields of a declared record layout (:data:`RECORD_LAYOUTS`:
     the controller's and the traction hook's :class:`~rovertrac.record_layout.RecordLayout`) are
     views of one buffer per layout, filled by one assignment of the step's layout buffer, and the
     other entries are read one by one. ``reference=True`` reads everything entry by entry instead,
-    the Record through :func:`sil.adapters.record_groups`: the reference the fast path is tested
+    the Record through :func:`sil.scenario.adapters.record_groups`: the reference the fast path is tested
     against (tests/test_recorder_paths.py).
 
     Parameters
@@ -144,7 +144,7 @@ class Recorder:
         self._blocks: list[tuple[np.ndarray, tuple]] = []  # (rows of a layout's buffer, path to one of its views)
         self._entries: list[tuple[np.ndarray | None, list | None, tuple, str | None]] = []  # the other entries
         self._vis3: tuple[np.ndarray, np.ndarray] | None = None  # (n, 3) / (n, 4) row views of vis.pos / vis.quat
-        self._normal_src: str | None = None  # decided by the first chunk (sil.derived.normal_source)
+        self._normal_src: str | None = None  # decided by the first chunk (sil.data.derived.normal_source)
 
     @property
     def full(self) -> bool:

@@ -45,7 +45,7 @@ class FigureInputError(ValueError):
 
 def read_columns(run_dir: str) -> dict[str, np.ndarray]:
     """The time series of one run folder (``timeseries.parquet``), column name -> 1-D array."""
-    from sil.outputs import read_parquet
+    from sil.data.tables import read_parquet
 
     return read_parquet(os.path.join(run_dir, "timeseries.parquet"))
 

@@ -1,9 +1,9 @@
-"""Validation campaigns: run a sweep (``sil.sweep_spec``) on a local process pool or on Ray.
+"""Validation campaigns: run a sweep (``sil.campaign.spec``) on a local process pool or on Ray.
 
 Python API::
 
-    from sil.sweep import run_sweep
-    from sil.sweep_spec import load_sweep
+    from sil.campaign.sweep import run_sweep
+    from sil.campaign.spec import load_sweep
 
     spec, scenario = load_sweep("sweeps/friction-limit.yaml")
     table = run_sweep(spec, scenario_path=scenario, out_dir="runs/friction-limit", engine="local", workers=2)
@@ -13,7 +13,7 @@ Folder ``DIR`` (``--out``)::
 
     DIR/sweep.json           the campaign: sweep file contents, scenario, version, the run table
     DIR/runs/<id>/           one run's usual outputs (summary.json, timeseries.parquet, [recording.rrd])
-    DIR/sweep.parquet        one row per run (sil.sweep_report)
+    DIR/sweep.parquet        one row per run (sil.campaign.report)
     DIR/sweep.md             counts by status, statistics per variant
     DIR/figures/*.png        matplotlib figures
 
@@ -22,8 +22,8 @@ skipped; any other state (no folder, no summary, status ``running`` or ``interru
 folder left by a killed worker) is cleared and run again. Diverged runs are results.
 
 Engines. ``local``: a ``spawn`` process pool of ``workers`` processes (default: the CPU count,
-:class:`sil.workers.WorkerPool`); each worker runs one scenario at a time with
-:func:`sil.loop.run` and writes its folder. A worker that dies (killed, out of memory) loses
+:class:`sil.campaign.workers.WorkerPool`); each worker runs one scenario at a time with
+:func:`sil.run.loop.run` and writes its folder. A worker that dies (killed, out of memory) loses
 only its own run: a fresh worker replaces it and the run is done again (its folder cleared),
 at most ``retries`` times; then it is reported ``lost``. ``ray``: one Ray task
 per run (``num_cpus=1``, ``max_retries`` = ``retries``: Ray re-executes a task whose worker or
@@ -47,8 +47,8 @@ import tempfile
 import time
 from typing import Any, Callable, Sequence
 
-from sil.sweep_spec import Plan, RunPlan, SweepError, SweepSpec, plan
-from sil.workers import WorkerDied, WorkerPool
+from sil.campaign.spec import Plan, RunPlan, SweepError, SweepSpec, plan
+from sil.campaign.workers import WorkerDied, WorkerPool
 
 __all__ = ["run_sweep", "execute_run", "run_status", "FINAL", "write_campaign", "CampaignResult", "run_campaign"]
 
@@ -98,7 +98,7 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     its files come back as bytes (Ray); otherwise ``out_dir`` is cleared and written in place.
     Returns ``run_id``, ``status``, ``reason`` and, for Ray, ``files``.
     """
-    from sil.loop import run
+    from sil.run.loop import run
     from sil.scenario import resolve
 
     prev = signal.getsignal(signal.SIGINT)
@@ -182,7 +182,7 @@ def _hms(s: float) -> str:
 
 def write_campaign(pl: Plan, out_dir: str, sweep_file: str | None) -> None:
     """``DIR/sweep.json``: what the report needs to rebuild everything from the folder."""
-    from sil.outputs import dump_json
+    from sil.data.tables import dump_json
 
     os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
     doc = {
@@ -384,7 +384,7 @@ def run_sweep(spec: SweepSpec, *, scenario_path: str, out_dir: str | None = None
     ``out_dir`` None runs in a temporary folder that is removed afterwards (the table is
     returned in memory).
     """
-    from sil.sweep_report import build_report
+    from sil.campaign.report import build_report
 
     pl = plan(spec, scenario_path)
     tmp = None
@@ -416,7 +416,7 @@ def runs_to_execute(pl: Plan, out_dir: str) -> Sequence[RunPlan]:
 def run_variant(task: dict[str, Any]) -> dict[str, Any]:
     """One variant of ``rovertrac compare`` in a pool worker: the run's folder is written, and
     its status, summary and columns (for the overlaid recording) come back."""
-    from sil.loop import run
+    from sil.run.loop import run
     from sil.scenario import resolve
 
     signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -7,8 +7,8 @@ Definitions (also in docs/outputs.md):
 * Tractive ratios F/N from the plant's filtered contact forces (``truth.force_f``) and the
   true normal forces (the ideal plant has none: there the controller's n̂); RMS over time and
   the 6 longitudinal ratios, and over time and the 2 axle lateral ratios (front, centre: the
-  rear wheels skid-steer and have no lateral constraint), :func:`sil.derived.derive`.
-* Friction utilisation ``F/(mu N)`` per :func:`sil.derived.derive`; ``utilization_peak`` is its
+  rear wheels skid-steer and have no lateral constraint), :func:`sil.data.derived.derive`.
+* Friction utilisation ``F/(mu N)`` per :func:`sil.data.derived.derive`; ``utilization_peak`` is its
   maximum over in-contact samples.
 * Slip event: the true contact-point slip speed of one wheel along one axis stays above
   ``output.slip_threshold_mps`` for at least ``output.slip_min_duration_s``. The lateral axis
@@ -20,7 +20,7 @@ Definitions (also in docs/outputs.md):
   before the first slip event starts (over the whole run when there is none).
 * Estimation errors (:func:`estimation_metrics`): each row's estimate against the truth of
   the same state and torque, ``truth.force`` = the contact force of the first physics step
-  of the hold interval that the row's torque drives (:mod:`sil.loop`); the mean over that
+  of the hold interval that the row's torque drives (:mod:`sil.run.loop`); the mean over that
   hold interval (``truth.force_f``) in ``hold_mean_truth``. Rows out: the
   last (no hold), ``t`` below the truth window, any wheel out of contact. n̂ against the true
   normal force, λ̂ longitudinal against the true longitudinal force, λ̂ lateral per axle
@@ -41,8 +41,8 @@ from rovertrac.model.full import input_matrix
 from rovertrac.model.tracking import Q_NAMES, inclusion_jacobian, null_basis
 from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
-from sil.adapters import force_filter_description
-from sil.derived import normal_source
+from sil.scenario.adapters import force_filter_description
+from sil.data.derived import normal_source
 from sil.scenario import Scenario
 
 __all__ = ["summarize", "slip_events", "moving_average", "EXCLUDED_FROM_DETERMINISM"]
@@ -157,7 +157,7 @@ class _Source:
         if self.path is not None:
             import pyarrow.parquet as pq
 
-            from sil.outputs import _to_numpy
+            from sil.data.tables import _to_numpy
 
             # one row group at a time (split to `rows`), without pre-buffering: with it, with
             # iter_batches or with several row groups per read, pyarrow's resident memory grows
@@ -345,7 +345,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
               plant: Any = None, delay_steps: int = 0, chunk_rows: int = CHUNK_ROWS) -> dict[str, Any]:
     """The ``summary.json`` dict of one run (see the module docstring for every definition).
 
-    ``cols`` is read in chunks of ``chunk_rows`` rows (a :class:`sil.outputs.Timeseries`: in
+    ``cols`` is read in chunks of ``chunk_rows`` rows (a :class:`sil.data.tables.Timeseries`: in
     batches from its file), twice: the tracking and traction figures and the slip events, then
     the figures that need the slip rows (estimation, slip time, acceleration before the first
     slip). Memory does not grow with the run's length. Sums are accumulated chunk by chunk, so
@@ -364,7 +364,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     wr = {w: {"long": _Rms(), "lat": _Rms(), "util": None, "nmin": None, "nmax": None, "contact": 0} for w in WHEELS}
     pool_long, pool_lat = _Rms(), _Rms()
     util_peak = None
-    sources: set[str] = set()  # sil.derived.normal_source of each chunk
+    sources: set[str] = set()  # sil.data.derived.normal_source of each chunk
     t_last = 0.0
     dt0: float | None = None
     uniform = True
@@ -601,7 +601,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
             "normal_max_N": acc["nmax"],
             "contact_fraction": float(acc["contact"] / n) if n else None,
         }
-    # sil.derived.normal_source of the whole run: "truth" if one chunk has a finite true normal
+    # sil.data.derived.normal_source of the whole run: "truth" if one chunk has a finite true normal
     # force, else what every chunk says (the same columns in each)
     src_name = (("truth" if "truth" in sources else "estimate") if sources else
                 normal_source({k: np.zeros(0) for k in has}))

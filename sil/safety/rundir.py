@@ -35,7 +35,7 @@ PARTS = "timeseries.parts"
 RECORDING = "recording.rrd"
 RECORDING_PARTIAL = "recording.rrd.partial"
 MUJOCO_LOG = "MUJOCO_LOG.TXT"
-FIGURES = "figures"  # figures/*.png (sil.figures), written after the run's files
+FIGURES = "figures"  # figures/*.png (sil.view.figures), written after the run's files
 # every entry a run writes at the top of its folder (a folder holding any of them is a run)
 RUN_ENTRIES = frozenset({SUMMARY, MANIFEST, TIMESERIES, PARTS, RECORDING, RECORDING_PARTIAL, MUJOCO_LOG, FIGURES})
 COMPARE_ENTRIES = frozenset({"comparison.md", "comparison.json"})

@@ -1,6 +1,6 @@
 """A ``spawn`` process pool in which every worker has a pipe of its own.
 
-The campaign engine (``sil.sweep``) and ``rovertrac compare`` run scenarios on it. A worker that
+The campaign engine (``sil.campaign.sweep``) and ``rovertrac compare`` run scenarios on it. A worker that
 dies (SIGKILL, out of memory, a crash in native code) loses only the task it was running: the
 parent sees the end of that worker's pipe or its process sentinel, reports the task as
 :class:`WorkerDied` and starts a fresh worker for the next task. Nothing is shared between the

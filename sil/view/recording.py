@@ -17,9 +17,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from rovertrac.wheels import WHEELS
-from sil import rundir, signals
-from sil.derived import wheel_world_xy
-from sil.recorder import STEER
+from sil.safety import rundir, signals
+from sil.data.derived import wheel_world_xy
+from sil.data.recorder import STEER
 from sil.scenario import Scenario
 
 __all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_mesh"]
@@ -398,10 +398,10 @@ def write_rrd(path: str, scenario: Scenario, runs: Sequence[tuple[str | None, Ma
     """Write one Rerun recording with one or several runs overlaid (``compare``: one per variant).
 
     ``runs`` pairs a variant name with its columns, or with an iterable of consecutive column
-    chunks (e.g. :func:`sil.outputs.iter_chunks`, so that no run is held in memory whole).
+    chunks (e.g. :func:`sil.data.tables.iter_chunks`, so that no run is held in memory whole).
     ``events``: per run, its slip events (summary.json ``traction.slip_events``), shown as
     text-log entries, crosses on the wheel's plots and markers in the scene; ``event_columns``:
-    per run, a column mapping to read them at (e.g. :class:`sil.outputs.Timeseries`; by default
+    per run, a column mapping to read them at (e.g. :class:`sil.data.tables.Timeseries`; by default
     the run's columns when they are one mapping).
     Returns the recording id. The stream is closed (footer written) in a ``finally``.
     """

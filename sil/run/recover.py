@@ -17,8 +17,10 @@ import sys
 from types import SimpleNamespace
 from typing import Any
 
-from sil import metrics, rundir
-from sil.outputs import Timeseries, dump_json, load_json, merge_parts, remove_parts, timeseries_rows
+from sil.run import metrics
+
+from sil.safety import rundir
+from sil.data.tables import Timeseries, dump_json, load_json, merge_parts, remove_parts, timeseries_rows
 from sil.scenario import Scenario, resolve
 
 __all__ = ["state", "recover", "incomplete_message"]
@@ -75,7 +77,7 @@ def _close_recording(run_dir: str) -> str:
 def recover(run_dir: str) -> dict[str, Any]:
     """Complete a run folder whose run stopped without ``summary.json``; returns the new summary.
 
-    Raises :class:`sil.rundir.RunFolderError` if ``run_dir`` is not such a folder or another
+    Raises :class:`sil.safety.rundir.RunFolderError` if ``run_dir`` is not such a folder or another
     process still writes into it (its lock is held).
     """
     kind, _, _ = state(run_dir)

@@ -10,11 +10,11 @@ One control step ``i`` at time ``t_i = i / control_rate_hz``:
 4. the plant's truth *of that hold* (``plant.hold_truth(k)`` where the plant has it: the contact
    force of the hold's first physics step, solved at the state the controller measured with the
    torque it commanded, and the mean over the hold's steps; else ``plant.truth()``) and the
-   controller's Record go into the :class:`sil.recorder.Recorder` as row ``i`` at ``t_i`` (one
+   controller's Record go into the :class:`sil.data.recorder.Recorder` as row ``i`` at ``t_i`` (one
    row per control step, preallocated columns). The last row commands no hold: its truth is
-   the plant's last step's (not aligned; :mod:`sil.metrics` leaves it out of the estimation).
+   the plant's last step's (not aligned; :mod:`sil.run.metrics` leaves it out of the estimation).
    Every ``FLUSH_S`` simulated seconds the recorder's rows go to disk (an Arrow IPC part file
-   and the Rerun file sink, :class:`sil.outputs.RunWriter`) and it starts over, so memory does
+   and the Rerun file sink, :class:`sil.run.outputs.RunWriter`) and it starts over, so memory does
    not grow with the run's length.
 
 Divergence (a non-finite torque, measurement or truth value, an output error above
@@ -22,7 +22,7 @@ Divergence (a non-finite torque, measurement or truth value, an output error abo
 its data when the simulation becomes unstable), or a numerical exception in the plant or the
 controller) stops the run
 with status ``diverged``; Ctrl-C, SIGTERM or SIGHUP stop it with ``interrupted``
-(:mod:`sil.signals`). Either way every output (``timeseries.parquet``, ``recording.rrd``,
+(:mod:`sil.safety.signals`). Either way every output (``timeseries.parquet``, ``recording.rrd``,
 ``manifest.json`` and last ``summary.json``) is written for the steps done; the metrics are
 computed from the written file. A SIGKILL leaves the parts up to the last flush
 (``rovertrac summarize`` completes such a folder).
@@ -46,9 +46,12 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from sil import adapters, metrics, rundir, signals
-from sil.outputs import RunWriter, Timeseries, dump_json
-from sil.recorder import Recorder
+from sil.scenario import adapters
+from sil.run import metrics
+from sil.safety import rundir, signals
+from sil.data.tables import Timeseries, dump_json
+from sil.run.outputs import RunWriter
+from sil.data.recorder import Recorder
 from sil.scenario import Scenario
 
 __all__ = ["RunResult", "SensorChannel", "run", "run_pair_dir", "Progress"]
@@ -181,7 +184,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     out_dir : str or None
         Run folder for ``manifest.json``, ``timeseries.parquet``, ``recording.rrd`` and
         ``summary.json`` (docs/outputs.md); checked and locked before anything is built
-        (:func:`sil.rundir.claim`: :class:`sil.rundir.RunFolderError` if it is a file, not
+        (:func:`sil.safety.rundir.claim`: :class:`sil.safety.rundir.RunFolderError` if it is a file, not
         writable, held by another process, or holds an earlier run and ``force`` is false).
         ``None`` writes nothing and keeps every step in memory (the summary and columns are
         still returned).
@@ -189,7 +192,7 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         Write ``recording.rrd``; ``None`` takes ``output.recording`` of the scenario.
     plant, controller : optional
         Objects satisfying the plant and controller contracts (docs/architecture.md). By
-        default they are built from the scenario by :mod:`sil.adapters`.
+        default they are built from the scenario by :mod:`sil.scenario.adapters`.
     visual : bool or None
         Store the plant's ``visual_poses()`` (twin) every control step for the 3D scene;
         ``None`` = when recording.
@@ -398,5 +401,5 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
 
 def run_pair_dir(base: str, variant: str | None) -> str:
     """Sub-folder of a comparison for one variant (``base/<variant>`` or ``base/base``); the
-    variant name must be one safe path component (:func:`sil.rundir.inside`)."""
+    variant name must be one safe path component (:func:`sil.safety.rundir.inside`)."""
     return rundir.inside(base, variant or "base", "variant name")

@@ -89,7 +89,7 @@ def read_campaign(out_dir: str) -> dict[str, Any]:
         with open(path, encoding="utf-8") as fh:
             return json.load(fh)
     except FileNotFoundError:
-        from sil.sweep_spec import SweepError
+        from sil.campaign.spec import SweepError
 
         raise SweepError(out_dir, "not a sweep folder (no sweep.json)") from None
 

@@ -1,6 +1,6 @@
 """Derived columns of a run: true friction under each wheel, tractive ratios, utilisation.
 
-Computed vectorised from the recorded columns (:meth:`sil.recorder.Recorder.columns` calls
+Computed vectorised from the recorded columns (:meth:`sil.data.recorder.Recorder.columns` calls
 :func:`derive`); docs/outputs.md lists them with their units.
 """
 

@@ -1,0 +1,358 @@
+"""The scenario schema: typed, frozen sections (pydantic, ``extra="forbid"``, strict types) and
+the resolved :class:`Scenario`. Every key, its unit and default is in ``docs/scenarios.md``."""
+
+from __future__ import annotations
+
+import math
+import unicodedata
+from dataclasses import dataclass, field
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from rovertrac.params import RoverParams
+
+from sil.scenario.yamlsafe import _short
+
+TRACKING_LAWS = ("pid", "opid", "ors")
+DISTRIBUTIONS = ("pinv", "optimal", "ratio-nlp", "minimax", "bounded")
+PLANTS = ("mujoco", "ideal")
+CONES = ("box", "elliptic", "pyramidal")
+TERRAINS = ("flat", "incline", "heightfield")
+REAR_LATERAL_MODES = ("none", "force", "friction")
+
+# Limits on what a scenario may ask for (docs/scenarios.md, "Limits").
+MAX_VARIANTS = 32
+MAX_DURATION_S = 36_000.0  # [s] 10 h of simulated time
+MAX_CONTROL_STEPS = 10_000_000  # sim.duration_s * sim.control_rate_hz
+MAX_TRAJECTORY_POINTS = 2_000_000  # sim.duration_s / trajectory.grid_dt_s (~250 B each)
+MAX_HEIGHTFIELD_SIZE_M = 1000.0  # [m] side of the square heightfield
+MAX_AMPLITUDE_M = 10.0  # [m] heightfield peak-to-peak
+
+# The noun used in the one-line error for an unknown choice, per key.
+_CHOICE_NOUN = {
+    ("controller", "tracking"): ("controller", TRACKING_LAWS),
+    ("controller", "distribution"): ("distribution", DISTRIBUTIONS),
+    ("plant",): ("plant", PLANTS),
+    ("terrain", "cone"): ("friction cone", CONES),
+    ("terrain", "kind"): ("terrain", TERRAINS),
+    ("disturbances", "rear_lateral", "mode"): ("rear lateral mode", REAR_LATERAL_MODES),
+}
+
+
+# ---- schema --------------------------------------------------------------------------------
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+
+
+def _six(v: Any, name: str) -> Any:
+    """A scalar or a list of 6 (FL FR CL CR RL RR) -> list of 6 floats."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return [float(v)] * 6
+    if isinstance(v, list):
+        if len(v) != 6:
+            raise ValueError(f"needs one value or 6 values (FL FR CL CR RL RR), got {len(v)}")
+        return v
+    raise ValueError(f"expected a number or a list of 6 numbers, got {v!r}")
+
+
+class FrictionSpec(_Model):
+    """True ground friction per wheel (the controller keeps the rover set's ``friction``)."""
+
+    mu_long: list[float] | None = None  # [-] FL..RR; default: the rover set's mu_long
+    mu_lat: list[float] | None = None  # [-] FL..RR; default: the rover set's mu_lat
+
+    @field_validator("mu_long", "mu_lat", mode="before")
+    @classmethod
+    def _expand(cls, v: Any) -> Any:
+        return None if v is None else _six(v, "mu")
+
+    @field_validator("mu_long", "mu_lat")
+    @classmethod
+    def _range(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and not all(math.isfinite(x) and 0.0 <= x <= 10.0 for x in v):
+            raise ValueError(f"each coefficient must be in [0, 10], got {v}")
+        return v
+
+    @field_validator("mu_long")
+    @classmethod
+    def _grip(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and not all(x > 0.0 for x in v):
+            raise ValueError(f"each longitudinal coefficient must be > 0 (a wheel without grip cannot drive), got {v}")
+        return v
+
+
+class PatchSpec(_Model):
+    """A rectangle of the ground (world frame) with its own friction."""
+
+    x_m: list[float]  # [m] [x_min, x_max]
+    y_m: list[float]  # [m] [y_min, y_max]
+    mu_long: float = Field(gt=0.0, le=10.0)  # [-]
+    mu_lat: float | None = Field(None, ge=0.0, le=10.0)  # [-]; default: the same as mu_long
+
+    @field_validator("x_m", "y_m")
+    @classmethod
+    def _interval(cls, v: list[float]) -> list[float]:
+        if len(v) != 2 or not v[0] < v[1]:
+            raise ValueError(f"needs [min, max] with min < max, got {v}")
+        return v
+
+
+
+class HeightfieldSpec(_Model):
+    """Rough ground (mirrors :class:`sil.twin.TwinTerrain`): a file, or seeded procedural terrain."""
+
+    file: str | None = None  # .png (grey levels scaled to amplitude_m) or .npy (heights [m]); relative to the scenario file
+    seed: int = Field(0, ge=0)  # procedural terrain seed
+    size_m: float = Field(16.0, gt=0.0, le=MAX_HEIGHTFIELD_SIZE_M)  # [m] side of the square heightfield
+    cell_m: float = Field(0.25, gt=0.0)  # [m] procedural cell size (>= 0.2 with cylinder wheels)
+    amplitude_m: float = Field(0.05, ge=0.0, le=MAX_AMPLITUDE_M)  # [m] peak-to-peak height
+    flat_radius_m: float = Field(2.0, ge=0.0)  # [m] flat disc around the start (procedural)
+
+    @field_validator("file")
+    @classmethod
+    def _ext(cls, v: str | None) -> str | None:
+        if v is not None and not v.lower().endswith((".png", ".npy")):
+            raise ValueError(f"must be a .png or .npy file, got {_short(v)}")
+        if v is not None and any(unicodedata.category(ch).startswith("C") for ch in v):
+            raise ValueError("must not contain control characters")
+        return v
+
+    @model_validator(mode="after")
+    def _grid(self) -> "HeightfieldSpec":
+        if self.file is None:
+            n = self.size_m / self.cell_m
+            if n + 1 > 2049:  # sil.twin.settings.MAX_HFIELD_SIDE
+                raise ValueError(f"size_m / cell_m = {n:.6g} cells per side; at most 2048 (heights are allocated up front)")
+        return self
+
+
+class TerrainSpec(_Model):
+    kind: Literal["flat", "incline", "heightfield"] = "flat"
+    incline_deg: float = Field(0.0, ge=0.0, lt=60.0)  # [deg] slope (kind: incline)
+    incline_heading_deg: float = Field(0.0, ge=-360.0, le=360.0)  # [deg] world heading of the uphill direction (0 = +x)
+    heightfield: HeightfieldSpec | None = None  # (kind: heightfield)
+    friction: FrictionSpec = FrictionSpec()
+    cone: Literal["box", "elliptic", "pyramidal"] = "box"
+    patches: list[PatchSpec] = []
+    rolling_resistance: float = Field(0.0, ge=0.0, le=1.0)  # [-] c_rr (twin): torque -c_rr N Rw tanh(w/0.01)
+    wheel_collision: Literal["cylinder", "capsule"] = "cylinder"  # twin wheel geometry
+    # twin contact points: steered = front wheels on the mid-plane, others MuJoCo's rim points; centre = all
+    # six on the mid-plane (the thesis' thin rigid wheel); rims = MuJoCo's points everywhere (TwinSettings)
+    wheel_contact: Literal["steered", "centre", "rims"] = "steered"
+
+    @model_validator(mode="after")
+    def _kind_fields(self) -> "TerrainSpec":
+        if self.kind == "heightfield" and self.heightfield is None:
+            raise ValueError("kind 'heightfield' needs a 'heightfield' section")
+        if self.kind != "heightfield" and self.heightfield is not None:
+            raise ValueError(f"'heightfield' given but kind is {self.kind!r}")
+        if self.kind != "incline" and self.incline_deg != 0.0:
+            raise ValueError(f"'incline_deg' given but kind is {self.kind!r}")
+        return self
+
+
+class _ConstAccel(_Model):
+    kind: Literal["const_accel"]
+    duration_s: float = Field(gt=0.0)  # [s]
+    accel_mps2: float  # [m/s^2] v = v_s + a tau
+
+
+class _Hold(_Model):
+    kind: Literal["hold"]
+    duration_s: float = Field(gt=0.0)  # [s]
+
+
+class _SinGrowing(_Model):
+    kind: Literal["sin_growing"]
+    duration_s: float = Field(gt=0.0)  # [s]
+    gain_mps2_per_s: float  # [m/s^3] acceleration g tau sin(2 pi tau / P)
+    period_s: float = Field(gt=0.0)  # [s] P
+
+
+class _Sin2Speed(_Model):
+    kind: Literal["sin2_speed"]
+    duration_s: float = Field(gt=0.0)  # [s]
+    gain_mps_per_s: float  # [m/s^2] speed v_s + g tau sin^2(pi tau / P), the shape of (5.77)
+    period_s: float = Field(gt=0.0)  # [s] P
+
+
+SpeedSegment = Annotated[Union[_ConstAccel, _Hold, _SinGrowing, _Sin2Speed], Field(discriminator="kind")]
+
+
+class SteerTrapezoid(_Model):
+    """Trapezoidal steering-rate command on the port front wheel (rovertrac.trajectory)."""
+
+    kind: Literal["trapezoid"]
+    t_start_s: float = Field(ge=0.0)  # [s]
+    rise_s: float = Field(gt=0.0)  # [s]
+    hold_s: float = Field(ge=0.0)  # [s]
+    fall_s: float = Field(gt=0.0)  # [s]
+    angle_rad: float | None = None  # [rad] total change of the port steering angle, positive to port
+    rate_rad_s: float | None = None  # [rad/s] peak steering rate (instead of angle_rad)
+
+    @model_validator(mode="after")
+    def _one(self) -> "SteerTrapezoid":
+        if (self.angle_rad is None) == (self.rate_rad_s is None):
+            raise ValueError("give exactly one of 'angle_rad' or 'rate_rad_s'")
+        return self
+
+
+SteerSegment = Annotated[Union[SteerTrapezoid], Field(discriminator="kind")]
+
+
+class TrajectorySpec(_Model):
+    """Mirrors :func:`rovertrac.trajectory.build_trajectory` (same keys); ``t_end_s`` is ``sim.duration_s``."""
+
+    v0_mps: float = Field(0.0, ge=0.0)  # [m/s] desired forward speed at t = 0
+    speed_segments: list[SpeedSegment] = []  # back to back from t = 0; the speed holds after the last
+    steer_segments: list[SteerSegment] = []  # in time order, not overlapping
+    grid_dt_s: float = Field(0.01, ge=1e-4, le=0.1)  # [s] integration grid of the desired path
+    initial_error_m: list[float] = [0.0, 0.0]  # [m] rover start minus desired start, world x, y (§4.5: [0, 0.5])
+
+    @field_validator("initial_error_m")
+    @classmethod
+    def _two(cls, v: list[float]) -> list[float]:
+        if len(v) != 2:
+            raise ValueError(f"needs [x, y], got {len(v)} values")
+        return v
+
+
+class ControllerSpec(_Model):
+    tracking: Literal["pid", "opid", "ors"] = "opid"
+    distribution: Literal["pinv", "optimal", "ratio-nlp", "minimax", "bounded"] = "pinv"
+    observer: bool = False
+    gains: dict[str, Union[float, list[float]]] = {}  # overrides of the rover set's `control` group
+    torque_limit_Nm: float | None = Field(None, gt=0.0)  # [N m] per wheel (allocator `bounded`)
+    inputs: Literal[7, 8] = 7  # 8: both steering torques act (Ch. 4, (3.35)); 7: Remark 5.8
+    # force estimates: "attitude" = slope-aware (measured roll/pitch in (5.14), (5.15)), "thesis-flat" = level ground
+    estimator: Literal["attitude", "thesis-flat"] = "attitude"
+    # lateral rows of Ln (5.73) in the thesis optimum's cost: "printed" (as published) or "physical"
+    optimal_ln: Literal["printed", "physical"] = "printed"
+    # run the controller's C core where it applies (rovertrac/ccontrol.py); false: the Python
+    # reference step throughout (the same numbers, tests/test_ccontrol.py)
+    compiled: bool = True
+
+
+class RearLateralSpec(_Model):
+    """Lateral friction on the rear wheels (4.45): as an applied force, or as contact friction (twin)."""
+
+    mode: Literal["none", "force", "friction"] = "none"
+    force_N: float | None = Field(None, ge=0.0)  # [N] varpi_r (mode force); default rover uncertainty.rear_lateral_N
+    mu_lat: float = Field(0.1, ge=0.0, le=10.0)  # [-] rear wheels' lateral coefficient (mode friction, twin)
+
+
+class DisturbanceSpec(_Model):
+    payload: bool = False  # Ch. 4 moving payload (4.41)-(4.42), amplitudes: rover.uncertainty
+    unbalanced_wheel: bool = False  # Ch. 4 unbalanced port-centre wheel (4.42), (4.44)
+    rear_lateral: RearLateralSpec = RearLateralSpec()  # (4.45) lateral friction on the rear wheels
+
+
+class NoiseSpec(_Model):
+    """Standard deviations of white Gaussian noise added to each measured quantity."""
+
+    base_xy_m: float = Field(0.0, ge=0.0)
+    yaw_rad: float = Field(0.0, ge=0.0)
+    base_vel_mps: float = Field(0.0, ge=0.0)
+    yaw_rate_radps: float = Field(0.0, ge=0.0)
+    wheel_angle_rad: float = Field(0.0, ge=0.0)
+    wheel_rate_radps: float = Field(0.0, ge=0.0)
+    steer_angle_rad: float = Field(0.0, ge=0.0)
+    steer_rate_radps: float = Field(0.0, ge=0.0)
+    gyro_radps: float = Field(0.0, ge=0.0)
+    accel_mps2: float = Field(0.0, ge=0.0)
+    roll_pitch_rad: float = Field(0.0, ge=0.0)  # attitude reference (Measurement.roll_pitch)
+
+
+class SensingSpec(_Model):
+    noise: NoiseSpec = NoiseSpec()
+    delay_s: float = Field(0.0, ge=0.0, le=1.0)  # [s] age of the measurement the controller sees
+
+
+class SimSpec(_Model):
+    duration_s: float = Field(10.0, gt=0.0, le=MAX_DURATION_S)  # [s]
+    dt_s: float = Field(0.002, ge=1e-5, le=0.05)  # [s] (the twin: <= 0.01)
+    control_rate_hz: float = Field(100.0, gt=0.0, le=100_000.0)  # [Hz]
+    seed: int = Field(0, ge=0)
+    max_error_m: float = Field(10.0, gt=0.0)  # [m] output error that counts as divergence
+    inject_nan_at_s: float | None = Field(None, ge=0.0)  # [s] fault injection: NaN torque from this time on
+
+    @model_validator(mode="after")
+    def _ratio(self) -> "SimSpec":
+        n = 1.0 / (self.control_rate_hz * self.dt_s)
+        if n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-6:
+            raise ValueError(
+                f"control period 1/control_rate_hz = {1.0 / self.control_rate_hz:g} s must be a whole multiple of dt_s = {self.dt_s:g} s")
+        if self.duration_s * self.control_rate_hz > MAX_CONTROL_STEPS:
+            raise ValueError(f"duration_s * control_rate_hz = {self.duration_s * self.control_rate_hz:.4g} control steps; "
+                             f"at most {MAX_CONTROL_STEPS}")
+        return self
+
+    @property
+    def physics_per_control(self) -> int:
+        """Physics steps per control step (zero-order hold)."""
+        return int(round(1.0 / (self.control_rate_hz * self.dt_s)))
+
+    @property
+    def control_steps(self) -> int:
+        """Number of control steps in the run."""
+        return int(math.floor(self.duration_s * self.control_rate_hz + 1e-9))
+
+
+class OutputSpec(_Model):
+    recording: bool = True  # write recording.rrd
+    decimation: int = Field(1, ge=1)  # keep every n-th control step in the recording (Parquet keeps all)
+    truth_filter_s: float = Field(0.03, ge=0.0, le=10.0)  # [s] twin: moving average of the true contact forces
+    settle_s: float = Field(10.0, ge=0.0)  # [s] start of the "after settle" tracking window (tf, Table 4.1)
+    slip_threshold_mps: float = Field(0.02, gt=0.0)  # [m/s] |contact slip velocity| that counts as slip
+    slip_min_duration_s: float = Field(0.05, ge=0.0)  # [s] shorter excursions are not slip events
+
+
+class ScenarioSpec(_Model):
+    name: str | None = None  # default: the file name; one safe path component
+    description: str = ""
+    rover: dict[str, Any] = {"set": "thesis-ch5"}  # validated separately (RoverParams)
+    plant: Literal["mujoco", "ideal"] = "ideal"
+    terrain: TerrainSpec = TerrainSpec()
+    trajectory: TrajectorySpec = TrajectorySpec()
+    controller: ControllerSpec = ControllerSpec()
+    disturbances: DisturbanceSpec = DisturbanceSpec()
+    sensing: SensingSpec = SensingSpec()
+    sim: SimSpec = SimSpec()
+    variants: dict[str, dict[str, Any]] = {}
+    output: OutputSpec = OutputSpec()
+
+
+# ---- resolved scenario ---------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario, one variant resolved.
+
+    ``spec`` is the typed content, ``params`` the rover parameter set the controller uses
+    (rover set + ``rover`` overrides + ``controller.gains``), ``raw`` the merged dict that was
+    validated (for summary files), ``variant`` the variant name or ``None``.
+    """
+
+    spec: ScenarioSpec
+    params: RoverParams
+    name: str
+    variant: str | None
+    raw: dict[str, Any] = field(repr=False)
+    source: str | None = None
+
+    @property
+    def variant_names(self) -> tuple[str, ...]:
+        return tuple(self.spec.variants)
+
+    def true_friction(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(mu_long, mu_lat) per wheel FL..RR of the ground (terrain.friction, else the rover set's)."""
+        fr = self.spec.terrain.friction
+        mu_long = tuple(fr.mu_long) if fr.mu_long is not None else self.params.friction.mu_long
+        mu_lat = tuple(fr.mu_lat) if fr.mu_lat is not None else self.params.friction.mu_lat
+        return mu_long, mu_lat
+
+    def trajectory_segments(self) -> dict[str, Any]:
+        """The trajectory section as plain dicts (the form :mod:`rovertrac.trajectory` takes)."""
+        return self.spec.trajectory.model_dump()
