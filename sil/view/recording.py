@@ -21,8 +21,9 @@ from sil.safety import rundir, signals
 from sil.data.derived import wheel_world_xy
 from sil.data.recorder import STEER
 from sil.scenario import Scenario
+from sil.view.ground import grid_heights_at, in_view, log_ground, log_regions
 
-__all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_mesh"]
+__all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_grid", "eye_behind"]
 
 # rerun, rerun.blueprint, trimesh and scipy's Rotation are imported by the functions that use
 # them: a command that stops at bad input never pays for them
@@ -106,50 +107,93 @@ def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def model_terrain_mesh(model: Any, max_cells: int = 200) -> tuple[np.ndarray, np.ndarray] | None:
-    """(vertices, triangles) of a MuJoCo heightfield geom of the world body (at most
-    ``max_cells`` per side, subsampled), or None if the ground is not a heightfield."""
+def model_terrain_grid(model: Any) -> tuple[np.ndarray, float, float, tuple[float, float]] | None:
+    """(heights (nrow, ncol) [m], x0, y0, (dx, dy) [m]) of the heightfield geom of a MuJoCo
+    model's world body in the layout of :func:`sil.view.ground.ground_mesh` (MuJoCo's own:
+    rows along y), or None if the ground is not a heightfield."""
     for g in range(model.ngeom):
         if model.geom_bodyid[g] != 0 or int(model.geom_type[g]) != 1:
             continue
         h = int(model.geom_dataid[g])
         nr, nc = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
-        sx, sy, sz, _ = model.hfield_size[h]
+        sx, sy, sz, _ = (float(x) for x in model.hfield_size[h])
         adr = int(model.hfield_adr[h]) if hasattr(model, "hfield_adr") else 0
-        z = np.asarray(model.hfield_data[adr:adr + nr * nc]).reshape(nr, nc) * sz
-        step = max(1, int(math.ceil(max(nr, nc) / max_cells)))
-        z = z[::step, ::step]
-        r, c = z.shape
-        ys = np.linspace(-sy, sy, nr)[::step]
-        xs = np.linspace(-sx, sx, nc)[::step]
-        X, Y = np.meshgrid(xs, ys)
-        off = model.geom_pos[g]
-        v = np.stack([X.ravel() + off[0], Y.ravel() + off[1], z.ravel() + off[2]], axis=1)
-        idx = np.arange(r * c).reshape(r, c)
-        a, b, cc, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
-        f = np.concatenate([np.stack([a, b, cc], 1), np.stack([a, cc, d], 1)]).astype(np.uint32)
-        return v, f
+        off = np.asarray(model.geom_pos[g], float)
+        z = np.asarray(model.hfield_data[adr:adr + nr * nc], float).reshape(nr, nc) * sz + off[2]
+        return z, off[0] - sx, off[1] - sy, (2.0 * sx / (nc - 1), 2.0 * sy / (nr - 1))
     return None
 
 
-def _terrain_mesh(scenario: Scenario, bounds: Sequence[Sequence[float]], plant: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, triangles) of the ground: the twin's heightfield if there is one, else a plane
-    through the wheels' contact height (tilted for an ideal-plant incline) over the runs' extent
-    ``bounds`` [(x_min, x_max, y_min, y_max) of the finite truth.base x, y per run] plus 5 m."""
-    model = getattr(plant, "model", None)
-    if model is not None:
-        hf = model_terrain_mesh(model)
-        if hf is not None:
-            return hf
+TERRAIN_MARGIN_M = 12.0  # [m] ground drawn around the runs' extent (the eye sees ~20 m ahead of the rover)
+PLANE_CELL_M = 1.0  # [m] grid of a drawn plane (flat or incline): vertex colours and normals per sample
+RELIEF_SLOPE = 1.0  # the ground's hill shading exaggerates its steepest slope to this (45°): colours only
+RELIEF_MAX_EXAGGERATION = 100.0  # ... by at most this factor (geometry and normals stay true)
+TERRAIN_MAX_CELLS = 400  # cells per side of the drawn ground at most (a larger grid is drawn every k-th sample)
+
+
+class _Ground:
+    """The drawn ground: its height grid (:func:`sil.view.ground.ground_mesh` layout), the
+    values its colours show (the heights; an incline's elevation once drawn tilted), their
+    colour scale and a one-line description for the legend."""
+
+    def __init__(self, heights: np.ndarray, x0: float, y0: float, cell: tuple[float, float], values: np.ndarray,
+                 value_range: tuple[float, float], what: str, max_slope: float = 0.0) -> None:
+        self.heights, self.x0, self.y0, self.cell = heights, x0, y0, cell
+        self.values, self.value_range, self.what = values, value_range, what
+        # hill-shading exaggeration: the steepest slope ``max_slope`` [-] shaded as RELIEF_SLOPE (None: level ground)
+        self.relief = (float(min(RELIEF_MAX_EXAGGERATION, max(1.0, RELIEF_SLOPE / max_slope)))
+                       if max_slope > 1e-9 else None)
+
+    @property
+    def grid(self) -> tuple[np.ndarray, float, float, tuple[float, float]]:
+        return self.heights, self.x0, self.y0, self.cell
+
+
+def _extent(bounds: Sequence[Sequence[float]], margin: float) -> tuple[float, float, float, float]:
+    """(x_lo, x_hi, y_lo, y_hi) [m]: the runs' finite extent ``bounds`` grown by ``margin``
+    (around the origin when no run has a finite pose)."""
     b = np.array([list(x) for x in bounds] or [[math.inf, -math.inf, math.inf, -math.inf]], float)
-    lo_x, hi_x = (float(b[:, 0].min()) - 5, float(b[:, 1].max()) + 5) if np.isfinite(b[:, 0]).any() else (-5.0, 5.0)
-    lo_y, hi_y = (float(b[:, 2].min()) - 5, float(b[:, 3].max()) + 5) if np.isfinite(b[:, 2]).any() else (-5.0, 5.0)
+    lo_x, hi_x = (float(b[:, 0].min()), float(b[:, 1].max())) if np.isfinite(b[:, 0]).any() else (0.0, 0.0)
+    lo_y, hi_y = (float(b[:, 2].min()), float(b[:, 3].max())) if np.isfinite(b[:, 2]).any() else (0.0, 0.0)
+    return lo_x - margin, hi_x + margin, lo_y - margin, hi_y + margin
+
+
+def _terrain_ground(scenario: Scenario, bounds: Sequence[Sequence[float]], plant: Any) -> _Ground:
+    """The ground to draw: the twin's heightfield (the part within ``TERRAIN_MARGIN_M`` of the
+    runs' extent ``bounds`` [(x_min, x_max, y_min, y_max) of the finite truth.base x, y per
+    run]; colours scaled over the whole heightfield), else a plane through the wheels' contact
+    height over the same extent, coloured by its elevation when drawn tilted by an incline."""
+    lo_x, hi_x, lo_y, hi_y = _extent(bounds, TERRAIN_MARGIN_M)
+    model = getattr(plant, "model", None)
+    hf = model_terrain_grid(model) if model is not None else None
+    if hf is not None:
+        z, x0, y0, (dx, dy) = hf
+        ny, nx = z.shape
+        j0 = int(np.clip(math.floor((lo_x - x0) / dx), 0, nx - 2))
+        j1 = int(np.clip(math.ceil((hi_x - x0) / dx), j0 + 1, nx - 1))
+        i0 = int(np.clip(math.floor((lo_y - y0) / dy), 0, ny - 2))
+        i1 = int(np.clip(math.ceil((hi_y - y0) / dy), i0 + 1, ny - 1))
+        sub = z[i0:i1 + 1, j0:j1 + 1]
+        rng = (float(z.min()), float(z.max()))
+        slope = float(np.max(np.hypot(*np.gradient(z, dy, dx)))) if min(z.shape) >= 2 else 0.0
+        return _Ground(sub, x0 + j0 * dx, y0 + i0 * dy, (dx, dy), sub, rng,
+                       f"heightfield, {dx:g} m cells, heights {rng[0]:+.3f} .. {rng[1]:+.3f} m, steepest slope "
+                       f"{math.degrees(math.atan(slope)):.1f}°", max_slope=slope)
     z = 0.0 if model is not None else -scenario.params.geometry.Rw  # the twin's plane is z = 0
-    # both plants model an incline in slope coordinates (world x, y on the slope, gravity
-    # rotated): the plane is z = const there, and write_rrd tilts all of /world by the incline
-    v = np.array([[lo_x, lo_y, z], [hi_x, lo_y, z], [hi_x, hi_y, z], [lo_x, hi_y, z]])
-    f = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
-    return v, f
+    nx = max(2, int(math.ceil((hi_x - lo_x) / PLANE_CELL_M)) + 1)
+    ny = max(2, int(math.ceil((hi_y - lo_y) / PLANE_CELL_M)) + 1)
+    h = np.full((ny, nx), z)
+    q = _incline_quat_xyzw(scenario)
+    if q is None:
+        return _Ground(h, lo_x, lo_y, (PLANE_CELL_M, PLANE_CELL_M), h, (z, z), f"flat plane at z = {z:+.3f} m")
+    from scipy.spatial.transform import Rotation as R
+
+    X, Y = np.meshgrid(lo_x + PLANE_CELL_M * np.arange(nx), lo_y + PLANE_CELL_M * np.arange(ny))
+    elev = R.from_quat(q).apply(np.stack([X.ravel(), Y.ravel(), h.ravel()], axis=1))[:, 2].reshape(ny, nx)
+    t = scenario.spec.terrain
+    return _Ground(h, lo_x, lo_y, (PLANE_CELL_M, PLANE_CELL_M), elev, (float(elev.min()), float(elev.max())),
+                   f"incline {t.incline_deg:g}° (uphill heading {t.incline_heading_deg:g}°), coloured by elevation "
+                   f"{float(elev.min()):+.2f} .. {float(elev.max()):+.2f} m")
 
 
 def _quat_z(angle: np.ndarray) -> np.ndarray:
@@ -279,15 +323,35 @@ def _robust_range(arrays: Sequence[np.ndarray], t: Sequence[np.ndarray], pad: fl
     return lo - pad * span, hi + pad * span
 
 
-def eye_behind(pose: tuple[float, float, float]) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+EYE_BACK_M, EYE_SIDE_M, EYE_UP_M = 5.5, 3.5, 3.2  # [m] the eye's offset from the rover: behind, to starboard, up
+EYE_MAX_PULLBACK = 8.0  # the eye backs away along its offset by at most this factor to see the patches
+
+
+def eye_behind(pose: tuple[float, float, float], see: np.ndarray | None = None
+               ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """(eye position, look target) [m], world frame, behind the rover at ``pose`` = (x, y, yaw)
     and to its starboard, 3.2 m up, looking at a point 1 m ahead of it: where the viewer, which
-    opens at the end of the timeline, starts the eye that then tracks the rover."""
+    opens at the end of the timeline, starts the eye that then tracks the rover.
+
+    ``see`` (k, 3) [m]: points the eye should show too (the friction patches' label points).
+    When some are out of its view (:func:`sil.view.ground.in_view`, the viewer's default field
+    of view), the eye backs away along the same offset, by the smallest factor in 1 .. 8 (steps
+    of 0.25) that shows the most of them."""
     x0, y0, yaw0 = pose
     back = np.array([math.cos(yaw0), math.sin(yaw0)])
     side = np.array([-back[1], back[0]])
-    pos = np.array([x0, y0]) - 5.5 * back - 3.5 * side
-    return (float(pos[0]), float(pos[1]), 3.2), (x0 + 1.0 * float(back[0]), y0 + 1.0 * float(back[1]), 0.3)
+    target = (x0 + 1.0 * float(back[0]), y0 + 1.0 * float(back[1]), 0.3)
+    offset = np.array([*(-EYE_BACK_M * back - EYE_SIDE_M * side), EYE_UP_M])
+
+    def at(f: float) -> tuple[float, float, float]:
+        return (float(x0 + f * offset[0]), float(y0 + f * offset[1]), float(f * offset[2]))
+
+    best = 1.0
+    if see is not None and len(see):
+        pts = np.asarray(see, float).reshape(-1, 3)
+        counts = [(int(in_view(at(f), target, pts).sum()), -f) for f in np.arange(1.0, EYE_MAX_PULLBACK + 1e-9, 0.25)]
+        best = -max(counts)[1]
+    return at(best), target
 
 
 def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
@@ -340,7 +404,9 @@ def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
                               eye_controls=rrb.EyeControls3D(**eye_kw) if eye_kw else None)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(scene, rrb.TextLogView(origin="/events", name="slip events"), row_shares=[4, 1]),
+            rrb.Vertical(scene, rrb.Tabs(rrb.TextLogView(origin="/events", name="slip events"),
+                                         rrb.TextDocumentView(origin="/legend/ground", name="ground legend")),
+                         row_shares=[4, 1]),
             rrb.Tabs(*tabs),
             column_shares=[2, 3],
         ),
@@ -484,7 +550,7 @@ class RrdWriter:
         k = self.variants.index(variant) if variant in self.variants else 0
         _log_events(self.rec, self.scenario, variant, cols, events, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
 
-    def _send_ranged_blueprint(self) -> None:
+    def _send_ranged_blueprint(self, ground: "_Ground | None" = None) -> None:
         """The default blueprint again, now with robust y ranges (:func:`_robust_range`) from at
         most ``_RANGE_ROWS`` evenly spaced rows of each run (kept by its :class:`RunLogger` as the
         chunks went by), so the first samples do not squash a plot."""
@@ -494,7 +560,9 @@ class RrdWriter:
         pose = self.loggers[0].last_pose if self.loggers else None
         self.rec.send_blueprint(blueprint(self.variants, t_end_s=self.scenario.spec.sim.duration_s, y_ranges=ranges,
                                           track=f"/world/{v0}/rover" if v0 else "/world/run/rover",
-                                          eye=eye_behind(pose) if pose is not None else None),
+                                          eye=None if pose is None else eye_behind(
+                                              pose, see=None if ground is None else _patch_label_points(
+                                                  self.scenario, ground, pose[:2]))),
                                 make_active=True, make_default=True)
 
     def close(self, complete: bool = True) -> None:
@@ -507,13 +575,16 @@ class RrdWriter:
         try:
             for log in self.loggers:
                 log.finish()
-            v, f = _terrain_mesh(self.scenario, [log.bounds for log in self.loggers], self.plant)
-            self.rec.log("/world/terrain", rr.Mesh3D(vertex_positions=v, triangle_indices=f,
-                                                     albedo_factor=(168, 162, 150, 255)), static=True)
-            _log_patches(self.rec, self.scenario, v)
+            ground = _terrain_ground(self.scenario, [log.bounds for log in self.loggers], self.plant)
+            log_ground(self.rec, "/world/terrain", *ground.grid, values=ground.values, value_range=ground.value_range,
+                       max_cells=TERRAIN_MAX_CELLS, relief_shading=ground.relief)
+            pose = self.loggers[0].last_pose if self.loggers else None
+            _log_patches(self.rec, self.scenario, ground, None if pose is None else pose[:2])
+            self.rec.log("/legend/ground", rr.TextDocument(_legend_markdown(self.scenario, ground),
+                                                          media_type=rr.MediaType.MARKDOWN), static=True)
             if any(log.sample.n for log in self.loggers):
                 try:
-                    self._send_ranged_blueprint()
+                    self._send_ranged_blueprint(ground)
                 except (ValueError, KeyError, TypeError) as e:  # the plots keep the viewer's own ranges
                     sys.stderr.write(f"recording: y ranges not set ({type(e).__name__}: {e})\n")
         finally:
@@ -798,28 +869,77 @@ def _fin(a: np.ndarray) -> np.ndarray:
     return np.nan_to_num(np.asarray(a, float), nan=0.0, posinf=0.0, neginf=0.0)
 
 
-def _log_patches(rec: Any, scenario: Scenario, terrain_vertices: np.ndarray) -> None:
-    """Friction patches as translucent boxes just above the ground, coloured by μ (darker = more
-    grip), each labelled with its μ; on a heightfield they span its height range."""
-    import rerun as rr
+def patch_color(mu: float) -> tuple[int, int, int]:
+    """RGB of a friction patch of longitudinal ``mu``: a pink-to-crimson ramp (a hue the ground's
+    viridis never takes), lighter = less grip: μ ≤ 0.1 light pink, μ ≥ 1.2 dark crimson."""
+    f = float(np.clip((mu - 0.1) / 1.1, 0.0, 1.0))
+    lo, hi = np.array([255.0, 150.0, 230.0]), np.array([150.0, 0.0, 60.0])
+    return tuple(int(round(x)) for x in lo + f * (hi - lo))  # type: ignore[return-value]
 
-    patches = scenario.spec.terrain.patches
-    if not patches:
-        return
-    z = np.asarray(terrain_vertices, float)[:, 2]
-    zlo, zhi = (float(z.min()), float(z.max())) if z.size else (0.0, 0.0)
-    centers, halves, colors, labels = [], [], [], []
-    for pa in patches:
+
+def _patch_rects(scenario: Scenario) -> list[tuple[tuple[float, float], tuple[float, float], str, tuple[int, int, int]]]:
+    """((x_min, x_max), (y_min, y_max)) [m], label and colour of each friction patch."""
+    out = []
+    for pa in scenario.spec.terrain.patches:
         lat = pa.mu_long if pa.mu_lat is None else pa.mu_lat
-        cx, cy = 0.5 * (pa.x_m[0] + pa.x_m[1]), 0.5 * (pa.y_m[0] + pa.y_m[1])
-        hz = 0.5 * (zhi - zlo) + 0.01
-        centers.append((cx, cy, 0.5 * (zhi + zlo) + 0.005))
-        halves.append((0.5 * (pa.x_m[1] - pa.x_m[0]), 0.5 * (pa.y_m[1] - pa.y_m[0]), hz))
-        g = int(round(230 - 150 * min(1.0, pa.mu_long)))
-        colors.append((230, g, 40, 110))
-        labels.append(f"μ {pa.mu_long:g} / {lat:g}")
-    rec.log("/world/patches", rr.Boxes3D(centers=centers, half_sizes=halves, colors=colors, labels=labels,
-                                         fill_mode="solid", show_labels=True), static=True)
+        out.append(((float(pa.x_m[0]), float(pa.x_m[1])), (float(pa.y_m[0]), float(pa.y_m[1])),
+                    f"μ {pa.mu_long:g} long / {lat:g} lat", patch_color(pa.mu_long)))
+    return out
+
+
+def _patch_label_points(scenario: Scenario, ground: _Ground, near: tuple[float, float] | None) -> np.ndarray:
+    """(k, 3) [m] per patch the point where its label goes: its point nearest to ``near`` (the
+    rover's last position, which the eye opens on), clamped to the drawn ground, on the ground."""
+    rects = _patch_rects(scenario)
+    h, x0, y0, (dx, dy) = ground.grid
+    gx = (x0, x0 + dx * (h.shape[1] - 1))
+    gy = (y0, y0 + dy * (h.shape[0] - 1))
+    px, py = near if near is not None else (0.0, 0.0)
+    pts = []
+    for xr, yr, _, _ in rects:
+        lx = float(np.clip(np.clip(px, *xr), *gx))
+        ly = float(np.clip(np.clip(py, *yr), *gy))
+        pts.append((lx, ly, float(grid_heights_at(*ground.grid, lx, ly))))
+    return np.asarray(pts, float).reshape(-1, 3)
+
+
+def _log_patches(rec: Any, scenario: Scenario, ground: _Ground, near: tuple[float, float] | None) -> None:
+    """Friction patches on the ground (:func:`sil.view.ground.log_regions` at ``/world/patches``):
+    each a draped outline, a translucent tint and a label ``μ <long> long / <lat> lat`` at its
+    point nearest to ``near``, coloured by :func:`patch_color`."""
+    rects = _patch_rects(scenario)
+    if not rects:
+        return
+    at = _patch_label_points(scenario, ground, near)[:, :2]
+    log_regions(rec, "/world/patches", [(xr, yr) for xr, yr, _, _ in rects], [c for *_, c in rects],
+                [lab for _, _, lab, _ in rects], ground.grid, label_at=at)
+
+
+def _legend_markdown(scenario: Scenario, ground: _Ground) -> str:
+    """The ground's legend (``/legend/ground``, a TextDocument): what is drawn, its colour scale,
+    the patches and their μ."""
+    lo, hi = ground.value_range
+    lines = [f"## Ground: {scenario.name}", "", f"- {ground.what}."]
+    if hi > lo:
+        what = "elevation" if scenario.spec.terrain.kind == "incline" else "height"
+        lines.append(f"- Colour: {what} on the viridis scale, dark purple {lo:+.3f} m → blue → green → "
+                     f"yellow {hi:+.3f} m (lighter = higher)"
+                     + (f"; hill-shaded (sun from the north-west, slopes exaggerated ×{ground.relief:.3g} in the shading "
+                        "only: the drawn surface is true)." if ground.relief else "."))
+    else:
+        lines.append("- Colour: one shade (the ground is level).")
+    def per_wheel(mu: Sequence[float]) -> str:
+        return f"{mu[0]:g}" if len(set(mu)) == 1 else ", ".join(f"{w} {x:g}" for w, x in zip(WHEELS, mu))
+
+    mu_long, mu_lat = scenario.true_friction()
+    lines.append(f"- Ground friction (true): μ long {per_wheel(mu_long)}; μ lat {per_wheel(mu_lat)}.")
+    rects = _patch_rects(scenario)
+    if rects:
+        lines += ["", "Friction patches (outline and tint on the ground, pink = slippery → crimson = grippy):", ""]
+        for (xr, yr, lab, c) in rects:
+            lines.append(f"- x {xr[0]:g} .. {xr[1]:g} m, y {yr[0]:g} .. {yr[1]:g} m: {lab} "
+                         f"(colour #{c[0]:02x}{c[1]:02x}{c[2]:02x})")
+    return "\n".join(lines) + "\n"
 
 
 def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
