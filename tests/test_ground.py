@@ -168,14 +168,14 @@ def test_the_eye_backs_away_until_it_sees_a_patch_behind_the_rover():
     pose = (30.0, 0.0, 0.0)
     patch = np.array([[14.0, 0.0, 0.0]])  # 16 m behind the rover
     near, target = rec_mod.eye_behind(pose)
-    assert not gr.in_view(near, target, patch)[0]
+    assert not gr.in_view(near, target, patch, margin=rec_mod.EYE_VIEW_MARGIN)[0]
     far, target2 = rec_mod.eye_behind(pose, see=patch)
-    assert target2 == target and gr.in_view(far, target, patch)[0]
+    assert target2 == target and gr.in_view(far, target, patch, margin=rec_mod.EYE_VIEW_MARGIN)[0]
     # along the same offset, by the smallest factor (steps 0.25) that shows it
     f = (far[2]) / rec_mod.EYE_UP_M
     assert f > 1.0 and (f - 1.0) % 0.25 == pytest.approx(0.0, abs=1e-9)
     offset = (np.asarray(far) - [pose[0], pose[1], 0.0]) / f
-    assert not gr.in_view(np.array([pose[0], pose[1], 0.0]) + (f - 0.25) * offset, target, patch)[0]
+    assert not gr.in_view(np.array([pose[0], pose[1], 0.0]) + (f - 0.25) * offset, target, patch, margin=rec_mod.EYE_VIEW_MARGIN)[0]
     # a patch in view already leaves the eye where it was
     assert rec_mod.eye_behind(pose, see=np.array([[33.0, 0.0, 0.0]])) == (near, target)
 

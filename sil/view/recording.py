@@ -325,6 +325,7 @@ def _robust_range(arrays: Sequence[np.ndarray], t: Sequence[np.ndarray], pad: fl
 
 EYE_BACK_M, EYE_SIDE_M, EYE_UP_M = 5.5, 3.5, 3.2  # [m] the eye's offset from the rover: behind, to starboard, up
 EYE_MAX_PULLBACK = 8.0  # the eye backs away along its offset by at most this factor to see the patches
+EYE_VIEW_MARGIN = 0.8  # ... until they are inside 0.8 of its half-angles (their labels too)
 
 
 def eye_behind(pose: tuple[float, float, float], see: np.ndarray | None = None
@@ -334,8 +335,8 @@ def eye_behind(pose: tuple[float, float, float], see: np.ndarray | None = None
     opens at the end of the timeline, starts the eye that then tracks the rover.
 
     ``see`` (k, 3) [m]: points the eye should show too (the friction patches' label points).
-    When some are out of its view (:func:`sil.view.ground.in_view`, the viewer's default field
-    of view), the eye backs away along the same offset, by the smallest factor in 1 .. 8 (steps
+    When some are out of its view (:func:`sil.view.ground.in_view`, inside 0.8 of the viewer's
+    default field of view), the eye backs away along the same offset, by the smallest factor in 1 .. 8 (steps
     of 0.25) that shows the most of them."""
     x0, y0, yaw0 = pose
     back = np.array([math.cos(yaw0), math.sin(yaw0)])
@@ -349,7 +350,8 @@ def eye_behind(pose: tuple[float, float, float], see: np.ndarray | None = None
     best = 1.0
     if see is not None and len(see):
         pts = np.asarray(see, float).reshape(-1, 3)
-        counts = [(int(in_view(at(f), target, pts).sum()), -f) for f in np.arange(1.0, EYE_MAX_PULLBACK + 1e-9, 0.25)]
+        counts = [(int(in_view(at(f), target, pts, margin=EYE_VIEW_MARGIN).sum()), -f)
+                  for f in np.arange(1.0, EYE_MAX_PULLBACK + 1e-9, 0.25)]
         best = -max(counts)[1]
     return at(best), target
 
