@@ -20,6 +20,7 @@ from sil.run.loop import run  # noqa: E402
 from sil.scenario import deep_merge, resolve  # noqa: E402
 from sil.view import ground as gr  # noqa: E402
 from sil.view import recording as rec_mod  # noqa: E402
+from test_rerun_layout import _views  # noqa: E402
 
 BASE = {"name": "ground-test", "plant": "mujoco",
         "sim": {"duration_s": 0.5, "dt_s": 0.002, "control_rate_hz": 100.0},
@@ -287,6 +288,14 @@ def test_the_eye_the_recording_opens_with_sees_the_patch(line_run, monkeypatch, 
         nearest = (min(max(pose[0], pa.x_m[0]), pa.x_m[1]), min(max(pose[1], pa.y_m[0]), pa.y_m[1]), -sc.params.geometry.Rw)
         assert gr.in_view(eye, target, np.array([nearest]))[0], (sc_.spec.terrain.patches, eye)
     assert seen[-1]["eye"][0][2] > seen[1]["eye"][0][2]  # the far patch made the eye back away
+    # the viewer's line grid just below the ground (the line plant's plane at z = -Rw), hidden by it
+    assert seen[-1]["grid_z"] == pytest.approx(-sc.params.geometry.Rw - rec_mod.GRID_BELOW_M)
+    import rerun.blueprint as rrb
+
+    bp = real([None], grid_z=-0.3)
+    scene = [v for v in _views(bp) if isinstance(v, rrb.Spatial3DView)][0]
+    plane = [p for p in scene.properties.values() if type(p).__name__ == "LineGrid3D"][0].plane
+    assert plane.as_arrow_array()[0].as_py() == pytest.approx([0.0, 0.0, 1.0, -0.3])  # dot(n, P) - d = 0: z = -0.3
 
 
 def test_a_timed_ground_reads_back_on_sim_time(tmp_path):

@@ -258,7 +258,8 @@ def log_regions(rec: Any, entity: str, rects: Sequence[tuple[Sequence[float], Se
         rec.log(f"{entity}/tint/{k}", tint, static=True) if time_s is None else _log_at(rec, f"{entity}/tint/{k}", tint, time_s)
     rgb = [tuple(int(x) for x in c[:3]) for c in colors]
     outline = rr.LineStrips3D(strips, colors=rgb, radii=[line_radius_m] * len(strips))
-    names = rr.Points3D(label_pts, colors=rgb, radii=[0.06] * len(label_pts), labels=list(labels), show_labels=True)
+    light = [tuple(int(round(x + 0.5 * (255 - x))) for x in c) for c in rgb]  # the label text takes this colour: readable on dark
+    names = rr.Points3D(label_pts, colors=light, radii=[0.06] * len(label_pts), labels=list(labels), show_labels=True)
     for ent, arch in ((f"{entity}/outline", outline), (f"{entity}/labels", names)):
         rec.log(ent, arch, static=True) if time_s is None else _log_at(rec, ent, arch, time_s)
 

@@ -128,6 +128,7 @@ TERRAIN_MARGIN_M = 12.0  # [m] ground drawn around the runs' extent (the eye see
 PLANE_CELL_M = 1.0  # [m] grid of a drawn plane (flat or incline): vertex colours and normals per sample
 RELIEF_SLOPE = 1.0  # the ground's hill shading exaggerates its steepest slope to this (45°): colours only
 RELIEF_MAX_EXAGGERATION = 100.0  # ... by at most this factor (geometry and normals stay true)
+GRID_BELOW_M = 0.05  # [m] the viewer's line grid this far below the drawn ground's lowest point
 TERRAIN_MAX_CELLS = 400  # cells per side of the drawn ground at most (a larger grid is drawn every k-th sample)
 
 
@@ -143,6 +144,12 @@ class _Ground:
         # hill-shading exaggeration: the steepest slope ``max_slope`` [-] shaded as RELIEF_SLOPE (None: level ground)
         self.relief = (float(min(RELIEF_MAX_EXAGGERATION, max(1.0, RELIEF_SLOPE / max_slope)))
                        if max_slope > 1e-9 else None)
+
+    @property
+    def lowest(self) -> float:
+        """[m] the drawn ground's lowest point in the viewer's frame: its values are the heights, or an
+        incline's elevation after the tilt."""
+        return float(np.min(self.values))
 
     @property
     def grid(self) -> tuple[np.ndarray, float, float, tuple[float, float]]:
@@ -358,7 +365,7 @@ def eye_behind(pose: tuple[float, float, float], see: np.ndarray | None = None
 
 def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
               y_ranges: Mapping[str, tuple[float, float]] | None = None, track: str | None = None,
-              eye: tuple[Sequence[float], Sequence[float]] | None = None) -> Any:
+              eye: tuple[Sequence[float], Sequence[float]] | None = None, grid_z: float | None = None) -> Any:
     """Default layout: the 3D scene (following the rover) above the slip-event log, beside tabs
     of time series; the time panel on ``sim_time``.
 
@@ -367,6 +374,8 @@ def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
     truths thin dark lines of the same hue, slip starts crosses. ``y_ranges`` (view origin ->
     (lo, hi)) sets the y axis of a view (robust ranges, so the t = 0 sample does not squash
     it). ``track``: the entity the 3D eye follows; ``eye``: its start (position, look target).
+    ``grid_z`` [m]: the height of the viewer's line grid (below the drawn ground, so that the
+    ground hides it and it shows around it; None: the viewer's default, z = 0).
     """
     import rerun.blueprint as rrb
 
@@ -402,8 +411,13 @@ def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
         eye_kw["tracking_entity"] = track
     if eye is not None:
         eye_kw.update(position=list(map(float, eye[0])), look_target=list(map(float, eye[1])), eye_up=[0.0, 0.0, 1.0])
+    grid = None
+    if grid_z is not None:
+        import rerun as rr
+
+        grid = rrb.LineGrid3D(visible=True, plane=rr.components.Plane3D((0.0, 0.0, 1.0), float(grid_z)))  # z = grid_z
     scene = rrb.Spatial3DView(origin="/", contents=["/world/**"], name="scene (follows the rover)",
-                              eye_controls=rrb.EyeControls3D(**eye_kw) if eye_kw else None)
+                              eye_controls=rrb.EyeControls3D(**eye_kw) if eye_kw else None, line_grid=grid)
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(scene, rrb.Tabs(rrb.TextLogView(origin="/events", name="slip events"),
@@ -564,7 +578,8 @@ class RrdWriter:
                                           track=f"/world/{v0}/rover" if v0 else "/world/run/rover",
                                           eye=None if pose is None else eye_behind(
                                               pose, see=None if ground is None else _patch_label_points(
-                                                  self.scenario, ground, pose[:2]))),
+                                                  self.scenario, ground, pose[:2])),
+                                          grid_z=None if ground is None else ground.lowest - GRID_BELOW_M),
                                 make_active=True, make_default=True)
 
     def close(self, complete: bool = True) -> None:
