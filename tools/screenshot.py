@@ -12,7 +12,9 @@ on an otherwise idle 2-core machine with software WebGL), and saves the page. Ne
 (the first tab of the time-series panel).
 
 ``--native``: the viewer's own headless screenshot (``rr.experimental.ViewerClient``), which
-needs a Vulkan driver (Debian's ``mesa-vulkan-drivers`` on a machine without a GPU).
+needs a Vulkan driver (Debian's ``mesa-vulkan-drivers`` on a machine without a GPU): much
+faster than the web viewer here (a 3 s run's recording in about 50 s with ``--wait 35`` on the
+loaded 2-core machine, where the web viewer still showed its welcome page after 120 s).
 """
 
 from __future__ import annotations
@@ -125,16 +127,25 @@ def _end_group(p: subprocess.Popen) -> None:
             time.sleep(0.2)
 
 
-def native_screenshot(rrd: str, png: str, wait: float, port: int) -> None:
+def native_screenshot(rrd: str, png: str, wait: float, port: int, attempts: int = 3) -> None:
+    """The headless viewer's own screenshot; a viewer that does not answer in time (its control
+    call raises ``TimeoutError``, seen on a loaded machine while it starts) is quit and spawned
+    again, up to ``attempts`` times."""
     import rerun as rr
 
-    viewer = rr.experimental.ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True)
-    try:
-        viewer.open(os.path.abspath(rrd))
-        time.sleep(wait)
-        viewer.save_screenshot(os.path.abspath(png))
-    finally:
-        viewer.quit()
+    for k in range(attempts):
+        viewer = rr.experimental.ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True)
+        try:
+            viewer.open(os.path.abspath(rrd))
+            time.sleep(wait)
+            viewer.save_screenshot(os.path.abspath(png))
+            return
+        except TimeoutError:
+            if k == attempts - 1:
+                raise
+            print(f"screenshot: the viewer did not answer in time, attempt {k + 2} of {attempts}", file=sys.stderr)
+        finally:
+            viewer.quit()
 
 
 def main(argv: list[str] | None = None) -> int:
