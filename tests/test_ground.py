@@ -325,6 +325,13 @@ def test_a_timed_ground_reads_back_on_sim_time(tmp_path):
     assert rows[1][1][2 * 8 + 4][2] == pytest.approx(-0.03) and rows[0][1][2 * 8 + 4][2] == pytest.approx(0.0)
 
 
+def test_the_drawn_plane_stays_bounded_on_a_long_run():
+    sc = resolve(BASE)
+    g = rec_mod._terrain_ground(sc, [(0.0, 10_000.0, -50.0, 3_000.0)], None)  # a 10 km drive
+    assert max(g.heights.shape) <= rec_mod.TERRAIN_MAX_CELLS + 1
+    assert g.x0 + g.cell[0] * (g.heights.shape[1] - 1) >= 10_000.0 + rec_mod.TERRAIN_MARGIN_M  # still all of it
+
+
 def test_the_incline_is_coloured_by_its_elevation_uphill():
     sc = resolve(deep_merge(BASE, {"terrain": {"kind": "incline", "incline_deg": 10.0, "incline_heading_deg": 0.0}}))
     g = rec_mod._terrain_ground(sc, [(0.0, 5.0, -1.0, 1.0)], None)

@@ -125,7 +125,7 @@ def model_terrain_grid(model: Any) -> tuple[np.ndarray, float, float, tuple[floa
 
 
 TERRAIN_MARGIN_M = 12.0  # [m] ground drawn around the runs' extent (the eye sees ~20 m ahead of the rover)
-PLANE_CELL_M = 1.0  # [m] grid of a drawn plane (flat or incline): vertex colours and normals per sample
+PLANE_CELL_M = 1.0  # [m] grid of a drawn plane (flat or incline), coarser beyond TERRAIN_MAX_CELLS cells a side
 RELIEF_SLOPE = 1.0  # the ground's hill shading exaggerates its steepest slope to this (45°): colours only
 RELIEF_MAX_EXAGGERATION = 100.0  # ... by at most this factor (geometry and normals stay true)
 GRID_BELOW_M = 0.05  # [m] the viewer's line grid this far below the drawn ground's lowest point
@@ -187,18 +187,21 @@ def _terrain_ground(scenario: Scenario, bounds: Sequence[Sequence[float]], plant
                        f"heightfield, {dx:g} m cells, heights {rng[0]:+.3f} .. {rng[1]:+.3f} m, steepest slope "
                        f"{math.degrees(math.atan(slope)):.1f}°", max_slope=slope)
     z = 0.0 if model is not None else -scenario.params.geometry.Rw  # the twin's plane is z = 0
-    nx = max(2, int(math.ceil((hi_x - lo_x) / PLANE_CELL_M)) + 1)
-    ny = max(2, int(math.ceil((hi_y - lo_y) / PLANE_CELL_M)) + 1)
+    # both plants model an incline in slope coordinates (world x, y on the slope, gravity
+    # rotated): the plane is z = const there, and write_rrd tilts all of /world by the incline
+    cell = max(PLANE_CELL_M, max(hi_x - lo_x, hi_y - lo_y) / TERRAIN_MAX_CELLS)  # a long run: coarser, bounded
+    nx = max(2, int(math.ceil((hi_x - lo_x) / cell)) + 1)
+    ny = max(2, int(math.ceil((hi_y - lo_y) / cell)) + 1)
     h = np.full((ny, nx), z)
     q = _incline_quat_xyzw(scenario)
     if q is None:
-        return _Ground(h, lo_x, lo_y, (PLANE_CELL_M, PLANE_CELL_M), h, (z, z), f"flat plane at z = {z:+.3f} m")
+        return _Ground(h, lo_x, lo_y, (cell, cell), h, (z, z), f"flat plane at z = {z:+.3f} m")
     from scipy.spatial.transform import Rotation as R
 
-    X, Y = np.meshgrid(lo_x + PLANE_CELL_M * np.arange(nx), lo_y + PLANE_CELL_M * np.arange(ny))
+    X, Y = np.meshgrid(lo_x + cell * np.arange(nx), lo_y + cell * np.arange(ny))
     elev = R.from_quat(q).apply(np.stack([X.ravel(), Y.ravel(), h.ravel()], axis=1))[:, 2].reshape(ny, nx)
     t = scenario.spec.terrain
-    return _Ground(h, lo_x, lo_y, (PLANE_CELL_M, PLANE_CELL_M), elev, (float(elev.min()), float(elev.max())),
+    return _Ground(h, lo_x, lo_y, (cell, cell), elev, (float(elev.min()), float(elev.max())),
                    f"incline {t.incline_deg:g}° (uphill heading {t.incline_heading_deg:g}°), coloured by elevation "
                    f"{float(elev.min()):+.2f} .. {float(elev.max()):+.2f} m")
 
