@@ -325,6 +325,30 @@ def test_a_timed_ground_reads_back_on_sim_time(tmp_path):
     assert rows[1][1][2 * 8 + 4][2] == pytest.approx(-0.03) and rows[0][1][2 * 8 + 4][2] == pytest.approx(0.0)
 
 
+def test_timed_regions_read_back_on_sim_time_and_leave_the_time_cursor(tmp_path):
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    path = str(tmp_path / "regions.rrd")
+    rec = rr.RecordingStream("ground-test", recording_id="regions-test")
+    rec.save(path)
+    ground = (np.zeros((4, 6)), 0.0, 0.0, 0.5)
+    gr.log_regions(rec, "/world/soil_patches", [((0.5, 1.5), (0.2, 1.0))], [(200, 120, 40)], ["soft"], ground, time_s=3.0)
+    rec.log("/after", rr.TextDocument("static"), static=True)
+    rec.log("/after_timeless", rr.Points3D([[0.0, 0.0, 0.0]]))  # no time set: on no timeline
+    rec.disconnect()
+    kinds = {}
+    for ch in RrdReader(path).stream():
+        names = ch.to_record_batch().schema.names
+        kinds[ch.entity_path] = (ch.is_static, "sim_time" in names)
+        if ch.entity_path == "/world/soil_patches/labels":
+            rb = ch.to_record_batch()
+            t = rb.column("sim_time").to_pylist()[0]
+            assert (t.total_seconds() if hasattr(t, "total_seconds") else t / 1e9) == pytest.approx(3.0)
+    assert kinds["/world/soil_patches/outline"] == (False, True) and kinds["/world/soil_patches/tint/0"] == (False, True)
+    assert kinds["/after_timeless"] == (False, False)  # the cursor was reset after the timed regions
+
+
 def test_the_drawn_plane_stays_bounded_on_a_long_run():
     sc = resolve(BASE)
     g = rec_mod._terrain_ground(sc, [(0.0, 10_000.0, -50.0, 3_000.0)], None)  # a 10 km drive
