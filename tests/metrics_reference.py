@@ -94,7 +94,8 @@ def _col(cols: Mapping[str, np.ndarray], name: str, n: int) -> np.ndarray:
     return np.asarray(v, float) if v is not None else np.full(n, np.nan)
 
 
-def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray, rel_floor_N: float = 0.0) -> dict[str, Any]:
+def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray, rel_floor_N: float = 0.0,
+               base: np.ndarray | None = None) -> dict[str, Any]:
     """rmse, bias, rel_rmse = rmse / rms(true) over the rows of ``mask`` (columns pooled).
 
     ``rel_rmse`` is None with ``rel_rmse_na`` naming the reason when rms(true) is below
@@ -105,7 +106,7 @@ def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray, rel_floor_N:
     ok = mask[:, None] & np.isfinite(est) & np.isfinite(true)
     if not ok.any():
         return {"rmse_N": None, "bias_N": None, "rel_rmse": None, "rms_true_N": None, "samples": 0,
-                "rel_rmse_na": "no samples"}
+                "rel_rmse_na": "no samples", **_skill(None, None, None, None, None, rel_floor_N)}
     d = (est - true)[ok]
     rmse = float(np.sqrt(np.mean(d * d)))
     rms_true = float(np.sqrt(np.mean(true[ok] ** 2)))
@@ -116,7 +117,28 @@ def _est_stats(est: np.ndarray, true: np.ndarray, mask: np.ndarray, rel_floor_N:
         out["rel_rmse"] = None
         out["rel_rmse_na"] = (f"not applicable: rms of the true force {rms_true:.3g} N is below the floor "
                               f"{rel_floor_N:.3g} N (REL_FLOOR_FRACTION of a static wheel load)")
+    out.update(_skill(est, true, ok, base, rmse, rel_floor_N))
     return out
+
+
+def _skill(est, true, ok, base, rmse, floor):
+    """baseline_rmse_N, skill, rms_dynamic_N, dynamic_rel_rmse over the rows ``ok`` (whole run at once)."""
+    if rmse is None:
+        return {"baseline_rmse_N": None, "skill": None, "rms_dynamic_N": None, "dynamic_rel_rmse": None}
+    ss = 0.0  # Σ over columns of Σ (x − mean)², from values shifted by the column's first (exact 0 for a steady force)
+    for j in range(true.shape[1]):
+        x = true[ok[:, j], j]
+        if x.size:
+            dx = x - x[0]
+            ss += float(np.sum(dx * dx) - np.sum(dx) ** 2 / x.size)
+    rms_dyn = float(np.sqrt(max(ss, 0.0) / int(ok.sum())))
+    brmse = None
+    if base is not None:
+        b = np.asarray(base, float).reshape(true.shape)
+        okb = ok & np.isfinite(b)
+        brmse = float(np.sqrt(np.mean((b - true)[okb] ** 2))) if okb.any() else None
+    return {"baseline_rmse_N": brmse, "skill": (1.0 - rmse / brmse) if brmse else None, "rms_dynamic_N": rms_dyn,
+            "dynamic_rel_rmse": rmse / rms_dyn if rms_dyn > floor else None}
 
 
 # Relative errors are not applicable (null + reason) where the rms of the true force is below
@@ -148,14 +170,22 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
     t = np.asarray(cols.get("t", np.zeros(0)), float)
     n = t.size
     hold_s = spec.sim.physics_per_control * spec.sim.dt_s
-    window_s = hold_s if spec.plant == "ideal" else max(float(spec.output.truth_filter_s), hold_s)
-    contact_all = np.ones(n, bool)
+    aligned = spec.plant != "ideal"
+    last = np.ones(n, bool)
+    first = np.ones(n, bool)
     for w in WHEELS:
-        contact_all &= _col(cols, f"truth.contact.{w}", n) > 0.5
-    valid = contact_all & (t >= window_s - 1e-9)
+        last &= _col(cols, f"truth.contact.{w}", n) > 0.5
+        first &= (_col(cols, f"truth.force.{w}.normal", n) > 0.0) if aligned else True
+    if not aligned:
+        first = last
+    touch = np.flatnonzero(first & last & (t >= hold_s - 1e-9))
+    t_touch = float(t[touch[0]]) if touch.size else None
+    valid = first & (np.arange(n) >= (touch[0] if touch.size else n))
     if n:
         valid[-1] = False
     slip = np.asarray(slipping, bool)[:n] if n else np.zeros(0, bool)
+    if aligned and n:
+        slip = np.concatenate([[False], slip[:-1]])  # the row before's readout: the state the truth starts from
     thr = AllocationOptions().steer_threshold
     dp = np.abs(_col(cols, "meas.steer.FL", n))
     masks = {"all": valid & ~slip, "straight": valid & ~slip & (dp < thr), "turning": valid & ~slip & (dp >= thr),
@@ -166,6 +196,17 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
     def stack(fmt):
         return np.stack([_col(cols, fmt.format(w=w), n) for w in WHEELS], axis=1) if n else np.zeros((0, 6))
 
+    from rovertrac.estimation import normal_force_model, normal_to_wheels
+
+    kw = normal_to_wheels(normal_force_model(p).k)
+    nb = np.tile(kw, (n, 1))
+    tq = stack("cmd.tau_wheels.{w}")
+    if spec.controller.torque_limit_Nm is not None:
+        tq = np.clip(tq, -spec.controller.torque_limit_Nm, spec.controller.torque_limit_Nm)
+    lb = tq / p.geometry.Rw
+    mt = p.inertia.mr + 6 * p.inertia.mw
+    ay = _col(cols, "meas.accel.y", n)
+    ab = np.stack([mt * ay * (kw[0] + kw[1]) / kw.sum(), mt * ay * (kw[2] + kw[3]) / kw.sum()], axis=1)
     nh, lh = stack("ctrl.n_hat.{w}"), stack("ctrl.lambda_hat.long_{w}")
     ah = np.stack([_col(cols, "ctrl.lambda_hat.lat_front", n), _col(cols, "ctrl.lambda_hat.lat_centre", n)], axis=1)
 
@@ -177,13 +218,13 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
 
     def block(mask, src="force", per_wheel=True):
         nt, lt, at = truths(src)
-        out = {"normal": _est_stats(nh, nt, mask, floor), "longitudinal": _est_stats(lh, lt, mask, floor),
-               "lateral": _est_stats(ah, at, mask, floor), "samples": int(mask.sum())}
+        out = {"normal": _est_stats(nh, nt, mask, floor, nb), "longitudinal": _est_stats(lh, lt, mask, floor, lb),
+               "lateral": _est_stats(ah, at, mask, floor, ab), "samples": int(mask.sum())}
         if per_wheel:
-            out["per_wheel"] = {w: {"normal": _est_stats(nh[:, j], nt[:, j], mask, floor),
-                                    "longitudinal": _est_stats(lh[:, j], lt[:, j], mask, floor)}
+            out["per_wheel"] = {w: {"normal": _est_stats(nh[:, j], nt[:, j], mask, floor, nb[:, j]),
+                                    "longitudinal": _est_stats(lh[:, j], lt[:, j], mask, floor, lb[:, j])}
                                 for j, w in enumerate(WHEELS)}
-            out["per_axle_lateral"] = {a: _est_stats(ah[:, j], at[:, j], mask, floor)
+            out["per_axle_lateral"] = {a: _est_stats(ah[:, j], at[:, j], mask, floor, ab[:, j])
                                        for j, a in enumerate(("front", "centre"))}
         return out
 
@@ -192,8 +233,18 @@ def estimation_metrics(scenario: Scenario, cols: Mapping[str, np.ndarray], slipp
                   "torque drives, solved at the state the controller measured with that torque (the same state and "
                   f"torque as the estimate); hold_mean_truth: against truth.force_f, the mean over the "
                   f"{spec.sim.physics_per_control} physics steps ({hold_s:g} s) of that hold interval"),
-        "excluded": (f"the last row (no hold), rows with t < {window_s:g} s (first physics step, truth ring filling), "
-                     "rows with a wheel out of contact; slip rows only in phase 'slip'"),
+        "truth_step": "the first physics step of the row's hold (output.truth_filter_s >= one hold is enforced)",
+        "excluded": (f"the last row (no hold), rows before every wheel has touched down for a whole hold and rows "
+                     f"with t < {hold_s:g} s (one hold: the first physics step), rows with a wheel out of contact at "
+                     "the truth's step; slip rows only in phase 'slip'"),
+        "rows": {"contact_step": ("the truth's own physics step (truth.force normal > 0)" if aligned else
+                                  "the ideal plant's one state per row (truth.contact)"),
+                 "slip_step": ("truth.slip of the row before (the readout at the state the row's truth starts from)"
+                               if aligned else "the row's own"),
+                 "startup_end_t_s": t_touch},
+        "baselines": {"normal": "each wheel's static load k of (5.15) (lambda = 0, tau = 0)",
+                      "longitudinal": "delivered torque over the wheel radius (cmd.tau_wheels within the torque limit) / Rw",
+                      "lateral": "the axle's static-load share of m_total * meas.accel.y (body lateral balance)"},
         "rel_floor_N": floor,
         # the plant's own per-step truth filter (truth()'s force_wheel_filtered), whose ring the hold truth reads
         "plant_filter": force_filter_description(plant),

@@ -115,26 +115,95 @@ def test_estimation_statistics_over_no_slip_samples():
         cols[f"truth.slip.{w}.long"] = np.zeros(n)
         cols[f"truth.slip.{w}.lat"] = np.zeros(n)
     cols["truth.slip.FL.long"][40:] = 0.5  # slipping at the end: excluded
-    cols["ctrl.n_hat.FL"][40:] = 1000.0
+    # row i's truth starts from the state of row i - 1's readout, so the slip masks rows 41.. (EstimationRows)
+    cols["ctrl.n_hat.FL"][41:] = 1000.0
     cols["ctrl.lambda_hat.lat_front"] = np.full(n, 80.0)
     cols["ctrl.lambda_hat.lat_centre"] = np.full(n, 60.0)  # true 80: -20 N
     cols["meas.steer.FL"] = np.zeros(n)
     cols.update(derive(cols, sc))
     s = summarize(sc, cols, status="ok", reason="", wall_s=1.0)
     e = s["estimation"]
-    # rows 0..39 before the slip, less t < 0.03 s (the truth window: rows 0, 1, 2) = 37
-    assert e["samples_no_slip"] == 37
+    # rows 1..40 before the (shifted) slip; row 0 (t < one hold: the first physics step) is out
+    assert e["samples_no_slip"] == 40
     assert e["normal"]["bias_N"] == pytest.approx(5.0) and e["normal"]["rmse_N"] == pytest.approx(5.0)
     assert e["normal"]["rel_rmse"] == pytest.approx(0.05)
     assert e["longitudinal"]["rmse_N"] == pytest.approx(0.0)
     assert e["lateral"]["bias_N"] == pytest.approx(-10.0)  # mean of 0 (front) and -20 (centre)
     assert e["per_axle_lateral"]["centre"]["bias_N"] == pytest.approx(-20.0)
     assert e["per_wheel"]["FL"]["normal"]["bias_N"] == pytest.approx(5.0)
-    # the slip rows 40..48 (the last row 49 commands no hold) are a phase of their own
-    assert e["phases"]["slip"]["samples"] == 9
+    # the slip rows 41..48 (the last row 49 commands no hold) are a phase of their own
+    assert e["phases"]["slip"]["samples"] == 8
     assert e["phases"]["slip"]["per_wheel"]["FL"]["normal"]["bias_N"] == pytest.approx(900.0)
-    assert e["phases"]["straight"]["samples"] == 37 and e["phases"]["turning"]["samples"] == 0
+    assert e["phases"]["straight"]["samples"] == 40 and e["phases"]["turning"]["samples"] == 0
     assert [ev["wheel"] for ev in s["traction"]["slip_events"]] == ["FL"]
+
+
+def test_startup_ends_at_touchdown_and_contact_is_read_at_the_truth_step():
+    """A wheel in the air (first-step normal 0 N) keeps the rows out until every wheel is in
+    contact at a hold's first and last step; later, a row whose truth step has a wheel at 0 N is
+    out although ``truth.contact`` (the hold's last step) says contact, and the reverse."""
+    from sil.run.metrics import summarize
+
+    sc = resolve(BASE)
+    n = 40
+    cols = _cols(n)
+    for w in WHEELS:
+        cols[f"ctrl.n_hat.{w}"] = np.full(n, 100.0)
+        cols[f"ctrl.lambda_hat.long_{w}"] = np.full(n, 30.0)
+    cols["truth.force.RR.normal"][:7] = 0.0  # in the air until row 7
+    cols["truth.contact.RR"][:6] = 0.0
+    cols["truth.force.CL.normal"][20] = 0.0  # airborne at the row's truth step, contact at the hold's end
+    cols["truth.contact.CL"][25] = 0.0  # the reverse: in contact at the truth step
+    cols["ctrl.lambda_hat.lat_front"] = np.full(n, 80.0)
+    cols["ctrl.lambda_hat.lat_centre"] = np.full(n, 80.0)
+    cols.update(derive(cols, sc))
+    e = summarize(sc, cols, status="ok", reason="", wall_s=1.0)["estimation"]
+    assert e["rows"]["startup_end_t_s"] == pytest.approx(0.07)
+    assert e["samples_no_slip"] == (n - 1) - 7 - 1  # rows 7..38, less row 20
+
+
+def test_skill_and_dynamic_error_against_the_baselines():
+    """An estimate equal to the baseline scores 0, the truth itself 1; the dynamic error divides
+    by the truth's spread about each wheel's own mean, not by its rms."""
+    from rovertrac.estimation import normal_force_model, normal_to_wheels
+    from sil.run.metrics import summarize
+
+    sc = resolve(BASE)
+    n = 60
+    cols = _cols(n)
+    k = normal_to_wheels(normal_force_model(sc.params).k)
+    rng = np.random.default_rng(1)
+    for j, w in enumerate(WHEELS):
+        true_n = k[j] + 10.0 * np.sin(np.arange(n) * 0.3 + j)
+        cols[f"truth.force.{w}.normal"] = true_n
+        cols[f"ctrl.n_hat.{w}"] = np.full(n, k[j])  # the static load: no skill
+        cols[f"cmd.tau_wheels.{w}"] = np.full(n, 6.0)
+        cols[f"truth.force.{w}.long"] = 6.0 / sc.params.geometry.Rw + rng.normal(0, 2.0, n)
+        cols[f"ctrl.lambda_hat.long_{w}"] = cols[f"truth.force.{w}.long"].copy()  # exact
+    cols["ctrl.lambda_hat.lat_front"] = np.full(n, 80.0)
+    cols["ctrl.lambda_hat.lat_centre"] = np.full(n, 80.0)
+    cols["meas.accel.y"] = np.zeros(n)
+    cols.update(derive(cols, sc))
+    e = summarize(sc, cols, status="ok", reason="", wall_s=1.0)["estimation"]
+    nrm, lon = e["normal"], e["longitudinal"]
+    assert nrm["skill"] == pytest.approx(0.0, abs=1e-12)
+    assert nrm["baseline_rmse_N"] == pytest.approx(nrm["rmse_N"])
+    rows = np.arange(1, n - 1)
+    dev = np.concatenate([cols[f"truth.force.{w}.normal"][rows] - cols[f"truth.force.{w}.normal"][rows].mean()
+                          for w in WHEELS])
+    assert nrm["rms_dynamic_N"] == pytest.approx(np.sqrt(np.mean(dev ** 2)), rel=1e-12)
+    assert nrm["dynamic_rel_rmse"] == pytest.approx(nrm["rmse_N"] / nrm["rms_dynamic_N"])
+    assert nrm["dynamic_rel_rmse"] > 0.99 and nrm["rel_rmse"] < 0.05  # what rel_rmse hides
+    assert lon["skill"] == pytest.approx(1.0) and lon["baseline_rmse_N"] == pytest.approx(2.0, rel=0.15)
+
+
+def test_a_truth_window_shorter_than_a_hold_is_refused():
+    from sil.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError) as ei:
+        resolve({**BASE, "output": {**BASE["output"], "truth_filter_s": 0.004}})
+    assert ei.value.path == "output.truth_filter_s" and "shorter than one control hold" in ei.value.reason
+    resolve({**BASE, "output": {**BASE["output"], "truth_filter_s": 0.01}})  # exactly one hold: fine
 
 
 def test_relative_error_of_a_near_zero_truth_is_not_applicable():

@@ -30,7 +30,7 @@ REL = 1e-12
 BASE = {"name": "metrics-chunks", "plant": "mujoco", "rover": {"set": "thesis-ch5"},
         "sim": {"duration_s": 14.0, "dt_s": 0.002, "control_rate_hz": 100.0},
         "output": {"recording": False, "slip_threshold_mps": 0.02, "slip_min_duration_s": 0.05}}
-SUMS = ("rms", "rmse", "bias", "rel_rmse", "rms_true", "slip_time")  # accumulated: round-off allowed
+SUMS = ("rms", "rmse", "bias", "rel_rmse", "rms_true", "slip_time", "skill")  # accumulated: round-off allowed
 
 
 def _compare(a, b, path="", worst=None):

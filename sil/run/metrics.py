@@ -35,6 +35,8 @@ from __future__ import annotations
 from collections import deque
 from typing import Any, Mapping
 
+import math
+
 import numpy as np
 
 from rovertrac.model.full import input_matrix
@@ -132,6 +134,7 @@ def _needed(names: Any) -> list[str]:
         for src in ("force", "force_f"):
             want |= {f"truth.{src}.{w}.{a}" for a in ("normal", "long", "lat")}
     want |= {f"ctrl.q.{l}" for l in Q_NAMES} | set(OLD_COLUMN.values())
+    want |= {f"cmd.tau_wheels.{w}" for w in WHEELS} | {"meas.accel.y"}  # the baselines (estimation_baselines)
     return [k for k in names if k in want or k.startswith("ctrl.tau_null_thesis.")]
 
 
@@ -247,19 +250,27 @@ def _in_runs(runs: list[tuple[int, int]], r0: int, m: int) -> np.ndarray:
 
 class _Est:
     """:func:`_est_stats` accumulated over chunks: sums of (est - true)², (est - true) and
-    true² and the count of the rows of the mask where both are finite."""
+    true² and the count of the rows of the mask where both are finite; with a baseline, also
+    (baseline - true)² (:func:`skill_figures`), and per column (wheel or axle) the sum and
+    count of the true force, for the "dynamic" error about each column's own mean."""
 
-    __slots__ = ("sdd", "sd", "stt", "k")
+    __slots__ = ("sdd", "sd", "stt", "k", "sbb", "kb", "cs", "css", "ck", "c0")
 
     def __init__(self) -> None:
-        self.sdd = self.sd = self.stt = 0.0
-        self.k = 0
+        self.sdd = self.sd = self.stt = self.sbb = 0.0
+        self.k = self.kb = 0
+        self.cs = self.css = self.ck = self.c0 = None  # per column Σ (true − c0), Σ (true − c0)², count
 
-    def add(self, est: np.ndarray, true: np.ndarray, mask: np.ndarray) -> None:
+    def add(self, est: np.ndarray, true: np.ndarray, mask: np.ndarray, base: np.ndarray | None = None) -> None:
         est, true = np.asarray(est, float), np.asarray(true, float)
         if est.ndim == 1:
             est, true = est[:, None], true[:, None]
+            base = None if base is None else np.asarray(base, float)[:, None]
         ok = mask[:, None] & np.isfinite(est) & np.isfinite(true)
+        if self.cs is None:
+            c = est.shape[1]
+            self.cs, self.css, self.ck = np.zeros(c), np.zeros(c), np.zeros(c)
+            self.c0 = np.full(c, np.nan)  # per column: the first true value, the shift of the sums
         if not ok.any():
             return
         d = (est - true)[ok]
@@ -268,11 +279,23 @@ class _Est:
         self.sd += float(np.sum(d))
         self.stt += float(np.sum(tt ** 2))
         self.k += int(ok.sum())
+        c0 = self.c0
+        for j in np.flatnonzero(np.isnan(c0) & ok.any(axis=0)):  # shifted sums: no cancellation for a steady force
+            c0[j] = true[np.flatnonzero(ok[:, j])[0], j]
+        tz = np.where(ok, true - np.nan_to_num(c0), 0.0)
+        self.cs += tz.sum(axis=0)
+        self.css += (tz * tz).sum(axis=0)
+        self.ck += ok.sum(axis=0)
+        if base is not None:
+            okb = ok & np.isfinite(base)
+            db = (np.asarray(base, float) - true)[okb]
+            self.sbb += float(np.sum(db * db))
+            self.kb += int(okb.sum())
 
     def value(self, rel_floor_N: float) -> dict[str, Any]:
         if not self.k:
             return {"rmse_N": None, "bias_N": None, "rel_rmse": None, "rms_true_N": None, "samples": 0,
-                    "rel_rmse_na": "no samples"}
+                    "rel_rmse_na": "no samples", **skill_figures(None, 0.0, 0, None, rel_floor_N)}
         rmse = float(np.sqrt(self.sdd / self.k))
         rms_true = float(np.sqrt(self.stt / self.k))
         out = {"rmse_N": rmse, "bias_N": self.sd / self.k, "rms_true_N": rms_true, "samples": self.k}
@@ -282,7 +305,23 @@ class _Est:
             out["rel_rmse"] = None
             out["rel_rmse_na"] = (f"not applicable: rms of the true force {rms_true:.3g} N is below the floor "
                                   f"{rel_floor_N:.3g} N (REL_FLOOR_FRACTION of a static wheel load)")
+        use = self.ck > 0
+        var = float(np.sum(self.css[use] - self.cs[use] ** 2 / self.ck[use]))  # Σ (true − column mean)²
+        out.update(skill_figures(rmse, self.sbb, self.kb, math.sqrt(max(var, 0.0) / self.k), rel_floor_N))
         return out
+
+
+def skill_figures(rmse: float | None, sbb: float, kb: int, rms_dyn: float | None, rel_floor_N: float) -> dict[str, Any]:
+    """The figures that cannot flatter, beside an estimate's rmse [N] (docs/outputs.md):
+    ``baseline_rmse_N`` (the baseline's rmse from its Σ (baseline − true)² ``sbb`` over ``kb``
+    rows), ``skill = 1 − rmse / baseline_rmse`` (1: exact; 0: no better than the baseline;
+    < 0: worse), ``rms_dynamic_N`` (rms of the true force about its per-wheel, per-axle mean over
+    the same rows) and ``dynamic_rel_rmse = rmse / rms_dynamic`` (null where rms_dynamic is below
+    ``rel_floor_N``: a force that does not move)."""
+    brmse = math.sqrt(sbb / kb) if kb else None
+    skill = (1.0 - rmse / brmse) if (rmse is not None and brmse) else None
+    dyn = (rmse / rms_dyn) if (rmse is not None and rms_dyn is not None and rms_dyn > rel_floor_N) else None
+    return {"baseline_rmse_N": brmse, "skill": skill, "rms_dynamic_N": rms_dyn, "dynamic_rel_rmse": dyn}
 
 
 class _EstBlock:
@@ -295,18 +334,20 @@ class _EstBlock:
         self.axle = {a: _Est() for a in ("front", "centre")} if per_wheel else {}
         self.samples = 0
 
-    def add(self, est: tuple, truth: tuple, mask: np.ndarray) -> None:
+    def add(self, est: tuple, truth: tuple, mask: np.ndarray, base: tuple = (None, None, None)) -> None:
         nh, lh, ah = est
         nt, lt, at = truth
-        self.pooled["normal"].add(nh, nt, mask)
-        self.pooled["longitudinal"].add(lh, lt, mask)
-        self.pooled["lateral"].add(ah, at, mask)
+        nb, lb, ab = base
+        self.pooled["normal"].add(nh, nt, mask, nb)
+        self.pooled["longitudinal"].add(lh, lt, mask, lb)
+        self.pooled["lateral"].add(ah, at, mask, ab)
         self.samples += int(mask.sum())
+        col = lambda b, j: None if b is None else b[:, j]  # noqa: E731
         for j, w in enumerate(self.wheel):
-            self.wheel[w]["normal"].add(nh[:, j], nt[:, j], mask)
-            self.wheel[w]["longitudinal"].add(lh[:, j], lt[:, j], mask)
+            self.wheel[w]["normal"].add(nh[:, j], nt[:, j], mask, col(nb, j))
+            self.wheel[w]["longitudinal"].add(lh[:, j], lt[:, j], mask, col(lb, j))
         for j, a in enumerate(self.axle):
-            self.axle[a].add(ah[:, j], at[:, j], mask)
+            self.axle[a].add(ah[:, j], at[:, j], mask, col(ab, j))
 
     def value(self, floor: float) -> dict[str, Any]:
         out = {k: v.value(floor) for k, v in self.pooled.items()}
@@ -315,6 +356,87 @@ class _EstBlock:
             out["per_wheel"] = {w: {k: v.value(floor) for k, v in d.items()} for w, d in self.wheel.items()}
             out["per_axle_lateral"] = {a: v.value(floor) for a, v in self.axle.items()}
         return out
+
+
+class EstimationRows:
+    """Which rows the estimation figures keep, chunk by chunk (docs/outputs.md, "Rows left out").
+
+    * Contact at the truth's own physics step: on the twin ``truth.force`` is the hold's first
+      step, so a wheel counts as in contact in a row where that force's normal component is
+      > 0 (``truth.contact`` is the hold's last step, up to one hold later). The ideal plant's
+      truth and contact flags are of one state.
+    * Slip at the truth's step: ``truth.slip`` of row i is read at the last step of hold i; the
+      state the row's truth is solved at (the start of hold i) is that of row i − 1's readout,
+      so on the twin a row is in a slip event when row i − 1 is (events shifted by one row).
+    * Start-up: rows before the first hold in which every wheel is in contact at both its
+      first and its last physics step (touchdown: a dropped rover on rough ground is in the
+      air for a while), and rows with t below one hold (the first physics step).
+    """
+
+    def __init__(self, spec: Any, n: int) -> None:
+        self.hold_s = spec.sim.physics_per_control * spec.sim.dt_s
+        self.aligned = spec.plant != "ideal"
+        self.n = n
+        self.touchdown: int | None = None  # first row of the touchdown hold
+        self.t_touchdown: float | None = None
+
+    def choose(self, r0: int, t: np.ndarray, col: Any, slip_runs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+        """(kept (m,), slip (m,)) bool of rows r0 .. r0 + m − 1."""
+        m = t.size
+        last = np.ones(m, bool)
+        for w in WHEELS:
+            last &= col(f"truth.contact.{w}") > 0.5
+        if self.aligned:
+            first = np.ones(m, bool)
+            for w in WHEELS:
+                first &= col(f"truth.force.{w}.normal") > 0.0
+        else:
+            first = last
+        if self.touchdown is None:
+            idx = np.flatnonzero(first & last & (t >= self.hold_s - 1e-9))
+            if idx.size:
+                self.touchdown, self.t_touchdown = r0 + int(idx[0]), float(t[idx[0]])
+        after = (np.arange(r0, r0 + m) >= self.touchdown) if self.touchdown is not None else np.zeros(m, bool)
+        kept = first & after
+        if r0 + m == self.n and m:
+            kept[-1] = False
+        k = 1 if self.aligned else 0
+        slip = _in_runs([(a + k, b + k) for a, b in slip_runs], r0, m)
+        return kept, slip
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "contact_step": ("the truth's own physics step (truth.force normal > 0)" if self.aligned else
+                             "the ideal plant's one state per row (truth.contact)"),
+            "slip_step": ("truth.slip of the row before (the readout at the state the row's truth starts from)"
+                          if self.aligned else "the row's own"),
+            "startup_end_t_s": self.t_touchdown,
+        }
+
+
+def estimation_baselines(p: RoverParams, col: Any, m: int, torque_limit: float | None) -> tuple:
+    """(normal (m, 6), longitudinal (m, 6), lateral (m, 2)) [N]: the baselines an estimate's skill
+    is measured against (docs/outputs.md).
+
+    * normal: each wheel's static load from the model, k of (5.15) at λ = 0, τ = 0;
+    * longitudinal: the delivered torque over the wheel radius, ``cmd.tau_wheels`` clipped to
+      ``controller.torque_limit_Nm`` (the motors' limit) / Rw;
+    * lateral: the axle's share of the body's lateral balance, m_total · a_y with a_y the
+      measured body-lateral specific force (``meas.accel.y``: what the contact forces give the
+      rover), shared by the axles' static loads (front, centre of k).
+    """
+    from rovertrac.estimation import normal_force_model, normal_to_wheels
+
+    k = normal_to_wheels(normal_force_model(p).k)  # FL..RR
+    nb = np.broadcast_to(k, (m, 6))
+    tau = np.stack([col(f"cmd.tau_wheels.{w}") for w in WHEELS], axis=1)
+    if torque_limit is not None:
+        tau = np.clip(tau, -torque_limit, torque_limit)
+    lb = tau / p.geometry.Rw
+    mt = p.inertia.mr + 6.0 * p.inertia.mw
+    share = np.array([k[0] + k[1], k[2] + k[3]]) / float(np.sum(k))
+    ab = mt * col("meas.accel.y")[:, None] * share[None, :]
+    return nb, lb, ab
 
 
 def _gradient(f: np.ndarray, x: np.ndarray, uniform: bool, first: bool, last: bool) -> np.ndarray:
@@ -472,7 +594,7 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     # the event times t[a], t[b] (or the last time): read in pass 2 (the starts are in runs' order)
     # ---- pass 2: estimation, slip time, forward acceleration before the first slip
     hold_s = spec.sim.physics_per_control * spec.sim.dt_s
-    window_s = hold_s if spec.plant == "ideal" else max(float(out_spec.truth_filter_s), hold_s)
+    rows = EstimationRows(spec, n)
     from rovertrac.distribution import AllocationOptions
 
     steer_thr = AllocationOptions().steer_threshold
@@ -514,16 +636,12 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
             ws = _in_runs(wheel_runs[w], r0, m)
             if ws.any():
                 slip_time[w] += float(np.sum(dt[ws]))
-        # estimation
-        contact_all = np.ones(m, bool)
-        for w in WHEELS:
-            contact_all &= col(f"truth.contact.{w}") > 0.5
-        valid = contact_all & (t >= window_s - 1e-9)
-        if r0 + m == n:
-            valid[-1] = False
+        # estimation: the rows (EstimationRows) and the baselines of the skill figures
+        valid, eslip = rows.choose(r0, t, col, all_runs)
         dp = np.abs(col("meas.steer.FL"))
-        masks = {"all": valid & ~slip, "straight": valid & ~slip & (dp < steer_thr),
-                 "turning": valid & ~slip & (dp >= steer_thr), "slip": valid & slip}
+        masks = {"all": valid & ~eslip, "straight": valid & ~eslip & (dp < steer_thr),
+                 "turning": valid & ~eslip & (dp >= steer_thr), "slip": valid & eslip}
+        base = estimation_baselines(p, col, m, spec.controller.torque_limit_Nm)
 
         def stack(fmt: str) -> np.ndarray:
             return np.stack([col(fmt.format(w=w)) for w in WHEELS], axis=1)
@@ -538,8 +656,8 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
 
         tf = truths("force")
         for ph, mk in masks.items():
-            blocks[ph].add(est, tf, mk)
-        hold_mean.add(est, truths("force_f"), masks["all"])
+            blocks[ph].add(est, tf, mk, base)
+        hold_mean.add(est, truths("force_f"), masks["all"], base)
         # forward acceleration (forward_accel) on the chunk with `halo` rows of its neighbours
         if accel_ok:
             parts = [x for x in (prev, {k: ch[k] for k in fa_cols if k in ch}, head) if x]
@@ -623,8 +741,14 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
                   "torque drives, solved at the state the controller measured with that torque (the same state and "
                   f"torque as the estimate); hold_mean_truth: against truth.force_f, the mean over the "
                   f"{spec.sim.physics_per_control} physics steps ({hold_s:g} s) of that hold interval"),
-        "excluded": (f"the last row (no hold), rows with t < {window_s:g} s (first physics step, truth ring filling), "
-                     "rows with a wheel out of contact; slip rows only in phase 'slip'"),
+        "truth_step": "the first physics step of the row's hold (output.truth_filter_s >= one hold is enforced)",
+        "excluded": (f"the last row (no hold), rows before every wheel has touched down for a whole hold and rows "
+                     f"with t < {hold_s:g} s (one hold: the first physics step), rows with a wheel out of contact at "
+                     "the truth's step; slip rows only in phase 'slip'"),
+        "rows": rows.describe(),
+        "baselines": {"normal": "each wheel's static load k of (5.15) (lambda = 0, tau = 0)",
+                      "longitudinal": "delivered torque over the wheel radius (cmd.tau_wheels within the torque limit) / Rw",
+                      "lateral": "the axle's static-load share of m_total * meas.accel.y (body lateral balance)"},
         "rel_floor_N": floor,
         # the plant's own per-step truth filter (truth()'s force_wheel_filtered), whose ring the hold truth reads
         "plant_filter": force_filter_description(plant),

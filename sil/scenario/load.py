@@ -329,6 +329,7 @@ def _check_plant_support(spec: ScenarioSpec) -> None:
             raise ScenarioError("disturbances.rear_lateral.mode",
                                 "'friction' acts through contacts; the ideal plant takes mode 'force'")
     if spec.plant == "mujoco":
+        _check_truth_window(spec)
         d = spec.disturbances
         if d.payload or d.unbalanced_wheel:
             key = "payload" if d.payload else "unbalanced_wheel"
@@ -339,6 +340,15 @@ def _check_plant_support(spec: ScenarioSpec) -> None:
         raise ScenarioError(key, "8 inputs (Ch. 4) support distribution 'pinv' without observer only (rovertrac.controller)")
     if c.torque_limit_Nm is not None and c.inputs == 8:
         raise ScenarioError("controller.torque_limit_Nm", "a torque limit needs the traction stage (inputs: 7)")
+
+
+def _check_truth_window(spec: ScenarioSpec) -> None:
+    """The twin's per-step truth ring must hold a whole control hold: the row's truth
+    (``truth.force``) is the hold's first physics step only then (sil.run.metrics)."""
+    hold_s = spec.sim.physics_per_control * spec.sim.dt_s
+    if spec.output.truth_filter_s < hold_s - 1e-9:
+        raise ScenarioError("output.truth_filter_s", f"{spec.output.truth_filter_s:g} s is shorter than one control hold "
+                            f"({hold_s:g} s = 1/sim.control_rate_hz): the truth would leave the hold's first step")
 
 
 # What the twin's settings and the plant parameters call a key -> the scenario key.
