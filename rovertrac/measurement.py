@@ -37,11 +37,20 @@ class Measurement:
     # direction and the gyro; zeros on level ground. Gravity in body axes is
     # gu (sin β, −sin φ cos β, −cos φ cos β) (rovertrac.estimation.gravity_in_body).
     roll_pitch: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    # Wheel-level sensors (FL..RR). suspension (6,) [m]: deflection of each wheel's spring from
+    # its reference (free) length along the chassis z axis, compression positive, so the spring
+    # pushes the wheel down with k_i d_i (a potentiometer or encoder on the slide); zeros when
+    # the plant has none. suspension_rate (6,) [m/s] its rate. wheel_torque (6,) [N m]: the
+    # torque each drive motor delivers, as a current sensor reads it (after the actuator limit).
+    suspension: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    suspension_rate: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    wheel_torque: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def __post_init__(self) -> None:
         for name, shape in (("base_xy", (2,)), ("base_vel_xy", (2,)), ("wheel_angle", (6,)), ("wheel_rate", (6,)),
                             ("steer_angle", (2,)), ("steer_rate", (2,)), ("gyro", (3,)), ("accel", (3,)),
-                            ("roll_pitch", (2,))):
+                            ("roll_pitch", (2,)), ("suspension", (6,)), ("suspension_rate", (6,)),
+                            ("wheel_torque", (6,))):
             object.__setattr__(self, name, _ro(getattr(self, name), shape))
         object.__setattr__(self, "t", float(self.t))
         object.__setattr__(self, "yaw", float(self.yaw))

@@ -75,6 +75,7 @@ def _layout_of(node: Mapping[str, Any], layouts: Sequence[RecordLayout]) -> Reco
 ROW = RecordLayout((
     ("t", ("",)), ("meas.yaw", ("",)), ("meas.yaw_rate", ("",)), ("meas.base_xy", XY), ("meas.base_vel", XY),
     ("meas.wheel_rate", WHEELS), ("meas.steer", STEER), ("meas.accel", ("x", "y", "z")),
+    ("meas.suspension", WHEELS), ("meas.suspension_rate", WHEELS), ("meas.wheel_torque", WHEELS),
     ("truth.base", ("x", "y", "z", "yaw")),
     ("truth.force", tuple(f"{w}.{a}" for w in WHEELS for a in AX3)),
     ("truth.force_f", tuple(f"{w}.{a}" for w in WHEELS for a in AX3)),
@@ -95,7 +96,8 @@ def _row_parts(t: float, meas: Any, truth: Any, tau_wheels: np.ndarray, tau_stee
     """The values of :data:`ROW` by name (each flattened in C order: the (6, 3) forces wheel by wheel)."""
     return {"t": (t,), "meas.yaw": (meas.yaw,), "meas.yaw_rate": (meas.yaw_rate,), "meas.base_xy": meas.base_xy,
             "meas.base_vel": meas.base_vel_xy, "meas.wheel_rate": meas.wheel_rate, "meas.steer": meas.steer_angle,
-            "meas.accel": meas.accel, "truth.base": truth.base_pose, "truth.force": truth.force_wheel,
+            "meas.accel": meas.accel, "meas.suspension": meas.suspension,
+            "meas.suspension_rate": meas.suspension_rate, "meas.wheel_torque": meas.wheel_torque, "truth.base": truth.base_pose, "truth.force": truth.force_wheel,
             "truth.force_f": truth.force_wheel_filtered, "truth.slip": truth.slip_vel,
             "truth.contact": truth.in_contact, "cmd.tau_wheels": tau_wheels, "cmd.tau_steer": tau_steer}
 

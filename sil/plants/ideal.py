@@ -381,7 +381,27 @@ class IdealPlant:
         th = self._q[2]
         c, s = math.cos(th), math.sin(th)
         acc_body = np.array([c * qdd[0] + s * qdd[1], -s * qdd[0] + c * qdd[1], self.params.inertia.gu])
-        return Measurement.from_qhat(self.t, self._q, qd, gyro=np.array([0.0, 0.0, qd[2]]), accel=acc_body)
+        susp, tw = self.suspension_model()
+        return Measurement.from_qhat(self.t, self._q, qd, gyro=np.array([0.0, 0.0, qd[2]]), accel=acc_body,
+                                     suspension=susp, suspension_rate=np.zeros(6), wheel_torque=tw)
+
+    def suspension_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """(deflection (6,) [m], wheel torque (6,) [N m]) FL..RR of the plant's model: the planar
+        plant has no suspension travel, so its springs are those of the quasi-static model (5.64)-
+        (5.69): each carries the normal force (5.15) at the plant's true multipliers and held
+        torque less the wheel's weight, d_i = (N_i − ww) / k_i; with no damper motion
+        (``suspension_rate`` 0). The wheel torque is the held one (this plant has no motor limit)."""
+        from rovertrac.estimation import normal_force_model, normal_forces, normal_to_wheels
+        from rovertrac.wheels import wheels_to_tau7
+
+        p = self.params
+        if getattr(self, "_nfm", None) is None:
+            self._nfm = normal_force_model(p)
+        lam9 = self.multipliers()
+        tw = self._tau8[TAU8_OF_WHEEL]
+        n = normal_to_wheels(normal_forces(self._nfm, p, float(self._q[10]), lam9[1:9],
+                                           wheels_to_tau7(tw, float(self._tau8[7]))))  # (5.15)
+        return (n - p.inertia.ww) / p.suspension.stiffness6(), tw.copy()
 
     def multipliers(self) -> np.ndarray:
         """λ̂ (9,) in Â row order at the current state and held torque (see module docstring)."""

@@ -83,7 +83,8 @@ class SensorChannel:
                ("yaw_rate", "yaw_rate_radps", 1), ("wheel_angle", "wheel_angle_rad", 6),
                ("wheel_rate", "wheel_rate_radps", 6), ("steer_angle", "steer_angle_rad", 2),
                ("steer_rate", "steer_rate_radps", 2), ("gyro", "gyro_radps", 3), ("accel", "accel_mps2", 3),
-               ("roll_pitch", "roll_pitch_rad", 2))
+               ("roll_pitch", "roll_pitch_rad", 2), ("suspension", "suspension_m", 6),
+               ("suspension_rate", "suspension_rate_mps", 6), ("wheel_torque", "wheel_torque_Nm", 6))  # drawn in this order
 
     def __init__(self, scenario: Scenario) -> None:
         s = scenario.spec

@@ -263,6 +263,9 @@ class NoiseSpec(_Model):
     gyro_radps: float = Field(0.0, ge=0.0)
     accel_mps2: float = Field(0.0, ge=0.0)
     roll_pitch_rad: float = Field(0.0, ge=0.0)  # attitude reference (Measurement.roll_pitch)
+    suspension_m: float = Field(0.0, ge=0.0)  # [m] suspension deflection (Measurement.suspension)
+    suspension_rate_mps: float = Field(0.0, ge=0.0)  # [m/s] its rate (Measurement.suspension_rate)
+    wheel_torque_Nm: float = Field(0.0, ge=0.0)  # [N m] delivered motor torque (Measurement.wheel_torque)
 
 
 class SensingSpec(_Model):

@@ -107,6 +107,8 @@ class Twin:
         self._steer_q = np.array([m.jnt_qposadr[jid(f"steer_{w}")] for w in ("FL", "FR")])
         self._steer_v = np.array([m.jnt_dofadr[jid(f"steer_{w}")] for w in ("FL", "FR")])
         self._susp_q = np.array([m.jnt_qposadr[jid(f"susp_{w}")] for w in WHEELS])
+        self._susp_v = np.array([m.jnt_dofadr[jid(f"susp_{w}")] for w in WHEELS])
+        self._susp_ref = np.array(m.qpos_spring[self._susp_q])  # springref of each slide (the free length)
         self._wheel_body = np.array([m.body(f"{w}_wheel").id for w in WHEELS])
         self._chassis = m.body("chassis").id
         self._visual_ids = np.array([self._chassis, *self._wheel_body])  # bodies of visual_poses()
@@ -347,7 +349,11 @@ class Twin:
         vals = dict(base_xy=qpos[0:2], yaw=yaw, base_vel_xy=qvel[0:2], yaw_rate=yaw_rate,
                     wheel_angle=qpos[self._spin_q], wheel_rate=qvel[self._spin_v],
                     steer_angle=qpos[self._steer_q], steer_rate=qvel[self._steer_v],
-                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc], roll_pitch=roll_pitch)
+                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc], roll_pitch=roll_pitch,
+                    # the slide's position is up (compression) from its springref; the drives'
+                    # actuator force of the step just taken is the delivered torque (after the limit)
+                    suspension=qpos[self._susp_q] - self._susp_ref, suspension_rate=qvel[self._susp_v],
+                    wheel_torque=self._d.actuator_force[:6])
         nz = self.settings.noise
         if self._noise_on:
             for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
