@@ -134,6 +134,9 @@ class ControllerConfig:
         measured ``roll_pitch`` puts gravity along the body axes into (5.14) and (5.15), the
         slope terms (S1)-(S4) of :mod:`rovertrac.estimation`, beyond the thesis) or
         "thesis-flat" (the thesis' level ground). Equal on level ground with zcm = 0.
+        "wheel-dynamics", "suspension", "fused": the wheel-level estimators of
+        :mod:`rovertrac.force_sensing` (on the attitude model; they run in Python, the C core
+        refuses them).
     compiled : run the numeric part of the step in the C core (:mod:`rovertrac.ccontrol`) where
         it applies (7 inputs, pinv or optimal, θ from the yaw; a C compiler; ``ROVERTRAC_NO_C``
         not set), else and per step wherever the core refuses, the Python reference; the same
@@ -154,8 +157,10 @@ class ControllerConfig:
     compiled: bool = True
 
     def __post_init__(self) -> None:
-        if self.estimator not in ("attitude", "thesis-flat"):
-            raise ValueError(f"estimator: must be 'attitude' or 'thesis-flat', got {self.estimator!r}")
+        from rovertrac.force_sensing import ESTIMATORS
+
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(f"estimator: must be one of {', '.join(ESTIMATORS)}, got {self.estimator!r}")
         if self.wheel_torque_limit is not None and not (math.isfinite(self.wheel_torque_limit) and self.wheel_torque_limit > 0):
             raise ValueError(f"wheel_torque_limit: must be > 0 N m or None, got {self.wheel_torque_limit!r}")
         if isinstance(self.traction_options, dict):

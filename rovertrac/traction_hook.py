@@ -46,6 +46,8 @@ import numpy as np
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
 from rovertrac.distribution_fast import allocate_optimal_fast
 from rovertrac.estimation import ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
+from rovertrac.force_sensing import (ESTIMATORS, SENSOR_ESTIMATORS, SensingOptions, SensingState, corrected_parts,
+                                     sensing_initial_state, sensing_update, wheel_estimates)
 from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
@@ -53,7 +55,7 @@ from rovertrac.params import RoverParams
 from rovertrac.record_layout import RecordLayout
 from rovertrac.wheels import LN_MATRIX, N_OF_WHEEL, TAU7_OF_WHEEL, WHEELS
 
-ESTIMATOR_FORMS = ("attitude", "thesis-flat")
+ESTIMATOR_FORMS = ESTIMATORS  # "attitude", "thesis-flat" and the sensor estimators of rovertrac.force_sensing
 
 __all__ = ["ESTIMATOR_FORMS", "TRACTION_RECORD", "TractionConfig", "TractionState", "traction_initial_state", "traction_step",
            "traction_record", "allocation_problem", "ratios_to_wheels"]
@@ -81,7 +83,12 @@ class TractionConfig:
     estimator_form : "attitude" (default): the slope-aware estimates of
         :mod:`rovertrac.estimation` ((S1)-(S4): gravity in body axes from the measured
         ``Measurement.roll_pitch`` in (5.14) and (5.15)); "thesis-flat": the thesis' level ground
-        (the same numbers when roll = pitch = 0 and zcm = 0).
+        (the same numbers when roll = pitch = 0 and zcm = 0); "wheel-dynamics", "suspension",
+        "fused": the attitude model's force parts with the wheel-level estimates of
+        :mod:`rovertrac.force_sensing` in place of λ0 (longitudinal; fused: and lateral) and n0
+        (:func:`~rovertrac.force_sensing.corrected_parts`), so the ratios, the optimum and every
+        allocator's problem take them; the model's sensitivities to τa stay.
+    sensing : :class:`~rovertrac.force_sensing.SensingOptions` of the sensor estimators.
     structured : True (default): ``pinv`` and ``optimal`` run on the estimator's scalar force
         terms (:mod:`rovertrac.distribution_fast`; the optimum equals the matrix reference to
         rounding, tests/test_distribution_fast.py) and fall back to the matrix problem where
@@ -102,6 +109,7 @@ class TractionConfig:
     ups_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
     structured: bool = True
     estimator_form: str = "attitude"
+    sensing: SensingOptions = field(default_factory=SensingOptions)
     _ups: tuple = field(init=False, repr=False, compare=False, default=(0.0, 0.0))  # ups_t as floats
 
     def __post_init__(self) -> None:
@@ -123,8 +131,8 @@ class TractionConfig:
         """Build from a parameter set; ``options`` are fields of AllocationOptions
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or the
         ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` / ``estimator_form`` fields of this class."""
-        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form")
-               if k in options}
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form",
+                                           "sensing") if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
@@ -135,7 +143,8 @@ class TractionConfig:
                    upsilon=float(params.control.upsilon),
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
                    ups_t=upsilon_t(params), structured=bool(top.get("structured", True)),
-                   estimator_form=str(top.get("estimator_form", "attitude")))
+                   estimator_form=str(top.get("estimator_form", "attitude")),
+                   sensing=top.get("sensing") or SensingOptions())
 
 
 class TractionState(NamedTuple):
@@ -145,6 +154,7 @@ class TractionState(NamedTuple):
     d_hat: tuple = (0.0, 0.0)
     varpi_hat: float = 0.0
     steps: int = 0
+    sens: SensingState | None = None  # the sensor estimators' filters (rovertrac.force_sensing)
 
 
 def traction_initial_state(params: RoverParams, cfg: TractionConfig) -> TractionState:
@@ -167,6 +177,7 @@ assert _LN_TERMS == ((4, 1.0, 5, 1.0), (0, 1.0, 1, 1.0), (4, 1.0, -1, 0.0), (5, 
 
 
 _PINV_DECISION = Decision("pinv", "pinv")  # what allocate_pinv decides
+_NAN6, _NAN8 = (math.nan,) * 6, (math.nan,) * 8  # σ of the model's estimates: none
 
 _in_wheel_order_tau7 = itemgetter(*_TAU7_W)  # τ7 -> τ of FL..RR
 _in_wheel_order_n = itemgetter(*_N_W)  # n (5.72) -> n of FL..RR
@@ -222,7 +233,8 @@ def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, 
     return _stacked_problem(cfg, est, s, tau_par, float(varpi), g_body)[0]
 
 
-def traction_record(e: dict, tau_steer_p: float, varpi: float, guard: bool, peak: float, g_body, dec: Decision) -> dict:
+def traction_record(e: dict, tau_steer_p: float, varpi: float, guard: bool, peak: float, g_body, dec: Decision,
+                    sigma: tuple = (_NAN6, _NAN8)) -> dict:
     """The record of one traction step (module docstring) from the views ``e`` of its
     :data:`TRACTION_RECORD` buffer, the port steering torque [N m], ϖ̂ [N], the guard of
     Remark 6.2, the peak ratio, gravity in body axes (3,) [m/s²] and the allocator's decision."""
@@ -233,6 +245,7 @@ def traction_record(e: dict, tau_steer_p: float, varpi: float, guard: bool, peak
         "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
         "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": varpi, "pd_guard": guard,
         "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
+        "n_sigma": np.array(sigma[0]), "lambda_sigma": np.array(sigma[1]),  # σ [N] of the sensor estimates (NaN: the model's)
         "peak_ratio": peak, "g_body": np.array(g_body),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),
@@ -273,7 +286,8 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     s = est.kinematics(meas.yaw, float(meas.steer_angle[0]), e0, e1) if kin is None else kin
 
     g_body = None
-    if cfg.estimator_form == "attitude":  # (S1)-(S4): gravity in body axes from the measured attitude
+    form = cfg.estimator_form
+    if form != "thesis-flat":  # (S1)-(S4): gravity in body axes from the measured attitude
         roll, pitch = meas.roll_pitch.tolist()
         g_body = gravity_in_body(params.inertia.gu, roll, pitch)
     varpi = 0.0
@@ -295,8 +309,15 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
                                                               float(inp[1]), cfg.Ko, dt)
         varpi, guard = disturbance_magnitude(est.pd(s), (dh0, dh1), cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
     fast = None
+    sens, sig_n, sig_l = tstate.sens, _NAN6, _NAN8
+    sensor = form in SENSOR_ESTIMATORS
+    if sensor:  # the wheel-level estimates (rovertrac.force_sensing) replace the model's λ0 / n0
+        sens = sensing_update(sens if sens is not None else sensing_initial_state(), meas, dt, cfg.sensing.T_s)
+        we = wheel_estimates(params, cfg.sensing, sens, meas, dt)
     if cfg.structured and cfg.allocator in ("pinv", "optimal"):
         fp = est.force_parts(s, tp, varpi, g_body)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2, (S1)-(S4)
+        if sensor:
+            fp, sig_n, sig_l = corrected_parts(est, fp, s, form, we, sens, meas, cfg.sensing, dt, cfg.options.tau_max)
         if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
             fast = ([0.0] * 5, [0.0] * 7, [*fp.tau, *fp.lam0, *fp.n0], fp.h, _PINV_DECISION)
         else:
@@ -307,6 +328,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
                 fast = (ta, [*d, 0.0], est.forces_at(fp, d), fp.h, dec)
         if fast is None:  # the structural check failed: the matrix problem from the same parts
             P, z0, D = _assembled_problem(cfg, s, est.assemble(fp))
+    elif sensor:
+        fp, sig_n, sig_l = corrected_parts(est, est.force_parts(s, tp, varpi, g_body), s, form, we, sens, meas,
+                                           cfg.sensing, dt, cfg.options.tau_max)
+        P, z0, D = _assembled_problem(cfg, s, est.assemble(fp))
     else:
         P, z0, D = _stacked_problem(cfg, est, s, tp, varpi, g_body)
     if fast is not None:
@@ -353,6 +378,6 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         "ratios_wheels": (ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0),
     })
     trec = traction_record(e, t7[6], float(varpi), bool(guard), peak,
-                           g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu), dec)
-    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1)
+                           g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu), dec, (sig_n, sig_l))
+    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1, sens)
     return trec["tau7"], trec, new_state

@@ -42,7 +42,7 @@ def assert_same(a, b, rtol: float, path: str = "") -> int:
         assert a.flags.writeable == b.flags.writeable, path
         scale = max(1.0, float(np.max(np.abs(b)))) if b.size and np.all(np.isfinite(b)) else 1.0
         np.testing.assert_allclose(a, b, rtol=0.0, atol=rtol * scale, err_msg=path)
-        return int(np.count_nonzero(a != b))
+        return int(np.count_nonzero((a != b) & ~(np.isnan(a) & np.isnan(b))))  # NaN where both are: the same (σ of a model estimate)
     if isinstance(b, dict):
         assert list(a) == list(b), f"{path}: keys {list(a)} vs {list(b)}"
         return sum(assert_same(a[k], b[k], rtol, f"{path}.{k}") for k in b)

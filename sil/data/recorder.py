@@ -41,6 +41,7 @@ CTRL_LABELS: dict[str, tuple[str, ...]] = {
     "v": XY, "u": XY, "w": XY, "mu": ETA, "u_f": ETA, "eta": ETA, "d_hat": XY,
     "q": ("xb", "yb", "psi_s", "psi_1", "psi_2", "psi_p", "delta_p"), "h": ("Fx", "Fy", "Mz"), "ratios": LAMBDA, "tau": WHEELS, "tau_par": WHEELS, "W_tau_a": WHEELS, "tau_steer": STEER,
     "tau_par_steer": STEER, "W_tau_a_steer": STEER, "lambda_hat": LAMBDA, "n_hat": WHEELS,
+    "lambda_sigma": LAMBDA, "n_sigma": WHEELS,
 }
 
 

@@ -83,12 +83,25 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     options = () if c.torque_limit_Nm is None else (("tau_max", c.torque_limit_Nm),)
     if c.inputs == 7:
         options = options + (("optimal_ln", c.optimal_ln),)
+    if c.inputs == 7 and c.estimator in ("wheel-dynamics", "suspension", "fused"):
+        options = options + (("sensing", sensing_options(spec)),)
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
                                   n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
                                   wheel_torque_limit=c.torque_limit_Nm, traction_options=options,
                                   estimator=c.estimator, compiled=c.compiled)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
     return ctrl
+
+
+def sensing_options(spec: Any) -> Any:
+    """:class:`rovertrac.force_sensing.SensingOptions` with the scenario's sensor noise
+    (``sensing.noise``: what the controller knows of its sensors' data sheets)."""
+    from rovertrac.force_sensing import SensingOptions
+
+    nz = spec.sensing.noise
+    return SensingOptions(sigma_wheel_rate=nz.wheel_rate_radps, sigma_wheel_torque=nz.wheel_torque_Nm,
+                          sigma_suspension=nz.suspension_m, sigma_suspension_rate=nz.suspension_rate_mps,
+                          sigma_accel=nz.accel_mps2, sigma_gyro=nz.gyro_radps)
 
 
 def plant_params(scenario: Any) -> RoverParams:

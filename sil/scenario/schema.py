@@ -227,7 +227,9 @@ class ControllerSpec(_Model):
     torque_limit_Nm: float | None = Field(None, gt=0.0)  # [N m] per wheel (allocator `bounded`)
     inputs: Literal[7, 8] = 7  # 8: both steering torques act (Ch. 4, (3.35)); 7: Remark 5.8
     # force estimates: "attitude" = slope-aware (measured roll/pitch in (5.14), (5.15)), "thesis-flat" = level ground
-    estimator: Literal["attitude", "thesis-flat"] = "attitude"
+    # "wheel-dynamics" (λ long from the spin balance), "suspension" (n from the springs), "fused" (both
+    # with the body balance, each with its σ): rovertrac/force_sensing.py
+    estimator: Literal["attitude", "thesis-flat", "wheel-dynamics", "suspension", "fused"] = "attitude"
     # lateral rows of Ln (5.73) in the thesis optimum's cost: "printed" (as published) or "physical"
     optimal_ln: Literal["printed", "physical"] = "printed"
     # run the controller's C core where it applies (rovertrac/ccontrol.py); false: the Python
