@@ -6,11 +6,13 @@
     {"controller_step_us": {"ors_optimal": {"median", "p99"}, "ors_optimal_observer": {...},
                             "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...},
                             "ors_optimal_observer_matrix": {...}, "ors_pinv_python": {...},
-                            "ors_optimal_python": {...}, "ors_optimal_observer_python": {...}},
+                            "ors_optimal_python": {...}, "ors_optimal_observer_python": {...},
+                            "ors_optimal_fused": {...} (controller.estimator "fused", Python step)},
      "traction_step_us": {... the traction hook alone, same keys but *_python ...},
      "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...,
                               "structured_over_matrix": ors_optimal_observer / ..._matrix,
-                              "compiled_over_python": ors_optimal_observer / ..._python},
+                              "compiled_over_python": ors_optimal_observer / ..._python,
+                              "fused_over_observer": ors_optimal_fused / ors_optimal_observer},
      "controller_c_core": {"available": bool, "reason": why not or None},
      "peak_utilisation": {allocator: {"mean", "max"} over the run of max_i |λ_i|/(μ_i n'_i)},
      "calibration_matvec_us": median time of one (8x5)@(5,) numpy product on this machine}
@@ -92,15 +94,19 @@ def run(quick: bool = False) -> dict:
         "ors_optimal_observer_matrix": ("optimal", True, False, True),
         "ors_ratio_nlp": ("ratio-nlp", False, True, True),
         "ors_minimax": ("minimax", False, True, True),
+        # the wheel-level fused estimator (rovertrac.force_sensing): Python step (the C core refuses it)
+        "ors_optimal_fused": ("optimal", False, True, True, "fused"),
     }
     slow = {"ors_ratio_nlp", "ors_minimax"}
     reps_fast = 3 if quick else 5
     reps_slow = 1 if quick else 2  # the NLP/LP variants take milliseconds per step
     ctrl_us, hook_us, peaks, core = {}, {}, {}, None
-    for name, (alloc, obs, structured, compiled) in variants.items():
+    for name, (alloc, obs, structured, compiled, *est) in variants.items():
+        est = est[0] if est else "attitude"
         reps = reps_slow if name in slow else reps_fast
         ctrl = Controller(p, ControllerConfig(tracking="ors", distribution=alloc, observer=obs, n_inputs=7,
-                                              traction_options={"structured": structured}, compiled=compiled), traj)
+                                              traction_options={"structured": structured}, compiled=compiled,
+                                              estimator=est), traj)
         if name == "ors_optimal_observer":
             core = {"available": ctrl.compiled, "reason": ctrl.compiled_reason}
         runs, pk = [], []
@@ -117,9 +123,9 @@ def run(quick: bool = False) -> dict:
         ctrl_us[name] = _stats(runs)
         if not compiled:  # the traction hook alone is the same code on both paths
             continue
-        if structured:
+        if structured and est == "attitude":
             peaks[alloc + ("+observer" if obs else "")] = {"mean": float(np.mean(pk)), "max": float(np.max(pk))}
-        cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs, structured=structured)
+        cfg = TractionConfig.from_params(p, allocator=alloc, observer=obs, structured=structured, estimator_form=est)
         runs = []
         for r in range(reps):
             tst = traction_initial_state(p, cfg)
@@ -146,6 +152,8 @@ def run(quick: bool = False) -> dict:
                                        / ctrl_us["ors_optimal_observer_matrix"]["median"]),
             "compiled_over_python": (ctrl_us["ors_optimal_observer"]["median"]
                                      / ctrl_us["ors_optimal_observer_python"]["median"]),
+            # the issue's cost aim: <= 1.5
+            "fused_over_observer": ctrl_us["ors_optimal_fused"]["median"] / ctrl_us["ors_optimal_observer"]["median"],
         },
         "controller_c_core": core,
         "peak_utilisation": peaks,
