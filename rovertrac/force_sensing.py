@@ -93,9 +93,11 @@ class SensingOptions:
     sigma_tilt : [-] relative model error of (S1) from the unknown contact-normal tilt (1 − cos α
         with α ≈ 0.2 rad at the shipped heightfield's steepest cells: 0.02).
     sigma_model_normal, sigma_model_long, sigma_model_lat : [N] the body model's error per
-        wheel / axle when the ground is not the model's (rough ground: the terrain-driven load
-        the model cannot see; 20 N is the rms spread of the true normal force about its mean
-        on the shipped rough-terrain run, docs/results.md).
+        wheel / axle when the ground is not the model's (rough ground: the terrain-driven force
+        the model cannot see). Normal 20 N and lateral 20 N: about the rms of the true force about
+        its per-wheel (per-axle) mean on the shipped rough-terrain run (21 N, 24 N;
+        docs/results.md); longitudinal 5 N: a stated prior of the order of the delivered-torque
+        baseline's rms error over that run's first 20 s (3.5 N). Not fitted to a test.
     """
 
     T_s: float = 0.02

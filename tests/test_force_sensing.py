@@ -140,8 +140,10 @@ def test_c_core_refuses_the_sensor_estimators_and_the_model_ones_are_unchanged()
 
 @pytest.fixture(scope="module")
 def noisy_fused():
-    """Rough terrain, 6 s, the optimum with `fused`, every wheel-level channel noisy (docs/results.md's
-    realistic values)."""
+    """rough-terrain's first 6 s (the rover is still on the heightfield's flat, cell-triangulated
+    start: its load ripple is the rim contacts'), the optimum with `fused`, every wheel-level
+    channel noisy (docs/results.md's realistic values). The whole 40 s run's coverage is in
+    docs/results.md."""
     return _run("fused", sets=["sensing.noise.suspension_m=0.0002", "sensing.noise.suspension_rate_mps=0.002",
                                "sensing.noise.wheel_torque_Nm=0.2", "sensing.noise.wheel_rate_radps=0.002",
                                "sensing.noise.accel_mps2=0.02", "sensing.noise.gyro_radps=0.002",
