@@ -172,3 +172,34 @@ def test_fused_uncertainty_covers_its_normal_error(noisy_fused):
     cover = float(np.mean(np.concatenate(inside)))
     print(f"fused normal coverage {cover:.3f}")
     assert 0.85 <= cover <= 0.995, cover
+
+
+def test_the_traction_stage_takes_the_sensor_estimates():
+    """A measurement whose springs say the front wheels carry 60 N more than the model: with
+    `suspension` n̂ is (S1)'s and the thesis optimum's null-space torque W τa moves; with
+    `attitude` the same measurement gives the model's n̂ (the springs are not read)."""
+    import dataclasses
+
+    from rovertrac.traction_hook import TractionConfig, traction_initial_state, traction_step
+    from sil.plants.ideal import IdealPlant
+
+    pl = IdealPlant(P, dt=1e-3)
+    pl.reset(eta0=np.array([2.0, 0.0]))
+    tau = np.array([6.0, 6.0, 6.0, 6.0, 6.0, 6.0])
+    for _ in range(20):
+        pl.step(tau, np.array([0.0, 0.0]))
+    m = pl.sensors()
+    extra = np.array([60.0, 60.0, 0, 0, 0, 0]) / P.suspension.stiffness6()
+    m2 = dataclasses.replace(m, suspension=m.suspension + extra)
+    tp = [6.0] * 6 + [0.0]
+    out = {}
+    for form in ("attitude", "suspension"):
+        cfg = TractionConfig.from_params(P, allocator="optimal", estimator_form=form)
+        _, rec, _ = traction_step(P, cfg, traction_initial_state(P, cfg), m2, tp, 0.01)
+        out[form] = rec
+    Fz = suspension_force(P, m2.suspension, m2.suspension_rate, np.zeros(6), m2.accel, m2.gyro, np.zeros(3))
+    np.testing.assert_allclose(out["suspension"]["n_hat"], Fz, rtol=1e-12)
+    assert out["suspension"]["n_hat"][0] - out["attitude"]["n_hat"][0] == pytest.approx(60.0, abs=1.0)
+    assert np.all(np.isnan(out["attitude"]["n_sigma"])) and np.all(np.isfinite(out["suspension"]["n_sigma"]))
+    assert np.max(np.abs(out["suspension"]["tau_null"] - out["attitude"]["tau_null"])) > 0.05  # W τa moved [N m]
+    np.testing.assert_allclose(out["suspension"]["tau_par7"], out["attitude"]["tau_par7"])  # τ∥ did not
