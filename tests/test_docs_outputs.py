@@ -17,7 +17,7 @@ import re
 
 import pytest
 
-from sil.view.figures import read_columns
+from sil.data.tables import read_timeseries
 from sil.run.loop import run
 from sil.scenario import load_scenario
 
@@ -90,7 +90,7 @@ def real_runs(tmp_path_factory):
         out = str(tmp_path_factory.mktemp(name))
         res = run(sc, out, recording=False, progress=False, visual=visual)
         assert res.status == "ok", res.reason
-        cols |= set(read_columns(out))
+        cols |= set(read_timeseries(out))
         with open(os.path.join(out, "summary.json"), encoding="utf-8") as fh:
             keys |= leaves(json.load(fh))
     return cols, keys

@@ -11,11 +11,13 @@
      "sil_logging_fraction": logging time / loop wall time,
      "sil_peak_rss_mb": {"60": MB, "600": MB[, "3600": MB]}}
 
-``sil_peak_rss_mb``: peak resident memory of a whole case-1 run (optimum, with recording, into
-a temporary run folder) of 60, 600 and (with ``--rss-3600``, it takes minutes) 3600 simulated
-seconds, each in a fresh interpreter (``ru_maxrss``); not with ``quick``. The 3600 s run is
-opt-in: ``--rss-3600`` or ``ROVERTRAC_BENCH_RSS_3600=1`` (also through ``tools/bench.py``).
-Aims (issue 10): 600 s <= 1.2 x 60 s, 3600 s <= 400 MB. ``--rss-only`` measures just this key.
+``sil_peak_rss_mb``: peak resident memory of the ``rovertrac run`` process as a user runs it
+(``python -m sil.cli run`` case 1 ``--variant optimal``, recording and figures on, into a
+temporary folder; the maximum RSS of the whole process, ``/usr/bin/time``-style:
+``getrusage(RUSAGE_CHILDREN)`` in a fresh parent) of 60, 600 and (with ``--rss-3600``, it takes
+minutes) 3600 simulated seconds; not with ``quick``. The 3600 s run is opt-in: ``--rss-3600``
+or ``ROVERTRAC_BENCH_RSS_3600=1`` (also through ``tools/bench.py``).
+Aims: 600 s <= 1.2 x 60 s (issue 10), 3600 s <= 1.2 x 60 s (issue 22). ``--rss-only`` measures just this key.
 ``sil_trajectory_rss_mb`` {60, 600[, 3600]}: the part of it that is the desired trajectory alone:
 growth of the peak RSS of building it and sampling it at every control step, in order, as the
 loop does, in a fresh interpreter (``rovertrac.trajectory`` integrates its grid block by block
@@ -77,26 +79,28 @@ def _once(duration_s: float, recording: bool) -> dict[str, float]:
 
 
 _RSS_CODE = r"""
-import json, resource, sys, tempfile
-sys.path.insert(0, sys.argv[1])
-from sil.run.loop import run
-from sil.scenario import load_scenario
-sc = load_scenario(sys.argv[2], variant="optimal", sets=[f"sim.duration_s={sys.argv[3]}"])
-with tempfile.TemporaryDirectory() as d:
-    res = run(sc, d + "/run", recording=True, progress=False)
-print(json.dumps({"status": res.status, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+import json, resource, subprocess, sys
+# a fresh parent per measurement: its only child is the CLI, so RUSAGE_CHILDREN's ru_maxrss is
+# that process's peak (what /usr/bin/time reports as its maximum resident set size)
+res = subprocess.run(sys.argv[1:], capture_output=True, text=True)
+print(json.dumps({"returncode": res.returncode, "stderr": res.stderr[-400:],
+                  "rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0}))
 """
 
 
 def peak_rss_mb(duration_s: float) -> float:
-    """Peak RSS [MB] of one case-1 run of ``duration_s`` simulated seconds with recording, in a fresh interpreter."""
-    res = subprocess.run([sys.executable, "-c", _RSS_CODE, ROOT, SCENARIO, str(duration_s)], capture_output=True,
-                         text=True, check=False)
+    """Peak RSS [MB] of the ``rovertrac run`` process as a user runs it (case 1, optimum, recording
+    and figures on, into a temporary folder) for ``duration_s`` simulated seconds."""
+    with tempfile.TemporaryDirectory() as d:
+        cli = [sys.executable, "-m", "sil.cli", "run", SCENARIO, "--variant", "optimal", "--set",
+               f"sim.duration_s={duration_s}", "--out", os.path.join(d, "run"), "--quiet"]
+        res = subprocess.run([sys.executable, "-c", _RSS_CODE, *cli], capture_output=True, text=True, check=False,
+                             cwd=ROOT)
     if res.returncode != 0:
         raise RuntimeError(f"peak-RSS run of {duration_s} s failed: {res.stderr.strip().splitlines()[-1:]}")
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    if out["status"] != "ok":
-        raise RuntimeError(f"peak-RSS run of {duration_s} s ended {out['status']}")
+    if out["returncode"] != 0:
+        raise RuntimeError(f"peak-RSS run of {duration_s} s exited {out['returncode']}: {out['stderr'].strip()}")
     return float(out["rss_mb"])
 
 

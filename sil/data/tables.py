@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 from sil.safety import rundir
 
 __all__ = ["write_parquet", "read_parquet", "read_timeseries", "timeseries_rows", "Timeseries",
-           "iter_chunks", "PartWriter", "merge_parts", "remove_parts", "dump_json", "load_json"]
+           "iter_chunks", "reduce_minmax", "MinMaxBuckets", "FIGURE_POINTS", "PartWriter", "merge_parts", "remove_parts", "dump_json", "load_json"]
 
 _PARQUET = dict(compression="zstd", use_dictionary=False, write_statistics=False)
 # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
@@ -272,14 +272,24 @@ def read_timeseries(run_dir: str, columns: Sequence[str] | None = None) -> dict[
 
 
 def timeseries_rows(run_dir: str) -> tuple[int, float | None]:
-    """(rows, last time [s]) of a run's time series, complete or not ((0, None) if none)."""
-    try:
-        t = read_timeseries(run_dir, ["t"]).get("t")
-    except FileNotFoundError:
-        return 0, None
-    if t is None or not len(t):
-        return 0, None
-    return len(t), float(t[-1])
+    """(rows, last time [s]) of a run's time series, complete or not ((0, None) if none); reads
+    the file's metadata and last row group, or the parts one record batch at a time."""
+    full = os.path.join(run_dir, rundir.TIMESERIES)
+    if os.path.isfile(full):
+        ts = Timeseries(run_dir)
+        last = ts.last("t") if "t" in ts else None
+        return (ts.num_rows, last) if ts.num_rows and last is not None else (0, None)
+    rows, last = 0, None
+    for p in _parts(run_dir):
+        schema, batches = _part_batches(p)
+        if schema is None or "t" not in schema.names:
+            continue
+        j = schema.names.index("t")
+        for batch in batches:
+            if batch.num_rows:
+                rows += batch.num_rows
+                last = float(batch.column(j)[batch.num_rows - 1].as_py())
+    return (rows, last) if rows else (0, None)
 
 
 class Timeseries(Mapping[str, np.ndarray]):
@@ -312,12 +322,155 @@ class Timeseries(Mapping[str, np.ndarray]):
     def __reduce__(self) -> tuple:  # sent to another process as the folder it reads (pool workers)
         return (Timeseries, (self.run_dir,))
 
+    def _groups(self) -> list[tuple[int, int]]:
+        """(first row, rows) of every row group."""
+        out, r0 = [], 0
+        for g in range(self._file.num_row_groups):
+            n = self._file.metadata.row_group(g).num_rows
+            out.append((r0, n))
+            r0 += n
+        return out
+
+    def last(self, key: str) -> float | None:
+        """The last value of a numeric column (one row group read), None if the file has no rows."""
+        groups = [g for g, (_, n) in enumerate(self._groups()) if n]
+        if not groups:
+            return None
+        col = self._file.read_row_group(groups[-1], columns=[key]).column(0)
+        return float(col[len(col) - 1].as_py())
+
+    def searchsorted(self, key: str, values: Sequence[float]) -> np.ndarray:
+        """``np.searchsorted(self[key], values)`` for a non-decreasing column (the time), read one
+        row group at a time."""
+        v = np.asarray(values, float)
+        out = np.zeros(v.size, np.int64)
+        for g, (r0, n) in enumerate(self._groups()):
+            if not n:
+                continue
+            col = _to_numpy(self._file.read_row_group(g, columns=[key]).column(0))
+            out += np.searchsorted(col, v)  # the rows of this group below each value
+        return out
+
+    def take(self, rows: Sequence[int], columns: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """The values at ``rows`` (sorted, unique row indices) of ``columns`` (default every one),
+        reading only the row groups that hold them."""
+        rows = np.asarray(rows, np.int64)
+        names = list(self._names if columns is None else [c for c in columns if c in self._set])
+        parts: dict[str, list[np.ndarray]] = {k: [] for k in names}
+        for g, (r0, n) in enumerate(self._groups()):
+            sel = rows[(rows >= r0) & (rows < r0 + n)] - r0
+            if not sel.size:
+                continue
+            table = self._file.read_row_group(g, columns=names, use_threads=False).take(pa.array(sel))
+            for k in names:
+                parts[k].append(_to_numpy(table.column(k)))
+        return {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in parts.items()}
+
 
 def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:
     """A complete run's time series in consecutive chunks of at most ``rows`` rows."""
     pf = pq.ParquetFile(os.path.join(run_dir, rundir.TIMESERIES))
     for batch in pf.iter_batches(batch_size=max(1, int(rows))):
         yield {name: _to_numpy(batch.column(j)) for j, name in enumerate(batch.schema.names)}
+
+
+# ---- bounded reads for figures -----------------------------------------------------------------
+
+FIGURE_POINTS = 4000
+"""Points per series of a figure at most: 2 per bucket of the min/max reduction
+(:func:`reduce_minmax`), about 4 per pixel column of a 900-pixel-wide figure."""
+
+
+class MinMaxBuckets:
+    """Running per-bucket minimum and maximum of columns given chunk by chunk.
+
+    The rows ``0 .. n - 1`` fall into ``buckets`` consecutive buckets of (almost) equal row
+    counts (bucket ``b`` holds rows ``edges[b] .. edges[b + 1] - 1``, ``edges = floor(b n /
+    buckets)``). For every column the bucket's smallest and largest finite value and the first
+    row where each occurs are kept (NaN and its row at the bucket start if the bucket has none).
+    """
+
+    def __init__(self, n: int, buckets: int) -> None:
+        self.n, self.nb = int(n), max(1, min(int(buckets), int(n)))
+        self.edges = (np.arange(self.nb + 1, dtype=np.int64) * self.n) // self.nb
+        self.lo: dict[str, np.ndarray] = {}
+        self.hi: dict[str, np.ndarray] = {}
+        self.ilo: dict[str, np.ndarray] = {}
+        self.ihi: dict[str, np.ndarray] = {}
+
+    def add(self, r0: int, cols: Mapping[str, np.ndarray]) -> None:
+        """The chunk of rows ``r0 .. r0 + len - 1`` of ``cols`` (numeric 1-D arrays)."""
+        for k, v in cols.items():
+            if v.dtype == object or not v.size:  # text columns have no extremes to keep
+                continue
+            if k not in self.lo:
+                self.lo[k], self.hi[k] = np.full(self.nb, np.inf), np.full(self.nb, -np.inf)
+                self.ilo[k], self.ihi[k] = self.edges[:-1].copy(), self.edges[:-1].copy()
+            v = np.asarray(v, float)
+            rows = np.arange(r0, r0 + v.size, dtype=np.int64)
+            b = np.searchsorted(self.edges, rows, side="right") - 1
+            starts = np.flatnonzero(np.concatenate([[True], b[1:] != b[:-1]]))
+            ub = b[starts]
+            seg = np.repeat(np.arange(starts.size), np.diff(np.append(starts, v.size)))
+            fin = np.isfinite(v)
+            for store, istore, fill, red, better in ((self.lo, self.ilo, np.inf, np.minimum, np.less),
+                                                     (self.hi, self.ihi, -np.inf, np.maximum, np.greater)):
+                x = np.where(fin, v, fill)
+                m = red.reduceat(x, starts)
+                first = np.minimum.reduceat(np.where(fin & (x == m[seg]), rows, np.iinfo(np.int64).max), starts)
+                upd = better(m, store[k][ub])  # strictly better: on a tie the earlier row (an earlier chunk) stays
+                store[k][ub[upd]] = m[upd]
+                istore[k][ub[upd]] = first[upd]
+
+    def series(self) -> dict[str, np.ndarray]:
+        """Two points per bucket and column, the extreme that occurs first in the bucket first
+        (NaN where a bucket has no finite value)."""
+        out = {}
+        for k in self.lo:
+            lo, hi = self.lo[k].copy(), self.hi[k].copy()
+            lo[~np.isfinite(lo)] = np.nan
+            hi[~np.isfinite(hi)] = np.nan
+            lo_first = self.ilo[k] <= self.ihi[k]
+            out[k] = np.stack([np.where(lo_first, lo, hi), np.where(lo_first, hi, lo)], axis=1).ravel()
+        return out
+
+
+def reduce_minmax(path: str, columns: Sequence[str], points: int = FIGURE_POINTS) -> dict[str, np.ndarray]:
+    """The numeric ``columns`` (those the file has) of a ``timeseries.parquet`` and its ``t``,
+    read one row group at a time, reduced to at most ``points`` rows for a figure.
+
+    A file of at most ``points`` rows is returned whole (the same arrays as
+    :func:`read_parquet`). A longer one is cut into ``points // 2`` buckets of consecutive rows
+    (:class:`MinMaxBuckets`): each column gives its bucket's exact minimum and maximum, in the
+    order they occur, so that a spike or a slip shows however long the run; ``t`` gives the
+    bucket's first and last time. A value is thereby drawn up to one bucket's duration (a pixel
+    column or less at :data:`FIGURE_POINTS`) from where it occurred.
+    """
+    pf = pq.ParquetFile(path, pre_buffer=False)
+    names = [c for c in dict.fromkeys(["t", *columns]) if c in pf.schema_arrow.names]
+    n = pf.metadata.num_rows
+    if n <= points:
+        t = pf.read(columns=names, use_threads=False)
+        return {k: _to_numpy(t.column(k)) for k in names}
+    acc = MinMaxBuckets(n, points // 2)
+    t_first, t_last = np.full(acc.nb, np.nan), np.full(acc.nb, np.nan)
+    r0 = 0
+    for g in range(pf.num_row_groups):
+        table = pf.read_row_group(g, columns=names, use_threads=False)
+        cols = {k: _to_numpy(table.column(k)) for k in names}
+        del table
+        m = len(cols["t"]) if "t" in cols else 0
+        if m:
+            rows = np.arange(r0, r0 + m)
+            b = np.searchsorted(acc.edges, rows, side="right") - 1
+            is_first, is_last = rows == acc.edges[b], rows == acc.edges[b + 1] - 1
+            t_first[b[is_first]] = cols["t"][is_first]
+            t_last[b[is_last]] = cols["t"][is_last]
+            acc.add(r0, {k: v for k, v in cols.items() if k != "t"})
+        r0 += m
+    out = {"t": np.stack([t_first, t_last], axis=1).ravel()}
+    out.update(acc.series())
+    return out
 
 
 # ---- one run, streamed -----------------------------------------------------------------------

@@ -99,7 +99,7 @@ def recover(run_dir: str) -> dict[str, Any]:
         rec = _close_recording(run_dir)
         cols = Timeseries(run_dir)
         n = cols.num_rows
-        t_last = float(cols["t"][-1]) if n else 0.0
+        t_last = (cols.last("t") or 0.0) if n else 0.0  # the last row group only
         reason = (f"the run stopped without writing summary.json (killed at about t = {t_last:.2f} s); "
                   f"recomputed by `rovertrac summarize` from the {n} rows written; {rec}")
         plant = SimpleNamespace(force_filter=man.get("force_filter") or "not stated by the plant")

@@ -18,7 +18,11 @@ most 0.5 s), where the twin's contact forces build up from 0 N, so that start do
 the rest. Wheel panels are laid out as on the rover: rows front, centre, rear; port (left)
 wheels in the left column.
 
-Time series are read by :func:`read_columns` (the one reader of the Parquet files here).
+Time series are read by :func:`read_columns` (the one reader of the Parquet files here): only
+the columns drawn, one row group at a time, and a run longer than
+:data:`sil.data.tables.FIGURE_POINTS` rows min/max-reduced to that many points (each bucket's
+exact extremes, drawn at its first and last time: spikes and slips stay visible; the y ranges'
+quantiles are those of the reduced series). Slip events come exactly from ``summary.json``.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ import numpy as np
 
 from rovertrac.wheels import WHEELS
 
-__all__ = ["FigureInputError", "read_columns", "load_runs", "write_figures", "FIGURES"]
+__all__ = ["FigureInputError", "read_columns", "figure_columns", "load_runs", "write_figures", "FIGURES"]
 
 FIGURES = ("tracking_error.png", "normal_forces.png", "tractive_forces.png", "tractive_ratios.png")
 _GRID = (("FL", "FR"), ("CL", "CR"), ("RL", "RR"))  # rows front..rear, columns port, starboard
@@ -43,11 +47,25 @@ class FigureInputError(ValueError):
     """The folder holds no run to plot (one line, for the CLI's exit 2)."""
 
 
-def read_columns(run_dir: str) -> dict[str, np.ndarray]:
-    """The time series of one run folder (``timeseries.parquet``), column name -> 1-D array."""
-    from sil.data.tables import read_parquet
+def figure_columns() -> list[str]:
+    """The columns the figures draw (besides ``t``)."""
+    cols = ["e_norm"]
+    for w in WHEELS:
+        cols += [f"ctrl.n_hat.{w}", f"truth.force_f.{w}.normal", f"ctrl.lambda_hat.long_{w}", f"truth.force_f.{w}.long",
+                 f"ratio.{w}.long", f"mu.{w}.long"]
+    return cols
 
-    return read_parquet(os.path.join(run_dir, "timeseries.parquet"))
+
+def read_columns(run_dir: str, points: int | None = None) -> dict[str, np.ndarray]:
+    """The columns the figures draw of one run folder (``timeseries.parquet``), column name ->
+    1-D array: the whole columns of a run of at most ``points`` rows (default
+    :data:`sil.data.tables.FIGURE_POINTS`), else their min/max reduction to that many points,
+    read one row group at a time (:func:`sil.data.tables.reduce_minmax`), so that memory does
+    not grow with the run's length."""
+    from sil.data.tables import FIGURE_POINTS, reduce_minmax
+
+    return reduce_minmax(os.path.join(run_dir, "timeseries.parquet"), figure_columns(),
+                         FIGURE_POINTS if points is None else points)
 
 
 @dataclass
@@ -61,9 +79,9 @@ class RunData:
     scenario: str = ""
 
 
-def load_runs(folder: str) -> list[RunData]:
+def load_runs(folder: str, points: int | None = None) -> list[RunData]:
     """The runs of a run folder (one) or of a compare folder (one per variant, in the order of
-    its ``comparison.json`` when present, else alphabetical)."""
+    its ``comparison.json`` when present, else alphabetical), read by :func:`read_columns`."""
     if not os.path.isdir(folder):
         raise FigureInputError(f"{folder}: no such folder")
 
@@ -75,7 +93,7 @@ def load_runs(folder: str) -> list[RunData]:
                 summary = json.load(fh)
         label = summary.get("variant") or default_label
         events = list((summary.get("traction") or {}).get("slip_events") or [])
-        return RunData(label, read_columns(d), events, summary.get("status", "ok"), summary.get("scenario", ""))
+        return RunData(label, read_columns(d, points), events, summary.get("status", "ok"), summary.get("scenario", ""))
 
     if os.path.isfile(os.path.join(folder, "timeseries.parquet")):
         return [one(folder, os.path.basename(os.path.normpath(folder)) or "run")]
@@ -302,13 +320,14 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
     return fig
 
 
-def write_figures(folder: str, out_dir: str | None = None) -> list[str]:
-    """Write the figures of a run or compare folder to ``out_dir`` (default ``folder/figures``).
+def write_figures(folder: str, out_dir: str | None = None, points: int | None = None) -> list[str]:
+    """Write the figures of a run or compare folder to ``out_dir`` (default ``folder/figures``),
+    each series of at most ``points`` points (:func:`read_columns`).
 
     Returns the paths written (a figure whose data the runs lack, e.g. normal forces of an
     8-input controller on the ideal plant, is left out).
     """
-    runs = load_runs(folder)
+    runs = load_runs(folder, points)
     plt = _plt()
     out_dir = out_dir or os.path.join(folder, "figures")
     os.makedirs(out_dir, exist_ok=True)

@@ -828,19 +828,21 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
     the wheel's force, residual and ratio plots, a marker at the wheel in the scene."""
     import rerun as rr
 
-    t = np.asarray(cols.get("t", ()), float)
-    if not t.size:
+    ev = sorted(events, key=lambda e: float(e["t_start_s"]))
+    got = _rows_at(cols, [float(e["t_start_s"]) for e in ev])
+    if got is None:
         return
+    at, cols = got  # the rows at the event starts and the last row, and every column there
+    t = np.asarray(cols["t"], float)
     tag = f"{variant}: " if variant else ""
     sfx = f"/{variant}" if variant else ""
-    ev = sorted(events, key=lambda e: float(e["t_start_s"]))
     times = [float(e["t_start_s"]) for e in ev] + [float(t[-1])]
     texts = [f"{tag}{e['wheel']} slips ({e['axis']}) from {float(e['t_start_s']):.2f} to {float(e['t_end_s']):.2f} s"
              for e in ev] + [f"{tag}run ends at {float(t[-1]):.2f} s with {len(ev)} slip event(s)"]
     levels = ["WARN"] * len(ev) + ["INFO"]
     order = np.argsort(times, kind="stable")
     t_ns = (np.round(np.asarray(times)[order] * 1e9).astype(np.int64)).astype("timedelta64[ns]")
-    rows = np.searchsorted(t, np.asarray(times)[order]).clip(0, t.size - 1)
+    rows = at[np.searchsorted(t, np.asarray(times)[order]).clip(0, t.size - 1)]
     rec.send_columns(f"/events{sfx}", indexes=[rr.TimeColumn("sim_time", duration=t_ns),
                                                rr.TimeColumn("step", sequence=rows.astype(np.int64))],
                      columns=rr.TextLog.columns(text=[texts[i] for i in order], level=[levels[i] for i in order]))
@@ -852,9 +854,9 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
     for e in ev:
         by_wheel.setdefault(str(e["wheel"]), []).append(int(min(np.searchsorted(t, float(e["t_start_s"])), t.size - 1)))
     for w, idx in by_wheel.items():
-        idx_a = np.asarray(sorted(set(idx)), dtype=np.int64)
+        idx_a = np.asarray(sorted(set(idx)), dtype=np.int64)  # positions in the rows read
         tcol = [rr.TimeColumn("sim_time", duration=np.round(t[idx_a] * 1e9).astype(np.int64).astype("timedelta64[ns]")),
-                rr.TimeColumn("step", sequence=idx_a)]
+                rr.TimeColumn("step", sequence=at[idx_a])]
         targets = [(f"/plots/wheels/{w}/{a}{sfx}/slip", est) for a, est in
                    (("normal", f"ctrl.n_hat.{w}"), ("long", f"ctrl.lambda_hat.long_{w}"), ("lat", f"_lat_est_{w}"))]
         targets += [(f"/plots/residual/{w}/{a}{sfx}/slip", f"_res_{a}_{w}") for a in ("normal", "long", "lat")]
@@ -875,6 +877,24 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
             pts.append((float(p[i, j, 0]), float(p[i, j, 1]), 0.05))
     base = f"/world/{variant}" if variant else "/world/run"
     rec.log(f"{base}/slip_starts", rr.Points3D(np.nan_to_num(np.asarray(pts)), colors=[marker], radii=[0.12]), static=True)
+
+
+def _rows_at(cols: Mapping[str, np.ndarray], times: Sequence[float]) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """(rows, columns at them): the sorted row indices ``searchsorted(t, times)`` (clipped to the
+    run) and the last row, and every column at those rows; of a
+    :class:`sil.data.tables.Timeseries` only the row groups holding them are read (the events of
+    a long run do not load its columns whole). None if the run has no rows."""
+    if hasattr(cols, "take"):
+        n = int(cols.num_rows)
+        if not n or "t" not in cols:
+            return None
+        rows = np.unique(np.append(cols.searchsorted("t", times).clip(0, n - 1), n - 1))
+        return rows, cols.take(rows)
+    t = np.asarray(cols.get("t", ()), float)
+    if not t.size:
+        return None
+    rows = np.unique(np.append(np.searchsorted(t, np.asarray(times, float)).clip(0, t.size - 1), t.size - 1))
+    return rows, {k: np.asarray(v)[rows] for k, v in cols.items()}
 
 
 def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
