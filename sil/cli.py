@@ -498,7 +498,7 @@ def cmd_model_export(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from sil.campaign.sweep import FINAL, default_out, run_campaign, runs_to_execute
+    from sil.campaign.sweep import FINAL, default_out, indices_to_execute, run_campaign
     from sil.campaign.report import build_report
     from sil.campaign.spec import SweepError, load_sweep, plan
 
@@ -511,7 +511,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         return _fail(e)
     out = args.out or default_out(pl)
     if args.dry_run:
-        todo = {r.run_id for r in runs_to_execute(pl, out)}
+        todo = indices_to_execute(pl, out)
         print(pl.table(), end="")
         print(f"{len(pl.runs)} runs, {len(todo)} to run into {out}")
         return EXIT_OK

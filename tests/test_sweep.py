@@ -116,22 +116,22 @@ def test_plan_is_the_factorial_of_variants_grid_zip_and_samples():
     assert len(pl.runs) == 2 * 3 * 2 * 2
     r = pl.runs[7]  # variant pinv, grid point 3 = (mu 0.6, zip 1), sample 1
     assert (r.variant, r.grid_point, r.sample, r.point) == ("pinv", 3, 1, 7)
-    s = r.scenario.spec
+    s = pl.scenario(r).spec
     assert s.terrain.friction.mu_long == [0.6] * 6
     assert (s.sim.duration_s, s.output.settle_s) == (2.0, 1.5)  # zipped: they move together
     assert s.sensing.noise.yaw_rad == draw(spec, 1)["sensing.noise.yaw_rad"]
     assert s.sim.seed == run_seed(1, 7)
     # the sweep's overrides win over the variant (bounded sets 60 N m)
     b = pl.runs[12]
-    assert b.variant == "bounded" and b.scenario.spec.controller.torque_limit_Nm == 45.0
-    assert b.point == 0 and b.scenario.spec.sim.seed == pl.runs[0].scenario.spec.sim.seed  # paired variants
+    assert b.variant == "bounded" and pl.scenario(b).spec.controller.torque_limit_Nm == 45.0
+    assert b.point == 0 and b.seed == pl.runs[0].seed  # paired variants
     assert len({x.run_id for x in pl.runs}) == len(pl.runs)
     assert [x.run_id for x in plan(spec, ACCEL_RAMP).runs] == [x.run_id for x in pl.runs]  # stable
 
 
 def test_run_id_follows_the_resolved_scenario():
     a = plan(_spec(variants=["pinv"], set={"sim.duration_s": 1.0}), ACCEL_RAMP).runs[0]
-    b = plan(_spec(variants=["pinv"], set={"sim.duration_s": 1.0, "sim.seed": a.scenario.spec.sim.seed}),
+    b = plan(_spec(variants=["pinv"], set={"sim.duration_s": 1.0, "sim.seed": a.seed}),
              ACCEL_RAMP).runs[0]
     c = plan(_spec(variants=["pinv"], set={"sim.duration_s": 1.5}), ACCEL_RAMP).runs[0]
     assert a.run_id == b.run_id  # same resolved scenario, however it was spelled

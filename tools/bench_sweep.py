@@ -7,7 +7,14 @@
      "sweep_run_wall_s": mean wall time of one run [s],
      "sweep_runs": number of runs per campaign,
      "sweep_ray_overhead_s": per-run cost of the Ray engine on a warm one-CPU local instance [s],
-     "sweep_ray_startup_s": ray.init() of a local instance [s]}
+     "sweep_ray_startup_s": ray.init() of a local instance [s],
+     "sweep_plan_ms_per_run": planning time per run [ms]}
+
+``sweep_plan_ms_per_run``: :func:`sil.campaign.spec.plan` of a Monte Carlo campaign on case 1
+(2 variants x N samples of ``sim.seed`` and ``terrain.friction.mu_long``; N = 2500, 250 with
+``quick``) in this process after a warm-up plan (imports done), wall time / runs. The first run
+of each variant is resolved in full (its trajectory built: about 0.5 s each here), the others
+checked against it (docs/sweeps.md). Aim (issue 22): a 10 000-run dry run in <= 10 s.
 
 ``sweep_speedup``: the same campaign (``thesis-ch5-case1``, variant ``optimal``, on the twin,
 ``sim.duration_s`` chosen so that one run takes about 10 s of wall time; 8 runs) is run by the
@@ -119,12 +126,34 @@ def ray_overhead() -> dict:
             "sweep_ray_times_s": {"in_process": t_inproc, "ray": t_ray, "runs": n}}
 
 
+def plan_ms_per_run(samples: int) -> dict:
+    from sil.campaign.spec import parse_sweep, plan
+
+    def doc(n: int, seed: int) -> dict:
+        return {"scenario": CASE1, "variants": ["pinv", "optimal"], "samples": n, "seed": seed,
+                "random": {"sim.seed": {"dist": "integers", "low": 0, "high": 1 << 31},
+                           "terrain.friction.mu_long": {"dist": "uniform", "low": 0.3, "high": 0.9}}}
+
+    plan(parse_sweep(doc(2, 0)), CASE1)  # imports
+    spec = parse_sweep(doc(samples, 1))
+    t0, c0 = time.perf_counter(), time.process_time()
+    pl = plan(spec, CASE1)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = len(pl.runs)
+    return {"sweep_plan_ms_per_run": 1e3 * wall / n,
+            "sweep_plan": {"runs": n, "wall_s": wall, "cpu_s": cpu, "cpu_ms_per_run": 1e3 * cpu / n}}
+
+
 def run(quick: bool = False) -> dict:
     """Benchmark the sweep engines; see the module docstring."""
-    out = speedup(quick)
+    out = plan_ms_per_run(250 if quick else 2500)
+    out.update(speedup(quick))
     out.update(ray_overhead())
     return out
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
+    if "--plan-only" in sys.argv:
+        print(json.dumps(plan_ms_per_run(250 if "--quick" in sys.argv else 2500), indent=2, sort_keys=True))
+    else:
+        print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))

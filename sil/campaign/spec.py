@@ -36,9 +36,11 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from sil.scenario import Scenario, ScenarioError, load_raw, parse_set, resolve, variant_names
+from sil.scenario import (Scenario, ScenarioError, light_key, load_raw, parse_set, resolve, resolve_like,
+                          variant_names)
 
-__all__ = ["SweepError", "SweepSpec", "RunPlan", "Plan", "load_sweep", "parse_sweep", "plan", "draw",
+__all__ = ["SweepError", "SweepSpec", "RunPlan", "RunTable", "Plan", "load_sweep", "parse_sweep", "plan", "draw",
+           "count_runs", "MAX_RUNS",
            "run_seed", "run_id", "project_version", "set_string"]
 
 
@@ -337,22 +339,56 @@ def run_id(scenario: Scenario, version: str) -> str:
     return hashlib.sha256(canonical_json(doc).encode("utf-8")).hexdigest()[:16]
 
 
-def set_string(key: str, value: Any) -> str:
-    """``key=value`` for :func:`sil.scenario.parse_set`, with the value as one YAML flow node that
-    parses back to exactly ``value`` (floats by repr)."""
+def _flow(value: Any) -> str:
+    """``value`` as one YAML flow node."""
     text = yaml.safe_dump(value, default_flow_style=True, width=1 << 30, allow_unicode=True).strip()
     if text.endswith("\n..."):
         text = text[: -len("\n...")].strip()
     elif text.endswith("..."):
         text = text[:-3].strip()
-    item = f"{key}={text}"
-    _, back = parse_set(item)
+    return text
+
+
+def _number_text(value: Any) -> str | None:
+    """The YAML text of an int or a finite float (what ``yaml.safe_dump`` writes: ``repr``, a
+    float's exponent written with a ``.0`` mantissa), None for anything else."""
+    if type(value) is int:
+        return str(value)
+    if type(value) is float and math.isfinite(value):
+        text = repr(value).lower()
+        if "." not in text and "e" in text:
+            text = text.replace("e", ".0e", 1)
+        return text
+    return None
+
+
+def _set_item(key: str, value: Any) -> tuple[str, tuple[list[str], Any]]:
+    """(``key=value``, what :func:`sil.scenario.parse_set` makes of it), checked to parse back to
+    exactly ``value``. Numbers take a short cut (tests/test_sweep_plan.py checks it against
+    the YAML round trip)."""
+    text = _number_text(value)
+    if text is not None and key.count(".") < 20 and "=" not in key:
+        parts = key.split(".")
+        if all(parts) and key.strip() == key:
+            return f"{key}={text}", (parts, value)
+    item = f"{key}={_flow(value)}"
+    parts, back = parse_set(item)
     if back != value and not (isinstance(value, float) and isinstance(back, float) and math.isnan(value) and math.isnan(back)):
         raise SweepError(key, f"value {value!r} does not survive as a scenario override")
-    return item
+    return item, (parts, back)
+
+
+def set_string(key: str, value: Any) -> str:
+    """``key=value`` for :func:`sil.scenario.parse_set`, with the value as one YAML flow node that
+    parses back to exactly ``value`` (floats by repr)."""
+    return _set_item(key, value)[0]
 
 
 # ---- plan ----------------------------------------------------------------------------------
+
+MAX_RUNS = 1_000_000
+"""Most runs one sweep may plan (variants x grid points x samples); more is refused at once."""
+
 
 @dataclass(frozen=True)
 class RunPlan:
@@ -364,7 +400,45 @@ class RunPlan:
     axes: dict[str, Any]  # axis key -> value (grid, zip, random)
     sets: tuple[str, ...]  # the overrides handed to sil.scenario.resolve, in order
     run_id: str
-    scenario: Scenario = field(repr=False, compare=False)
+    seed: int = 0  # the run's sim.seed
+
+
+class RunTable(Sequence[RunPlan]):
+    """The runs of a plan in run order, each rebuilt when asked for from the sweep (its draws,
+    grid point and overrides are functions of its index); only the run ids (16 bytes each) and
+    seeds (8 bytes) are held, so the table's memory does not grow with anything else per run."""
+
+    def __init__(self, spec: SweepSpec, variants: Sequence[str | None], ids: np.ndarray, seeds: np.ndarray,
+                 layout: "_Layout | None" = None) -> None:
+        self.spec, self.variants = spec, list(variants)
+        self._ids, self._seeds = ids, seeds
+        self._lay = layout or _Layout(spec)
+
+    def __len__(self) -> int:
+        return len(self._ids)
+
+    def __getitem__(self, i: Any) -> Any:
+        if isinstance(i, slice):
+            return [self[j] for j in range(*i.indices(len(self)))]
+        n = len(self)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError(i)
+        v, rest = divmod(int(i), self._lay.n_points * self.spec.samples)
+        g, smp = divmod(rest, self.spec.samples)
+        items, axes = self._lay.items(g, smp, seed=int(self._seeds[i]))
+        return RunPlan(index=int(i), point=rest, grid_point=g, sample=smp, variant=self.variants[v], axes=axes,
+                       sets=tuple(it for _, it, _ in items), run_id=self._ids[i].decode("ascii"),
+                       seed=int(self._seeds[i]))
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self[i]
+
+    def run_ids(self) -> list[str]:
+        """Every run's id, in run order (without rebuilding the runs)."""
+        return [x.decode("ascii") for x in self._ids]
 
 
 @dataclass(frozen=True)
@@ -372,9 +446,13 @@ class Plan:
     spec: SweepSpec
     scenario_path: str
     raw: dict[str, Any] = field(repr=False)
-    runs: list[RunPlan]
+    runs: Sequence[RunPlan]
     version: str
     name: str
+
+    def scenario(self, run: RunPlan) -> Scenario:
+        """A run's scenario, resolved in full as its worker resolves it."""
+        return resolve(self.raw, run.variant, run.sets, source=self.scenario_path)
 
     def table(self) -> str:
         """The run table (``--dry-run``), one line per run."""
@@ -382,8 +460,7 @@ class Plan:
         head = ["run", "id", "variant", "seed"] + axes
         rows = [head]
         for r in self.runs:
-            rows.append([str(r.index), r.run_id, r.variant or "-", str(r.scenario.spec.sim.seed)]
-                        + [_fmt(r.axes[k]) for k in axes])
+            rows.append([str(r.index), r.run_id, r.variant or "-", str(r.seed)] + [_fmt(r.axes[k]) for k in axes])
         w = [max(len(row[i]) for row in rows) for i in range(len(head))]
         return "\n".join("  ".join(c.ljust(w[i]) for i, c in enumerate(row)).rstrip() for row in rows) + "\n"
 
@@ -392,22 +469,85 @@ def _fmt(v: Any) -> str:
     return format(v, ".6g") if isinstance(v, float) else str(v)
 
 
-def _grid_points(spec: SweepSpec) -> list[dict[str, tuple[str, Any]]]:
-    """Grid points in order; each maps key -> (sweep key path naming its source, value)."""
+def _factors(spec: SweepSpec) -> list[list[dict[str, tuple[str, Any]]]]:
+    """The grid's factors in order (grid keys, then each zip group); each level maps key ->
+    (sweep key path naming its source, value)."""
     factors: list[list[dict[str, tuple[str, Any]]]] = []
     for k, vals in spec.grid.items():
         factors.append([{k: (f"grid.{k}[{i}]", v)} for i, v in enumerate(vals)])
     for gi, g in enumerate(spec.zip):
         n = len(next(iter(g.values())))
         factors.append([{k: (f"zip[{gi}].{k}[{i}]", g[k][i]) for k in g} for i in range(n)])
-    points: list[dict[str, tuple[str, Any]]] = [{}]
-    for f in factors:
-        points = [{**p, **x} for p in points for x in f]
-    return points
+    return factors
+
+
+class _Layout:
+    """Grid point ``g`` and sample ``s`` of a sweep -> the run's overrides and axis values (the
+    last grid factor varying fastest), without listing the grid."""
+
+    def __init__(self, spec: SweepSpec) -> None:
+        self.spec = spec
+        self.factors = _factors(spec)
+        self.n_points = math.prod(len(f) for f in self.factors)
+        self.names_seed = "sim.seed" in spec.axes or "sim.seed" in spec.set
+        self.fixed = [("set." + k, *_set_item(k, v)) for k, v in spec.set.items()]
+        self._by_key: dict[str, list[Any]] = {k: [] for k in spec.random}
+        self._drawn: set[int] = set()
+
+    def point(self, g: int) -> dict[str, tuple[str, Any]]:
+        out: dict[str, tuple[str, Any]] = {}
+        for f in reversed(self.factors):
+            g, j = divmod(g, len(f))
+            out = {**f[j], **out}
+        return {k: out[k] for f in self.factors for k in f[0]}  # in factor order
+
+    def draws(self, s: int) -> dict[str, Any]:
+        """Sample ``s``'s draws, computed once (kept per key as one value per sample)."""
+        if s not in self._drawn:
+            for j in range(len(self._drawn), s + 1):
+                for k, v in draw(self.spec, j).items():
+                    self._by_key[k].append(v)
+                self._drawn.add(j)
+        return {k: vals[s] for k, vals in self._by_key.items()}
+
+    def items(self, g: int, s: int, seed: int | None = None) -> tuple[list[tuple[str, str, Any]], dict[str, Any]]:
+        """([(sweep key, "key=value", (parts, value))], axes) of grid point g, sample s (``seed``:
+        the run's sim.seed if known, else drawn)."""
+        p = g * self.spec.samples + s
+        gp, dr = self.point(g), self.draws(s)
+        one = _set_item
+        items: list[tuple[str, str, Any]] = []
+        if not self.names_seed:
+            items.append(("seed", *one("sim.seed", run_seed(self.spec.seed, p) if seed is None else seed)))
+        items += self.fixed
+        items += [(src, *one(k, v)) for k, (src, v) in gp.items()]
+        items += [(f"random.{k}", *one(k, v)) for k, v in dr.items()]
+        return items, {k: v for k, (_, v) in gp.items()} | dict(dr)
+
+
+def count_runs(spec: SweepSpec, n_variants: int) -> int:
+    """Variants x grid points x samples, refused with one line beyond :data:`MAX_RUNS` (before
+    anything is listed or drawn)."""
+    points = math.prod(len(f) for f in spec.grid.values()) * math.prod(len(next(iter(g.values()))) for g in spec.zip)
+    total = n_variants * points * spec.samples
+    if total > MAX_RUNS:
+        key = "samples" if spec.samples > MAX_RUNS else "grid" if points > MAX_RUNS else "runs"
+        raise SweepError(key, f"{n_variants} variant(s) x {points} grid point(s) x {spec.samples} sample(s) = {total} runs; "
+                              f"at most {MAX_RUNS} runs per sweep (split the campaign)")
+    return total
 
 
 def plan(spec: SweepSpec, scenario_path: str) -> Plan:
-    """Resolve and validate every run of the sweep (nothing runs). Raises :class:`SweepError`."""
+    """Validate every run of the sweep (nothing runs). Raises :class:`SweepError`.
+
+    The first run of each variant is resolved in full (:func:`sil.scenario.resolve`: schema,
+    rover set, trajectory, plant, tracking law). The others differ from it only in the values
+    of the sweep's varying keys (the seed, grid, zip and random keys); if every one of those is
+    a :func:`sil.scenario.light_key` (it reaches neither the rover set, nor the trajectory, nor
+    the tracking law), each run is checked by :func:`sil.scenario.resolve_like` (schema, plant
+    checks, preflight of the plant) with the same one-line errors; otherwise in full. The
+    trajectory itself is built where the run runs (the worker), never here.
+    """
     try:
         raw = load_raw(scenario_path)
     except ScenarioError as e:
@@ -422,38 +562,42 @@ def plan(spec: SweepSpec, scenario_path: str) -> Plan:
             if v not in known:
                 raise SweepError(f"variants[{i}]", f"unknown variant {v!r} (the scenario has: {', '.join(known) or 'none'})")
         variants = list(spec.variants)
+    total = count_runs(spec, len(variants))
     version = project_version()
-    names_seed = "sim.seed" in spec.axes or "sim.seed" in spec.set
-    fixed = [("set." + k, set_string(k, v)) for k, v in spec.set.items()]
-    points = _grid_points(spec)
-    draws = [draw(spec, s) for s in range(spec.samples)]
-    runs: list[RunPlan] = []
-    ids: dict[str, int] = {}
+    lay = _Layout(spec)
+    varying = list(spec.axes) + ([] if lay.names_seed else ["sim.seed"])
+    fixed_keys = list(spec.set)
+    light = all(light_key(k) for k in varying) and not any(
+        a == b or a.startswith(b + ".") or b.startswith(a + ".") for a in varying for b in fixed_keys)
+    ids = np.zeros(total, dtype="S16")
+    seeds = np.zeros(total, dtype=np.int64)
+    seen: dict[bytes, int] = {}
+    idx = 0
     for variant in variants:
-        for g, gp in enumerate(points):
+        first: Scenario | None = None
+        for g in range(lay.n_points):
             for s in range(spec.samples):
-                p = g * spec.samples + s
-                items: list[tuple[str, str]] = []
-                if not names_seed:
-                    items.append(("seed", f"sim.seed={run_seed(spec.seed, p)}"))
-                items += fixed
-                items += [(src, set_string(k, v)) for k, (src, v) in gp.items()]
-                items += [(f"random.{k}", set_string(k, v)) for k, v in draws[s].items()]
-                axes = {k: v for k, (_, v) in gp.items()} | dict(draws[s])
-                idx = len(runs)
+                items, _ = lay.items(g, s)
                 try:
-                    sc = resolve(raw, variant, [it for _, it in items], source=scenario_path)
+                    if first is None or not light:
+                        sc = resolve(raw, variant, [it for _, it, _ in items], source=scenario_path)
+                        first = first or sc
+                    else:
+                        sc = resolve_like(first, raw, [pv for src, _, pv in items if src != "set" and
+                                                       not src.startswith("set.")])
                 except ScenarioError as e:
-                    raise SweepError(_source_of(e.path, items), f"run {idx} ({variant or 'base'}): {e}") from None
-                rid = run_id(sc, version)
-                if rid in ids:
-                    raise SweepError("runs", f"runs {ids[rid]} and {idx} resolve to the same scenario (id {rid}); "
-                                             "make the draws differ or drop the duplicate")
-                ids[rid] = idx
-                runs.append(RunPlan(index=idx, point=p, grid_point=g, sample=s, variant=variant, axes=axes,
-                                    sets=tuple(it for _, it in items), run_id=rid, scenario=sc))
-    return Plan(spec=spec, scenario_path=scenario_path, raw=raw, runs=runs, version=version,
-                name=spec.name or os.path.splitext(os.path.basename(scenario_path))[0])
+                    raise SweepError(_source_of(e.path, [(src, it) for src, it, _ in items]),
+                                     f"run {idx} ({variant or 'base'}): {e}") from None
+                rid = run_id(sc, version).encode("ascii")
+                if rid in seen:
+                    raise SweepError("runs", f"runs {seen[rid]} and {idx} resolve to the same scenario (id "
+                                             f"{rid.decode()}); make the draws differ or drop the duplicate")
+                seen[rid] = idx
+                ids[idx], seeds[idx] = rid, sc.spec.sim.seed
+                idx += 1
+    del seen
+    return Plan(spec=spec, scenario_path=scenario_path, raw=raw, runs=RunTable(spec, variants, ids, seeds, lay),
+                version=version, name=spec.name or os.path.splitext(os.path.basename(scenario_path))[0])
 
 
 def _source_of(path: str, items: Sequence[tuple[str, str]]) -> str:

@@ -408,7 +408,13 @@ def default_out(pl: Plan) -> str:
 
 def runs_to_execute(pl: Plan, out_dir: str) -> Sequence[RunPlan]:
     """The runs a resumed invocation would execute (those without a final summary)."""
-    return [r for r in pl.runs if run_status(os.path.join(out_dir, "runs", r.run_id)) not in FINAL]
+    return [pl.runs[i] for i in indices_to_execute(pl, out_dir)]
+
+
+def indices_to_execute(pl: Plan, out_dir: str) -> list[int]:
+    """The run indices a resumed invocation would execute (without rebuilding every run)."""
+    ids = pl.runs.run_ids() if hasattr(pl.runs, "run_ids") else [r.run_id for r in pl.runs]
+    return [i for i, rid in enumerate(ids) if run_status(os.path.join(out_dir, "runs", rid)) not in FINAL]
 
 
 # ---- compare on the same pool ----------------------------------------------------------------

@@ -281,6 +281,15 @@ def _resolve(raw: Mapping[str, Any], variant: str | None, sets: Sequence[str], s
     for parts, value in parsed:
         if parts[0] != "variants":
             apply_set(doc, parts, value)
+    return _checked(doc, variant, base, source, None)
+
+
+def _checked(doc: dict[str, Any], variant: str | None, base: Mapping[str, Any], source: str | None,
+             like: Scenario | None) -> Scenario:
+    """``doc`` (variant merged, overrides applied) validated into a Scenario. With ``like`` (a
+    scenario resolved in full whose rover set, trajectory and tracking law ``doc`` does not
+    change: :func:`resolve_like`) the rover set is taken from it and the trajectory and the
+    tracking law are not checked again."""
     try:
         spec = ScenarioSpec.model_validate(doc)
     except ValidationError as e:
@@ -292,14 +301,65 @@ def _resolve(raw: Mapping[str, Any], variant: str | None, sets: Sequence[str], s
         else:
             name = os.path.splitext(os.path.basename(source))[0] if source else "scenario"
             _check_component(name, "name", f"scenario name (from the file name {os.path.basename(str(source))!r}; set 'name:')")
-        params = _build_params(spec.rover, spec.controller.gains)
-        _check_trajectory(spec, params)
+        if like is None:
+            params = _build_params(spec.rover, spec.controller.gains)
+            _check_trajectory(spec, params)
+        else:
+            params = like.params
         _check_plant_support(spec)
         sc = Scenario(spec=spec, params=params, name=name, variant=variant, raw=doc, source=source)
-        _preflight(sc)
+        _preflight(sc, law=like is None)
     except ScenarioError as err:
         raise ScenarioError(_blame(err.path, variant, base, doc), err.reason) from None
     return sc
+
+
+# Key paths (and everything under them) that reach none of the rover set (rover.*,
+# controller.gains.*), the desired trajectory (trajectory.*, sim.duration_s, the rover set) and
+# the tracking law (the rover set, controller.tracking): changing only such keys, a scenario
+# needs the schema, the plant checks and the preflight of the plant again, not the trajectory
+# (the expensive check) or the law. Any other key: the whole resolve (the conservative default).
+LIGHT_KEYS = ("sim.seed", "terrain", "sensing", "disturbances", "output", "plant", "controller.distribution",
+              "controller.observer", "controller.torque_limit_Nm", "controller.inputs")
+
+
+def light_key(key: str) -> bool:
+    """Whether overriding ``key`` leaves the rover set, the trajectory and the tracking law as they are."""
+    return any(key == p or key.startswith(p + ".") for p in LIGHT_KEYS)
+
+
+def _apply_copied(doc: Mapping[str, Any], parts: Sequence[str], value: Any) -> dict[str, Any]:
+    """:func:`apply_set` on a copy of ``doc`` that shares everything off the key's path."""
+    out = dict(doc)
+    cur: Any = out
+    for p in parts[:-1]:
+        if isinstance(cur, dict) and isinstance(cur.get(p), (dict, list)):
+            cur[p] = copy.copy(cur[p])
+            cur = cur[p]
+        elif isinstance(cur, list) and p.isdigit() and int(p) < len(cur) and isinstance(cur[int(p)], (dict, list)):
+            cur[int(p)] = copy.copy(cur[int(p)])
+            cur = cur[int(p)]
+        else:
+            break  # apply_set creates what is missing here, or refuses
+    apply_set(out, parts, value)
+    return out
+
+
+def resolve_like(like: Scenario, raw: Mapping[str, Any], sets: Sequence[tuple[list[str], Any]]) -> Scenario:
+    """The scenario ``like`` (resolved in full by :func:`resolve` from ``raw``) with the parsed
+    overrides ``sets`` applied again, each of a key ``like`` was resolved with and every one a
+    :func:`light_key`: validated as :func:`resolve` would, with the same one-line errors, but
+    without checking the trajectory and the tracking law again (their inputs are ``like``'s)."""
+    doc: Mapping[str, Any] = like.raw
+    for parts, value in sets:
+        doc = _apply_copied(doc, parts, value)
+    try:
+        return _checked(dict(doc), like.variant, raw, like.source, like)
+    except ScenarioError as err:
+        reason = _yaml11_hint(err.reason)
+        if reason != err.reason:
+            raise ScenarioError(err.path, reason) from None
+        raise
 
 
 def _blame(path: str, variant: str | None, raw: Mapping[str, Any], doc: Mapping[str, Any]) -> str:
@@ -379,9 +439,10 @@ def _heightfield_path(sc: Scenario) -> str | None:
     return path
 
 
-def _preflight(sc: Scenario) -> None:
+def _preflight(sc: Scenario, law: bool = True) -> None:
     """Build, without running, everything that ``run`` builds from the scenario and that can refuse
-    it: the plant's parameter set, the twin's settings and heightfield file, the tracking law."""
+    it: the plant's parameter set, the twin's settings and heightfield file, the tracking law
+    (unless ``law`` is False: :func:`resolve_like`)."""
     from rovertrac.control_law import TrackingLaw
     from sil.scenario import adapters
 
@@ -413,7 +474,7 @@ def _preflight(sc: Scenario) -> None:
         except ParameterError as e:
             raise ScenarioError(*_scenario_key(str(e))) from None
     kind = spec.controller.tracking
-    if kind in ("opid", "ors"):
+    if law and kind in ("opid", "ors"):
         try:
             TrackingLaw.from_params(sc.params, kind)
         except ValueError as e:
