@@ -498,26 +498,34 @@ def cmd_model_export(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from sil.campaign.sweep import FINAL, default_out, indices_to_execute, run_campaign
+    import contextlib
+
+    from sil.campaign.sweep import FINAL, default_out, indices_to_execute, local_pool, run_campaign
     from sil.campaign.report import build_report
-    from sil.campaign.spec import SweepError, load_sweep, plan
+    from sil.campaign.spec import MAX_RUNS, SweepError, count_runs, load_sweep, plan
 
     try:
-        spec, scenario = load_sweep(args.sweep_file)
-        pl = plan(spec, scenario)
         if args.workers is not None and args.workers < 1:
             raise SweepError("--workers", f"must be >= 1, got {args.workers}")
+        spec, scenario = load_sweep(args.sweep_file)
+        count_runs(spec, len(spec.variants or ()) or 1)  # a sweep beyond the limit: refused before anything starts
     except SweepError as e:
         return _fail(e)
-    out = args.out or default_out(pl)
-    if args.dry_run:
-        todo = indices_to_execute(pl, out)
-        print(pl.table(), end="")
-        print(f"{len(pl.runs)} runs, {len(todo)} to run into {out}")
-        return EXIT_OK
+    # the local pool's workers start (and import what a run needs) while this process plans
+    n = min(args.workers or os.cpu_count() or 1, MAX_RUNS)
+    early = not args.dry_run and args.engine == "local"
     try:
-        res = run_campaign(pl, out, engine=args.engine, workers=args.workers, address=args.address,
-                           recording=args.recording, progress=not args.quiet, sweep_file=args.sweep_file)
+        with (local_pool(n) if early else contextlib.nullcontext(None)) as pool:
+            pl = plan(spec, scenario)
+            out = args.out or default_out(pl)
+            if args.dry_run:
+                todo = indices_to_execute(pl, out)
+                print(pl.table(), end="")
+                print(f"{len(pl.runs)} runs, {len(todo)} to run into {out}")
+                return EXIT_OK
+            res = run_campaign(pl, out, engine=args.engine, workers=args.workers, address=args.address,
+                               recording=args.recording, progress=not args.quiet, sweep_file=args.sweep_file,
+                               pool=pool)
     except SweepError as e:
         return _fail(e)
     build_report(out, figures=not (args.no_figures or res.interrupted))

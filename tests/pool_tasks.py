@@ -41,3 +41,10 @@ class _SlowBytes:
 
 def big_result_slowly(arg: tuple[float, object]) -> object:
     return _SlowBytes()
+
+
+def loaded_modules(names: list[str]) -> list[bool]:
+    """Which of ``names`` the worker had imported before this task."""
+    import sys
+
+    return [n in sys.modules for n in names]

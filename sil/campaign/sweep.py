@@ -50,7 +50,8 @@ from typing import Any, Callable, Sequence
 from sil.campaign.spec import Plan, RunPlan, SweepError, SweepSpec, plan
 from sil.campaign.workers import WorkerDied, WorkerPool
 
-__all__ = ["run_sweep", "execute_run", "run_status", "FINAL", "write_campaign", "CampaignResult", "run_campaign"]
+__all__ = ["run_sweep", "execute_run", "run_status", "FINAL", "write_campaign", "CampaignResult", "run_campaign",
+           "local_pool"]
 
 FINAL = ("ok", "diverged")  # statuses of a completed run
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")  # one core per run
@@ -129,7 +130,34 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def _worker_init() -> None:
+    """A pool worker's start: Ctrl-C is ignored while idle, and what every run needs is imported
+    once, before the first task (with :func:`local_pool`, while the head still plans): the SIL
+    loop, the twin, the controller, and the libraries whose versions each run's manifest
+    records (Rerun among them, also for a run without recording)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import sil.run.loop  # noqa: F401
+    from sil.safety import rundir
+
+    rundir.versions()
+
+
+@contextlib.contextmanager
+def local_pool(workers: int):
+    """A :class:`WorkerPool` of ``workers`` started at once (:func:`_worker_init` in each), with
+    one BLAS/OpenMP thread per worker; closed at the end (killed at once if the block raises
+    anything but Ctrl-C)."""
+    with _one_thread_per_worker():
+        pool = WorkerPool(workers, initializer=_worker_init)
+        pool.start()
+        try:
+            yield pool
+        except KeyboardInterrupt:
+            pool.close(grace_s=30.0)
+            raise
+        except BaseException:
+            pool.close(kill=True)
+            raise
+        pool.close(kill=True)  # nothing runs any more: the idle workers hold nothing (some may still be starting)
 
 
 # ---- progress ------------------------------------------------------------------------------
@@ -208,8 +236,11 @@ class CampaignResult:
 
 def run_campaign(pl: Plan, out_dir: str, *, engine: str = "local", workers: int | None = None,
                  address: str | None = None, recording: bool = False, retries: int = 3,
-                 progress: bool = True, sweep_file: str | None = None) -> CampaignResult:
-    """Run the missing runs of ``pl`` into ``out_dir`` (resume semantics in the module docstring)."""
+                 progress: bool = True, sweep_file: str | None = None, pool: WorkerPool | None = None) -> CampaignResult:
+    """Run the missing runs of ``pl`` into ``out_dir`` (resume semantics in the module docstring).
+
+    ``pool``: a running :func:`local_pool` to use (engine ``local``; e.g. started before
+    planning so that the workers' start-up overlaps it); by default one is started here."""
     if engine not in ("local", "ray"):
         raise SweepError("--engine", f"unknown engine {engine!r} (expected local, ray)")
     if workers is not None and workers < 1:
@@ -251,7 +282,7 @@ def run_campaign(pl: Plan, out_dir: str, *, engine: str = "local", workers: int 
     try:
         if tasks:
             if engine == "local":
-                _run_local(tasks, n, retries, finished, bar, res)
+                _run_local(tasks, n, retries, finished, bar, res, pool)
             else:
                 _run_ray(tasks, n, address, retries, finished, bar, res)
     except KeyboardInterrupt:
@@ -263,10 +294,10 @@ def run_campaign(pl: Plan, out_dir: str, *, engine: str = "local", workers: int 
 
 
 def _run_local(tasks: list[dict[str, Any]], workers: int, retries: int, finished: Callable[[dict[str, Any]], None],
-               bar: CampaignProgress, res: CampaignResult) -> None:
+               bar: CampaignProgress, res: CampaignResult, given: WorkerPool | None = None) -> None:
     attempts = {t["run_id"]: 0 for t in tasks}
     queue = list(tasks)
-    with _one_thread_per_worker(), WorkerPool(min(workers, len(queue)), initializer=_worker_init) as pool:
+    with (contextlib.nullcontext(given) if given is not None else local_pool(min(workers, len(queue)))) as pool:
         try:
             while queue or pool.busy:
                 while queue and pool.free:

@@ -109,6 +109,12 @@ class WorkerPool:
         child.close()  # only the worker holds its end: its death is an end of file here
         return _Worker(proc, parent)
 
+    def start(self) -> None:
+        """Start every worker now (each runs its initializer while the caller goes on), not when
+        a task first needs one."""
+        while len(self._idle) + len(self._busy) < self._n:
+            self._idle.append(self._start())
+
     def submit(self, fn: Callable[[Any], Any], arg: Any, tag: Any = None) -> None:
         """Run ``fn(arg)`` on a free worker (``fn`` importable by name, ``arg`` picklable)."""
         if not self.free:
@@ -192,9 +198,15 @@ class WorkerPool:
         w.proc.join(5.0)
         w.conn.close()
 
-    def close(self, grace_s: float = 0.0) -> None:
+    def close(self, grace_s: float = 0.0, kill: bool = False) -> None:
         """Stop the idle workers; give the busy ones ``grace_s`` seconds to finish (their results
-        are dropped), then kill what is left."""
+        are dropped), then kill what is left. ``kill``: kill every worker at once (a pool that is
+        abandoned, e.g. its campaign refused, need not wait for workers still starting)."""
+        if kill:
+            for w in self._idle + self._busy:
+                self._discard(w)
+            self._idle, self._busy = [], []
+            return
         if grace_s > 0:
             for _ in self.drain(grace_s):
                 pass
