@@ -19,7 +19,8 @@ checked against it (docs/sweeps.md). Aim (issue 22): a 10 000-run dry run in <= 
 ``sweep_speedup``: the same campaign (``thesis-ch5-case1``, variant ``optimal``, on the twin,
 ``sim.duration_s`` chosen so that one run takes about 10 s of wall time; 8 runs) is run by the
 local pool with one worker and then with two, side by side in this one invocation, each into a
-fresh folder. The times include the pool's start-up (spawned workers import the project).
+fresh folder. The times include the planning and the pool's start-up (spawned workers import
+the project), which overlap as in ``rovertrac sweep`` (``sil.campaign.sweep.local_pool``).
 Aim (issue 11): >= 1.7 on 2 cores. ``quick``: 4 runs of about 2 s (a smoke run, not the aim).
 
 ``sweep_ray_overhead_s``: 16 short runs (ideal plant, 1 s simulated) executed (a) one after
@@ -60,15 +61,20 @@ def _one_run_wall(duration_s: float) -> float:
 
 
 def _campaign(spec_doc: dict, workers: int, engine: str = "local") -> tuple[float, int]:
-    from sil.campaign.sweep import run_campaign
+    """Wall time of planning and running a campaign as ``rovertrac sweep`` does it (the local
+    pool started before the plan, so that the workers' start-up overlaps it)."""
+    import contextlib
+
+    from sil.campaign.sweep import local_pool, run_campaign
     from sil.campaign.spec import parse_sweep, plan
 
     spec = parse_sweep(spec_doc)
-    pl = plan(spec, spec_doc["scenario"])
     out = tempfile.mkdtemp(prefix="rovertrac-bench-sweep-")
     try:
         t0 = time.perf_counter()
-        res = run_campaign(pl, out, engine=engine, workers=workers, progress=False)
+        with (local_pool(workers) if engine == "local" else contextlib.nullcontext(None)) as pool:
+            pl = plan(spec, spec_doc["scenario"])
+            res = run_campaign(pl, out, engine=engine, workers=workers, progress=False, pool=pool)
         wall = time.perf_counter() - t0
     finally:
         shutil.rmtree(out, ignore_errors=True)
