@@ -523,6 +523,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 print(pl.table(), end="")
                 print(f"{len(pl.runs)} runs, {len(todo)} to run into {out}")
                 return EXIT_OK
+            import threading
+
+            from sil.campaign.report import warm_imports
+
+            # the report's imports while the head waits for the runs (not after them)
+            threading.Thread(target=warm_imports, args=(not args.no_figures,), daemon=True).start()
             res = run_campaign(pl, out, engine=args.engine, workers=args.workers, address=args.address,
                                recording=args.recording, progress=not args.quiet, sweep_file=args.sweep_file,
                                pool=pool)

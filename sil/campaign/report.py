@@ -34,7 +34,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["build_report", "build_table", "stats", "flatten", "unit_of", "WALL_COLUMNS", "read_campaign"]
+__all__ = ["build_report", "build_table", "stats", "flatten", "unit_of", "WALL_COLUMNS", "read_campaign", "warm_imports"]
 
 WALL_COLUMNS = ("sim.wall_s", "sim.realtime_factor")
 _RESULT = ("ok", "diverged")  # runs whose metrics are results (a diverged run's summary covers the steps done)
@@ -306,6 +306,20 @@ def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: l
     if figs:
         lines += ["## Figures", ""] + [f"![{f}](figures/{f})" for f in figs] + [""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def warm_imports(figures: bool = True) -> None:
+    """Import what :func:`build_report` needs (SciPy's t distribution, pyarrow's Parquet writer,
+    matplotlib with the Agg backend), e.g. in a thread while the campaign runs, so that the
+    report at its end does not start with them."""
+    import pyarrow.parquet  # noqa: F401
+    from scipy.stats import t  # noqa: F401
+
+    if figures:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
 
 
 def write_figures(out_dir: str, camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: list[str],
