@@ -54,3 +54,23 @@ def test_a_sweep_refused_at_planning_is_one_line_with_the_pool_started(tmp_path)
                         str(tmp_path / "out")], capture_output=True, text=True, cwd=root, timeout=600)
     assert r.returncode == 2, r.stderr
     assert r.stderr.startswith("grid.terrain.friction.mu_long[1]: run 1 (pinv): ") and r.stderr.count("\n") == 1
+
+
+def test_a_worker_resolves_without_building_the_trajectory_again(monkeypatch):
+    """``resolve(..., trajectory=False)`` (a worker's: its head checked the trajectory) gives the
+    same scenario as the full resolve, and builds no trajectory."""
+    import os
+
+    from sil.scenario import load as L
+    from sil.scenario import load_raw, resolve
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.join(root, "scenarios", "thesis-ch5-case1.yaml")
+    raw = load_raw(path)
+    full = resolve(raw, "optimal", ["sim.duration_s=8", "sim.seed=3"], source=path)
+    built = []
+    real = L._check_trajectory
+    monkeypatch.setattr(L, "_check_trajectory", lambda *a: built.append(1) or real(*a))
+    worker = resolve(raw, "optimal", ["sim.duration_s=8", "sim.seed=3"], source=path, trajectory=False)
+    assert not built
+    assert worker.spec == full.spec and worker.params == full.params and worker.name == full.name

@@ -106,7 +106,9 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
     if prev is signal.SIG_IGN:  # pool workers ignore Ctrl-C while idle, not while running
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        sc = resolve(task["raw"], task["variant"], task["sets"], source=task["source"])
+        # the head's plan checked this scenario's trajectory (or one with the same inputs) and the
+        # run builds it: the worker does not build it a third time
+        sc = resolve(task["raw"], task["variant"], task["sets"], source=task["source"], trajectory=False)
         if task.get("return_files"):
             with tempfile.TemporaryDirectory(prefix="rovertrac-run-") as tmp:
                 res = run(sc, tmp, recording=task["recording"], progress=False)
@@ -457,7 +459,7 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
     from sil.scenario import resolve
 
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    sc = resolve(task["raw"], task["variant"], task["sets"], source=task["source"])
+    sc = resolve(task["raw"], task["variant"], task["sets"], source=task["source"], trajectory=False)  # compare resolved it in full
     res = run(sc, task["out_dir"], recording=False, progress=False, visual=task["visual"])
     return {"status": res.status, "reason": res.reason, "summary": res.summary, "columns": res.columns}
 

@@ -233,15 +233,17 @@ def _check_trajectory(spec: ScenarioSpec, params: RoverParams) -> None:
 
 
 def resolve(raw: Mapping[str, Any], variant: str | None = None, sets: Sequence[str] = (),
-            source: str | None = None) -> Scenario:
+            source: str | None = None, *, trajectory: bool = True) -> Scenario:
     """Validate a raw scenario dict (one variant, ``--set`` overrides applied) into a :class:`Scenario`.
 
     This is the one validation path: ``validate`` and ``run`` (and ``compare``, ``model export``)
     all come here, and everything that building the run would refuse is checked here
     (:func:`_preflight`), so a scenario that validates does not fail at build time.
+    ``trajectory=False`` skips the check of the desired trajectory (a coarse build of it): for a
+    worker whose head already checked the same scenario, and whose run builds it anyway.
     """
     try:
-        return _resolve(raw, variant, sets, source)
+        return _resolve(raw, variant, sets, source, trajectory)
     except ScenarioError as err:
         reason = _yaml11_hint(err.reason)
         if reason != err.reason:
@@ -249,7 +251,8 @@ def resolve(raw: Mapping[str, Any], variant: str | None = None, sets: Sequence[s
         raise
 
 
-def _resolve(raw: Mapping[str, Any], variant: str | None, sets: Sequence[str], source: str | None) -> Scenario:
+def _resolve(raw: Mapping[str, Any], variant: str | None, sets: Sequence[str], source: str | None,
+             trajectory: bool = True) -> Scenario:
     _check_strings(raw)
     parsed = [parse_set(s) for s in sets]
     base = copy.deepcopy(dict(raw))
@@ -281,11 +284,11 @@ def _resolve(raw: Mapping[str, Any], variant: str | None, sets: Sequence[str], s
     for parts, value in parsed:
         if parts[0] != "variants":
             apply_set(doc, parts, value)
-    return _checked(doc, variant, base, source, None)
+    return _checked(doc, variant, base, source, None, trajectory)
 
 
 def _checked(doc: dict[str, Any], variant: str | None, base: Mapping[str, Any], source: str | None,
-             like: Scenario | None) -> Scenario:
+             like: Scenario | None, trajectory: bool = True) -> Scenario:
     """``doc`` (variant merged, overrides applied) validated into a Scenario. With ``like`` (a
     scenario resolved in full whose rover set, trajectory and tracking law ``doc`` does not
     change: :func:`resolve_like`) the rover set is taken from it and the trajectory and the
@@ -303,7 +306,8 @@ def _checked(doc: dict[str, Any], variant: str | None, base: Mapping[str, Any], 
             _check_component(name, "name", f"scenario name (from the file name {os.path.basename(str(source))!r}; set 'name:')")
         if like is None:
             params = _build_params(spec.rover, spec.controller.gains)
-            _check_trajectory(spec, params)
+            if trajectory:
+                _check_trajectory(spec, params)
         else:
             params = like.params
         _check_plant_support(spec)
