@@ -219,3 +219,16 @@ def test_slip_events_read_only_their_rows(tmp_path):
         np.testing.assert_array_equal(sub_f[k], sub_m[k])
     assert ts.last("t") == cols["t"][-1]
     assert tables.timeseries_rows(str(run)) == (20_000, float(cols["t"][-1]))
+
+
+def test_chunks_of_the_compare_recording_are_the_whole_run(tmp_path):
+    """``iter_chunks`` (the overlaid recording of ``compare`` reads each run with it) reads one
+    row group at a time; the chunks, each of at most ``rows`` rows, are the whole run in order."""
+    cols = _synthetic(10_000, seed=6)
+    run = tmp_path / "run"
+    run.mkdir()
+    _write(str(run / "timeseries.parquet"), cols, 3_000)
+    chunks = list(tables.iter_chunks(str(run), 700))
+    assert max(len(c["t"]) for c in chunks) <= 700
+    for k, v in cols.items():
+        np.testing.assert_array_equal(np.concatenate([c[k] for c in chunks]), v)

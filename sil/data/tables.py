@@ -368,10 +368,17 @@ class Timeseries(Mapping[str, np.ndarray]):
 
 
 def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:
-    """A complete run's time series in consecutive chunks of at most ``rows`` rows."""
-    pf = pq.ParquetFile(os.path.join(run_dir, rundir.TIMESERIES))
-    for batch in pf.iter_batches(batch_size=max(1, int(rows))):
-        yield {name: _to_numpy(batch.column(j)) for j, name in enumerate(batch.schema.names)}
+    """A complete run's time series in consecutive chunks of at most ``rows`` rows, read one row
+    group at a time without pre-buffering (as the metrics read it: with ``iter_batches`` pyarrow's
+    resident memory grows with the rows read); a chunk does not span two row groups."""
+    pf = pq.ParquetFile(os.path.join(run_dir, rundir.TIMESERIES), pre_buffer=False)
+    rows = max(1, int(rows))
+    for g in range(pf.num_row_groups):
+        table = pf.read_row_group(g, use_threads=False)
+        for a in range(0, table.num_rows, rows):
+            part = table.slice(a, rows)
+            yield {name: _to_numpy(part.column(j)) for j, name in enumerate(part.schema.names)}
+        del table
 
 
 # ---- bounded reads for figures -----------------------------------------------------------------
