@@ -7,12 +7,20 @@
      "sweep_run_wall_s": mean wall time of one run [s],
      "sweep_runs": number of runs per campaign,
      "sweep_ray_overhead_s": per-run cost of the Ray engine on a warm one-CPU local instance [s],
-     "sweep_ray_startup_s": ray.init() of a local instance [s]}
+     "sweep_ray_startup_s": ray.init() of a local instance [s],
+     "sweep_plan_ms_per_run": planning time per run [ms]}
+
+``sweep_plan_ms_per_run``: :func:`sil.campaign.spec.plan` of a Monte Carlo campaign on case 1
+(2 variants x N samples of ``sim.seed`` and ``terrain.friction.mu_long``; N = 2500, 250 with
+``quick``) in this process after a warm-up plan (imports done), wall time / runs. The first run
+of each variant is resolved in full (its trajectory built: about 0.5 s each here), the others
+checked against it (docs/sweeps.md). Aim (issue 22): a 10 000-run dry run in <= 10 s.
 
 ``sweep_speedup``: the same campaign (``thesis-ch5-case1``, variant ``optimal``, on the twin,
 ``sim.duration_s`` chosen so that one run takes about 10 s of wall time; 8 runs) is run by the
 local pool with one worker and then with two, side by side in this one invocation, each into a
-fresh folder. The times include the pool's start-up (spawned workers import the project).
+fresh folder. The times include the planning and the pool's start-up (spawned workers import
+the project), which overlap as in ``rovertrac sweep`` (``sil.campaign.sweep.local_pool``).
 Aim (issue 11): >= 1.7 on 2 cores. ``quick``: 4 runs of about 2 s (a smoke run, not the aim).
 
 ``sweep_ray_overhead_s``: 16 short runs (ideal plant, 1 s simulated) executed (a) one after
@@ -53,15 +61,20 @@ def _one_run_wall(duration_s: float) -> float:
 
 
 def _campaign(spec_doc: dict, workers: int, engine: str = "local") -> tuple[float, int]:
-    from sil.campaign.sweep import run_campaign
+    """Wall time of planning and running a campaign as ``rovertrac sweep`` does it (the local
+    pool started before the plan, so that the workers' start-up overlaps it)."""
+    import contextlib
+
+    from sil.campaign.sweep import local_pool, run_campaign
     from sil.campaign.spec import parse_sweep, plan
 
     spec = parse_sweep(spec_doc)
-    pl = plan(spec, spec_doc["scenario"])
     out = tempfile.mkdtemp(prefix="rovertrac-bench-sweep-")
     try:
         t0 = time.perf_counter()
-        res = run_campaign(pl, out, engine=engine, workers=workers, progress=False)
+        with (local_pool(workers) if engine == "local" else contextlib.nullcontext(None)) as pool:
+            pl = plan(spec, spec_doc["scenario"])
+            res = run_campaign(pl, out, engine=engine, workers=workers, progress=False, pool=pool)
         wall = time.perf_counter() - t0
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -119,12 +132,34 @@ def ray_overhead() -> dict:
             "sweep_ray_times_s": {"in_process": t_inproc, "ray": t_ray, "runs": n}}
 
 
+def plan_ms_per_run(samples: int) -> dict:
+    from sil.campaign.spec import parse_sweep, plan
+
+    def doc(n: int, seed: int) -> dict:
+        return {"scenario": CASE1, "variants": ["pinv", "optimal"], "samples": n, "seed": seed,
+                "random": {"sim.seed": {"dist": "integers", "low": 0, "high": 1 << 31},
+                           "terrain.friction.mu_long": {"dist": "uniform", "low": 0.3, "high": 0.9}}}
+
+    plan(parse_sweep(doc(2, 0)), CASE1)  # imports
+    spec = parse_sweep(doc(samples, 1))
+    t0, c0 = time.perf_counter(), time.process_time()
+    pl = plan(spec, CASE1)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = len(pl.runs)
+    return {"sweep_plan_ms_per_run": 1e3 * wall / n,
+            "sweep_plan": {"runs": n, "wall_s": wall, "cpu_s": cpu, "cpu_ms_per_run": 1e3 * cpu / n}}
+
+
 def run(quick: bool = False) -> dict:
     """Benchmark the sweep engines; see the module docstring."""
-    out = speedup(quick)
+    out = plan_ms_per_run(250 if quick else 2500)
+    out.update(speedup(quick))
     out.update(ray_overhead())
     return out
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
+    if "--plan-only" in sys.argv:
+        print(json.dumps(plan_ms_per_run(250 if "--quick" in sys.argv else 2500), indent=2, sort_keys=True))
+    else:
+        print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
