@@ -29,8 +29,9 @@ Where the core does not apply, the Python reference runs (:meth:`Controller._ste
   of the optimum failing (:func:`rovertrac.distribution_fast.allocate_optimal_fast` returns
   None and the matrix problem decides).
 
-The shared object is built and cached by :mod:`rovertrac._cbuild` (the twin's C step uses the
-same helper). tests/test_ccontrol.py compares both paths entry by entry.
+The shared object is the extension built at install time (``setup.py``), or, in a source tree
+that was never built, compiled at first use and cached (:mod:`rovertrac._cbuild`, the developer
+fallback; the twin's C step uses the same helper); :func:`origin` says which. tests/test_ccontrol.py compares both paths entry by entry.
 """
 
 from __future__ import annotations
@@ -53,11 +54,11 @@ from rovertrac.observer import ObserverState
 from rovertrac.traction_hook import TRACTION_RECORD, TractionState, traction_record
 from rovertrac.wheels import WHEELS
 
-__all__ = ["CCore", "core_for", "load", "unavailable_reason", "CFLAGS"]
+__all__ = ["CCore", "core_for", "load", "unavailable_reason", "origin", "CFLAGS"]
 
 _SRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_ccontrol.c")
 # no contraction of a*b+c into one rounding (fma): every operation rounds as in Python
-CFLAGS = ("-ffp-contract=off", "-fno-fast-math")
+CFLAGS = _cbuild.CCONTROL_CFLAGS
 
 # the input and auxiliary-output arrays of rc_step, in the order _ccontrol.c names them (checked at load)
 _INPUTS = ("YAW", "WA0", "WA1", "WA2", "WA3", "WA4", "WA5", "DP", "E0", "E1", "XB", "YB", "ROLL", "PITCH",
@@ -84,27 +85,40 @@ def load():
     """(the loaded library, None) or (None, why not). ``ROVERTRAC_NO_C`` is read at every call."""
     if os.environ.get(_cbuild.ENV_NO_C):
         return None, f"{_cbuild.ENV_NO_C} is set"
-    return _lib()
+    return _lib()[:2]
+
+
+def origin() -> str | None:
+    """Where the loaded core comes from: ``"extension"`` (built at install time), ``"compiled at
+    first use: <why no extension>"`` (the developer fallback), or None (the Python path)."""
+    if load()[0] is None:
+        return None
+    return _lib()[2]
 
 
 @functools.cache
 def _lib():
-    """Compile (once, cached on disk) and load ``_ccontrol.c``; check its tables against ours."""
-    cc = _cbuild.compiler()
-    if cc is None:
-        return None, "no C compiler found ($CC, cc, gcc)"
-    if not os.path.isfile(_SRC):
-        return None, f"the C source {os.path.basename(_SRC)} is not installed"
-    path = _cbuild.build(_SRC, "ccontrol", CFLAGS)
+    """(library, None, origin) or (None, why not, None): the installed extension of ``_ccontrol.c``, else
+    the source compiled once (cached on disk); its tables checked against ours."""
+    path, info = _cbuild.built(_SRC)
+    where = "extension"
     if path is None:
-        return None, f"compiling {os.path.basename(_SRC)} with {cc} failed"
+        cc = _cbuild.compiler()
+        if cc is None:
+            return None, f"{info}, and no C compiler found ($CC, cc, gcc)", None
+        if not os.path.isfile(_SRC):
+            return None, f"{info}, and the C source {os.path.basename(_SRC)} is not installed", None
+        path = _cbuild.build(_SRC, "ccontrol", CFLAGS)
+        if path is None:
+            return None, f"{info}, and compiling {os.path.basename(_SRC)} with {cc} failed", None
+        where = f"compiled at first use: {info}"
     lib = ctypes.CDLL(path)
     lib.rc_names.restype = ctypes.c_char_p
     lib.rc_names.argtypes = [ctypes.c_int]
     lib.rc_step.restype = ctypes.c_int
     if tuple(_names(lib, 1)) != _INPUTS or tuple(_names(lib, 2)) != _AUX:
-        return None, f"{os.path.basename(_SRC)} and rovertrac/ccontrol.py disagree on the input/output tables"
-    return lib, None
+        return None, f"{os.path.basename(_SRC)} and rovertrac/ccontrol.py disagree on the input/output tables", None
+    return lib, None, where
 
 
 def _constants(ctrl) -> dict[str, float]:

@@ -35,7 +35,32 @@ __all__ = ["main", "comparison_table"]
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
-VERSION = "0.1.0"  # the package version (pyproject.toml; tests/test_cli_ux.py keeps them equal)
+from rovertrac import __version__ as VERSION  # noqa: E402  (the one place: rovertrac/__init__.py)
+
+
+def version_text() -> str:
+    """``rovertrac --version``: the package, the MuJoCo it runs with, and which C cores are active
+    (where from: the extension built at install time or the developer fallback's first-use compile)."""
+    import mujoco
+
+    from rovertrac import ccontrol
+    from sil.twin import cstep
+
+    lib, why = ccontrol.load()
+    ctrl = f"C ({ccontrol.origin()})" if lib is not None else f"Python ({why})"
+    twin = f"C ({cstep.origin()})" if cstep.load() is not None else f"Python ({cstep.unavailable_reason()})"
+    return f"rovertrac {VERSION}\nmujoco {mujoco.__version__}\ncontroller core: {ctrl}\ntwin step: {twin}"
+
+
+class _Version(argparse.Action):
+    """--version, computed only when asked (it loads MuJoCo and the C cores)."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, help="print the version, the MuJoCo version and the C cores")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
 
 EPILOG = """\
 exit codes:
@@ -59,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
     raw = argparse.RawDescriptionHelpFormatter
     ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).",
                  epilog=EPILOG, formatter_class=raw)
-    ap.add_argument("--version", action="version", version=f"rovertrac {VERSION}")
+    ap.add_argument("--version", action=_Version)
     sub = ap.add_subparsers(dest="cmd", parser_class=_Parser, title="commands", metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
@@ -564,6 +589,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stdout.write(args.help_text())  # a command group alone: its help, exit 2 (nothing was done)
             return EXIT_INPUT
         if args.cmd in COMMANDS:
+            from sil.scenario import shipped
+
+            for key in ("scenario", "sweep_file"):  # a shipped file from any folder (an installed wheel)
+                if isinstance(getattr(args, key, None), str):
+                    setattr(args, key, shipped.find(getattr(args, key)))
             return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
         return _fail("interrupted", signals.exit_code(getattr(e, "signum", None)))

@@ -150,11 +150,12 @@ def test_configurations_outside_the_core_use_the_reference(setup, kw, why):
                                       ({"CC": "false"}, "failed"),
                                       ({_cbuild.ENV_NO_C: "1"}, _cbuild.ENV_NO_C)])
 def test_no_compiler_falls_back_to_the_reference(setup, tmp_path, monkeypatch, env, why):
-    """No compiler (a fresh cache), a failing one, or ROVERTRAC_NO_C: the controller runs the
-    Python path and gives its results."""
+    """No extension built at install time and no compiler (a fresh cache), a failing one, or
+    ROVERTRAC_NO_C: the controller runs the Python path and gives its results."""
     p, traj = setup
     try:
         with monkeypatch.context() as mp:
+            mp.setattr(_cbuild, "built", lambda src: (None, "no _ccontrol extension (hidden by the test)"))
             mp.setenv("XDG_CACHE_HOME", str(tmp_path))
             for k, v in env.items():
                 mp.setenv(k, v)

@@ -23,12 +23,24 @@ def _cli(*args, env=None):
                           timeout=600)
 
 
-def test_version_matches_pyproject():
+def test_version_from_one_place_with_mujoco_and_the_cores():
+    """The version is written once (rovertrac/__init__.py, which pyproject.toml reads); --version names
+    the MuJoCo version and which C cores are active, and ROVERTRAC_NO_C turns both to Python."""
+    import mujoco
+
+    import rovertrac
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as fh:
+        proj = tomllib.load(fh)
+    assert "version" not in proj["project"] and "version" in proj["project"]["dynamic"]
+    assert proj["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "rovertrac.__version__"}
     r = _cli("--version")
     assert r.returncode == 0, r.stderr
-    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as fh:
-        version = tomllib.load(fh)["project"]["version"]
-    assert r.stdout.strip() == f"rovertrac {version}"
+    lines = r.stdout.splitlines()
+    assert lines[:2] == [f"rovertrac {rovertrac.__version__}", f"mujoco {mujoco.__version__}"]
+    assert lines[2].startswith("controller core: ") and lines[3].startswith("twin step: ")
+    off = _cli("--version", env={"ROVERTRAC_NO_C": "1"}).stdout.splitlines()
+    assert off[2:] == ["controller core: Python (ROVERTRAC_NO_C is set)", "twin step: Python (ROVERTRAC_NO_C is set)"]
 
 
 def test_help_lists_every_command_and_the_exit_codes():

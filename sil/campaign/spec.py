@@ -305,22 +305,10 @@ def draw(spec: SweepSpec, sample: int) -> dict[str, Any]:
 
 
 def project_version() -> str:
-    """The project version: ``pyproject.toml`` of the source tree, else the installed
-    distribution's ``rovertrac-<version>.dist-info`` on ``sys.path``; ``unknown`` if neither."""
-    import glob
-    import sys
-    import tomllib
+    """The project version (``rovertrac.__version__``, the one place it is written)."""
+    from rovertrac import __version__
 
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    try:
-        with open(os.path.join(root, "pyproject.toml"), "rb") as fh:
-            return str(tomllib.load(fh)["project"]["version"])
-    except (OSError, KeyError, ValueError):
-        pass
-    for d in sys.path:
-        for info in sorted(glob.glob(os.path.join(d or ".", "rovertrac-*.dist-info"))):
-            return os.path.basename(info)[len("rovertrac-"):-len(".dist-info")]
-    return "unknown"
+    return __version__
 
 
 def canonical_json(obj: Any) -> str:

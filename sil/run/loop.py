@@ -163,11 +163,28 @@ def _finite(*values: Any) -> bool:
 
 
 def _core_of(controller: Any) -> dict[str, Any]:
-    """How the controller steps, for the manifest: ``{"compiled": bool, "reason": str | None}``
-    (:attr:`rovertrac.controller.Controller.compiled` and ``compiled_reason``; a controller
-    without them counts as not compiled)."""
-    return {"compiled": bool(getattr(controller, "compiled", False)),
-            "reason": getattr(controller, "compiled_reason", None)}
+    """How the controller steps, for the manifest: ``{"compiled": bool, "reason": str | None,
+    "origin": str | None}`` (:attr:`rovertrac.controller.Controller.compiled` and ``compiled_reason``;
+    a controller without them counts as not compiled; ``origin``: the extension built at install
+    time or the developer fallback's first-use compile, :func:`rovertrac.ccontrol.origin`)."""
+    from rovertrac import ccontrol
+
+    compiled = bool(getattr(controller, "compiled", False))
+    return {"compiled": compiled, "reason": getattr(controller, "compiled_reason", None),
+            "origin": ccontrol.origin() if compiled else None}
+
+
+def _twin_core_of(plant: Any) -> dict[str, Any] | None:
+    """The twin's step for the manifest: ``{"compiled": bool, "origin": str | None, "reason": str | None}``
+    (None for a plant that is not the MuJoCo twin)."""
+    backend = getattr(plant, "backend", None)
+    if backend not in ("c", "python"):
+        return None
+    from sil.twin import cstep
+
+    if backend == "c":
+        return {"compiled": True, "origin": cstep.origin(), "reason": None}
+    return {"compiled": False, "origin": None, "reason": cstep.unavailable_reason() or "backend 'python' was chosen"}
 
 
 def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | None = None,
@@ -270,7 +287,8 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                                   extra={"recording": bool(record_on), "flush_s": float(flush_s),
                                          "force_filter": adapters.force_filter_description(plant),
                                          "sensor_delay_steps": channel.delay_steps,
-                                         "controller_core": _core_of(controller)})
+                                         "controller_core": _core_of(controller),
+                                         "twin_core": _twin_core_of(plant)})
             dump_json(folder.file(rundir.MANIFEST), man)
             writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
             mj_log = rundir.mujoco_log_into(folder.path)

@@ -1,10 +1,15 @@
-"""C path of the override step (``_cstep.c``), compiled at first use; pure Python stays the reference.
+"""C path of the override step (``_cstep.c``); pure Python stays the reference.
 
 The mujoco wheel ships its C headers (``mujoco/include``) and ``libmujoco.so``; ``MjModel._address``
-and ``MjData._address`` give the raw pointers (mujoco.md). The shared object is cached under
-``$XDG_CACHE_HOME/rovertrac`` (default ``~/.cache/rovertrac``), keyed by the source and the
-MuJoCo version. If no C compiler is found, :func:`load` returns ``None`` and the twin uses
-:mod:`sil.twin.override`.
+and ``MjData._address`` give the raw pointers. The shared object is the extension that
+``setup.py`` built at install time against the headers and library of the MuJoCo wheel pinned in
+``[build-system] requires``; its build record (``_cstep.build.json``) names that version, and a
+run-time MuJoCo of another version does not load it (the step inlines MuJoCo internals, below).
+Where no (fresh, matching) extension is installed, the developer fallback compiles the source at
+first use against the run-time MuJoCo, cached under ``$XDG_CACHE_HOME/rovertrac`` (default
+``~/.cache/rovertrac``) keyed by the source and the MuJoCo version (:mod:`rovertrac._cbuild`).
+If neither applies, :func:`load` returns ``None`` and the twin uses :mod:`sil.twin.override`;
+:func:`unavailable_reason` and :func:`origin` say why and which.
 
 Per call: ``rt_hold`` runs a control hold (up to ``n`` physics steps with the torques held,
 recording every step's wheel forces into the truth ring, stopping where the Ackermann quartic is
@@ -30,7 +35,8 @@ import numpy as np
 
 from rovertrac import _cbuild
 
-__all__ = ["load", "COverride", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason"]
+__all__ = ["load", "COverride", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason",
+           "origin"]
 
 # MuJoCo releases whose mj_step1 the fused C step reproduces bitwise (tests/test_twin_friction.py);
 # pyproject.toml pins mujoco to this range.
@@ -89,19 +95,46 @@ def _compile() -> str | None:
 
 
 def unavailable_reason() -> str | None:
-    """Why the C path is not used (``None`` when it may be: the version is tested and it is not disabled)."""
+    """Why the C path is not used (``None`` when it is: the version is tested, it is not disabled and a
+    shared object was found or compiled)."""
     if os.environ.get(_cbuild.ENV_NO_C):
         return f"{_cbuild.ENV_NO_C} is set"
     if mujoco.__version__ not in TESTED_MUJOCO:
         return (f"mujoco {mujoco.__version__} is not among the versions the C step is tested against "
                 f"({', '.join(sorted(TESTED_MUJOCO))})")
-    return None
+    path, why = _find()
+    return None if path is not None else why
+
+
+@functools.cache
+def _find() -> tuple[str | None, str]:
+    """(path of the shared object, its origin) or (None, why not): the installed extension when it
+    was built from this source against this MuJoCo, else the source compiled at first use."""
+    path, info = _cbuild.built(_SRC)
+    if path is not None and info.get("mujoco") != mujoco.__version__:
+        info = (f"the installed {os.path.basename(path)} was built against mujoco {info.get('mujoco')}, "
+                f"this is {mujoco.__version__}")
+        path = None
+    if path is not None:
+        return path, f"extension (mujoco {mujoco.__version__})"
+    if _cbuild.compiler() is None:
+        return None, f"{info}, and no C compiler found ($CC, cc, gcc)"
+    path = _compile()
+    if path is None:
+        return None, f"{info}, and compiling {os.path.basename(_SRC)} failed"
+    return path, f"compiled at first use: {info}"
+
+
+def origin() -> str | None:
+    """Where the loaded step comes from (``"extension (mujoco X)"`` or ``"compiled at first use: <why>"``),
+    or None when the Python step runs (:func:`unavailable_reason` then says why)."""
+    return _find()[1] if load() is not None else None
 
 
 @functools.cache
 def _lib():
-    """The loaded shared object (compiled once per process), or None."""
-    path = None if unavailable_reason() is not None else _compile()
+    """The loaded shared object (found or compiled once per process), or None."""
+    path = None if unavailable_reason() is not None else _find()[0]
     lib = None
     if path is not None:
         lib = ctypes.CDLL(path)
