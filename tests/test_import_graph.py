@@ -88,7 +88,8 @@ def test_the_split_modules_import_what_they_use():
 
 
 # sil's sub-packages from the bottom up (docs/architecture.md): each imports only from those before it
-SIL_LAYERS = ("sil.safety", "sil.plants", "sil.twin", "sil.scenario", "sil.data", "sil.view", "sil.run", "sil.campaign")
+SIL_LAYERS = ("sil.safety", "sil.plants", "sil.twin", "sil.scenario", "sil.data", "sil.view", "sil.run", "sil.campaign",
+              "sil.gym", "sil.export")
 
 
 def _group(m: str) -> str:

@@ -247,3 +247,19 @@ def test_static_loads_case2_and_independent_of_cog_height(zcm):
         ref = np.array([152.3, 152.3, 228.5, 228.5, 304.7, 304.7])
     assert np.allclose(ref, [152.3, 152.3, 228.5, 228.5, 304.7, 304.7], atol=0.1)
     assert np.all(np.abs(n - ref) <= 0.02 * ref), (n, ref)
+
+
+def test_every_actuator_of_the_committed_model_has_a_ctrlrange():
+    """Drive motors at ± the motor peak, steering motors at ± STEER_PEAK_TORQUE_NM (mjcf.py)."""
+    import mujoco
+
+    from sil.twin.mjcf import MOTOR_PEAK_TORQUE_NM, STEER_PEAK_TORQUE_NM
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    m = mujoco.MjModel.from_xml_path(os.path.join(root, "models", "lunar_rover", "scene.xml"))
+    assert m.nu == 8
+    for i in range(m.nu):
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i)
+        lim = STEER_PEAK_TORQUE_NM if name.startswith("steer_") else MOTOR_PEAK_TORQUE_NM
+        assert m.actuator_ctrllimited[i] and list(m.actuator_ctrlrange[i]) == [-lim, lim], name
+        assert m.actuator_forcelimited[i] and list(m.actuator_forcerange[i]) == [-lim, lim], name

@@ -92,7 +92,7 @@
     </body>
   </worldbody>
   <equality>
-    <joint name="ackermann" joint1="steer_FR" joint2="steer_FL" polycoef="0.0027597061872219413 1.0393301347844712 -1.2510968951458559 0.8627485915831777 0.13021905755647722" solref="0.002 1"/>
+    <joint name="ackermann" joint1="steer_FR" joint2="steer_FL" polycoef="0.00275970618722185 1.0393301347844723 -1.2510968951458543 0.8627485915831755 0.1302190575564676" solref="0.002 1"/>
   </equality>
   <actuator>
     <motor name="drive_FL" class="rover" joint="spin_FL" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
@@ -101,8 +101,8 @@
     <motor name="drive_CR" class="rover" joint="spin_CR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
     <motor name="drive_RL" class="rover" joint="spin_RL" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
     <motor name="drive_RR" class="rover" joint="spin_RR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
-    <motor name="steer_FL" class="rover" joint="steer_FL"/>
-    <motor name="steer_FR" class="rover" joint="steer_FR"/>
+    <motor name="steer_FL" class="rover" joint="steer_FL" ctrllimited="true" ctrlrange="-20 20" forcelimited="true" forcerange="-20 20"/>
+    <motor name="steer_FR" class="rover" joint="steer_FR" ctrllimited="true" ctrlrange="-20 20" forcelimited="true" forcerange="-20 20"/>
   </actuator>
   <sensor>
     <gyro name="imu_gyro" site="imu"/>

@@ -309,6 +309,12 @@ class OutputSpec(_Model):
     slip_min_duration_s: float = Field(0.05, ge=0.0)  # [s] shorter excursions are not slip events
 
 
+class GymSpec(_Model):
+    """The reward of the Gymnasium environment (sil.gym, docs/gym.md); no effect on runs."""
+    reward_error_per_m: float = Field(10.0, ge=0.0)  # [1/m] weight of the output error |e|
+    reward_ratio: float = Field(1.0, ge=0.0)  # [-] weight of the largest true tractive ratio
+
+
 class ScenarioSpec(_Model):
     name: str | None = None  # default: the file name; one safe path component
     description: str = ""
@@ -322,6 +328,7 @@ class ScenarioSpec(_Model):
     sim: SimSpec = SimSpec()
     variants: dict[str, dict[str, Any]] = {}
     output: OutputSpec = OutputSpec()
+    gym: GymSpec = GymSpec()
 
 
 # ---- resolved scenario ---------------------------------------------------------------------

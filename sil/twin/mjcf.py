@@ -51,6 +51,11 @@ TERRAIN_FLAT_RADIUS_M = 2.0  # [m] flat disc around the start pose
 # scenario's own controller.torque_limit_Nm replaces it in the twin it builds; without one the
 # twin's motors are unlimited.
 MOTOR_PEAK_TORQUE_NM = 100.0
+# [N m] peak torque of each steering motor (ctrlrange/forcerange of steer_FL, steer_FR), in every
+# model. The thesis gives no steering motor; 20 N m is 15x the largest steering torque of the
+# shipped scenarios (1.27 N m, thesis-ch5-case1 over its 90 s), so it never binds there and
+# their outputs are unchanged; it bounds the steering action of the Gymnasium env (sil.gym).
+STEER_PEAK_TORQUE_NM = 20.0
 
 
 def fmt(x: float) -> str:
@@ -145,7 +150,8 @@ def procedural_heights(seed: int, n: int, cell_m: float, amplitude_m: float, fla
 
 def rover_xml(p: RoverParams, wheel_torque_limit_Nm: float | None = None) -> str:
     """The robot (``rover.xml``). ``wheel_torque_limit_Nm``: the drive motors' ``ctrlrange`` and
-    ``forcerange`` ± this [N m] (None: unlimited). The steering motors are unlimited."""
+    ``forcerange`` ± this [N m] (None: unlimited). The steering motors are limited to
+    ± :data:`STEER_PEAK_TORQUE_NM`."""
     g, m, s = p.geometry, p.inertia, p.suspension
     st = static_state(p)
     k6 = s.stiffness6()
@@ -227,8 +233,10 @@ def rover_xml(p: RoverParams, wheel_torque_limit_Nm: float | None = None) -> str
         lim = f' ctrllimited="true" ctrlrange="{r}" forcelimited="true" forcerange="{r}"'
     for name in WHEELS:
         w(f'    <motor name="drive_{name}" class="rover" joint="spin_{name}"{lim}/>')
-    w('    <motor name="steer_FL" class="rover" joint="steer_FL"/>')
-    w('    <motor name="steer_FR" class="rover" joint="steer_FR"/>')
+    rs = vec(-STEER_PEAK_TORQUE_NM, STEER_PEAK_TORQUE_NM)
+    for name in ("FL", "FR"):
+        w(f'    <motor name="steer_{name}" class="rover" joint="steer_{name}" ctrllimited="true" ctrlrange="{rs}" '
+          f'forcelimited="true" forcerange="{rs}"/>')
     w('  </actuator>')
     w('  <sensor>')
     w('    <gyro name="imu_gyro" site="imu"/>')
