@@ -131,6 +131,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", help="run folder (or a .rrd file)")
     p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead of a native window")
 
+    p = add("export", "export a run or comparison folder to another format (mcap: Foxglove, ROS 2 tools)",
+            "Write a complete run or comparison folder's timeseries.parquet as MCAP with Foxglove's Protobuf "
+            "schemas (topics in docs/outputs.md), streamed row group by row group. Needs the mcap extra.")
+    p.add_argument("run_dir", help="a complete run or comparison folder")
+    p.add_argument("--format", choices=["mcap"], default="mcap", help="output format (default mcap)")
+    p.add_argument("--out", default=None, help="output file (default RUN_DIR.mcap beside the folder)")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
+
     p = add("sweep", "run a campaign (grid / Monte Carlo) of scenario runs; see docs/sweeps.md")
     p.add_argument("sweep_file", help="sweep YAML file")
     p.add_argument("--workers", type=int, default=None, help="parallel runs (default: the CPU count)")
@@ -416,6 +424,17 @@ def _run_folder_line(path: str) -> tuple[int, str]:
     return EXIT_INPUT, f"{path}: not a run folder (no summary.json, manifest.json or time series)"
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from sil.export.mcap import ExportError, export_mcap
+
+    try:
+        path, counts = export_mcap(args.run_dir, args.out, force=args.force)
+    except ExportError as e:
+        return _fail(str(e))
+    print(f"{path}: {sum(counts.values())} messages on {len(counts)} topics")
+    return EXIT_OK
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from sil.scenario import ScenarioError, validate_all
 
@@ -572,7 +591,7 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": cmd_run, "compare": cmd_compare, "validate": cmd_validate, "view": cmd_view,
             "summarize": cmd_summarize, "plot": cmd_plot, "model": cmd_model_export, "sweep": cmd_sweep,
-            "sweep-report": cmd_sweep_report}  # the subcommand's name -> its handler
+            "sweep-report": cmd_sweep_report, "export": cmd_export}  # the subcommand's name -> its handler
 
 
 def main(argv: Sequence[str] | None = None) -> int:
