@@ -38,7 +38,7 @@ def _episode(env, seed, n, action_seed):
     out = [obs]
     rewards = []
     for _ in range(n):
-        a = 0.05 * env.action_space.sample()  # random residuals up to 5 N m / 1 N m
+        a = 0.05 * env.action_space.sample()  # random residuals up to 5 N m / 2.5 N m
         obs, r, term, trunc, _ = env.step(a)
         out.append(obs)
         rewards.append(r)
@@ -115,7 +115,7 @@ def test_torques_mode_applies_the_action_and_reports_truth(tmp_path):
     assert np.array_equal(applied[:-1], np.array(acts)[:, :6])  # the last row commands no hold: zero
     assert np.array_equal(applied[-1], np.zeros(6))
     space = env.unwrapped.action_space
-    assert space.shape == (7,) and np.all(space.high[:6] == 100.0) and space.high[6] == 20.0
+    assert space.shape == (7,) and np.all(space.high[:6] == 100.0) and space.high[6] == 50.0
 
 
 def test_reward_is_the_documented_sum():

@@ -1,8 +1,8 @@
 """Every command in the README's code blocks runs (shortened to 0.3 s of simulated time).
 
-Skipped, and only these: the virtual-environment and pip steps (the test runs in this
-environment), ``python -m pytest`` (the suite itself) and ``rovertrac view`` (a viewer that
-waits for a window or a browser). ``rovertrac`` runs as ``python -m sil.cli`` from this
+Skipped, and only these: the virtual-environment, pip and wheel steps (the test runs in this
+environment; .ci/install-check runs the wheel's), ``python -m pytest`` (the suite itself) and
+``rovertrac view`` (a viewer that waits for a window or a browser). ``python -c`` lines run as they are. ``rovertrac`` runs as ``python -m sil.cli`` from this
 checkout, in a scratch folder that links ``scenarios/``; the commands run in README order
 (``plot`` reads the folder an earlier ``compare`` wrote). ``rovertrac sweep`` commands run with
 ``--dry-run``: every run of the campaign is resolved and validated and the run table printed, but a
@@ -23,7 +23,8 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHORT = "sim.duration_s=0.3"
 SKIP = (re.compile(r"^python3? -m venv\b"), re.compile(r"^\. \S+/activate$"), re.compile(r"^pip install\b"),
-        re.compile(r"^python3? -m pytest\b"), re.compile(r"^rovertrac view\b"))
+        re.compile(r"^python3? -m pytest\b"), re.compile(r"^rovertrac view\b"), re.compile(r"^python3? -m build\b"),
+        re.compile(r"^/tmp/v/bin/pip install\b"), re.compile(r"^cd /tmp$"), re.compile(r"^PATH=/tmp/v/bin rovertrac\b"))
 
 
 def readme_commands() -> list[str]:
@@ -42,6 +43,8 @@ def readme_commands() -> list[str]:
 
 def shortened(cmd: str) -> list[str]:
     argv = shlex.split(cmd)
+    if argv[:2] in (["python", "-c"], ["python3", "-c"]):
+        return [sys.executable, *argv[1:]]
     assert argv[0] == "rovertrac", f"README command that is not rovertrac: {cmd}"
     argv = [sys.executable, "-m", "sil.cli", *argv[1:]]
     if len(argv) > 3 and argv[3] in ("run", "compare", "validate"):

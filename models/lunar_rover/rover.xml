@@ -101,8 +101,8 @@
     <motor name="drive_CR" class="rover" joint="spin_CR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
     <motor name="drive_RL" class="rover" joint="spin_RL" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
     <motor name="drive_RR" class="rover" joint="spin_RR" ctrllimited="true" ctrlrange="-100 100" forcelimited="true" forcerange="-100 100"/>
-    <motor name="steer_FL" class="rover" joint="steer_FL" ctrllimited="true" ctrlrange="-20 20" forcelimited="true" forcerange="-20 20"/>
-    <motor name="steer_FR" class="rover" joint="steer_FR" ctrllimited="true" ctrlrange="-20 20" forcelimited="true" forcerange="-20 20"/>
+    <motor name="steer_FL" class="rover" joint="steer_FL" ctrllimited="true" ctrlrange="-50 50" forcelimited="true" forcerange="-50 50"/>
+    <motor name="steer_FR" class="rover" joint="steer_FR" ctrllimited="true" ctrlrange="-50 50" forcelimited="true" forcerange="-50 50"/>
   </actuator>
   <sensor>
     <gyro name="imu_gyro" site="imu"/>

@@ -52,10 +52,11 @@ TERRAIN_FLAT_RADIUS_M = 2.0  # [m] flat disc around the start pose
 # twin's motors are unlimited.
 MOTOR_PEAK_TORQUE_NM = 100.0
 # [N m] peak torque of each steering motor (ctrlrange/forcerange of steer_FL, steer_FR), in every
-# model. The thesis gives no steering motor; 20 N m is 15x the largest steering torque of the
-# shipped scenarios (1.27 N m, thesis-ch5-case1 over its 90 s), so it never binds there and
-# their outputs are unchanged; it bounds the steering action of the Gymnasium env (sil.gym).
-STEER_PEAK_TORQUE_NM = 20.0
+# model. The thesis gives no steering motor; 50 N m is above the 21.4 N m at which the rim
+# contacts' steering breaks away (models/lunar_rover/README.md) and 39x the largest steering torque
+# of the shipped scenarios (1.27 N m, thesis-ch5-case1 over its 90 s), so it binds in none of them
+# and their outputs are unchanged; it bounds the steering action of the Gymnasium env (sil.gym).
+STEER_PEAK_TORQUE_NM = 50.0
 
 
 def fmt(x: float) -> str:
