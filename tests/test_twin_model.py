@@ -83,12 +83,15 @@ def test_menagerie_layout():
             assert m.geom_group[m.geom(f"{w}_collision_{ab}").id] == 3
     # actuator order = controller input order: FL..RR drives, then steering FL, FR
     assert [m.actuator(i).name for i in range(m.nu)] == [f"drive_{w}" for w in WHEELS] + ["steer_FL", "steer_FR"]
-    # drive motors limited to the committed model's motor peak torque (ctrlrange = forcerange); steering unlimited
-    lim = mjcf.MOTOR_PEAK_TORQUE_NM
+    # every actuator limited (ctrlrange = forcerange): drives at the committed model's motor peak torque,
+    # steering at the steering motors' peak
+    lim, slim = mjcf.MOTOR_PEAK_TORQUE_NM, mjcf.STEER_PEAK_TORQUE_NM
     assert m.actuator_ctrllimited[:6].all() and m.actuator_forcelimited[:6].all()
     np.testing.assert_array_equal(m.actuator_ctrlrange[:6], np.tile([-lim, lim], (6, 1)))
     np.testing.assert_array_equal(m.actuator_forcerange[:6], np.tile([-lim, lim], (6, 1)))
-    assert not m.actuator_ctrllimited[6:].any() and not m.actuator_forcelimited[6:].any()
+    assert m.actuator_ctrllimited[6:].all() and m.actuator_forcelimited[6:].all()
+    np.testing.assert_array_equal(m.actuator_ctrlrange[6:], np.tile([-slim, slim], (2, 1)))
+    np.testing.assert_array_equal(m.actuator_forcerange[6:], np.tile([-slim, slim], (2, 1)))
     mujoco.MjModel.from_xml_path(os.path.join(MODEL_DIR, "scene_terrain.xml"))
 
 
@@ -247,19 +250,3 @@ def test_static_loads_case2_and_independent_of_cog_height(zcm):
         ref = np.array([152.3, 152.3, 228.5, 228.5, 304.7, 304.7])
     assert np.allclose(ref, [152.3, 152.3, 228.5, 228.5, 304.7, 304.7], atol=0.1)
     assert np.all(np.abs(n - ref) <= 0.02 * ref), (n, ref)
-
-
-def test_every_actuator_of_the_committed_model_has_a_ctrlrange():
-    """Drive motors at ± the motor peak, steering motors at ± STEER_PEAK_TORQUE_NM (mjcf.py)."""
-    import mujoco
-
-    from sil.twin.mjcf import MOTOR_PEAK_TORQUE_NM, STEER_PEAK_TORQUE_NM
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    m = mujoco.MjModel.from_xml_path(os.path.join(root, "models", "lunar_rover", "scene.xml"))
-    assert m.nu == 8
-    for i in range(m.nu):
-        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i)
-        lim = STEER_PEAK_TORQUE_NM if name.startswith("steer_") else MOTOR_PEAK_TORQUE_NM
-        assert m.actuator_ctrllimited[i] and list(m.actuator_ctrlrange[i]) == [-lim, lim], name
-        assert m.actuator_forcelimited[i] and list(m.actuator_forcerange[i]) == [-lim, lim], name
