@@ -30,7 +30,8 @@ CASE1 = "scenarios/thesis-ch5-case1.yaml"
 def compare_dir(tmp_path_factory):
     """The Quick start's compare, 1 s, without recording (no vis.* columns: frames from the truth)."""
     out = str(tmp_path_factory.mktemp("mcap") / "case1-compare")
-    assert main(["compare", CASE1, "--set", "sim.duration_s=1", "--no-recording", "--quiet", "--out", out]) == 0
+    assert main(["compare", CASE1, "--set", "sim.duration_s=1", "--no-recording", "--no-figures", "--quiet",
+                 "--workers", "1", "--out", out]) == 0
     return out
 
 

@@ -83,7 +83,7 @@ def test_residual_zero_reproduces_rovertrac_run(tmp_path):
     env.close()
     assert trunc and not term and info["status"] == "ok" and steps == 100
     rc = main(["run", CASE1, "--variant", "optimal", *[x for s in sets for x in ("--set", s)], "--no-recording",
-               "--quiet", "--out", str(tmp_path / "run")])
+               "--no-figures", "--quiet", "--out", str(tmp_path / "run")])
     assert rc == 0
     g, r = _columns(info["run_dir"] + "/timeseries.parquet"), _columns(str(tmp_path / "run" / "timeseries.parquet"))
     assert g.keys() == r.keys() and len(g) > 100
