@@ -9,7 +9,9 @@ first use (``rovertrac._cbuild``):
   mujoco`` has loaded that library already; an rpath to the installed ``mujoco/`` folder beside
   it is a second way).
 
-They export plain C functions loaded with ctypes, not Python modules, so they need no Python
+Both are ``optional``: a source build on a machine without a C compiler still installs, with the
+Python paths (``rovertrac --version`` says so; a wheel carries the built objects). They export
+plain C functions loaded with ctypes, not Python modules, so they need no Python
 headers at run time. Beside each, ``<name>.build.json`` records the SHA-256 of the source it was
 built from, the flags and, for the twin's step, the MuJoCo version: the loaders refuse a stale
 object or one built against another MuJoCo and say why (``rovertrac --version``).
@@ -120,8 +122,9 @@ CB = _cbuild()
 setup(
     ext_modules=[
         Extension("rovertrac._ccontrol", ["rovertrac/_ccontrol.c"], extra_compile_args=[*CB.BUILD_CFLAGS, *CB.CCONTROL_CFLAGS],
-                  libraries=["m"]),
-        Extension("sil.twin._cstep", ["sil/twin/_cstep.c"], extra_compile_args=list(CB.BUILD_CFLAGS), libraries=["m"]),
+                  libraries=["m"], optional=True),
+        Extension("sil.twin._cstep", ["sil/twin/_cstep.c"], extra_compile_args=list(CB.BUILD_CFLAGS), libraries=["m"],
+                  optional=True),
     ],
     cmdclass={"build_ext": BuildExt, "build_py": BuildPy},
 )
