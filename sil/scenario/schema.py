@@ -227,7 +227,9 @@ class ControllerSpec(_Model):
     torque_limit_Nm: float | None = Field(None, gt=0.0)  # [N m] per wheel (allocator `bounded`)
     inputs: Literal[7, 8] = 7  # 8: both steering torques act (Ch. 4, (3.35)); 7: Remark 5.8
     # force estimates: "attitude" = slope-aware (measured roll/pitch in (5.14), (5.15)), "thesis-flat" = level ground
-    estimator: Literal["attitude", "thesis-flat"] = "attitude"
+    # "wheel-dynamics" (λ long from the spin balance), "suspension" (n from the springs), "fused" (both
+    # with the body balance, each with its σ): rovertrac/force_sensing.py
+    estimator: Literal["attitude", "thesis-flat", "wheel-dynamics", "suspension", "fused"] = "attitude"
     # lateral rows of Ln (5.73) in the thesis optimum's cost: "printed" (as published) or "physical"
     optimal_ln: Literal["printed", "physical"] = "printed"
     # run the controller's C core where it applies (rovertrac/ccontrol.py); false: the Python
@@ -263,6 +265,9 @@ class NoiseSpec(_Model):
     gyro_radps: float = Field(0.0, ge=0.0)
     accel_mps2: float = Field(0.0, ge=0.0)
     roll_pitch_rad: float = Field(0.0, ge=0.0)  # attitude reference (Measurement.roll_pitch)
+    suspension_m: float = Field(0.0, ge=0.0)  # [m] suspension deflection (Measurement.suspension)
+    suspension_rate_mps: float = Field(0.0, ge=0.0)  # [m/s] its rate (Measurement.suspension_rate)
+    wheel_torque_Nm: float = Field(0.0, ge=0.0)  # [N m] delivered motor torque (Measurement.wheel_torque)
 
 
 class SensingSpec(_Model):
