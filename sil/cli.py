@@ -35,7 +35,32 @@ __all__ = ["main", "comparison_table"]
 EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
-VERSION = "0.1.0"  # the package version (pyproject.toml; tests/test_cli_ux.py keeps them equal)
+from rovertrac import __version__ as VERSION  # noqa: E402  (the one place: rovertrac/__init__.py)
+
+
+def version_text() -> str:
+    """``rovertrac --version``: the package, the MuJoCo it runs with, and which C cores are active
+    (where from: the extension built at install time or the developer fallback's first-use compile)."""
+    import mujoco
+
+    from rovertrac import ccontrol
+    from sil.twin import cstep
+
+    lib, why = ccontrol.load()
+    ctrl = f"C ({ccontrol.origin()})" if lib is not None else f"Python ({why})"
+    twin = f"C ({cstep.origin()})" if cstep.load() is not None else f"Python ({cstep.unavailable_reason()})"
+    return f"rovertrac {VERSION}\nmujoco {mujoco.__version__}\ncontroller core: {ctrl}\ntwin step: {twin}"
+
+
+class _Version(argparse.Action):
+    """--version, computed only when asked (it loads MuJoCo and the C cores)."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, help="print the version, the MuJoCo version and the C cores")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
 
 EPILOG = """\
 exit codes:
@@ -59,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
     raw = argparse.RawDescriptionHelpFormatter
     ap = _Parser(prog="rovertrac", description="Six-wheel lunar rover traction-control testbed (SIL).",
                  epilog=EPILOG, formatter_class=raw)
-    ap.add_argument("--version", action="version", version=f"rovertrac {VERSION}")
+    ap.add_argument("--version", action=_Version)
     sub = ap.add_subparsers(dest="cmd", parser_class=_Parser, title="commands", metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
@@ -105,6 +130,14 @@ def _parser() -> argparse.ArgumentParser:
             "WAYLAND_DISPLAY), or with --web the web viewer served on 127.0.0.1 for a browser.")
     p.add_argument("run_dir", help="run folder (or a .rrd file)")
     p.add_argument("--web", action="store_true", help="serve the web viewer on 127.0.0.1 instead of a native window")
+
+    p = add("export", "export a run or comparison folder to another format (mcap: Foxglove, ROS 2 tools)",
+            "Write a complete run or comparison folder's timeseries.parquet as MCAP with Foxglove's Protobuf "
+            "schemas (topics in docs/outputs.md), streamed row group by row group. Needs the mcap extra.")
+    p.add_argument("run_dir", help="a complete run or comparison folder")
+    p.add_argument("--format", choices=["mcap"], default="mcap", help="output format (default mcap)")
+    p.add_argument("--out", default=None, help="output file (default RUN_DIR.mcap beside the folder)")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
 
     p = add("sweep", "run a campaign (grid / Monte Carlo) of scenario runs; see docs/sweeps.md")
     p.add_argument("sweep_file", help="sweep YAML file")
@@ -391,6 +424,17 @@ def _run_folder_line(path: str) -> tuple[int, str]:
     return EXIT_INPUT, f"{path}: not a run folder (no summary.json, manifest.json or time series)"
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from sil.export.mcap import ExportError, export_mcap
+
+    try:
+        path, counts = export_mcap(args.run_dir, args.out, force=args.force)
+    except ExportError as e:
+        return _fail(str(e))
+    print(f"{path}: {sum(counts.values())} messages on {len(counts)} topics")
+    return EXIT_OK
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from sil.scenario import ScenarioError, validate_all
 
@@ -561,7 +605,7 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
 
 COMMANDS = {"run": cmd_run, "compare": cmd_compare, "validate": cmd_validate, "view": cmd_view,
             "summarize": cmd_summarize, "plot": cmd_plot, "model": cmd_model_export, "sweep": cmd_sweep,
-            "sweep-report": cmd_sweep_report}  # the subcommand's name -> its handler
+            "sweep-report": cmd_sweep_report, "export": cmd_export}  # the subcommand's name -> its handler
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -578,6 +622,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stdout.write(args.help_text())  # a command group alone: its help, exit 2 (nothing was done)
             return EXIT_INPUT
         if args.cmd in COMMANDS:
+            from sil.scenario import shipped
+
+            for key in ("scenario", "sweep_file"):  # a shipped file from any folder (an installed wheel)
+                if isinstance(getattr(args, key, None), str):
+                    setattr(args, key, shipped.find(getattr(args, key)))
             return COMMANDS[args.cmd](args)
     except KeyboardInterrupt as e:
         return _fail("interrupted", signals.exit_code(getattr(e, "signum", None)))
