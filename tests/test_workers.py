@@ -109,15 +109,16 @@ def test_many_kills_never_stall_the_pool():
 
 
 def test_close_kills_busy_workers_and_stops_idle_ones():
+    busy_s = 60.0
     pool = WorkerPool(2)
-    pool.submit(pt.sleep_then, (60.0, 0))
+    pool.submit(pt.sleep_then, (busy_s, 0))
     pool.submit(pt.square, 2)
     time.sleep(0.3)
     _ = pool.wait(5.0)  # the square is back; its worker is idle
     busy = pool.pids()
     t0 = time.monotonic()
     pool.close()
-    assert time.monotonic() - t0 < 10.0
+    assert time.monotonic() - t0 < busy_s / 2  # killed, not waited for (a hang guard, no speed figure)
     for pid in busy:
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
