@@ -233,60 +233,94 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
             folder.release(remove_if_unused=True)
 
 
-def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool | None, progress: bool,
-         plant: Any, controller: Any, timers: dict[str, float] | None, label: str | None, visual: bool | None,
-         flush_s: float, command_line: list[str] | None) -> RunResult:
-    # start-up (build, manifest, writers) is not cut by a signal: one that arrives here ends the
-    # run before its first step, and the folder is left as it was (nothing of this run in it)
-    with signals.held(raise_after=False) as startup:
-        spec = scenario.spec
-        sim = spec.sim
-        trajectory = None
-        if controller is None:
-            trajectory = adapters.build_trajectory(spec, scenario.params)
-            controller = adapters.build_controller(scenario, trajectory)
-        if plant is None:
-            plant = adapters.build_plant(scenario)
-        record_on = spec.output.recording if recording is None else recording
-        n_ctrl = sim.control_steps
-        k_phys = sim.physics_per_control
-        channel = SensorChannel(scenario)
-        chunk = max(1, int(round(flush_s * sim.control_rate_hz)))
-        recorder = Recorder(n_ctrl + 1 if folder is None else min(n_ctrl + 1, chunk), scenario)
-        name = label or (f"{scenario.name}:{scenario.variant}" if scenario.variant else scenario.name)
-        bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
-        fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
-                      if sim.inject_nan_at_s is not None else None)
-        t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
-        perf = time.perf_counter
-        status, reason = "ok", ""
-        want_visual = record_on if visual is None else visual
-        visual_fn = getattr(plant, "visual_poses", None)
-        visual_fn = visual_fn if callable(visual_fn) and want_visual else None
-        writer = None
-        mj_log = contextlib.nullcontext()
-        if folder is not None:
-            man = rundir.manifest(scenario, kind="run", command_line=command_line,
-                                  extra={"recording": bool(record_on), "flush_s": float(flush_s),
-                                         "force_filter": adapters.force_filter_description(plant),
-                                         "sensor_delay_steps": channel.delay_steps,
-                                         "controller_core": _core_of(controller)})
-            dump_json(folder.file(rundir.MANIFEST), man)
-            writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
-            mj_log = rundir.mujoco_log_into(folder.path)
-    if startup.signum is not None:
-        if writer is not None:
-            writer.discard()
-        if folder is not None:
-            folder.discard_entries()
-        raise signals.Interrupted(startup.signum)
+@dataclass
+class _Setup:
+    """What a run is built from before its first step (:func:`_build`)."""
+    scenario: Scenario
+    folder: rundir.RunFolder | None
+    trajectory: Any
+    controller: Any
+    plant: Any
+    record_on: bool
+    channel: SensorChannel
+    recorder: Recorder
+    bar: Progress
+    fault_step: int | None
+    visual_fn: Callable[[], Any] | None
+    writer: RunWriter | None = None
+    mj_log: Any = field(default_factory=contextlib.nullcontext)
+    manifest: dict[str, Any] | None = None
+
+
+@dataclass
+class _Steps:
+    """What the step loop did (:func:`_step_until_end`): how it ended and where its time went."""
+    status: str = "ok"
+    reason: str = ""
+    step: int = 0
+    signum: int | None = None
+    pending: BaseException | None = None  # a bug or an unexpected plant failure, re-raised once the files are written
+    wall: float = 0.0
+    physics: float = 0.0
+    truth: float = 0.0
+    controller: float = 0.0
+    log: float = 0.0
+    flush: float = 0.0
+
+
+def _build(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool | None, progress: bool,
+           plant: Any, controller: Any, label: str | None, visual: bool | None, flush_s: float,
+           command_line: list[str] | None) -> _Setup:
+    """The plant, the controller, the sensor channel, the recorder and, for a run folder, its
+    manifest and streamed writers."""
+    spec = scenario.spec
+    sim = spec.sim
+    trajectory = None
+    if controller is None:
+        trajectory = adapters.build_trajectory(spec, scenario.params)
+        controller = adapters.build_controller(scenario, trajectory)
+    if plant is None:
+        plant = adapters.build_plant(scenario)
+    record_on = spec.output.recording if recording is None else recording
+    channel = SensorChannel(scenario)
+    chunk = max(1, int(round(flush_s * sim.control_rate_hz)))
+    n_rows = sim.control_steps + 1
+    recorder = Recorder(n_rows if folder is None else min(n_rows, chunk), scenario)
+    name = label or (f"{scenario.name}:{scenario.variant}" if scenario.variant else scenario.name)
+    want_visual = record_on if visual is None else visual
+    visual_fn = getattr(plant, "visual_poses", None)
+    s = _Setup(scenario=scenario, folder=folder, trajectory=trajectory, controller=controller, plant=plant,
+               record_on=record_on, channel=channel, recorder=recorder,
+               bar=Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0),
+               fault_step=(int(round(sim.inject_nan_at_s * sim.control_rate_hz))
+                           if sim.inject_nan_at_s is not None else None),
+               visual_fn=visual_fn if callable(visual_fn) and want_visual else None)
+    if folder is not None:
+        s.manifest = rundir.manifest(scenario, kind="run", command_line=command_line,
+                                     extra={"recording": bool(record_on), "flush_s": float(flush_s),
+                                            "force_filter": adapters.force_filter_description(plant),
+                                            "sensor_delay_steps": channel.delay_steps,
+                                            "controller_core": _core_of(controller)})
+        dump_json(folder.file(rundir.MANIFEST), s.manifest)
+        s.writer = RunWriter(folder.path, scenario, recording=record_on, plant=plant)
+        s.mj_log = rundir.mujoco_log_into(folder.path)
+    return s
+
+
+def _step_until_end(s: _Setup) -> _Steps:
+    """The control steps (the module docstring), until the last one, a divergence or a signal."""
+    sim = s.scenario.spec.sim
+    n_ctrl, k_phys = sim.control_steps, sim.physics_per_control
+    plant, controller, channel, recorder, writer = s.plant, s.controller, s.channel, s.recorder, s.writer
+    visual_fn, fault_step, bar = s.visual_fn, s.fault_step, s.bar
+    t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
+    perf = time.perf_counter
+    r = _Steps()
     wall0 = perf()
     i = 0
-    pending: BaseException | None = None
-    signum: int | None = None
-    with mj_log:
+    with s.mj_log:
         try:
-            plant.reset(adapters.initial_qhat(scenario, trajectory))
+            plant.reset(adapters.initial_qhat(s.scenario, s.trajectory))
             meas = channel.read(plant.sensors())
             state = controller.initial_state(meas)
             hold_fn = getattr(plant, "hold_truth", None)
@@ -323,10 +357,10 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                 t_log += c3 - c2
                 bad = recorder.check_last(sim.max_error_m)
                 if bad:
-                    status, reason = "diverged", f"t={meas.t:.4f} s: {bad}"
+                    r.status, r.reason = "diverged", f"t={meas.t:.4f} s: {bad}"
                     break
                 if not finite_cmd:
-                    status, reason = "diverged", f"t={meas.t:.4f} s: non-finite torque command"
+                    r.status, r.reason = "diverged", f"t={meas.t:.4f} s: non-finite torque command"
                     break
                 if i == n_ctrl:
                     break
@@ -337,66 +371,99 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                         recorder.clear()
                     t_flush += perf() - f0
                 if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
-                    status, reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s to "
-                                                  f"{plant.t:.4f} s (it reset itself: simulation unstable)")
+                    r.status, r.reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s "
+                                                      f"to {plant.t:.4f} s (it reset itself: simulation unstable)")
                     break
                 meas = channel.read(raw)
                 if not _finite(meas.base_xy, meas.yaw, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle):
-                    status, reason = "diverged", f"t={meas.t:.4f} s: non-finite measurement"
+                    r.status, r.reason = "diverged", f"t={meas.t:.4f} s: non-finite measurement"
                     break
                 bar.update(meas.t)
         except KeyboardInterrupt as e:
-            signum = getattr(e, "signum", None)
-            status, reason = "interrupted", f"interrupted by {signals.name(signum)} at step {i}"
+            r.signum = getattr(e, "signum", None)
+            r.status, r.reason = "interrupted", f"interrupted by {signals.name(r.signum)} at step {i}"
         except _NUMERICAL as e:
-            status, reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
+            r.status, r.reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
         except Exception as e:  # a bug or an unexpected plant failure: still write what we have, then re-raise
-            status, reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
-            pending = e
+            r.status, r.reason = "diverged", f"step {i}: {type(e).__name__}: {' '.join(str(e).split())}"
+            r.pending = e
         finally:
             bar.close()
-    wall = perf() - wall0
-    l0 = perf()
+    r.wall = perf() - wall0
+    r.step = i
+    r.physics, r.truth, r.controller, r.log, r.flush = t_phys, t_truth, t_ctrl, t_log, t_flush
+    return r
+
+
+def _close_outputs(s: _Setup, r: _Steps) -> tuple[dict[str, Any], Mapping[str, np.ndarray]]:
+    """The last chunk and the file merge, the metrics, the recording's close, the manifest and
+    ``summary.json`` last; a signal now is noted (``r.status`` becomes ``interrupted`` if it was ``ok``)."""
+    writer, folder, recorder = s.writer, s.folder, s.recorder
+    if writer is None:
+        cols: Mapping[str, np.ndarray] = recorder.columns()
+    else:
+        writer.write(recorder.columns(), last=True)
+        try:
+            writer.close_data()
+            cols = Timeseries(folder.path)
+        except BaseException:
+            writer.close()
+            raise
+    summary: dict[str, Any] | None = None
+    try:
+        summary = metrics.summarize(s.scenario, cols, status=r.status, reason=r.reason, wall_s=r.wall,
+                                    plant=s.plant, delay_steps=s.channel.delay_steps)
+    finally:  # the recording is closed in any case; with the slip events once they are known
+        if writer is not None:
+            writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols)
+    sig = signals.pending()
+    if sig is not None and r.status == "ok":
+        r.status = summary["status"] = "interrupted"
+        r.reason = summary["reason"] = (f"{signals.name(sig)} while the outputs were written "
+                                        "(the simulation had ended; the files are complete)")
+    if folder is not None:
+        s.manifest.update(status=r.status, ended_utc=rundir.now_utc(), rows=writer.row0)
+        dump_json(folder.file(rundir.MANIFEST), s.manifest)
+        dump_json(folder.file(rundir.SUMMARY), summary)  # last: its presence means the rest is complete
+    return summary, cols
+
+
+def _timers(s: _Setup, r: _Steps, t_write: float) -> dict[str, float]:
+    """The ``timers`` of :func:`run` (wall seconds per part, step counts)."""
+    rows = float(s.writer.row0 if s.writer is not None else s.recorder.n)
+    return dict(physics=r.physics, truth=r.truth, controller=r.controller, logging=r.log + r.flush, flush=r.flush,
+                writing=t_write, wall=r.wall, control_steps=rows,
+                physics_steps=float(max(rows - 1, 0) * s.scenario.spec.sim.physics_per_control))
+
+
+def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool | None, progress: bool,
+         plant: Any, controller: Any, timers: dict[str, float] | None, label: str | None, visual: bool | None,
+         flush_s: float, command_line: list[str] | None) -> RunResult:
+    # start-up (build, manifest, writers) is not cut by a signal: one that arrives here ends the
+    # run before its first step, and the folder is left as it was (nothing of this run in it)
+    s: _Setup | None = None
+    with signals.held(raise_after=False) as startup:
+        s = _build(scenario, folder, recording=recording, progress=progress, plant=plant, controller=controller,
+                   label=label, visual=visual, flush_s=flush_s, command_line=command_line)
+    if startup.signum is not None:
+        if s.writer is not None:
+            s.writer.discard()
+        if folder is not None:
+            folder.discard_entries()
+        raise signals.Interrupted(startup.signum)
+    r = _step_until_end(s)
+    l0 = time.perf_counter()
     # the final writes and the metrics: a signal now is noted, the files are completed, the run is marked
     with signals.held(raise_after=False) as late:
-        if writer is None:
-            cols: Mapping[str, np.ndarray] = recorder.columns()
-        else:
-            writer.write(recorder.columns(), last=True)
-            try:
-                writer.close_data()
-                cols = Timeseries(folder.path)
-            except BaseException:
-                writer.close()
-                raise
-        summary: dict[str, Any] | None = None
-        try:
-            summary = metrics.summarize(scenario, cols, status=status, reason=reason, wall_s=wall,
-                                        plant=plant, delay_steps=channel.delay_steps)
-        finally:  # the recording is closed in any case; with the slip events once they are known
-            if writer is not None:
-                writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols)
-        sig = signals.pending()
-        if sig is not None and status == "ok":
-            status = summary["status"] = "interrupted"
-            reason = summary["reason"] = (f"{signals.name(sig)} while the outputs were written "
-                                          "(the simulation had ended; the files are complete)")
-        if folder is not None:
-            man.update(status=status, ended_utc=rundir.now_utc(), rows=writer.row0)
-            dump_json(folder.file(rundir.MANIFEST), man)
-            dump_json(folder.file(rundir.SUMMARY), summary)  # last: its presence means the rest is complete
-    if signum is None and status == "interrupted":
-        signum = late.signum
-    t_write = perf() - l0
+        summary, cols = _close_outputs(s, r)
+    if r.signum is None and r.status == "interrupted":
+        r.signum = late.signum
     if timers is not None:
-        timers.update(physics=t_phys, truth=t_truth, controller=t_ctrl, logging=t_log + t_flush, flush=t_flush,
-                      writing=t_write, wall=wall,
-                      control_steps=float(writer.row0 if writer is not None else recorder.n),
-                      physics_steps=float(max((writer.row0 if writer is not None else recorder.n) - 1, 0) * k_phys))
-    if pending is not None:
-        raise pending
-    return RunResult(status=status, reason=reason, summary=summary, out_dir=None if folder is None else folder.path,
-                     columns=cols, plant=plant, signum=signum)
+        timers.update(_timers(s, r, time.perf_counter() - l0))
+    if r.pending is not None:
+        raise r.pending
+    return RunResult(status=r.status, reason=r.reason, summary=summary,
+                     out_dir=None if folder is None else folder.path, columns=cols, plant=s.plant, signum=r.signum)
 
 
 def run_pair_dir(base: str, variant: str | None) -> str:

@@ -341,6 +341,387 @@ def _gradient(f: np.ndarray, x: np.ndarray, uniform: bool, first: bool, last: bo
     return out
 
 
+def _col(ch: Mapping[str, np.ndarray], m: int, name: str) -> np.ndarray:
+    """Column ``name`` of a chunk of ``m`` rows as floats (all NaN where the run has no such column)."""
+    v = ch.get(name)
+    return np.asarray(v, float) if v is not None else np.full(m, np.nan)
+
+
+# ---- pass 1: one accumulator per figure group, each fed every chunk in order -------------------
+
+class _TimeGrid:
+    """The run's last time and the spacing test of ``np.gradient`` over the whole run (every
+    difference of ``t`` equal to the first)."""
+
+    def __init__(self) -> None:
+        self.t_last = 0.0
+        self.dt0: float | None = None
+        self.uniform = True
+        self._t_prev: float | None = None
+
+    def add(self, t: np.ndarray) -> None:
+        self.t_last = float(t[-1])
+        tx = t if self._t_prev is None else np.concatenate([[self._t_prev], t])
+        if tx.size >= 2:
+            d = np.diff(tx)
+            if self.dt0 is None:
+                self.dt0 = float(d[0])
+            self.uniform = self.uniform and bool(np.all(d == self.dt0))
+        self._t_prev = float(t[-1])
+
+
+class _OutputError:
+    """``tracking``: max, RMS and max after ``settle_s`` of |e| = |y_d - y| (3.46)."""
+
+    def __init__(self, settle_s: float) -> None:
+        self.settle_s = settle_s
+        self.max = self.after = None
+        self.rms = _Rms()
+
+    def add(self, ch: Mapping[str, np.ndarray], t: np.ndarray) -> None:
+        m = t.size
+        if "e_norm" in ch:
+            en = _col(ch, m, "e_norm")
+        elif "ctrl.y.x" in ch and "ctrl.y_d.x" in ch:
+            en = np.hypot(ch["ctrl.y_d.x"] - ch["ctrl.y.x"], ch["ctrl.y_d.y"] - ch["ctrl.y.y"])
+        else:
+            en = np.full(m, np.nan)
+        self.max = _cmax(self.max, en)
+        self.rms.add(en)
+        self.after = _cmax(self.after, en[t >= self.settle_s])
+
+    def section(self) -> dict[str, Any]:
+        return {"output_error_max_m": self.max, "output_error_rms_m": self.rms.value(),
+                "output_error_max_after_settle_m": self.after, "settle_s": self.settle_s}
+
+
+class _SlipRuns:
+    """The slip runs of each wheel and axis (the module docstring's slip event), as row ranges."""
+
+    def __init__(self, ideal: bool, threshold_mps: float, min_duration_s: float) -> None:
+        self.ideal, self.thr = ideal, threshold_mps
+        self.runs = {(w, ax): _Runs(min_duration_s) for w in WHEELS for ax in ("long", "lat")}
+
+    def add(self, ch: Mapping[str, np.ndarray], r0: int, t: np.ndarray) -> None:
+        m = t.size
+        for w in WHEELS:
+            lat_ok = np.nan_to_num(_col(ch, m, f"mu.{w}.lat")) > 0
+            for axis in ("long", "lat"):
+                if self.ideal:
+                    mask = np.nan_to_num(_col(ch, m, f"util.{w}.{axis}")) > 1.0
+                else:
+                    mask = np.abs(np.nan_to_num(_col(ch, m, f"truth.slip.{w}.{axis}"))) > self.thr
+                if axis == "lat":
+                    mask &= lat_ok
+                self.runs[(w, axis)].add(r0, t, mask)
+
+    def events(self, n: int, t_last: float) -> tuple[list[dict[str, Any]], dict[str, list[tuple[int, int]]]]:
+        """(the events without their times, their row range in ``_ab``; the row ranges per wheel)."""
+        events: list[dict[str, Any]] = []
+        wheel_runs: dict[str, list[tuple[int, int]]] = {}
+        for w in WHEELS:
+            wheel_runs[w] = []
+            for axis in ("long", "lat"):
+                for a, b in self.runs[(w, axis)].finish(n, t_last):
+                    events.append({"wheel": w, "axis": axis, "t_start_s": None, "t_end_s": None, "_ab": (a, b)})
+                    wheel_runs[w].append((a, b))
+        return events, wheel_runs
+
+
+class _TractionRatios:
+    """Tractive ratios (RMS per wheel and pooled), utilisation peaks, normal-force range and
+    contact count per wheel, and the normal-force source of each chunk."""
+
+    def __init__(self) -> None:
+        self.wheel = {w: {"long": _Rms(), "lat": _Rms(), "util": None, "nmin": None, "nmax": None, "contact": 0}
+                      for w in WHEELS}
+        self.pool_long, self.pool_lat = _Rms(), _Rms()
+        self.util_peak = None
+        self.sources: set[str] = set()  # sil.data.derived.normal_source of each chunk
+
+    def add(self, ch: Mapping[str, np.ndarray], m: int) -> None:
+        for w in WHEELS:
+            lat_ok = np.nan_to_num(_col(ch, m, f"mu.{w}.lat")) > 0
+            contact = _col(ch, m, f"truth.contact.{w}") > 0.5
+            N = _col(ch, m, f"truth.force_f.{w}.normal")
+            acc = self.wheel[w]
+            rl = _col(ch, m, f"ratio.{w}.long")
+            acc["long"].add(rl)
+            acc["lat"].add(np.where(lat_ok, _col(ch, m, f"ratio.{w}.lat"), np.nan))
+            u = _col(ch, m, f"util.{w}")
+            acc["util"] = _cmax(acc["util"], u)
+            self.util_peak = _cmax(self.util_peak, u)
+            acc["nmin"] = _cmin(acc["nmin"], np.where(contact, N, np.nan))
+            acc["nmax"] = _cmax(acc["nmax"], np.where(contact, N, np.nan))
+            acc["contact"] += int(contact.sum())
+            self.pool_long.add(rl)
+        for c in ("ratio.front.lat", "ratio.centre.lat"):
+            self.pool_lat.add(_col(ch, m, c))
+        self.sources.add(normal_source(ch))
+
+    def per_wheel(self, n: int, slip_time: Mapping[str, float]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for w in WHEELS:
+            acc = self.wheel[w]
+            out[w] = {
+                "ratio_long_rms": acc["long"].value(),
+                "ratio_lat_rms": acc["lat"].value(),
+                "utilization_peak": acc["util"],
+                "slip_time_s": slip_time[w] if n else 0.0,
+                "normal_min_N": acc["nmin"],
+                "normal_max_N": acc["nmax"],
+                "contact_fraction": float(acc["contact"] / n) if n else None,
+            }
+        return out
+
+    def normal_source(self, has: set[str]) -> str:
+        """sil.data.derived.normal_source of the whole run: "truth" if one chunk has a finite true
+        normal force, else what every chunk says (the same columns in each)."""
+        if self.sources:
+            return "truth" if "truth" in self.sources else "estimate"
+        return normal_source({k: np.zeros(0) for k in has})
+
+
+class _Allocation:
+    """``distribution``: the null-space residual |Br1 W τa| (3.8) on at most 2000 rows spread over
+    the run (or the recorded ``ctrl.nullspace_residual``), and the fraction of rows per allocator mode."""
+
+    def __init__(self, params: RoverParams, has: set[str], n: int) -> None:
+        self.params, self.has = params, has
+        self.tn = sorted((k for k in has if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
+        self.qk = [k if k in has else OLD_COLUMN.get(k, k) for k in (f"ctrl.q.{l}" for l in Q_NAMES)]  # Q1 (3.41)-(3.45)
+        self.use_residual = bool(self.tn) and all(k in has for k in self.qk) and n > 0
+        self.res_rows = (np.unique(np.linspace(0, n - 1, min(n, 2000)).astype(int)) if self.use_residual
+                         else np.zeros(0, int))
+        self.res_max, self.res_count = None, 0
+        self.abs_res_max = None
+        self.modes: dict[str, int] = {}
+
+    def add(self, ch: Mapping[str, np.ndarray], r0: int, m: int) -> None:
+        if self.use_residual:
+            rows = self.res_rows[(self.res_rows >= r0) & (self.res_rows < r0 + m)] - r0
+            if rows.size:
+                r = nullspace_residual(self.params, np.stack([ch[k][rows] for k in self.qk], axis=1),
+                                       np.stack([ch[k][rows] for k in self.tn], axis=1))
+                self.res_max = _cmax(self.res_max, r)
+                self.res_count += int(np.isfinite(r).sum())
+        elif "ctrl.nullspace_residual" in ch:
+            self.abs_res_max = _cmax(self.abs_res_max, np.abs(_col(ch, m, "ctrl.nullspace_residual")))
+        mode = ch.get("ctrl.alloc.mode")
+        if mode is not None:
+            vals, counts = np.unique(np.asarray(mode, dtype=str), return_counts=True)
+            for v, c in zip(vals, counts):
+                self.modes[str(v)] = self.modes.get(str(v), 0) + int(c)
+
+    def section(self, n: int) -> dict[str, Any]:
+        dist: dict[str, Any] = {"nullspace_residual_max": None, "residual_rows": 0}
+        if self.use_residual:
+            dist["nullspace_residual_max"] = self.res_max
+            dist["residual_rows"] = self.res_count
+        elif "ctrl.nullspace_residual" in self.has:
+            dist["nullspace_residual_max"] = self.abs_res_max
+        if "ctrl.alloc.mode" in self.has and n:
+            dist["mode_fraction"] = {v: float(c) / n for v, c in sorted(self.modes.items())}
+        return dist
+
+
+# ---- pass 2: the figures that need the slip rows -----------------------------------------------
+
+class _EventTimes:
+    """The times of the rows where the slip events start and end (read as the rows pass)."""
+
+    def __init__(self, events: list[dict[str, Any]], n: int) -> None:
+        self.need = sorted({i for e in events for i in e["_ab"] if i < n})
+        self.t_at: dict[int, float] = {}
+
+    def add(self, r0: int, t: np.ndarray) -> None:
+        for i in self.need:
+            if r0 <= i < r0 + t.size:
+                self.t_at[i] = float(t[i - r0])
+
+    def timed(self, events: list[dict[str, Any]], n: int, t_last: float) -> list[dict[str, Any]]:
+        """The events with their start and end times, in order of start (then wheel, axis)."""
+        for e in events:
+            a, b = e.pop("_ab")
+            e["t_start_s"] = self.t_at[a]
+            e["t_end_s"] = self.t_at[b] if b < n else t_last
+        events.sort(key=lambda e: (e["t_start_s"], WHEELS.index(e["wheel"]), e["axis"]))
+        return events
+
+
+class _SlipTime:
+    """Per wheel Σ Δt over its slip rows, Δt = t[i+1] - t[i] (0 for the last row)."""
+
+    def __init__(self, wheel_runs: Mapping[str, list[tuple[int, int]]]) -> None:
+        self.wheel_runs = wheel_runs
+        self.seconds = {w: 0.0 for w in WHEELS}
+
+    def add(self, r0: int, t: np.ndarray, head: Mapping[str, np.ndarray] | None) -> None:
+        t_next = float(head["t"][0]) if head is not None else float(t[-1])
+        dt = np.diff(t, append=t_next)
+        for w in WHEELS:
+            ws = _in_runs(self.wheel_runs[w], r0, t.size)
+            if ws.any():
+                self.seconds[w] += float(np.sum(dt[ws]))
+
+
+class _EstimationErrors:
+    """``estimation``: n̂, λ̂ against the truth of the same state and torque, per phase, and
+    against the hold's mean truth (the module docstring)."""
+
+    def __init__(self, scenario: Scenario, n: int) -> None:
+        from rovertrac.distribution import AllocationOptions
+
+        spec = scenario.spec
+        self.n = n
+        self.hold_s = spec.sim.physics_per_control * spec.sim.dt_s
+        self.window_s = self.hold_s if spec.plant == "ideal" else max(float(spec.output.truth_filter_s), self.hold_s)
+        self.steer_thr = AllocationOptions().steer_threshold
+        p = scenario.params
+        self.floor = REL_FLOOR_FRACTION * (p.inertia.mr + 6.0 * p.inertia.mw) * p.inertia.gu / 6.0
+        self.blocks = {ph: _EstBlock(True) for ph in PHASES}
+        self.hold_mean = _EstBlock(False)
+
+    def add(self, ch: Mapping[str, np.ndarray], r0: int, t: np.ndarray, slip: np.ndarray) -> None:
+        m = t.size
+        contact_all = np.ones(m, bool)
+        for w in WHEELS:
+            contact_all &= _col(ch, m, f"truth.contact.{w}") > 0.5
+        valid = contact_all & (t >= self.window_s - 1e-9)
+        if r0 + m == self.n:
+            valid[-1] = False
+        dp = np.abs(_col(ch, m, "meas.steer.FL"))
+        masks = {"all": valid & ~slip, "straight": valid & ~slip & (dp < self.steer_thr),
+                 "turning": valid & ~slip & (dp >= self.steer_thr), "slip": valid & slip}
+
+        def stack(fmt: str) -> np.ndarray:
+            return np.stack([_col(ch, m, fmt.format(w=w)) for w in WHEELS], axis=1)
+
+        est = (stack("ctrl.n_hat.{w}"), stack("ctrl.lambda_hat.long_{w}"),
+               np.stack([_col(ch, m, "ctrl.lambda_hat.lat_front"), _col(ch, m, "ctrl.lambda_hat.lat_centre")], axis=1))
+
+        def truths(s: str) -> tuple:
+            return (stack(f"truth.{s}.{{w}}.normal"), stack(f"truth.{s}.{{w}}.long"),
+                    np.stack([_col(ch, m, f"truth.{s}.FL.lat") + _col(ch, m, f"truth.{s}.FR.lat"),
+                              _col(ch, m, f"truth.{s}.CL.lat") + _col(ch, m, f"truth.{s}.CR.lat")], axis=1))
+
+        tf = truths("force")
+        for ph, mk in masks.items():
+            self.blocks[ph].add(est, tf, mk)
+        self.hold_mean.add(est, truths("force_f"), masks["all"])
+
+    def section(self, scenario: Scenario, plant: Any) -> dict[str, Any]:
+        spec = scenario.spec
+        est: dict[str, Any] = {
+            "truth": ("truth.force: the contact force of the first physics step of the hold interval that the row's "
+                      "torque drives, solved at the state the controller measured with that torque (the same state and "
+                      f"torque as the estimate); hold_mean_truth: against truth.force_f, the mean over the "
+                      f"{spec.sim.physics_per_control} physics steps ({self.hold_s:g} s) of that hold interval"),
+            "excluded": (f"the last row (no hold), rows with t < {self.window_s:g} s (first physics step, truth ring "
+                         "filling), rows with a wheel out of contact; slip rows only in phase 'slip'"),
+            "rel_floor_N": self.floor,
+            # the plant's own per-step truth filter (truth()'s force_wheel_filtered), whose ring the hold truth reads
+            "plant_filter": force_filter_description(plant),
+            "steer_threshold_rad": self.steer_thr,
+            "estimator": getattr(spec.controller, "estimator", None),
+        }
+        main = self.blocks["all"].value(self.floor)
+        est.update({k: main[k] for k in ("normal", "longitudinal", "lateral", "per_wheel", "per_axle_lateral")})
+        est["samples_no_slip"] = main["samples"]
+        est["phases"] = {ph: b.value(self.floor) for ph, b in self.blocks.items()}
+        est["hold_mean_truth"] = self.hold_mean.value(self.floor)
+        return est
+
+
+_ACCEL_COLUMNS = ("t", "meas.yaw", "meas.base_vel.x", "meas.base_vel.y")
+
+
+class _AccelBeforeSlip:
+    """``max_accel_before_slip_mps2``: the maximum of the body's forward acceleration (the measured
+    base velocity on the heading, ``np.gradient`` of the whole run, a 0.1 s moving average) before
+    the first slip event starts, over the whole run when there is none. Each chunk is
+    differentiated with ``halo`` rows of its neighbours, so that its values are the whole run's."""
+
+    def __init__(self, n: int, has: set[str], rate_hz: float, uniform: bool, first_row: int | None) -> None:
+        self.n, self.uniform, self.first_row = n, uniform, first_row
+        self.win = max(1, int(round(0.1 * rate_hz)))
+        self.halo = self.win + 2
+        self.on = n >= 3 and "meas.base_vel.x" in has
+        self.value = None
+
+    def add(self, ch: Mapping[str, np.ndarray], r0: int, t: np.ndarray, head: Mapping[str, np.ndarray] | None,
+            prev: Mapping[str, np.ndarray] | None, t_at: Mapping[int, float]) -> None:
+        if not self.on:
+            return
+        m = t.size
+        parts = [x for x in (prev, {k: ch[k] for k in _ACCEL_COLUMNS if k in ch}, head) if x]
+        ext = {k: np.concatenate([np.asarray(x[k], float) if k in x else np.full(len(x["t"]), np.nan)
+                                  for x in parts]) for k in _ACCEL_COLUMNS}
+        off = 0 if prev is None else len(prev["t"])
+        v = np.cos(ext["meas.yaw"]) * ext["meas.base_vel.x"] + np.sin(ext["meas.yaw"]) * ext["meas.base_vel.y"]
+        g = _gradient(v, ext["t"], self.uniform, first=r0 - off == 0,
+                      last=r0 + m + (0 if head is None else len(head["t"])) == self.n)
+        a = moving_average(g, self.win)[off:off + m]
+        if self.first_row is None:
+            self.value = _cmax(self.value, a)
+        else:
+            ft = t_at.get(self.first_row)
+            if ft is None and self.first_row >= r0 + m:  # the first slip is later: every row counts
+                self.value = _cmax(self.value, a)
+            elif ft is not None:
+                self.value = _cmax(self.value, a[t < ft])
+
+
+def _chunks_with_halo(src: "_Source", halo: int, names: tuple[str, ...]):
+    """(first row, chunk, the first ``halo`` rows after it or None, the last ``halo`` rows before
+    it or None) of each chunk of ``src``, in order; of the neighbours only the columns ``names``.
+    A chunk is yielded once ``halo`` rows after it are read."""
+    queue: deque = deque()  # (first row, chunk) read but not yielded yet
+    prev_tail: dict[str, np.ndarray] | None = None
+
+    def head_of(chunks) -> dict[str, np.ndarray] | None:
+        parts = [c for _, c in chunks]
+        if not parts:
+            return None
+        return {k: np.concatenate([np.asarray(c[k]) for c in parts])[:halo] for k in names if k in parts[0]}
+
+    def pop():
+        nonlocal prev_tail
+        r0, c = queue.popleft()
+        item = (r0, c, head_of(queue), prev_tail)
+        prev_tail = {k: (np.concatenate([prev_tail[k], c[k]]) if prev_tail else np.asarray(c[k]))[-halo:]
+                     for k in names if k in c}
+        return item
+
+    rows_read = 0
+    for ch in src:
+        queue.append((rows_read, ch))
+        rows_read += len(ch["t"])
+        while len(queue) > 1 and sum(len(c["t"]) for _, c in list(queue)[1:]) >= halo:
+            yield pop()
+    while queue:
+        yield pop()
+
+
+def _run_section(scenario: Scenario, *, status: str, reason: str, n: int, sim_t: float, wall_s: float,
+                 delay_steps: int) -> dict[str, Any]:
+    """The summary's head: status, what ran, and ``sim`` (steps, rates, wall time)."""
+    spec = scenario.spec
+    return {
+        "status": status,
+        "reason": reason,
+        "scenario": scenario.name,
+        "variant": scenario.variant,
+        "plant": spec.plant,
+        "controller": {"tracking": spec.controller.tracking, "distribution": spec.controller.distribution,
+                       "observer": spec.controller.observer},
+        "sim": {"duration_s": sim_t, "steps": int(n), "physics_steps": int(max(n - 1, 0) * spec.sim.physics_per_control),
+                "dt_s": spec.sim.dt_s, "control_rate_hz": spec.sim.control_rate_hz, "seed": spec.sim.seed,
+                "sensor_delay_s": delay_steps / spec.sim.control_rate_hz,
+                "wall_s": float(wall_s), "realtime_factor": (sim_t / wall_s) if wall_s > 0 else None},
+    }
+
+
 def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str, reason: str, wall_s: float,
               plant: Any = None, delay_steps: int = 0, chunk_rows: int = CHUNK_ROWS) -> dict[str, Any]:
     """The ``summary.json`` dict of one run (see the module docstring for every definition).
@@ -357,295 +738,51 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     n, has = src.n, src.has
     ideal = spec.plant == "ideal"
     thr, tmin = out_spec.slip_threshold_mps, out_spec.slip_min_duration_s
-    # ---- pass 1: tracking, traction, distribution, the slip events
-    e_max = e_after = None
-    e_rms = _Rms()
-    runs = {(w, ax): _Runs(tmin) for w in WHEELS for ax in ("long", "lat")}
-    wr = {w: {"long": _Rms(), "lat": _Rms(), "util": None, "nmin": None, "nmax": None, "contact": 0} for w in WHEELS}
-    pool_long, pool_lat = _Rms(), _Rms()
-    util_peak = None
-    sources: set[str] = set()  # sil.data.derived.normal_source of each chunk
-    t_last = 0.0
-    dt0: float | None = None
-    uniform = True
-    t_prev: float | None = None
-    tn = sorted((k for k in has if k.startswith("ctrl.tau_null_thesis.")), key=lambda k: int(k.rsplit(".", 1)[1]))
-    qk = [k if k in has else OLD_COLUMN.get(k, k) for k in (f"ctrl.q.{l}" for l in Q_NAMES)]  # Q1 (3.41)-(3.45)
-    use_residual = bool(tn) and all(k in has for k in qk) and n > 0
-    res_rows = np.unique(np.linspace(0, n - 1, min(n, 2000)).astype(int)) if use_residual else np.zeros(0, int)
-    res_max, res_count = None, 0
-    abs_res_max = None
-    modes: dict[str, int] = {}
+    # pass 1: tracking, traction, distribution, the slip events
+    grid, error, slips = _TimeGrid(), _OutputError(out_spec.settle_s), _SlipRuns(ideal, thr, tmin)
+    ratios, alloc = _TractionRatios(), _Allocation(scenario.params, has, n)
     r0 = 0
     for ch in src:
         t = np.asarray(ch["t"], float)
-        m = t.size
-        t_last = float(t[-1])
-        # the spacing test of np.gradient over the whole run (diff of t all equal to the first)
-        tx = t if t_prev is None else np.concatenate([[t_prev], t])
-        if tx.size >= 2:
-            d = np.diff(tx)
-            if dt0 is None:
-                dt0 = float(d[0])
-            uniform = uniform and bool(np.all(d == dt0))
-        t_prev = float(t[-1])
-
-        def col(name: str) -> np.ndarray:
-            v = ch.get(name)
-            return np.asarray(v, float) if v is not None else np.full(m, np.nan)
-
-        if "e_norm" in ch:
-            en = col("e_norm")
-        elif "ctrl.y.x" in ch and "ctrl.y_d.x" in ch:
-            en = np.hypot(ch["ctrl.y_d.x"] - ch["ctrl.y.x"], ch["ctrl.y_d.y"] - ch["ctrl.y.y"])
-        else:
-            en = np.full(m, np.nan)
-        e_max = _cmax(e_max, en)
-        e_rms.add(en)
-        e_after = _cmax(e_after, en[t >= out_spec.settle_s])
-        for w in WHEELS:
-            lat_ok = np.nan_to_num(col(f"mu.{w}.lat")) > 0
-            for axis in ("long", "lat"):
-                if ideal:
-                    mask = np.nan_to_num(col(f"util.{w}.{axis}")) > 1.0
-                else:
-                    mask = np.abs(np.nan_to_num(col(f"truth.slip.{w}.{axis}"))) > thr
-                if axis == "lat":
-                    mask &= lat_ok
-                runs[(w, axis)].add(r0, t, mask)
-            contact = col(f"truth.contact.{w}") > 0.5
-            N = col(f"truth.force_f.{w}.normal")
-            acc = wr[w]
-            rl = col(f"ratio.{w}.long")
-            acc["long"].add(rl)
-            acc["lat"].add(np.where(lat_ok, col(f"ratio.{w}.lat"), np.nan))
-            u = col(f"util.{w}")
-            acc["util"] = _cmax(acc["util"], u)
-            util_peak = _cmax(util_peak, u)
-            acc["nmin"] = _cmin(acc["nmin"], np.where(contact, N, np.nan))
-            acc["nmax"] = _cmax(acc["nmax"], np.where(contact, N, np.nan))
-            acc["contact"] += int(contact.sum())
-            pool_long.add(rl)
-        for c in ("ratio.front.lat", "ratio.centre.lat"):
-            pool_lat.add(col(c))
-        sources.add(normal_source(ch))
-        if use_residual:
-            rows = res_rows[(res_rows >= r0) & (res_rows < r0 + m)] - r0
-            if rows.size:
-                r = nullspace_residual(scenario.params, np.stack([ch[k][rows] for k in qk], axis=1),
-                                       np.stack([ch[k][rows] for k in tn], axis=1))
-                res_max = _cmax(res_max, r)
-                res_count += int(np.isfinite(r).sum())
-        elif "ctrl.nullspace_residual" in ch:
-            abs_res_max = _cmax(abs_res_max, np.abs(col("ctrl.nullspace_residual")))
-        mode = ch.get("ctrl.alloc.mode")
-        if mode is not None:
-            vals, counts = np.unique(np.asarray(mode, dtype=str), return_counts=True)
-            for v, c in zip(vals, counts):
-                modes[str(v)] = modes.get(str(v), 0) + int(c)
-        r0 += m
+        grid.add(t)
+        error.add(ch, t)
+        slips.add(ch, r0, t)
+        ratios.add(ch, t.size)
+        alloc.add(ch, r0, t.size)
+        r0 += t.size
+    t_last = grid.t_last
     sim_t = t_last if n else 0.0
-    summary: dict[str, Any] = {
-        "status": status,
-        "reason": reason,
-        "scenario": scenario.name,
-        "variant": scenario.variant,
-        "plant": spec.plant,
-        "controller": {"tracking": spec.controller.tracking, "distribution": spec.controller.distribution,
-                       "observer": spec.controller.observer},
-        "sim": {"duration_s": sim_t, "steps": int(n), "physics_steps": int(max(n - 1, 0) * spec.sim.physics_per_control),
-                "dt_s": spec.sim.dt_s, "control_rate_hz": spec.sim.control_rate_hz, "seed": spec.sim.seed,
-                "sensor_delay_s": delay_steps / spec.sim.control_rate_hz,
-                "wall_s": float(wall_s), "realtime_factor": (sim_t / wall_s) if wall_s > 0 else None},
-    }
-    summary["tracking"] = {"output_error_max_m": e_max, "output_error_rms_m": e_rms.value(),
-                           "output_error_max_after_settle_m": e_after, "settle_s": out_spec.settle_s}
-    events: list[dict[str, Any]] = []
-    wheel_runs: dict[str, list[tuple[int, int]]] = {}
-    for w in WHEELS:
-        wheel_runs[w] = []
-        for axis in ("long", "lat"):
-            for a, b in runs[(w, axis)].finish(n, t_last):
-                events.append({"wheel": w, "axis": axis, "t_start_s": None, "t_end_s": None, "_ab": (a, b)})
-                wheel_runs[w].append((a, b))
+    events, wheel_runs = slips.events(n, t_last)
     all_runs = [r for w in WHEELS for r in wheel_runs[w]]
-    # the event times t[a], t[b] (or the last time): read in pass 2 (the starts are in runs' order)
-    # ---- pass 2: estimation, slip time, forward acceleration before the first slip
-    hold_s = spec.sim.physics_per_control * spec.sim.dt_s
-    window_s = hold_s if spec.plant == "ideal" else max(float(out_spec.truth_filter_s), hold_s)
-    from rovertrac.distribution import AllocationOptions
-
-    steer_thr = AllocationOptions().steer_threshold
-    p = scenario.params
-    floor = REL_FLOOR_FRACTION * (p.inertia.mr + 6.0 * p.inertia.mw) * p.inertia.gu / 6.0
-    blocks = {ph: _EstBlock(True) for ph in PHASES}
-    hold_mean = _EstBlock(False)
-    slip_time = {w: 0.0 for w in WHEELS}
-    need_t = sorted({i for e in events for i in e["_ab"] if i < n})
-    t_at: dict[int, float] = {}
-    first_idx = min((e["_ab"][0] for e in events), default=None)
-    rate = spec.sim.control_rate_hz
-    win = max(1, int(round(0.1 * rate)))
-    halo = win + 2
-    accel_ok = n >= 3 and "meas.base_vel.x" in has
-    a_before = None
-    fa_cols = ("t", "meas.yaw", "meas.base_vel.x", "meas.base_vel.y")
-    prev_tail: dict[str, np.ndarray] | None = None  # the last `halo` rows before the chunk
-
-    def process(r0: int, ch: dict[str, np.ndarray], head: dict[str, np.ndarray] | None,
-                prev: dict[str, np.ndarray] | None) -> None:
-        """Pass 2 on one chunk (rows r0..), with the `halo` rows before (``prev``) and after it (``head``)."""
-        nonlocal a_before
+    # pass 2: estimation, slip time, forward acceleration before the first slip
+    times, slip_time, estimation = _EventTimes(events, n), _SlipTime(wheel_runs), _EstimationErrors(scenario, n)
+    accel = _AccelBeforeSlip(n, has, spec.sim.control_rate_hz, grid.uniform,
+                             min((e["_ab"][0] for e in events), default=None))
+    for r0, ch, head, prev in _chunks_with_halo(src, accel.halo, _ACCEL_COLUMNS):
         t = np.asarray(ch["t"], float)
-        m = t.size
-
-        def col(name: str) -> np.ndarray:
-            v = ch.get(name)
-            return np.asarray(v, float) if v is not None else np.full(m, np.nan)
-
-        for i in need_t:
-            if r0 <= i < r0 + m:
-                t_at[i] = float(t[i - r0])
-        slip = _in_runs(all_runs, r0, m)
-        # slip time: Σ Δt over the wheel's slip rows, Δt = t[i+1] - t[i] (0 for the last row)
-        t_next = float(head["t"][0]) if head is not None else float(t[-1])
-        dt = np.diff(t, append=t_next)
-        for w in WHEELS:
-            ws = _in_runs(wheel_runs[w], r0, m)
-            if ws.any():
-                slip_time[w] += float(np.sum(dt[ws]))
-        # estimation
-        contact_all = np.ones(m, bool)
-        for w in WHEELS:
-            contact_all &= col(f"truth.contact.{w}") > 0.5
-        valid = contact_all & (t >= window_s - 1e-9)
-        if r0 + m == n:
-            valid[-1] = False
-        dp = np.abs(col("meas.steer.FL"))
-        masks = {"all": valid & ~slip, "straight": valid & ~slip & (dp < steer_thr),
-                 "turning": valid & ~slip & (dp >= steer_thr), "slip": valid & slip}
-
-        def stack(fmt: str) -> np.ndarray:
-            return np.stack([col(fmt.format(w=w)) for w in WHEELS], axis=1)
-
-        est = (stack("ctrl.n_hat.{w}"), stack("ctrl.lambda_hat.long_{w}"),
-               np.stack([col("ctrl.lambda_hat.lat_front"), col("ctrl.lambda_hat.lat_centre")], axis=1))
-
-        def truths(s: str) -> tuple:
-            return (stack(f"truth.{s}.{{w}}.normal"), stack(f"truth.{s}.{{w}}.long"),
-                    np.stack([col(f"truth.{s}.FL.lat") + col(f"truth.{s}.FR.lat"),
-                              col(f"truth.{s}.CL.lat") + col(f"truth.{s}.CR.lat")], axis=1))
-
-        tf = truths("force")
-        for ph, mk in masks.items():
-            blocks[ph].add(est, tf, mk)
-        hold_mean.add(est, truths("force_f"), masks["all"])
-        # forward acceleration (forward_accel) on the chunk with `halo` rows of its neighbours
-        if accel_ok:
-            parts = [x for x in (prev, {k: ch[k] for k in fa_cols if k in ch}, head) if x]
-            ext = {k: np.concatenate([np.asarray(x[k], float) if k in x else np.full(len(x["t"]), np.nan)
-                                      for x in parts]) for k in fa_cols}
-            off = 0 if prev is None else len(prev["t"])
-            v = np.cos(ext["meas.yaw"]) * ext["meas.base_vel.x"] + np.sin(ext["meas.yaw"]) * ext["meas.base_vel.y"]
-            g = _gradient(v, ext["t"], uniform, first=r0 - off == 0,
-                          last=r0 + m + (0 if head is None else len(head["t"])) == n)
-            a = moving_average(g, win)[off:off + m]
-            if first_idx is None:
-                a_before = _cmax(a_before, a)
-            else:
-                ft = t_at.get(first_idx)
-                if ft is None and first_idx >= r0 + m:  # the first slip is later: every row counts
-                    a_before = _cmax(a_before, a)
-                elif ft is not None:
-                    a_before = _cmax(a_before, a[t < ft])
-
-    queue: deque = deque()  # (first row, chunk) read but not processed yet
-
-    def head_of(chunks) -> dict[str, np.ndarray] | None:
-        """The first `halo` rows after a chunk (from the chunks queued behind it)."""
-        parts = [c for _, c in chunks]
-        if not parts:
-            return None
-        return {k: np.concatenate([np.asarray(c[k]) for c in parts])[:halo] for k in fa_cols if k in parts[0]}
-
-    def pop() -> None:
-        nonlocal prev_tail
-        r0, c = queue.popleft()
-        process(r0, c, head_of(queue), prev_tail)
-        prev_tail = {k: (np.concatenate([prev_tail[k], c[k]]) if prev_tail else np.asarray(c[k]))[-halo:]
-                     for k in fa_cols if k in c}
-
-    rows_read = 0
-    for ch in src:  # a chunk is processed once `halo` rows after it are read
-        queue.append((rows_read, ch))
-        rows_read += len(ch["t"])
-        while len(queue) > 1 and sum(len(c["t"]) for _, c in list(queue)[1:]) >= halo:
-            pop()
-    while queue:
-        pop()
-    for e in events:
-        a, b = e.pop("_ab")
-        e["t_start_s"] = t_at[a]
-        e["t_end_s"] = t_at[b] if b < n else t_last
-    events.sort(key=lambda e: (e["t_start_s"], WHEELS.index(e["wheel"]), e["axis"]))
-    first = events[0]["t_start_s"] if events else None
-    per_wheel: dict[str, Any] = {}
-    for w in WHEELS:
-        acc = wr[w]
-        per_wheel[w] = {
-            "ratio_long_rms": acc["long"].value(),
-            "ratio_lat_rms": acc["lat"].value(),
-            "utilization_peak": acc["util"],
-            "slip_time_s": slip_time[w] if n else 0.0,
-            "normal_min_N": acc["nmin"],
-            "normal_max_N": acc["nmax"],
-            "contact_fraction": float(acc["contact"] / n) if n else None,
-        }
-    # sil.data.derived.normal_source of the whole run: "truth" if one chunk has a finite true normal
-    # force, else what every chunk says (the same columns in each)
-    src_name = (("truth" if "truth" in sources else "estimate") if sources else
-                normal_source({k: np.zeros(0) for k in has}))
+        times.add(r0, t)
+        slip_time.add(r0, t, head)
+        estimation.add(ch, r0, t, _in_runs(all_runs, r0, t.size))
+        accel.add(ch, r0, t, head, prev, times.t_at)
+    events = times.timed(events, n, t_last)
+    summary = _run_section(scenario, status=status, reason=reason, n=n, sim_t=sim_t, wall_s=wall_s,
+                           delay_steps=delay_steps)
+    summary["tracking"] = error.section()
     summary["traction"] = {
-        "normal_force_source": ("true contact forces" if src_name == "truth" else
+        "normal_force_source": ("true contact forces" if ratios.normal_source(has) == "truth" else
                                 "estimated n̂ (5.64)-(5.70): the plant has no normal forces"),
-        "ratio_long_rms": pool_long.value() if n else None,
-        "ratio_lat_rms": pool_lat.value() if n else None,
-        "utilization_peak": util_peak if n else None,
+        "ratio_long_rms": ratios.pool_long.value() if n else None,
+        "ratio_lat_rms": ratios.pool_lat.value() if n else None,
+        "utilization_peak": ratios.util_peak if n else None,
         "slip_events": events,
-        "first_slip_t_s": first,
+        "first_slip_t_s": events[0]["t_start_s"] if events else None,
         "slip_definition": (f"utilisation F/(mu N) > 1 (the ideal plant cannot slip) for >= {tmin:g} s" if ideal else
                             f"|true contact slip velocity| > {thr:g} m/s for >= {tmin:g} s; lateral only where mu_lat > 0"),
-        "max_accel_before_slip_mps2": a_before,
-        "per_wheel": per_wheel,
+        "max_accel_before_slip_mps2": accel.value,
+        "per_wheel": ratios.per_wheel(n, slip_time.seconds),
     }
-    est: dict[str, Any] = {
-        "truth": ("truth.force: the contact force of the first physics step of the hold interval that the row's "
-                  "torque drives, solved at the state the controller measured with that torque (the same state and "
-                  f"torque as the estimate); hold_mean_truth: against truth.force_f, the mean over the "
-                  f"{spec.sim.physics_per_control} physics steps ({hold_s:g} s) of that hold interval"),
-        "excluded": (f"the last row (no hold), rows with t < {window_s:g} s (first physics step, truth ring filling), "
-                     "rows with a wheel out of contact; slip rows only in phase 'slip'"),
-        "rel_floor_N": floor,
-        # the plant's own per-step truth filter (truth()'s force_wheel_filtered), whose ring the hold truth reads
-        "plant_filter": force_filter_description(plant),
-        "steer_threshold_rad": steer_thr,
-        "estimator": getattr(spec.controller, "estimator", None),
-    }
-    main = blocks["all"].value(floor)
-    est.update({k: main[k] for k in ("normal", "longitudinal", "lateral", "per_wheel", "per_axle_lateral")})
-    est["samples_no_slip"] = main["samples"]
-    est["phases"] = {ph: b.value(floor) for ph, b in blocks.items()}
-    est["hold_mean_truth"] = hold_mean.value(floor)
-    summary["estimation"] = est
-    dist: dict[str, Any] = {"nullspace_residual_max": None, "residual_rows": 0}
-    if use_residual:
-        dist["nullspace_residual_max"] = res_max
-        dist["residual_rows"] = res_count
-    elif "ctrl.nullspace_residual" in has:
-        dist["nullspace_residual_max"] = abs_res_max
-    if "ctrl.alloc.mode" in has and n:
-        dist["mode_fraction"] = {v: float(c) / n for v, c in sorted(modes.items())}
-    summary["distribution"] = dist
+    summary["estimation"] = estimation.section(scenario, plant)
+    summary["distribution"] = alloc.section(n)
     return summary
 
 
