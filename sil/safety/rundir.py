@@ -284,14 +284,17 @@ def _git_revision() -> dict[str, Any] | None:
 
 
 def versions() -> dict[str, str]:
+    """The versions of Python and the libraries a run uses, for the manifest. Rerun's is read from
+    its compiled bindings (``rerun_py 0.41.0 (...)``), so that a run without a recording does not
+    import the SDK itself (about 1 s of start-up)."""
     import pyarrow
     import pydantic
-    import rerun
+    import rerun_bindings
     import scipy
 
     return {"python": sys.version.split()[0], "numpy": np.__version__, "scipy": scipy.__version__,
-            "mujoco": mujoco.__version__, "rerun-sdk": rerun.__version__, "pyarrow": pyarrow.__version__,
-            "pydantic": pydantic.VERSION}
+            "mujoco": mujoco.__version__, "rerun-sdk": rerun_bindings.version().split()[1],
+            "pyarrow": pyarrow.__version__, "pydantic": pydantic.VERSION}
 
 
 def now_utc() -> str:

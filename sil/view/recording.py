@@ -21,11 +21,12 @@ from sil.safety import rundir, signals
 from sil.data.derived import wheel_world_xy
 from sil.data.recorder import STEER
 from sil.scenario import Scenario
+from sil.view import meshes
 
 __all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_mesh"]
 
-# rerun, rerun.blueprint, trimesh and scipy's Rotation are imported by the functions that use
-# them: a command that stops at bad input never pays for them
+# rerun, rerun.blueprint and scipy's Rotation are imported by the functions that use them: a
+# command that stops at bad input never pays for them (the meshes are numpy: sil.view.meshes)
 MAX_PATH_POINTS = 200_000  # per path strip (2000 s at 100 Hz); longer runs keep every 2nd, 4th, ... point
 
 
@@ -38,36 +39,31 @@ _VARIANT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
 
 
 def rover_meshes(params: Any) -> dict[str, Any]:
-    """Simple visual meshes from the parameter set (trimesh): the body box and one wheel cylinder.
+    """Simple visual meshes from the parameter set (:mod:`sil.view.meshes`): the body box and one wheel cylinder.
 
     The body spans the axles (−L0 − Rw .. L + Rw) and sits above the axle plane; the wheel
     cylinder has radius Rw and width ``wheel_width`` with its axis along the body y axis, and
     vertex colours in two halves so that its spin is visible.
     """
-    import trimesh
-
     g = params.geometry
     length = g.L + g.L0 + 2.0 * g.Rw
     width = 2.0 * g.c - g.wheel_width - 0.1
-    body = trimesh.creation.box(extents=(length, width, 0.3))
-    body.apply_translation(((g.L - g.L0) / 2.0, 0.0, 0.15 + 0.5 * g.Rw))
-    wheel = trimesh.creation.cylinder(radius=g.Rw, height=g.wheel_width, sections=24)
-    wheel.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2.0, (1, 0, 0)))
-    v = np.asarray(wheel.vertices)
+    body = meshes.box((length, width, 0.3))
+    body.vertices = body.vertices + ((g.L - g.L0) / 2.0, 0.0, 0.15 + 0.5 * g.Rw)
+    wheel = meshes.cylinder(g.Rw, g.wheel_width, sections=24).transformed(meshes.rotation_x(math.pi / 2.0))
+    v = wheel.vertices
     colors = np.where((v[:, 0] >= 0)[:, None], np.array([[70, 70, 70, 255]]), np.array([[200, 200, 200, 255]]))
     return {"body": body, "wheel": wheel, "wheel_colors": colors.astype(np.uint8)}
 
 
 def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
-    """Visual meshes (trimesh, body frame) of the named MuJoCo bodies, from their visual geoms.
+    """Visual meshes (:class:`sil.view.meshes.Mesh`, body frame) of the named MuJoCo bodies, from their visual geoms.
 
     Visual geoms are those that collide with nothing (contype = conaffinity = 0); a body with
-    none uses all its geoms. Boxes, cylinders, spheres, capsules and ellipsoids are rebuilt with
-    trimesh from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
-    ``geom_rgba``. Returns {body: trimesh.Trimesh} for the bodies found.
+    none uses all its geoms. Boxes, cylinders, spheres, capsules and ellipsoids are rebuilt
+    from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
+    ``geom_rgba``. Returns {body: Mesh} for the bodies found.
     """
-    import trimesh
-
     out: dict[str, Any] = {}
     for b in bodies:
         try:
@@ -80,29 +76,29 @@ def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
         for g in vis:
             typ, size = int(model.geom_type[g]), model.geom_size[g]
             if typ == 6:  # box: half extents
-                m = trimesh.creation.box(extents=2.0 * size)
+                m = meshes.box(2.0 * size)
             elif typ == 5:  # cylinder: radius, half length, axis z
-                m = trimesh.creation.cylinder(radius=size[0], height=2.0 * size[1], sections=24)
+                m = meshes.cylinder(size[0], 2.0 * size[1], sections=24)
             elif typ == 2:
-                m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+                m = meshes.sphere(size[0])
             elif typ == 3:
-                m = trimesh.creation.capsule(radius=size[0], height=2.0 * size[1])
+                m = meshes.capsule(size[0], 2.0 * size[1])
             elif typ == 4:
-                m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
-                m.apply_scale(size)
+                m = meshes.sphere(1.0)
+                m.vertices = m.vertices * size  # the semi-axes
             else:
                 continue
-            T = trimesh.transformations.quaternion_matrix(model.geom_quat[g])  # wxyz
+            T = meshes.quaternion_matrix(model.geom_quat[g])  # wxyz
             T[:3, 3] = model.geom_pos[g]
-            m.apply_transform(T)
-            v = np.asarray(m.vertices)
+            m = m.transformed(T)
+            v = m.vertices
             rgba = (np.clip(model.geom_rgba[g], 0, 1) * 255).astype(np.uint8)
             shade = np.where((v[:, 0] - model.geom_pos[g][0] >= 0)[:, None], 0.6, 1.0) if typ == 5 else np.ones((len(v), 1))
             col = np.concatenate([(rgba[None, :3] * shade).astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
-            m.visual.vertex_colors = col
+            m.vertex_colors = col
             parts.append(m)
         if parts:
-            out[b] = trimesh.util.concatenate(parts)
+            out[b] = meshes.concatenate(parts)
     return out
 
 
@@ -918,7 +914,7 @@ def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: 
 def _mesh(rec: Any, entity: str, m: Any) -> None:
     import rerun as rr
 
-    colors = getattr(m.visual, "vertex_colors", None)
+    colors = m.vertex_colors
     rec.log(entity, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces, vertex_normals=m.vertex_normals,
                               vertex_colors=None if colors is None else np.asarray(colors)[:, :4]), static=True)
 

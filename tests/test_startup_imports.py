@@ -1,0 +1,64 @@
+"""Start-up pays only for what a command uses (issue 22, item 3): the libraries a command
+imports, read from ``sys.modules`` of a fresh interpreter (a property, not a timing; the
+start-up time itself is ``tools/bench.py`` key ``startup_s``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CASE1 = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
+HEAVY = ("matplotlib", "ray", "rerun", "trimesh", "mujoco", "scipy", "pyarrow", "pydantic")
+
+_PROBE = """
+import json, sys
+from sil.cli import main
+try:
+    rc = main(sys.argv[1:])
+except SystemExit as e:
+    rc = e.code
+print(json.dumps({"rc": rc, "modules": sorted({m.split(".")[0] for m in sys.modules} | set(sys.modules))}))
+"""
+
+
+def _imported(*argv: str) -> tuple[int, set[str]]:
+    """(exit code, the modules imported) of ``rovertrac ARGV`` run in a fresh interpreter."""
+    r = subprocess.run([sys.executable, "-c", _PROBE, *argv], cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT),
+                       capture_output=True, text=True, timeout=300)
+    doc = json.loads(r.stdout.strip().splitlines()[-1])
+    return doc["rc"], set(doc["modules"])
+
+
+def test_importing_the_cli_imports_no_heavy_library():
+    r = subprocess.run([sys.executable, "-c", "import json, sys, sil.cli; print(json.dumps(sorted(sys.modules)))"],
+                       cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True, text=True, timeout=120)
+    mods = set(json.loads(r.stdout))
+    assert "sil.cli" in mods
+    assert not mods & set(HEAVY), sorted(mods & set(HEAVY))
+
+
+def test_version_imports_no_heavy_library():
+    rc, mods = _imported("--version")
+    assert rc == 0
+    assert not mods & set(HEAVY), sorted(mods & set(HEAVY))
+
+
+@pytest.mark.parametrize("recording", [False, True])
+def test_a_run_imports_neither_matplotlib_ray_nor_a_mesh_library(tmp_path, recording):
+    """A run on the twin without figures: no matplotlib, Ray, trimesh, scipy.stats; without a
+    recording also no Rerun SDK (the manifest reads Rerun's version from its bindings)."""
+    rc, mods = _imported("run", CASE1, "--variant", "optimal", "--set", "sim.duration_s=0.05", "--no-figures",
+                         "--quiet", "--out", str(tmp_path / "r"), *([] if recording else ["--no-recording"]))
+    assert rc == 0
+    assert {"mujoco", "sil.run.loop"} <= mods  # it did run the twin
+    assert not mods & {"matplotlib", "ray", "trimesh", "scipy.stats"}, sorted(mods & {"matplotlib", "ray", "trimesh"})
+    assert ("rerun" in mods) == recording
+    man = json.loads((tmp_path / "r" / "manifest.json").read_text())
+    import rerun
+
+    assert man["versions"]["rerun-sdk"] == rerun.__version__

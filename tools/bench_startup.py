@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Start-up benchmark (merged by tools/bench.py as area ``startup``; issue 22 item 3).
+
+``run(quick)`` returns ``{"startup_s": {"median": s, "p99": s, "runs": n, "samples": [...],
+"command": "..."}}``: the wall time from the shell starting the process to the first physics
+step of ::
+
+    rovertrac run scenarios/thesis-ch5-case1.yaml --set sim.duration_s=0.1 --out TMP --quiet
+
+(the base scenario, the defaults: recording and figures on), over ``runs`` fresh processes
+(9; 3 with ``quick``). The parent notes ``time.time()`` just before it starts the process; the
+child is the CLI's own ``main`` behind a few lines that wrap the plant the run builds, so that
+its first ``step_hold``/``step`` call writes ``time.time()`` to a pipe (the 0.1 s run after it
+pays one list check per hold). Those lines import
+``sil.run.loop`` and ``sil.scenario.adapters`` before ``main`` does, which every run imports
+anyway (so the start-up measured is the run's). ``python tools/bench_startup.py`` prints the
+JSON; ``--runs N`` sets the repetitions, ``--tree DIR`` measures another checkout (e.g. the
+parent commit's), further arguments go to ``rovertrac run`` (e.g. ``--no-recording``).
+``cpu_median`` is the CPU time (user + system) the process used by its first step, which
+a loaded machine inflates less than the wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCENARIO = os.path.join("scenarios", "thesis-ch5-case1.yaml")
+
+_CHILD = r"""
+import os, resource, sys, time
+fd = int(sys.argv[1])
+try:
+    from sil.scenario import adapters
+except ImportError:  # a tree from before sil/'s sub-packages (for --tree)
+    from sil import adapters
+
+_build = adapters.build_plant
+def build_plant(sc):
+    plant = _build(sc)
+    names = [n for n in ("step_hold", "step") if callable(getattr(plant, n, None))]
+    originals = {n: getattr(plant, n) for n in names}
+    seen = []
+    def first(name):
+        def call(*a, **kw):
+            if not seen:  # the loop keeps the bound method it looked up: one check per call after this
+                seen.append(True)
+                ru = resource.getrusage(resource.RUSAGE_SELF)
+                os.write(fd, f"{time.time()!r} {ru.ru_utime + ru.ru_stime!r}".encode())
+                os.close(fd)
+            return originals[name](*a, **kw)
+        return call
+    for n in names:
+        setattr(plant, n, first(n))
+    return plant
+adapters.build_plant = build_plant
+from sil.cli import main
+sys.argv = ["rovertrac", *sys.argv[2:]]
+raise SystemExit(main())
+"""
+
+
+def startup_once(out_dir: str, cwd: str = ROOT, extra: list[str] | None = None) -> tuple[float, float]:
+    """(wall seconds from starting the process to its first physics step, the CPU seconds the
+    process used by then) of one fresh process."""
+    r, w = os.pipe()
+    cmd = [sys.executable, "-c", _CHILD, str(w), "run", SCENARIO, "--set", "sim.duration_s=0.1",
+           "--out", out_dir, "--quiet", "--force", *(extra or [])]
+    env = dict(os.environ, PYTHONPATH=cwd)
+    t0 = time.time()
+    p = subprocess.Popen(cmd, cwd=cwd, env=env, pass_fds=(w,), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE)
+    os.close(w)
+    with os.fdopen(r, "rb") as fh:
+        mark = fh.read()
+    _, err = p.communicate(timeout=300)
+    if p.returncode != 0 or not mark:
+        raise RuntimeError(f"start-up run failed ({p.returncode}): {err.decode()[-2000:]}")
+    t_mark, cpu = mark.split()
+    return float(t_mark) - t0, float(cpu)
+
+
+def _p99(xs: list[float]) -> float:
+    return statistics.quantiles(xs, n=100, method="inclusive")[98] if len(xs) > 1 else xs[0]
+
+
+def startup(runs: int = 9, cwd: str = ROOT, extra: list[str] | None = None) -> dict:
+    with tempfile.TemporaryDirectory() as d:
+        startup_once(os.path.join(d, "warm"), cwd, extra)  # the C builds and the OS file cache, not counted
+        both = [startup_once(os.path.join(d, f"r{i}"), cwd, extra) for i in range(runs)]
+    xs, cpu = [b[0] for b in both], [b[1] for b in both]
+    return {"median": round(statistics.median(xs), 3), "p99": round(_p99(xs), 3), "runs": runs,
+            "samples": [round(x, 3) for x in xs],
+            "cpu_median": round(statistics.median(cpu), 3),  # user + system CPU by the first step: less load-bound
+            "command": f"rovertrac run {SCENARIO} --set sim.duration_s=0.1 --out TMP --quiet"}
+
+
+def run(quick: bool = False) -> dict:
+    return {"startup_s": startup(3 if quick else 9)}
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=9)
+    ap.add_argument("--tree", default=ROOT, help="the source tree to measure (default: this one)")
+    a, extra = ap.parse_known_args()
+    print(json.dumps({"startup_s": startup(a.runs, a.tree, extra)}, indent=2))
