@@ -19,3 +19,27 @@ def fakes(monkeypatch):
 
     monkeypatch.setattr(adapters, "build_plant", lambda sc: LinePlant(sc.params, sc.spec.sim.dt_s))
     monkeypatch.setattr(adapters, "build_controller", lambda sc, traj=None: RampController(sc.params, jerk=0.2))
+
+
+# Fixtures of module or session scope that each worker may build for itself (cheap, or meant to
+# be measured where the test runs); every other one is an expensive shared run.
+PER_WORKER_FIXTURES = {"good_validate_cpu_s"}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``--dist loadgroup``, pyproject.toml) the tests that share a module- or
+    session-scoped fixture run on one worker, so that its run is made once, not once per worker:
+    each such test gets ``xdist_group("<module>::<fixture>")`` (the first such fixture by name)
+    unless it names a group itself."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is not None:
+            continue
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        shared = sorted(name for name, defs in info.name2fixturedefs.items()
+                        if defs and defs[-1].scope in ("module", "session") and name not in PER_WORKER_FIXTURES
+                        and defs[-1].baseid)  # baseid "": pytest's and plugins' own fixtures
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}::{shared[0]}"))

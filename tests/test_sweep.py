@@ -252,7 +252,7 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
 
 
 def test_ctrl_c_at_half_way_leaves_a_resumable_folder(tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=4.0)  # 8 runs of about 0.5-1 s each on the ideal plant
+    path = tiny_sweep(tmp_path, duration_s=2.5)  # 8 runs of about 0.3-0.6 s each on the ideal plant (polled every 0.05 s)
     out = str(tmp_path / "out")
     spec, scen = load_sweep(path)
     ids = [r.run_id for r in plan(spec, scen).runs]
@@ -371,6 +371,7 @@ def test_compare_in_parallel_gives_the_serial_outputs(tmp_path):
     assert (outs["2"] / "recording.rrd").stat().st_size > 0.5 * (outs["1"] / "recording.rrd").stat().st_size
 
 
+@pytest.mark.xdist_group("ray")  # beside the head of tests/test_sweep_ray.py, not racing it for a free port
 def test_ray_address_without_a_head_is_bad_input(tmp_path):
     import socket
 

@@ -24,6 +24,9 @@ from sil.campaign.report import build_report
 from sil.campaign.spec import load_sweep, plan
 from sweep_helpers import ROOT, kill_a_worker, processes, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
 
+# one xdist worker runs this module (and the other Ray test, tests/test_sweep.py): one head at a time
+pytestmark = pytest.mark.xdist_group("ray")
+
 LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled"}
 
 
@@ -101,7 +104,7 @@ def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tmp_path
 
 
 def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=8.0, samples=1)  # 4 runs of a few seconds each
+    path = tiny_sweep(tmp_path, duration_s=4.0, samples=1)  # 4 runs of a second or more each (a task is caught in 0.05 s)
     local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
     _local_reference(path, local)
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
