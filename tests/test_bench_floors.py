@@ -30,3 +30,25 @@ def test_floors_of_a_short_run_are_positive_and_the_timers_are_removed():
     assert out["rows"] == 101 and out["columns"] > 250  # 1 s at 100 Hz: 101 rows
     # the budget is 5/95 of the rest of the loop
     assert abs(out["budget_ms"] - 0.05 / 0.95 * out["rest_of_loop_ms"]) < 0.1
+
+
+def test_the_ratios_are_the_quotients_of_their_inputs():
+    import numpy as np
+
+    import bench_ratios
+
+    r = bench_ratios.sil_ratios(quick=True, duration_s=1.0)
+    sob = r["sil_over_bare"]
+    i = sob["inputs"]
+    want = np.median([x / np.median(i["bare_realtime_factor"]) for x in i["sil_realtime_factor"]])
+    assert abs(sob["median"] - want) < 0.01 * want + 1e-3  # inputs rounded to 0.01 / 0.1
+    assert len(i["bare_realtime_factor"]) == len(i["sil_realtime_factor"]) + 1 == 4  # before the runs, after each
+    lf = r["per_step_logging_fraction"]["inputs"]
+    frac = np.median(np.array(lf["logging_s"]) / np.array(lf["loop_wall_s"]))
+    assert abs(r["per_step_logging_fraction"]["median"] - frac) < 0.01 * frac + 1e-3
+    assert all(f <= g for f, g in zip(lf["flush_s"], lf["logging_s"]))  # the flushes are part of the logging
+    c = r["close_over_floor"]
+    assert abs(c["median"] - np.median(c["inputs"]["close_ms"]) / c["inputs"]["floor_sum_ms"]) < 0.01 * c["median"] + 1e-3
+    for name, v in r.items():
+        op, aim = bench_ratios.AIMS[name]
+        assert v["met"] == (v["median"] >= aim if op == ">=" else v["median"] <= aim)

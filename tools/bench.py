@@ -16,6 +16,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import bench_core  # noqa: E402
+import bench_ratios  # noqa: E402
 import bench_sil  # noqa: E402
 import bench_startup  # noqa: E402
 import bench_sweep  # noqa: E402
@@ -23,7 +24,8 @@ import bench_traction  # noqa: E402
 import bench_twin  # noqa: E402
 
 AREAS = {"core": bench_core.run, "traction": bench_traction.run, "twin": bench_twin.run, "sil": bench_sil.run,
-         "sweep": bench_sweep.run, "startup": bench_startup.run}  # area -> tools/bench_<area>.py's run(quick)
+         "sweep": bench_sweep.run, "startup": bench_startup.run,
+         "ratios": bench_ratios.run}  # area -> tools/bench_<area>.py's run(quick)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -46,22 +46,38 @@ import sys
 import tempfile
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# the tree measured: this checkout, or ROVERTRAC_BENCH_TREE (another checkout, e.g. the parent
+# commit's, for tools/bench_ratios.py --tree; its sil/ may predate the sub-packages: layout())
+ROOT = os.environ.get("ROVERTRAC_BENCH_TREE") or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 SCENARIO = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
 
 
+def layout():
+    """The modules the SIL benchmarks use, in the measured tree's layout: ``(loop, metrics,
+    tables, recorder, load_scenario, adapters)`` from ``sil``'s sub-packages, or from the flat
+    ``sil/`` of a tree before them."""
+    try:
+        from sil.data import recorder, tables
+        from sil.run import loop, metrics
+        from sil.scenario import adapters, load_scenario
+    except ImportError:  # the flat layout (before issue 22)
+        from sil import adapters, loop, metrics, recorder
+        from sil import outputs as tables
+        from sil.scenario import load_scenario
+    return loop, metrics, tables, recorder, load_scenario, adapters
+
+
 def _once(duration_s: float, recording: bool) -> dict[str, float]:
-    from sil.run.loop import run
-    from sil.scenario import load_scenario
+    loop, _, _, _, load_scenario, _ = layout()
 
     sc = load_scenario(SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
     timers: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        res = run(sc, d, recording=recording, progress=False, timers=timers)
+        res = loop.run(sc, d, recording=recording, progress=False, timers=timers)
         total = time.perf_counter() - t0
     if res.status != "ok":
         raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")
@@ -212,7 +228,8 @@ SDK_CALLS = ("save", "send_recording_name", "log", "send_record_batch", "send_bl
 SDK_DATA_CALLS = ("send_record_batch", "flush", "disconnect")
 
 
-def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
+def floors(duration_s: float = 20.0, reps: int = 5, keep: list | None = None,
+           between: "Callable[[], None] | None" = None) -> dict:
     """``--floors``: what the outputs of one 20 s case-1 run (optimum, with recording) cost at
     least in the libraries that write them, beside the budget the 5 % aim leaves.
 
@@ -230,6 +247,9 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
       ``rerun_sdk_by_call_ms`` lists every SDK call's time; the blueprint and the static
       ``log`` calls are choices of content and are not in the floor.
 
+    ``keep``, if given, receives the ``timers`` of :func:`sil.run.loop.run` of each of the 3 runs;
+    ``between`` is called after each run (tools/bench_ratios.py measures the bare twin there).
+
     Their sum leaves out all of the project's own work (the per-step row copy, building the
     columns and the batches, the metrics, the JSON), so it is a lower bound of the logging time
     for these outputs. ``metrics_read_ms`` (reading back the columns ``summarize`` needs,
@@ -243,9 +263,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     import pyarrow.parquet as pq
     import rerun as rr
 
-    from sil.data import tables
-    from sil.run import loop, metrics
-    from sil.scenario import load_scenario
+    loop, metrics, tables, recorder, load_scenario, _ = layout()
 
     def med(f) -> float:
         xs = []
@@ -256,7 +274,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
         return 1e3 * statistics.median(xs)
 
     _once(0.2, True)
-    from sil.data.recorder import Recorder
+    Recorder = recorder.Recorder
 
     spent = {name: 0.0 for name in SDK_CALLS}
     started = []  # non-empty from the first control step on
@@ -295,6 +313,10 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
                 if res.status != "ok":
                     raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")
                 runs.append((timers, dict(spent)))
+                if keep is not None:
+                    keep.append(timers)
+                if between is not None:
+                    between()
         finally:
             Recorder.append = append
             for name, f in undo:

@@ -40,7 +40,8 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# this checkout, or the one tools/bench_ratios.py --tree measures
+sys.path.insert(0, os.environ.get("ROVERTRAC_BENCH_TREE") or os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from rovertrac.controller import Controller, ControllerConfig  # noqa: E402
 from rovertrac.params import builtin  # noqa: E402
@@ -74,14 +75,21 @@ def _stats(runs):
             "median_single_pass": float(np.median(b)), "p99_single_pass": float(np.percentile(b, 99))}
 
 
-def run(quick: bool = False) -> dict:
+def recorded_sequence(n: int):
+    """(parameters, trajectory, measurements, τ∥) of the fixed ``n``-step sequence every variant
+    times (the module docstring)."""
     p = builtin("thesis-ch5")
-    n = 400 if quick else 3000
     t_end = n * 1e-3 + 1.0
     traj = build_trajectory(p, [{"kind": "const_accel", "duration_s": t_end, "accel_mps2": 0.3}],
                             [{"kind": "trapezoid", "t_start_s": 0.4 * n * 1e-3, "rise_s": 0.2, "hold_s": 0.3,
                               "fall_s": 0.2, "angle_rad": 0.2}], t_end_s=t_end, qhat0=thesis_qhat0(p), dt_s=0.01)
     meas, taus = _record_measurements(p, traj, n)
+    return p, traj, meas, taus
+
+
+def run(quick: bool = False) -> dict:
+    n = 400 if quick else 3000
+    p, traj, meas, taus = recorded_sequence(n)
     variants = {  # (allocator, observer, structured, compiled)
         "ors_pinv": ("pinv", False, True, True),
         "ors_optimal": ("optimal", False, True, True),
