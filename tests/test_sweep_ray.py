@@ -104,7 +104,7 @@ def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tmp_path
 
 
 def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=4.0, samples=1)  # 4 runs of a second or more each (a task is caught in 0.05 s)
+    path = tiny_sweep(tmp_path, duration_s=8.0, samples=1)  # 4 runs of a few seconds each (killed 0.5 s into one)
     local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
     _local_reference(path, local)
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
