@@ -45,6 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Callable
 
 # the tree measured: this checkout, or ROVERTRAC_BENCH_TREE (another checkout, e.g. the parent
 # commit's, for tools/bench_ratios.py --tree; its sil/ may predate the sub-packages: layout())
@@ -229,7 +230,7 @@ SDK_DATA_CALLS = ("send_record_batch", "flush", "disconnect")
 
 
 def floors(duration_s: float = 20.0, reps: int = 5, keep: list | None = None,
-           between: "Callable[[], None] | None" = None) -> dict:
+           between: Callable[[], None] | None = None) -> dict:
     """``--floors``: what the outputs of one 20 s case-1 run (optimum, with recording) cost at
     least in the libraries that write them, beside the budget the 5 % aim leaves.
 
