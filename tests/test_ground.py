@@ -365,3 +365,15 @@ def test_the_incline_is_coloured_by_its_elevation_uphill():
     m = gr.ground_mesh(g.heights, g.x0, g.y0, g.cell, values=g.values, value_range=g.value_range)
     lum = _luminance(m.vertex_colors.reshape(*g.heights.shape, 4)[0, :, :3])
     assert np.all(np.diff(lum) > -2e-3) and lum[-1] > lum[0] + 0.5
+
+
+def test_the_builtin_viridis_is_matplotlibs():
+    """The default map is drawn without matplotlib (sil.view.ground._lut) and equals matplotlib's
+    viridis within 6/255 per channel (17 anchors, linear between them: measured 5/255 where the
+    map bends most, below what a viewer can tell apart)."""
+    from matplotlib import colormaps
+
+    from sil.view.ground import _lut
+
+    ref = (np.asarray(colormaps["viridis"](np.linspace(0.0, 1.0, 256)))[:, :3] * 255.0 + 0.5).astype(int)
+    assert np.abs(_lut("viridis").astype(int) - ref).max() <= 6
