@@ -154,6 +154,8 @@ def core_for(ctrl, state_cls, output_cls):
         why = f"allocator {tc.allocator!r} (structured={tc.structured}) runs in Python"
     elif tc.observer and tc.observer_form != "lagged-input":
         why = f"observer_form {tc.observer_form!r} runs in Python"
+    elif tc.adapt is not None:
+        why = "the adaptive allocation (controller.friction / controller.faults, rovertrac.adaptive) runs in Python"
     if why is not None:
         return None, why
     lib, why = load()

@@ -108,6 +108,11 @@ class AllocationOptions:
     minimax_tol: float = 1e-9
     minimax_max_iter: int = 30
     optimal_ln: str = "printed"
+    # beyond the thesis (rovertrac.adaptive): wheels (λf indices, FL..RR) whose torque a fault
+    # fixes, left out of the fighting test (5.36) (their force cannot be killed); and per-wheel
+    # limits of ``bounded`` in τ7 wheel-row order (6 values; empty: tau_max on every wheel)
+    fixed_wheels: tuple = ()
+    tau_max_rows: tuple = ()
 
     def __post_init__(self) -> None:
         if self.optimal_ln not in OPTIMAL_LN:
@@ -118,6 +123,8 @@ class AllocationOptions:
                 raise ValueError(f"traction.{name}: must be a finite number >= 0, got {v!r}")
         if not (self.tau_max > 0.0):
             raise ValueError(f"traction.tau_max: must be > 0, got {self.tau_max!r}")
+        if self.tau_max_rows and (len(self.tau_max_rows) != 6 or not all(x > 0.0 for x in self.tau_max_rows)):
+            raise ValueError(f"traction.tau_max_rows: needs 6 limits > 0, got {self.tau_max_rows!r}")
 
 
 class Decision(NamedTuple):
@@ -294,7 +301,7 @@ def _lstsq_min(Q: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray | None, Z: np.ndarray | None,
-                         x_opt: np.ndarray, eps: float) -> tuple[np.ndarray | None, list[int], int, str | None]:
+                         x_opt: np.ndarray, eps: float, fixed: tuple = ()) -> tuple[np.ndarray | None, list[int], int, str | None]:
     """The repeated wheel-fighting projection (5.34)-(5.41), Fig. 5.2, in τa = a0 + Z x
     (``a0 = Z = None``: τa = x).
 
@@ -321,7 +328,7 @@ def _fighting_projection(P: AllocationProblem, h_c: np.ndarray, a0: np.ndarray |
     x = x_opt
     for it in range(1, 8):
         c = [k * l for k, l in zip(Kf, (lamf0 + Dz @ x).tolist())]  # (5.35)-(5.36)
-        new = [i for i in range(6) if c[i] < eps and i not in killed]
+        new = [i for i in range(6) if c[i] < eps and i not in killed and i not in fixed]
         if not new:
             return x, killed, it, None
         killed.extend(new)
@@ -343,7 +350,7 @@ def _straight(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray,
     pf, Qf = _straight_terms(P, _sign(float(P.h[0])))  # Ξf = sign(h1) I (5.28)
     x_opt, rank = _lstsq_min(Qf, pf)  # (5.33)
     ranks = {"Qf": rank}
-    x, killed, it, fb = _fighting_projection(P, P.h, None, None, x_opt, opt.eps_fight)
+    x, killed, it, fb = _fighting_projection(P, P.h, None, None, x_opt, opt.eps_fight, opt.fixed_wheels)
     names = tuple(WHEELS[i] for i in killed)
     if x is None:  # Remark 5.5: τa = 0
         return np.zeros(P.dim), Decision("optimal", "straight", names, fb, ranks, it, straight_cost(P, np.zeros(P.dim))), None
@@ -422,7 +429,7 @@ def _curve(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.ndarray, De
     x_opt, rk = _lstsq_min(Qfl, pfl)  # (5.60)
     ranks["Qfl"] = rk
     h_c = (hl[0], 0.0, hl[2])  # §5.3.2: the lateral requirement is left out of the contributions
-    x, killed, it, fb = _fighting_projection(P, h_c, tau_l, Qln, x_opt, opt.eps_fight)
+    x, killed, it, fb = _fighting_projection(P, h_c, tau_l, Qln, x_opt, opt.eps_fight, opt.fixed_wheels)
     names = tuple(WHEELS[i] for i in killed)
     if x is None:
         return np.zeros(P.dim), Decision("optimal", "curve", names, fb, ranks, it, float("nan")), None  # Remark 5.7
@@ -555,7 +562,7 @@ def allocate_bounded(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.n
        "saturated").
     Always |τ_wheel| ≤ τ_max.
     """
-    tmax = opt.tau_max
+    tmax = np.array(opt.tau_max_rows, float) if opt.tau_max_rows else opt.tau_max  # per row (faults) or one limit
     wheel_rows = np.arange(6)  # τ7 entries 0..5 are wheel torques, 6 is the steering torque
     mode = mode_of(P, opt)
     x_u, dec_u, stage = (_straight(P, opt) if mode == "straight" else _curve(P, opt))
@@ -585,6 +592,10 @@ def allocate_bounded(P: AllocationProblem, opt: AllocationOptions) -> tuple[np.n
                 r = p + Q @ x_s
                 return tau_a, Decision("bounded", mode, tuple(WHEELS[i] for i in killed), "bounds-active",
                                        dec_u.ranks, 0, 0.5 * float(r @ r))
+    if opt.tau_max_rows:  # least peak of |τ_i| / limit_i: ≤ 1 within every wheel's own limit
+        x_m, peak = _least_peak(Wr / tmax[:, None], tp / tmax)
+        return x_m, Decision("bounded", mode, (), "least-peak" if peak <= 1.0 else "saturated", dec_u.ranks, 0,
+                             float("nan"))
     x_m, peak = _least_peak(Wr, tp)
     if peak <= tmax:
         return x_m, Decision("bounded", mode, (), "least-peak", dec_u.ranks, 0, float("nan"))

@@ -43,6 +43,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rovertrac import adaptive
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
 from rovertrac.distribution_fast import allocate_optimal_fast
 from rovertrac.estimation import ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
@@ -102,6 +103,7 @@ class TractionConfig:
     ups_t: np.ndarray = field(default_factory=lambda: np.zeros(2))
     structured: bool = True
     estimator_form: str = "attitude"
+    adapt: adaptive.AdaptConfig | None = None  # friction-aware / fault-tolerant allocation (rovertrac.adaptive); None: off
     _ups: tuple = field(init=False, repr=False, compare=False, default=(0.0, 0.0))  # ups_t as floats
 
     def __post_init__(self) -> None:
@@ -123,7 +125,7 @@ class TractionConfig:
         """Build from a parameter set; ``options`` are fields of AllocationOptions
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or the
         ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` / ``estimator_form`` fields of this class."""
-        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form")
+        top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form", "adapt")
                if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
@@ -135,7 +137,7 @@ class TractionConfig:
                    upsilon=float(params.control.upsilon),
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
                    ups_t=upsilon_t(params), structured=bool(top.get("structured", True)),
-                   estimator_form=str(top.get("estimator_form", "attitude")))
+                   estimator_form=str(top.get("estimator_form", "attitude")), adapt=top.get("adapt"))
 
 
 class TractionState(NamedTuple):
@@ -145,11 +147,13 @@ class TractionState(NamedTuple):
     d_hat: tuple = (0.0, 0.0)
     varpi_hat: float = 0.0
     steps: int = 0
+    adapt: adaptive.AdaptState | None = None  # rovertrac.adaptive (TractionConfig.adapt set)
 
 
 def traction_initial_state(params: RoverParams, cfg: TractionConfig) -> TractionState:
     """Observer not started, d̂ = 0."""
-    return TractionState(obs=observer_initial_state(), d_hat=(0.0, 0.0), varpi_hat=0.0, steps=0)
+    return TractionState(obs=observer_initial_state(), d_hat=(0.0, 0.0), varpi_hat=0.0, steps=0,
+                         adapt=adaptive.adapt_initial_state() if cfg.adapt is not None else None)
 
 
 # Wheel order FL..RR of τ7 and of n (5.72), as index tuples for the scalar hot path.
@@ -295,7 +299,9 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
                                                               float(inp[1]), cfg.Ko, dt)
         varpi, guard = disturbance_magnitude(est.pd(s), (dh0, dh1), cfg.pd_sv_tol)  # (6.9)-(6.10), Remark 6.2
     fast = None
-    if cfg.structured and cfg.allocator in ("pinv", "optimal"):
+    adapt = cfg.adapt  # rovertrac.adaptive: the matrix problem, then the adaptive allocation
+    aextra = None
+    if cfg.structured and adapt is None and cfg.allocator in ("pinv", "optimal"):
         fp = est.force_parts(s, tp, varpi, g_body)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2, (S1)-(S4)
         if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
             fast = ([0.0] * 5, [0.0] * 7, [*fp.tau, *fp.lam0, *fp.n0], fp.h, _PINV_DECISION)
@@ -312,9 +318,12 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if fast is not None:
         ta, tn, z, hh, dec = fast
     else:
-        tau_a, dec = allocate(P, cfg.allocator, cfg.options)
+        if adapt is not None:
+            tau_a, dec, astate, aextra = adaptive.adapt_step(adapt, tstate.adapt, P, cfg.allocator, cfg.options, meas)
+        else:
+            tau_a, dec = allocate(P, cfg.allocator, cfg.options)
         hh = P.h.tolist()
-        if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
+        if cfg.allocator == "pinv" and adapt is None:  # τa = 0: λ = λ0, n = n0, W τa = 0
             ta, tn, z = [0.0] * P.dim, [0.0] * 7, z0.tolist()
         else:
             ta = tau_a.tolist()
@@ -354,5 +363,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     })
     trec = traction_record(e, t7[6], float(varpi), bool(guard), peak,
                            g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu), dec)
-    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1)
+    new_adapt = None
+    if aextra is not None:
+        trec.update(aextra)
+        trec["null_residual"] = float(np.max(np.abs(s.Br(7) @ np.asarray(tn, float))))  # |Br2 W τa| (Prop. 6.1)
+        new_adapt = adaptive.remember(astate, lam[2:], _in_wheel_order_n(n), _in_wheel_order_tau7(t7))
+    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1, new_adapt)
     return trec["tau7"], trec, new_state

@@ -46,6 +46,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from rovertrac.measurement import Measurement
+from sil.plants.faults import FaultSchedule
 from sil.scenario import adapters
 from sil.run import metrics
 from sil.safety import rundir, signals
@@ -257,6 +258,7 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
         bar = Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0)
         fault_step = (int(round(sim.inject_nan_at_s * sim.control_rate_hz))
                       if sim.inject_nan_at_s is not None else None)
+        wheel_faults = FaultSchedule.from_spec(spec.disturbances.faults)  # None without faults
         t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
         perf = time.perf_counter
         status, reason = "ok", ""
@@ -304,11 +306,12 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                 finite_cmd = _finite(tau_w, tau_s)
                 held = i < n_ctrl and finite_cmd
                 if held:  # the hold first: the row's truth is that of the interval its torque drives
+                    tau_d = tau_w if wheel_faults is None else wheel_faults.delivered(plant, t_row, tau_w)
                     if step_hold is not None:
-                        step_hold(tau_w, tau_s, k_phys)  # the twin: the whole hold in one call (same steps)
+                        step_hold(tau_d, tau_s, k_phys)  # the twin: the whole hold in one call (same steps)
                     else:
                         for _ in range(k_phys):
-                            plant.step(tau_w, tau_s)
+                            plant.step(tau_d, tau_s)
                     raw = plant.sensors()
                 p1 = perf()
                 truth = hold_fn(k_phys) if (held and callable(hold_fn)) else plant.truth()
@@ -372,7 +375,8 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
         summary: dict[str, Any] | None = None
         try:
             summary = metrics.summarize(scenario, cols, status=status, reason=reason, wall_s=wall,
-                                        plant=plant, delay_steps=channel.delay_steps)
+                                        plant=plant, delay_steps=channel.delay_steps,
+                                        fault_events=None if wheel_faults is None else wheel_faults.events())
         finally:  # the recording is closed in any case; with the slip events once they are known
             if writer is not None:
                 writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols)

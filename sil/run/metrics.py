@@ -342,7 +342,8 @@ def _gradient(f: np.ndarray, x: np.ndarray, uniform: bool, first: bool, last: bo
 
 
 def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str, reason: str, wall_s: float,
-              plant: Any = None, delay_steps: int = 0, chunk_rows: int = CHUNK_ROWS) -> dict[str, Any]:
+              plant: Any = None, delay_steps: int = 0, chunk_rows: int = CHUNK_ROWS,
+              fault_events: list | None = None) -> dict[str, Any]:
     """The ``summary.json`` dict of one run (see the module docstring for every definition).
 
     ``cols`` is read in chunks of ``chunk_rows`` rows (a :class:`sil.data.tables.Timeseries`: in
@@ -646,6 +647,11 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     if "ctrl.alloc.mode" in has and n:
         dist["mode_fraction"] = {v: float(c) / n for v, c in sorted(modes.items())}
     summary["distribution"] = dist
+    from sil.run.adaptive_metrics import adaptive_summary  # faults, detector, friction estimates
+
+    ad = adaptive_summary(scenario, cols, fault_events, events)
+    if ad is not None:
+        summary["adaptive"] = ad
     return summary
 
 

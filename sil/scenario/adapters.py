@@ -83,12 +83,34 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     options = () if c.torque_limit_Nm is None else (("tau_max", c.torque_limit_Nm),)
     if c.inputs == 7:
         options = options + (("optimal_ln", c.optimal_ln),)
+        adapt = adapt_config(scenario)
+        if adapt is not None:
+            options = options + (("adapt", adapt),)
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
                                   n_inputs=c.inputs, dt=1.0 / spec.sim.control_rate_hz,
                                   wheel_torque_limit=c.torque_limit_Nm, traction_options=options,
                                   estimator=c.estimator, compiled=c.compiled)
     ctrl = ctl.Controller(scenario.params, config, trajectory)
     return ctrl
+
+
+def adapt_config(scenario: Any) -> Any:
+    """``rovertrac.adaptive.AdaptConfig`` from ``controller.friction`` / ``controller.faults``
+    (None for nominal friction with faults ignored: today's allocation, bit for bit). ``known``
+    faults are those of ``disturbances.faults``; the ``true`` oracle reads ``terrain.friction``."""
+    from rovertrac import adaptive
+
+    c = scenario.spec.controller
+    if c.friction == "nominal" and c.faults == "ignored":
+        return None
+    known = ()
+    if c.faults == "known":
+        known = tuple(adaptive.WheelFault(WHEELS.index(f.wheel), f.kind, float(f.from_s), f.value)
+                      for f in scenario.spec.disturbances.faults)
+    mu_true = tuple(scenario.true_friction()[0]) if c.friction == "true" else None
+    return adaptive.AdaptConfig.from_params(scenario.params, 1.0 / scenario.spec.sim.control_rate_hz,
+                                            friction=c.friction, faults=c.faults, known=known, mu_true=mu_true,
+                                            slip_threshold=scenario.spec.output.slip_threshold_mps)
 
 
 def plant_params(scenario: Any) -> RoverParams:

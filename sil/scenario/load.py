@@ -328,6 +328,18 @@ def _check_plant_support(spec: ScenarioSpec) -> None:
         if spec.disturbances.rear_lateral.mode == "friction":
             raise ScenarioError("disturbances.rear_lateral.mode",
                                 "'friction' acts through contacts; the ideal plant takes mode 'force'")
+    if spec.plant == "ideal":
+        for i, f in enumerate(spec.disturbances.faults):
+            if f.kind == "locked":
+                raise ScenarioError(f"disturbances.faults[{i}].kind",
+                                    "'locked' makes the wheel skid; the ideal plant's wheels cannot slip (plant: mujoco)")
+    c = spec.controller
+    if (c.friction != "nominal" or c.faults != "ignored") and c.inputs != 7:
+        key = "controller.friction" if c.friction != "nominal" else "controller.faults"
+        raise ScenarioError(key, "needs the traction stage (inputs: 7)")
+    if c.friction == "true" and spec.terrain.patches:
+        raise ScenarioError("controller.friction", "the 'true' oracle reads terrain.friction per wheel; it does not follow "
+                            "friction patches (terrain.patches)")
     if spec.plant == "mujoco":
         d = spec.disturbances
         if d.payload or d.unbalanced_wheel:

@@ -233,6 +233,12 @@ class ControllerSpec(_Model):
     # run the controller's C core where it applies (rovertrac/ccontrol.py); false: the Python
     # reference step throughout (the same numbers, tests/test_ccontrol.py)
     compiled: bool = True
+    # friction under each wheel in the allocator's cost: the rover set's (nominal), the online
+    # estimates mu_hat (estimated) or the ground's true friction (true, an oracle); rovertrac.adaptive
+    friction: Literal["nominal", "estimated", "true"] = "nominal"
+    # wheel faults in the allocation: ignored (keep commanding the wheel), known (told at the fault's
+    # time), detected (the wheel-dynamics residual detector); rovertrac.adaptive
+    faults: Literal["ignored", "known", "detected"] = "ignored"
 
 
 class RearLateralSpec(_Model):
@@ -243,10 +249,40 @@ class RearLateralSpec(_Model):
     mu_lat: float = Field(0.1, ge=0.0, le=10.0)  # [-] rear wheels' lateral coefficient (mode friction, twin)
 
 
+FAULT_KINDS = ("dead", "locked", "torque_limit")
+WHEEL_NAMES = ("FL", "FR", "CL", "CR", "RL", "RR")
+
+
+class FaultSpec(_Model):
+    """A wheel-motor fault from ``from_s`` on (rovertrac.adaptive; docs/scenarios.md)."""
+
+    wheel: Literal["FL", "FR", "CL", "CR", "RL", "RR"]
+    kind: Literal["dead", "locked", "torque_limit"]
+    from_s: float = Field(ge=0.0)  # [s] (NaN and inf are refused by allow_inf_nan=False)
+    value: float | None = Field(None, gt=0.0)  # [N m] the lower actuator limit (kind torque_limit only)
+
+    @model_validator(mode="after")
+    def _value(self) -> "FaultSpec":
+        if self.kind == "torque_limit" and self.value is None:
+            raise ValueError("kind 'torque_limit' needs 'value' (the new limit, N m)")
+        if self.kind != "torque_limit" and self.value is not None:
+            raise ValueError(f"'value' is the torque limit of kind 'torque_limit'; kind {self.kind!r} takes none")
+        return self
+
+
 class DisturbanceSpec(_Model):
     payload: bool = False  # Ch. 4 moving payload (4.41)-(4.42), amplitudes: rover.uncertainty
     unbalanced_wheel: bool = False  # Ch. 4 unbalanced port-centre wheel (4.42), (4.44)
     rear_lateral: RearLateralSpec = RearLateralSpec()  # (4.45) lateral friction on the rear wheels
+    faults: list[FaultSpec] = []  # wheel-motor faults (plant side; the controller learns of them per controller.faults)
+
+    @model_validator(mode="after")
+    def _one_per_wheel(self) -> "DisturbanceSpec":
+        seen = [f.wheel for f in self.faults]
+        for w in WHEEL_NAMES:
+            if seen.count(w) > 1:
+                raise ValueError(f"faults: wheel {w} appears {seen.count(w)} times (one fault per wheel)")
+        return self
 
 
 class NoiseSpec(_Model):

@@ -25,6 +25,10 @@ __all__ = ["Twin", "ACKERMANN_REFIT_STEP", "ACKERMANN_REFIT_HALF_WIDTH"]
 ACKERMANN_REFIT_STEP = 0.005  # [rad] refit the Ackermann quartic when δp has moved this far
 ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around δp
 ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
+# [N m s] spin damping that holds a locked wheel (:meth:`Twin.lock_wheel`); MuJoCo's Euler
+# integrator takes joint damping implicitly, so any value is stable: with a 100 N contact
+# force the held wheel creeps at 100 * 0.2 / 1e6 = 2e-5 rad/s
+LOCK_DAMPING = 1e6
 
 # slices of the truth readout block (cstep.READOUT)
 _FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
@@ -186,7 +190,16 @@ class Twin:
         self._g_unit = tuple((g / np.linalg.norm(g)).tolist()) if np.linalg.norm(g) > 0 else (0.0, 0.0, -1.0)
         if self.settings.rear_lateral_force_N:
             self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
+        self._damping0 = np.array(self._m.dof_damping[self._spin_v])
         self.reset()
+
+    def lock_wheel(self, i: int) -> None:
+        """Hold wheel ``i``'s (FL..RR) spin joint from now on (a seized motor, fault ``locked``):
+        its spin rate is set to 0 and a spin damping of :data:`LOCK_DAMPING` holds it; the
+        wheel then skids over the ground. :meth:`reset` releases it."""
+        dof = int(self._spin_v[i])
+        self._m.dof_damping[dof] = LOCK_DAMPING
+        self._qvel[dof] = 0.0
 
     # ---- plant contract --------------------------------------------------------------------
     @property
@@ -209,6 +222,8 @@ class Twin:
         """Back to the home keyframe, moved to ``qhat0`` (q̂ (3.32)) or ``settings.initial_qhat``."""
         m, d = self._m, self._d
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        if hasattr(self, "_damping0"):  # release locked wheels (lock_wheel)
+            m.dof_damping[self._spin_v] = self._damping0
         q = qhat0 if qhat0 is not None else self.settings.initial_qhat
         if q is not None:
             q = np.asarray(q, dtype=float)
