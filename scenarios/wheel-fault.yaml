@@ -3,13 +3,11 @@
 # tolerance known / ignored / detected (rovertrac.adaptive, docs/results.md).
 name: wheel-fault
 description: >
-  Fig. 5.6 trajectory: 30 s straight with periodic acceleration/deceleration of growing
-  magnitude ((5.77), rebuilt: v = g t sin²(4πt/30) with g = 0.065 m/s², see docs/scenarios.md),
-  then 0.3 m/s² for 8 s, a fast trapezoidal steering command at 40 s (circling), -0.05 m/s²
-  for 5 s at 55 s, 5 s constant, +0.05 m/s² for 10 s, constant to the end. PID (Table 5.1
-  gains), no disturbance. Thesis: the Pinv split makes the front wheels slip at about 24 s,
-  the optimum does not; while circling the optimum lowers the lateral tractive ratios. Runs on
-  the MuJoCo twin (§5.7, the Vortex experiment); `--set plant=ideal` gives the §5.6 MATLAB study.
+  Case 1 (Fig. 5.6 trajectory, Table 5.2, the thesis optimum, PID, MuJoCo twin, contacts on the
+  wheel mid-plane) with the FL motor dead from 30 s, when the 0.3 m/s² phase begins (the rover is
+  at rest there: the rebuilt (5.77) profile returns to 0 at 30 s); a turn follows at 40 s.
+  Variants: locked and torque_limit (3 N m) instead of dead; the controller told of the fault
+  (tolerant: controller.faults known), not (ignored), or by its detector (detected).
 rover:
   set: thesis-ch5
 plant: mujoco

@@ -1,0 +1,313 @@
+"""Adaptive allocation (rovertrac.adaptive): faults on the plants, fault-tolerant distribution in
+the reduced null space, per-wheel friction estimates, the friction-aware optimum, the detector."""
+
+from __future__ import annotations
+
+import math
+import os
+import types
+
+import numpy as np
+import pytest
+
+from rovertrac import adaptive as ad
+from rovertrac import distribution as di
+from rovertrac.model import tracking as q1m
+from rovertrac.params import builtin
+from rovertrac.traction_hook import TractionConfig, allocation_problem
+from rovertrac.wheels import LN_MATRIX, TAU7_OF_WHEEL, WHEELS
+from sil.scenario import ScenarioError, load_scenario
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+P5 = builtin("thesis-ch5")
+CFG = TractionConfig.from_params(P5)
+OPT = CFG.options
+ACFG = ad.AdaptConfig.from_params(P5, 0.01, faults="known")
+ALL = ("pinv", "optimal", "ratio-nlp", "minimax", "bounded")
+
+
+def _state(rng, delta):
+    """A forward-motion state and τ∥ = Br⁺ u_f (as tests/test_distribution.py)."""
+    q1 = np.concatenate([rng.uniform(-5, 5, 2), rng.uniform(-3, 3, 4), [delta]])
+    eta = np.array([rng.uniform(0.5, 6.0), rng.uniform(-0.2, 0.2)])
+    th = q1m.theta_of(P5, q1)
+    q2 = np.array([q1[0], q1[1], th, q1[2], q1[3], q1[4], q1[3], q1[4], q1[5], q1[6]])
+    est = CFG.estimator
+    s = est.kinematics(q2[2], q2[9], eta[0], eta[1])
+    _, Cr_eta, Br = est.reduced_matrices(s)
+    uf = np.array([rng.uniform(0.2, 2.0) * 40.0, rng.uniform(-3.0, 3.0)])
+    tau_par = Br.T @ np.linalg.solve(Br @ Br.T, uf + Cr_eta)
+    return q1, q2, eta, tau_par, Br
+
+
+# ---- fault-tolerant distribution -----------------------------------------------------------
+
+@pytest.mark.parametrize("method", ALL)
+@pytest.mark.parametrize("delta", [0.0, 0.15])
+def test_removed_wheel_is_zero_and_tracking_untouched(method, delta):
+    """A dead wheel's τ7 row is exactly 0 after the reduced allocation, and the torque change
+    stays in ker Br2 and ker Br1 (Prop. 6.1) to 1e-9, for every wheel and allocator."""
+    rng = np.random.default_rng(7)
+    opt = di.AllocationOptions(tau_max=1e6) if method == "bounded" else OPT
+    for w in range(6):
+        q1, q2, eta, tau_par, Br2 = _state(rng, delta)
+        P = allocation_problem(P5, CFG, q2, eta, tau_par)
+        ta, dec, status = ad.allocate_tolerant(P, method, opt, (w,), {})
+        tau = P.tau(ta)
+        assert status == "ok"
+        assert abs(tau[TAU7_OF_WHEEL[w]]) <= 1e-9 * np.max(np.abs(tau))
+        Br1 = q1m.q1_dynamics(P5, q1, eta, 7).Br
+        for Br in (Br1, Br2):
+            assert np.max(np.abs(Br @ (tau - tau_par))) <= 1e-9
+
+
+def test_two_removed_wheels_and_a_limit():
+    """Two dead wheels and a torque limit on a third: rows 0, the limit held, null space kept."""
+    rng = np.random.default_rng(3)
+    q1, q2, eta, tau_par, Br2 = _state(rng, 0.0)
+    P = allocation_problem(P5, CFG, q2, eta, tau_par)
+    lim = 0.5 * float(np.max(np.abs(P.tau(di.allocate(P, "optimal", OPT)[0])[:6])))
+    ta, dec, status = ad.allocate_tolerant(P, "optimal", OPT, (0, 3), {4: lim})
+    tau = P.tau(ta)
+    assert abs(tau[TAU7_OF_WHEEL[0]]) < 1e-9 and abs(tau[TAU7_OF_WHEEL[3]]) < 1e-9
+    assert abs(tau[TAU7_OF_WHEEL[4]]) <= lim * (1 + 1e-9)
+    assert np.max(np.abs(Br2 @ (tau - tau_par))) <= 1e-9
+
+
+def test_bounded_keeps_a_torque_limited_wheel_within_its_limit():
+    rng = np.random.default_rng(11)
+    q1, q2, eta, tau_par, Br2 = _state(rng, 0.0)
+    P = allocation_problem(P5, CFG, q2, eta, tau_par)
+    opt = di.AllocationOptions(tau_max=1e6)
+    free = P.tau(di.allocate(P, "bounded", opt)[0])
+    lim = 0.3 * abs(free[TAU7_OF_WHEEL[2]])
+    ta, dec, status = ad.allocate_tolerant(P, "bounded", opt, (), {2: lim})
+    tau = P.tau(ta)
+    assert abs(tau[TAU7_OF_WHEEL[2]]) <= lim * (1 + 1e-9)
+    assert np.max(np.abs(Br2 @ (tau - tau_par))) <= 1e-9
+
+
+def test_reduce_problem_reports_rank():
+    """Fixing all six wheel rows asks more than ker Br2 (dim 5) can give: not ok."""
+    rng = np.random.default_rng(5)
+    _, q2, eta, tau_par, _ = _state(rng, 0.0)
+    P = allocation_problem(P5, CFG, q2, eta, tau_par)
+    _, _, _, ok = ad.reduce_problem(P, [int(i) for i in TAU7_OF_WHEEL], [0.0] * 6)
+    assert not ok
+    _, a0, Z, ok = ad.reduce_problem(P, [int(TAU7_OF_WHEEL[0])], [0.0])
+    assert ok and Z.shape == (5, 4)
+    assert np.allclose(Z.T @ Z, np.eye(4), atol=1e-12)
+
+
+# ---- friction-aware optimum ----------------------------------------------------------------
+
+def test_friction_diag_nominal_is_identity_and_scales_per_wheel():
+    f = np.asarray(CFG.f_array)
+    assert np.array_equal(ad.friction_diag(f, ACFG.mu_nominal, ACFG.mu_nominal), f)
+    mu = (0.3, 0.6, 0.3, 0.6, 0.3, 0.6)
+    g = ad.friction_diag(f, ACFG.mu_nominal, mu)
+    assert np.allclose(g[2:], mu) and math.isclose(g[0], 1.2 * 0.75) and math.isclose(g[1], 1.2 * 0.75)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_friction_aware_straight_optimum_matches_scipy(seed):
+    """The straight-line optimum (5.27)-(5.33) with per-wheel μ_i (split μ) minimises
+    ½ Σ_i (μ_i N_i(τa) − ξ λ_i(τa))², built here independently from λ = λ0 + Dλ τa and
+    N = Ln (n0 + Dn τa), by scipy (BFGS); states where the fighting projection kills a force
+    are skipped (then the optimum is the projected one)."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(100 + seed)
+    _, q2, eta, tau_par, _ = _state(rng, 0.0)
+    P = allocation_problem(P5, CFG, q2, eta, tau_par)
+    mu = tuple(rng.uniform(0.15, 0.6, 6))
+    Pu = P._replace(f_diag=ad.friction_diag(P.f_diag, ACFG.mu_nominal, mu))
+    x, dec = di.allocate(Pu, "optimal", OPT)
+    if dec.killed or dec.fallback:
+        pytest.skip("the fighting projection acted at this state")
+    xi = 1.0 if P.h[0] >= 0 else -1.0
+    Ln = LN_MATRIX[2:]
+
+    def cost(a):
+        r = np.asarray(mu) * (Ln @ (P.n0 + P.Dn @ a)) - xi * (P.lam0[2:] + P.Dl[2:] @ a)
+        return 0.5 * float(r @ r)
+
+    ref = minimize(cost, np.zeros(5), method="BFGS", options={"gtol": 1e-12})
+    assert cost(x) <= ref.fun * (1 + 1e-7) + 1e-9
+    assert np.allclose(x, ref.x, atol=1e-4 * (1 + np.max(np.abs(ref.x))))
+    # and it differs from the nominal optimum (the change lives in the null space only)
+    x0, _ = di.allocate(P, "optimal", OPT)
+    assert not np.allclose(x, x0)
+
+
+# ---- friction estimates and the detector ---------------------------------------------------
+
+def test_friction_estimate_lower_bound_then_breakaway():
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="estimated")
+    st = ad.adapt_initial_state()
+    no_slip = (0.0,) * 6
+    st = ad.remember(st, [40.0] * 6, [200.0] * 6, [8.0] * 6)  # ρ = 0.2 on every wheel
+    st, mu, conf = ad.friction_update(cfg, st, no_slip)
+    assert mu == (0.6,) * 6 and all(math.isclose(c, 0.2 / 0.6) for c in conf)
+    st = ad.remember(st, [64.0] + [40.0] * 5, [200.0] * 6, [8.0] * 6)  # FL carries ρ = 0.32
+    slip = (0.1,) + (0.0,) * 5
+    for k in range(cfg.slip_confirm):
+        st, mu, conf = ad.friction_update(cfg, st, slip)
+        if k < cfg.slip_confirm - 1:
+            assert mu[0] == 0.6
+    assert math.isclose(mu[0], 0.32) and conf[0] == 1.0 and mu[1] == 0.6
+
+
+def test_detector_flags_a_wheel_that_skids_under_a_forward_torque():
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected")
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(0.0,) + (5.0,) * 5), [20.0] * 6, [200.0] * 6, [6.0] * 6)
+    slip = (-1.0,) + (0.0,) * 5  # FL at rest, the rover at 1 m/s
+    omega = (0.0,) + (5.0,) * 5
+    for k in range(cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st, 1.0 + 0.01 * k, omega, slip)
+    assert math.isclose(res[0], 6.0) and math.isfinite(st.det_t[0])
+    assert res[1:] == (0.0,) * 5 and not any(math.isfinite(x) for x in st.det_t[1:])
+    # with a delivered-torque reading (a current sensor) a dead rolling wheel is seen as well
+    st2 = ad.remember(ad.adapt_initial_state()._replace(omega=(5.0,) * 6), [20.0] * 6, [200.0] * 6, [6.0] * 6)
+    for k in range(cfg.det_confirm):
+        st2, res2 = ad.detector_update(cfg, st2, 1.0 + 0.01 * k, (5.0,) * 6, (0.0,) * 6, tau_meas=(0.0,) + (6.0,) * 5)
+    assert math.isfinite(st2.det_t[0]) and not any(math.isfinite(x) for x in st2.det_t[1:])
+
+
+def test_wheel_slip_of_a_rolling_turning_rover_is_zero():
+    """Rim speeds of a rigid body turning about a point on the centre axle line give zero slip."""
+    cfg = ad.AdaptConfig.from_params(P5, 0.01)
+    th, r, R = 0.3, 0.2, 4.0  # yaw, yaw rate, turn radius of the body origin (centre to port)
+    v = r * R
+    xy = np.array(cfg.wheel_xy)
+    rates, steer = [], [0.0, 0.0]
+    for i, (x, y) in enumerate(xy):
+        d = math.atan2(x, R - y)  # heading of a wheel about the centre (0, R) in the body frame
+        if i < 2:
+            steer[i] = d
+        speed = r * math.hypot(x, R - y)
+        rates.append(speed * math.cos(0.0 if i < 2 else d) / cfg.Rw)
+    m = types.SimpleNamespace(yaw=th, base_vel_xy=np.array([v * math.cos(th), v * math.sin(th)]), yaw_rate=r,
+                              wheel_rate=np.array(rates), steer_angle=np.array(steer))
+    s = ad.wheel_slip(cfg, m)
+    assert max(abs(x) for x in s[:4]) < 1e-12  # front (steered) and centre wheels roll
+    # the rear wheels skid-steer: the rim speed along their heading equals v_x at the wheel
+    assert max(abs(x) for x in s[4:]) < 1e-12
+
+
+# ---- scenarios and plants ------------------------------------------------------------------
+
+def _load(tmp_path, text, *sets):
+    p = tmp_path / "s.yaml"
+    p.write_text(text)
+    return load_scenario(str(p), sets=sets)
+
+
+IDEAL = """\
+name: f
+plant: ideal
+trajectory:
+  speed_segments:
+    - {kind: const_accel, duration_s: 2.0, accel_mps2: 0.1}
+controller: {tracking: pid, distribution: optimal}
+sim: {duration_s: 2.0, dt_s: 0.002}
+"""
+
+
+@pytest.mark.parametrize("entry,key", [
+    ("{wheel: XX, kind: dead, from_s: 1.0}", "disturbances.faults[0].wheel"),
+    ("{wheel: FL, kind: broken, from_s: 1.0}", "disturbances.faults[0].kind"),
+    ("{wheel: FL, kind: dead, from_s: -1.0}", "disturbances.faults[0].from_s"),
+    ("{wheel: FL, kind: dead, from_s: .nan}", "disturbances.faults[0].from_s"),
+    ("{wheel: FL, kind: torque_limit, from_s: 1.0}", "disturbances.faults[0]"),
+    ("{wheel: FL, kind: locked, from_s: 1.0}", "disturbances.faults[0].kind"),  # ideal plant
+])
+def test_bad_fault_entries_name_the_key(tmp_path, entry, key):
+    with pytest.raises(ScenarioError) as e:
+        _load(tmp_path, IDEAL + f"disturbances:\n  faults: [{entry}]\n")
+    msg = str(e.value)
+    assert msg.startswith(key) and "\n" not in msg, msg
+
+
+@pytest.fixture(scope="module")
+def ideal_dead_run(tmp_path_factory):
+    """Ideal plant, FL dead at 1 s, tolerance known, friction estimated: (scenario, result)."""
+    from sil.run.loop import run
+
+    sc = _load(tmp_path_factory.mktemp("dead"), IDEAL + "disturbances:\n  faults: [{wheel: FL, kind: dead, from_s: 1.0}]\n",
+               "controller.faults=known", "controller.friction=estimated")
+    out = str(tmp_path_factory.mktemp("dead_run"))
+    return sc, run(sc, out, recording=False, progress=False), out
+
+
+def test_ideal_plant_dead_wheel_known_run(ideal_dead_run):
+    """On the ideal plant with FL dead at 1 s and tolerance known: the controller commands 0 on
+    FL from the fault on, the others take over, the null-space residual (independent: Br1 on Q1
+    from the recorded columns, sil.run.metrics) stays <= 1e-9, and the C core refuses the mode."""
+    from sil.data.tables import read_timeseries
+    from sil.scenario import adapters
+
+    sc, res, out = ideal_dead_run
+    c = read_timeseries(out)
+    t = np.asarray(c["t"])
+    after = t >= 1.0
+    assert np.max(np.abs(np.asarray(c["cmd.tau_wheels.FL"])[after])) < 1e-9
+    assert np.max(np.abs(np.asarray(c["cmd.tau_wheels.FL"])[~after])) > 0.1
+    assert np.max(np.abs(np.asarray(c["cmd.tau_wheels.RL"])[after])) > 0.1
+    assert res.summary["distribution"]["nullspace_residual_max"] <= 1e-9
+    assert res.summary["adaptive"]["null_residual_max"] <= 1e-9
+    assert res.summary["adaptive"]["faults"][0]["wheel"] == "FL"
+    ctrl = adapters.build_controller(sc)
+    assert not ctrl.compiled and "adaptive" in ctrl.compiled_reason
+
+
+def test_adaptive_outputs_are_documented(ideal_dead_run):
+    """docs/outputs.md's adaptive section against the run: every adaptive column and summary key
+    written is documented, and every documented one is written (except the detector's event
+    lists, which this run, without a detector, leaves empty)."""
+    import json
+
+    import test_docs_outputs as tdo
+    from sil.view.figures import read_columns
+
+    _, _, out = ideal_dead_run
+    cols = {k for k in read_columns(out) if any(k.startswith(f"ctrl.{p}") for p in
+                                                 ("mu_hat", "mu_conf", "mu_used", "slip_meas", "ft_", "det_", "null_residual"))}
+    keys = {k for k in tdo.leaves(json.load(open(os.path.join(out, "summary.json")))) if k.startswith("adaptive.")}
+    pats = tdo.doc_patterns("## Adaptive allocation outputs")
+    col_p = [p for p in pats if p.startswith("ctrl.")]
+    key_p = [p for p in pats if p.startswith("adaptive.")]
+    for names, ps in ((cols, col_p), (keys, key_p)):
+        regs = [(p, tdo.pattern_regex(p)) for p in ps]
+        assert not [n for n in names if not any(r.match(n) for _, r in regs)]
+        stale = [p for p, r in regs if not any(r.match(n) for n in names)
+                 and not p.startswith(("adaptive.detections", "adaptive.false_alarms", "adaptive.missed"))]
+        assert not stale, stale
+
+
+def test_nominal_friction_and_ignored_faults_build_todays_controller(tmp_path):
+    from sil.scenario import adapters
+
+    sc = _load(tmp_path, IDEAL)
+    assert adapters.adapt_config(sc) is None
+    assert adapters.build_controller(sc)._tcfg.adapt is None
+
+
+def test_twin_locked_wheel_is_held_and_dead_wheel_rolls():
+    """On the twin, FL locked holds its spin rate near 0 while the rover drives on."""
+    from sil.plants.faults import FaultSchedule, PlantFault
+    from sil.twin import Twin, TwinSettings
+
+    tw = Twin(P5, TwinSettings(dt_s=0.002))
+    fs = FaultSchedule([PlantFault(0, "locked", 0.2), PlantFault(1, "dead", 0.0)])
+    tau = np.full(6, 8.0)
+    for k in range(100):  # 0.5 s at 5 physics steps per hold
+        tw.step_hold(fs.delivered(tw, tw.t, tau), np.zeros(2), 5)
+        if k == 15:  # t = 0.15 s, before the lock
+            w_before = tw.sensors().wheel_rate.copy()
+    w = tw.sensors().wheel_rate
+    assert abs(w[0]) < 1e-3 < w_before[0]
+    assert w[1] > 0.1 and w[2] > 0.1
+    assert [e["kind"] for e in fs.events()] == ["locked", "dead"]
+    tw.reset()
+    assert tw.model.dof_damping[tw._spin_v[0]] == tw._damping0[0]
