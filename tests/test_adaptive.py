@@ -237,7 +237,7 @@ def ideal_dead_run(tmp_path_factory):
     sc = _load(tmp_path_factory.mktemp("dead"), IDEAL + "disturbances:\n  faults: [{wheel: FL, kind: dead, from_s: 1.0}]\n",
                "controller.faults=known", "controller.friction=estimated")
     out = str(tmp_path_factory.mktemp("dead_run"))
-    return sc, run(sc, out, recording=False, progress=False), out
+    return sc, run(sc, out, recording=True, progress=False), out
 
 
 def test_ideal_plant_dead_wheel_known_run(ideal_dead_run):
@@ -259,6 +259,11 @@ def test_ideal_plant_dead_wheel_known_run(ideal_dead_run):
     assert res.summary["adaptive"]["faults"][0]["wheel"] == "FL"
     ctrl = adapters.build_controller(sc)
     assert not ctrl.compiled and "adaptive" in ctrl.compiled_reason
+    assert os.path.getsize(os.path.join(out, "recording.rrd")) > 0  # with the fault in its event log
+    from sil.view import figures
+
+    made = figures.write_figures(out)
+    assert any(p.endswith("friction_estimates.png") for p in made)
 
 
 def test_adaptive_outputs_are_documented(ideal_dead_run):

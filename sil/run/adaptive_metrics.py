@@ -55,8 +55,8 @@ def adaptive_summary(scenario: Any, cols: Mapping[str, np.ndarray], fault_events
       over the run and after learning (after the end of the last wheel's first slip event).
     """
     has = set(cols)
-    det = f"ctrl.det_flag.FL" in has
-    muh = f"ctrl.mu_hat.FL" in has
+    det = "ctrl.det_flag.FL" in has and getattr(scenario.spec.controller, "faults", None) == "detected"
+    muh = "ctrl.mu_hat.FL" in has
     if not fault_events and not det and not muh and "ctrl.ft_status" not in has:
         return None
     faults = list(fault_events or [])

@@ -379,7 +379,8 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
                                         fault_events=None if wheel_faults is None else wheel_faults.events())
         finally:  # the recording is closed in any case; with the slip events once they are known
             if writer is not None:
-                writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols)
+                writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols,
+                             adaptive=(summary or {}).get("adaptive"))
         sig = signals.pending()
         if sig is not None and status == "ok":
             status = summary["status"] = "interrupted"

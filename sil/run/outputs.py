@@ -79,13 +79,16 @@ class RunWriter:
         return merge_parts(self.run_dir)
 
     def close(self, events: Sequence[Mapping[str, Any]] | None = None,
-              cols: Mapping[str, np.ndarray] | None = None) -> None:
-        """Close the recording (with the slip ``events`` read at ``cols``, if given)."""
+              cols: Mapping[str, np.ndarray] | None = None, adaptive: Mapping[str, Any] | None = None) -> None:
+        """Close the recording (with the slip ``events`` read at ``cols``, if given, and the
+        wheel-motor faults of the summary's ``adaptive`` block)."""
         if self.rrd is not None:
             try:
                 self._send_pending(last=True)
                 if events is not None and cols is not None:
                     self.rrd.log_events(None, cols, events)
+                if adaptive:
+                    self.rrd.log_fault_events(None, adaptive)
             finally:
                 self.rrd.close()
 

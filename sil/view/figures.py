@@ -34,7 +34,8 @@ from rovertrac.wheels import WHEELS
 
 __all__ = ["FigureInputError", "read_columns", "load_runs", "write_figures", "FIGURES"]
 
-FIGURES = ("tracking_error.png", "normal_forces.png", "tractive_forces.png", "tractive_ratios.png")
+FIGURES = ("tracking_error.png", "normal_forces.png", "tractive_forces.png", "tractive_ratios.png",
+           "friction_estimates.png")
 _GRID = (("FL", "FR"), ("CL", "CR"), ("RL", "RR"))  # rows front..rear, columns port, starboard
 _WIDTH_IN, _DPI = 9.0, 100  # 900 px: readable at 100 % in a README column
 
@@ -59,6 +60,8 @@ class RunData:
     slip_events: list[dict[str, Any]] = field(default_factory=list)
     status: str = "ok"
     scenario: str = ""
+    faults: list[dict[str, Any]] = field(default_factory=list)  # summary adaptive.faults (wheel-motor faults)
+    detections: list[dict[str, Any]] = field(default_factory=list)  # summary adaptive.detections
 
 
 def load_runs(folder: str) -> list[RunData]:
@@ -75,7 +78,9 @@ def load_runs(folder: str) -> list[RunData]:
                 summary = json.load(fh)
         label = summary.get("variant") or default_label
         events = list((summary.get("traction") or {}).get("slip_events") or [])
-        return RunData(label, read_columns(d), events, summary.get("status", "ok"), summary.get("scenario", ""))
+        adaptive = summary.get("adaptive") or {}
+        return RunData(label, read_columns(d), events, summary.get("status", "ok"), summary.get("scenario", ""),
+                       list(adaptive.get("faults") or []), list(adaptive.get("detections") or []))
 
     if os.path.isfile(os.path.join(folder, "timeseries.parquet")):
         return [one(folder, os.path.basename(os.path.normpath(folder)) or "run")]
@@ -172,6 +177,27 @@ def _shade_slips(ax: Any, events: Sequence[dict[str, Any]], wheel: str | None, c
     return any_
 
 
+def _mark_faults(ax: Any, run: "RunData", wheel: str | None, color: Any) -> bool:
+    """A dash-dot line at each wheel-motor fault's start (of ``wheel``, or all) and a ✕ at its
+    detection; True if any."""
+    any_ = False
+    for f in run.faults:
+        if wheel is None or f.get("wheel") == wheel:
+            ax.axvline(float(f["t_start"]), color=color, ls="-.", lw=1.2)
+            any_ = True
+    for d in run.detections:
+        if wheel is None or d.get("wheel") == wheel:
+            ax.plot([float(d["t_s"])], [0.93], marker="x", color=color, ms=8, mew=2,
+                    transform=ax.get_xaxis_transform(), clip_on=False, zorder=6)
+    return any_
+
+
+def _fault_handle(plt: Any) -> Any:
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], color="0.35", ls="-.", marker="x", label="wheel fault (✕ detected)")
+
+
 def _legend_below(fig: Any, handles: list[Any], labels: list[str], ncol: int, rows: int) -> None:
     """One legend below the axes (outside the data). Entries fill columns first: pass them
     grouped (one column per variant)."""
@@ -203,6 +229,7 @@ def _tracking_error(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], ti
         labels.append(r.label + ("" if r.status == "ok" else f" ({r.status})"))
         series.append((t, e))
         slips |= _shade_slips(ax, r.slip_events, None, c)
+        _mark_faults(ax, r, None, c)
     pos = np.concatenate([e[_skip_mask(t) & np.isfinite(e) & (e > 0)] for t, e in series] or [np.zeros(0)])
     if pos.size and np.quantile(pos, 0.99) / max(np.quantile(pos, 0.01), 1e-300) > 100:
         ax.set_yscale("log")  # errors over decades (a slip against a tracked run)
@@ -215,6 +242,9 @@ def _tracking_error(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], ti
     if slips:
         handles.append(_slip_handle(plt))
         labels.append("slip event (▼ start)")
+    if any(r.faults for r in runs):
+        handles.append(_fault_handle(plt))
+        labels.append("wheel fault (✕ detected)")
     _legend_below(fig, handles, labels, len(labels), 1)
     return fig
 
@@ -284,6 +314,7 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
             handles.setdefault(r.label, h)
             series.append((t, ratio))
             slips |= _shade_slips(ax, r.slip_events, w, c)
+            _mark_faults(ax, r, w, c)
         r0 = have[0][0]
         mu = r0.cols.get(f"mu.{w}.long")
         if mu is not None:
@@ -299,6 +330,45 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
         hs.append(_slip_handle(plt))
         labels.append("slip event (▼ start)")
     _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
+    return fig
+
+
+def _friction_estimates(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str) -> Any:
+    """Per wheel the online estimate μ̂ (solid), its confirmed part μ̂ × confidence (thin dashed)
+    and the true μ under the wheel (black dotted), slip events hatched (rovertrac.adaptive)."""
+    have = [(r, c) for r, c in zip(runs, colors) if "ctrl.mu_hat.FL" in r.cols]
+    if not have:
+        return None
+    fig, axes = _wheel_axes(plt, f"{title}: friction estimate μ̂ per wheel against the true μ", "μ [–]")
+    handles: dict[str, Any] = {}
+    slips = False
+    for w, ax in axes.items():
+        series = []
+        for r, c in have:
+            t, m = r.cols["t"], r.cols[f"ctrl.mu_hat.{w}"]
+            (h,) = ax.plot(t, m, color=c, lw=1.4)
+            handles.setdefault(f"{r.label}: μ̂", h)
+            conf = r.cols.get(f"ctrl.mu_conf.{w}")
+            if conf is not None:
+                (h2,) = ax.plot(t, m * conf, color=c, lw=0.9, ls="--")
+                handles.setdefault(f"{r.label}: μ̂ × confidence", h2)
+            series.append((t, m))
+            slips |= _shade_slips(ax, r.slip_events, w, c)
+            _mark_faults(ax, r, w, c)
+        r0 = have[0][0]
+        mu = r0.cols.get(f"mu.{w}.long")
+        if mu is not None:
+            (h,) = ax.plot(r0.cols["t"], mu, color="k", ls=":", lw=1.4)
+            handles.setdefault("true μ under the wheel", h)
+            series.append((r0.cols["t"], mu))
+        _ylim(ax, series)
+        ax.set_ylim(bottom=0)
+    labels = list(handles)
+    hs = [handles[k] for k in labels]
+    if slips:
+        hs.append(_slip_handle(plt))
+        labels.append("slip event (▼ start)")
+    _legend_below(fig, hs, labels, min(len(labels), 3), (len(labels) + 2) // 3)
     return fig
 
 
@@ -321,6 +391,7 @@ def write_figures(folder: str, out_dir: str | None = None) -> list[str]:
         "tractive_forces.png": lambda: _est_vs_true(plt, runs, colors, title, "ctrl.lambda_hat.long_{w}",
                                                     "truth.force_f.{w}.long", "longitudinal tractive force"),
         "tractive_ratios.png": lambda: _ratios(plt, runs, colors, title),
+        "friction_estimates.png": lambda: _friction_estimates(plt, runs, colors, title),
     }
     paths = []
     for name in FIGURES:

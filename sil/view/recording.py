@@ -484,6 +484,28 @@ class RrdWriter:
         k = self.variants.index(variant) if variant in self.variants else 0
         _log_events(self.rec, self.scenario, variant, cols, events, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
 
+    def log_fault_events(self, variant: str | None, adaptive: Mapping[str, Any] | None) -> None:
+        """One run's wheel-motor faults and detector latches (summary ``adaptive``) as ERROR
+        entries of the event log (``/events/faults``), at their times."""
+        import rerun as rr
+
+        if not adaptive:
+            return
+        tag = f"{variant}: " if variant else ""
+        sfx = f"/{variant}" if variant else ""
+        items = [(float(f["t_start"]), f"{tag}{f['wheel']} motor fault '{f['kind']}'"
+                  + (f" ({f['value']:g} N m)" if f.get("value") is not None else "") + f" from {float(f['t_start']):.2f} s")
+                 for f in adaptive.get("faults") or []]
+        items += [(float(d["t_s"]), f"{tag}detector flags {d['wheel']} at {float(d['t_s']):.2f} s"
+                   + (f" ({float(d['delay_s']):.3f} s after the fault)" if "delay_s" in d else " (false alarm)"))
+                  for d in list(adaptive.get("detections") or []) + list(adaptive.get("false_alarms") or [])]
+        if not items:
+            return
+        items.sort()
+        t_ns = np.round(np.array([a for a, _ in items]) * 1e9).astype(np.int64).astype("timedelta64[ns]")
+        self.rec.send_columns(f"/events{sfx}/faults", indexes=[rr.TimeColumn("sim_time", duration=t_ns)],
+                              columns=rr.TextLog.columns(text=[b for _, b in items], level=["ERROR"] * len(items)))
+
     def _send_ranged_blueprint(self) -> None:
         """The default blueprint again, now with robust y ranges (:func:`_robust_range`) from at
         most ``_RANGE_ROWS`` evenly spaced rows of each run (kept by its :class:`RunLogger` as the
