@@ -316,3 +316,24 @@ def test_twin_locked_wheel_is_held_and_dead_wheel_rolls():
     assert [e["kind"] for e in fs.events()] == ["locked", "dead"]
     tw.reset()
     assert tw.model.dof_damping[tw._spin_v[0]] == tw._damping0[0]
+
+
+def test_split_mu_estimated_learns_the_low_friction_and_keeps_the_null_space():
+    """split-mu (port wheels on μ 0.3, the controller told 0.6) with μ̂, 1.5 s on the twin: the
+    null-space residual (Br1 on Q1 from the columns, independent of the allocator) stays
+    <= 1e-9, and a port wheel that broke away has μ̂ within 0.05 of the true 0.3 (the ratio
+    λ̂/n̂ at breakaway; the estimator's force error enters one for one), while no starboard
+    wheel's μ̂ falls below the nominal."""
+    from sil.run.loop import run
+
+    sc = load_scenario(os.path.join(ROOT, "scenarios", "split-mu.yaml"), variant="estimated",
+                       sets=["sim.duration_s=1.5"])
+    res = run(sc, None, recording=False, progress=False)
+    assert res.status == "ok", res.reason
+    assert res.summary["distribution"]["nullspace_residual_max"] <= 1e-9
+    assert res.summary["adaptive"]["null_residual_max"] <= 1e-9
+    mu = res.summary["adaptive"]["friction"]["mu_hat_final"]
+    learned = [w for w in ("FL", "CL", "RL") if mu[w] < 0.6]
+    assert learned, mu
+    assert all(abs(mu[w] - 0.3) <= 0.05 for w in learned), mu
+    assert all(mu[w] >= 0.6 for w in ("FR", "CR", "RR")), mu

@@ -52,7 +52,8 @@ def adaptive_summary(scenario: Any, cols: Mapping[str, np.ndarray], fault_events
       friction the allocator used); ``null_residual_max``: max |Br2 W τa| of the adaptive steps;
     * ``friction``: final μ̂ and confidence per wheel, the true μ, and the peak longitudinal
       utilisation against the true μ (|F| / (μ N) of the contact truth, derived ``util.<W>.long``)
-      over the run and after learning (after the end of the last wheel's first slip event).
+      over the run and after learning (after the end of the last wheel's first slip event); both
+      leave out the rows before ``output.truth_filter_s`` (the truth ring filling after the drop).
     """
     has = set(cols)
     det = "ctrl.det_flag.FL" in has and getattr(scenario.spec.controller, "faults", None) == "detected"
@@ -66,7 +67,9 @@ def adaptive_summary(scenario: Any, cols: Mapping[str, np.ndarray], fault_events
     for ev in sorted(slip_events, key=lambda e: e["t_start_s"]):
         if ev.get("axis", "long") == "long" and ev["wheel"] not in first_end:
             first_end[ev["wheel"]] = float(ev["t_end_s"])
-    t_learn = max(first_end.values(), default=0.0)
+    # rows before the truth ring has filled (the first physics steps after the drop) are left out
+    t0 = max(float(scenario.spec.output.truth_filter_s), 1.0 / scenario.spec.sim.control_rate_hz)
+    t_learn = max(max(first_end.values(), default=0.0), t0)
     det_t = {w: None for w in WHEELS}
     e_max = e_sq = None
     e_n = 0
@@ -108,7 +111,7 @@ def adaptive_summary(scenario: Any, cols: Mapping[str, np.ndarray], fault_events
             k = f"util.{w}.long"
             if k in ch:
                 u = ch[k]
-                ok = np.isfinite(u)
+                ok = np.isfinite(u) & (t >= t0)
                 if ok.any():
                     peak[w] = max(peak[w] or 0.0, float(u[ok].max()))
                 m = ok & (t > t_learn)
