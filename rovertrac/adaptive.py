@@ -49,16 +49,19 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
 4. **A fault detector** (:func:`detector_update`) from the wheel-dynamics residual: the spin
    balance Jwy ω̇_i = τ_i − Rw F_i says which delivered torques the measured wheel
    acceleration ω̇_i (a finite difference of the wheel rate over a control period) and the
-   force F_i allow. Without a torque sensor F_i is known only to lie in the friction interval
-   the slip state allows: [−μ_max n̂, μ_max n̂] rolling, [0, μ_max n̂] spinning (slip > 0),
-   [−μ_max n̂, 0] skidding (slip < 0); so r_i = the distance of the commanded torque from
-   Jwy ω̇_i + Rw [F interval]. With a delivered-torque reading on the measurement
+   tractive force F_i allow. Without a torque sensor F_i's magnitude is not known well enough
+   to be a bound (on a bouncing wheel the true load spikes to 15× n̂), but Coulomb friction
+   opposes the slip: a spinning wheel (slip > 0) has F ≥ 0, so its delivered torque is at least
+   Jwy ω̇; a skidding one (slip < 0) has F ≤ 0, so at most Jwy ω̇. The residual is the
+   commanded torque's distance from that half-line: r_i = max(0, Jwy ω̇_i − τ_i) spinning,
+   max(0, τ_i − Jwy ω̇_i) skidding, 0 rolling (a rolling wheel's F can be anything the ground
+   gives: no information). With a delivered-torque reading on the measurement
    (``Measurement.wheel_torque``, when the plant has one) the implied torque is that reading,
-   and r_i = |τ_cmd − τ_meas|. r_i > ``det_threshold`` for ``det_confirm`` control steps in a
-   row latches the fault. A locked wheel skids while commanded forward, which no friction
-   force allows: r = τ_cmd. A dead wheel that rolls without slip is consistent with every
-   command inside the friction interval: without a torque reading it is not observable
-   (docs/results.md reports this).
+   and r_i = |τ_cmd − τ_meas| in every state. r_i > ``det_threshold`` for ``det_confirm``
+   control steps in a row latches the fault. A locked wheel skids while commanded forward:
+   r = τ_cmd (and at the instant of locking r ≈ Jwy ω/h). A dead wheel that rolls without slip
+   is consistent with every command: without a torque reading it is not observable
+   (docs/results.md reports this); nor is a torque limit on a rolling wheel.
 """
 
 from __future__ import annotations
@@ -109,12 +112,10 @@ class AdaptConfig:
         threshold, output.slip_threshold_mps, 0.02 m/s).
     slip_confirm : control steps of slip in a row that make a breakaway (3: 30 ms at 100 Hz, so
         that one noisy sample is not one).
-    det_threshold : [N m] residual that counts: 2 N m, about 4 % of the half-width
-        Rw μ_max n̂ = 0.2 · 1.2 · 230 ≈ 55 N m of the rolling interval (a margin for the
-        finite difference of ω and the error of n̂, not fitted to any run).
-    det_confirm : control steps above it in a row that latch a fault (3).
-    mu_max_factor : μ_max = this × the largest nominal μ_long: the largest friction the
-        detector believes the ground can give (2: twice the rover set's).
+    det_threshold : [N m] residual that counts: 2 N m, 1 % of the 200 N m of a wheel motor's
+        range in the shipped runs (a margin for the finite difference of ω across a change of
+        slip state within a hold, not fitted to any run).
+    det_confirm : control steps above it in a row that latch a fault (3: 30 ms at 100 Hz).
     """
 
     friction: str = "nominal"
@@ -131,7 +132,6 @@ class AdaptConfig:
     slip_confirm: int = 3
     det_threshold: float = 2.0
     det_confirm: int = 3
-    mu_max_factor: float = 2.0
 
     def __post_init__(self) -> None:
         if self.friction not in FRICTION_MODES:
@@ -146,10 +146,6 @@ class AdaptConfig:
     @property
     def active(self) -> bool:
         return self.friction != "nominal" or self.faults != "ignored"
-
-    @property
-    def mu_max(self) -> float:
-        return self.mu_max_factor * max(self.mu_nominal)
 
     @classmethod
     def from_params(cls, params, dt: float, **kw) -> "AdaptConfig":
@@ -256,25 +252,22 @@ def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, sl
     last step's commanded torque, λ̂ and n̂ (in ``st``) and the wheel rates now. Returns
     (state, residual (6,) [N m]); ``state.det_t`` holds the latch times."""
     res, dn, dt_ = [], list(st.det_n), list(st.det_t)
-    mu_max, Rw, J, h = cfg.mu_max, cfg.Rw, cfg.Jwy, cfg.dt
+    J, h = cfg.Jwy, cfg.dt
     for i in range(6):
-        tau, n, w0 = st.tau[i], st.n[i], st.omega[i]
-        if not (math.isfinite(tau) and math.isfinite(n) and math.isfinite(w0)):
+        tau, w0 = st.tau[i], st.omega[i]
+        if not (math.isfinite(tau) and math.isfinite(w0)):
             res.append(0.0)
             continue
         if tau_meas is not None:
             r = abs(tau - tau_meas[i])
         else:
             jw = J * (omega[i] - w0) / h  # Jwy ω̇ over the hold
-            fmax = mu_max * max(n, 0.0)
-            if slip[i] > cfg.slip_threshold:
-                flo, fhi = 0.0, fmax
-            elif slip[i] < -cfg.slip_threshold:
-                flo, fhi = -fmax, 0.0
+            if slip[i] > cfg.slip_threshold:  # spinning: F ≥ 0, τ ≥ Jwy ω̇
+                r = max(0.0, jw - tau)
+            elif slip[i] < -cfg.slip_threshold:  # skidding: F ≤ 0, τ ≤ Jwy ω̇
+                r = max(0.0, tau - jw)
             else:
-                flo, fhi = -fmax, fmax
-            lo, hi = jw + Rw * flo, jw + Rw * fhi  # τ = Jwy ω̇ + Rw F
-            r = lo - tau if tau < lo else tau - hi if tau > hi else 0.0
+                r = 0.0
         res.append(r)
         if r > cfg.det_threshold:
             dn[i] += 1
@@ -321,8 +314,10 @@ def allocate_tolerant(P: AllocationProblem, allocator: str, opt, removed: tuple,
         else:
             ws = sorted(fixed)
             Pr, a0, Z, ok = reduce_problem(P, [_ROW[w] for w in ws], [fixed[w] for w in ws])
-            if not ok:
-                status = "rank"
+            if not ok:  # the tracking needs these wheels: say so, and allocate as without the faults
+                o = opt if lim_rows is None else replace(opt, tau_max_rows=lim_rows)
+                x, dec = allocate(P, allocator, o)
+                return x, dec, "rank"
             o = replace(opt, fixed_wheels=tuple(ws), **({} if lim_rows is None else {"tau_max_rows": lim_rows}))
             if Z.shape[1] == 0:
                 x, dec = np.zeros(0), Decision(allocator, "pinv", fallback="no-null-space")

@@ -174,6 +174,24 @@ def test_detector_flags_a_wheel_that_skids_under_a_forward_torque():
     assert math.isfinite(st2.det_t[0]) and not any(math.isfinite(x) for x in st2.det_t[1:])
 
 
+def test_detector_is_quiet_on_healthy_slipping_wheels():
+    """Healthy physics never trips it: a wheel spinning up under its torque (Jwy ω̇ = τ − Rw F,
+    F ≥ 0), one hitting the ground hard while spinning (ω̇ ≪ 0: F large), one braking into a
+    skid (τ < 0, F ≤ 0), whatever the normal load."""
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected")
+    J, h, Rw = cfg.Jwy, cfg.dt, cfg.Rw
+    cases = [  # (τ, ω0, ω1, slip)
+        (60.0, 10.0, 10.0 + h * (60.0 - Rw * 100.0) / J, 2.0),  # spin-up, F = 100 N
+        (60.0, 20.0, 20.0 + h * (60.0 - Rw * 3700.0) / J, 3.0),  # impact of a spinning wheel, F = 3700 N
+        (-30.0, 5.0, 5.0 + h * (-30.0 + Rw * 120.0) / J, -0.5),  # braking skid, F = -120 N
+    ]
+    for tau, w0, w1, slip in cases:
+        st = ad.remember(ad.adapt_initial_state()._replace(omega=(w0,) * 6), [0.0] * 6, [200.0] * 6, [tau] * 6)
+        for k in range(5):
+            st, res = ad.detector_update(cfg, st._replace(omega=(w0,) * 6), 1.0 + 0.01 * k, (w1,) * 6, (slip,) * 6)
+        assert max(res) <= 1e-9 and not any(math.isfinite(x) for x in st.det_t), (tau, res)
+
+
 def test_wheel_slip_of_a_rolling_turning_rover_is_zero():
     """Rim speeds of a rigid body turning about a point on the centre axle line give zero slip."""
     cfg = ad.AdaptConfig.from_params(P5, 0.01)

@@ -499,6 +499,11 @@ class RrdWriter:
         items += [(float(d["t_s"]), f"{tag}detector flags {d['wheel']} at {float(d['t_s']):.2f} s"
                    + (f" ({float(d['delay_s']):.3f} s after the fault)" if "delay_s" in d else " (false alarm)"))
                   for d in list(adaptive.get("detections") or []) + list(adaptive.get("false_alarms") or [])]
+        st = adaptive.get("status") or {}
+        for code, what in (("friction", "need a tractive ratio above 1 (friction)"), ("rank", "cannot be fixed in ker Br2 (rank)")):
+            if st.get(f"{code}_first_t_s") is not None:
+                items.append((float(st[f"{code}_first_t_s"]), f"{tag}the remaining wheels {what} from "
+                              f"{float(st[f'{code}_first_t_s']):.2f} s, {st.get(f'{code}_steps')} control steps"))
         if not items:
             return
         items.sort()
