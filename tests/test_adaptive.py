@@ -140,6 +140,23 @@ def test_friction_aware_straight_optimum_matches_scipy(seed):
     assert not np.allclose(x, x0)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_friction_aware_minimax_and_bounded_use_each_wheels_mu(seed):
+    """minimax with per-wheel μ reaches a peak utilisation, measured with that μ, no higher than
+    the nominal minimax's torque reaches under the same μ (a feasible point of the same
+    problem); bounded without active limits equals the friction-aware optimum."""
+    rng = np.random.default_rng(200 + seed)
+    _, q2, eta, tau_par, _ = _state(rng, 0.0 if seed % 2 == 0 else 0.12)
+    P = allocation_problem(P5, CFG, q2, eta, tau_par)
+    mu = tuple(rng.uniform(0.15, 0.6, 6))
+    Pu = P._replace(f_diag=ad.friction_diag(P.f_diag, ACFG.mu_nominal, mu))
+    x_u, _ = di.allocate(Pu, "minimax", OPT)
+    x_n, _ = di.allocate(P, "minimax", OPT)
+    assert di.peak_utilisation(Pu, x_u) <= di.peak_utilisation(Pu, x_n) * (1 + 1e-7)
+    big = di.AllocationOptions(tau_max=1e6)
+    assert np.allclose(di.allocate(Pu, "bounded", big)[0], di.allocate(Pu, "optimal", OPT)[0], atol=1e-12)
+
+
 # ---- friction estimates and the detector ---------------------------------------------------
 
 def test_friction_estimate_lower_bound_then_breakaway():
