@@ -77,7 +77,7 @@ from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
 
 __all__ = ["FRICTION_MODES", "FAULT_MODES", "FAULT_KINDS", "WheelFault", "AdaptConfig", "AdaptState",
            "adapt_initial_state", "wheel_slip", "friction_update", "friction_used", "friction_diag",
-           "detector_update", "reduce_problem", "allocate_tolerant", "adapt_step", "remember", "STATUS_CODES"]
+           "detector_update", "reduce_problem", "allocate_tolerant", "adapt_step", "remember", "drive_rate", "STATUS_CODES"]
 
 FRICTION_MODES = ("nominal", "estimated", "true")
 FAULT_MODES = ("ignored", "known", "detected")
@@ -372,6 +372,25 @@ def adapt_step(cfg: AdaptConfig, st: AdaptState, P: AllocationProblem, allocator
              "det_residual": np.array(resid),
              "det_flag": np.array([1.0 if math.isfinite(x) else 0.0 for x in st.det_t])}
     return ta, dec, st._replace(omega=omega), extra
+
+
+def drive_rate(cfg: AdaptConfig, st: AdaptState | None, meas, e0: float) -> float:
+    """ψ̇p [rad/s] for the tracking law. The thesis' drive coordinate is the port front wheel's
+    spin (η = [ψ̇p, δ̇p], (3.36)); a locked FL wheel (known, or any FL fault the detector latched:
+    a detected wheel skids) no longer measures it, and ψ̇p is then taken from the measured body
+    velocity by rows 1-2 of (3.36): ẋb = a cos θ ψ̇p, ẏb = a sin θ ψ̇p, a = (Rw/L)(L cos δp +
+    c sin δp). Otherwise the measured ``e0``."""
+    t = float(meas.t)
+    bad = any(f.wheel == 0 and f.kind == "locked" and t >= f.from_s - 1e-9 for f in cfg.known) \
+        if cfg.faults == "known" else (cfg.faults == "detected" and st is not None and math.isfinite(st.det_t[0]))
+    if not bad:
+        return e0
+    L, c = cfg.wheel_xy[0][0], cfg.wheel_xy[0][1]
+    dp = float(meas.steer_angle[0])
+    a = cfg.Rw / L * (L * math.cos(dp) + c * math.sin(dp))  # (3.36)
+    th = float(meas.yaw)
+    vx, vy = (float(x) for x in meas.base_vel_xy)
+    return (math.cos(th) * vx + math.sin(th) * vy) / a
 
 
 def remember(st: AdaptState, lam_wheels, n_wheels, tau_wheels) -> AdaptState:

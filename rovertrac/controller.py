@@ -55,7 +55,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rovertrac import ccontrol, traction_hook
+from rovertrac import adaptive, ccontrol, traction_hook
 from rovertrac.linearize import FastLinearizer, linearize
 from rovertrac.measurement import Measurement
 from rovertrac.model.kinematics import KernelConstants, spins_at_yaw, yaw_of_spins
@@ -294,6 +294,8 @@ class Controller:
             th = yaw_of_spins(Rw_2c, psi1, psi2)  # (3.41)
         dp = meas.steer_angle.item(0)
         e0, e1 = meas.wheel_rate.item(0), meas.steer_rate.item(0)  # η = [ψ̇p, δ̇p]
+        if self._tcfg is not None and self._tcfg.adapt is not None:  # a locked FL wheel: ψ̇p from the body (rovertrac.adaptive)
+            e0 = adaptive.drive_rate(self._tcfg.adapt, state.traction.adapt, meas, e0)
         xb, yb = meas.base_xy.tolist()
         s = self._kernel(th, dp, e0, e1)  # fA, N̂, Mr, Cr η, F, ẏ, w at this state
         y0, y1 = self._kernel.look_ahead(s, xb, yb)  # y (3.46)

@@ -209,6 +209,22 @@ def test_detector_is_quiet_on_healthy_slipping_wheels():
         assert max(res) <= 1e-9 and not any(math.isfinite(x) for x in st.det_t), (tau, res)
 
 
+def test_drive_rate_of_a_locked_port_front_wheel_comes_from_the_body():
+    """With FL known locked, ψ̇p (the thesis' drive coordinate, the FL spin) is the one that
+    rows 1-2 of (3.36) give for the measured base velocity (the kernel's drive speed a)."""
+    from rovertrac.model.kinematics import drive_speed
+
+    g = P5.geometry
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="known", known=(ad.WheelFault(0, "locked", 1.0),))
+    th, dp, psi_dot = 0.4, 0.07, 3.2
+    a, _ = drive_speed(g.Rw / g.L, g.L, g.c, math.sin(dp), math.cos(dp))
+    m = types.SimpleNamespace(t=2.0, yaw=th, steer_angle=np.array([dp, 0.0]),
+                              base_vel_xy=np.array([a * math.cos(th) * psi_dot, a * math.sin(th) * psi_dot]))
+    assert math.isclose(ad.drive_rate(cfg, None, m, 0.0), psi_dot, rel_tol=1e-12)
+    m.t = 0.5  # before the fault: the measured rate
+    assert ad.drive_rate(cfg, None, m, 0.0) == 0.0
+
+
 def test_wheel_slip_of_a_rolling_turning_rover_is_zero():
     """Rim speeds of a rigid body turning about a point on the centre axle line give zero slip."""
     cfg = ad.AdaptConfig.from_params(P5, 0.01)
