@@ -42,7 +42,7 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
    the input map: τ = τ∥ + W τa with e_jᵀ τ = 0 gives τa = a0 + Z x (a0 = (W_J)⁺ (−τ∥_J),
    Z an orthonormal basis of ker W_J), and the allocator runs on the reduced problem in x
    (dim 5 − k). A torque-limited wheel is pinned at ± its limit where the allocation exceeds
-   it (``bounded`` takes per-wheel limits directly). If W_J has lower rank than the rows to fix
+   it (``bounded`` with a finite ``tau_max`` takes per-wheel limits directly). If W_J has lower rank than the rows to fix
    (the tracking itself needs that wheel) the status is ``rank``; if the allocation, with the
    friction used, needs a tractive ratio above 1 it is ``friction``: events, not errors.
 
@@ -300,7 +300,7 @@ def allocate_tolerant(P: AllocationProblem, allocator: str, opt, removed: tuple,
     and the per-wheel ``limits`` {wheel: [N m]} (module docstring, item 3)."""
     fixed = {w: 0.0 for w in removed}
     lim_rows = None
-    if limits and allocator == "bounded":
+    if limits and allocator == "bounded" and math.isfinite(opt.tau_max):  # else: pinned like the others
         lr = [opt.tau_max] * 6
         for w, v in limits.items():
             lr[_ROW[w]] = min(lr[_ROW[w]], float(v))

@@ -123,8 +123,8 @@ class AllocationOptions:
                 raise ValueError(f"traction.{name}: must be a finite number >= 0, got {v!r}")
         if not (self.tau_max > 0.0):
             raise ValueError(f"traction.tau_max: must be > 0, got {self.tau_max!r}")
-        if self.tau_max_rows and (len(self.tau_max_rows) != 6 or not all(x > 0.0 for x in self.tau_max_rows)):
-            raise ValueError(f"traction.tau_max_rows: needs 6 limits > 0, got {self.tau_max_rows!r}")
+        if self.tau_max_rows and (len(self.tau_max_rows) != 6 or not all(0.0 < x < math.inf for x in self.tau_max_rows)):
+            raise ValueError(f"traction.tau_max_rows: needs 6 finite limits > 0, got {self.tau_max_rows!r}")
 
 
 class Decision(NamedTuple):

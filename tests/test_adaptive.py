@@ -81,10 +81,12 @@ def test_bounded_keeps_a_torque_limited_wheel_within_its_limit():
     opt = di.AllocationOptions(tau_max=1e6)
     free = P.tau(di.allocate(P, "bounded", opt)[0])
     lim = 0.3 * abs(free[TAU7_OF_WHEEL[2]])
-    ta, dec, status = ad.allocate_tolerant(P, "bounded", opt, (), {2: lim})
-    tau = P.tau(ta)
-    assert abs(tau[TAU7_OF_WHEEL[2]]) <= lim * (1 + 1e-9)
-    assert np.max(np.abs(Br2 @ (tau - tau_par))) <= 1e-9
+    for o in (opt, OPT):  # per-wheel limits in the bounded allocator; without a motor limit: pinned
+        ta, dec, status = ad.allocate_tolerant(P, "bounded", o, (), {2: lim})
+        tau = P.tau(ta)
+        assert abs(tau[TAU7_OF_WHEEL[2]]) <= lim * (1 + 1e-9)
+        assert np.max(np.abs(Br2 @ (tau - tau_par))) <= 1e-9
+        assert np.max(np.abs(tau[:6])) <= 3 * np.max(np.abs(free[:6]))  # no runaway elsewhere
 
 
 def test_reduce_problem_reports_rank():
