@@ -47,6 +47,10 @@ output:
   decimation: 2
   settle_s: 5.0
 variants:
+  tolerant:            # the fault of disturbances.faults, known (for campaigns over the fault)
+    controller: {faults: known}
+  ignored:
+    controller: {faults: ignored}
   dead-tolerant:
     controller: {faults: known}
   dead-ignored:

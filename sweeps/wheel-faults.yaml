@@ -4,10 +4,9 @@ name: wheel-faults
 description: >
   scenarios/wheel-fault.yaml (case 1, the thesis optimum, MuJoCo twin) with one wheel's motor
   dead, locked or limited to 3 N m from 30 s, shortened to 45 s (the 0.3 m/s² phase and the turn
-  at 40 s); the controller told of the fault (known) or not (ignored). torque_limit runs the
-  bounded allocator when tolerant.
+  at 40 s); the controller told of the fault (known) or not (ignored).
 scenario: ../scenarios/wheel-fault.yaml
-variants: [dead-tolerant, dead-ignored]
+variants: [tolerant, ignored]
 grid:
   disturbances.faults:
     - [{wheel: FL, kind: dead, from_s: 30.0}]
