@@ -59,8 +59,8 @@ def row(d: str, after: float | None = None) -> str:
             f"| {_f((s.get('distribution') or {}).get('nullspace_residual_max'))} |")
 
 
-HEAD = ("| run | first slip [s] | slip events | slip time [s] | peak util. (long+lat, box) | peak long. util. after learning | |e| max after settle [m] "
-        "| |e| max / RMS after fault [m] | slips after fault (healthy) | detected (delay) | false alarms | friction / rank steps "
+HEAD = ("| run | first slip [s] | slip events | slip time [s] | peak util. (long+lat, box) | peak long. util. after learning | \\|e\\| max after settle [m] "
+        "| \\|e\\| max / RMS after fault [m] | slips after fault (healthy) | detected (delay) | false alarms | friction / rank steps "
         "| null-space residual |\n|" + " --- |" * 13)
 
 if __name__ == "__main__":
