@@ -205,6 +205,16 @@ def _legend_below(fig: Any, handles: list[Any], labels: list[str], ncol: int, ro
     fig.tight_layout(rect=(0, 0.012 + 0.034 * rows * 7.6 / fig.get_figheight(), 1, 0.97))
 
 
+def _legend_handles(plt: Any, fig: Any, handles: dict[str, Any], slips: bool, ncol: int) -> None:
+    """The legend of ``handles`` (label -> artist), the slip entry last if any, ``ncol`` per row."""
+    labels = list(handles)
+    hs = [handles[k] for k in labels]
+    if slips:
+        hs.append(_slip_handle(plt))
+        labels.append("slip event (▼ start)")
+    _legend_below(fig, hs, labels, min(len(labels), ncol), (len(labels) + ncol - 1) // ncol)
+
+
 def _slip_handle(plt: Any) -> Any:
     from matplotlib.patches import Patch
 
@@ -324,12 +334,7 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
             series.append((r0.cols["t"], mu))
             series.append((r0.cols["t"], -mu))
         _ylim(ax, series)
-    labels = list(handles)
-    hs = [handles[k] for k in labels]
-    if slips:
-        hs.append(_slip_handle(plt))
-        labels.append("slip event (▼ start)")
-    _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
+    _legend_handles(plt, fig, handles, slips, 4)
     return fig
 
 
@@ -363,12 +368,7 @@ def _friction_estimates(plt: Any, runs: Sequence[RunData], colors: Sequence[Any]
             series.append((r0.cols["t"], mu))
         _ylim(ax, series)
         ax.set_ylim(bottom=0)
-    labels = list(handles)
-    hs = [handles[k] for k in labels]
-    if slips:
-        hs.append(_slip_handle(plt))
-        labels.append("slip event (▼ start)")
-    _legend_below(fig, hs, labels, min(len(labels), 3), (len(labels) + 2) // 3)
+    _legend_handles(plt, fig, handles, slips, 3)
     return fig
 
 
