@@ -397,9 +397,3 @@ def remember(st: AdaptState, lam_wheels, n_wheels, tau_wheels) -> AdaptState:
     """The step's λ̂ long, n̂ and commanded wheel torques (FL..RR), for the next step's updates."""
     return st._replace(lam=tuple(float(x) for x in lam_wheels), n=tuple(float(x) for x in n_wheels),
                        tau=tuple(float(x) for x in tau_wheels))
-
-
-def summarize_flags(det_t: tuple) -> list[dict[str, Any]]:
-    """The latched detections as events: [{wheel, t_s}]."""
-    return [{"wheel": WHEELS[i], "t_s": float(x)} for i, x in enumerate(det_t) if math.isfinite(x)]
-
