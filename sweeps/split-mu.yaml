@@ -3,7 +3,7 @@
 name: split-mu
 description: >
   scenarios/split-mu.yaml (0.40 m/s² straight then a turn, MuJoCo twin) with the port wheels on
-  mu 0.15, 0.3, 0.45, 0.6; the optimum, minimax and bounded (60 N m) with the friction nominal,
+  mu 0.15, 0.3, 0.45, 0.6; the optimum and minimax with the friction nominal,
   estimated (mu_hat) and true (oracle), and pinv. The controller's rover set keeps 0.6.
 scenario: ../scenarios/split-mu.yaml
 variants: [nominal, estimated, oracle, pinv, minimax-nominal, minimax-estimated, minimax-oracle]
