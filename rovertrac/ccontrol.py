@@ -170,6 +170,8 @@ def core_for(ctrl, state_cls, output_cls):
         why = f"observer_form {tc.observer_form!r} runs in Python"
     elif tc.estimator_form not in ("attitude", "thesis-flat"):
         why = f"estimator {tc.estimator_form!r} (rovertrac.force_sensing) runs in Python"
+    elif tc.adapt is not None:
+        why = "the adaptive allocation (controller.friction / controller.faults, rovertrac.adaptive) runs in Python"
     if why is not None:
         return None, why
     lib, why = load()

@@ -43,6 +43,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from rovertrac import adaptive
 from rovertrac.distribution import METHODS, AllocationOptions, AllocationProblem, Decision, allocate
 from rovertrac.distribution_fast import allocate_optimal_fast
 from rovertrac.estimation import ScalarKinematics, TractionEstimator, gravity_in_body, upsilon_t
@@ -110,6 +111,7 @@ class TractionConfig:
     structured: bool = True
     estimator_form: str = "attitude"
     sensing: SensingOptions = field(default_factory=SensingOptions)
+    adapt: adaptive.AdaptConfig | None = None  # friction-aware / fault-tolerant allocation (rovertrac.adaptive); None: off
     _ups: tuple = field(init=False, repr=False, compare=False, default=(0.0, 0.0))  # ups_t as floats
 
     def __post_init__(self) -> None:
@@ -132,7 +134,7 @@ class TractionConfig:
         (steer_threshold, eps_fight, svd_rtol, svd_atol, n_floor, tau_max, ...) or the
         ``pd_sv_tol`` / ``Ko`` / ``observer_form`` / ``structured`` / ``estimator_form`` fields of this class."""
         top = {k: options.pop(k) for k in ("pd_sv_tol", "Ko", "observer_form", "structured", "estimator_form",
-                                           "sensing") if k in options}
+                                           "sensing", "adapt") if k in options}
         options = dict(options)
         opt = AllocationOptions(**options)
         f_diag = tuple(float(x) for x in np.diag(params.friction.f_matrix()))
@@ -144,7 +146,7 @@ class TractionConfig:
                    f_diag=f_diag, estimator=TractionEstimator.from_params(params), f_array=f_arr,
                    ups_t=upsilon_t(params), structured=bool(top.get("structured", True)),
                    estimator_form=str(top.get("estimator_form", "attitude")),
-                   sensing=top.get("sensing") or SensingOptions())
+                   sensing=top.get("sensing") or SensingOptions(), adapt=top.get("adapt"))
 
 
 class TractionState(NamedTuple):
@@ -155,11 +157,13 @@ class TractionState(NamedTuple):
     varpi_hat: float = 0.0
     steps: int = 0
     sens: SensingState | None = None  # the sensor estimators' filters (rovertrac.force_sensing)
+    adapt: adaptive.AdaptState | None = None  # rovertrac.adaptive (TractionConfig.adapt set)
 
 
 def traction_initial_state(params: RoverParams, cfg: TractionConfig) -> TractionState:
     """Observer not started, d̂ = 0."""
-    return TractionState(obs=observer_initial_state(), d_hat=(0.0, 0.0), varpi_hat=0.0, steps=0)
+    return TractionState(obs=observer_initial_state(), d_hat=(0.0, 0.0), varpi_hat=0.0, steps=0,
+                         adapt=adaptive.adapt_initial_state() if cfg.adapt is not None else None)
 
 
 # Wheel order FL..RR of τ7 and of n (5.72), as index tuples for the scalar hot path.
@@ -314,7 +318,9 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if sensor:  # the wheel-level estimates (rovertrac.force_sensing) replace the model's λ0 / n0
         sens = sensing_update(sens if sens is not None else sensing_initial_state(), meas, dt, cfg.sensing.T_s)
         we = wheel_estimates(params, cfg.sensing, sens, meas, dt)
-    if cfg.structured and cfg.allocator in ("pinv", "optimal"):
+    adapt = cfg.adapt  # rovertrac.adaptive: the matrix problem, then the adaptive allocation
+    aextra = None
+    if cfg.structured and adapt is None and cfg.allocator in ("pinv", "optimal"):
         fp = est.force_parts(s, tp, varpi, g_body)  # (5.14)/(6.11), (5.15), (5.23)/(6.12), (5.24), ker Br2, (S1)-(S4)
         if sensor:
             fp, sig_n, sig_l = corrected_parts(est, fp, s, form, we, sens, meas, cfg.sensing, dt, cfg.options.tau_max)
@@ -337,9 +343,12 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     if fast is not None:
         ta, tn, z, hh, dec = fast
     else:
-        tau_a, dec = allocate(P, cfg.allocator, cfg.options)
+        if adapt is not None:
+            tau_a, dec, astate, aextra = adaptive.adapt_step(adapt, tstate.adapt, P, cfg.allocator, cfg.options, meas)
+        else:
+            tau_a, dec = allocate(P, cfg.allocator, cfg.options)
         hh = P.h.tolist()
-        if cfg.allocator == "pinv":  # τa = 0: λ = λ0, n = n0, W τa = 0
+        if cfg.allocator == "pinv" and adapt is None:  # τa = 0: λ = λ0, n = n0, W τa = 0
             ta, tn, z = [0.0] * P.dim, [0.0] * 7, z0.tolist()
         else:
             ta = tau_a.tolist()
@@ -379,5 +388,10 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     })
     trec = traction_record(e, t7[6], float(varpi), bool(guard), peak,
                            g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu), dec, (sig_n, sig_l))
-    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1, sens)
+    new_adapt = None
+    if aextra is not None:
+        trec.update(aextra)
+        trec["null_residual"] = float(np.max(np.abs(s.Br(7) @ np.asarray(tn, float))))  # |Br2 W τa| (Prop. 6.1)
+        new_adapt = adaptive.remember(astate, lam[2:], _in_wheel_order_n(n), _in_wheel_order_tau7(t7))
+    new_state = TractionState(new_obs, (dh0, dh1), float(varpi), tstate.steps + 1, sens, new_adapt)
     return trec["tau7"], trec, new_state

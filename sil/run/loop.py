@@ -45,6 +45,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from rovertrac.measurement import Measurement
+from sil.plants.faults import FaultSchedule
 from sil.scenario import adapters
 from sil.run import metrics
 from sil.safety import rundir, signals
@@ -263,6 +264,7 @@ class _Setup:
     recorder: Recorder
     bar: Progress
     fault_step: int | None
+    wheel_faults: FaultSchedule | None  # disturbances.faults (None without faults)
     visual_fn: Callable[[], Any] | None
     writer: RunWriter | None = None
     mj_log: Any = field(default_factory=contextlib.nullcontext)
@@ -311,6 +313,7 @@ def _build(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bo
                bar=Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0),
                fault_step=(int(round(sim.inject_nan_at_s * sim.control_rate_hz))
                            if sim.inject_nan_at_s is not None else None),
+               wheel_faults=FaultSchedule.from_spec(spec.disturbances.faults),
                visual_fn=visual_fn if callable(visual_fn) and want_visual else None)
     if folder is not None:
         s.manifest = rundir.manifest(scenario, kind="run", command_line=command_line,
@@ -330,7 +333,7 @@ def _step_until_end(s: _Setup) -> _Steps:
     sim = s.scenario.spec.sim
     n_ctrl, k_phys = sim.control_steps, sim.physics_per_control
     plant, controller, channel, recorder, writer = s.plant, s.controller, s.channel, s.recorder, s.writer
-    visual_fn, fault_step, bar = s.visual_fn, s.fault_step, s.bar
+    visual_fn, fault_step, bar, wheel_faults = s.visual_fn, s.fault_step, s.bar, s.wheel_faults
     t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
     perf = time.perf_counter
     r = _Steps()
@@ -356,11 +359,12 @@ def _step_until_end(s: _Setup) -> _Steps:
                 finite_cmd = _finite(tau_w, tau_s)
                 held = i < n_ctrl and finite_cmd
                 if held:  # the hold first: the row's truth is that of the interval its torque drives
+                    tau_d = tau_w if wheel_faults is None else wheel_faults.delivered(plant, t_row, tau_w)
                     if step_hold is not None:
-                        step_hold(tau_w, tau_s, k_phys)  # the twin: the whole hold in one call (same steps)
+                        step_hold(tau_d, tau_s, k_phys)  # the twin: the whole hold in one call (same steps)
                     else:
                         for _ in range(k_phys):
-                            plant.step(tau_w, tau_s)
+                            plant.step(tau_d, tau_s)
                     raw = plant.sensors()
                 p1 = perf()
                 truth = hold_fn(k_phys) if (held and callable(hold_fn)) else plant.truth()
@@ -430,10 +434,12 @@ def _close_outputs(s: _Setup, r: _Steps) -> tuple[dict[str, Any], Mapping[str, n
     summary: dict[str, Any] | None = None
     try:
         summary = metrics.summarize(s.scenario, cols, status=r.status, reason=r.reason, wall_s=r.wall,
-                                    plant=s.plant, delay_steps=s.channel.delay_steps)
+                                    plant=s.plant, delay_steps=s.channel.delay_steps,
+                                    fault_events=None if s.wheel_faults is None else s.wheel_faults.events())
     finally:  # the recording is closed in any case; with the slip events once they are known
         if writer is not None:
-            writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols)
+            writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols,
+                         adaptive=(summary or {}).get("adaptive"))
     sig = signals.pending()
     if sig is not None and r.status == "ok":
         r.status = summary["status"] = "interrupted"
