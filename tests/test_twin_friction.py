@@ -149,13 +149,15 @@ def _same_truth(ta, tb, exact: bool):
     assert np.allclose(ta.extra["susp_m"], tb.extra["susp_m"], rtol=0, atol=0 if exact else 1e-12)
 
 
-def test_c_and_python_paths_agree():
+@pytest.mark.parametrize("wheel_contact", ["steered", "tread"])
+def test_c_and_python_paths_agree(wheel_contact):
     """Whole holds in one C call (rt_hold) and the C truth readout (rt_readout) against the Python
-    reference stepping one physics step at a time: states to 1e-9, forces to 1e-6 N, hold truth alike."""
+    reference stepping one physics step at a time: states to 1e-9, forces to 1e-6 N, hold truth alike
+    (``tread``: the slices placed by rt_tread and ContactOverride._tread)."""
     _need_c()
     p = builtin("thesis-ch5")
-    a = Twin(p, TwinSettings(truth_filter_s=0.01), backend="c")
-    b = Twin(p, TwinSettings(truth_filter_s=0.01), backend="python")
+    a = Twin(p, TwinSettings(truth_filter_s=0.01, wheel_contact=wheel_contact), backend="c")
+    b = Twin(p, TwinSettings(truth_filter_s=0.01, wheel_contact=wheel_contact), backend="python")
     for tw, ts, k in _random_holds(1, 60):
         a.step_hold(tw, ts, k)
         for _ in range(k):
@@ -271,11 +273,13 @@ def test_hold_rejects_bad_torques_without_stepping():
     assert np.array_equal(tw.data.qpos, q0) and tw.t == 0.0
 
 
-def test_truth_force_is_the_sum_of_the_edited_contact_forces():
-    """Truth (contact sensor, inside the step) equals Σ mj_contactForce over the step's own edited contacts."""
+@pytest.mark.parametrize("wheel_contact", ["steered", "tread"])
+def test_truth_force_is_the_sum_of_the_edited_contact_forces(wheel_contact):
+    """Truth (contact sensor, inside the step) equals Σ mj_contactForce over the step's own edited contacts
+    (``tread``: MuJoCo's excluded contacts carry 0, the slices everything)."""
     import mujoco
 
-    tw = Twin(settings=TwinSettings(truth_filter_s=0.0), backend="python")
+    tw = Twin(settings=TwinSettings(truth_filter_s=0.0, wheel_contact=wheel_contact), backend="python")
     for k in range(600):
         s = tw.sensors()
         tw.step(np.full(6, 12.0), np.array([300.0 * (0.3 - s.steer_angle[0]) - 30.0 * s.steer_rate[0], 0.0]))

@@ -22,6 +22,13 @@ typedef struct {
   int edit;   /* 0: leave contacts alone (for the bitwise test against mj_step) */
   int fused;  /* 1: edit inside step1 (one constraint build); 0: edit after step1 and rebuild */
   int centre; /* bit w set: move wheel w's contacts along the axle onto its mid-plane */
+  int tread;  /* bit w set: replace wheel w's contacts by tread slices (override.py, tread_slices) */
+  int kmax;   /* row length of offsets */
+  const int* nslice;     /* (nw) slices of each wheel, <= 16 */
+  const double* offsets; /* (nw, kmax) axle offsets s_j [m] */
+  double radius;         /* wheel radius [m] */
+  double margin;         /* TREAD_MARGIN [m] */
+  double soften;         /* TREAD_SOFTENING: a slice's solref is (tc K/2 soften, dampratio / sqrt(K/2)) */
 } rt_override_t;
 
 static void cross(const double* a, const double* b, double* c) {
@@ -30,9 +37,77 @@ static void cross(const double* a, const double* b, double* c) {
   c[2] = a[0] * b[1] - a[1] * b[0];
 }
 
+/* Tread slices (override.py, ContactOverride._tread): for each tread wheel geom in increasing id,
+   MuJoCo's contacts are excluded and up to nslice slices appended with mj_addContact. */
+static void rt_tread(const mjModel* m, mjData* d, const rt_override_t* o) {
+  int n0 = d->ncon;
+  for (int g = 0; g < m->ngeom; g++) {
+    int w = o->geom_wheel[g];
+    if (w < 0 || !((o->tread >> w) & 1)) continue;
+    double up[3] = {0, 0, 0};
+    int i0 = -1;
+    for (int i = 0; i < n0; i++) {
+      const mjContact* c = d->contact + i;
+      if (c->exclude) continue;
+      int gg = o->geom_wheel[c->geom[1]] >= 0 ? c->geom[1] : c->geom[0];
+      if (gg != g) continue;
+      if (i0 < 0) i0 = i;
+      for (int k = 0; k < 3; k++) up[k] += c->frame[k];
+    }
+    if (i0 < 0) continue;
+    double sgn = o->geom_wheel[d->contact[i0].geom[1]] >= 0 ? 1.0 : -1.0;
+    double l = sqrt(up[0] * up[0] + up[1] * up[1] + up[2] * up[2]);
+    for (int k = 0; k < 3; k++) up[k] *= sgn / l;
+    const double* xm = d->xmat + 9 * o->wheel_body[w];
+    const double* cw = d->xpos + 3 * o->wheel_body[w];
+    double a[3] = {xm[1], xm[4], xm[7]}, u[3];
+    double ua = up[0] * a[0] + up[1] * a[1] + up[2] * a[2];
+    for (int k = 0; k < 3; k++) u[k] = up[k] - ua * a[k];
+    l = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    for (int k = 0; k < 3; k++) u[k] /= l;
+    double pts[16 * 3], depth[16];
+    int ns = o->nslice[w] < 16 ? o->nslice[w] : 16;
+    double sc = o->nslice[w] / 2.0;
+    for (int j = 0; j < ns; j++) {
+      for (int k = 0; k < 3; k++) pts[3 * j + k] = cw[k] + o->offsets[o->kmax * w + j] * a[k] - o->radius * u[k];
+      depth[j] = INFINITY;
+    }
+    for (int i = 0; i < n0; i++) {
+      mjContact* c = d->contact + i;
+      if (c->exclude) continue;
+      int gg = o->geom_wheel[c->geom[1]] >= 0 ? c->geom[1] : c->geom[0];
+      if (gg != g) continue;
+      double gp[3];
+      for (int k = 0; k < 3; k++) gp[k] = c->pos[k] - 0.5 * c->dist * (sgn * c->frame[k]);
+      for (int j = 0; j < ns; j++) {
+        double dj = (pts[3 * j] - gp[0]) * up[0] + (pts[3 * j + 1] - gp[1]) * up[1] + (pts[3 * j + 2] - gp[2]) * up[2];
+        if (dj < depth[j]) depth[j] = dj;
+      }
+    }
+    mjContact nc = d->contact[i0];
+    nc.solref[0] = d->contact[i0].solref[0] * sc * o->soften;
+    nc.solref[1] = d->contact[i0].solref[1] / sqrt(sc);
+    nc.exclude = 0;
+    nc.efc_address = -1;
+    for (int i = 0; i < n0; i++) {
+      mjContact* c = d->contact + i;
+      if (c->exclude) continue;
+      int gg = o->geom_wheel[c->geom[1]] >= 0 ? c->geom[1] : c->geom[0];
+      if (gg == g) c->exclude = 1;
+    }
+    for (int j = 0; j < ns; j++) {
+      if (!(depth[j] < o->margin)) continue;
+      nc.dist = depth[j];
+      for (int k = 0; k < 3; k++) nc.pos[k] = pts[3 * j + k] - 0.5 * depth[j] * up[k];
+      if (mj_addContact(m, d, &nc)) break;
+    }
+  }
+}
+
 int rt_override(const mjModel* m, mjData* d, const rt_override_t* o) {
   int edited = 0;
   if (!o->edit) return 0;
+  if (o->tread) rt_tread(m, d, o);
   double acc[64 * 3];
   int nw = o->nw < 64 ? o->nw : 64;
   if (o->track_normals) for (int i = 0; i < 3 * nw; i++) acc[i] = 0;

@@ -44,7 +44,9 @@ class _Struct(ctypes.Structure):
                 ("mu_long", ctypes.c_void_p), ("mu_lat", ctypes.c_void_p), ("patches", ctypes.c_void_p),
                 ("wheel_normal", ctypes.c_void_p), ("mu_tiny", ctypes.c_double), ("nw", ctypes.c_int),
                 ("box", ctypes.c_int), ("npatch", ctypes.c_int), ("track_normals", ctypes.c_int),
-                ("edit", ctypes.c_int), ("fused", ctypes.c_int), ("centre", ctypes.c_int)]
+                ("edit", ctypes.c_int), ("fused", ctypes.c_int), ("centre", ctypes.c_int),
+                ("tread", ctypes.c_int), ("kmax", ctypes.c_int), ("nslice", ctypes.c_void_p), ("offsets", ctypes.c_void_p),
+                ("radius", ctypes.c_double), ("margin", ctypes.c_double), ("soften", ctypes.c_double)]
 
 
 class _Truth(ctypes.Structure):
@@ -132,16 +134,19 @@ class COverride:
         self._lib = lib
         self._keep = [np.ascontiguousarray(o.geom_wheel, dtype=np.int32), np.ascontiguousarray(o.geom_sign, dtype=float),
                       np.ascontiguousarray(o.wheel_body, dtype=np.int32), np.ascontiguousarray(o.mu_long, dtype=float),
-                      np.ascontiguousarray(o.mu_lat, dtype=float), np.ascontiguousarray(o.patches, dtype=float).reshape(-1, 6)]
+                      np.ascontiguousarray(o.mu_lat, dtype=float), np.ascontiguousarray(o.patches, dtype=float).reshape(-1, 6),
+                      np.ascontiguousarray(o.tread_offsets, dtype=float), np.ascontiguousarray(o.tread_slices, dtype=np.int32)]
         self.wheel_normal = o.wheel_normal  # shared (nw, 3) float64 array, written by C
-        from sil.twin.override import MU_TINY
+        from sil.twin.override import MU_TINY, TREAD_MARGIN, TREAD_SOFTENING
 
         # the fused step1 (edit before the single constraint build) needs no sleeping, no thread pool
         can_fuse = not (int(m.opt.enableflags) & int(mujoco.mjtEnableBit.mjENBL_SLEEP)) and not d.threadpool
         self.fused = can_fuse if fused is None else (bool(fused) and can_fuse)
-        self._s = _Struct(*(a.ctypes.data for a in self._keep), o.wheel_normal.ctypes.data, MU_TINY, len(self._keep[2]),
+        self._s = _Struct(*(a.ctypes.data for a in self._keep[:6]), o.wheel_normal.ctypes.data, MU_TINY, len(self._keep[2]),
                           int(o.box), int(self._keep[5].shape[0]), int(o.track_normals), int(edit), int(self.fused),
-                          sum(1 << i for i, c in enumerate(o.centre_contact) if c))
+                          sum(1 << i for i, c in enumerate(o.centre_contact) if c),
+                          sum(1 << i for i, k in enumerate(o.tread_slices) if k > 0), int(self._keep[6].shape[1]),
+                          self._keep[7].ctypes.data, self._keep[6].ctypes.data, float(o.wheel_radius), TREAD_MARGIN, TREAD_SOFTENING)
         self._ps = ctypes.addressof(self._s)
         self._m, self._d = m, d
         self._pm, self._pd = m._address, d._address

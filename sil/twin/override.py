@@ -23,6 +23,26 @@ resist steering with a Coulomb scrub torque mu_long N w / 2 per wheel (about 10 
 wheel on the Moon, 10-20 times the steering torque of the thesis' model), which makes the
 steering stick and slip (docs/scenarios.md, case 2).
 
+``tread_slices`` (per wheel, K; ``TwinSettings.wheel_contact="tread"`` sets K = ``TREAD_SLICES`` for
+the centre and rear wheels and K = 1, the mid-plane, for the steered wheels): the wheel's contacts
+with one collision geom are replaced by K contacts across its width b. Slice j sits at the axle offset
+s_j = -b/2 + (j + 1/2) b / K (strip mid-points) on the lowest point of the wheel's circle in that
+slice along the mean contact normal n (toward the wheel): p_j = c + s_j a - R u, u = n - (n.a) a
+normalised. Its depth is that of the most penetrating of the ground planes (normal n) through
+MuJoCo's contacts of that geom (on a plane all coincide, so it is exact there); slices out of
+contact are dropped. MuJoCo's own contacts stay in ``d.contact`` with ``exclude = 1`` (skipped
+by the constraint build, force 0). Each slice is a soft contact: solref
+(K/2 TREAD_SOFTENING tc, dampratio / sqrt(K/2)) scales MuJoCo's reference acceleration, hence the
+row force at a given depth and rate, by 2/K (times 1/TREAD_SOFTENING^2 on the spring and
+1/TREAD_SOFTENING on the damper) for any impedance (solimp unchanged): K slices of a level wheel are
+together as stiff as MuJoCo's two rim contacts of one geom softened by TREAD_SOFTENING^2 (static
+sag about 0.4-0.5 mm on the rover instead of 20-30 um; the static normals still sum to the weight
+and split over the axles as with the rigid contact, tests/test_twin_tread.py). The friction rows
+keep that softened reference too (with MuJoCo's stiffer one the chatter came back). The load therefore spreads across the tread in proportion to each slice's depth and
+the centre of pressure moves continuously with roll instead of jumping between the rims. The
+friction edit below then treats every slice as one contact point (box: A and B geoms each get
+their slices, at the same points).
+
 The constraint rows are then rebuilt (``mj_makeConstraint``, ``mj_island``,
 ``mj_projectConstraint``, ``mj_referenceConstraint``). With nothing edited the result is
 bitwise equal to ``mj_step`` (mujoco.md).
@@ -35,11 +55,24 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-__all__ = ["MU_TINY", "ContactOverride", "rebuild_constraints", "cross3"]
+__all__ = ["MU_TINY", "TREAD_SLICES", "TREAD_SOFTENING", "ContactOverride", "rebuild_constraints", "cross3"]
 
 # Coefficient of a direction that should carry no friction. MuJoCo's floor is mjMINMU = 1e-5;
 # a smaller value written after collision is used as is by the constraint builder.
 MU_TINY = 1e-9
+
+# Contact points across the tread of a wheel of the twin's ``wheel_contact="tread"`` (module docstring;
+# 5 strips of b/5).
+TREAD_SLICES = 5
+# Time-constant factor of the tread slices over MuJoCo's rigid contact: the wheel's contact stiffness
+# 1/TREAD_SOFTENING^2 of MuJoCo's (static sag ~0.5 mm instead of ~20 um on the rover). With MuJoCo's
+# stiffness (factor 1) a 1e-4 rad roll lifts a slice edge and the 5-slice tread still jumped 117-120 %
+# in the steady turn of tests/test_twin_tread.py; 5 is the first value tried that holds every slice in
+# contact there (10 gave the same, within 6 %), so it is chosen to show the effect (docs/results.md).
+TREAD_SOFTENING = 5.0
+# [m] a slice is a contact while its depth is below this (0: penetrating; 1e-5 and 1e-4 m did not
+# stop the steered wheel's drop-outs, docs/results.md)
+TREAD_MARGIN = 0.0
 
 
 _I1 = np.array([1, 2, 0])
@@ -74,6 +107,9 @@ class ContactOverride:
     track_normals : keep ``wheel_normal`` (mean contact normal per wheel) up to date.
     centre_contact : (nw,) bool or one bool for all: move that wheel's contacts along the axle onto
         its mid-plane (module docstring).
+    tread_slices : (nw,) int or one int: replace that wheel's contacts by that many soft slices across
+        its width (0: MuJoCo's contacts; 1: one point on the mid-plane; module docstring); needs
+        ``wheel_radius`` and ``wheel_half_width`` [m].
     """
 
     geom_wheel: np.ndarray
@@ -85,8 +121,20 @@ class ContactOverride:
     patches: np.ndarray
     track_normals: bool = False
     centre_contact: bool | np.ndarray = False
+    tread_slices: int | np.ndarray = 0
+    wheel_radius: float = 0.0
+    wheel_half_width: float = 0.0
 
     def __post_init__(self) -> None:
+        self.tread_slices = np.broadcast_to(np.asarray(self.tread_slices, dtype=np.int64), (len(self.wheel_body),)).copy()
+        self._any_tread = bool((self.tread_slices > 0).any())
+        kmax = max(int(self.tread_slices.max()), 1)
+        self.tread_offsets = np.zeros((len(self.wheel_body), kmax))  # s_j [m] per wheel, strip mid-points
+        for i, k in enumerate(self.tread_slices):
+            if k > 0:
+                self.tread_offsets[i, :k] = self.wheel_half_width * ((2.0 * np.arange(k) + 1.0) / k - 1.0)
+        # solref of a slice: (tc K/2 TREAD_SOFTENING, dampratio / sqrt(K/2)) (module docstring)
+        self.tread_scale = self.tread_slices / 2.0
         self.centre_contact = np.broadcast_to(np.asarray(self.centre_contact, dtype=bool), (len(self.wheel_body),)).copy()
         self._any_centre = bool(self.centre_contact.any())
         self.geom_wheel = np.array(self.geom_wheel, dtype=np.int64)
@@ -105,6 +153,9 @@ class ContactOverride:
         n = d.ncon
         if n == 0:
             return 0
+        if self._any_tread:
+            self._tread(m, d)
+            n = d.ncon
         con = d.contact
         geom = con.geom
         gw = self.geom_wheel[geom]  # (n, 2)
@@ -174,3 +225,59 @@ class ContactOverride:
             ok = norm > 0
             self.wheel_normal[ok] = acc[ok] / norm[ok, None]
         return len(w)
+
+    def _tread(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """Replace the contacts of every ``tread_contact`` wheel geom by its tread slices (module docstring).
+
+        Same arithmetic and order as ``rt_tread`` in ``_cstep.c``: wheel geoms in increasing id,
+        slices j = 0..K-1, each appended with ``mj_addContact`` (dropped if the arena is full)."""
+        n0 = d.ncon
+        con = d.contact
+        geom = con.geom
+        gw = self.geom_wheel[geom]
+        on2 = gw[:, 1] >= 0
+        w = np.where(on2, gw[:, 1], gw[:, 0])
+        wg = np.where(on2, geom[:, 1], geom[:, 0])
+        sel = (w >= 0) & (con.exclude == 0)
+        sel &= self.tread_slices[np.maximum(w, 0)] > 0
+        if not sel.any():
+            return
+        R = self.wheel_radius
+        groups = [(g, np.flatnonzero(sel & (wg == g))) for g in np.unique(wg[sel])]
+        for g, idx in groups:
+            i0 = int(idx[0])
+            wi = int(w[i0])
+            body = self.wheel_body[wi]
+            sc = float(self.tread_scale[wi])
+            sgn = 1.0 if on2[i0] else -1.0
+            nrm = con.frame[idx, 0:3]
+            up = sgn * nrm.sum(axis=0)
+            up /= np.sqrt(up @ up)
+            ground = con.pos[idx] - 0.5 * con.dist[idx][:, None] * (sgn * nrm)  # ground points of MuJoCo's contacts
+            a = d.xmat[body][self._axle_cols]
+            u = up - (up @ a) * a
+            u /= np.sqrt(u @ u)
+            pts = d.xpos[body] + self.tread_offsets[wi, :self.tread_slices[wi], None] * a - R * u  # (K, 3) lowest point of each slice
+            depth = ((pts[:, None, :] - ground[None, :, :]) @ up).min(axis=1)  # signed distance, < 0: penetrating
+            tmpl = d.contact[i0]
+            tc, dr = float(tmpl.solref[0]), float(tmpl.solref[1])
+            new = mujoco.MjContact()
+            new.geom[:] = tmpl.geom
+            new.geom1, new.geom2 = int(tmpl.geom1), int(tmpl.geom2)
+            new.dim, new.includemargin, new.mu = int(tmpl.dim), float(tmpl.includemargin), float(tmpl.mu)
+            new.friction[:], new.solimp[:], new.solreffriction[:] = tmpl.friction, tmpl.solimp, tmpl.solreffriction
+            new.solref[:] = (tc * sc * TREAD_SOFTENING, dr / np.sqrt(sc))
+            new.frame[:] = tmpl.frame
+            new.elem[:], new.flex[:], new.vert[:] = tmpl.elem, tmpl.flex, tmpl.vert
+            new.adhesion, new.surfacevel[:] = float(tmpl.adhesion), tmpl.surfacevel
+            new.exclude, new.efc_address = 0, -1
+            con.exclude[idx] = 1
+            for j in range(len(pts)):
+                if depth[j] >= TREAD_MARGIN:
+                    continue
+                new.dist = float(depth[j])
+                new.pos[:] = pts[j] - 0.5 * depth[j] * up  # midway between the wheel point and the ground
+                if mujoco.mj_addContact(m, d, new):
+                    break
+            con = d.contact
+        return None

@@ -40,7 +40,8 @@ class WheelRig:
     """One non-rotating wheel of radius ``Rw`` and mass ``mass`` at yaw ``heading_rad`` on a plane."""
 
     def __init__(self, cone: str, mu_long: float, mu_lat: float, heading_rad: float, mass: float = 40.0,
-                 Rw: float = 0.2, width: float = 0.15, gravity: float = 1.632, dt: float = 0.001) -> None:
+                 Rw: float = 0.2, width: float = 0.15, gravity: float = 1.632, dt: float = 0.001,
+                 tread_slices: int = 0) -> None:
         c, s = math.cos(heading_rad / 2), math.sin(heading_rad / 2)
         cq = math.sqrt(0.5)
         cone_opt = "pyramidal" if cone == "pyramidal" else "elliptic"
@@ -61,7 +62,8 @@ class WheelRig:
         gw[self.m.geom("a").id], gs[self.m.geom("a").id] = 0, 1.0
         if cone == "box":
             gw[self.m.geom("b").id], gs[self.m.geom("b").id] = 0, -1.0
-        self.override = ContactOverride(gw, gs, [self.m.body("wheel").id], [mu_long], [mu_lat], cone, np.zeros((0, 6)))
+        self.override = ContactOverride(gw, gs, [self.m.body("wheel").id], [mu_long], [mu_lat], cone, np.zeros((0, 6)),
+                                        tread_slices=tread_slices, wheel_radius=Rw, wheel_half_width=width / 2)
         self.heading = heading_rad
         self.normal = mass * gravity
 

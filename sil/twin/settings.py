@@ -303,7 +303,12 @@ class TwinSettings:
     initial_qhat : (11,) q̂ (3.32) start pose (x, y, yaw, wheel spins, steering); ``None`` = home.
     rear_lateral_force_N : [N] constant force on each rear wheel along its lateral axis, applied at
         the contact point (the Ch. 4/6 disturbance "as an applied force"; positive to port).
-    wheel_contact : ``"steered"`` (default): the contacts of the steered (front) wheels are moved
+    wheel_contact : ``"tread"`` (default): the centre and rear wheels touch in ``TREAD_SLICES`` soft
+        contact points across their width, each on the lowest point of the wheel's circle in its
+        slice, together as stiff as one MuJoCo cylinder contact, so the load spreads over the tread
+        and its centre of pressure moves smoothly with roll (sil/twin/override.py); the steered
+        front wheels touch at one point under the steering axis, as with ``"steered"``.
+        ``"steered"`` (the default before ``"tread"``): the contacts of the steered (front) wheels are moved
         along the axle onto the wheel's mid-plane, one point under the steering axis, as the
         thesis' rigid wheel (Appendix A); the other wheels keep MuJoCo's own contact points.
         ``"centre"``: all six wheels touch at their mid-plane. ``"rims"``: MuJoCo's own points
@@ -327,7 +332,7 @@ class TwinSettings:
     zcm: float | None = None
     initial_qhat: tuple[float, ...] | None = None
     rear_lateral_force_N: float = 0.0
-    wheel_contact: Literal["steered", "centre", "rims"] = "steered"
+    wheel_contact: Literal["tread", "steered", "centre", "rims"] = "steered"
     wheel_torque_limit_Nm: float | None = None
 
     def __post_init__(self) -> None:
@@ -351,8 +356,8 @@ class TwinSettings:
             _chk(q.shape == (11,) and bool(np.all(np.isfinite(q))), "twin.initial_qhat", "needs 11 finite values (q̂ of (3.32))")
             object.__setattr__(self, "initial_qhat", tuple(float(v) for v in q))
         _chk(_fin(self.rear_lateral_force_N), "twin.rear_lateral_force_N", "must be finite")
-        _chk(self.wheel_contact in ("steered", "centre", "rims"), "twin.wheel_contact",
-             f"must be steered, centre or rims, got {self.wheel_contact!r}")
+        _chk(self.wheel_contact in ("tread", "steered", "centre", "rims"), "twin.wheel_contact",
+             f"must be tread, steered, centre or rims, got {self.wheel_contact!r}")
         if self.wheel_torque_limit_Nm is not None:
             _chk(_fin(self.wheel_torque_limit_Nm) and self.wheel_torque_limit_Nm > 0, "twin.wheel_torque_limit_Nm",
                  f"must be > 0 N m or None, got {self.wheel_torque_limit_Nm!r}")

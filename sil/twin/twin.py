@@ -17,7 +17,7 @@ from sil.plants.truth import Truth
 from sil.twin.build import build_model
 from sil.twin.cstep import READOUT_SIZE, READOUT_SLICES
 from sil.twin.mjcf import ackermann_polycoef
-from sil.twin.override import ContactOverride, cross3, rebuild_constraints
+from sil.twin.override import TREAD_SLICES, ContactOverride, cross3, rebuild_constraints
 from sil.twin.settings import TwinSettings
 
 __all__ = ["Twin", "ACKERMANN_REFIT_STEP", "ACKERMANN_REFIT_HALF_WIDTH"]
@@ -136,7 +136,10 @@ class Twin:
         self.override = ContactOverride(geom_wheel, geom_sign, self._wheel_body, f.mu_long, f.mu_lat,
                                         self.settings.cone, np.array(patches).reshape(-1, 6),
                                         track_normals=not self._flat,
-                                        centre_contact=self._centre_contact_mask())
+                                        centre_contact=self._centre_contact_mask(),
+                                        tread_slices=self._tread_slices(),
+                                        wheel_radius=self.params.geometry.Rw,
+                                        wheel_half_width=0.5 * self.params.geometry.wheel_width)
         nf = int(round(self.settings.truth_filter_s / self.settings.dt_s))
         self._filter_n = nf if nf >= 1 else 0
         self._filter_window_s = self._filter_n * float(self._m.opt.timestep)
@@ -512,10 +515,18 @@ class Twin:
         self._m.eq_data[self._eq_ack, :5] = ackermann_polycoef(self.params, dp, ACKERMANN_REFIT_HALF_WIDTH)
 
     def _centre_contact_mask(self) -> np.ndarray:
-        """(6,) bool: wheels whose contacts the override moves onto the mid-plane (``settings.wheel_contact``)."""
+        """(6,) bool: wheels whose contacts the override moves onto the mid-plane (``settings.wheel_contact``;
+        ``"steered"``: the steered front wheels; ``"tread"`` places its own points, ``_tread_slices``)."""
         wc = self.settings.wheel_contact
         steered = np.array([w in ("FL", "FR") for w in WHEELS])
         return steered if wc == "steered" else np.full(6, wc == "centre")
+
+    def _tread_slices(self) -> np.ndarray:
+        """(6,) int: soft contact slices per wheel (``"tread"``: TREAD_SLICES across the centre and rear
+        wheels, one under the steering axis of each steered wheel; else 0 = MuJoCo's contacts)."""
+        if self.settings.wheel_contact != "tread":
+            return np.zeros(6, dtype=np.int64)
+        return np.array([1 if w in ("FL", "FR") else TREAD_SLICES for w in WHEELS])
 
     def _wheel_axes(self) -> np.ndarray:
         """(6, 3, 3) rows [long, lat, normal] (world) of each wheel's ground-contact frame.
