@@ -86,3 +86,34 @@ def test_tread_centre_and_rear_wheels_do_not_jump_between_rims(turn):
                    "contact for single steps (FR 107 % swing, ~5 % of steps); docs/results.md")
 def test_tread_steered_wheels_hold_their_load(turn):
     assert (turn["tread"][:2] < 0.10).all(), turn["tread"]
+
+
+def _centre_of_pressure(tread_slices: int, roll_rad: float) -> float:
+    """[m] axle coordinate of the centre of pressure of a parked rig wheel held at a fixed roll."""
+    import mujoco
+
+    rig = WheelRig("box", MU_LONG, MU_LAT, 0.3, tread_slices=tread_slices, roll_rad=roll_rad)
+    rig.push(0.0, 0.0, settle_s=0.3, push_s=0.001)
+    m, d = rig.m, rig.d
+    axle = d.xmat[1].reshape(3, 3)[:, 1]
+    f6, fn, mom = np.zeros(6), 0.0, 0.0
+    for i in range(d.ncon):
+        if d.contact.exclude[i]:
+            continue
+        mujoco.mj_contactForce(m, d, i, f6)
+        fn += f6[0]
+        mom += f6[0] * float((d.contact.pos[i] - d.xpos[1]) @ axle)
+    return mom / fn
+
+
+def test_tread_centre_of_pressure_moves_smoothly_with_roll():
+    """Rig wheel (40 kg, b = 0.15 m) held at rolls of 0..2e-3 rad: with the tread the centre of pressure
+    moves monotonically and stays inside the tread (|y| < b/2 - b/10, the outer strip's mid-point);
+    MuJoCo's rims put it on a rim (|y| = b/2 within 1 mm) as soon as the wheel rolls by 1e-3 rad."""
+    rolls = [0.0, 5e-4, 1e-3, 1.5e-3, 2e-3]
+    cop = [_centre_of_pressure(5, r) for r in rolls]
+    assert abs(cop[0]) < 1e-6
+    assert np.all(np.diff(np.abs(cop)) > 1e-4), cop
+    assert max(abs(c) for c in cop) < 0.075 - 0.015 + 1e-9, cop
+    rim = abs(_centre_of_pressure(0, 1e-3))
+    assert rim == pytest.approx(0.075, abs=1e-3), rim

@@ -41,15 +41,16 @@ class WheelRig:
 
     def __init__(self, cone: str, mu_long: float, mu_lat: float, heading_rad: float, mass: float = 40.0,
                  Rw: float = 0.2, width: float = 0.15, gravity: float = 1.632, dt: float = 0.001,
-                 tread_slices: int = 0) -> None:
+                 tread_slices: int = 0, roll_rad: float = 0.0) -> None:
         c, s = math.cos(heading_rad / 2), math.sin(heading_rad / 2)
+        cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)  # a fixed roll about the wheel's long axis
         cq = math.sqrt(0.5)
         cone_opt = "pyramidal" if cone == "pyramidal" else "elliptic"
         geom_b = '' if cone != "box" else f'<geom name="b" type="cylinder" size="{Rw} {width / 2}" quat="{cq} {cq} 0 0" condim="3"/>'
         xml = f"""<mujoco><compiler angle="radian" autolimits="true"/>
 <option timestep="{dt}" gravity="0 0 {-gravity}" cone="{cone_opt}" impratio="10" integrator="Euler"/>
 <worldbody><geom name="floor" type="plane" size="0 0 1" condim="3"/>
-<body name="wheel" pos="0 0 {Rw}" quat="{c} 0 0 {s}">
+<body name="wheel" pos="0 0 {Rw}" quat="{c * cr} {c * sr} {s * sr} {s * cr}">
 <joint name="x" type="slide" axis="1 0 0"/><joint name="y" type="slide" axis="0 1 0"/><joint name="z" type="slide" axis="0 0 1"/>
 <inertial pos="0 0 0" mass="{mass}" diaginertia="1 1 1"/>
 <geom name="a" type="cylinder" size="{Rw} {width / 2}" quat="{cq} {cq} 0 0" condim="3"/>{geom_b}
