@@ -11,11 +11,13 @@
      "sil_logging_fraction": logging time / loop wall time,
      "sil_peak_rss_mb": {"60": MB, "600": MB[, "3600": MB]}}
 
-``sil_peak_rss_mb``: peak resident memory of a whole case-1 run (optimum, with recording, into
-a temporary run folder) of 60, 600 and (with ``--rss-3600``, it takes minutes) 3600 simulated
-seconds, each in a fresh interpreter (``ru_maxrss``); not with ``quick``. The 3600 s run is
-opt-in: ``--rss-3600`` or ``ROVERTRAC_BENCH_RSS_3600=1`` (also through ``tools/bench.py``).
-Aims (issue 10): 600 s <= 1.2 x 60 s, 3600 s <= 400 MB. ``--rss-only`` measures just this key.
+``sil_peak_rss_mb``: peak resident memory of the ``rovertrac run`` process as a user runs it
+(``python -m sil.cli run`` case 1 ``--variant optimal``, recording and figures on, into a
+temporary folder; the maximum RSS of the whole process, ``/usr/bin/time``-style:
+``getrusage(RUSAGE_CHILDREN)`` in a fresh parent) of 60, 600 and (with ``--rss-3600``, it takes
+minutes) 3600 simulated seconds; not with ``quick``. The 3600 s run is opt-in: ``--rss-3600``
+or ``ROVERTRAC_BENCH_RSS_3600=1`` (also through ``tools/bench.py``).
+Aims: 600 s <= 1.2 x 60 s (issue 10), 3600 s <= 1.2 x 60 s (issue 22). ``--rss-only`` measures just this key.
 ``sil_trajectory_rss_mb`` {60, 600[, 3600]}: the part of it that is the desired trajectory alone:
 growth of the peak RSS of building it and sampling it at every control step, in order, as the
 loop does, in a fresh interpreter (``rovertrac.trajectory`` integrates its grid block by block
@@ -45,23 +47,40 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Callable
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# the tree measured: this checkout, or ROVERTRAC_BENCH_TREE (another checkout, e.g. the parent
+# commit's, for tools/bench_ratios.py --tree; its sil/ may predate the sub-packages: layout())
+ROOT = os.environ.get("ROVERTRAC_BENCH_TREE") or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 SCENARIO = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
 
 
+def layout():
+    """The modules the SIL benchmarks use, in the measured tree's layout: ``(loop, metrics,
+    tables, recorder, load_scenario, adapters)`` from ``sil``'s sub-packages, or from the flat
+    ``sil/`` of a tree before them."""
+    try:
+        from sil.data import recorder, tables
+        from sil.run import loop, metrics
+        from sil.scenario import adapters, load_scenario
+    except ImportError:  # the flat layout (before issue 22)
+        from sil import adapters, loop, metrics, recorder
+        from sil import outputs as tables
+        from sil.scenario import load_scenario
+    return loop, metrics, tables, recorder, load_scenario, adapters
+
+
 def _once(duration_s: float, recording: bool) -> dict[str, float]:
-    from sil.run.loop import run
-    from sil.scenario import load_scenario
+    loop, _, _, _, load_scenario, _ = layout()
 
     sc = load_scenario(SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
     timers: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        res = run(sc, d, recording=recording, progress=False, timers=timers)
+        res = loop.run(sc, d, recording=recording, progress=False, timers=timers)
         total = time.perf_counter() - t0
     if res.status != "ok":
         raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")
@@ -77,26 +96,28 @@ def _once(duration_s: float, recording: bool) -> dict[str, float]:
 
 
 _RSS_CODE = r"""
-import json, resource, sys, tempfile
-sys.path.insert(0, sys.argv[1])
-from sil.run.loop import run
-from sil.scenario import load_scenario
-sc = load_scenario(sys.argv[2], variant="optimal", sets=[f"sim.duration_s={sys.argv[3]}"])
-with tempfile.TemporaryDirectory() as d:
-    res = run(sc, d + "/run", recording=True, progress=False)
-print(json.dumps({"status": res.status, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+import json, resource, subprocess, sys
+# a fresh parent per measurement: its only child is the CLI, so RUSAGE_CHILDREN's ru_maxrss is
+# that process's peak (what /usr/bin/time reports as its maximum resident set size)
+res = subprocess.run(sys.argv[1:], capture_output=True, text=True)
+print(json.dumps({"returncode": res.returncode, "stderr": res.stderr[-400:],
+                  "rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0}))
 """
 
 
 def peak_rss_mb(duration_s: float) -> float:
-    """Peak RSS [MB] of one case-1 run of ``duration_s`` simulated seconds with recording, in a fresh interpreter."""
-    res = subprocess.run([sys.executable, "-c", _RSS_CODE, ROOT, SCENARIO, str(duration_s)], capture_output=True,
-                         text=True, check=False)
+    """Peak RSS [MB] of the ``rovertrac run`` process as a user runs it (case 1, optimum, recording
+    and figures on, into a temporary folder) for ``duration_s`` simulated seconds."""
+    with tempfile.TemporaryDirectory() as d:
+        cli = [sys.executable, "-m", "sil.cli", "run", SCENARIO, "--variant", "optimal", "--set",
+               f"sim.duration_s={duration_s}", "--out", os.path.join(d, "run"), "--quiet"]
+        res = subprocess.run([sys.executable, "-c", _RSS_CODE, *cli], capture_output=True, text=True, check=False,
+                             cwd=ROOT)
     if res.returncode != 0:
         raise RuntimeError(f"peak-RSS run of {duration_s} s failed: {res.stderr.strip().splitlines()[-1:]}")
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    if out["status"] != "ok":
-        raise RuntimeError(f"peak-RSS run of {duration_s} s ended {out['status']}")
+    if out["returncode"] != 0:
+        raise RuntimeError(f"peak-RSS run of {duration_s} s exited {out['returncode']}: {out['stderr'].strip()}")
     return float(out["rss_mb"])
 
 
@@ -212,7 +233,8 @@ SDK_CALLS = ("save", "send_recording_name", "log", "send_record_batch", "send_bl
 SDK_DATA_CALLS = ("send_record_batch", "flush", "disconnect")
 
 
-def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
+def floors(duration_s: float = 20.0, reps: int = 5, keep: list | None = None,
+           between: Callable[[], None] | None = None) -> dict:
     """``--floors``: what the outputs of one 20 s case-1 run (optimum, with recording) cost at
     least in the libraries that write them, beside the budget the 5 % aim leaves.
 
@@ -230,6 +252,9 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
       ``rerun_sdk_by_call_ms`` lists every SDK call's time; the blueprint and the static
       ``log`` calls are choices of content and are not in the floor.
 
+    ``keep``, if given, receives the ``timers`` of :func:`sil.run.loop.run` of each of the 3 runs;
+    ``between`` is called after each run (tools/bench_ratios.py measures the bare twin there).
+
     Their sum leaves out all of the project's own work (the per-step row copy, building the
     columns and the batches, the metrics, the JSON), so it is a lower bound of the logging time
     for these outputs. ``metrics_read_ms`` (reading back the columns ``summarize`` needs,
@@ -243,9 +268,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
     import pyarrow.parquet as pq
     import rerun as rr
 
-    from sil.data import tables
-    from sil.run import loop, metrics
-    from sil.scenario import load_scenario
+    loop, metrics, tables, recorder, load_scenario, _ = layout()
 
     def med(f) -> float:
         xs = []
@@ -256,7 +279,7 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
         return 1e3 * statistics.median(xs)
 
     _once(0.2, True)
-    from sil.data.recorder import Recorder
+    Recorder = recorder.Recorder
 
     spent = {name: 0.0 for name in SDK_CALLS}
     started = []  # non-empty from the first control step on
@@ -295,6 +318,10 @@ def floors(duration_s: float = 20.0, reps: int = 5) -> dict:
                 if res.status != "ok":
                     raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")
                 runs.append((timers, dict(spent)))
+                if keep is not None:
+                    keep.append(timers)
+                if between is not None:
+                    between()
         finally:
             Recorder.append = append
             for name, f in undo:

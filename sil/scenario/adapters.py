@@ -83,6 +83,9 @@ def build_controller(scenario: Any, trajectory: Any = None) -> Any:
     options = () if c.torque_limit_Nm is None else (("tau_max", c.torque_limit_Nm),)
     if c.inputs == 7:
         options = options + (("optimal_ln", c.optimal_ln),)
+        adapt = adapt_config(scenario)
+        if adapt is not None:
+            options = options + (("adapt", adapt),)
     if c.inputs == 7 and c.estimator in ("wheel-dynamics", "suspension", "fused"):
         options = options + (("sensing", sensing_options(spec)),)
     config = ctl.ControllerConfig(tracking=c.tracking, distribution=c.distribution, observer=c.observer,
@@ -102,6 +105,25 @@ def sensing_options(spec: Any) -> Any:
     return SensingOptions(sigma_wheel_rate=nz.wheel_rate_radps, sigma_wheel_torque=nz.wheel_torque_Nm,
                           sigma_suspension=nz.suspension_m, sigma_suspension_rate=nz.suspension_rate_mps,
                           sigma_accel=nz.accel_mps2, sigma_gyro=nz.gyro_radps)
+
+
+def adapt_config(scenario: Any) -> Any:
+    """``rovertrac.adaptive.AdaptConfig`` from ``controller.friction`` / ``controller.faults``
+    (None for nominal friction with faults ignored: today's allocation, bit for bit). ``known``
+    faults are those of ``disturbances.faults``; the ``true`` oracle reads ``terrain.friction``."""
+    from rovertrac import adaptive
+
+    c = scenario.spec.controller
+    if c.friction == "nominal" and c.faults == "ignored":
+        return None
+    known = ()
+    if c.faults == "known":
+        known = tuple(adaptive.WheelFault(WHEELS.index(f.wheel), f.kind, float(f.from_s), f.value)
+                      for f in scenario.spec.disturbances.faults)
+    mu_true = tuple(scenario.true_friction()[0]) if c.friction == "true" else None
+    return adaptive.AdaptConfig.from_params(scenario.params, 1.0 / scenario.spec.sim.control_rate_hz,
+                                            friction=c.friction, faults=c.faults, known=known, mu_true=mu_true,
+                                            slip_threshold=scenario.spec.output.slip_threshold_mps)
 
 
 def plant_params(scenario: Any) -> RoverParams:

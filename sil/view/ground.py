@@ -46,14 +46,33 @@ def _cells(cell_m: float | Sequence[float]) -> tuple[float, float]:
     return dx, dy
 
 
+# viridis (matplotlib's default map, CC0) at 17 evenly spaced points, 8-bit sRGB: the default map
+# without importing matplotlib into a recorded run (a run imports only what it uses,
+# tests/test_startup_imports.py); linear interpolation between them keeps the lightness monotone
+_VIRIDIS_17 = ((68, 1, 84), (72, 24, 106), (71, 45, 123), (66, 64, 134), (59, 82, 139), (51, 99, 141),
+               (44, 114, 142), (38, 130, 142), (33, 145, 140), (31, 160, 136), (40, 174, 128), (63, 188, 115),
+               (94, 201, 98), (132, 212, 75), (173, 220, 48), (216, 226, 25), (253, 231, 37))
+
+
+def _lut(colormap: str) -> np.ndarray:
+    """(256, 3) uint8: the colormap sampled at 256 points (viridis from its anchors; any other
+    name through matplotlib)."""
+    x = np.linspace(0.0, 1.0, 256)
+    if colormap == "viridis":
+        a = np.asarray(_VIRIDIS_17, float)
+        xa = np.linspace(0.0, 1.0, len(a))
+        return (np.stack([np.interp(x, xa, a[:, k]) for k in range(3)], axis=1) + 0.5).astype(np.uint8)
+    from matplotlib import colormaps
+
+    return (np.asarray(colormaps[colormap](x))[:, :3] * 255.0 + 0.5).astype(np.uint8)
+
+
 def height_colors(values: np.ndarray, value_range: tuple[float, float] | None = None,
                   colormap: str = DEFAULT_COLORMAP, alpha: int = 255) -> np.ndarray:
     """(…, 4) uint8 RGBA of ``values`` through ``colormap`` (a matplotlib colormap name), the
     scale running from ``value_range`` = (lo, hi) (default: the finite values' min and max).
     Values outside the range take the end colours; a range of zero width (flat ground) gives
     the colour of the scale's middle; NaN gives the low end."""
-    from matplotlib import colormaps
-
     v = np.asarray(values, float)
     if value_range is None:
         fin = v[np.isfinite(v)]
@@ -64,7 +83,7 @@ def height_colors(values: np.ndarray, value_range: tuple[float, float] | None = 
     else:
         s = np.full(v.shape, 0.5)
     s = np.nan_to_num(s, nan=0.0)
-    lut = (np.asarray(colormaps[colormap](np.linspace(0.0, 1.0, 256)))[:, :3] * 255.0 + 0.5).astype(np.uint8)
+    lut = _lut(colormap)
     rgb = lut[np.rint(s * 255.0).astype(np.intp)]
     return np.concatenate([rgb, np.full(v.shape + (1,), alpha, np.uint8)], axis=-1)
 

@@ -21,12 +21,13 @@ from sil.safety import rundir, signals
 from sil.data.derived import wheel_world_xy
 from sil.data.recorder import STEER
 from sil.scenario import Scenario
+from sil.view import meshes
 from sil.view.ground import grid_heights_at, in_view, log_ground, log_regions
 
 __all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_grid", "eye_behind"]
 
-# rerun, rerun.blueprint, trimesh and scipy's Rotation are imported by the functions that use
-# them: a command that stops at bad input never pays for them
+# rerun, rerun.blueprint and scipy's Rotation are imported by the functions that use them: a
+# command that stops at bad input never pays for them (the meshes are numpy: sil.view.meshes)
 MAX_PATH_POINTS = 200_000  # per path strip (2000 s at 100 Hz); longer runs keep every 2nd, 4th, ... point
 
 
@@ -39,36 +40,31 @@ _VARIANT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
 
 
 def rover_meshes(params: Any) -> dict[str, Any]:
-    """Simple visual meshes from the parameter set (trimesh): the body box and one wheel cylinder.
+    """Simple visual meshes from the parameter set (:mod:`sil.view.meshes`): the body box and one wheel cylinder.
 
     The body spans the axles (−L0 − Rw .. L + Rw) and sits above the axle plane; the wheel
     cylinder has radius Rw and width ``wheel_width`` with its axis along the body y axis, and
     vertex colours in two halves so that its spin is visible.
     """
-    import trimesh
-
     g = params.geometry
     length = g.L + g.L0 + 2.0 * g.Rw
     width = 2.0 * g.c - g.wheel_width - 0.1
-    body = trimesh.creation.box(extents=(length, width, 0.3))
-    body.apply_translation(((g.L - g.L0) / 2.0, 0.0, 0.15 + 0.5 * g.Rw))
-    wheel = trimesh.creation.cylinder(radius=g.Rw, height=g.wheel_width, sections=24)
-    wheel.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2.0, (1, 0, 0)))
-    v = np.asarray(wheel.vertices)
+    body = meshes.box((length, width, 0.3))
+    body.vertices = body.vertices + ((g.L - g.L0) / 2.0, 0.0, 0.15 + 0.5 * g.Rw)
+    wheel = meshes.cylinder(g.Rw, g.wheel_width, sections=24).transformed(meshes.rotation_x(math.pi / 2.0))
+    v = wheel.vertices
     colors = np.where((v[:, 0] >= 0)[:, None], np.array([[70, 70, 70, 255]]), np.array([[200, 200, 200, 255]]))
     return {"body": body, "wheel": wheel, "wheel_colors": colors.astype(np.uint8)}
 
 
 def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
-    """Visual meshes (trimesh, body frame) of the named MuJoCo bodies, from their visual geoms.
+    """Visual meshes (:class:`sil.view.meshes.Mesh`, body frame) of the named MuJoCo bodies, from their visual geoms.
 
     Visual geoms are those that collide with nothing (contype = conaffinity = 0); a body with
-    none uses all its geoms. Boxes, cylinders, spheres, capsules and ellipsoids are rebuilt with
-    trimesh from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
-    ``geom_rgba``. Returns {body: trimesh.Trimesh} for the bodies found.
+    none uses all its geoms. Boxes, cylinders, spheres, capsules and ellipsoids are rebuilt
+    from ``geom_size``, placed by ``geom_pos`` / ``geom_quat``; vertex colours from
+    ``geom_rgba``. Returns {body: Mesh} for the bodies found.
     """
-    import trimesh
-
     out: dict[str, Any] = {}
     for b in bodies:
         try:
@@ -81,29 +77,29 @@ def model_meshes(model: Any, bodies: Sequence[str]) -> dict[str, Any]:
         for g in vis:
             typ, size = int(model.geom_type[g]), model.geom_size[g]
             if typ == 6:  # box: half extents
-                m = trimesh.creation.box(extents=2.0 * size)
+                m = meshes.box(2.0 * size)
             elif typ == 5:  # cylinder: radius, half length, axis z
-                m = trimesh.creation.cylinder(radius=size[0], height=2.0 * size[1], sections=24)
+                m = meshes.cylinder(size[0], 2.0 * size[1], sections=24)
             elif typ == 2:
-                m = trimesh.creation.icosphere(subdivisions=2, radius=size[0])
+                m = meshes.sphere(size[0])
             elif typ == 3:
-                m = trimesh.creation.capsule(radius=size[0], height=2.0 * size[1])
+                m = meshes.capsule(size[0], 2.0 * size[1])
             elif typ == 4:
-                m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
-                m.apply_scale(size)
+                m = meshes.sphere(1.0)
+                m.vertices = m.vertices * size  # the semi-axes
             else:
                 continue
-            T = trimesh.transformations.quaternion_matrix(model.geom_quat[g])  # wxyz
+            T = meshes.quaternion_matrix(model.geom_quat[g])  # wxyz
             T[:3, 3] = model.geom_pos[g]
-            m.apply_transform(T)
-            v = np.asarray(m.vertices)
+            m = m.transformed(T)
+            v = m.vertices
             rgba = (np.clip(model.geom_rgba[g], 0, 1) * 255).astype(np.uint8)
             shade = np.where((v[:, 0] - model.geom_pos[g][0] >= 0)[:, None], 0.6, 1.0) if typ == 5 else np.ones((len(v), 1))
             col = np.concatenate([(rgba[None, :3] * shade).astype(np.uint8), np.full((len(v), 1), 255, np.uint8)], axis=1)
-            m.visual.vertex_colors = col
+            m.vertex_colors = col
             parts.append(m)
         if parts:
-            out[b] = trimesh.util.concatenate(parts)
+            out[b] = meshes.concatenate(parts)
     return out
 
 
@@ -569,6 +565,33 @@ class RrdWriter:
         k = self.variants.index(variant) if variant in self.variants else 0
         _log_events(self.rec, self.scenario, variant, cols, events, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
 
+    def log_fault_events(self, variant: str | None, adaptive: Mapping[str, Any] | None) -> None:
+        """One run's wheel-motor faults and detector latches (summary ``adaptive``) as ERROR
+        entries of the event log (``/events/faults``), at their times."""
+        import rerun as rr
+
+        if not adaptive:
+            return
+        tag = f"{variant}: " if variant else ""
+        sfx = f"/{variant}" if variant else ""
+        items = [(float(f["t_start"]), f"{tag}{f['wheel']} motor fault '{f['kind']}'"
+                  + (f" ({f['value']:g} N m)" if f.get("value") is not None else "") + f" from {float(f['t_start']):.2f} s")
+                 for f in adaptive.get("faults") or []]
+        items += [(float(d["t_s"]), f"{tag}detector flags {d['wheel']} at {float(d['t_s']):.2f} s"
+                   + (f" ({float(d['delay_s']):.3f} s after the fault)" if "delay_s" in d else " (false alarm)"))
+                  for d in list(adaptive.get("detections") or []) + list(adaptive.get("false_alarms") or [])]
+        st = adaptive.get("status") or {}
+        for code, what in (("friction", "need a tractive ratio above 1 (friction)"), ("rank", "cannot be fixed in ker Br2 (rank)")):
+            if st.get(f"{code}_first_t_s") is not None:
+                items.append((float(st[f"{code}_first_t_s"]), f"{tag}the remaining wheels {what} from "
+                              f"{float(st[f'{code}_first_t_s']):.2f} s, {st.get(f'{code}_steps')} control steps"))
+        if not items:
+            return
+        items.sort()
+        t_ns = np.round(np.array([a for a, _ in items]) * 1e9).astype(np.int64).astype("timedelta64[ns]")
+        self.rec.send_columns(f"/events{sfx}/faults", indexes=[rr.TimeColumn("sim_time", duration=t_ns)],
+                              columns=rr.TextLog.columns(text=[b for _, b in items], level=["ERROR"] * len(items)))
+
     def _send_ranged_blueprint(self, ground: "_Ground | None" = None) -> None:
         """The default blueprint again, now with robust y ranges (:func:`_robust_range`) from at
         most ``_RANGE_ROWS`` evenly spaced rows of each run (kept by its :class:`RunLogger` as the
@@ -968,19 +991,21 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
     the wheel's force, residual and ratio plots, a marker at the wheel in the scene."""
     import rerun as rr
 
-    t = np.asarray(cols.get("t", ()), float)
-    if not t.size:
+    ev = sorted(events, key=lambda e: float(e["t_start_s"]))
+    got = _rows_at(cols, [float(e["t_start_s"]) for e in ev])
+    if got is None:
         return
+    at, cols = got  # the rows at the event starts and the last row, and every column there
+    t = np.asarray(cols["t"], float)
     tag = f"{variant}: " if variant else ""
     sfx = f"/{variant}" if variant else ""
-    ev = sorted(events, key=lambda e: float(e["t_start_s"]))
     times = [float(e["t_start_s"]) for e in ev] + [float(t[-1])]
     texts = [f"{tag}{e['wheel']} slips ({e['axis']}) from {float(e['t_start_s']):.2f} to {float(e['t_end_s']):.2f} s"
              for e in ev] + [f"{tag}run ends at {float(t[-1]):.2f} s with {len(ev)} slip event(s)"]
     levels = ["WARN"] * len(ev) + ["INFO"]
     order = np.argsort(times, kind="stable")
     t_ns = (np.round(np.asarray(times)[order] * 1e9).astype(np.int64)).astype("timedelta64[ns]")
-    rows = np.searchsorted(t, np.asarray(times)[order]).clip(0, t.size - 1)
+    rows = at[np.searchsorted(t, np.asarray(times)[order]).clip(0, t.size - 1)]
     rec.send_columns(f"/events{sfx}", indexes=[rr.TimeColumn("sim_time", duration=t_ns),
                                                rr.TimeColumn("step", sequence=rows.astype(np.int64))],
                      columns=rr.TextLog.columns(text=[texts[i] for i in order], level=[levels[i] for i in order]))
@@ -992,9 +1017,9 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
     for e in ev:
         by_wheel.setdefault(str(e["wheel"]), []).append(int(min(np.searchsorted(t, float(e["t_start_s"])), t.size - 1)))
     for w, idx in by_wheel.items():
-        idx_a = np.asarray(sorted(set(idx)), dtype=np.int64)
+        idx_a = np.asarray(sorted(set(idx)), dtype=np.int64)  # positions in the rows read
         tcol = [rr.TimeColumn("sim_time", duration=np.round(t[idx_a] * 1e9).astype(np.int64).astype("timedelta64[ns]")),
-                rr.TimeColumn("step", sequence=idx_a)]
+                rr.TimeColumn("step", sequence=at[idx_a])]
         targets = [(f"/plots/wheels/{w}/{a}{sfx}/slip", est) for a, est in
                    (("normal", f"ctrl.n_hat.{w}"), ("long", f"ctrl.lambda_hat.long_{w}"), ("lat", f"_lat_est_{w}"))]
         targets += [(f"/plots/residual/{w}/{a}{sfx}/slip", f"_res_{a}_{w}") for a in ("normal", "long", "lat")]
@@ -1015,6 +1040,24 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
             pts.append((float(p[i, j, 0]), float(p[i, j, 1]), 0.05))
     base = f"/world/{variant}" if variant else "/world/run"
     rec.log(f"{base}/slip_starts", rr.Points3D(np.nan_to_num(np.asarray(pts)), colors=[marker], radii=[0.12]), static=True)
+
+
+def _rows_at(cols: Mapping[str, np.ndarray], times: Sequence[float]) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """(rows, columns at them): the sorted row indices ``searchsorted(t, times)`` (clipped to the
+    run) and the last row, and every column at those rows; of a
+    :class:`sil.data.tables.Timeseries` only the row groups holding them are read (the events of
+    a long run do not load its columns whole). None if the run has no rows."""
+    if hasattr(cols, "take"):
+        n = int(cols.num_rows)
+        if not n or "t" not in cols:
+            return None
+        rows = np.unique(np.append(cols.searchsorted("t", times).clip(0, n - 1), n - 1))
+        return rows, cols.take(rows)
+    t = np.asarray(cols.get("t", ()), float)
+    if not t.size:
+        return None
+    rows = np.unique(np.append(np.searchsorted(t, np.asarray(times, float)).clip(0, t.size - 1), t.size - 1))
+    return rows, {k: np.asarray(v)[rows] for k, v in cols.items()}
 
 
 def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
@@ -1058,7 +1101,7 @@ def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: 
 def _mesh(rec: Any, entity: str, m: Any) -> None:
     import rerun as rr
 
-    colors = getattr(m.visual, "vertex_colors", None)
+    colors = m.vertex_colors
     rec.log(entity, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.faces, vertex_normals=m.vertex_normals,
                               vertex_colors=None if colors is None else np.asarray(colors)[:, :4]), static=True)
 
