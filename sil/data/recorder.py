@@ -24,6 +24,7 @@ from rovertrac.traction_hook import TRACTION_RECORD
 from rovertrac.wheels import WHEELS
 from sil.scenario import adapters
 from sil.data.derived import derive, normal_source
+from sil.plants.truth import SOIL_COLUMNS
 from sil.scenario import Scenario
 
 __all__ = ["Recorder", "CTRL_LABELS", "STEER", "ROW", "RECORD_LAYOUTS"]
@@ -172,6 +173,10 @@ class Recorder:
             raise IndexError("recorder is full")
         parts = _row_parts(truth.t if t is None else t, meas, truth, tau_wheels, tau_steer)
         rec = getattr(out, "record", None)
+        soil = truth.extra.get("soil") if isinstance(getattr(truth, "extra", None), dict) else None
+        if soil is not None:  # a soil plant's per-wheel soil truth (sil.plants.truth.SOIL_COLUMNS)
+            for k, name in enumerate(SOIL_COLUMNS):
+                self._store("truth." + name, soil[:, k], i, name)
         if self.reference:
             for name in ROW.names:
                 self._num[name][i] = np.ravel(parts[name])

@@ -8,6 +8,12 @@ from typing import Any
 import numpy as np
 
 
+# A soil plant's per-wheel soil truth, ``extra["soil"]`` (6, 5) in this column order; recorded as
+# ``truth.<name>.<wheel>`` (docs/outputs.md): sinkage below the undisturbed surface [m], depth of the
+# rut the wheel meets [m], slip ratio [-], resisting torque [N m], compaction resistance [N].
+SOIL_COLUMNS = ("sinkage", "rut_depth", "soil_slip", "soil_torque", "motion_resistance")
+
+
 @dataclass(frozen=True)
 class Truth:
     """Per-wheel contact truth at time ``t``; wheel arrays are ordered FL FR CL CR RL RR.

@@ -25,6 +25,7 @@ from rovertrac.params import RoverParams
 from rovertrac.wheels import TAU7_OF_WHEEL as _TAU7_OF_WHEEL, TAU8_OF_WHEEL as _TAU8_OF_WHEEL, WHEELS
 from sil import twin
 from sil.plants import ideal
+from sil.twin.soil import SoilPatch, SoilSettings
 
 __all__ = ["build_trajectory", "build_controller", "build_plant", "initial_qhat", "record_groups",
            "TrajectoryBuildError"]
@@ -146,12 +147,25 @@ def twin_settings(scenario: Any) -> Any:
         # ϖr is the total lateral force at the rear axle, as the ideal plant applies it (4.45);
         # the twin's setting is per rear wheel (tests/test_adapters.py::test_rear_force_total_matches_ideal_plant)
         force = 0.5 * force
-    return twin.TwinSettings(dt_s=spec.sim.dt_s, cone=t.cone, terrain=twin.TwinTerrain(**kw), friction_patches=patches,
+    extra: dict[str, Any] = {}
+    if t.soil.model != "rigid":  # the default leaves TwinSettings as it was (rigid ground, bit for bit)
+        extra["soil"] = soil_settings(t.soil)
+    return twin.TwinSettings(**extra, dt_s=spec.sim.dt_s, cone=t.cone, terrain=twin.TwinTerrain(**kw), friction_patches=patches,
                              rolling_resistance=t.rolling_resistance, seed=spec.sim.seed,
                              truth_filter_s=spec.output.truth_filter_s,
                              steer_actuation="both" if spec.controller.inputs == 8 else "port",
                              rear_lateral_force_N=force, wheel_torque_limit_Nm=spec.controller.torque_limit_Nm,
                              wheel_contact=t.wheel_contact)
+
+
+def soil_settings(s: Any) -> Any:
+    """``sil.twin.soil.SoilSettings`` of a ``terrain.soil`` section (patches over the base soil's preset)."""
+    base = s.params()
+    patches = tuple(SoilPatch(p.x_m[0], p.x_m[1], p.y_m[0], p.y_m[1], None if p.rigid else p.params(base))
+                    for p in s.patches)
+    g = s.grid
+    return SoilSettings(model=s.model, soil=base, everywhere=s.everywhere, patches=patches,
+                        grid=(g.x_m[0], g.x_m[1], g.y_m[0], g.y_m[1]), cell_m=g.cell_m, settle_s=s.settle_s)
 
 
 def initial_qhat(scenario: Any, trajectory: Any = None) -> np.ndarray:

@@ -3,6 +3,7 @@ the resolved :class:`Scenario`. Every key, its unit and default is in ``docs/sce
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import unicodedata
 from dataclasses import dataclass, field
@@ -11,6 +12,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from rovertrac.params import RoverParams
+from rovertrac.terramechanics import PRESETS, SoilParams, preset
 
 from sil.scenario.yamlsafe import _short
 
@@ -20,6 +22,7 @@ PLANTS = ("mujoco", "ideal")
 CONES = ("box", "elliptic", "pyramidal")
 TERRAINS = ("flat", "incline", "heightfield")
 REAR_LATERAL_MODES = ("none", "force", "friction")
+SOIL_MODELS = ("rigid", "bekker")
 
 # Limits on what a scenario may ask for (docs/scenarios.md, "Limits").
 MAX_VARIANTS = 32
@@ -36,6 +39,7 @@ _CHOICE_NOUN = {
     ("plant",): ("plant", PLANTS),
     ("terrain", "cone"): ("friction cone", CONES),
     ("terrain", "kind"): ("terrain", TERRAINS),
+    ("terrain", "soil", "model"): ("soil model", SOIL_MODELS),
     ("disturbances", "rear_lateral", "mode"): ("rear lateral mode", REAR_LATERAL_MODES),
 }
 
@@ -128,6 +132,100 @@ class HeightfieldSpec(_Model):
         return self
 
 
+MAX_SOIL_CELLS = 20_000_000  # rut-grid cells (float32: 80 MB)
+
+
+class _SoilParamsSpec(_Model):
+    """Soil parameters over a preset (None: the preset's value). Units as in rovertrac.terramechanics.SoilParams."""
+
+    preset: str | None = None  # a name of rovertrac.terramechanics.PRESETS
+    n: float | None = Field(None, gt=0.0, le=2.0)  # [-] Bekker exponent
+    kc: float | None = Field(None, ge=0.0)  # [N/m^(n+1)] cohesive modulus
+    kphi: float | None = Field(None, ge=0.0)  # [N/m^(n+2)] frictional modulus
+    c: float | None = Field(None, ge=0.0)  # [Pa] cohesion
+    phi_deg: float | None = Field(None, gt=0.0, lt=90.0)  # [deg] internal friction angle
+    K: float | None = Field(None, gt=0.0)  # [m] Janosi–Hanamoto shear modulus
+    K_lat: float | None = Field(None, gt=0.0)  # [m] lateral shear modulus (default K)
+    c1: float | None = Field(None, ge=0.0, le=1.0)  # [-] θm = (c1 + c2 s) θ1
+    c2: float | None = Field(None, ge=-1.0, le=1.0)  # [-]
+    rho: float | None = Field(None, gt=0.0, le=10000.0)  # [kg/m^3] bulk density (side wall)
+    k_elastic: float | None = Field(None, gt=0.0)  # [Pa/m] SCM elastic stiffness
+    damping: float | None = Field(None, ge=0.0)  # [Pa s/m] SCM damping
+
+    @field_validator("preset")
+    @classmethod
+    def _known(cls, v: str | None) -> str | None:
+        if v is not None and v not in PRESETS:
+            raise ValueError(f"unknown soil preset {_short(v)}; one of {', '.join(PRESETS)}")
+        return v
+
+    def overrides(self) -> dict[str, float]:
+        return {k: getattr(self, k) for k in ("n", "kc", "kphi", "c", "phi_deg", "K", "K_lat", "c1", "c2", "rho",
+                                              "k_elastic", "damping") if getattr(self, k) is not None}
+
+    def params(self, base: SoilParams | None = None) -> SoilParams:
+        """The resolved soil: the preset (else ``base``, else lunar-nominal) with the values given here."""
+        if self.preset is None and base is not None:
+            return dataclasses.replace(base, **self.overrides())
+        return preset(self.preset or "lunar-nominal", **self.overrides())
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "_SoilParamsSpec":
+        p = self.params()
+        if p.kc + p.kphi <= 0.0:
+            raise ValueError("kc and kphi cannot both be 0 (the soil would carry no load)")
+        if p.k_elastic <= p.kphi:
+            raise ValueError(f"k_elastic ({p.k_elastic:g} Pa/m) must exceed kphi ({p.kphi:g}): the elastic branch is the stiffer one")
+        return self
+
+
+class SoilPatchSpec(_SoilParamsSpec):
+    """A rectangle with its own soil (over the base soil's preset), or rigid ground (``rigid: true``)."""
+
+    x_m: list[float]  # [m] [x_min, x_max]
+    y_m: list[float]  # [m] [y_min, y_max]
+    rigid: bool = False
+
+    @field_validator("x_m", "y_m")
+    @classmethod
+    def _interval(cls, v: list[float]) -> list[float]:
+        if len(v) != 2 or not v[0] < v[1]:
+            raise ValueError(f"needs [min, max] with min < max, got {v}")
+        return v
+
+
+class SoilGridSpec(_Model):
+    """The rut grid: a fixed region (bounded memory), cells of ``cell_m``."""
+
+    x_m: list[float] = [-6.0, 40.0]  # [m]
+    y_m: list[float] = [-3.0, 3.0]  # [m]
+    cell_m: float = Field(0.01, gt=0.0, le=0.02)  # [m]
+
+    @field_validator("x_m", "y_m")
+    @classmethod
+    def _interval(cls, v: list[float]) -> list[float]:
+        if len(v) != 2 or not v[0] < v[1]:
+            raise ValueError(f"needs [min, max] with min < max, got {v}")
+        return v
+
+    @model_validator(mode="after")
+    def _size(self) -> "SoilGridSpec":
+        n = (self.x_m[1] - self.x_m[0]) / self.cell_m * (self.y_m[1] - self.y_m[0]) / self.cell_m
+        if n > MAX_SOIL_CELLS:
+            raise ValueError(f"{n:.3g} cells; at most {MAX_SOIL_CELLS} (4 bytes each)")
+        return self
+
+
+class SoilSpec(_SoilParamsSpec):
+    """``terrain.soil``: the ground under the wheels (docs/scenarios.md, "Soil")."""
+
+    model: Literal["rigid", "bekker"] = "rigid"
+    everywhere: bool = True  # the base ground is this soil (false: rigid, soil in the patches only)
+    patches: list[SoilPatchSpec] = []
+    grid: SoilGridSpec = SoilGridSpec()
+    settle_s: float = Field(5.0, ge=0.0, le=60.0)  # [s] set down on memoryless soil before t = 0
+
+
 class TerrainSpec(_Model):
     kind: Literal["flat", "incline", "heightfield"] = "flat"
     incline_deg: float = Field(0.0, ge=0.0, lt=60.0)  # [deg] slope (kind: incline)
@@ -141,9 +239,12 @@ class TerrainSpec(_Model):
     # twin contact points: steered = front wheels on the mid-plane, others MuJoCo's rim points; centre = all
     # six on the mid-plane (the thesis' thin rigid wheel); rims = MuJoCo's points everywhere (TwinSettings)
     wheel_contact: Literal["steered", "centre", "rims"] = "steered"
+    soil: SoilSpec = SoilSpec()
 
     @model_validator(mode="after")
     def _kind_fields(self) -> "TerrainSpec":
+        if self.soil.model == "bekker" and self.kind == "heightfield":
+            raise ValueError("soil (model bekker) needs kind flat or incline")
         if self.kind == "heightfield" and self.heightfield is None:
             raise ValueError("kind 'heightfield' needs a 'heightfield' section")
         if self.kind != "heightfield" and self.heightfield is not None:

@@ -312,6 +312,7 @@ class TwinSettings:
         thesis' model nor its controller has (sil/twin/override.py; docs/scenarios.md, case 2).
     wheel_torque_limit_Nm : [N m] peak torque of each wheel motor (the commanded torque is clipped
         to ± this), or ``None``: the motors give any torque.
+    soil : :class:`sil.twin.soil.SoilSettings` or ``None`` (rigid ground, box friction: the default).
     """
 
     dt_s: float = 0.001
@@ -329,6 +330,7 @@ class TwinSettings:
     rear_lateral_force_N: float = 0.0
     wheel_contact: Literal["steered", "centre", "rims"] = "steered"
     wheel_torque_limit_Nm: float | None = None
+    soil: object | None = None  # sil.twin.soil.SoilSettings (model "bekker": Wong–Reece soil under the wheels)
 
     def __post_init__(self) -> None:
         _chk(_fin(self.dt_s) and 1e-5 <= self.dt_s <= 0.01, "twin.dt_s", f"must be in [1e-5, 0.01] s, got {self.dt_s!r}")

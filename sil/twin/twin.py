@@ -19,6 +19,7 @@ from sil.twin.cstep import READOUT_SIZE, READOUT_SLICES
 from sil.twin.mjcf import ackermann_polycoef
 from sil.twin.override import ContactOverride, cross3, rebuild_constraints
 from sil.twin.settings import TwinSettings
+from sil.twin.soil import SoilContact
 
 __all__ = ["Twin", "ACKERMANN_REFIT_STEP", "ACKERMANN_REFIT_HALF_WIDTH"]
 
@@ -155,6 +156,14 @@ class Twin:
         if backend not in ("auto", "c", "python"):
             raise ValueError(f"backend must be auto, c or python, got {backend!r}")
         self._has_external = self.settings.rolling_resistance > 0 or self.settings.rear_lateral_force_N != 0.0
+        soil = self.settings.soil
+        self.soil = None
+        if soil is not None and soil.on:
+            gz = float(np.linalg.norm(self._m.opt.gravity))
+            self.soil = SoilContact(soil, self._wheel_body, geom_wheel, self.params.geometry.Rw,
+                                    self.params.geometry.wheel_width, gz, self._root)
+            self._per_step_truth = True
+            backend = "python"  # the soil step has no C path yet (docs/architecture.md)
         self._c = None
         if backend != "python":
             from sil.twin import cstep
@@ -237,6 +246,8 @@ class Twin:
         self._ring_state[:] = 0
         self._force_last[:] = 0.0
         self._truth_cache = None
+        if self.soil is not None:
+            self._settle_on_soil()
         self._forward()
         self._truth_t = float(d.time)
         if self._per_step_truth:
@@ -318,7 +329,10 @@ class Twin:
             self._c.step(1, self._per_step_truth)
         else:
             mujoco.mj_step1(m, d)
-            if self.override.apply(m, d):
+            edited = self.override.apply(m, d)
+            if self.soil is not None:
+                edited += self.soil.apply(m, d, add=self._has_external)
+            if edited:
                 rebuild_constraints(m, d)
             mujoco.mj_step2(m, d)
             if self._per_step_truth:
@@ -397,6 +411,8 @@ class Twin:
         inc = _IN_CONTACT[int(b[_MASK])]
         extra = {"ackermann_residual_rad": ds - ackermann_terms(self._ack_k, math.sin(dp), math.cos(dp))[0],  # δs - fA(δp) (3.34)
                  "ncon": int(self._d.ncon), "filter_window_s": self._filter_window_s, "wheel_axes": axes, "susp_m": susp}
+        if self.soil is not None:  # (6, 5) sinkage, rut depth, slip, torque, motion resistance (soil.SOIL_COLUMNS)
+            extra["soil"] = self.soil.cols.copy()
         if not hold:
             return Truth._of(self._truth_t, force, filt, slip, inc, pose, extra)
         extra["hold_steps"] = m
@@ -489,12 +505,41 @@ class Twin:
             self._c.forward()
             return
         mujoco.mj_step1(m, d)
-        if self.override.apply(m, d):
+        edited = self.override.apply(m, d)
+        if self.soil is not None:
+            memory, self.soil.memory = self.soil.memory, False  # a readout presses no rut
+            edited += self.soil.apply(m, d, add=self._has_external)
+            self.soil.memory = memory
+        if edited:
             rebuild_constraints(m, d)
         mujoco.mj_fwdActuation(m, d)
         mujoco.mj_fwdAcceleration(m, d)
         mujoco.mj_fwdConstraint(m, d)
         mujoco.mj_sensorAcc(m, d)
+
+    def _settle_on_soil(self) -> None:
+        """Set the rover down on the soil before t = 0: ``soil.settle_s`` of physics with zero
+        torques on memoryless soil (Bekker as a nonlinear elastic ground, so the drop leaves no
+        rut of its overshoot), then the resting wheels press their ruts and the clock restarts at
+        the reset time (docs/scenarios.md, ``terrain.soil.settle_s``)."""
+        d, soil = self._d, self.soil
+        soil.reset()
+        t0 = float(d.time)
+        n = int(round(soil.settings.settle_s / self.dt))
+        soil.memory = False
+        zero6, zero2 = np.zeros(6), np.zeros(2)
+        for _ in range(n):
+            self._step_one(zero6, zero2)
+        soil.memory = True
+        mujoco.mj_kinematics(self._m, d)
+        mujoco.mj_comPos(self._m, d)
+        mujoco.mj_comVel(self._m, d)
+        soil.compute(d)  # presses the resting footprints
+        d.time = t0
+        self._ring[:] = 0.0
+        self._ring_sum[:] = 0.0
+        self._ring_state[:] = 0
+        self._force_last[:] = 0.0
 
     def _refit_ackermann(self) -> None:
         # The equality holds δs = Σ a_k δp^k; refit the quartic to fA (3.34) on a small window
@@ -537,6 +582,14 @@ class Twin:
         vp = cv[:, 3:] + cross3(cv[:, :3], s[:, 4:7] - c)
         slip = np.einsum("wij,wj->wi", axes[:, :2], vp)
         slip[~inc] = 0.0
+        if self.soil is not None:  # wheels on soil: the soil's force, the wheel-centre frame and slip
+            so = self.soil.on_soil
+            if so.any():
+                force[so] = self.soil.force[so]
+                axes[so] = self.soil.axes[so]
+                inc = inc.copy()
+                inc[so] = self.soil.force[so, 2] > 0.0
+                slip[so] = np.where(inc[so, None], self.soil.slip_vel[so], 0.0)
         return force, slip, inc, axes
 
     def _record_truth(self) -> None:
