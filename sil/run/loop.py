@@ -47,7 +47,7 @@ import numpy as np
 
 from rovertrac.measurement import Measurement
 from sil.scenario import adapters
-from sil.run import metrics
+from sil.run import metrics, rig
 from sil.safety import rundir, signals
 from sil.data.tables import Timeseries, dump_json
 from sil.run.outputs import RunWriter
@@ -226,6 +226,10 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         if on_claimed is not None:
             on_claimed()
         with signals.installed():
+            if scenario.spec.rig is not None:  # the single-wheel rig instead of the rover
+                status, summary, cols = rig.run_rig(scenario, folder, command_line=command_line)
+                return RunResult(status=status, reason=summary["reason"], summary=summary,
+                                 out_dir=None if folder is None else folder.path, columns=cols)
             return _run(scenario, folder, recording=recording, progress=progress, plant=plant, controller=controller,
                         timers=timers, label=label, visual=visual, flush_s=flush_s, command_line=command_line)
     finally:
@@ -381,6 +385,9 @@ def _run(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool
             status = summary["status"] = "interrupted"
             reason = summary["reason"] = (f"{signals.name(sig)} while the outputs were written "
                                           "(the simulation had ended; the files are complete)")
+        soil = getattr(plant, "soil", None)
+        if folder is not None and soil is not None:  # the final rut grid (docs/outputs.md, soil_grid.npz)
+            soil.save(folder.file(rundir.SOIL_GRID))
         if folder is not None:
             man.update(status=status, ended_utc=rundir.now_utc(), rows=writer.row0)
             dump_json(folder.file(rundir.MANIFEST), man)

@@ -36,8 +36,9 @@ RECORDING = "recording.rrd"
 RECORDING_PARTIAL = "recording.rrd.partial"
 MUJOCO_LOG = "MUJOCO_LOG.TXT"
 FIGURES = "figures"  # figures/*.png (sil.view.figures), written after the run's files
+SOIL_GRID = "soil_grid.npz"  # the final rut grid of a run on soil (sil.twin.soil)
 # every entry a run writes at the top of its folder (a folder holding any of them is a run)
-RUN_ENTRIES = frozenset({SUMMARY, MANIFEST, TIMESERIES, PARTS, RECORDING, RECORDING_PARTIAL, MUJOCO_LOG, FIGURES})
+RUN_ENTRIES = frozenset({SUMMARY, MANIFEST, TIMESERIES, PARTS, RECORDING, RECORDING_PARTIAL, MUJOCO_LOG, FIGURES, SOIL_GRID})
 COMPARE_ENTRIES = frozenset({"comparison.md", "comparison.json"})
 _OURS = RUN_ENTRIES | COMPARE_ENTRIES
 

@@ -226,6 +226,24 @@ class SoilSpec(_SoilParamsSpec):
     settle_s: float = Field(5.0, ge=0.0, le=60.0)  # [s] set down on memoryless soil before t = 0
 
 
+class RigSpec(_Model):
+    """``rig``: the single-wheel terramechanics rig instead of the rover (docs/scenarios.md, "Single-wheel rig")."""
+
+    speed_mps: float = Field(0.1, gt=0.0, le=5.0)  # [m/s] carriage speed
+    load_N: float = Field(gt=0.0, le=1e5)  # [N] vertical load through the free slide (wheel weight included)
+    slip: float | None = Field(None, ge=-0.9, lt=1.0)  # [-] held slip (spin servo); or torque_Nm
+    torque_Nm: float | None = Field(None, ge=-1e4, le=1e4)  # [N m] drive torque; or slip
+    ramp_s: float = Field(1.0, ge=0.0)  # [s] carriage speed ramp from rest
+    settle_s: float = Field(1.0, ge=0.0, le=60.0)  # [s] set down at rest on memoryless soil before t = 0
+    steady_from_s: float = Field(4.0, ge=0.0)  # [s] the summary's means are over [steady_from_s, sim.duration_s]
+
+    @model_validator(mode="after")
+    def _one_drive(self) -> "RigSpec":
+        if (self.slip is None) == (self.torque_Nm is None):
+            raise ValueError("give exactly one of slip and torque_Nm")
+        return self
+
+
 class TerrainSpec(_Model):
     kind: Literal["flat", "incline", "heightfield"] = "flat"
     incline_deg: float = Field(0.0, ge=0.0, lt=60.0)  # [deg] slope (kind: incline)
@@ -416,6 +434,7 @@ class ScenarioSpec(_Model):
     rover: dict[str, Any] = {"set": "thesis-ch5"}  # validated separately (RoverParams)
     plant: Literal["mujoco", "ideal"] = "ideal"
     terrain: TerrainSpec = TerrainSpec()
+    rig: RigSpec | None = None  # the single-wheel rig instead of the rover (needs terrain.soil.model bekker)
     trajectory: TrajectorySpec = TrajectorySpec()
     controller: ControllerSpec = ControllerSpec()
     disturbances: DisturbanceSpec = DisturbanceSpec()
@@ -423,6 +442,16 @@ class ScenarioSpec(_Model):
     sim: SimSpec = SimSpec()
     variants: dict[str, dict[str, Any]] = {}
     output: OutputSpec = OutputSpec()
+
+    @model_validator(mode="after")
+    def _rig_needs_soil(self) -> "ScenarioSpec":
+        if self.rig is not None and (self.terrain.soil.model != "bekker" or self.plant != "mujoco"):
+            raise ValueError("rig: needs plant mujoco and terrain.soil.model bekker")
+        if self.terrain.soil.model == "bekker" and self.plant != "mujoco":
+            raise ValueError("terrain.soil: model bekker needs plant mujoco (the ideal plant has no ground)")
+        if self.rig is not None and not self.rig.steady_from_s < self.sim.duration_s:
+            raise ValueError(f"rig.steady_from_s ({self.rig.steady_from_s:g} s) must be < sim.duration_s ({self.sim.duration_s:g} s)")
+        return self
 
 
 # ---- resolved scenario ---------------------------------------------------------------------

@@ -157,6 +157,14 @@ class SoilContact:
         self._pressed[:, 2] = -np.inf
         self.memory = True
 
+    def save(self, path: str) -> None:
+        """The rut grid as ``.npz``: ``zp`` (ny, nx) float32 [m] plastic sinkage below the undisturbed
+        surface, ``x0``, ``y0`` [m] the grid's corner, ``cell`` [m] (cell (j, i) centred at
+        x0 + (i + ½) cell, y0 + (j + ½) cell)."""
+        g = self.grid
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, zp=g.zp, x0=g.x0, y0=g.y0, cell=g.cell)
+
     def soil_at(self, x: np.ndarray, y: np.ndarray) -> list[SoilParams | None]:
         """The soil (None: rigid) at each point: the base ground, then the patches, later winning."""
         s = self.settings
