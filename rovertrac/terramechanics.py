@@ -31,7 +31,7 @@ import numpy as np
 
 __all__ = ["SoilParams", "PRESETS", "preset", "N_NODES", "V_EPS", "V_DIR", "BETA0", "slip_ratio",
            "WheelForces", "wheel_forces", "sinkage_for_load", "bekker_pressure", "plastic_depth",
-           "node_angles", "slip_event_threshold", "peak_tractive_ratio"]
+           "node_angles", "slip_event_threshold", "peak_tractive_ratio", "limit_table"]
 
 N_NODES = 16  # Gauss–Legendre nodes per piece ([0, θm] and [θm, θ1]): 32 stress evaluations per wheel
 V_EPS = 0.01  # [m/s] floor of the slip denominator (slip_ratio): below it slip is a velocity difference / V_EPS
@@ -229,11 +229,6 @@ def sinkage_for_load(load: np.ndarray, s: np.ndarray, r: float, b: float, soil: 
     return 0.5 * (lo + hi)
 
 
-def slip_grid(n: int = 41) -> np.ndarray:
-    """Slips 0..1 at which the DP–slip curve is searched for its peak."""
-    return np.linspace(0.0, 1.0, n)
-
-
 def peak_tractive_ratio(load: float, r: float, b: float, soil: SoilParams, n: int = 101) -> tuple[float, float]:
     """(s_peak, DP/W at it): the peak of the drawbar pull over load at constant vertical load
     ``load`` [N], on slips 0..1 (n points; the sinkage solved per slip). The soil's tractive-ratio
@@ -245,6 +240,22 @@ def peak_tractive_ratio(load: float, r: float, b: float, soil: SoilParams, n: in
     ratio = f.DP / np.maximum(f.W, 1e-12)
     i = int(np.argmax(ratio))
     return float(s[i]), float(ratio[i])
+
+
+def limit_table(loads: np.ndarray, r: float, b: float, soil: SoilParams, fraction: float = 0.95,
+                n: int = 41) -> tuple[np.ndarray, np.ndarray]:
+    """(peak DP/W, slip threshold) at each load of ``loads`` [N]: :func:`peak_tractive_ratio` and
+    :func:`slip_event_threshold` for many loads in one vectorised pass."""
+    loads = np.asarray(loads, dtype=float)
+    s = np.linspace(0.0, 1.0, n)
+    L, S = np.meshgrid(loads, s, indexing="ij")
+    z = sinkage_for_load(L.ravel(), S.ravel(), r, b, soil, iters=40)  # r / 2^40: 2e-13 m
+    f = wheel_forces(z, S.ravel(), r, b, soil)
+    ratio = (f.DP / np.maximum(f.W, 1e-12)).reshape(L.shape)
+    peak = ratio.max(axis=1)
+    reach = ratio >= fraction * peak[:, None]
+    thr = np.where(peak > 0, s[np.argmax(reach, axis=1)], 0.0)
+    return peak, thr
 
 
 def slip_event_threshold(load: float, r: float, b: float, soil: SoilParams, fraction: float = 0.95,

@@ -39,6 +39,18 @@ variants:
   optimal: {controller: {distribution: pinv}}
 """
 
+SOIL = """\
+name: hostile-soil
+plant: mujoco
+terrain:
+  kind: flat
+  soil: {model: bekker, preset: lunar-nominal}
+trajectory:
+  speed_segments:
+    - {kind: const_accel, duration_s: 0.5, accel_mps2: 0.1}
+sim: {duration_s: 1.0, dt_s: 0.002}
+"""
+
 TWIN = """\
 name: hostile-twin
 plant: mujoco
@@ -271,6 +283,27 @@ CASES = {
     "hf-outside-missing": (lambda d: _outside(d, False), "terrain.heightfield.file", "inside the scenario's folder"),
     "hf-absolute": (_case_yaml(TWIN.replace("ground.npy", "/etc/hostname.npy")), "terrain.heightfield.file", "inside"),
     "hf-symlink-out": (_symlink_out, "terrain.heightfield.file", "inside the scenario's folder"),
+    # soil (terrain.soil, issue 20): every parameter out of its physical range, NaN and inf
+    "soil-n-zero": (_case_yaml(SOIL, "terrain.soil.n=0.0"), "terrain.soil.n", "> 0"),
+    "soil-n-above-2": (_case_yaml(SOIL, "terrain.soil.n=2.5"), "terrain.soil.n", "<= 2"),
+    "soil-kc-negative": (_case_yaml(SOIL, "terrain.soil.kc=-1.0"), "terrain.soil.kc", ">= 0"),
+    "soil-kphi-negative": (_case_yaml(SOIL, "terrain.soil.kphi=-8.2e+5"), "terrain.soil.kphi", ">= 0"),
+    "soil-moduli-zero": (_case_yaml(SOIL, "terrain.soil.kc=0.0", "terrain.soil.kphi=0.0"), "terrain.soil", "both be 0"),
+    "soil-phi-zero": (_case_yaml(SOIL, "terrain.soil.phi_deg=0.0"), "terrain.soil.phi_deg", "> 0"),
+    "soil-phi-90": (_case_yaml(SOIL, "terrain.soil.phi_deg=90.0"), "terrain.soil.phi_deg", "< 90"),
+    "soil-K-zero": (_case_yaml(SOIL, "terrain.soil.K=0.0"), "terrain.soil.K", "> 0"),
+    "soil-K-negative": (_case_yaml(SOIL, "terrain.soil.K=-0.01"), "terrain.soil.K", "> 0"),
+    "soil-kphi-nan": (_case_yaml(SOIL, "terrain.soil.kphi=.nan"), "terrain.soil.kphi", "finite"),
+    "soil-c-inf": (_case_yaml(SOIL, "terrain.soil.c=.inf"), "terrain.soil.c", "finite"),
+    "soil-elastic-soft": (_case_yaml(SOIL, "terrain.soil.k_elastic=1.0e+3"), "terrain.soil", "k_elastic"),
+    "soil-damping-negative": (_case_yaml(SOIL, "terrain.soil.damping=-1.0"), "terrain.soil.damping", ">= 0"),
+    "soil-preset-unknown": (_case_yaml(SOIL, "terrain.soil.preset=mars"), "terrain.soil.preset", "unknown soil preset"),
+    "soil-model-unknown": (_case_yaml(SOIL, "terrain.soil.model=clay"), "terrain.soil.model", "unknown soil model"),
+    "soil-patch-phi-nan": (_case_yaml(SOIL, "terrain.soil.patches=[{x_m: [0.0, 1.0], y_m: [-1.0, 1.0], phi_deg: .nan}]"),
+                           "terrain.soil.patches[0].phi_deg", "finite"),
+    "soil-grid-coarse": (_case_yaml(SOIL, "terrain.soil.grid.cell_m=0.05"), "terrain.soil.grid.cell_m", "<= 0.02"),
+    "soil-grid-huge": (_case_yaml(SOIL, "terrain.soil.grid.x_m=[0.0, 1000.0]"), "terrain.soil.grid", "cells"),
+    "soil-on-ideal": (_case_yaml(IDEAL, "terrain.soil.model=bekker"), "terrain.soil", "needs plant mujoco"),
     # --set
     "set-variant-key-path": (_case_yaml(IDEAL, "variants.optimal.controller.distrib=pinv", variant="optimal"),
                              "variants.optimal.controller.distrib", "unknown key"),
@@ -312,7 +345,7 @@ def test_the_base_scenarios_are_valid(tmp_path):
     _write(str(tmp_path), "ground.npy", b"")
     with open(tmp_path / "ground.npy", "wb") as fh:
         np.save(fh, np.zeros((41, 41)))
-    for text in (IDEAL, TWIN, TWIN_PROC):
+    for text in (IDEAL, TWIN, TWIN_PROC, SOIL):
         validate_all(_write(str(tmp_path), "s.yaml", text))
     p = _write(str(tmp_path), "png.yaml", TWIN.replace("ground.npy", "ok.png"))
     _write(str(tmp_path), "ok.png", _png(41, 41, rows=b"\x00" * (42 * 41)))

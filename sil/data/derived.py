@@ -6,15 +6,62 @@ Computed vectorised from the recorded columns (:meth:`sil.data.recorder.Recorder
 
 from __future__ import annotations
 
+import functools
 import warnings
 from typing import Mapping
 
 import numpy as np
 
+from rovertrac.terramechanics import SoilParams, limit_table
 from rovertrac.wheels import WHEELS
-from sil.scenario import Scenario
+from sil.scenario import Scenario, adapters
 
-__all__ = ["derive", "friction_at", "normal_source", "wheel_world_xy"]
+__all__ = ["derive", "friction_at", "normal_source", "wheel_world_xy", "soil_limits"]
+
+_LIMIT_LOADS = np.geomspace(5.0, 5000.0, 31)  # [N] the loads of the soil's limit tables (interpolated between)
+
+
+@functools.lru_cache(maxsize=16)
+def _limit_table(soil: SoilParams, r: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+    return limit_table(_LIMIT_LOADS, r, b, soil)
+
+
+def soil_limits(cols: Mapping[str, np.ndarray], scenario: Scenario, normal: Mapping[str, np.ndarray]) -> dict[str, np.ndarray] | None:
+    """On soil (``terrain.soil.model: bekker``): per wheel and row, where the wheel stands on soil
+    (``truth.sinkage`` > 0), the tractive-ratio limit (the peak DP/W of the Wong–Reece curve at
+    the wheel's load ``normal[w]``) and the slip-event threshold (the slip at which DP/W first
+    reaches 95 % of that peak): ``{f"peak.{w}", f"slip_limit.{w}"}``, NaN off soil. None on rigid ground."""
+    sp = scenario.spec.terrain.soil
+    if sp.model != "bekker" or f"truth.sinkage.{WHEELS[0]}" not in cols:
+        return None
+    settings = adapters.soil_settings(sp)
+    g = scenario.params.geometry
+    p = wheel_world_xy(cols, scenario)
+    out: dict[str, np.ndarray] = {}
+    for j, w in enumerate(WHEELS):
+        on = np.asarray(cols[f"truth.sinkage.{w}"], float) > 0.0
+        N = np.asarray(normal[w], float)
+        peak = np.full(len(N), np.nan)
+        thr = np.full(len(N), np.nan)
+        where: list[tuple[SoilParams | None, np.ndarray]] = [(settings.soil if settings.everywhere else None, np.ones(len(N), bool))]
+        for pa in settings.patches:
+            where.append((pa.soil, (p[:, j, 0] >= pa.x_min) & (p[:, j, 0] <= pa.x_max) &
+                          (p[:, j, 1] >= pa.y_min) & (p[:, j, 1] <= pa.y_max)))
+        soil_of = np.full(len(N), -1)
+        soils = []
+        for k, (soil, m) in enumerate(where):
+            soils.append(soil)
+            soil_of[m] = k
+        for k, soil in enumerate(soils):
+            m = (soil_of == k) & on
+            if soil is None or not m.any():
+                continue
+            pk, th = _limit_table(soil, g.Rw, g.wheel_width)
+            ln = np.log(np.clip(N[m], _LIMIT_LOADS[0], _LIMIT_LOADS[-1]))
+            peak[m] = np.interp(ln, np.log(_LIMIT_LOADS), pk)
+            thr[m] = np.interp(ln, np.log(_LIMIT_LOADS), th)
+        out[f"peak.{w}"], out[f"slip_limit.{w}"] = peak, thr
+    return out
 
 
 def wheel_world_xy(cols: Mapping[str, np.ndarray], scenario: Scenario) -> np.ndarray:
@@ -87,6 +134,13 @@ def derive(cols: Mapping[str, np.ndarray], scenario: Scenario, *, normal_src: st
             Flat[w] = cols[f"truth.force_f.{w}.lat"]
         for axle, (a, b) in (("front", ("FL", "FR")), ("centre", ("CL", "CR"))):
             out[f"ratio.{axle}.lat"] = (Flat[a] + Flat[b]) / (N_all[a] + N_all[b])
+        soil = soil_limits(cols, scenario, N_all)
+        if soil is not None:  # on soil the longitudinal limit is the peak DP/W at the wheel's load
+            for j, w in enumerate(WHEELS):
+                pk = soil[f"peak.{w}"]
+                on = np.isfinite(pk)
+                mu_long[on, j] = pk[on]
+                out[f"soil.slip_limit.{w}"] = soil[f"slip_limit.{w}"]
         rl = []
         for j, w in enumerate(WHEELS):
             Nn = N_all[w]

@@ -128,7 +128,7 @@ def _needed(names: Any) -> list[str]:
     for w in WHEELS:
         want |= {f"mu.{w}.lat", f"util.{w}", f"util.{w}.long", f"util.{w}.lat", f"truth.slip.{w}.long",
                  f"truth.slip.{w}.lat", f"truth.contact.{w}", f"ratio.{w}.long", f"ratio.{w}.lat",
-                 f"ctrl.n_hat.{w}", f"ctrl.lambda_hat.long_{w}"}
+                 f"ctrl.n_hat.{w}", f"ctrl.lambda_hat.long_{w}", f"truth.soil_slip.{w}", f"soil.slip_limit.{w}"}
         for src in ("force", "force_f"):
             want |= {f"truth.{src}.{w}.{a}" for a in ("normal", "long", "lat")}
     want |= {f"ctrl.q.{l}" for l in Q_NAMES} | set(OLD_COLUMN.values())
@@ -410,6 +410,10 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
                     mask = np.nan_to_num(col(f"util.{w}.{axis}")) > 1.0
                 else:
                     mask = np.abs(np.nan_to_num(col(f"truth.slip.{w}.{axis}"))) > thr
+                    if axis == "long" and f"soil.slip_limit.{w}" in ch:  # on soil: slip beyond the DP–slip knee
+                        lim = col(f"soil.slip_limit.{w}")
+                        on = np.isfinite(lim)
+                        mask = np.where(on, np.abs(np.nan_to_num(col(f"truth.soil_slip.{w}"))) > np.nan_to_num(lim), mask)
                 if axis == "lat":
                     mask &= lat_ok
                 runs[(w, axis)].add(r0, t, mask)
@@ -614,7 +618,9 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
         "slip_events": events,
         "first_slip_t_s": first,
         "slip_definition": (f"utilisation F/(mu N) > 1 (the ideal plant cannot slip) for >= {tmin:g} s" if ideal else
-                            f"|true contact slip velocity| > {thr:g} m/s for >= {tmin:g} s; lateral only where mu_lat > 0"),
+                            f"|true contact slip velocity| > {thr:g} m/s for >= {tmin:g} s; lateral only where mu_lat > 0"
+                            + ("; longitudinal on soil: |slip ratio| beyond the slip where DP/W reaches 95 % of its "
+                               "peak at the wheel's load (soil.slip_limit)" if spec.terrain.soil.model == "bekker" else "")),
         "max_accel_before_slip_mps2": a_before,
         "per_wheel": per_wheel,
     }

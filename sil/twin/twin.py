@@ -26,6 +26,7 @@ __all__ = ["Twin", "ACKERMANN_REFIT_STEP", "ACKERMANN_REFIT_HALF_WIDTH"]
 ACKERMANN_REFIT_STEP = 0.005  # [rad] refit the Ackermann quartic when δp has moved this far
 ACKERMANN_REFIT_HALF_WIDTH = 0.03  # [rad] half width of the refit window around δp
 ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
+SETTLE_BRAKE_NMS = 200.0  # [N m s/rad] parking brake while the rover is set down on soil (Twin._settle_on_soil)
 
 # slices of the truth readout block (cstep.READOUT)
 _FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
@@ -518,8 +519,8 @@ class Twin:
         mujoco.mj_sensorAcc(m, d)
 
     def _settle_on_soil(self) -> None:
-        """Set the rover down on the soil before t = 0: ``soil.settle_s`` of physics with zero
-        torques on memoryless soil (Bekker as a nonlinear elastic ground, so the drop leaves no
+        """Set the rover down on the soil before t = 0: ``soil.settle_s`` of physics with the
+        wheels braked (torque −SETTLE_BRAKE_NMS ω) on memoryless soil (Bekker as a nonlinear elastic ground, so the drop leaves no
         rut of its overshoot), then the resting wheels press their ruts and the clock restarts at
         the reset time (docs/scenarios.md, ``terrain.soil.settle_s``)."""
         d, soil = self._d, self.soil
@@ -527,9 +528,9 @@ class Twin:
         t0 = float(d.time)
         n = int(round(soil.settings.settle_s / self.dt))
         soil.memory = False
-        zero6, zero2 = np.zeros(6), np.zeros(2)
-        for _ in range(n):
-            self._step_one(zero6, zero2)
+        zero2 = np.zeros(2)
+        for _ in range(n):  # parking brakes: a spin-rate damper on every wheel (holds it on a slope)
+            self._step_one(-SETTLE_BRAKE_NMS * self._qvel[self._spin_v], zero2)
         soil.memory = True
         mujoco.mj_kinematics(self._m, d)
         mujoco.mj_comPos(self._m, d)
