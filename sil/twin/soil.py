@@ -14,7 +14,8 @@ Per wheel, at the state the step starts from (ground plane z = 0, normal n = +z)
 * v_x, v_y: the wheel centre's velocity along long, lat; ω: the wheel's angular velocity about
   its axle; slip s and the direction of travel κ (``terramechanics.slip_ratio``), tan β = v_y / max(|v_x|, V_EPS);
 * ruts: the plastic sinkage z_p (:class:`SoilGrid`) read at each quadrature node's position
-  x = ±r sin θ* ahead of the bottom point (the sign of travel), and SCM's elastic–plastic step per node;
+  x = ±r sin θ* ahead of the bottom point (the sign of the wheel centre's v_x once |v_x| > V_EPS,
+  else that of r ω + v_x), and SCM's elastic–plastic step per node;
 * force on the wheel: κ DP long + F_y lat + N n with N = W − R v_n b r sin θ1 (SCM damping R over
   the contact's projected area), couple −κ T about the axle (Wong–Reece's T is the moment of the
   shear about the axle; σ acts through it). All act at the wheel centre.
@@ -207,7 +208,11 @@ class SoilContact:
         if idx.size == 0:
             return
         s, kap = slip_ratio(vx[idx], r_om[idx])
-        sgn = np.where(r_om[idx] + vx[idx] >= 0.0, 1.0, -1.0)
+        sgn = np.where(r_om[idx] + vx[idx] >= 0.0, 1.0, -1.0)  # the frame of the law (slip_ratio)
+        # where the rim meets the soil the rut is read: ahead of the wheel centre's motion once it
+        # moves (a wheel spinning forward while it slides back meets undisturbed soil behind it),
+        # else in the frame of the law
+        ori = np.where(np.abs(vx[idx]) > V_EPS, np.sign(vx[idx]), sgn)
         tanb = vy[idx] / np.maximum(np.abs(vx[idx]), V_EPS)
         zi = z[idx]
         sub = [soils[k] for k in idx]
@@ -220,12 +225,12 @@ class SoilContact:
             theta1 = np.arccos(np.clip(1.0 - zi[m] / r, 0.0, 1.0))
             theta_m = np.clip(soil.c1 + soil.c2 * s[m], 0.0, 1.0) * theta1
             _, star, _ = node_angles(theta1, theta_m)
-            ahead = (sgn[m][:, None] * r * np.sin(star))  # node offsets ahead of the bottom point
+            ahead = (ori[m][:, None] * r * np.sin(star))  # node offsets ahead of the bottom point
             lx, ly = lon[idx[m], 0][:, None], lon[idx[m], 1][:, None]
             px, py = pc[idx[m], 0][:, None] + ahead * lx, pc[idx[m], 1][:, None] + ahead * ly
             # the rut the wheel meets: z_p just ahead of its entry point, beyond the reach of its own
             # footprint and of the bilinear read (1.5 cells), read before this step presses
-            reach = sgn[m] * (r * np.sin(theta1) + 1.5 * self.grid.cell)
+            reach = ori[m] * (r * np.sin(theta1) + 1.5 * self.grid.cell)
             ex = pc[idx[m], 0] + reach * lon[idx[m], 0]
             ey = pc[idx[m], 1] + reach * lon[idx[m], 1]
             both = self.grid.sample(np.concatenate([px, ex[:, None]], axis=1), np.concatenate([py, ey[:, None]], axis=1))
