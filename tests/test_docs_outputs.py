@@ -29,6 +29,8 @@ RUNS = (  # (scenario, variant, extra --set, visual poses)
     ("thesis-ch5-case1", "optimal", [], True),
     ("thesis-ch4-figure8", "ors", [], False),
     ("thesis-ch6-observer", "observer", ["terrain.friction.mu_long=0.001"], False),
+    ("lunar-soil-straight", "optimal", ["terrain.soil.settle_s=0.1"], False),  # the soil columns
+    ("single-wheel-rig", None, ["rig.settle_s=0.05", "rig.steady_from_s=0.1", "rig.ramp_s=0.1"], False),  # the rig
 )
 
 
