@@ -60,6 +60,8 @@ class RunWriter:
         cols = _concat_chunks(self._pending)
         self._pending = []
         self.logger.send(cols, self._sent, last=last)
+        if self.rrd.soil and len(cols["t"]):  # the soil surface as it is now (every few seconds)
+            self.rrd.log_soil(float(cols["t"][-1]))
         self.rrd.flush()
         self._sent += len(cols["t"])
 

@@ -8,6 +8,8 @@
 * ``normal_forces.png`` — per wheel, the estimated normal force n̂ (5.15) against the true
   filtered contact force [N], the band between them shaded (the estimation error);
 * ``tractive_forces.png`` — the same for the longitudinal tractive force λ̂ (5.14)/(6.11);
+* ``soil_sinkage.png``, ``soil_slip.png`` — on soil only: per wheel the sinkage and the depth of
+  the rut met, and the slip ratio against the slip-event threshold;
 * ``tractive_ratios.png`` — per wheel, the longitudinal tractive ratio F/N against ± the true
   friction coefficient μ under the wheel (the slip limit, §5.6), slip events hatched.
 
@@ -34,7 +36,8 @@ from rovertrac.wheels import WHEELS
 
 __all__ = ["FigureInputError", "read_columns", "load_runs", "write_figures", "FIGURES"]
 
-FIGURES = ("tracking_error.png", "normal_forces.png", "tractive_forces.png", "tractive_ratios.png")
+FIGURES = ("tracking_error.png", "normal_forces.png", "tractive_forces.png", "tractive_ratios.png", "soil_sinkage.png",
+           "soil_slip.png")
 _GRID = (("FL", "FR"), ("CL", "CR"), ("RL", "RR"))  # rows front..rear, columns port, starboard
 _WIDTH_IN, _DPI = 9.0, 100  # 900 px: readable at 100 % in a README column
 
@@ -302,6 +305,46 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
     return fig
 
 
+def _soil(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str, what: str) -> Any:
+    """On soil: per wheel the sinkage below the undisturbed surface (solid) and the depth of the
+    rut it meets (dashed) [mm], or the slip ratio against the slip-event threshold (dotted)."""
+    have = [(r, c) for r, c in zip(runs, colors) if "truth.sinkage.FL" in r.cols]
+    if not have:
+        return None
+    if what == "sinkage":
+        fig, axes = _wheel_axes(plt, f"{title}: sinkage (solid) and depth of the rut met (dashed)", "[mm]")
+    else:
+        fig, axes = _wheel_axes(plt, f"{title}: slip ratio against the slip-event threshold (dotted)", "s [–]")
+    handles: dict[str, Any] = {}
+    slips = False
+    for w, ax in axes.items():
+        series = []
+        for r, c in have:
+            t = r.cols["t"]
+            if what == "sinkage":
+                z, rut = 1e3 * r.cols[f"truth.sinkage.{w}"], 1e3 * r.cols[f"truth.rut_depth.{w}"]
+                (h,) = ax.plot(t, z, color=c)
+                ax.plot(t, rut, color=c, ls="--", lw=1.0)
+                series += [(t, z), (t, rut)]
+            else:
+                sl = r.cols[f"truth.soil_slip.{w}"]
+                (h,) = ax.plot(t, sl, color=c)
+                lim = r.cols.get(f"soil.slip_limit.{w}")
+                if lim is not None:
+                    ax.plot(t, lim, color=_darker(c), ls=":", lw=1.2)
+                series.append((t, sl))
+                slips |= _shade_slips(ax, r.slip_events, w, c)
+            handles.setdefault(r.label, h)
+        _ylim(ax, series)
+    labels = list(handles)
+    hs = [handles[k] for k in labels]
+    if slips:
+        hs.append(_slip_handle(plt))
+        labels.append("slip event (▼ start)")
+    _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
+    return fig
+
+
 def write_figures(folder: str, out_dir: str | None = None) -> list[str]:
     """Write the figures of a run or compare folder to ``out_dir`` (default ``folder/figures``).
 
@@ -321,6 +364,8 @@ def write_figures(folder: str, out_dir: str | None = None) -> list[str]:
         "tractive_forces.png": lambda: _est_vs_true(plt, runs, colors, title, "ctrl.lambda_hat.long_{w}",
                                                     "truth.force_f.{w}.long", "longitudinal tractive force"),
         "tractive_ratios.png": lambda: _ratios(plt, runs, colors, title),
+        "soil_sinkage.png": lambda: _soil(plt, runs, colors, title, "sinkage"),
+        "soil_slip.png": lambda: _soil(plt, runs, colors, title, "slip"),
     }
     paths = []
     for name in FIGURES:

@@ -248,6 +248,10 @@ def _series_specs(prefix_variant: str | None) -> list[tuple[str, list[str], list
     specs.append((f"/plots/control/v{sfx}", ["ctrl.v_eq.x", "ctrl.v_eq.y", "ctrl.v_s.x", "ctrl.v_s.y"],
                   [f"{tag}v_eq x", f"{tag}v_eq y", f"{tag}v_s x", f"{tag}v_s y"]))
     specs.append((f"/plots/observer/d_hat{sfx}", ["ctrl.d_hat.x", "ctrl.d_hat.y"], [f"{tag}d̂ x", f"{tag}d̂ y"]))
+    # on soil only (the columns exist there): sinkage and slip ratio per wheel
+    specs.append((f"/plots/soil/sinkage{sfx}", [f"truth.sinkage.{w}" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
+    specs.append((f"/plots/soil/rut_depth{sfx}", [f"truth.rut_depth.{w}" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
+    specs.append((f"/plots/soil/slip{sfx}", [f"truth.soil_slip.{w}" for w in WHEELS], [f"{tag}{w}" for w in WHEELS]))
     return specs
 
 
@@ -292,7 +296,7 @@ def eye_behind(pose: tuple[float, float, float]) -> tuple[tuple[float, float, fl
 
 def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
               y_ranges: Mapping[str, tuple[float, float]] | None = None, track: str | None = None,
-              eye: tuple[Sequence[float], Sequence[float]] | None = None) -> Any:
+              eye: tuple[Sequence[float], Sequence[float]] | None = None, soil: bool = False) -> Any:
     """Default layout: the 3D scene (following the rover) above the slip-event log, beside tabs
     of time series; the time panel on ``sim_time``.
 
@@ -331,6 +335,10 @@ def blueprint(variants: Sequence[str | None], *, t_end_s: float | None = None,
                              ts("/plots/torque/par", "τ_par [N m]"), ts("/plots/torque/W_tau_a", "Wτa [N m]"),
                              ts("/plots/torque/steer", "steering torque [N m]"), ts("/plots/control/v", "v_eq, v_s [m/s²]"),
                              ts("/plots/observer/d_hat", "observer d̂ [m/s²]"), name="control"))
+    if soil:
+        tabs.append(rrb.Vertical(ts("/plots/soil/sinkage", "sinkage below the undisturbed surface [m]"),
+                                 ts("/plots/soil/rut_depth", "depth of the rut met [m]"),
+                                 ts("/plots/soil/slip", "slip ratio [-]"), name="soil"))
     eye_kw: dict[str, Any] = {}
     if track is not None:
         eye_kw["tracking_entity"] = track
@@ -455,8 +463,10 @@ class RrdWriter:
         with signals.held():  # a stream cut in half by a signal prints a traceback when it is collected
             self.rec = rr.RecordingStream("rovertrac", recording_id=self.recording_id)
         v0 = self.variants[0] if self.variants else None
+        self.soil = scenario.spec.terrain.soil.model == "bekker"
         self.rec.save(self.partial, default_blueprint=blueprint(self.variants, t_end_s=scenario.spec.sim.duration_s,
-                                                                track=f"/world/{v0}/rover" if v0 else "/world/run/rover"))
+                                                                track=f"/world/{v0}/rover" if v0 else "/world/run/rover",
+                                                                soil=self.soil))
         self.rec.send_recording_name(f"{scenario.name}" + (f" [{', '.join(v for v in self.variants if v)}]"
                                                            if any(self.variants) else ""))
         self.rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -484,6 +494,23 @@ class RrdWriter:
         k = self.variants.index(variant) if variant in self.variants else 0
         _log_events(self.rec, self.scenario, variant, cols, events, _VARIANT_COLORS[k % len(_VARIANT_COLORS)])
 
+    def log_soil(self, t_s: float) -> None:
+        """The soil surface with its ruts at sim time ``t_s`` (the plant's rut grid as it is now):
+        ``/world/soil``, called each time the recording gets its rows (every few seconds)."""
+        import rerun as rr
+
+        soil = getattr(self.plant, "soil", None)
+        grid = getattr(soil, "grid", None)
+        if grid is None:
+            return
+        mesh = soil_surface_mesh(grid.zp, grid.x0, grid.y0, grid.cell)
+        if mesh is None:
+            return
+        v, f, c = mesh
+        self.rec.set_time("sim_time", duration=float(t_s))
+        self.rec.log("/world/soil", rr.Mesh3D(vertex_positions=v, triangle_indices=f, vertex_colors=c))
+        self.rec.reset_time()
+
     def _send_ranged_blueprint(self) -> None:
         """The default blueprint again, now with robust y ranges (:func:`_robust_range`) from at
         most ``_RANGE_ROWS`` evenly spaced rows of each run (kept by its :class:`RunLogger` as the
@@ -494,7 +521,7 @@ class RrdWriter:
         pose = self.loggers[0].last_pose if self.loggers else None
         self.rec.send_blueprint(blueprint(self.variants, t_end_s=self.scenario.spec.sim.duration_s, y_ranges=ranges,
                                           track=f"/world/{v0}/rover" if v0 else "/world/run/rover",
-                                          eye=eye_behind(pose) if pose is not None else None),
+                                          eye=eye_behind(pose) if pose is not None else None, soil=self.soil),
                                 make_active=True, make_default=True)
 
     def close(self, complete: bool = True) -> None:
@@ -521,6 +548,41 @@ class RrdWriter:
             self.rec.disconnect()
         if complete:
             os.replace(self.partial, self.path)
+
+
+SOIL_MESH_MAX_VERTICES = 60_000  # the soil surface drawn from blocks of cells (the deepest cell of each)
+
+
+def soil_surface_mesh(zp: np.ndarray, x0: float, y0: float, cell: float,
+                      max_vertices: int = SOIL_MESH_MAX_VERTICES) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(vertices, triangles, vertex colours) of the soil surface z = −z_p over the pressed part of
+    the rut grid (its bounding box plus 0.3 m), from square blocks of cells (the deepest of each)
+    so that at most ``max_vertices`` vertices are drawn; coloured from sand (undisturbed) to dark
+    brown (the deepest rut). None if nothing is pressed. Kept small and separate so that the
+    shaded height-colour mesh of the rigid terrain can take its place."""
+    on = np.argwhere(zp > 0)
+    if on.size == 0:
+        return None
+    m = int(round(0.3 / cell))
+    j0, i0 = np.maximum(on.min(axis=0) - m, 0)
+    j1, i1 = np.minimum(on.max(axis=0) + m + 1, zp.shape)
+    sub = zp[j0:j1, i0:i1]
+    k = max(1, int(np.ceil(np.sqrt(sub.size / max_vertices))))
+    ny, nx = sub.shape[0] // k, sub.shape[1] // k
+    if ny < 2 or nx < 2:
+        return None
+    blk = sub[:ny * k, :nx * k].reshape(ny, k, nx, k).max(axis=(1, 3)).astype(float)
+    xs = x0 + (i0 + (np.arange(nx) + 0.5) * k) * cell
+    ys = y0 + (j0 + (np.arange(ny) + 0.5) * k) * cell
+    X, Y = np.meshgrid(xs, ys)
+    v = np.stack([X.ravel(), Y.ravel(), -blk.ravel()], axis=1)
+    ids = np.arange(ny * nx).reshape(ny, nx)
+    a, b, c, d = ids[:-1, :-1].ravel(), ids[:-1, 1:].ravel(), ids[1:, :-1].ravel(), ids[1:, 1:].ravel()
+    tri = np.concatenate([np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)])
+    depth = blk.ravel() / max(float(blk.max()), 1e-9)
+    sand, dark = np.array([200.0, 185.0, 150.0]), np.array([90.0, 70.0, 50.0])
+    col = (sand[None, :] * (1 - depth[:, None]) + dark[None, :] * depth[:, None]).astype(np.uint8)
+    return v, tri.astype(np.uint32), col
 
 
 _RANGE_ROWS = 5_000  # rows per run the plots' y ranges are computed from (evenly spaced; the robust range is a percentile)
