@@ -13,6 +13,10 @@ side in one run on the chapter-5 rover, dt 1 ms, zero torques after settling:
 * ``box_hold5_with_hold_truth``: a 5-step control hold as the SIL loop runs it today, five
   ``Twin.step`` then ``Twin.hold_truth(5)`` (30 ms filter on), in physics steps/s;
 * ``box_step_hold5_with_hold_truth``: the same hold in one ``Twin.step_hold(..., 5)`` call.
+* ``soil``: ``Twin.step`` on flat ``lunar-nominal`` soil (``terrain.soil.model: bekker``; the
+  Python path, the soil has no C step yet), 30 ms truth filter on, 10 N m on every wheel so that
+  the rover rolls and presses its ruts; ``python tools/bench_twin.py --soil-profile`` says where
+  the soil step's time goes.
 
 Each figure is the median of several repeats. Pin to one core: ``taskset -c 0 python tools/bench_twin.py``.
 ``python tools/bench_twin.py --errors`` prints the modelling errors quoted in
@@ -99,7 +103,61 @@ def run(quick: bool = False) -> dict:
     hold = twins["box_with_truth"]
     res["box_hold5_with_hold_truth"] = _rate(run_hold(hold, 5, False), n, reps)
     res["box_step_hold5_with_hold_truth"] = _rate(run_hold(hold, 5, True), n, reps)
+    soil = _soil_twin(p)
+    tau = np.full(6, SOIL_TORQUE_NM)
+
+    def run_soil(k):
+        for _ in range(k):
+            soil.step(tau, Z2)
+
+    res["soil"] = _rate(run_soil, n // 2, reps)
     return {"twin_steps_per_s": {k: round(v) for k, v in res.items()}, "twin_backend": twins["override_box"].backend}
+
+
+SOIL_TORQUE_NM = 10.0  # [N m] per wheel in the soil benchmark: the rover rolls at a few cm/s and presses its ruts
+
+
+def _soil_twin(p):
+    from sil.twin.soil import SoilSettings
+
+    tw = Twin(p, TwinSettings(cone="box", truth_filter_s=0.03, wheel_contact="centre",
+                              soil=SoilSettings(model="bekker", settle_s=0.5)))
+    for _ in range(500):
+        tw.step(np.full(6, SOIL_TORQUE_NM), Z2)
+    return tw
+
+
+def soil_profile(n: int = 2000) -> dict:
+    """Where a soil step's time goes: cProfile of ``n`` steps, the cumulative share of each part."""
+    import cProfile
+    import pstats
+
+    tw = _soil_twin(builtin("thesis-ch5"))
+    tau = np.full(6, SOIL_TORQUE_NM)
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(n):
+        tw.step(tau, Z2)
+    prof.disable()
+    st = pstats.Stats(prof)
+    total = max(st.total_tt, 1e-12)
+    parts = {"mj_step1": "mj_step1", "mj_step2": "mj_step2", "friction override": "override.py:103(apply)",
+             "soil: whole (wrench, exclusion)": "soil.py", "soil: Wong–Reece law": "wheel_forces",
+             "soil: rut grid read": "sample", "soil: rut grid press": "press",
+             "constraint rebuild": "rebuild_constraints", "per-step truth": "_record_truth"}
+    out: dict = {"steps": n, "us_per_step": 1e6 * total / n}
+    for label, key in parts.items():
+        cum = 0.0
+        for (fname, line, func), (cc, nc, tt, ct, callers) in st.stats.items():
+            name = f"{os.path.basename(fname)}:{line}({func})"
+            if key == "soil.py":
+                hit = os.path.basename(fname) == "soil.py" and func == "apply"
+            else:
+                hit = key == func or key in name
+            if hit:
+                cum = max(cum, ct)
+        out[label] = round(cum / total, 3)
+    return out
 
 
 # ---- modelling errors (README numbers) --------------------------------------------------------
@@ -197,8 +255,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--errors", action="store_true", help="print the modelling errors instead of the speeds")
+    ap.add_argument("--soil-profile", action="store_true", help="print where the soil step's time goes")
     args = ap.parse_args(argv)
-    print(json.dumps(errors() if args.errors else run(args.quick), indent=2))
+    print(json.dumps(soil_profile() if args.soil_profile else errors() if args.errors else run(args.quick), indent=2))
     return 0
 
 
