@@ -22,7 +22,7 @@ rig:
   slip: 0.2
   ramp_s: 1.0
   settle_s: 1.0
-  steady_from_s: 4.0
+  # steady_from_s: the means are over the second half of the run by default (here 4 ... 8 s)
 sim:
   duration_s: 8.0
   dt_s: 0.002

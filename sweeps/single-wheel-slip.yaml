@@ -6,8 +6,8 @@ name: single-wheel-slip
 description: >
   scenarios/single-wheel-rig.yaml (one rover wheel on lunar-nominal, 0.1 m/s) at slips
   0.05 ... 0.6 and vertical loads 0.5, 1, 1.5 and 2 times the rover's mean static wheel load
-  on the Moon (228.5 N). The means of summary.json -> rig are over t = 4 ... 7 s (sim.duration_s
-  shortened from 8 to 7 s so that the 24 runs fit a shared 2-core machine).
+  on the Moon (228.5 N). The means of summary.json -> rig are over the second half of each run,
+  t = 3.5 ... 7 s (sim.duration_s shortened from 8 to 7 s so that the 24 runs fit a shared 2-core machine).
 scenario: ../scenarios/single-wheel-rig.yaml
 grid:
   rig.load_N: [114.25, 228.5, 342.75, 457.0]

@@ -160,6 +160,36 @@ def soil_profile(n: int = 2000) -> dict:
     return out
 
 
+def soil_rest(settle_s: float = 5.0, rest_s: float = 1.0) -> dict:
+    """The rover at rest on flat lunar-nominal (dt 2 ms, set down for ``settle_s``): the sum of
+    the soil normal forces against the weight and each wheel's sinkage against the quadrature
+    for its own load at s = 0, at t = 0 and as the mean over the next ``rest_s`` (zero torques)."""
+    from rovertrac.terramechanics import PRESETS, sinkage_for_load
+    from sil.twin.soil import SoilSettings
+
+    p = builtin("thesis-ch5")
+    tw = Twin(p, TwinSettings(dt_s=0.002, wheel_contact="centre", soil=SoilSettings(model="bekker", settle_s=settle_s)))
+    W = p.inertia.m_total * p.inertia.gu
+    g = p.geometry
+
+    def row(N, z):
+        zq = sinkage_for_load(N, np.zeros(6), g.Rw, g.wheel_width, PRESETS["lunar-nominal"])
+        return {"normal_sum_rel_err": float(N.sum() / W - 1), "normal_N": [round(float(x), 2) for x in N],
+                "sinkage_mm": [round(1e3 * float(x), 3) for x in z], "quadrature_mm": [round(1e3 * float(x), 3) for x in zq],
+                "sinkage_max_rel_err": float(np.max(np.abs(z - zq) / zq))}
+
+    t0 = tw.truth()
+    out = {"t0": row(t0.force_wheel[:, 2], t0.extra["soil"][:, 0])}
+    N, z = [], []
+    for _ in range(int(round(rest_s / 0.02))):
+        tw.step_hold(Z6, Z2, 10)
+        tr = tw.hold_truth(10)
+        N.append(tr.force_wheel_filtered[:, 2].copy())
+        z.append(tr.extra["soil"][:, 0].copy())
+    out[f"mean_over_{rest_s:g}_s"] = row(np.mean(N, axis=0), np.mean(z, axis=0))
+    return out
+
+
 # ---- modelling errors (README numbers) --------------------------------------------------------
 
 def errors() -> dict:
@@ -256,8 +286,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--errors", action="store_true", help="print the modelling errors instead of the speeds")
     ap.add_argument("--soil-profile", action="store_true", help="print where the soil step's time goes")
+    ap.add_argument("--soil-rest", action="store_true", help="print the rover at rest on soil against the quadrature")
     args = ap.parse_args(argv)
-    print(json.dumps(soil_profile() if args.soil_profile else errors() if args.errors else run(args.quick), indent=2))
+    print(json.dumps(soil_rest() if args.soil_rest else soil_profile() if args.soil_profile else errors() if args.errors else run(args.quick), indent=2))
     return 0
 
 

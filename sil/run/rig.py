@@ -31,7 +31,8 @@ def rig_summary(scenario: Scenario, cols: dict[str, np.ndarray]) -> dict[str, An
     """Means over the steady window [steady_from_s, end] and the window itself."""
     rg = scenario.spec.rig
     t = cols["t"]
-    sel = t >= rg.steady_from_s
+    t0 = rg.steady_from_s if rg.steady_from_s is not None else 0.5 * scenario.spec.sim.duration_s
+    sel = t >= t0
     out: dict[str, Any] = {k: float(np.mean(cols[c][sel])) for k, c in MEAN_KEYS}
     out["drawbar_pull_over_load"] = out["drawbar_pull_N"] / out["load_N"] if out["load_N"] > 0 else float("nan")
     out["window_s"] = [float(t[sel][0]), float(t[-1])] if sel.any() else None

@@ -235,7 +235,7 @@ class RigSpec(_Model):
     torque_Nm: float | None = Field(None, ge=-1e4, le=1e4)  # [N m] drive torque; or slip
     ramp_s: float = Field(1.0, ge=0.0)  # [s] carriage speed ramp from rest
     settle_s: float = Field(1.0, ge=0.0, le=60.0)  # [s] set down at rest on memoryless soil before t = 0
-    steady_from_s: float = Field(4.0, ge=0.0)  # [s] the summary's means are over [steady_from_s, sim.duration_s]
+    steady_from_s: float | None = Field(None, ge=0.0)  # [s] the summary's means are over [steady_from_s, sim.duration_s]; None: the second half
 
     @model_validator(mode="after")
     def _one_drive(self) -> "RigSpec":
@@ -449,7 +449,7 @@ class ScenarioSpec(_Model):
             raise ValueError("rig: needs plant mujoco and terrain.soil.model bekker")
         if self.terrain.soil.model == "bekker" and self.plant != "mujoco":
             raise ValueError("terrain.soil: model bekker needs plant mujoco (the ideal plant has no ground)")
-        if self.rig is not None and not self.rig.steady_from_s < self.sim.duration_s:
+        if self.rig is not None and self.rig.steady_from_s is not None and not self.rig.steady_from_s < self.sim.duration_s:
             raise ValueError(f"rig.steady_from_s ({self.rig.steady_from_s:g} s) must be < sim.duration_s ({self.sim.duration_s:g} s)")
         return self
 
