@@ -87,6 +87,13 @@ class FrictionSpec(_Model):
         return v
 
 
+def _min_max(v: list[float]) -> list[float]:
+    """A [min, max] pair with min < max (the x_m / y_m of patches and of the rut grid)."""
+    if len(v) != 2 or not v[0] < v[1]:
+        raise ValueError(f"needs [min, max] with min < max, got {v}")
+    return v
+
+
 class PatchSpec(_Model):
     """A rectangle of the ground (world frame) with its own friction."""
 
@@ -98,9 +105,7 @@ class PatchSpec(_Model):
     @field_validator("x_m", "y_m")
     @classmethod
     def _interval(cls, v: list[float]) -> list[float]:
-        if len(v) != 2 or not v[0] < v[1]:
-            raise ValueError(f"needs [min, max] with min < max, got {v}")
-        return v
+        return _min_max(v)
 
 
 
@@ -189,9 +194,7 @@ class SoilPatchSpec(_SoilParamsSpec):
     @field_validator("x_m", "y_m")
     @classmethod
     def _interval(cls, v: list[float]) -> list[float]:
-        if len(v) != 2 or not v[0] < v[1]:
-            raise ValueError(f"needs [min, max] with min < max, got {v}")
-        return v
+        return _min_max(v)
 
 
 class SoilGridSpec(_Model):
@@ -204,9 +207,7 @@ class SoilGridSpec(_Model):
     @field_validator("x_m", "y_m")
     @classmethod
     def _interval(cls, v: list[float]) -> list[float]:
-        if len(v) != 2 or not v[0] < v[1]:
-            raise ValueError(f"needs [min, max] with min < max, got {v}")
-        return v
+        return _min_max(v)
 
     @model_validator(mode="after")
     def _size(self) -> "SoilGridSpec":

@@ -271,6 +271,17 @@ def _est_vs_true(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title
     return fig
 
 
+def _with_legend(plt: Any, fig: Any, handles: dict[str, Any], slips: bool) -> Any:
+    """``fig`` with the legend of ``handles`` (and the slip-event hatch if any) below it."""
+    labels = list(handles)
+    hs = [handles[k] for k in labels]
+    if slips:
+        hs.append(_slip_handle(plt))
+        labels.append("slip event (▼ start)")
+    _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
+    return fig
+
+
 def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str) -> Any:
     have = [(r, c) for r, c in zip(runs, colors)
             if "ratio.FL.long" in r.cols and np.any(np.isfinite(r.cols["ratio.FL.long"]))]
@@ -296,13 +307,7 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
             series.append((r0.cols["t"], mu))
             series.append((r0.cols["t"], -mu))
         _ylim(ax, series)
-    labels = list(handles)
-    hs = [handles[k] for k in labels]
-    if slips:
-        hs.append(_slip_handle(plt))
-        labels.append("slip event (▼ start)")
-    _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
-    return fig
+    return _with_legend(plt, fig, handles, slips)
 
 
 def _soil(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str, what: str) -> Any:
@@ -317,32 +322,27 @@ def _soil(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str, 
         fig, axes = _wheel_axes(plt, f"{title}: slip ratio against the slip-event threshold (dotted)", "s [–]")
     handles: dict[str, Any] = {}
     slips = False
-    for w, ax in axes.items():
-        series = []
-        for r, c in have:
-            t = r.cols["t"]
+    series: dict[str, list] = {w: [] for w in axes}
+    for r, c in have:  # run by run, then wheel by wheel
+        t = r.cols["t"]
+        for w, ax in axes.items():
             if what == "sinkage":
                 z, rut = 1e3 * r.cols[f"truth.sinkage.{w}"], 1e3 * r.cols[f"truth.rut_depth.{w}"]
                 (h,) = ax.plot(t, z, color=c)
                 ax.plot(t, rut, color=c, ls="--", lw=1.0)
-                series += [(t, z), (t, rut)]
+                series[w] += [(t, z), (t, rut)]
             else:
                 sl = r.cols[f"truth.soil_slip.{w}"]
                 (h,) = ax.plot(t, sl, color=c)
                 lim = r.cols.get(f"soil.slip_limit.{w}")
                 if lim is not None:
                     ax.plot(t, lim, color=_darker(c), ls=":", lw=1.2)
-                series.append((t, sl))
+                series[w].append((t, sl))
                 slips |= _shade_slips(ax, r.slip_events, w, c)
             handles.setdefault(r.label, h)
-        _ylim(ax, series)
-    labels = list(handles)
-    hs = [handles[k] for k in labels]
-    if slips:
-        hs.append(_slip_handle(plt))
-        labels.append("slip event (▼ start)")
-    _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
-    return fig
+    for w, ax in axes.items():
+        _ylim(ax, series[w])
+    return _with_legend(plt, fig, handles, slips)
 
 
 def write_figures(folder: str, out_dir: str | None = None) -> list[str]:
