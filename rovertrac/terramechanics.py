@@ -156,10 +156,12 @@ def wheel_forces(z: np.ndarray, s: np.ndarray, r: float, b: float, soil: SoilPar
     """Wong–Reece forces of k wheels at sinkage ``z`` (k,) [m] below the undisturbed surface and slip ``s`` (k,).
 
     ``tan_beta`` (k,): tangent of the side-slip angle (v_y / |v_x|), for the lateral force.
-    ``zp`` (k, 2N): plastic sinkage already in the soil (ruts) below each node's θ* position
-    (x = r sin θ* ahead of the bottom); None: undisturbed soil. With ruts each node's normal
-    stress follows SCM's elastic–plastic step, σ = min(K_e (d − z_p), σ_B(d)) with d the depth
-    below the undisturbed surface ([SCM]); without, σ = σ_B(d) exactly ([WR]).
+    ``zp`` (k, 2N): plastic sinkage already in the soil (ruts of earlier passes) under each node
+    (at x = r sin θ ahead of the bottom point); None: undisturbed soil. A node on undisturbed soil
+    (z_p = 0) carries the Wong–Reece stress; a node in a rut follows SCM's elastic–plastic step at
+    the rim's own depth d = r (cos θ − cos θ1) below the undisturbed surface,
+    σ = min(K_e (d − z_p), σ_B(d)) ([SCM]): nothing above the rut bottom, elastic reloading below
+    it until the Bekker pressure of that depth (the earlier pressure) is exceeded.
     ``gravity`` [m/s²]: for the side wall's soil weight ([I]).
     The forces are those of driving in the +x direction; the caller mirrors them for reverse.
     """
@@ -175,8 +177,10 @@ def wheel_forces(z: np.ndarray, s: np.ndarray, r: float, b: float, soil: SoilPar
     d = r * (np.cos(star) - np.cos(t1))
     # σ(θ) = (kc/b + kφ) rⁿ (cos θ* − cos θ1)ⁿ ([WR]; Bekker [W] (2.11))
     sigma = bekker_pressure(d, soil, b)
-    if zp is not None:  # SCM elastic–plastic step on the ruts: no new plastic sinkage below the earlier pressure
-        sigma = np.minimum(sigma, soil.k_elastic * np.maximum(d - zp, 0.0))
+    if zp is not None:  # SCM elastic–plastic step in the ruts: no new plastic sinkage below the earlier pressure
+        d_rim = r * (np.cos(th) - np.cos(t1))  # the rim's own depth at the node
+        scm = np.minimum(bekker_pressure(d_rim, soil, b), soil.k_elastic * np.maximum(d_rim - zp, 0.0))
+        sigma = np.where(zp > 0.0, scm, sigma)
     # j(θ) = r [(θ1 − θ) − (1 − s)(sin θ1 − sin θ)] ([WR]; [W] (2.65))
     j = r * ((t1 - th) - (1.0 - s[:, None]) * (np.sin(t1) - np.sin(th)))
     # τ = (c + σ tan φ)(1 − e^(−|j|/K)), signed with j (Janosi–Hanamoto [W] (2.56), Mohr–Coulomb)

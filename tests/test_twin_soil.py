@@ -14,8 +14,8 @@ SOIL = PRESETS["lunar-nominal"]
 
 @pytest.fixture(scope="module")
 def resting():
-    """The rover set down on flat lunar-nominal (2.5 s settle), then 0.3 s at rest with zero torques."""
-    tw = Twin(settings=TwinSettings(dt_s=0.002, wheel_contact="centre", soil=SoilSettings(model="bekker", settle_s=2.5)))
+    """The rover set down on flat lunar-nominal (the default 5 s set-down), then 0.3 s at rest with zero torques."""
+    tw = Twin(settings=TwinSettings(dt_s=0.002, wheel_contact="centre", soil=SoilSettings(model="bekker", settle_s=5.0)))
     t0 = tw.truth()
     normals, sink = [], []
     for _ in range(15):
@@ -55,7 +55,7 @@ def test_soil_grid_reloading_is_elastic_below_the_earlier_pressure():
 
     press(0.03)
     first = g.zp.copy()
-    assert first.max() == pytest.approx(float(plastic_depth(np.array(0.03 - (r - np.sqrt(r * r - 0.005 ** 2))), SOIL, b)), rel=1e-5)
+    assert first.max() == pytest.approx(float(plastic_depth(np.array(0.03 - (r - np.sqrt(r * r - 0.015 ** 2))), SOIL, b)), rel=1e-5)  # the first cell 1.5 cells behind
     press(0.025)
     press(0.03)
     assert np.array_equal(g.zp, first)

@@ -14,18 +14,20 @@ Per wheel, at the state the step starts from (ground plane z = 0, normal n = +z)
 * v_x, v_y: the wheel centre's velocity along long, lat; ω: the wheel's angular velocity about
   its axle; slip s and the direction of travel κ (``terramechanics.slip_ratio``), tan β = v_y / max(|v_x|, V_EPS);
 * ruts: the plastic sinkage z_p (:class:`SoilGrid`) read at each quadrature node's position
-  x = ±r sin θ* ahead of the bottom point (the sign of the wheel centre's v_x once |v_x| > V_EPS,
-  else that of r ω + v_x), and SCM's elastic–plastic step per node;
+  x = ±r sin θ ahead of the bottom point (the sign of the wheel centre's v_x once |v_x| > V_EPS,
+  else that of r ω + v_x); a node on undisturbed soil carries the Wong–Reece stress, a node in a
+  rut SCM's elastic–plastic stress at the rim's own depth (``terramechanics.wheel_forces``);
 * force on the wheel: κ DP long + F_y lat + N n with N = W − R v_n b r sin θ1 (SCM damping R over
   the contact's projected area), couple −κ T about the axle (Wong–Reece's T is the moment of the
   shear about the axle; σ acts through it). All act at the wheel centre.
 
 The grid is a fixed region (``SoilSettings.grid``): bounded memory whatever the run length
-(float32, 4 bytes a cell); outside it the soil is undisturbed. A wheel on soil presses its footprint
-into it whenever it has moved a quarter cell or sunk ``PRESS_DZ`` deeper since its last press
-(in between, the grid is shallower than the wheel: its nodes stay on the plastic branch): a cell at longitudinal offset x from the bottom point and
-within b/2 of the wheel's mid-plane keeps max(z_p, d − σ_B(d)/K_e), d = z − (r − √(r² − x²))
-(SCM plastic branch; unchanged wherever the new pressure stays below the earlier one).
+(float32, 4 bytes a cell); outside it the soil is undisturbed. A wheel on soil presses the rut
+it leaves whenever it has moved a quarter cell or sunk ``PRESS_DZ`` deeper since its last press:
+a cell from 1.5 cells to r sin θ1 behind its bottom point (in its direction of motion, so that its
+own nodes, which read ahead, never see it) and within b/2 of its mid-plane keeps
+max(z_p, d − σ_B(d)/K_e), d = z − (r − √(r² − x²)) (SCM's plastic branch). A following wheel's
+nodes meet that rut and answer with SCM's elastic–plastic step.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from rovertrac.terramechanics import PRESETS, V_EPS, SoilParams, node_angles, pl
 __all__ = ["SoilPatch", "SoilSettings", "SoilGrid", "SoilContact", "SOIL_COLUMNS"]
 
 # recorded per wheel when the soil is on (docs/outputs.md): name, meaning
+PRESS_BEHIND_CELLS = 1.5  # a wheel presses the cells this many cells and more behind its bottom point
 PRESS_DZ = 1e-4  # [m] a wheel presses its footprint again once it sank this much deeper (or moved cell/4)
 SOIL_COLUMNS = ("sinkage", "rut_depth", "soil_slip", "soil_torque", "motion_resistance")
 
@@ -101,8 +104,8 @@ class SoilGrid:
 
     def press(self, bottom: np.ndarray, lon: np.ndarray, z: np.ndarray, x1: np.ndarray, r: float, b: float,
               soils: list[SoilParams]) -> None:
-        """Press the footprints of k wheels: bottom points (k, 2), rolling directions (k, 2),
-        sinkages z (k,), half lengths x1 = r sin θ1 (k,), one soil per wheel."""
+        """Press the ruts of k wheels: bottom points (k, 2), directions of motion (k, 2) (the rut is
+        pressed behind), sinkages z (k,), half lengths x1 = r sin θ1 (k,), one soil per wheel."""
         c = self.cell
         for w in range(len(z)):
             if z[w] <= 0.0:
@@ -120,7 +123,9 @@ class SoilGrid:
             dy = yc[:, None] - bottom[w, 1]
             u = dx * lon[w, 0] + dy * lon[w, 1]  # along the rolling direction
             v = -dx * lon[w, 1] + dy * lon[w, 0]  # along the axle
-            on = (np.abs(u) < x1[w]) & (np.abs(v) <= 0.5 * b)
+            # the rut it leaves: behind its bottom point (beyond the bilinear reach of its own nodes, which
+            # read ahead of it), where the rim rises out of the soil
+            on = (u <= -PRESS_BEHIND_CELLS * c) & (u > -x1[w]) & (np.abs(v) <= 0.5 * b)
             if not on.any():
                 continue
             d = z[w] - (r - np.sqrt(np.maximum(r * r - u * u, 0.0)))  # depth of the rim below the surface
@@ -224,8 +229,8 @@ class SoilContact:
             m = np.array([x is soil for x in sub])
             theta1 = np.arccos(np.clip(1.0 - zi[m] / r, 0.0, 1.0))
             theta_m = np.clip(soil.c1 + soil.c2 * s[m], 0.0, 1.0) * theta1
-            _, star, _ = node_angles(theta1, theta_m)
-            ahead = (ori[m][:, None] * r * np.sin(star))  # node offsets ahead of the bottom point
+            th, _, _ = node_angles(theta1, theta_m)
+            ahead = (ori[m][:, None] * r * np.sin(th))  # node offsets ahead of the bottom point
             lx, ly = lon[idx[m], 0][:, None], lon[idx[m], 1][:, None]
             px, py = pc[idx[m], 0][:, None] + ahead * lx, pc[idx[m], 1][:, None] + ahead * ly
             # the rut the wheel meets: z_p just ahead of its entry point, beyond the reach of its own
@@ -257,7 +262,8 @@ class SoilContact:
             due = (moved >= 0.25 * self.grid.cell) | (zi >= self._pressed[idx, 2] + PRESS_DZ)
             if due.any():
                 k = idx[due]
-                self.grid.press(pc[k, :2], lon[k, :2], zi[due], r * np.sin(t1[due]), r, b, [sub[i] for i in np.flatnonzero(due)])
+                self.grid.press(pc[k, :2], ori[due, None] * lon[k, :2], zi[due], r * np.sin(t1[due]), r, b,
+                                [sub[i] for i in np.flatnonzero(due)])
                 self._pressed[k, :2] = pc[k, :2]
                 self._pressed[k, 2] = zi[due]
 
