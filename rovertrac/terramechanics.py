@@ -34,7 +34,11 @@ __all__ = ["SoilParams", "PRESETS", "preset", "N_NODES", "V_EPS", "V_DIR", "BETA
            "node_angles", "slip_event_threshold", "peak_tractive_ratio", "limit_table"]
 
 N_NODES = 16  # Gauss–Legendre nodes per piece ([0, θm] and [θm, θ1]): 32 stress evaluations per wheel
-V_EPS = 0.01  # [m/s] floor of the slip denominator (slip_ratio): below it slip is a velocity difference / V_EPS
+# [m/s] floor of the slip denominator (slip_ratio): below it slip is the slip velocity / V_EPS. It sets the
+# explicit spin damping of a slow wheel, r (dT/ds) / V_EPS: with the soil's dT/ds ≤ 100 N m (lunar-nominal
+# up to twice the static wheel load), r 0.2 m, J 1 kg m² and dt 2 ms, c dt / J = 0.8 < 2 (stable); at
+# 0.01 m/s it was 4 and a rover whose speed passed through zero blew up (lunar-soil-straight at 23.4 s)
+V_EPS = 0.05
 V_DIR = 0.005  # [m/s] tanh width of the direction of travel (slip_ratio): the tangential forces fade to 0 at rest
 BETA0 = 0.02  # [rad] tanh width of the side-wall term's sign in the slip angle (wheel_forces)
 
@@ -104,7 +108,7 @@ def slip_ratio(vx: np.ndarray, r_omega: np.ndarray) -> tuple[np.ndarray, np.ndar
     driving (r|ω| ≥ |v_x|) s = 1 − v_x/(r ω) ([W] (2.44)); braking (|v_x| > r|ω|) the skid
     s = r ω / v_x − 1 ∈ [−1, 0) ([W] (2.45), written as a negative slip). Both are
     s = (r ω − v_x) / max(r|ω|, |v_x|), here with the denominator floored at ``V_EPS``: below
-    1 cm/s the slip is the slip velocity over V_EPS, so s → 0 continuously at rest (a viscous
+    5 cm/s the slip is the slip velocity over V_EPS, so s → 0 continuously at rest (a viscous
     hold instead of a division by zero). κ = tanh((r ω + v_x) / (2 V_DIR)) scales the tangential
     soil forces (wheel_forces): they reverse with the direction of travel and vanish at rest.
     """

@@ -16,7 +16,7 @@ from scipy.integrate import quad
 from scipy.optimize import brentq
 
 from rovertrac.params import builtin
-from rovertrac.terramechanics import (PRESETS, SoilParams, bekker_pressure, peak_tractive_ratio, plastic_depth,
+from rovertrac.terramechanics import (PRESETS, V_EPS, SoilParams, bekker_pressure, peak_tractive_ratio, plastic_depth,
                                       sinkage_for_load, slip_event_threshold, slip_ratio, wheel_forces)
 
 P = builtin("thesis-ch5")
@@ -146,7 +146,7 @@ def test_slip_definition():
     assert s[3] == pytest.approx(0.5)  # driving in reverse: the same slip
     assert s[4] == 0.0 and k[4] == 0.0  # at rest: no slip, no direction, no tangential force
     assert s[5] == pytest.approx(1.0)  # spinning in place
-    assert s[6] == pytest.approx(-0.4)  # below V_EPS: slip velocity / V_EPS (continuous at rest)
+    assert s[6] == pytest.approx(-0.004 / V_EPS)  # below V_EPS: slip velocity / V_EPS (continuous at rest)
     assert k[3] < 0 < k[0]
 
 
