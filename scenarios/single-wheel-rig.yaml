@@ -29,3 +29,8 @@ sim:
   control_rate_hz: 100.0
 output:
   decimation: 5
+variants:
+  slip:
+    rig: {slip: 0.2}
+  torque:  # the same wheel driven by a constant torque (about the torque of 20 % slip) instead
+    rig: {slip: null, torque_Nm: 18.0}

@@ -360,7 +360,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             rundir.write_atomic(top.file("comparison.md"), md.encode("utf-8"))
             dump_json(top.file("comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
                                                     "metrics": data, "summaries": summaries})
-            if not args.no_recording and done:  # replayed from each variant's file, one chunk at a time
+            if not args.no_recording and done and first.spec.rig is None:  # replayed from each variant's file, one chunk at a time (the rig has no recording)
                 rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz)))
                 write_rrd(top.file(rundir.RECORDING), first, [(n, iter_chunks(dirs[n], rows)) for n in done], plant=plant,
                           events=[(summaries[n].get("traction") or {}).get("slip_events") or [] for n in done],

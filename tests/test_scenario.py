@@ -153,7 +153,7 @@ def test_gains_reach_the_parameter_set():
 
 def test_shipped_yaml_has_no_unknown_top_level_sections():
     allowed = {"name", "description", "rover", "plant", "terrain", "trajectory", "controller", "disturbances",
-               "sensing", "sim", "variants", "output"}
+               "sensing", "sim", "variants", "output", "rig"}
     for p in SCENARIOS:
         with open(p, encoding="utf-8") as fh:
             assert set(yaml.safe_load(fh)) <= allowed
