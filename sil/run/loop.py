@@ -47,7 +47,7 @@ import numpy as np
 from rovertrac.measurement import Measurement
 from sil.plants.faults import FaultSchedule
 from sil.scenario import adapters
-from sil.run import metrics
+from sil.run import metrics, rig
 from sil.safety import rundir, signals
 from sil.data.tables import Timeseries, dump_json
 from sil.run.outputs import RunWriter
@@ -244,6 +244,10 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
         if on_claimed is not None:
             on_claimed()
         with signals.installed():
+            if scenario.spec.rig is not None:  # the single-wheel rig instead of the rover
+                status, summary, cols = rig.run_rig(scenario, folder, command_line=command_line)
+                return RunResult(status=status, reason=summary["reason"], summary=summary,
+                                 out_dir=None if folder is None else folder.path, columns=cols)
             return _run(scenario, folder, recording=recording, progress=progress, plant=plant, controller=controller,
                         timers=timers, label=label, visual=visual, flush_s=flush_s, command_line=command_line)
     finally:
@@ -445,6 +449,9 @@ def _close_outputs(s: _Setup, r: _Steps) -> tuple[dict[str, Any], Mapping[str, n
         r.status = summary["status"] = "interrupted"
         r.reason = summary["reason"] = (f"{signals.name(sig)} while the outputs were written "
                                         "(the simulation had ended; the files are complete)")
+    soil = getattr(s.plant, "soil", None)
+    if folder is not None and soil is not None:  # the final rut grid (docs/outputs.md, soil_grid.npz)
+        soil.save(folder.file(rundir.SOIL_GRID))
     if folder is not None:
         s.manifest.update(status=r.status, ended_utc=rundir.now_utc(), rows=writer.row0)
         dump_json(folder.file(rundir.MANIFEST), s.manifest)

@@ -8,6 +8,8 @@
 * ``normal_forces.png`` — per wheel, the estimated normal force n̂ (5.15) against the true
   filtered contact force [N], the band between them shaded (the estimation error);
 * ``tractive_forces.png`` — the same for the longitudinal tractive force λ̂ (5.14)/(6.11);
+* ``soil_sinkage.png``, ``soil_slip.png`` — on soil only: per wheel the sinkage and the depth of
+  the rut met, and the slip ratio against the slip-event threshold;
 * ``tractive_ratios.png`` — per wheel, the longitudinal tractive ratio F/N against ± the true
   friction coefficient μ under the wheel (the slip limit, §5.6), slip events hatched.
 
@@ -39,7 +41,7 @@ from rovertrac.wheels import WHEELS
 __all__ = ["FigureInputError", "read_columns", "figure_columns", "load_runs", "write_figures", "FIGURES"]
 
 FIGURES = ("tracking_error.png", "normal_forces.png", "tractive_forces.png", "tractive_ratios.png",
-           "friction_estimates.png")
+           "friction_estimates.png", "soil_sinkage.png", "soil_slip.png")
 _GRID = (("FL", "FR"), ("CL", "CR"), ("RL", "RR"))  # rows front..rear, columns port, starboard
 _WIDTH_IN, _DPI = 9.0, 100  # 900 px: readable at 100 % in a README column
 
@@ -53,7 +55,8 @@ def figure_columns() -> list[str]:
     cols = ["e_norm"]
     for w in WHEELS:
         cols += [f"ctrl.n_hat.{w}", f"truth.force_f.{w}.normal", f"ctrl.lambda_hat.long_{w}", f"truth.force_f.{w}.long",
-                 f"ratio.{w}.long", f"mu.{w}.long", f"ctrl.mu_hat.{w}", f"ctrl.mu_conf.{w}"]  # μ̂: friction_estimates.png
+                 f"ratio.{w}.long", f"mu.{w}.long", f"ctrl.mu_hat.{w}", f"ctrl.mu_conf.{w}",  # μ̂: friction_estimates.png
+                 f"truth.sinkage.{w}", f"truth.rut_depth.{w}", f"truth.soil_slip.{w}", f"soil.slip_limit.{w}"]  # soil_*.png
     return cols
 
 
@@ -326,6 +329,17 @@ def _est_vs_true(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title
     return fig
 
 
+def _with_legend(plt: Any, fig: Any, handles: dict[str, Any], slips: bool) -> Any:
+    """``fig`` with the legend of ``handles`` (and the slip-event hatch if any) below it."""
+    labels = list(handles)
+    hs = [handles[k] for k in labels]
+    if slips:
+        hs.append(_slip_handle(plt))
+        labels.append("slip event (▼ start)")
+    _legend_below(fig, hs, labels, min(len(labels), 4), (len(labels) + 3) // 4)
+    return fig
+
+
 def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str) -> Any:
     have = [(r, c) for r, c in zip(runs, colors)
             if "ratio.FL.long" in r.cols and np.any(np.isfinite(r.cols["ratio.FL.long"]))]
@@ -352,8 +366,42 @@ def _ratios(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str
             series.append((r0.cols["t"], mu))
             series.append((r0.cols["t"], -mu))
         _ylim(ax, series)
-    _legend_handles(plt, fig, handles, slips, 4)
-    return fig
+    return _with_legend(plt, fig, handles, slips)
+
+
+def _soil(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str, what: str) -> Any:
+    """On soil: per wheel the sinkage below the undisturbed surface (solid) and the depth of the
+    rut it meets (dashed) [mm], or the slip ratio against the slip-event threshold (dotted)."""
+    have = [(r, c) for r, c in zip(runs, colors) if "truth.sinkage.FL" in r.cols]
+    if not have:
+        return None
+    if what == "sinkage":
+        fig, axes = _wheel_axes(plt, f"{title}: sinkage (solid) and depth of the rut met (dashed)", "[mm]")
+    else:
+        fig, axes = _wheel_axes(plt, f"{title}: slip ratio against the slip-event threshold (dotted)", "s [–]")
+    handles: dict[str, Any] = {}
+    slips = False
+    series: dict[str, list] = {w: [] for w in axes}
+    for r, c in have:  # run by run, then wheel by wheel
+        t = r.cols["t"]
+        for w, ax in axes.items():
+            if what == "sinkage":
+                z, rut = 1e3 * r.cols[f"truth.sinkage.{w}"], 1e3 * r.cols[f"truth.rut_depth.{w}"]
+                (h,) = ax.plot(t, z, color=c)
+                ax.plot(t, rut, color=c, ls="--", lw=1.0)
+                series[w] += [(t, z), (t, rut)]
+            else:
+                sl = r.cols[f"truth.soil_slip.{w}"]
+                (h,) = ax.plot(t, sl, color=c)
+                lim = r.cols.get(f"soil.slip_limit.{w}")
+                if lim is not None:
+                    ax.plot(t, lim, color=_darker(c), ls=":", lw=1.2)
+                series[w].append((t, sl))
+                slips |= _shade_slips(ax, r.slip_events, w, c)
+            handles.setdefault(r.label, h)
+    for w, ax in axes.items():
+        _ylim(ax, series[w])
+    return _with_legend(plt, fig, handles, slips)
 
 
 def _friction_estimates(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], title: str) -> Any:
@@ -411,6 +459,8 @@ def write_figures(folder: str, out_dir: str | None = None, points: int | None = 
                                                     "truth.force_f.{w}.long", "longitudinal tractive force"),
         "tractive_ratios.png": lambda: _ratios(plt, runs, colors, title),
         "friction_estimates.png": lambda: _friction_estimates(plt, runs, colors, title),
+        "soil_sinkage.png": lambda: _soil(plt, runs, colors, title, "sinkage"),
+        "soil_slip.png": lambda: _soil(plt, runs, colors, title, "slip"),
     }
     paths = []
     for name in FIGURES:
