@@ -9,6 +9,7 @@ description: >
   on the Moon (228.5 N). The means of summary.json -> rig are over the second half of each run,
   t = 3.5 ... 7 s (sim.duration_s shortened from 8 to 7 s so that the 24 runs fit a shared 2-core machine).
 scenario: ../scenarios/single-wheel-rig.yaml
+variants: [slip]  # the grid holds the slip; the scenario's torque variant drives at a torque instead
 grid:
   rig.load_N: [114.25, 228.5, 342.75, 457.0]
   rig.slip: [0.05, 0.1, 0.2, 0.3, 0.45, 0.6]

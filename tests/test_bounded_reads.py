@@ -35,7 +35,7 @@ def _synthetic(n: int, seed: int = 0) -> dict[str, np.ndarray]:
     """A run's figure columns: smooth signals with noise, a few single-row spikes and NaN stretches."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 0.01
-    noise = rng.normal(0.0, 1.0, n + 64)
+    noise = rng.normal(0.0, 1.0, n + len(figures.figure_columns()))
     cols = {"t": t}
     for j, name in enumerate(figures.figure_columns()):
         v = np.sin(t / (3.0 + j)) * 100.0 + noise[j:j + n]

@@ -22,7 +22,10 @@ class _Block:
 
 sys.meta_path.insert(0, _Block())
 import rovertrac
-names = [m.name for m in pkgutil.walk_packages(rovertrac.__path__, 'rovertrac.')]
+# the C cores built at install time (rovertrac/_ccontrol*.so) are shared libraries loaded with
+# ctypes by rovertrac.ccontrol, not Python modules: only the Python modules are imported here
+names = [m.name for m in pkgutil.walk_packages(rovertrac.__path__, 'rovertrac.')
+         if m.module_finder.find_spec(m.name).origin.endswith('.py')]
 for n in names:
     importlib.import_module(n)
 bad = [m for m in sys.modules if m.split('.')[0] in {'mujoco', 'rerun', 'yaml', 'pyarrow', 'pydantic', 'trimesh', 'sil'}]
@@ -35,7 +38,8 @@ def test_rovertrac_imports_without_mujoco_rerun_or_file_formats():
     res = subprocess.run([sys.executable, "-c", _CODE], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr + res.stdout
     n = int(res.stdout.split()[0])
-    expected = len(list(pkgutil.walk_packages(rovertrac.__path__, "rovertrac.")))
+    expected = len([m for m in pkgutil.walk_packages(rovertrac.__path__, "rovertrac.")
+                    if m.module_finder.find_spec(m.name).origin.endswith(".py")])
     assert n == expected and n >= 10
 
 

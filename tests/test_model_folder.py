@@ -38,7 +38,7 @@ def test_motor_limit_is_the_models_ctrlrange_and_saturates_exactly():
     assert m.actuator_ctrllimited[drives].all()
     np.testing.assert_array_equal(m.actuator_ctrlrange[drives], np.tile([-lim, lim], (6, 1)))
     free = Twin(settings=TwinSettings())
-    assert not free.model.actuator_ctrllimited.any()  # no limit in the scenario: none in the twin
+    assert not free.model.actuator_ctrllimited[drives].any()  # no limit in the scenario: none on the drives
     # a demand beyond the limit drives the rover exactly as the limit itself; below it nothing changes
     np.testing.assert_array_equal(_run(limited, 3 * lim), _run(free, lim))
     np.testing.assert_array_equal(_run(limited, 0.5 * lim), _run(free, 0.5 * lim))

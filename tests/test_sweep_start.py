@@ -23,7 +23,7 @@ def test_start_spawns_every_worker_before_any_task():
 
 
 def test_local_pool_workers_are_warm_before_their_first_task():
-    heavy = ["sil.run.loop", "mujoco", "rerun", "pyarrow", "sil.twin"]
+    heavy = ["sil.run.loop", "mujoco", "pyarrow", "sil.twin"]  # not Rerun: a campaign run records nothing by default
     with local_pool(1) as pool:
         assert pool.map(pool_tasks.loaded_modules, [heavy]) == [[True] * len(heavy)]
 
