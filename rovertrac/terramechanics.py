@@ -31,7 +31,7 @@ import numpy as np
 
 __all__ = ["SoilParams", "PRESETS", "preset", "N_NODES", "V_EPS", "V_DIR", "BETA0", "slip_ratio",
            "WheelForces", "wheel_forces", "sinkage_for_load", "bekker_pressure", "plastic_depth",
-           "node_angles", "slip_event_threshold", "peak_tractive_ratio", "limit_table"]
+           "node_angles", "side_wall_coefficients", "slip_event_threshold", "peak_tractive_ratio", "limit_table"]
 
 N_NODES = 16  # Gauss–Legendre nodes per piece ([0, θm] and [θm, θ1]): 32 stress evaluations per wheel
 # [m/s] floor of the slip denominator (slip_ratio): below it slip is the slip velocity / V_EPS. It sets the
@@ -154,6 +154,15 @@ def node_angles(theta1: np.ndarray, theta_m: np.ndarray) -> tuple[np.ndarray, np
     return th, star, w
 
 
+def side_wall_coefficients(soil: SoilParams) -> tuple[float, float]:
+    """(D1, D2) of the side-wall bulldozing resistance ([I] eqs. 12-14, after Bekker):
+    D1 = cot X_c + tan(X_c + φ), D2 = cot X_c + cot² X_c / cot φ, X_c = 45° − φ/2."""
+    phi = math.radians(soil.phi_deg)
+    xc = math.pi / 4.0 - phi / 2.0
+    cot_xc = 1.0 / math.tan(xc)
+    return cot_xc + math.tan(xc + phi), cot_xc + cot_xc * cot_xc * soil.tan_phi
+
+
 def wheel_forces(z: np.ndarray, s: np.ndarray, r: float, b: float, soil: SoilParams,
                  tan_beta: np.ndarray | None = None, zp: np.ndarray | None = None,
                  gravity: float = 1.62) -> WheelForces:
@@ -207,11 +216,7 @@ def wheel_forces(z: np.ndarray, s: np.ndarray, r: float, b: float, soil: SoilPar
         # R_b(h) = D1 (c h + D2 γ h²/2), γ = ρ g (weight density; [I] writes ρ_d),
         # D1 = cot X_c + tan(X_c + φ), D2 = cot X_c + cot² X_c / cot φ, X_c = 45° − φ/2,
         # h(θ) = r (cos θ − cos θ1), F_s = ∫_0^θ1 R_b(h) (r − h cos θ) dθ
-        phi = math.radians(soil.phi_deg)
-        xc = math.pi / 4.0 - phi / 2.0
-        cot_xc = 1.0 / math.tan(xc)
-        D1 = cot_xc + math.tan(xc + phi)
-        D2 = cot_xc + cot_xc * cot_xc * soil.tan_phi
+        D1, D2 = side_wall_coefficients(soil)
         h = r * (c_ - np.cos(t1))
         Rb = D1 * (soil.c * h + 0.5 * D2 * soil.rho * gravity * h * h)
         Fs = np.sum(wq * Rb * (r - h * c_), axis=1)

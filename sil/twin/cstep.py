@@ -52,7 +52,25 @@ class _Struct(ctypes.Structure):
                 ("box", ctypes.c_int), ("npatch", ctypes.c_int), ("track_normals", ctypes.c_int),
                 ("edit", ctypes.c_int), ("fused", ctypes.c_int), ("centre", ctypes.c_int),
                 ("tread", ctypes.c_int), ("kmax", ctypes.c_int), ("nslice", ctypes.c_void_p), ("offsets", ctypes.c_void_p),
-                ("radius", ctypes.c_double), ("margin", ctypes.c_double), ("soften", ctypes.c_double)]
+                ("radius", ctypes.c_double), ("margin", ctypes.c_double), ("soften", ctypes.c_double),
+                ("soil", ctypes.c_void_p)]
+
+
+class _Soil(ctypes.Structure):  # rt_soil_t
+    _fields_ = [("nw", ctypes.c_int), ("wheel_body", ctypes.c_void_p), ("geom_wheel", ctypes.c_void_p),
+                ("root", ctypes.c_int), ("r", ctypes.c_double), ("b", ctypes.c_double), ("g", ctypes.c_double),
+                ("nsoil", ctypes.c_int), ("soils", ctypes.c_void_p), ("base", ctypes.c_int), ("npatch", ctypes.c_int),
+                ("patches", ctypes.c_void_p), ("nq", ctypes.c_int), ("gl_u", ctypes.c_void_p), ("gl_w", ctypes.c_void_p),
+                ("zp", ctypes.c_void_p), ("nx", ctypes.c_int), ("ny", ctypes.c_int), ("x0", ctypes.c_double),
+                ("y0", ctypes.c_double), ("cell", ctypes.c_double), ("pressed", ctypes.c_void_p), ("memory", ctypes.c_int),
+                ("add", ctypes.c_int), ("v_eps", ctypes.c_double), ("v_dir", ctypes.c_double), ("beta0", ctypes.c_double),
+                ("press_behind", ctypes.c_double), ("press_dz", ctypes.c_double), ("on_soil", ctypes.c_void_p),
+                ("force", ctypes.c_void_p), ("slip_vel", ctypes.c_void_p), ("axes", ctypes.c_void_p),
+                ("cols", ctypes.c_void_p), ("wrench", ctypes.c_void_p)]
+
+
+SOIL_ROW = 14  # RT_SOIL_NP: doubles per soil in rt_soil_t.soils (soil_row)
+SOIL_QMAX = 64  # RT_SOIL_QMAX: at most this many Gauss–Legendre nodes per piece
 
 
 class _Truth(ctypes.Structure):
@@ -155,6 +173,12 @@ def _lib():
         for fn in (lib.rt_hold_ctx, lib.rt_readout_ctx):
             fn.restype = ctypes.c_int
             fn.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.rt_soil_compute.restype = None
+        lib.rt_soil_compute.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.rt_soil_apply.restype = ctypes.c_int
+        lib.rt_soil_apply.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.rt_soil_law.restype = None
+        lib.rt_soil_law.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int] + [ctypes.c_void_p] * 5
     return lib
 
 
@@ -162,7 +186,7 @@ class COverride:
     """The C twin of :class:`sil.twin.override.ContactOverride` for one (model, data) pair."""
 
     def __init__(self, lib, py_override, m: mujoco.MjModel, d: mujoco.MjData, truth: dict,
-                 edit: bool = True, fused: bool | None = None, hold: dict | None = None) -> None:
+                 edit: bool = True, fused: bool | None = None, hold: dict | None = None, soil: "CSoil | None" = None) -> None:
         o = py_override
         self._lib = lib
         self._keep = [np.ascontiguousarray(o.geom_wheel, dtype=np.int32), np.ascontiguousarray(o.geom_sign, dtype=float),
@@ -179,7 +203,9 @@ class COverride:
                           int(o.box), int(self._keep[5].shape[0]), int(o.track_normals), int(edit), int(self.fused),
                           sum(1 << i for i, c in enumerate(o.centre_contact) if c),
                           sum(1 << i for i, k in enumerate(o.tread_slices) if k > 0), int(self._keep[6].shape[1]),
-                          self._keep[7].ctypes.data, self._keep[6].ctypes.data, float(o.wheel_radius), TREAD_MARGIN, TREAD_SOFTENING)
+                          self._keep[7].ctypes.data, self._keep[6].ctypes.data, float(o.wheel_radius), TREAD_MARGIN, TREAD_SOFTENING,
+                          soil.pointer if soil is not None else None)
+        self._soil = soil  # kept alive with the struct that points at it
         self._ps = ctypes.addressof(self._s)
         self._m, self._d = m, d
         self._pm, self._pd = m._address, d._address
@@ -233,6 +259,83 @@ class COverride:
 
     def apply(self) -> int:
         return self._lib.rt_override(self._pm, self._pd, self._ps)
+
+
+def soil_row(soil) -> list[float]:
+    """The :data:`SOIL_ROW` doubles of one ``SoilParams`` for ``rt_soil_t.soils`` (the wheel width ``b`` in kc/b + kφ
+    is the caller's: the row is completed by :class:`CSoil`)."""
+    from rovertrac.terramechanics import side_wall_coefficients
+
+    d1, d2 = side_wall_coefficients(soil)
+    return [soil.n, 0.0, soil.c, soil.tan_phi, soil.K, soil.k_lat, soil.c1, soil.c2, soil.k_elastic, soil.damping,
+            d1, d2, soil.rho, 0.0]
+
+
+class CSoil:
+    """The C twin of :class:`sil.twin.soil.SoilContact`'s step (``rt_soil_*``): a ``rt_soil_t`` that
+    points at the contact's own numpy arrays (rut grid, last presses, outputs), which C writes."""
+
+    def __init__(self, lib, contact) -> None:
+        from rovertrac import terramechanics as tm
+        from sil.twin import soil as soilmod
+
+        c, st, g = contact, contact.settings, contact.grid
+        self._lib = lib
+        soils: list = []  # distinct SoilParams, by identity (the Python path groups the law by identity too)
+
+        def index(sp) -> int:
+            if sp is None:
+                return -1
+            for i, x in enumerate(soils):
+                if x is sp:
+                    return i
+            soils.append(sp)
+            return len(soils) - 1
+
+        base = index(st.soil if st.everywhere else None)
+        patches = [(p.x_min, p.x_max, p.y_min, p.y_max, float(index(p.soil))) for p in st.patches]
+        rows = []
+        for sp in soils:
+            row = soil_row(sp)
+            row[1] = sp.kb(c.b)
+            rows.append(row)
+        if tm.N_NODES > SOIL_QMAX:
+            raise ValueError(f"terramechanics.N_NODES {tm.N_NODES} > {SOIL_QMAX} (RT_SOIL_QMAX of _cstep.c)")
+        assert g.zp.dtype == np.float32 and g.zp.flags.c_contiguous
+        for a in (c._pressed, c.force, c.slip_vel, c.axes, c.cols, c.wrench):
+            assert a.dtype == np.float64 and a.flags.c_contiguous
+        assert c.on_soil.dtype == np.bool_ and c.on_soil.itemsize == 1
+        self._keep = [np.ascontiguousarray(c.wheel_body, dtype=np.int32), np.ascontiguousarray(c.geom_wheel, dtype=np.int32),
+                      np.ascontiguousarray(rows, dtype=float).reshape(-1, SOIL_ROW),
+                      np.ascontiguousarray(patches, dtype=float).reshape(-1, 5),
+                      np.ascontiguousarray(tm._U, dtype=float), np.ascontiguousarray(tm._UW, dtype=float), c]
+        k = self._keep
+        self.struct = _Soil(len(k[0]), k[0].ctypes.data, k[1].ctypes.data, int(c._root), c.r, c.b, c.g, len(rows),
+                            k[2].ctypes.data, base, len(patches), k[3].ctypes.data, tm.N_NODES, k[4].ctypes.data,
+                            k[5].ctypes.data, g.zp.ctypes.data, g.nx, g.ny, g.x0, g.y0, g.cell, c._pressed.ctypes.data,
+                            1, 0, tm.V_EPS, tm.V_DIR, tm.BETA0, soilmod.PRESS_BEHIND_CELLS, soilmod.PRESS_DZ,
+                            c.on_soil.ctypes.data, c.force.ctypes.data, c.slip_vel.ctypes.data, c.axes.ctypes.data,
+                            c.cols.ctypes.data, c.wrench.ctypes.data)
+        self.pointer = ctypes.addressof(self.struct)
+        self._compute, self._apply = lib.rt_soil_compute, lib.rt_soil_apply
+
+    def compute(self, d: mujoco.MjData) -> None:
+        self._compute(d._address, self.pointer)
+
+    def apply(self, d: mujoco.MjData) -> int:
+        return self._apply(d._address, self.pointer)
+
+    def law(self, isoil: int, z: np.ndarray, s: np.ndarray, tan_beta: np.ndarray, zp: np.ndarray | None = None) -> np.ndarray:
+        """(k, 7) W, DP, T, Fy, θ1, θm, Rc of the C law (``rt_soil_law``) for soil ``isoil`` of the table:
+        the counterpart of ``terramechanics.wheel_forces`` (tests)."""
+        from rovertrac.terramechanics import N_NODES
+
+        z, s, tb = (np.ascontiguousarray(a, dtype=float) for a in (z, s, tan_beta))
+        out = np.zeros((len(z), 7))
+        zpa = None if zp is None else np.ascontiguousarray(zp, dtype=float).reshape(len(z), 2 * N_NODES)
+        self._lib.rt_soil_law(self.pointer, int(isoil), len(z), z.ctypes.data, s.ctypes.data, tb.ctypes.data,
+                              None if zpa is None else zpa.ctypes.data, out.ctypes.data)
+        return out
 
 
 def load():

@@ -138,14 +138,13 @@ class SoilContact:
     """The soil of one twin: which wheels stand on soil, their wrench, truth and the rut grid."""
 
     def __init__(self, settings: SoilSettings, wheel_body: np.ndarray, geom_wheel: np.ndarray, r: float, b: float,
-                 gravity: float, root: int) -> None:
+                 gravity: float, root: int, backend: str = "auto") -> None:
         self.settings = settings
         self.wheel_body = np.asarray(wheel_body, dtype=np.int64)
         self.geom_wheel = np.asarray(geom_wheel, dtype=np.int64)
         self.r, self.b, self.g = float(r), float(b), float(gravity)
         self._root = int(root)
         self.grid = SoilGrid(*settings.grid, settings.cell_m)
-        self.memory = True  # press ruts (off while the rover is set down)
         self._pressed = np.full((len(self.wheel_body), 3), np.inf)  # (x, y, z) of each wheel's last press
         self._pressed[:, 2] = -np.inf
         nw = len(self.wheel_body)
@@ -155,6 +154,42 @@ class SoilContact:
         self.axes = np.zeros((nw, 3, 3))
         self.cols = np.zeros((nw, len(SOIL_COLUMNS)))  # sinkage, rut depth, slip, torque, motion resistance
         self.wrench = np.zeros((nw, 6))  # world [force, torque] applied through xfrc_applied
+        if backend not in ("auto", "c", "python"):
+            raise ValueError(f"backend must be auto, c or python, got {backend!r}")
+        self.c = None  # the C step (sil.twin.cstep.CSoil) on these same arrays, or None: this module's numpy
+        if backend != "python":
+            from sil.twin import cstep
+
+            lib = cstep.load()
+            if lib is None and backend == "c":
+                raise RuntimeError("backend 'c': the C soil step is not available: " + (cstep.unavailable_reason() or "?"))
+            if lib is not None:
+                self.c = cstep.CSoil(lib, self)
+        self.backend = "c" if self.c is not None else "python"
+        self._memory = True
+        self._add = False
+
+    @property
+    def memory(self) -> bool:
+        """Press ruts and reload in them (off while the rover is set down and in a readout)."""
+        return self._memory
+
+    @memory.setter
+    def memory(self, on: bool) -> None:
+        self._memory = bool(on)
+        if self.c is not None:
+            self.c.struct.memory = int(self._memory)
+
+    @property
+    def add(self) -> bool:
+        """The C step adds the wrench to ``xfrc_applied`` (external forces are set there) instead of setting it."""
+        return self._add
+
+    @add.setter
+    def add(self, on: bool) -> None:
+        self._add = bool(on)
+        if self.c is not None:
+            self.c.struct.add = int(self._add)
 
     def reset(self) -> None:
         """Undisturbed soil: no ruts, no press remembered."""
@@ -183,6 +218,9 @@ class SoilContact:
 
     def compute(self, d) -> None:
         """The soil state and wrench of every wheel at the state of ``d`` (after mj_step1 / kinematics)."""
+        if self.c is not None:
+            self.c.compute(d)
+            return
         r, b = self.r, self.b
         wb = self.wheel_body
         pc = d.xpos[wb]  # wheel centres (world)
@@ -270,6 +308,9 @@ class SoilContact:
     def apply(self, m, d, add: bool) -> int:
         """Exclude the rigid contacts of wheels on soil and put the soil wrench into xfrc_applied
         (added to what is there when ``add``); returns the number of excluded contacts."""
+        if self.c is not None:
+            self.add = add
+            return self.c.apply(d)
         self.compute(d)
         wb = self.wheel_body
         if add:

@@ -171,9 +171,10 @@ class Twin:
         if soil is not None and soil.on:
             gz = float(np.linalg.norm(self._m.opt.gravity))
             self.soil = SoilContact(soil, self._wheel_body, geom_wheel, self.params.geometry.Rw,
-                                    self.params.geometry.wheel_width, gz, self._root)
+                                    self.params.geometry.wheel_width, gz, self._root,
+                                    backend="python" if backend == "python" else "auto")
+            self.soil.add = self._has_external
             self._per_step_truth = True
-            backend = "python"  # the soil step has no C path yet (docs/architecture.md)
         self._c = None
         if backend != "python":
             from sil.twin import cstep
@@ -183,7 +184,8 @@ class Twin:
                 raise RuntimeError("backend 'c': the C override step is not available: "
                                    + (cstep.unavailable_reason() or "it could not be compiled (no C compiler?)"))
             if lib is not None:
-                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg)
+                self._c = cstep.COverride(lib, self.override, self._m, self._d, truth_cfg, hold=hold_cfg,
+                                          soil=None if self.soil is None else self.soil.c)
         self.backend = "c" if self._c is not None else "python"
         self._ack_k = 2.0 * self.params.geometry.c / self.params.geometry.L  # k = 2c/L of fA (3.34)
         self._blocks = [_readout_block(np.empty(READOUT_SIZE)) for _ in range(_POOL_N)]
@@ -497,6 +499,8 @@ class Twin:
         self._ext_force = f
         self._has_external = True
         self._c_hold = False
+        if self.soil is not None:
+            self.soil.add = True
 
     def ground_height(self, x: float, y: float) -> float:
         """[m] terrain height at world (x, y): 0 on a plane, bilinear in the heightfield otherwise."""
