@@ -30,7 +30,7 @@ class SoilRig:
 
     def __init__(self, soil: SoilSettings, r: float, b: float, wheel_mass: float, gravity: float, speed_mps: float,
                  load_N: float, slip: float | None = None, torque_Nm: float | None = None, dt: float = 0.002,
-                 spin_inertia: float = 1.0) -> None:
+                 spin_inertia: float = 1.0, backend: str = "auto") -> None:
         if (slip is None) == (torque_Nm is None):
             raise ValueError("rig: give exactly one of slip and torque_Nm")
         self.r, self.b, self.v = float(r), float(b), float(speed_mps)
@@ -63,7 +63,7 @@ class SoilRig:
         self._wheel = m.body("wheel").id
         self._hub = m.body("hub").id
         self.contact = SoilContact(soil, np.array([self._wheel]), -np.ones(m.ngeom, dtype=np.int64), r, b, gravity,
-                                   int(m.body_rootid[self._wheel]))
+                                   int(m.body_rootid[self._wheel]), backend=backend)  # "python": the reference
         self._extra_load = self.load - wheel_mass * gravity  # [N] pushed down on the hub
         self.wheel_mass, self.g = wheel_mass, gravity
 
