@@ -377,3 +377,37 @@ def test_the_builtin_viridis_is_matplotlibs():
 
     ref = (np.asarray(colormaps["viridis"](np.linspace(0.0, 1.0, 256)))[:, :3] * 255.0 + 0.5).astype(int)
     assert np.abs(_lut("viridis").astype(int) - ref).max() <= 6
+
+
+def test_the_soil_surface_is_drawn_as_the_ground_is(tmp_path):
+    """RrdWriter.log_soil draws the rut grid through log_ground: vertex normals, viridis colours on a
+    fixed ±SOIL_SCALE_M scale whose middle (undisturbed soil, z = 0) is the level ground's colour,
+    a rut darker (lower on the scale) and its normals tilted on the rut's walls."""
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    from sil.twin.soil import SoilGrid
+
+    g = SoilGrid(-1.0, 1.0, -0.5, 0.5, 0.01)
+    g.zp[40:55, 80:150] = 0.03  # a rut 3 cm deep, 0.7 m long
+    path = str(tmp_path / "soil.rrd")
+    rec = rr.RecordingStream("soil-test", recording_id="soil-test")
+    rec.save(path)
+    writer = SimpleNamespace(plant=SimpleNamespace(soil=SimpleNamespace(grid=g)), rec=rec)
+    rec_mod.RrdWriter.log_soil(writer, 4.0)
+    rec.disconnect()
+    got = [ch.to_record_batch() for ch in RrdReader(path).stream() if ch.entity_path == "/world/soil"]
+    assert len(got) == 1
+    rb = got[0]
+    pos = np.array(rb.column("Mesh3D:vertex_positions").to_pylist()[0])
+    nrm = np.array(rb.column("Mesh3D:vertex_normals").to_pylist()[0])
+    col = np.array(rb.column("Mesh3D:vertex_colors").to_pylist()[0], dtype=np.uint32)
+    rgba = np.stack([(col >> 24) & 255, (col >> 16) & 255, (col >> 8) & 255, col & 255], axis=1)
+    z = pos[:, 2] - rec_mod.SOIL_LIFT_M
+    level = gr.height_colors(np.zeros(1), (0.0, 0.0))[0]  # the flat plane's one shade (the scale's middle)
+    far = np.abs(z) < 1e-9
+    flat = far & (np.abs(nrm[:, 2] - 1.0) < 1e-6)
+    assert flat.any() and np.all(rgba[flat] == level)  # undisturbed, level soil: the level ground's colour
+    deep = np.abs(z + 0.03) < 1e-6
+    assert deep.any() and np.all(rgba[deep, :3].sum(axis=1) < level[:3].sum())  # the rut: darker on viridis
+    assert np.min(nrm[:, 2]) < 0.9  # the rut's walls tilt the normals (shaded, not a flat sheet)

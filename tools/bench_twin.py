@@ -14,9 +14,12 @@ side in one run on the chapter-5 rover, dt 1 ms, zero torques after settling:
   ``Twin.step`` then ``Twin.hold_truth(5)`` (30 ms filter on), in physics steps/s;
 * ``box_step_hold5_with_hold_truth``: the same hold in one ``Twin.step_hold(..., 5)`` call.
 * ``soil``: ``Twin.step`` on flat ``lunar-nominal`` soil (``terrain.soil.model: bekker``; the
-  Python path, the soil has no C step yet), 30 ms truth filter on, 10 N m on every wheel so that
-  the rover rolls and presses its ruts; ``python tools/bench_twin.py --soil-profile`` says where
-  the soil step's time goes.
+  C soil step of ``sil/twin/_cstep.c``), 30 ms truth filter on, 10 N m on every wheel so that
+  the rover rolls and presses its ruts; ``soil_python_reference``: the same on the Python path.
+  ``twin_soil_over_bare`` is ``soil`` / ``bare`` measured interleaved (a block of each in turn,
+  the median of the per-pair ratios), so that a machine whose load changes during the run
+  affects both alike. ``python tools/bench_twin.py --soil-profile`` says where the soil step's
+  time goes (``--soil-profile --python``: the Python path, by cProfile).
 
 Each figure is the median of several repeats. Pin to one core: ``taskset -c 0 python tools/bench_twin.py``.
 ``python tools/bench_twin.py --errors`` prints the modelling errors quoted in
@@ -104,35 +107,54 @@ def run(quick: bool = False) -> dict:
     res["box_hold5_with_hold_truth"] = _rate(run_hold(hold, 5, False), n, reps)
     res["box_step_hold5_with_hold_truth"] = _rate(run_hold(hold, 5, True), n, reps)
     soil = _soil_twin(p)
+    soil_py = _soil_twin(p, backend="python")
     tau = np.full(6, SOIL_TORQUE_NM)
 
-    def run_soil(k):
-        for _ in range(k):
-            soil.step(tau, Z2)
+    def run_soil(tw):
+        def f(k):
+            for _ in range(k):
+                tw.step(tau, Z2)
+        return f
 
-    res["soil"] = _rate(run_soil, n // 2, reps)
-    return {"twin_steps_per_s": {k: round(v) for k, v in res.items()}, "twin_backend": twins["override_box"].backend}
+    # soil and bare interleaved: a block of each in turn, the ratio of each pair
+    rs, rb = [], []
+    for _ in range(reps):
+        rb.append(_rate(run_bare, n, 1))
+        rs.append(_rate(run_soil(soil), n, 1))
+    res["soil"] = float(statistics.median(rs))
+    res["soil_python_reference"] = _rate(run_soil(soil_py), max(n // 20, 50), max(reps // 2, 1))
+    ratio = statistics.median(a / b for a, b in zip(rs, rb))
+    return {"twin_steps_per_s": {k: round(v) for k, v in res.items()}, "twin_backend": twins["override_box"].backend,
+            "twin_soil_backend": soil.soil.backend, "twin_soil_over_bare": round(ratio, 3)}
 
 
 SOIL_TORQUE_NM = 10.0  # [N m] per wheel in the soil benchmark: the rover rolls at a few cm/s and presses its ruts
 
 
-def _soil_twin(p):
+def _soil_twin(p, backend: str = "auto"):
     from sil.twin.soil import SoilSettings
 
     tw = Twin(p, TwinSettings(cone="box", truth_filter_s=0.03, wheel_contact="centre",
-                              soil=SoilSettings(model="bekker", settle_s=0.5)))
+                              soil=SoilSettings(model="bekker", settle_s=0.5)), backend=backend)
     for _ in range(500):
         tw.step(np.full(6, SOIL_TORQUE_NM), Z2)
     return tw
 
 
-def soil_profile(n: int = 2000) -> dict:
-    """Where a soil step's time goes: cProfile of ``n`` steps, the cumulative share of each part."""
+def soil_profile(n: int = 2000, python: bool = False) -> dict:
+    """Where a soil step's time goes. C path (the default): the whole ``Twin.step`` and, timed on
+    its own at the same state, each C part, as shares of the step (``rt_soil_compute`` = the law
+    + the rut grid reads + the wheel frames and wrench, with no press; the law alone
+    (``rt_soil_law`` for the six wheels); a press of all six ruts (as when every wheel is due;
+    a wheel is due once it moved a quarter cell, every few steps); the rest is MuJoCo, the
+    friction override, the contact exclusion and the per-step truth record). ``python``: the
+    Python reference path by cProfile of ``n`` steps, the cumulative share of each part."""
+    if not python:
+        return _soil_profile_c(n)
     import cProfile
     import pstats
 
-    tw = _soil_twin(builtin("thesis-ch5"))
+    tw = _soil_twin(builtin("thesis-ch5"), backend="python")
     tau = np.full(6, SOIL_TORQUE_NM)
     prof = cProfile.Profile()
     prof.enable()
@@ -158,6 +180,83 @@ def soil_profile(n: int = 2000) -> dict:
                 cum = max(cum, ct)
         out[label] = round(cum / total, 3)
     return out
+
+
+def _soil_profile_c(n: int) -> dict:
+    from rovertrac.terramechanics import V_EPS, slip_ratio
+
+    tw = _soil_twin(builtin("thesis-ch5"))
+    if tw.soil.backend != "c":
+        raise SystemExit("the C soil step is not available here (ROVERTRAC_NO_C, or no compiler); use --python")
+    tau = np.full(6, SOIL_TORQUE_NM)
+    sc, d = tw.soil.c, tw.data
+    reps = 5
+
+    def per_call(fn, k):  # the fastest of the repeats: the least disturbed by other load on the machine
+        best = math.inf
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            fn(k)
+            best = min(best, (time.perf_counter() - t0) / k)
+        return best
+
+    def steps(k):
+        for _ in range(k):
+            tw.step(tau, Z2)
+
+    def holds(k):  # the SIL loop's way: 10 steps per call
+        for _ in range(k // 10):
+            tw.step_hold(tau, Z2, 10)
+
+    t_step = per_call(steps, n)
+    t_hold = per_call(holds, n)
+    soil = tw.soil
+    soil.memory = False  # the parts at a fixed state: no rut pressed while they are timed
+
+    def compute(k):
+        for _ in range(k):
+            sc.compute(d)
+
+    t_compute = per_call(compute, n)
+    cols = soil.cols.copy()
+    body = soil.wheel_body
+    om = d.cvel[body][:, :3]
+    axle = d.xmat[body][:, [1, 4, 7]]
+    r_om = soil.r * np.einsum("ij,ij->i", om, axle)
+    vx = soil.slip_vel[:, 0] + r_om  # slip_vel is v_x − r ω: the law's inputs rebuilt as compute has them
+    s, _ = slip_ratio(vx, r_om)
+    tb = soil.slip_vel[:, 1] / np.maximum(np.abs(vx), V_EPS)
+    batch = 100  # the six wheels' states 100 times in one call: the ctypes call's cost spread thin
+    z, s, tb = (np.tile(a, batch) for a in (cols[:, 0], s, tb))
+
+    def law(k):
+        for _ in range(k):
+            sc.law(0, z, s, tb)
+
+    t_law = per_call(law, max(n // batch, 5)) / batch
+    grid = soil.grid.zp.copy()
+    pressed = soil._pressed.copy()
+    soil.memory = True
+
+    def press_all(k):
+        for _ in range(k):
+            soil._pressed[:] = np.inf  # every wheel due
+            sc.compute(d)
+
+    t_press = per_call(press_all, max(n // 4, 10)) - t_compute
+    soil.grid.zp[:] = grid
+    soil._pressed[:] = pressed
+
+    def share(t):
+        return round(t / t_step, 3)
+
+    return {"steps": n, "us_per_step (Twin.step)": round(1e6 * t_step, 2),
+            "us_per_step (Twin.step_hold of 10)": round(1e6 * t_hold, 2),
+            "soil: rt_soil_compute (law + grid reads + frames, wrench)": share(t_compute),
+            "soil: Wong–Reece law (rt_soil_law, 6 wheels, fresh soil)": share(t_law),
+            "soil: rut grid reads, frames, wrench (compute − law)": share(t_compute - t_law),
+            "soil: a press of all six ruts (when due)": share(t_press),
+            "rest: MuJoCo, override, exclusion, truth record, Python call (step − compute)": share(t_step - t_compute)}
 
 
 def soil_rest(settle_s: float = 5.0, rest_s: float = 1.0) -> dict:
@@ -286,9 +385,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--errors", action="store_true", help="print the modelling errors instead of the speeds")
     ap.add_argument("--soil-profile", action="store_true", help="print where the soil step's time goes")
+    ap.add_argument("--python", action="store_true", help="with --soil-profile: the Python reference path")
     ap.add_argument("--soil-rest", action="store_true", help="print the rover at rest on soil against the quadrature")
     args = ap.parse_args(argv)
-    print(json.dumps(soil_rest() if args.soil_rest else soil_profile() if args.soil_profile else errors() if args.errors else run(args.quick), indent=2))
+    print(json.dumps(soil_rest() if args.soil_rest else soil_profile(python=args.python) if args.soil_profile else errors() if args.errors else run(args.quick), indent=2))
     return 0
 
 

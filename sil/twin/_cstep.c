@@ -226,9 +226,14 @@ static void soil_press(rt_soil_t* S, const double* P, double bx, double by, doub
                        double x1) {
   double c = S->cell, r = S->r, b = S->b;
   if (z <= 0.0) return;
-  double reach = hypot(x1, 0.5 * b) + c;
-  int i0 = (int)((bx - reach - S->x0) / c), i1 = (int)((bx + reach - S->x0) / c) + 1;
-  int j0 = (int)((by - reach - S->y0) / c), j1 = (int)((by + reach - S->y0) / c) + 1;
+  /* the cells that can be pressed: the box around the rectangle u in [-x1, 0], |v| <= b/2 behind the
+     bottom point, one cell wider (SoilGrid.press scans a square twice as large; the rest is never pressed) */
+  double ex = fabs(ly) * 0.5 * b, ey = fabs(lx) * 0.5 * b;  /* half extents of the rear edge along x, y */
+  double xa = fmin(bx, bx - x1 * lx) - ex - c, xb = fmax(bx, bx - x1 * lx) + ex + c;
+  double ya = fmin(by, by - x1 * ly) - ey - c, yb = fmax(by, by - x1 * ly) + ey + c;
+  if (xb < S->x0 || yb < S->y0) return;
+  int i0 = (int)((xa - S->x0) / c), i1 = (int)((xb - S->x0) / c) + 1;
+  int j0 = (int)((ya - S->y0) / c), j1 = (int)((yb - S->y0) / c) + 1;
   if (i0 < 0) i0 = 0;
   if (j0 < 0) j0 = 0;
   if (i1 > S->nx) i1 = S->nx;

@@ -171,7 +171,8 @@ def _subsample(heights: np.ndarray, max_cells: int | None) -> tuple[np.ndarray, 
 def log_ground(rec: Any, entity: str, heights: np.ndarray, x0: float, y0: float, cell_m: float | Sequence[float], *,
                time_s: float | None = None, values: np.ndarray | None = None,
                value_range: tuple[float, float] | None = None, colormap: str = DEFAULT_COLORMAP,
-               max_cells: int | None = 400, alpha: int = 255, relief_shading: float | None = None) -> GroundMesh:
+               max_cells: int | None = 400, alpha: int = 255, relief_shading: float | None = None,
+               z_offset: float = 0.0) -> GroundMesh:
     """Log the grid's :func:`ground_mesh` as one ``rr.Mesh3D`` at ``entity`` of the recording
     stream ``rec``; returns the mesh logged.
 
@@ -179,7 +180,8 @@ def log_ground(rec: Any, entity: str, heights: np.ndarray, x0: float, y0: float,
     ``sim_time`` timeline (``send_columns``, so the stream's time cursor is left alone); a viewer
     shows the latest grid at or before its time cursor (a soil surface every few seconds: pass
     a fixed ``value_range`` so that colours keep their heights between updates).
-    ``relief_shading``: :func:`ground_mesh`'s hill shading (None: none).
+    ``relief_shading``: :func:`ground_mesh`'s hill shading (None: none); ``z_offset`` [m]: its
+    vertices raised (a surface drawn just above another, e.g. the soil on the ground plane).
     ``max_cells``: a grid larger than this per side is drawn every k-th sample (size and
     the viewer's frame rate; None keeps every sample). A grid where ``dx = dy`` is not the
     case passes ``cell_m=(dx, dy)``.
@@ -190,7 +192,7 @@ def log_ground(rec: Any, entity: str, heights: np.ndarray, x0: float, y0: float,
     vals = None if values is None else _subsample(values, max_cells)[0]
     dx, dy = _cells(cell_m)
     m = ground_mesh(h, x0, y0, (kx * dx, ky * dy), values=vals, value_range=value_range, colormap=colormap, alpha=alpha,
-                    relief_shading=relief_shading)
+                    relief_shading=relief_shading, z_offset=z_offset)
     if time_s is None:
         rec.log(entity, rr.Mesh3D(vertex_positions=m.vertices, triangle_indices=m.triangles,
                                   vertex_normals=m.vertex_normals, vertex_colors=m.vertex_colors), static=True)

@@ -579,19 +579,21 @@ class RrdWriter:
     def log_soil(self, t_s: float) -> None:
         """The soil surface with its ruts at sim time ``t_s`` (the plant's rut grid as it is now):
         ``/world/soil``, called each time the recording gets its rows (every few seconds)."""
-        import rerun as rr
-
         soil = getattr(self.plant, "soil", None)
         grid = getattr(soil, "grid", None)
         if grid is None:
             return
-        mesh = soil_surface_mesh(grid.zp, grid.x0, grid.y0, grid.cell)
-        if mesh is None:
+        g = soil_surface_grid(grid.zp, grid.x0, grid.y0, grid.cell)
+        if g is None:
             return
-        v, f, c = mesh
-        self.rec.set_time("sim_time", duration=float(t_s))
-        self.rec.log("/world/soil", rr.Mesh3D(vertex_positions=v, triangle_indices=f, vertex_colors=c))
-        self.rec.reset_time()
+        h, x0, y0, cell = g
+        # drawn as the rigid ground is (sil.view.ground: vertex normals, viridis by height, hill shading):
+        # the scale is fixed at ±SOIL_SCALE_M so that a colour keeps its depth from one update to the
+        # next and undisturbed soil (z = 0) takes the flat ground's colour, the scale's middle
+        slope = float(np.max(np.hypot(*np.gradient(h, cell)))) if min(h.shape) >= 2 else 0.0
+        relief = float(min(RELIEF_MAX_EXAGGERATION, max(1.0, RELIEF_SLOPE / slope))) if slope > 1e-9 else None
+        log_ground(self.rec, "/world/soil", h, x0, y0, cell, time_s=float(t_s), value_range=(-SOIL_SCALE_M, SOIL_SCALE_M),
+                   max_cells=None, relief_shading=relief, z_offset=SOIL_LIFT_M)
 
     def log_fault_events(self, variant: str | None, adaptive: Mapping[str, Any] | None) -> None:
         """One run's wheel-motor faults and detector latches (summary ``adaptive``) as ERROR
@@ -667,15 +669,16 @@ class RrdWriter:
 
 
 SOIL_MESH_MAX_VERTICES = 60_000  # the soil surface drawn from blocks of cells (the deepest cell of each)
+SOIL_SCALE_M = 0.05  # [m] the soil surface's colour scale runs over ±this around the undisturbed surface (z = 0)
+SOIL_LIFT_M = 0.002  # [m] the soil surface is drawn this far above the ground plane it lies on (no z-fighting)
 
 
-def soil_surface_mesh(zp: np.ndarray, x0: float, y0: float, cell: float,
-                      max_vertices: int = SOIL_MESH_MAX_VERTICES) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(vertices, triangles, vertex colours) of the soil surface z = −z_p over the pressed part of
-    the rut grid (its bounding box plus 0.3 m), from square blocks of cells (the deepest of each)
-    so that at most ``max_vertices`` vertices are drawn; coloured from sand (undisturbed) to dark
-    brown (the deepest rut). None if nothing is pressed. Kept small and separate so that the
-    shaded height-colour mesh of the rigid terrain can take its place."""
+def soil_surface_grid(zp: np.ndarray, x0: float, y0: float, cell: float, max_vertices: int = SOIL_MESH_MAX_VERTICES
+                      ) -> tuple[np.ndarray, float, float, float] | None:
+    """(heights, x0, y0, cell) in :func:`sil.view.ground.ground_mesh`'s layout of the soil surface
+    z = −z_p over the pressed part of the rut grid (its bounding box plus 0.3 m), from square
+    blocks of cells (the deepest of each) so that at most ``max_vertices`` samples are drawn; None
+    if nothing is pressed. The rut grid's cell (j, i) is centred at x0 + (i + ½) cell, y0 + (j + ½) cell."""
     on = np.argwhere(zp > 0)
     if on.size == 0:
         return None
@@ -688,17 +691,7 @@ def soil_surface_mesh(zp: np.ndarray, x0: float, y0: float, cell: float,
     if ny < 2 or nx < 2:
         return None
     blk = sub[:ny * k, :nx * k].reshape(ny, k, nx, k).max(axis=(1, 3)).astype(float)
-    xs = x0 + (i0 + (np.arange(nx) + 0.5) * k) * cell
-    ys = y0 + (j0 + (np.arange(ny) + 0.5) * k) * cell
-    X, Y = np.meshgrid(xs, ys)
-    v = np.stack([X.ravel(), Y.ravel(), -blk.ravel()], axis=1)
-    ids = np.arange(ny * nx).reshape(ny, nx)
-    a, b, c, d = ids[:-1, :-1].ravel(), ids[:-1, 1:].ravel(), ids[1:, :-1].ravel(), ids[1:, 1:].ravel()
-    tri = np.concatenate([np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)])
-    depth = blk.ravel() / max(float(blk.max()), 1e-9)
-    sand, dark = np.array([200.0, 185.0, 150.0]), np.array([90.0, 70.0, 50.0])
-    col = (sand[None, :] * (1 - depth[:, None]) + dark[None, :] * depth[:, None]).astype(np.uint8)
-    return v, tri.astype(np.uint32), col
+    return -blk, x0 + (i0 + 0.5 * k) * cell, y0 + (j0 + 0.5 * k) * cell, k * cell
 
 
 _RANGE_ROWS = 5_000  # rows per run the plots' y ranges are computed from (evenly spaced; the robust range is a percentile)
