@@ -679,18 +679,23 @@ def soil_surface_grid(zp: np.ndarray, x0: float, y0: float, cell: float, max_ver
     z = −z_p over the pressed part of the rut grid (its bounding box plus 0.3 m), from square
     blocks of cells (the deepest of each) so that at most ``max_vertices`` samples are drawn; None
     if nothing is pressed. The rut grid's cell (j, i) is centred at x0 + (i + ½) cell, y0 + (j + ½) cell."""
-    on = np.argwhere(zp > 0)
-    if on.size == 0:
+    # no temporary of the grid's size (it may be tens of MB): the pressed rows and columns by
+    # reductions, the blocks' maxima accumulated from k² strided views into one small array
+    rows, cols = np.flatnonzero(zp.any(axis=1)), np.flatnonzero(zp.any(axis=0))  # z_p >= 0: nonzero is pressed
+    if rows.size == 0:
         return None
     m = int(round(0.3 / cell))
-    j0, i0 = np.maximum(on.min(axis=0) - m, 0)
-    j1, i1 = np.minimum(on.max(axis=0) + m + 1, zp.shape)
+    j0, i0 = max(int(rows[0]) - m, 0), max(int(cols[0]) - m, 0)
+    j1, i1 = min(int(rows[-1]) + m + 1, zp.shape[0]), min(int(cols[-1]) + m + 1, zp.shape[1])
     sub = zp[j0:j1, i0:i1]
     k = max(1, int(np.ceil(np.sqrt(sub.size / max_vertices))))
     ny, nx = sub.shape[0] // k, sub.shape[1] // k
     if ny < 2 or nx < 2:
         return None
-    blk = sub[:ny * k, :nx * k].reshape(ny, k, nx, k).max(axis=(1, 3)).astype(float)
+    blk = np.zeros((ny, nx))
+    for a in range(k):
+        for b in range(k):
+            np.maximum(blk, sub[a:ny * k:k, b:nx * k:k], out=blk)
     return -blk, x0 + (i0 + 0.5 * k) * cell, y0 + (j0 + 0.5 * k) * cell, k * cell
 
 
