@@ -275,9 +275,10 @@ class CSoil:
     """The C twin of :class:`sil.twin.soil.SoilContact`'s step (``rt_soil_*``): a ``rt_soil_t`` that
     points at the contact's own numpy arrays (rut grid, last presses, outputs), which C writes."""
 
-    def __init__(self, lib, contact) -> None:
+    def __init__(self, lib, contact, press_behind_cells: float, press_dz: float) -> None:
+        """``contact``: a :class:`sil.twin.soil.SoilContact`; ``press_behind_cells``, ``press_dz``: its
+        module's ``PRESS_BEHIND_CELLS`` and ``PRESS_DZ`` (passed in: this module does not import it)."""
         from rovertrac import terramechanics as tm
-        from sil.twin import soil as soilmod
 
         c, st, g = contact, contact.settings, contact.grid
         self._lib = lib
@@ -313,7 +314,7 @@ class CSoil:
         self.struct = _Soil(len(k[0]), k[0].ctypes.data, k[1].ctypes.data, int(c._root), c.r, c.b, c.g, len(rows),
                             k[2].ctypes.data, base, len(patches), k[3].ctypes.data, tm.N_NODES, k[4].ctypes.data,
                             k[5].ctypes.data, g.zp.ctypes.data, g.nx, g.ny, g.x0, g.y0, g.cell, c._pressed.ctypes.data,
-                            1, 0, tm.V_EPS, tm.V_DIR, tm.BETA0, soilmod.PRESS_BEHIND_CELLS, soilmod.PRESS_DZ,
+                            1, 0, tm.V_EPS, tm.V_DIR, tm.BETA0, float(press_behind_cells), float(press_dz),
                             c.on_soil.ctypes.data, c.force.ctypes.data, c.slip_vel.ctypes.data, c.axes.ctypes.data,
                             c.cols.ctypes.data, c.wrench.ctypes.data)
         self.pointer = ctypes.addressof(self.struct)

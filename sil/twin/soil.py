@@ -164,7 +164,7 @@ class SoilContact:
             if lib is None and backend == "c":
                 raise RuntimeError("backend 'c': the C soil step is not available: " + (cstep.unavailable_reason() or "?"))
             if lib is not None:
-                self.c = cstep.CSoil(lib, self)
+                self.c = cstep.CSoil(lib, self, PRESS_BEHIND_CELLS, PRESS_DZ)
         self.backend = "c" if self.c is not None else "python"
         self._memory = True
         self._add = False
