@@ -18,7 +18,8 @@ side in one run on the chapter-5 rover, dt 1 ms, zero torques after settling:
   the rover rolls and presses its ruts; ``soil_python_reference``: the same on the Python path.
   ``twin_soil_over_bare`` is ``soil`` / ``bare`` measured interleaved (a block of each in turn,
   the median of the per-pair ratios), so that a machine whose load changes during the run
-  affects both alike. ``python tools/bench_twin.py --soil-profile`` says where the soil step's
+  affects both alike; ``twin_soil_over_bare_cpu`` is the same ratio in the process's CPU time
+  (``time.process_time``: what the step costs, less disturbed by other processes than the wall clock). ``python tools/bench_twin.py --soil-profile`` says where the soil step's
   time goes (``--soil-profile --python``: the Python path, by cProfile).
 
 Each figure is the median of several repeats. Pin to one core: ``taskset -c 0 python tools/bench_twin.py``.
@@ -117,15 +118,20 @@ def run(quick: bool = False) -> dict:
         return f
 
     # soil and bare interleaved: a block of each in turn, the ratio of each pair
-    rs, rb = [], []
+    rs, rb, cs, cb = [], [], [], []
     for _ in range(reps):
-        rb.append(_rate(run_bare, n, 1))
-        rs.append(_rate(run_soil(soil), n, 1))
+        for fn, wall, cpu in ((run_bare, rb, cb), (run_soil(soil), rs, cs)):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn(n)
+            wall.append(n / (time.perf_counter() - t0))
+            cpu.append(n / max(time.process_time() - c0, 1e-9))
     res["soil"] = float(statistics.median(rs))
     res["soil_python_reference"] = _rate(run_soil(soil_py), max(n // 20, 50), max(reps // 2, 1))
     ratio = statistics.median(a / b for a, b in zip(rs, rb))
+    ratio_cpu = statistics.median(a / b for a, b in zip(cs, cb))
     return {"twin_steps_per_s": {k: round(v) for k, v in res.items()}, "twin_backend": twins["override_box"].backend,
-            "twin_soil_backend": soil.soil.backend, "twin_soil_over_bare": round(ratio, 3)}
+            "twin_soil_backend": soil.soil.backend, "twin_soil_over_bare": round(ratio, 3),
+            "twin_soil_over_bare_cpu": round(ratio_cpu, 3)}
 
 
 SOIL_TORQUE_NM = 10.0  # [N m] per wheel in the soil benchmark: the rover rolls at a few cm/s and presses its ruts
