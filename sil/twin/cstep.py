@@ -273,7 +273,8 @@ def soil_row(soil) -> list[float]:
 
 class CSoil:
     """The C twin of :class:`sil.twin.soil.SoilContact`'s step (``rt_soil_*``): a ``rt_soil_t`` that
-    points at the contact's own numpy arrays (rut grid, last presses, outputs), which C writes."""
+    points at the contact's own numpy arrays (rut grid, last presses, outputs), which C writes; they
+    are written in place by both paths and never replaced (``SoilContact.reset`` zeroes the grid)."""
 
     def __init__(self, lib, contact, press_behind_cells: float, press_dz: float) -> None:
         """``contact``: a :class:`sil.twin.soil.SoilContact`; ``press_behind_cells``, ``press_dz``: its
