@@ -169,7 +169,7 @@ def soil_profile(n: int = 2000, python: bool = False) -> dict:
     prof.disable()
     st = pstats.Stats(prof)
     total = max(st.total_tt, 1e-12)
-    parts = {"mj_step1": "mj_step1", "mj_step2": "mj_step2", "friction override": "override.py:103(apply)",
+    parts = {"mj_step1": "mj_step1", "mj_step2": "mj_step2", "friction override": "override.py:151(apply)",
              "soil: whole (wrench, exclusion)": "soil.py", "soil: Wong–Reece law": "wheel_forces",
              "soil: rut grid read": "sample", "soil: rut grid press": "press",
              "constraint rebuild": "rebuild_constraints", "per-step truth": "_record_truth"}
@@ -180,6 +180,8 @@ def soil_profile(n: int = 2000, python: bool = False) -> dict:
             name = f"{os.path.basename(fname)}:{line}({func})"
             if key == "soil.py":
                 hit = os.path.basename(fname) == "soil.py" and func == "apply"
+            elif key.startswith("override.py"):  # by file and name (the line moves with edits)
+                hit = os.path.basename(fname) == "override.py" and func == "apply"
             else:
                 hit = key == func or key in name
             if hit:
