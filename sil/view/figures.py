@@ -223,7 +223,17 @@ def _legend_below(fig: Any, handles: list[Any], labels: list[str], ncol: int, ro
     """One legend below the axes (outside the data). Entries fill columns first: pass them
     grouped (one column per variant)."""
     fig.legend(handles, labels, loc="lower center", ncol=max(1, ncol), frameon=False, bbox_to_anchor=(0.5, 0.0))
-    fig.tight_layout(rect=(0, 0.012 + 0.034 * rows * 7.6 / fig.get_figheight(), 1, 0.97))
+    # fixed margins in inches, not tight_layout: tight_layout draws the whole figure once more to
+    # measure it, which was ~40 % of a run's figure time; the margins hold the widest tick labels
+    # these figures carry (5 characters and an offset text) and every axes title
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    nrows = len({ax.get_subplotspec().rowspan.start for ax in fig.axes if ax.get_subplotspec() is not None})
+    bottom = 0.012 + 0.034 * rows * 7.6 / h + 0.5 / h
+    gap_h, gap_w = 0.42, 0.55  # between rows (an axes title), between columns (tick labels) [in]
+    axes_h = ((1 - 0.6 / h - bottom) * h - gap_h * (nrows - 1)) / max(1, nrows)
+    axes_w = ((1 - 0.95 / w) * w - gap_w) / 2
+    fig.subplots_adjust(left=0.75 / w, right=1 - 0.2 / w, top=1 - 0.6 / h, bottom=bottom,
+                        hspace=gap_h / max(axes_h, 0.3), wspace=gap_w / max(axes_w, 0.3))
 
 
 def _legend_handles(plt: Any, fig: Any, handles: dict[str, Any], slips: bool, ncol: int) -> None:
