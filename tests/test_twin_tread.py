@@ -57,35 +57,45 @@ def test_tread_static_load_is_the_weight_and_the_axle_split_of_the_rigid_contact
     assert (sag > 0).all() and (sag < 1e-3).all()
 
 
+def _turn_swing(wheel_contact: str, steer_rad: float) -> np.ndarray:
+    """(max - min) / mean of the single-step normal force per wheel in a steady turn on flat ground:
+    δp ``steer_rad``, 4 N m per wheel, 6 s transient, then 1 s of single steps (docs/results.md)."""
+    tw = Twin(settings=TwinSettings(truth_filter_s=0.0, wheel_contact=wheel_contact))
+    n = []
+    for k in range(7000):
+        s = tw.sensors()
+        tw.step(np.full(6, 4.0), np.array([300.0 * (steer_rad - s.steer_angle[0]) - 30.0 * s.steer_rate[0], 0.0]))
+        if k >= 6000:
+            n.append(tw.truth().force_wheel[:, 2].copy())
+    n = np.array(n)
+    return (n.max(0) - n.min(0)) / n.mean(0)
+
+
 @pytest.fixture(scope="module")
 def turn():
-    """Steady turn on flat ground: δp 0.3 rad, 4 N m per wheel, 6 s transient, then 1 s of single-step
-    normal forces (the measurement of docs/results.md)."""
-    out = {}
-    for wc in ("steered", "tread"):
-        tw = Twin(settings=TwinSettings(truth_filter_s=0.0, wheel_contact=wc))
-        n = []
-        for k in range(7000):
-            s = tw.sensors()
-            tw.step(np.full(6, 4.0), np.array([300.0 * (0.3 - s.steer_angle[0]) - 30.0 * s.steer_rate[0], 0.0]))
-            if k >= 6000:
-                n.append(tw.truth().force_wheel[:, 2].copy())
-        n = np.array(n)
-        out[wc] = (n.max(0) - n.min(0)) / n.mean(0)
-    return out
+    """The turn of docs/results.md, δp 0.3 rad, with MuJoCo's rims and with the tread."""
+    return {wc: _turn_swing(wc, 0.3) for wc in ("steered", "tread")}
 
 
 def test_tread_centre_and_rear_wheels_do_not_jump_between_rims(turn):
     """(max - min) / mean of the single-step normal force: tread <= 10 % at CL CR RL RR (measured
-    4-7 %), where MuJoCo's rims (``steered``) swing by more than 100 % (measured 126-133 %)."""
+    1.6-2.8 %), where MuJoCo's rims (``steered``) swing by more than 100 % (measured 126-133 %)."""
     assert (turn["tread"][2:] < 0.10).all(), turn["tread"]
     assert (turn["steered"][2:] > 1.0).all(), turn["steered"]
 
 
-@pytest.mark.xfail(strict=True, reason="not solved: the outer steered wheel's single soft point drops out of "
-                   "contact for single steps (FR 107 % swing, ~5 % of steps); docs/results.md")
 def test_tread_steered_wheels_hold_their_load(turn):
-    assert (turn["tread"][:2] < 0.10).all(), turn["tread"]
+    """Every wheel, the steered ones included, swings by <= 5 % in the δp 0.3 rad turn (measured
+    2.0 / 2.0 % at FL / FR). The outer steered wheel skids sideways there (|f_lat| = mu_lat N); with
+    the single row's damping ratio sqrt(2) times MuJoCo's (before) it lifted out of contact on single
+    steps (107 %), with MuJoCo's own ratio it holds (sil/twin/override.py, module docstring)."""
+    assert (turn["tread"] < 0.05).all(), turn["tread"]
+
+
+@pytest.mark.xfail(strict=True, reason="not solved: at δp 0.4 rad the outer steered wheel skids faster and its single "
+                   "soft point still lifts out of contact on single steps (FR 104 %, 34 of 1000 steps); docs/results.md")
+def test_tread_steered_wheels_hold_their_load_in_a_tighter_turn():
+    assert (_turn_swing("tread", 0.4) < 0.10).all()
 
 
 def _centre_of_pressure(tread_slices: int, roll_rad: float) -> float:

@@ -258,7 +258,7 @@ class TerrainSpec(_Model):
     # twin contact points: tread = centre/rear wheels on soft slices across the width, front wheels on
     # the mid-plane; steered = front wheels on the mid-plane, others MuJoCo's rim points; centre = all
     # six on the mid-plane (the thesis' thin rigid wheel); rims = MuJoCo's points everywhere (TwinSettings)
-    wheel_contact: Literal["tread", "steered", "centre", "rims"] = "steered"
+    wheel_contact: Literal["tread", "steered", "centre", "rims"] = "tread"
     soil: SoilSpec = SoilSpec()
 
     @model_validator(mode="after")

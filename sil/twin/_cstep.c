@@ -28,7 +28,7 @@ typedef struct {
   const double* offsets; /* (nw, kmax) axle offsets s_j [m] */
   double radius;         /* wheel radius [m] */
   double margin;         /* TREAD_MARGIN [m] */
-  double soften;         /* TREAD_SOFTENING: a slice's solref is (tc K/2 soften, dampratio / sqrt(K/2)) */
+  double soften;         /* TREAD_SOFTENING: a slice's solref is (tc sqrt(K/2 max(K/2,1)) soften, dampratio / sqrt(max(K/2,1))) */
 } rt_override_t;
 
 static void cross(const double* a, const double* b, double* c) {
@@ -85,8 +85,9 @@ static void rt_tread(const mjModel* m, mjData* d, const rt_override_t* o) {
       }
     }
     mjContact nc = d->contact[i0];
-    nc.solref[0] = d->contact[i0].solref[0] * sc * o->soften;
-    nc.solref[1] = d->contact[i0].solref[1] / sqrt(sc);
+    double sd = sc > 1.0 ? sc : 1.0; /* one slice row alone keeps MuJoCo's damping ratio */
+    nc.solref[0] = d->contact[i0].solref[0] * sqrt(sc * sd) * o->soften;
+    nc.solref[1] = d->contact[i0].solref[1] / sqrt(sd);
     nc.exclude = 0;
     nc.efc_address = -1;
     for (int i = 0; i < n0; i++) {

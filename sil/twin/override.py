@@ -133,7 +133,7 @@ class ContactOverride:
         for i, k in enumerate(self.tread_slices):
             if k > 0:
                 self.tread_offsets[i, :k] = self.wheel_half_width * ((2.0 * np.arange(k) + 1.0) / k - 1.0)
-        # solref of a slice: (tc K/2 TREAD_SOFTENING, dampratio / sqrt(K/2)) (module docstring)
+        # solref of a slice: (tc sqrt(K/2 max(K/2, 1)) TREAD_SOFTENING, dampratio / sqrt(max(K/2, 1))) (module docstring)
         self.tread_scale = self.tread_slices / 2.0
         self.centre_contact = np.broadcast_to(np.asarray(self.centre_contact, dtype=bool), (len(self.wheel_body),)).copy()
         self._any_centre = bool(self.centre_contact.any())
@@ -266,7 +266,8 @@ class ContactOverride:
             new.geom1, new.geom2 = int(tmpl.geom1), int(tmpl.geom2)
             new.dim, new.includemargin, new.mu = int(tmpl.dim), float(tmpl.includemargin), float(tmpl.mu)
             new.friction[:], new.solimp[:], new.solreffriction[:] = tmpl.friction, tmpl.solimp, tmpl.solreffriction
-            new.solref[:] = (tc * sc * TREAD_SOFTENING, dr / np.sqrt(sc))
+            sd = max(sc, 1.0)  # one slice row alone keeps MuJoCo's damping ratio (module docstring)
+            new.solref[:] = (tc * np.sqrt(sc * sd) * TREAD_SOFTENING, dr / np.sqrt(sd))
             new.frame[:] = tmpl.frame
             new.elem[:], new.flex[:], new.vert[:] = tmpl.elem, tmpl.flex, tmpl.vert
             new.adhesion, new.surfacevel[:] = float(tmpl.adhesion), tmpl.surfacevel

@@ -333,7 +333,7 @@ class TwinSettings:
     zcm: float | None = None
     initial_qhat: tuple[float, ...] | None = None
     rear_lateral_force_N: float = 0.0
-    wheel_contact: Literal["tread", "steered", "centre", "rims"] = "steered"
+    wheel_contact: Literal["tread", "steered", "centre", "rims"] = "tread"
     wheel_torque_limit_Nm: float | None = None
     soil: object | None = None  # sil.twin.soil.SoilSettings (model "bekker": Wong–Reece soil under the wheels)
 
