@@ -3,7 +3,7 @@
 A cylinder on a plane touches at its two rims, w apart. Pivoting the wheel about its steering
 axis slides both rims along the rolling direction, so rim contacts resist steering with a Coulomb
 torque mu_long N w / 2 per wheel; the thesis' rigid wheel (Appendix A) and its controller have
-none. ``wheel_contact="steered"`` (default) puts the steered wheels' contact under the axis.
+none. ``wheel_contact="steered"`` (and the default ``"tread"``) puts the steered wheels' contact under the axis.
 """
 
 from __future__ import annotations

@@ -255,7 +255,7 @@ class TerrainSpec(_Model):
     patches: list[PatchSpec] = []
     rolling_resistance: float = Field(0.0, ge=0.0, le=1.0)  # [-] c_rr (twin): torque -c_rr N Rw tanh(w/0.01)
     wheel_collision: Literal["cylinder", "capsule"] = "cylinder"  # twin wheel geometry
-    # twin contact points: tread = centre/rear wheels on soft slices across the width, front wheels on
+    # twin contact points: tread (default) = centre/rear wheels on soft slices across the width, front wheels on
     # the mid-plane; steered = front wheels on the mid-plane, others MuJoCo's rim points; centre = all
     # six on the mid-plane (the thesis' thin rigid wheel); rims = MuJoCo's points everywhere (TwinSettings)
     wheel_contact: Literal["tread", "steered", "centre", "rims"] = "tread"

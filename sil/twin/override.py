@@ -15,8 +15,8 @@ rewrites, vectorised over ``d.contact``, every wheel contact's frame and frictio
   |f_long| <= mu_long N, |f_lat| <= mu_lat N (the thesis' "Scaled Box", §5.5).
   With mu_lat = 0 both contacts act along t_long only.
 
-``centre_contact`` (per wheel; the twin's default ``TwinSettings.wheel_contact="steered"`` sets it
-for the steered wheels): the wheel's contact points are also moved along the axle onto the
+``centre_contact`` (per wheel; ``TwinSettings.wheel_contact="steered"``, the default before ``"tread"``,
+sets it for the steered wheels): the wheel's contact points are also moved along the axle onto the
 wheel's mid-plane, so the wheel touches the ground in one point under its steering axis, as the
 rigid wheel of the thesis (Appendix A). A cylinder's two rim contacts (0.15 m apart) otherwise
 resist steering with a Coulomb scrub torque mu_long N w / 2 per wheel (about 10 N m per front
@@ -31,11 +31,20 @@ slice along the mean contact normal n (toward the wheel): p_j = c + s_j a - R u,
 normalised. Its depth is that of the most penetrating of the ground planes (normal n) through
 MuJoCo's contacts of that geom (on a plane all coincide, so it is exact there); slices out of
 contact are dropped. MuJoCo's own contacts stay in ``d.contact`` with ``exclude = 1`` (skipped
-by the constraint build, force 0). Each slice is a soft contact: solref
+by the constraint build, force 0). Each slice is a soft contact: with K >= 2, solref
 (K/2 TREAD_SOFTENING tc, dampratio / sqrt(K/2)) scales MuJoCo's reference acceleration, hence the
 row force at a given depth and rate, by 2/K (times 1/TREAD_SOFTENING^2 on the spring and
 1/TREAD_SOFTENING on the damper) for any impedance (solimp unchanged): K slices of a level wheel are
-together as stiff as MuJoCo's two rim contacts of one geom softened by TREAD_SOFTENING^2 (static
+together as stiff and as damped as MuJoCo's two rim contacts of one geom, softened by
+TREAD_SOFTENING^2 (spring) and TREAD_SOFTENING (damper). A single slice (K = 1, the steered wheels)
+gets the same spring with MuJoCo's own damping ratio, solref (TREAD_SOFTENING tc / sqrt(2), dampratio)
+(the general form is (sqrt(K/2 max(K/2, 1)) TREAD_SOFTENING tc, dampratio / sqrt(max(K/2, 1)))): the
+2/K rule would give one row sqrt(2) times MuJoCo's ratio. Why it matters: in a steady turn the
+outer steered wheel skids sideways at |f_lat| = mu_lat N, and MuJoCo's soft convex contact pushes a
+sliding contact apart (its friction rows' velocity reference enters the cone); the wheel then
+climbed out of its one row at constant load (~0.4 mm/s) until the row's depth reached 0, the row was
+dropped and the wheel fell back (FR 107 % single-step swing at dp 0.3 rad). With the lower damping
+it holds at dp 0.2 and 0.3 rad (<= 2 %), not at 0.4 rad (tests/test_twin_tread.py, docs/results.md) (static
 sag about 0.4-0.5 mm on the rover instead of 20-30 um; the static normals still sum to the weight
 and split over the axles as with the rigid contact, tests/test_twin_tread.py). The friction rows
 keep that softened reference too (with MuJoCo's stiffer one the chatter came back). The load therefore spreads across the tread in proportion to each slice's depth and
