@@ -65,9 +65,11 @@ def main(argv=None) -> int:
     import pyarrow.parquet as pq
 
     c = pq.read_table(os.path.join(a.out, "timeseries.parquet")).to_pydict()
-    c = {k: np.asarray(v, dtype=float) for k, v in c.items() if k.startswith(("t", "ctrl.", "truth."))}
+    c = {k: np.asarray(v, dtype=float) for k, v in c.items() if k == "t" or k.startswith(("ctrl.n_hat.", "ctrl.lambda_hat.", "truth."))}
     n = len(c["t"])
-    fb = np.array(captured[-n:]) if len(captured) >= n else None
+    if len(captured) == n - 1:  # the last row has no hold (left out below)
+        captured.append(np.full((6, 3), np.nan))
+    fb = np.array(captured) if len(captured) == n else None
     if fb is None:
         print(f"captured {len(captured)} truths for {n} rows", file=sys.stderr)
         return 1
