@@ -43,12 +43,20 @@ def _hold(tw: Twin, steps: int, record_from: int):
     return pa, ta, s
 
 
+# [m/s] creep bound per wheel contact: MuJoCo's contacts (``steered``, measured 34 um/s; mujoco.md: 20 um/s
+# with impratio 10); the default ``tread`` softens the friction rows' reference with the normal's
+# (sil/twin/override.py), so the soft friction creeps more (measured 123 um/s; docs/results.md)
+CREEP_BOUND = {"steered": 50e-6, "tread": 150e-6}
+
+
 @pytest.mark.slow
-def test_creep_on_10deg_slope_with_wheels_held():
-    tw = Twin(settings=TwinSettings(terrain=TwinTerrain(kind="incline", incline_deg=10.0, incline_heading_deg=30.0), **NOF))
+@pytest.mark.parametrize("wheel_contact", ["steered", "tread"])
+def test_creep_on_10deg_slope_with_wheels_held(wheel_contact):
+    tw = Twin(settings=TwinSettings(terrain=TwinTerrain(kind="incline", incline_deg=10.0, incline_heading_deg=30.0),
+                                    wheel_contact=wheel_contact, **NOF))
     pa, ta, s = _hold(tw, 5000, 2500)
     creep = np.linalg.norm(s.base_xy - pa) / (s.t - ta)
-    assert creep <= 50e-6, creep
+    assert creep <= CREEP_BOUND[wheel_contact], creep
 
 
 def test_incline_gravity_is_the_slope():
