@@ -87,7 +87,10 @@ class SensingOptions:
 
     T_s : [s] time constant of the derivative filter (F1). 0.02 s: two control periods at
         100 Hz, well above the suspension's 5 Hz wheel mode's needs and ~12 dB of noise
-        reduction against the raw difference.
+        reduction against the raw difference. The scenario adapter (sil/scenario/adapters.py)
+        keeps it where a differentiated channel (wheel rate, suspension rate, gyro) is noisy and
+        uses half a control period where none is: there the filter has no noise to reduce and
+        its lag (≈ T + dt/2) is the whole of its error (docs/results.md).
     sigma_* : the sensors' noise standard deviations (``sensing.noise``: a real controller knows
         its sensors' data sheets), propagated into each estimate's σ.
     sigma_tilt : [-] relative model error of (S1) from the unknown contact-normal tilt (1 − cos α

@@ -103,7 +103,11 @@ def sensing_options(spec: Any) -> Any:
     from rovertrac.force_sensing import SensingOptions
 
     nz = spec.sensing.noise
-    return SensingOptions(sigma_wheel_rate=nz.wheel_rate_radps, sigma_wheel_torque=nz.wheel_torque_Nm,
+    # (F1)'s time constant: SensingOptions' 20 ms where a differentiated channel is noisy; half a control
+    # period where none is (the filter then has no noise to reduce and only adds lag; rovertrac/force_sensing.py)
+    noisy = nz.wheel_rate_radps > 0 or nz.suspension_rate_mps > 0 or nz.gyro_radps > 0
+    T = SensingOptions.T_s if noisy else 0.5 / spec.sim.control_rate_hz
+    return SensingOptions(T_s=T, sigma_wheel_rate=nz.wheel_rate_radps, sigma_wheel_torque=nz.wheel_torque_Nm,
                           sigma_suspension=nz.suspension_m, sigma_suspension_rate=nz.suspension_rate_mps,
                           sigma_accel=nz.accel_mps2, sigma_gyro=nz.gyro_radps)
 
