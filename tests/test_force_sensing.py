@@ -203,3 +203,19 @@ def test_the_traction_stage_takes_the_sensor_estimates():
     assert np.all(np.isnan(out["attitude"]["n_sigma"])) and np.all(np.isfinite(out["suspension"]["n_sigma"]))
     assert np.max(np.abs(out["suspension"]["tau_null"] - out["attitude"]["tau_null"])) > 0.05  # W τa moved [N m]
     np.testing.assert_allclose(out["suspension"]["tau_par7"], out["attitude"]["tau_par7"])  # τ∥ did not
+
+
+@pytest.mark.parametrize("sets, expected", [
+    ([], 0.005),  # noise-free: half a control period at 100 Hz
+    (["sim.control_rate_hz=50"], 0.01),
+    (["sensing.noise.wheel_rate_radps=0.002"], 0.02),  # a differentiated channel is noisy: SensingOptions' 20 ms
+    (["sensing.noise.gyro_radps=0.002"], 0.02),
+    (["sensing.noise.wheel_torque_Nm=0.2"], 0.005),  # not differentiated: no reason for the longer filter
+])
+def test_derivative_filter_time_constant_follows_the_noise(sets, expected):
+    """sil/scenario/adapters.py::sensing_options: (F1)'s T_s from which channels are noisy (docs/results.md)."""
+    from sil.scenario import adapters, load_scenario
+
+    sc = load_scenario(os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
+                       sets=["controller.estimator=fused", *sets])
+    assert adapters.sensing_options(sc.spec).T_s == pytest.approx(expected, rel=1e-12)
