@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 from typing import Literal, Sequence
 
 import numpy as np
-import scipy.linalg
 
 from rovertrac.params import RoverParams
 
@@ -147,6 +146,8 @@ class OptimalManifold:
         ye0 = np.asarray(ye0, dtype=float)
         x0 = np.concatenate([ye0, self.costate0(ye0)])
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        import scipy.linalg  # only here and for short horizons: start-up needs no SciPy
+
         X = np.array([scipy.linalg.expm(self.AL * tk) @ x0 for tk in t])  # (4.21)
         v = -np.linalg.solve(self.Kv, X[:, 10:12].T).T  # (4.19)
         return X[:, :6], v
@@ -172,6 +173,8 @@ def solve_optimal_manifold(Kv: Sequence[float] | np.ndarray, Ke: Sequence[float]
     if omega * tf > _T_OPEN_LOOP:
         raise ValueError(f"tf: the open-loop solution by exp(A_L t_f) (4.21) is ill-conditioned for ω t_f = "
                          f"{omega * tf:.3g} > {_T_OPEN_LOOP:g}; optimal_manifold_gains gives the gains for any t_f")
+    import scipy.linalg
+
     AL = lqr_hamiltonian_matrix(Kvm, Kem)
     BLf = scipy.linalg.expm(AL * tf)  # (4.21), (4.22)
     det12 = float(np.linalg.det(BLf[:6, 6:]))
@@ -220,7 +223,11 @@ _TM[0, 1:] = _X  # Acl = TM diag(0, A2cl) TM⁻¹
 _TM_INV = np.eye(3)
 _TM_INV[0, 1:] = -_X
 _W_MODAL = _TM_INV @ np.outer(_B3, _B3) @ _TM_INV.T  # W = B B' in the modal coordinates
-_LYAP = scipy.linalg.solve_continuous_lyapunov(_A2CL, -_W_MODAL[1:, 1:])  # A2cl L + L A2cl' + Wss = 0
+# A2cl L + L A2cl' + Wss = 0: the exact solution is I/(2√2); these are the bits of
+# scipy.linalg.solve_continuous_lyapunov(_A2CL, -_W_MODAL[1:, 1:]) (Bartels-Stewart), which the gains were
+# always computed with, written out so that importing the law needs no SciPy (start-up, issue 22);
+# tests/test_control_law.py::test_lyapunov_constant_is_scipys_solution checks them bit for bit
+_LYAP = np.array([[0.3535533905932739, -1.6258839764163448e-17], [0.0, 0.35355339059327373]])
 
 
 def _exp_a2cl(T: float) -> np.ndarray:
@@ -240,6 +247,8 @@ def _unit_gains_direct(T: float) -> np.ndarray:
     H[:3, 3:] = -np.outer(_B3, _B3)  # (4.19) in (4.15)
     H[4, 1] = -(T ** 4)  # -Q: weight T^4 on e over the unit horizon (4.18)
     H[3:, 3:] = -_A3.T
+    import scipy.linalg  # short horizons only
+
     Phi = scipy.linalg.expm(H)
     P = -np.linalg.solve(Phi[:3, 3:], Phi[:3, :3])  # p(0) = P y_e(0), (4.22)
     k = P[2]  # K = R⁻¹ B' P, R = 1

@@ -32,9 +32,23 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import lapack
 
 from rovertrac.wheels import LN_MATRIX, LN_THESIS, WHEELS
+
+
+class _LazyLapack:
+    """``scipy.linalg.lapack``, imported at its first use (a run whose allocation is in the C core
+    never needs it, and SciPy's linalg is about a third of a second of start-up, issue 22); the
+    first attribute read puts the module itself in this module's globals."""
+
+    def __getattr__(self, name: str):
+        from scipy.linalg import lapack as module
+
+        globals()["lapack"] = module
+        return getattr(module, name)
+
+
+lapack = _LazyLapack()
 
 __all__ = [
     "METHODS",

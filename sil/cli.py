@@ -26,6 +26,10 @@ import argparse
 import os
 import subprocess
 import sys
+
+# no command renders with MuJoCo: without this its import loads GLFW's library and its bindings
+# (about 0.1 s of start-up, issue 22); a MUJOCO_GL the user set is kept
+os.environ.setdefault("MUJOCO_GL", "disable")
 from typing import Any, Mapping, Sequence
 
 from sil.safety import signals

@@ -158,6 +158,19 @@ def test_frozen_gains_are_hurwitz_and_converge_near_tf():
     assert abs(x[1]) < 0.01 * 0.5
 
 
+def test_lyapunov_constant_is_scipys_solution():
+    """The law's Lyapunov constant (written out so that the law imports no SciPy) is, bit for
+    bit, scipy's Bartels-Stewart solution that it replaced, and solves its equation: the exact
+    solution is I/(2√2) (A2cl = [[0, 1], [-1, -√2]], W = e2 e2ᵀ)."""
+    from rovertrac import control_law as cl
+
+    ref = scipy.linalg.solve_continuous_lyapunov(cl._A2CL, -cl._W_MODAL[1:, 1:])
+    assert ref.tobytes() == cl._LYAP.tobytes()
+    res = cl._A2CL @ cl._LYAP + cl._LYAP @ cl._A2CL.T + cl._W_MODAL[1:, 1:]
+    assert np.abs(res).max() < 4 * np.finfo(float).eps  # round-off of O(1) products
+    assert np.allclose(cl._LYAP, np.eye(2) / (2 * math.sqrt(2)), rtol=0, atol=1e-15)  # a few ulps of 0.35
+
+
 # ---- laws ------------------------------------------------------------------------------------
 
 

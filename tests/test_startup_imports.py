@@ -44,7 +44,8 @@ def test_importing_the_cli_imports_no_heavy_library():
 
 def test_version_imports_no_heavy_library():
     """--version reports the MuJoCo version and which C cores are active, so it loads MuJoCo and
-    the cores (with the controller's SciPy); nothing else heavy."""
+    the cores; nothing else heavy (SciPy is allowed: the short-horizon gains and the Python
+    allocators import it at first use)."""
     rc, mods = _imported("--version")
     assert rc == 0
     heavy = set(HEAVY) - {"mujoco", "scipy"}

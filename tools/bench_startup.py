@@ -18,6 +18,12 @@ JSON; ``--runs N`` sets the repetitions, ``--tree DIR`` measures another checkou
 parent commit's), further arguments go to ``rovertrac run`` (e.g. ``--no-recording``).
 ``cpu_median`` is the CPU time (user + system) the process used by its first step, which
 a loaded machine inflates less than the wall time.
+
+The tree's bytecode is cached (``PYTHONPYCACHEPREFIX`` in a temporary folder, written by the
+warm-up run, ``PYTHONDONTWRITEBYTECODE`` dropped for the child), as it is for any installed or
+once-used tree; with ``PYTHONDONTWRITEBYTECODE=1`` in the environment every run would otherwise
+compile the tree's ~60 modules from source, about 0.4 s that no user pays. ``--no-bytecode``
+measures that way (``bytecode_cached`` says which).
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ SCENARIO = os.path.join("scenarios", "thesis-ch5-case1.yaml")
 _CHILD = r"""
 import os, resource, sys, time
 fd = int(sys.argv[1])
+import sil.cli  # first, as the console script imports it (a cheap import: tests/test_startup_imports.py)
 try:
     from sil.scenario import adapters
 except ImportError:  # a tree from before sil/'s sub-packages (for --tree)
@@ -66,13 +73,17 @@ raise SystemExit(main())
 """
 
 
-def startup_once(out_dir: str, cwd: str = ROOT, extra: list[str] | None = None) -> tuple[float, float]:
+def startup_once(out_dir: str, cwd: str = ROOT, extra: list[str] | None = None,
+                 pycache: str | None = None) -> tuple[float, float]:
     """(wall seconds from starting the process to its first physics step, the CPU seconds the
     process used by then) of one fresh process."""
     r, w = os.pipe()
     cmd = [sys.executable, "-c", _CHILD, str(w), "run", SCENARIO, "--set", "sim.duration_s=0.1",
            "--out", out_dir, "--quiet", "--force", *(extra or [])]
     env = dict(os.environ, PYTHONPATH=cwd)
+    if pycache is not None:  # the tree's bytecode cached (in pycache), as any installed or used tree has it
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = pycache
     t0 = time.time()
     p = subprocess.Popen(cmd, cwd=cwd, env=env, pass_fds=(w,), stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE)
@@ -90,14 +101,16 @@ def _p99(xs: list[float]) -> float:
     return statistics.quantiles(xs, n=100, method="inclusive")[98] if len(xs) > 1 else xs[0]
 
 
-def startup(runs: int = 9, cwd: str = ROOT, extra: list[str] | None = None) -> dict:
+def startup(runs: int = 9, cwd: str = ROOT, extra: list[str] | None = None, bytecode: bool = True) -> dict:
     with tempfile.TemporaryDirectory() as d:
-        startup_once(os.path.join(d, "warm"), cwd, extra)  # the C builds and the OS file cache, not counted
-        both = [startup_once(os.path.join(d, f"r{i}"), cwd, extra) for i in range(runs)]
+        cache = os.path.join(d, "pycache") if bytecode else None
+        startup_once(os.path.join(d, "warm"), cwd, extra, cache)  # the C builds, the bytecode, the OS file cache
+        both = [startup_once(os.path.join(d, f"r{i}"), cwd, extra, cache) for i in range(runs)]
     xs, cpu = [b[0] for b in both], [b[1] for b in both]
     return {"median": round(statistics.median(xs), 3), "p99": round(_p99(xs), 3), "runs": runs,
             "samples": [round(x, 3) for x in xs],
             "cpu_median": round(statistics.median(cpu), 3),  # user + system CPU by the first step: less load-bound
+            "bytecode_cached": bytecode,
             "command": f"rovertrac run {SCENARIO} --set sim.duration_s=0.1 --out TMP --quiet"}
 
 
@@ -111,5 +124,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=9)
     ap.add_argument("--tree", default=ROOT, help="the source tree to measure (default: this one)")
+    ap.add_argument("--no-bytecode", action="store_true",
+                    help="keep PYTHONDONTWRITEBYTECODE as the environment has it (every run compiles the tree's modules)")
     a, extra = ap.parse_known_args()
-    print(json.dumps({"startup_s": startup(a.runs, a.tree, extra)}, indent=2))
+    print(json.dumps({"startup_s": startup(a.runs, a.tree, extra, bytecode=not a.no_bytecode)}, indent=2))

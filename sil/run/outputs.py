@@ -38,8 +38,12 @@ class RunWriter:
                  recording_every: int = RECORDING_EVERY) -> None:
         self.run_dir = run_dir
         self.parts = PartWriter(os.path.join(run_dir, rundir.PARTS))
-        self.rrd = RrdWriter(os.path.join(run_dir, rundir.RECORDING), scenario, [None], plant=plant) if recording else None
-        self.logger = self.rrd.run(None) if self.rrd is not None else None
+        self.recording = bool(recording)
+        # the recording is opened at its first send (the Rerun SDK's import and the stream's set-up,
+        # about 0.6 s of CPU, are then not paid before the first physics step: start-up, issue 22)
+        self._rrd_args = (os.path.join(run_dir, rundir.RECORDING), scenario, plant)
+        self.rrd: RrdWriter | None = None
+        self.logger = None
         self.recording_every = max(1, int(recording_every))
         self.row0 = 0
         self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
@@ -49,14 +53,22 @@ class RunWriter:
         """One chunk of consecutive rows (with the derived columns); ``last`` for the final one."""
         self.parts.write(cols)
         self.row0 += len(cols["t"])
-        if self.logger is not None:
+        if self.recording:
             self._pending.append(cols)
             if last or len(self._pending) >= self.recording_every:
                 self._send_pending(last=last)
 
+    def _open_recording(self) -> RrdWriter:
+        if self.rrd is None:
+            path, scenario, plant = self._rrd_args
+            self.rrd = RrdWriter(path, scenario, [None], plant=plant)
+            self.logger = self.rrd.run(None)
+        return self.rrd
+
     def _send_pending(self, *, last: bool) -> None:
         if not self._pending:
             return
+        self._open_recording()
         cols = _concat_chunks(self._pending)
         self._pending = []
         self.logger.send(cols, self._sent, last=last)
@@ -84,15 +96,17 @@ class RunWriter:
               cols: Mapping[str, np.ndarray] | None = None, adaptive: Mapping[str, Any] | None = None) -> None:
         """Close the recording (with the slip ``events`` read at ``cols``, if given, and the
         wheel-motor faults of the summary's ``adaptive`` block)."""
-        if self.rrd is not None:
+        if self.recording:
             try:
+                self._open_recording()
                 self._send_pending(last=True)
                 if events is not None and cols is not None:
                     self.rrd.log_events(None, cols, events)
                 if adaptive:
                     self.rrd.log_fault_events(None, adaptive)
             finally:
-                self.rrd.close()
+                if self.rrd is not None:
+                    self.rrd.close()
 
 
 def write_outputs(out_dir: str, scenario: Scenario, cols: Mapping[str, np.ndarray], summary: Mapping[str, Any],
