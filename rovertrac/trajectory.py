@@ -66,7 +66,7 @@ from rovertrac.model.output import decoupling_matrix, drift_w, look_ahead
 from rovertrac.model.tracking import NQ, Q_DELTA_P, inclusion, q1_velocity, theta_of
 from rovertrac.params import RoverParams
 
-__all__ = ["TrajectoryError", "DesiredTrajectory", "build_trajectory", "thesis_qhat0", "qhat_from_pose", "SPEED_KINDS", "STEER_KINDS"]
+__all__ = ["TrajectoryError", "DesiredTrajectory", "build_trajectory", "check_trajectory", "thesis_qhat0", "qhat_from_pose", "SPEED_KINDS", "STEER_KINDS"]
 
 SPEED_KINDS = ("const_accel", "hold", "sin_growing", "sin2_speed")
 STEER_KINDS = ("trapezoid",)
@@ -629,6 +629,25 @@ def build_trajectory(
     TrajectoryError : bad segment, backward speed (Assumption 3.8), or a steering angle at which
         the body cannot move forward (``L cos δp + c sin δp <= 0``).
     """
+    return DesiredTrajectory(*_checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps))
+
+
+def check_trajectory(
+    params: RoverParams,
+    speed_segments: Sequence[Mapping[str, Any]],
+    steer_segments: Sequence[Mapping[str, Any]],
+    t_end_s: float,
+    qhat0: np.ndarray | None = None,
+    dt_s: float = 0.01,
+    v0_mps: float = 0.0,
+) -> None:
+    """The checks of :func:`build_trajectory` (the same :class:`TrajectoryError`), without
+    integrating the first block (a scenario's validation: the run builds its own trajectory)."""
+    _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps)
+
+
+def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps):
+    """(profile, grid nodes, t_end, q0) of :func:`build_trajectory`, every profile check done."""
     t_end = _num({"t_end_s": t_end_s}, "t_end_s", "build_trajectory", 0.0, strict=True)
     dt = _num({"dt_s": dt_s}, "dt_s", "build_trajectory", 0.0, strict=True)
     v0 = _num({"v0_mps": v0_mps}, "v0_mps", "build_trajectory")
@@ -649,7 +668,8 @@ def build_trajectory(
     for c in corners:
         if tol < c < t_end - tol:  # a corner replaces the nodes within 1e-6 dt of it
             nodes = np.append(nodes[np.abs(nodes - c) > 1e-6 * dt], c)
-    tn = np.unique(nodes)  # sorted, each time once
+    nodes.sort()  # sorted, each time once (np.unique's result; it would import numpy.ma, ~20 ms of start-up)
+    tn = nodes[np.concatenate(([True], nodes[1:] != nodes[:-1]))] if nodes.size > 1 else nodes
     del nodes
     n = tn.size
     # the profiles at every time the integration evaluates them, in its order: node k's right
@@ -672,4 +692,4 @@ def build_trajectory(
                 v, _ = s.eval(float(tt))
                 if v < -1e-9:
                     raise TrajectoryError(f"{s.where}: the forward speed becomes negative ({v:.6g} m/s at t = {tt:.6g} s); {_BACKWARD}")
-    return DesiredTrajectory(p, tn, t_end, q0)
+    return p, tn, t_end, q0

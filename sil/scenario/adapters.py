@@ -39,15 +39,16 @@ class TrajectoryBuildError(ValueError):
         super().__init__(f"{path}: {reason}")
 
 
-def build_trajectory(spec: Any, params: RoverParams, grid_dt_s: float | None = None) -> Any:
-    """:func:`rovertrac.trajectory.build_trajectory` for ``spec.trajectory`` over ``sim.duration_s``.
+def build_trajectory(spec: Any, params: RoverParams, grid_dt_s: float | None = None, *, check_only: bool = False) -> Any:
+    """:func:`rovertrac.trajectory.build_trajectory` for ``spec.trajectory`` over ``sim.duration_s``
+    (``check_only``: :func:`rovertrac.trajectory.check_trajectory`, the same checks, None).
 
     Raises :class:`TrajectoryBuildError` whose ``path`` is ``trajectory.<key>`` (the
     TrajectoryError message starts with the segment and key, e.g. ``speed_segments[0]``).
     """
     tr = spec.trajectory
     try:
-        return traj.build_trajectory(
+        return (traj.check_trajectory if check_only else traj.build_trajectory)(
             params,
             [s.model_dump(exclude_none=True) for s in tr.speed_segments],
             [s.model_dump(exclude_none=True) for s in tr.steer_segments],

@@ -227,7 +227,7 @@ def _check_trajectory(spec: ScenarioSpec, params: RoverParams) -> None:
         raise ScenarioError("trajectory.grid_dt_s", f"sim.duration_s / grid_dt_s = {points:.4g} points of the desired path; "
                                                     f"at most {MAX_TRAJECTORY_POINTS} (use a coarser grid_dt_s)")
     try:
-        build_trajectory(spec, params, grid_dt_s=max(spec.trajectory.grid_dt_s, 0.05))
+        build_trajectory(spec, params, grid_dt_s=max(spec.trajectory.grid_dt_s, 0.05), check_only=True)
     except TrajectoryBuildError as e:
         raise ScenarioError(e.path, e.reason) from None
 
