@@ -76,3 +76,29 @@ def test_model_meshes_follow_the_model_geoms():
     fl = got["FL_wheel"]
     assert np.allclose(fl.vertices.max(0) - fl.vertices.min(0), (2 * w.size[0], 2 * w.size[1], 2 * w.size[0]))
     assert ch.vertex_colors.shape == (len(ch.vertices), 4) and ch.vertex_colors.dtype == np.uint8
+
+
+def test_quaternion_rows_match_scipys_rotation():
+    """The recording's pose algebra (sil.view.meshes.quat_*) against SciPy's Rotation, which it
+    replaced: products, inverses and rotated vectors of random, unnormalised quaternions."""
+    from scipy.spatial.transform import Rotation as R
+
+    from sil.view import meshes as ms
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(50, 4)), rng.normal(size=(50, 4))
+    v = rng.normal(size=(50, 3))
+    ra, rb = R.from_quat(a), R.from_quat(b)
+
+    def same_rotation(q, ref):  # q and -q are one rotation
+        ref = ref.as_quat()
+        sign = np.sign(np.sum(q * ref, axis=1, keepdims=True))
+        return np.abs(q * sign - ref).max()
+
+    assert same_rotation(ms.quat_mul_xyzw(a, b), ra * rb) < 1e-14
+    assert same_rotation(ms.quat_conj_xyzw(a), ra.inv()) < 1e-14
+    assert np.abs(ms.quat_rotate_xyzw(a, v) - ra.apply(v)).max() < 1e-14 * 10
+    assert np.abs(ms.quat_rotate_xyzw(a[0], v) - ra[0].apply(v)).max() < 1e-13
+    # the chassis-relative pose the recording logs: inv(qc) applied to the offset, inv(qc) ⊗ qw
+    rel = ms.quat_rotate_xyzw(ms.quat_conj_xyzw(a), v)
+    assert np.abs(rel - ra.inv().apply(v)).max() < 1e-13

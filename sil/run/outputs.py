@@ -11,6 +11,7 @@ merged into ``timeseries.parquet`` and the recording is closed (footer) and rena
 from __future__ import annotations
 
 import os
+import threading
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -39,11 +40,18 @@ class RunWriter:
         self.run_dir = run_dir
         self.parts = PartWriter(os.path.join(run_dir, rundir.PARTS))
         self.recording = bool(recording)
-        # the recording is opened at its first send (the Rerun SDK's import and the stream's set-up,
-        # about 0.6 s of CPU, are then not paid before the first physics step: start-up, issue 22)
-        self._rrd_args = (os.path.join(run_dir, rundir.RECORDING), scenario, plant)
         self.rrd: RrdWriter | None = None
         self.logger = None
+        # the recording is opened in a thread (the Rerun SDK's import and the stream's set-up, about
+        # 0.6 s of CPU, are not paid before the first physics step, and overlap the steps, whose C
+        # calls release the GIL: issue 22); its first send waits for it, so the recording's content
+        # and order are those of an opening in line
+        self._opened: list[BaseException] = []
+        self._opening: threading.Thread | None = None
+        if self.recording:
+            self._opening = threading.Thread(target=self._open_in_thread, name="rovertrac-recording-open",
+                                             args=(os.path.join(run_dir, rundir.RECORDING), scenario, plant), daemon=True)
+            self._opening.start()
         self.recording_every = max(1, int(recording_every))
         self.row0 = 0
         self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
@@ -58,11 +66,20 @@ class RunWriter:
             if last or len(self._pending) >= self.recording_every:
                 self._send_pending(last=last)
 
-    def _open_recording(self) -> RrdWriter:
-        if self.rrd is None:
-            path, scenario, plant = self._rrd_args
-            self.rrd = RrdWriter(path, scenario, [None], plant=plant)
+    def _open_in_thread(self, path: str, scenario: Scenario, plant: Any) -> None:
+        try:
+            self.rrd = RrdWriter(path, scenario, [None], plant=plant, hold_signals=False)
             self.logger = self.rrd.run(None)
+        except BaseException as e:  # re-raised in the caller's thread by _open_recording
+            self._opened.append(e)
+
+    def _open_recording(self) -> RrdWriter:
+        """The recording, once its opening thread has finished (its error raised here)."""
+        if self._opening is not None:
+            self._opening.join()
+            self._opening = None
+            if self._opened:
+                raise self._opened[0]
         return self.rrd
 
     def _send_pending(self, *, last: bool) -> None:
@@ -83,6 +100,9 @@ class RunWriter:
         try:
             self.parts.close()
         finally:
+            if self._opening is not None:
+                self._opening.join()
+                self._opening = None
             if self.rrd is not None:
                 self.rrd.close(complete=False)
 

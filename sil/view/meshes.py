@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Mesh", "box", "cylinder", "sphere", "capsule", "concatenate", "rotation_x", "quaternion_matrix"]
+__all__ = ["Mesh", "box", "cylinder", "sphere", "capsule", "concatenate", "rotation_x", "quaternion_matrix",
+           "quat_mul_xyzw", "quat_conj_xyzw", "quat_rotate_xyzw"]
 
 
 @dataclass
@@ -133,3 +134,39 @@ def quaternion_matrix(wxyz) -> np.ndarray:
                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
     return T
+
+
+# ---- rows of quaternions (x, y, z, w: Rerun's and SciPy's order), for the recording's poses ----
+# (SciPy's Rotation did this; its spatial module costs about 1 s of CPU to import: issue 22)
+
+def _unit_rows(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, float)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def quat_conj_xyzw(q: np.ndarray) -> np.ndarray:
+    """(n, 4) the inverse rotations of the rows of ``q`` (normalised first)."""
+    q = _unit_rows(q).copy()
+    q[..., :3] *= -1.0
+    return q
+
+
+def quat_mul_xyzw(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, 4) the Hamilton products a ⊗ b row by row (normalised first): rotate by b, then by a."""
+    a, b = _unit_rows(a), _unit_rows(b)
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def quat_rotate_xyzw(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(n, 3) the vectors ``v`` rotated by the rows of ``q`` (normalised first; one q for all rows
+    if ``q`` is (4,)): v + 2 w (u × v) + 2 u × (u × v), u = q's vector part."""
+    q = _unit_rows(q)
+    u, w = q[..., :3], q[..., 3:4]
+    v = np.asarray(v, float)
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)

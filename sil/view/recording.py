@@ -8,6 +8,7 @@ or from chunks read back (docs/outputs.md lists the entities).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -26,8 +27,8 @@ from sil.view.ground import grid_heights_at, in_view, log_ground, log_regions
 
 __all__ = ["write_rrd", "RrdWriter", "RunLogger", "blueprint", "rover_meshes", "model_meshes", "model_terrain_grid", "eye_behind"]
 
-# rerun, rerun.blueprint and scipy's Rotation are imported by the functions that use them: a
-# command that stops at bad input never pays for them (the meshes are numpy: sil.view.meshes)
+# rerun and rerun.blueprint are imported by the functions that use them: a command that stops at
+# bad input never pays for them (the meshes and the poses' quaternions are numpy: sil.view.meshes)
 MAX_PATH_POINTS = 200_000  # per path strip (2000 s at 100 Hz); longer runs keep every 2nd, 4th, ... point
 
 
@@ -192,10 +193,8 @@ def _terrain_ground(scenario: Scenario, bounds: Sequence[Sequence[float]], plant
     q = _incline_quat_xyzw(scenario)
     if q is None:
         return _Ground(h, lo_x, lo_y, (cell, cell), h, (z, z), f"flat plane at z = {z:+.3f} m")
-    from scipy.spatial.transform import Rotation as R
-
     X, Y = np.meshgrid(lo_x + cell * np.arange(nx), lo_y + cell * np.arange(ny))
-    elev = R.from_quat(q).apply(np.stack([X.ravel(), Y.ravel(), h.ravel()], axis=1))[:, 2].reshape(ny, nx)
+    elev = meshes.quat_rotate_xyzw(np.asarray(q, float), np.stack([X.ravel(), Y.ravel(), h.ravel()], axis=1))[:, 2].reshape(ny, nx)
     t = scenario.spec.terrain
     return _Ground(h, lo_x, lo_y, (cell, cell), elev, (float(elev.min()), float(elev.max())),
                    f"incline {t.incline_deg:g}° (uphill heading {t.incline_heading_deg:g}°), coloured by elevation "
@@ -533,7 +532,7 @@ class RrdWriter:
     """
 
     def __init__(self, path: str, scenario: Scenario, variants: Sequence[str | None], *, plant: Any = None,
-                 recording_id: str | None = None) -> None:
+                 recording_id: str | None = None, hold_signals: bool = True) -> None:
         import rerun as rr
 
         self.path, self.scenario, self.plant = path, scenario, plant
@@ -542,7 +541,9 @@ class RrdWriter:
         self.recording_id = recording_id or str(uuid.uuid4())
         rundir.unlink_quiet(self.partial)
         os.close(rundir.create_exclusive(self.partial))  # a regular file of ours, not a planted link
-        with signals.held():  # a stream cut in half by a signal prints a traceback when it is collected
+        # a stream cut in half by a signal prints a traceback when it is collected (``hold_signals=False``
+        # for a thread other than the main one, which Python's signals never interrupt)
+        with signals.held() if hold_signals else contextlib.nullcontext():
             self.rec = rr.RecordingStream("rovertrac", recording_id=self.recording_id)
         v0 = self.variants[0] if self.variants else None
         self.soil = scenario.spec.terrain.soil.model == "bekker"
@@ -1136,8 +1137,6 @@ def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[st
 def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: np.ndarray, idx: list[Any],
                      model: Mapping[str, Any], log: "RunLogger") -> None:
     """Chassis and wheels from the twin's own visual geoms, posed by its ``visual_poses()``."""
-    from scipy.spatial.transform import Rotation as R
-
     def pose(name: str) -> tuple[np.ndarray, np.ndarray]:
         p = np.stack([cols[f"vis.pos.{name}.{a}"][rows] for a in "xyz"], axis=1)
         q = np.stack([cols[f"vis.quat.{name}.{a}"][rows] for a in ("qx", "qy", "qz", "qw")], axis=1)  # xyzw
@@ -1153,9 +1152,9 @@ def _log_model_rover(rec: Any, base: str, cols: Mapping[str, np.ndarray], rows: 
     # the six wheel poses in the chassis frame, all wheels' rows at once: p_rel = Rcᵀ (p_w - p_c), q_rel = qc⁻¹ qw
     m = len(rows)
     pw, qw = (np.concatenate(a) for a in zip(*(pose(w) for w in WHEELS)))
-    rc_inv = R.from_quat(np.tile(qc, (len(WHEELS), 1))).inv()
-    rel_p = rc_inv.apply(pw - np.tile(pc, (len(WHEELS), 1)))
-    rel_q = (rc_inv * R.from_quat(qw)).as_quat()
+    rc_inv = meshes.quat_conj_xyzw(np.tile(qc, (len(WHEELS), 1)))
+    rel_p = meshes.quat_rotate_xyzw(rc_inv, pw - np.tile(pc, (len(WHEELS), 1)))
+    rel_q = meshes.quat_mul_xyzw(rc_inv, qw)
     for j, w in enumerate(WHEELS):
         rec.transforms(f"{base}/rover/{w}", rel_p[j * m:(j + 1) * m], rel_q[j * m:(j + 1) * m])
         if log.static_once(f"{base}/rover/{w}/tyre"):
