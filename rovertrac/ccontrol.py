@@ -39,6 +39,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import operator
 import os
 import threading
 
@@ -202,13 +203,18 @@ class CCore:
             offs.append(base + sl.start)
         offs.append(rl.size + tl.size)
         self._off = (ctypes.c_int * len(offs))(*offs)
-        self._in = (ctypes.c_double * len(_INPUTS))()
-        self._aux = (ctypes.c_double * len(_AUX))()
+        # inputs and aux as numpy buffers: filled from a tuple and read by .tolist() in one call each
+        # (a ctypes array converts element by element; issue 22's control-step ratio)
+        self._in_np = np.zeros(len(_INPUTS))
+        self._aux_np = np.zeros(len(_AUX))
+        self._in = ctypes.c_void_p(self._in_np.ctypes.data)
+        self._aux = ctypes.c_void_p(self._aux_np.ctypes.data)
         self._buf = np.zeros(rl.size + tl.size)
         self._pbuf = ctypes.c_void_p(self._buf.ctypes.data)
         self._rec, self._trec = self._buf[:rl.size], self._buf[rl.size:]
-        self._rsl = tuple(rl.slices.items())
-        self._tsl = tuple(tl.slices.items())
+        # the record's views of a step's buffers in one C-level pass each (operator.itemgetter)
+        self._rnames, self._rviews = tuple(rl.slices), operator.itemgetter(*rl.slices.values())
+        self._tnames, self._tviews = tuple(tl.slices), operator.itemgetter(*tl.slices.values())
         self._t7_steer = tl.slices["tau7"].start + 6
         self._fn = lib.rc_step
         self._lock = threading.Lock()  # one scratch buffer per controller
@@ -224,17 +230,17 @@ class CCore:
         (z0, z1), (f0, f1) = ob.e2_dot, ob.u_filt
         t = meas.t
         with self._lock:
-            self._in[:] = (meas.yaw, *meas.wheel_angle.tolist(), meas.steer_angle.item(0), meas.wheel_rate.item(0),
-                           meas.steer_rate.item(0), *meas.base_xy.tolist(), *meas.roll_pitch.tolist(), *self._sample6(t),
-                           *ls.int_e, *ls.int2_e, z0, z1, f0, f1, 1.0 if ob.started else 0.0)
+            self._in_np[:] = (meas.yaw, *meas.wheel_angle.tolist(), meas.steer_angle.item(0), meas.wheel_rate.item(0),
+                              meas.steer_rate.item(0), *meas.base_xy.tolist(), *meas.roll_pitch.tolist(), *self._sample6(t),
+                              *ls.int_e, *ls.int2_e, z0, z1, f0, f1, 1.0 if ob.started else 0.0)
             if self._fn(self._k, self._off, self._in, self._pbuf, self._aux):
                 return None
             rb, tb = self._rec.copy(), self._trec.copy()
             (na1, na2, nb1, nb2, sat, nz0, nz1, nf0, nf1, varpi, guard, peak, g0, g1, g2, dh0, dh1,
-             mode, fb, ranks, rank, it, cost, nk, *kill) = self._aux
+             mode, fb, ranks, rank, it, cost, nk, *kill) = self._aux_np.tolist()
         rb.setflags(write=False)
         tb.setflags(write=False)
-        views = {n: rb[s] for n, s in self._rsl}
+        views = dict(zip(self._rnames, self._rviews(rb)))
         if self._optimal:
             rank = int(rank)
             dec = Decision("optimal", _MODES[int(mode)], tuple([WHEELS[int(j)] for j in kill[:int(nk)]]),
@@ -243,7 +249,7 @@ class CCore:
                            int(it), cost)
         else:
             dec = _PINV
-        trec = traction_record({n: tb[s] for n, s in self._tsl}, tb.item(self._t7_steer), varpi, guard != 0.0, peak,
+        trec = traction_record(dict(zip(self._tnames, self._tviews(tb))), tb.item(self._t7_steer), varpi, guard != 0.0, peak,
                                (g0, g1, g2), dec)
         rec = {"traction": trec, "t": t, **views, "saturated": sat}
         law = ls if sat else LawState((na1, na2), (nb1, nb2))

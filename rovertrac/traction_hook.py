@@ -182,6 +182,9 @@ assert _LN_TERMS == ((4, 1.0, 5, 1.0), (0, 1.0, 1, 1.0), (4, 1.0, -1, 0.0), (5, 
 
 _PINV_DECISION = Decision("pinv", "pinv")  # what allocate_pinv decides
 _NAN6, _NAN8 = (math.nan,) * 6, (math.nan,) * 8  # σ of the model's estimates: none
+_NAN6_RO, _NAN8_RO = np.array(_NAN6), np.array(_NAN8)
+_NAN6_RO.setflags(write=False)
+_NAN8_RO.setflags(write=False)
 
 _in_wheel_order_tau7 = itemgetter(*_TAU7_W)  # τ7 -> τ of FL..RR
 _in_wheel_order_n = itemgetter(*_N_W)  # n (5.72) -> n of FL..RR
@@ -249,7 +252,9 @@ def traction_record(e: dict, tau_steer_p: float, varpi: float, guard: bool, peak
         "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
         "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": varpi, "pd_guard": guard,
         "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
-        "n_sigma": np.array(sigma[0]), "lambda_sigma": np.array(sigma[1]),  # σ [N] of the sensor estimates (NaN: the model's)
+        # σ [N] of the sensor estimates (NaN: the model's, one shared read-only array each)
+        "n_sigma": _NAN6_RO if sigma[0] is _NAN6 else np.array(sigma[0]),
+        "lambda_sigma": _NAN8_RO if sigma[1] is _NAN8 else np.array(sigma[1]),
         "peak_ratio": peak, "g_body": np.array(g_body),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),

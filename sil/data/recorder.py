@@ -320,8 +320,9 @@ class Recorder:
                 return f"output error {en:.3g} m exceeds sim.max_error_m = {max_error_m:g} m"
         return ""
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """All columns (rows 0..n-1) as 1-D arrays, plus the derived ones (:func:`derive`)."""
+    def columns(self, derived: bool = True) -> dict[str, np.ndarray]:
+        """All columns (rows 0..n-1) as 1-D arrays (copies), plus the derived ones (:func:`derive`;
+        ``derived=False``: without them, for :meth:`add_derived` later, e.g. on a writer thread)."""
         n = self.n
         out: dict[str, np.ndarray] = {}
         for name, buf in self._num.items():
@@ -333,8 +334,15 @@ class Recorder:
                 out[f"{name}.{l}" if l else name] = buf[:n, j].copy()
         for name, col in self._txt.items():
             out[name] = np.array(col[:n], dtype=object)
+        if derived:
+            self.add_derived(out)
+        return out
+
+    def add_derived(self, out: dict[str, np.ndarray]) -> None:
+        """Add the thesis-named and the derived columns to one chunk's ``out`` (of
+        :meth:`columns` with ``derived=False``), in place; chunks in their order (the first
+        decides where the ratios' normal forces come from)."""
         out.update(adapters.thesis_columns(out))
-        if self._normal_src is None and n:
+        if self._normal_src is None and len(out.get("t", ())):
             self._normal_src = normal_source(out)
         out.update(derive(out, self.scenario, normal_src=self._normal_src))
-        return out

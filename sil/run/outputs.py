@@ -11,8 +11,9 @@ merged into ``timeseries.parquet`` and the recording is closed (footer) and rena
 from __future__ import annotations
 
 import os
-import threading
-from typing import Any, Mapping, Sequence
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -24,15 +25,26 @@ from sil.view.recording import RrdWriter, write_rrd
 __all__ = ["RunWriter", "write_outputs", "RECORDING_EVERY"]
 
 RECORDING_EVERY = 10  # chunks of the time series per send of the recording (Rerun's cost and memory are per send)
+MAX_QUEUED = 1  # chunks handed to the writer thread and not yet written, at most: a SIGKILL loses at most
+# this chunk besides the one being written and the one in the recorder (tests/test_faults.py: t_p - 5 s)
 
 
 class RunWriter:
     """Streams one run into its (claimed) folder: part files and, if ``recording``, the Rerun
     recording; :meth:`close` merges the parts and closes the recording.
 
-    Each chunk goes to its part file at once; the recording gets the chunks ``recording_every``
-    at a time (one send of their rows, flushed), and whatever is left at the last chunk or at
+    Each chunk goes to its part file; the recording gets the chunks ``recording_every`` at a
+    time (one send of their rows, flushed), and whatever is left at the last chunk or at
     :meth:`close`.
+
+    The writing runs on one writer thread, in the order the chunks came (issue 22: the loop hands
+    a chunk over and steps on while pyarrow and the Rerun SDK, which release the GIL, write it):
+    every chunk is derived there (``derive``, if given), written to its part file and, as above,
+    to the recording. The recording is opened by a thread of its own (the SDK's import and
+    set-up, about 0.6 s of CPU, off the start-up and overlapping the first steps); its first send
+    waits for it. At most :data:`MAX_QUEUED` chunks wait; an error of either thread is raised by
+    the next :meth:`write` or by :meth:`close_data`. The files are those of writing in line (the
+    same calls in the same order; the recording's time stamps differ as they always do).
     """
 
     def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None,
@@ -42,50 +54,60 @@ class RunWriter:
         self.recording = bool(recording)
         self.rrd: RrdWriter | None = None
         self.logger = None
-        # the recording is opened in a thread (the Rerun SDK's import and the stream's set-up, about
-        # 0.6 s of CPU, are not paid before the first physics step, and overlap the steps, whose C
-        # calls release the GIL: issue 22); its first send waits for it, so the recording's content
-        # and order are those of an opening in line
-        self._opened: list[BaseException] = []
-        self._opening: threading.Thread | None = None
-        if self.recording:
-            self._opening = threading.Thread(target=self._open_in_thread, name="rovertrac-recording-open",
-                                             args=(os.path.join(run_dir, rundir.RECORDING), scenario, plant), daemon=True)
-            self._opening.start()
         self.recording_every = max(1, int(recording_every))
         self.row0 = 0
         self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
         self._sent = 0  # rows in the recording
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rovertrac-writer")
+        self._tasks: deque[Future] = deque()
+        self._opening: Future | None = None
+        if self.recording:
+            self._opener = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rovertrac-recording-open")
+            self._opening = self._opener.submit(self._open_recording, os.path.join(run_dir, rundir.RECORDING),
+                                                scenario, plant)
+            self._opener.shutdown(wait=False)
 
-    def write(self, cols: Mapping[str, np.ndarray], *, last: bool = False) -> None:
-        """One chunk of consecutive rows (with the derived columns); ``last`` for the final one."""
-        self.parts.write(cols)
+    def _submit(self, fn: Callable[..., None], *args: Any) -> None:
+        while self._tasks and (self._tasks[0].done() or len(self._tasks) >= MAX_QUEUED):
+            self._tasks.popleft().result()  # the thread's error, if it had one
+        self._tasks.append(self._pool.submit(fn, *args))
+
+    def wait(self) -> None:
+        """Until everything handed over is written; the writer thread's first error is raised."""
+        while self._tasks:
+            self._tasks.popleft().result()
+
+    def _open_recording(self, path: str, scenario: Scenario, plant: Any) -> None:
+        # signals are not held: only the main thread is ever interrupted by one
+        self.rrd = RrdWriter(path, scenario, [None], plant=plant, hold_signals=False)
+        self.logger = self.rrd.run(None)
+
+    def _opened(self) -> None:
+        """The recording is open (its opening's error raised here)."""
+        if self._opening is not None:
+            f, self._opening = self._opening, None
+            f.result()
+
+    def write(self, cols: Mapping[str, np.ndarray], *, last: bool = False,
+              derive: Callable[[dict[str, np.ndarray]], None] | None = None) -> None:
+        """One chunk of consecutive rows (with the derived columns, or without them and ``derive``
+        adding them in place on the writer thread); ``last`` for the final one."""
         self.row0 += len(cols["t"])
+        self._submit(self._write, cols, last, derive)
+
+    def _write(self, cols: dict[str, np.ndarray], last: bool, derive: Callable[[dict[str, np.ndarray]], None] | None) -> None:
+        if derive is not None:
+            derive(cols)
+        self.parts.write(cols)
         if self.recording:
             self._pending.append(cols)
             if last or len(self._pending) >= self.recording_every:
                 self._send_pending(last=last)
 
-    def _open_in_thread(self, path: str, scenario: Scenario, plant: Any) -> None:
-        try:
-            self.rrd = RrdWriter(path, scenario, [None], plant=plant, hold_signals=False)
-            self.logger = self.rrd.run(None)
-        except BaseException as e:  # re-raised in the caller's thread by _open_recording
-            self._opened.append(e)
-
-    def _open_recording(self) -> RrdWriter:
-        """The recording, once its opening thread has finished (its error raised here)."""
-        if self._opening is not None:
-            self._opening.join()
-            self._opening = None
-            if self._opened:
-                raise self._opened[0]
-        return self.rrd
-
     def _send_pending(self, *, last: bool) -> None:
-        if not self._pending:
+        self._opened()
+        if not self._pending or self.logger is None:
             return
-        self._open_recording()
         cols = _concat_chunks(self._pending)
         self._pending = []
         self.logger.send(cols, self._sent, last=last)
@@ -98,34 +120,47 @@ class RunWriter:
         """Close the part stream and the recording without completing them (a run stopped before
         its first step; the folder's entries are then removed by the caller)."""
         try:
-            self.parts.close()
+            try:
+                self.wait()
+            finally:
+                self._pool.shutdown(wait=True)
+                self.parts.close()
         finally:
-            if self._opening is not None:
-                self._opening.join()
-                self._opening = None
-            if self.rrd is not None:
-                self.rrd.close(complete=False)
+            try:
+                self._opened()
+            finally:
+                if self.rrd is not None:
+                    self.rrd.close(complete=False)
 
     def close_data(self) -> int:
         """Merge the parts into ``timeseries.parquet``; returns the rows (the recording stays open
         for :meth:`close`, which can add the run's slip events once they are known)."""
-        self.parts.close()
+        try:
+            self.wait()
+        finally:
+            self.parts.close()
         return merge_parts(self.run_dir)
 
     def close(self, events: Sequence[Mapping[str, Any]] | None = None,
               cols: Mapping[str, np.ndarray] | None = None, adaptive: Mapping[str, Any] | None = None) -> None:
         """Close the recording (with the slip ``events`` read at ``cols``, if given, and the
         wheel-motor faults of the summary's ``adaptive`` block)."""
-        if self.recording:
-            try:
-                self._open_recording()
-                self._send_pending(last=True)
-                if events is not None and cols is not None:
-                    self.rrd.log_events(None, cols, events)
-                if adaptive:
-                    self.rrd.log_fault_events(None, adaptive)
-            finally:
-                if self.rrd is not None:
+        try:
+            self.wait()
+            self._opened()
+        finally:
+            self._pool.shutdown(wait=True)
+            if self._opening is not None:  # an error above: the opening still finishes, and is closed
+                self._opening.exception()
+                self._opening = None
+            if self.rrd is not None:
+                try:
+                    self._send_pending(last=True)
+                    if events is not None and cols is not None:
+                        self.rrd.log_events(None, cols, events)
+                    if adaptive:
+                        self.rrd.log_fault_events(None, adaptive)
+                finally:
                     self.rrd.close()
 
 

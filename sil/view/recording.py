@@ -1057,7 +1057,9 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
     import rerun as rr
 
     ev = sorted(events, key=lambda e: float(e["t_start_s"]))
-    got = _rows_at(cols, [float(e["t_start_s"]) for e in ev])
+    # without events only the end row's time is logged: read only "t" (a Timeseries reads whole
+    # row groups of the columns asked for, about 1 s of the close for all ~300 of a long row group)
+    got = _rows_at(cols, [float(e["t_start_s"]) for e in ev], columns=None if ev else ["t"])
     if got is None:
         return
     at, cols = got  # the rows at the event starts and the last row, and every column there
@@ -1107,9 +1109,10 @@ def _log_events(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping
     rec.log(f"{base}/slip_starts", rr.Points3D(np.nan_to_num(np.asarray(pts)), colors=[marker], radii=[0.12]), static=True)
 
 
-def _rows_at(cols: Mapping[str, np.ndarray], times: Sequence[float]) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+def _rows_at(cols: Mapping[str, np.ndarray], times: Sequence[float],
+             columns: Sequence[str] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
     """(rows, columns at them): the sorted row indices ``searchsorted(t, times)`` (clipped to the
-    run) and the last row, and every column at those rows; of a
+    run) and the last row, and every column (or those of ``columns``) at those rows; of a
     :class:`sil.data.tables.Timeseries` only the row groups holding them are read (the events of
     a long run do not load its columns whole). None if the run has no rows."""
     if hasattr(cols, "take"):
@@ -1117,12 +1120,12 @@ def _rows_at(cols: Mapping[str, np.ndarray], times: Sequence[float]) -> tuple[np
         if not n or "t" not in cols:
             return None
         rows = np.unique(np.append(cols.searchsorted("t", times).clip(0, n - 1), n - 1))
-        return rows, cols.take(rows)
+        return rows, cols.take(rows, columns)
     t = np.asarray(cols.get("t", ()), float)
     if not t.size:
         return None
     rows = np.unique(np.append(np.searchsorted(t, np.asarray(times, float)).clip(0, t.size - 1), t.size - 1))
-    return rows, {k: np.asarray(v)[rows] for k, v in cols.items()}
+    return rows, {k: np.asarray(v)[rows] for k, v in cols.items() if columns is None or k in columns}
 
 
 def _log_run(rec: Any, scenario: Scenario, variant: str | None, cols: Mapping[str, np.ndarray],
