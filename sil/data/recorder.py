@@ -84,7 +84,6 @@ ROW = RecordLayout((
     ("truth.slip", tuple(f"{w}.{a}" for w in WHEELS for a in AX2)), ("truth.contact", WHEELS),
     ("cmd.tau_wheels", WHEELS), ("cmd.tau_steer", STEER),
 ))
-_ROW_PARTS = operator.itemgetter(*ROW.names)
 
 # The records whose numbers arrive as views of one buffer per step, by where they sit in the
 # controller's Record: the controller's own (7 or 8 inputs) at the top, the traction hook's under "traction".
@@ -94,14 +93,18 @@ RECORD_LAYOUTS: tuple[tuple[tuple, tuple[RecordLayout, ...]], ...] = (
 )
 
 
+def _row_values(t: float, meas: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> tuple:
+    """The values of :data:`ROW` in its order (each flattened in C order: the (6, 3) forces wheel
+    by wheel); the three leading scalars as one tuple."""
+    return ((t, meas.yaw, meas.yaw_rate), meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle,
+            meas.accel, meas.suspension, meas.suspension_rate, meas.wheel_torque, truth.base_pose, truth.force_wheel,
+            truth.force_wheel_filtered, truth.slip_vel, truth.in_contact, tau_wheels, tau_steer)
+
+
 def _row_parts(t: float, meas: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> dict[str, Any]:
-    """The values of :data:`ROW` by name (each flattened in C order: the (6, 3) forces wheel by wheel)."""
-    return {"t": (t,), "meas.yaw": (meas.yaw,), "meas.yaw_rate": (meas.yaw_rate,), "meas.base_xy": meas.base_xy,
-            "meas.base_vel": meas.base_vel_xy, "meas.wheel_rate": meas.wheel_rate, "meas.steer": meas.steer_angle,
-            "meas.accel": meas.accel, "meas.suspension": meas.suspension,
-            "meas.suspension_rate": meas.suspension_rate, "meas.wheel_torque": meas.wheel_torque, "truth.base": truth.base_pose, "truth.force": truth.force_wheel,
-            "truth.force_f": truth.force_wheel_filtered, "truth.slip": truth.slip_vel,
-            "truth.contact": truth.in_contact, "cmd.tau_wheels": tau_wheels, "cmd.tau_steer": tau_steer}
+    """The values of :data:`ROW` by name (the reference path's reading of :func:`_row_values`)."""
+    (t, yaw, yaw_rate), *rest = _row_values(t, meas, truth, tau_wheels, tau_steer)
+    return dict(zip(ROW.names, ((t,), (yaw,), (yaw_rate,), *rest)))
 
 
 class Recorder:
@@ -148,6 +151,8 @@ class Recorder:
         self._compiled = False
         self._blocks: list[tuple[np.ndarray, tuple]] = []  # (rows of a layout's buffer, path to one of its views)
         self._entries: list[tuple[np.ndarray | None, list | None, tuple, str | None]] = []  # the other entries
+        self._scalars: tuple[np.ndarray, tuple] | None = None  # (buffer, (parent path, getter) ...): _group_scalars
+        self._scalar_entries: list[tuple] = []  # the same entries one by one (a step where one does not fit)
         self._vis3: tuple[np.ndarray, np.ndarray] | None = None  # (n, 3) / (n, 4) row views of vis.pos / vis.quat
         self._normal_src: str | None = None  # decided by the first chunk (sil.data.derived.normal_source)
 
@@ -175,20 +180,21 @@ class Recorder:
         i = self.n
         if i >= self.capacity:
             raise IndexError("recorder is full")
-        parts = _row_parts(truth.t if t is None else t, meas, truth, tau_wheels, tau_steer)
+        t = truth.t if t is None else t
         rec = getattr(out, "record", None)
         soil = truth.extra.get("soil") if isinstance(getattr(truth, "extra", None), dict) else None
         if soil is not None:  # a soil plant's per-wheel soil truth (sil.plants.truth.SOIL_COLUMNS)
             for k, name in enumerate(SOIL_COLUMNS):
                 self._store("truth." + name, soil[:, k], i, name)
         if self.reference:
+            parts = _row_parts(t, meas, truth, tau_wheels, tau_steer)
             for name in ROW.names:
                 self._num[name][i] = np.ravel(parts[name])
             for name, val in adapters.record_groups(rec):
                 self._store("ctrl." + name, val, i, name)
             self.n = i + 1
             return
-        self._row[i] = np.concatenate(_ROW_PARTS(parts), axis=None)
+        self._row[i] = np.concatenate(_row_values(t, meas, truth, tau_wheels, tau_steer), axis=None)
         if type(rec) is dict or isinstance(rec, Mapping):
             sig = adapters.record_signature(rec)
             if sig != self._sig:  # a new plan: its first step entry by entry, then the layout blocks
@@ -219,8 +225,23 @@ class Recorder:
                 buf[i] = v.base
             except (KeyError, IndexError, TypeError, ValueError, AttributeError):
                 continue
+        if self._scalars is not None:  # the numeric scalars: one row assignment (:meth:`_group_scalars`)
+            sbuf, groups = self._scalars
+            try:
+                vals: list[Any] = []
+                for parent, get in groups:
+                    v = rec
+                    for p in parent:
+                        v = v[p]
+                    vals.extend(get(v))
+                sbuf[i] = vals
+            except (KeyError, IndexError, TypeError, ValueError, AttributeError):
+                self._store_each(rec, i, self._scalar_entries)
+        self._store_each(rec, i, self._entries)
+
+    def _store_each(self, rec: Mapping[str, Any], i: int, entries: Sequence[tuple]) -> None:
         conv = adapters.convert
-        for buf, txt, path, kind in self._entries:
+        for buf, txt, path, kind in entries:
             try:
                 v = rec
                 for p in path:
@@ -263,7 +284,45 @@ class Recorder:
         self._entries = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
                          for key, path, kind, _ in self._plan
                          if key not in covered and (key in self._num or key in self._txt)]
+        self._group_scalars(rec, i)
         self._compiled = True
+
+    def _group_scalars(self, rec: Mapping[str, Any], i: int) -> None:
+        """The other numeric entries whose value is one number (ϖ̂, the guard, the peak ratio,
+        the decision's iterations and cost, ``saturated``) become the columns of one
+        (capacity, k) buffer, filled by one assignment per step from the values fetched by
+        parent (``operator.itemgetter``); a step where one does not fit stores them one by one."""
+        scal, rest = [], []
+        for e in self._entries:
+            buf, txt, path, kind = e
+            ok = kind is None and buf is not None and buf.shape[1] == 1 and len(path) >= 1
+            if ok:
+                try:
+                    v = adapters.fetch(rec, path)
+                    ok = isinstance(v, (bool, int, float, np.bool_, np.integer, np.floating))
+                except (KeyError, IndexError, TypeError):
+                    ok = False
+            (scal if ok else rest).append(e)
+        self._scalars, self._scalar_entries = None, []
+        if len(scal) < 2:
+            return
+        by_parent: dict[tuple, list[tuple]] = {}
+        for e in scal:
+            by_parent.setdefault(tuple(e[2][:-1]), []).append(e)
+        order = [e for es in by_parent.values() for e in es]
+        sbuf = np.full((self.capacity, len(order)), np.nan)
+        key_of = {id(b): k for k, b in self._num.items()}
+        for j, (buf, _, _, _) in enumerate(order):
+            sbuf[:i + 1, j] = buf[:i + 1, 0]  # rows written before (this step's included)
+            self._num[key_of[id(buf)]] = sbuf[:, j:j + 1]
+        groups = []
+        for parent, es in by_parent.items():
+            keys = [e[2][-1] for e in es]
+            get = operator.itemgetter(*keys) if len(keys) > 1 else (lambda node, k=keys[0]: (node[k],))
+            groups.append((parent, get))
+        self._scalars = (sbuf, tuple(groups))
+        self._scalar_entries = [(sbuf[:, j:j + 1], None, e[2], None) for j, e in enumerate(order)]
+        self._entries = rest
 
     def append_visual(self, names: Sequence[str], pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
         """World poses of the plant's visual bodies at the last appended step (twin ``visual_poses()``)."""

@@ -361,9 +361,10 @@ class Timeseries(Mapping[str, np.ndarray]):
             sel = rows[(rows >= r0) & (rows < r0 + n)] - r0
             if not sel.size:
                 continue
-            table = self._file.read_row_group(g, columns=names, use_threads=False).take(pa.array(sel))
+            # numpy indexing of each column (Table.take would import pyarrow.compute: ~0.5 s of a run's close)
+            table = self._file.read_row_group(g, columns=names, use_threads=False)
             for k in names:
-                parts[k].append(_to_numpy(table.column(k)))
+                parts[k].append(_to_numpy(table.column(k))[sel])
         return {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in parts.items()}
 
 

@@ -25,8 +25,8 @@ from sil.view.recording import RrdWriter, write_rrd
 __all__ = ["RunWriter", "write_outputs", "RECORDING_EVERY"]
 
 RECORDING_EVERY = 10  # chunks of the time series per send of the recording (Rerun's cost and memory are per send)
-MAX_QUEUED = 1  # chunks handed to the writer thread and not yet written, at most: a SIGKILL loses at most
-# this chunk besides the one being written and the one in the recorder (tests/test_faults.py: t_p - 5 s)
+MAX_QUEUED = 1  # chunks with the writer thread at most (a hand-over waits for the one before): a SIGKILL
+# loses at most this chunk besides the one in the recorder (tests/test_faults.py: the data to t_p - 5 s survive)
 
 
 class RunWriter:
