@@ -259,3 +259,23 @@ def test_each_signal_mid_run_ends_it_like_ctrl_c(tmp_path, signum):
     assert s["status"] == "interrupted" and s["sim"]["steps"] == len(cols["t"]) and cols["t"][-1] == pytest.approx(0.49)
     assert json.loads((tmp_path / "r" / "manifest.json").read_text())["status"] == "interrupted"
     assert signal.getsignal(signal.SIGTERM) is not None  # the handlers come back after the run
+
+
+def test_an_error_of_the_writer_thread_ends_the_run_with_it(tmp_path, monkeypatch):
+    """The chunks are written on a writer thread (sil.run.outputs.RunWriter): a failing write there
+    (here the third part write, as a full disk would) is raised in the caller, not lost."""
+    from sil.data import tables
+
+    calls = []
+    write = tables.PartWriter.write
+
+    def failing(self, cols):
+        calls.append(len(cols["t"]))
+        if len(calls) == 3:
+            raise OSError("no space left on device (test)")
+        return write(self, cols)
+
+    monkeypatch.setattr(tables.PartWriter, "write", failing)
+    with pytest.raises(OSError, match="no space left on device"):
+        _run(scenario(), str(tmp_path / "r"), flush_s=0.2)
+    assert len(calls) >= 3
