@@ -632,21 +632,14 @@ def build_trajectory(
     return DesiredTrajectory(*_checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps))
 
 
-def check_trajectory(
-    params: RoverParams,
-    speed_segments: Sequence[Mapping[str, Any]],
-    steer_segments: Sequence[Mapping[str, Any]],
-    t_end_s: float,
-    qhat0: np.ndarray | None = None,
-    dt_s: float = 0.01,
-    v0_mps: float = 0.0,
-) -> None:
-    """The checks of :func:`build_trajectory` (the same :class:`TrajectoryError`), without
-    integrating the first block (a scenario's validation: the run builds its own trajectory)."""
-    _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps)
+def check_trajectory(*args: Any, **kwargs: Any) -> None:
+    """The checks of :func:`build_trajectory` on its arguments (the same
+    :class:`TrajectoryError`), without integrating the first block (a scenario's validation:
+    the run builds its own trajectory)."""
+    _checked_grid(*args, **kwargs)
 
 
-def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps):
+def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, dt_s=0.01, v0_mps=0.0):
     """(profile, grid nodes, t_end, q0) of :func:`build_trajectory`, every profile check done."""
     t_end = _num({"t_end_s": t_end_s}, "t_end_s", "build_trajectory", 0.0, strict=True)
     dt = _num({"dt_s": dt_s}, "dt_s", "build_trajectory", 0.0, strict=True)
