@@ -44,7 +44,8 @@ class RunWriter:
     set-up, about 0.6 s of CPU, off the start-up and overlapping the first steps); its first send
     waits for it. At most :data:`MAX_QUEUED` chunks wait; an error of either thread is raised by
     the next :meth:`write` or by :meth:`close_data`. The files are those of writing in line (the
-    same calls in the same order; the recording's time stamps differ as they always do).
+    same calls in the same order; the recording's time stamps differ as they always do). A
+    recorded soil run writes in line (its recording reads the plant's rut grid at each send).
     """
 
     def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None,
@@ -60,6 +61,9 @@ class RunWriter:
         self._sent = 0  # rows in the recording
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rovertrac-writer")
         self._tasks: deque[Future] = deque()
+        # a soil run's recording draws the rut grid as it is at the send: that send must not
+        # overlap the steps that change the grid, so a soil run writes in line
+        self._inline = recording and scenario.spec.terrain.soil.model == "bekker"
         self._opening: Future | None = None
         if self.recording:
             self._opener = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rovertrac-recording-open")
@@ -68,6 +72,9 @@ class RunWriter:
             self._opener.shutdown(wait=False)
 
     def _submit(self, fn: Callable[..., None], *args: Any) -> None:
+        if self._inline:
+            fn(*args)
+            return
         while self._tasks and (self._tasks[0].done() or len(self._tasks) >= MAX_QUEUED):
             self._tasks.popleft().result()  # the thread's error, if it had one
         self._tasks.append(self._pool.submit(fn, *args))
