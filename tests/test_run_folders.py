@@ -279,3 +279,19 @@ def test_an_error_of_the_writer_thread_ends_the_run_with_it(tmp_path, monkeypatc
     with pytest.raises(OSError, match="no space left on device"):
         _run(scenario(), str(tmp_path / "r"), flush_s=0.2)
     assert len(calls) >= 3
+
+
+def test_the_manifest_names_the_checkouts_git_revision():
+    """The manifest's ``git`` is this checkout's HEAD (it read null after ``sil/`` was regrouped,
+    because the root was taken one folder too low)."""
+    import os
+    import subprocess
+
+    from sil.safety import rundir
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    assert rundir._ROOT == root
+    if not os.path.exists(os.path.join(root, ".git")):
+        pytest.skip("not a git checkout")
+    head = subprocess.run(["git", "-C", root, "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    assert rundir._git_revision()["revision"] == head

@@ -266,7 +266,7 @@ def check_free(path: str, *, force: bool = False) -> None:
 
 # ---- the manifest --------------------------------------------------------------------------
 
-_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # sil/safety/ -> the checkout
 
 
 def _git_revision() -> dict[str, Any] | None:
