@@ -22,6 +22,21 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
    * before any breakaway μ̂_i = max(μ_nominal,i, μ_lo,i) (the prior, raised by what was
      proved), confidence μ_lo,i / μ̂_i (the share of μ̂ that observation has confirmed).
      After one, a larger ratio held without slip raises μ̂_i again (the ground may change).
+   * **track sharing** (``AdaptConfig.share_track``, on by default): a breakaway is also the
+     prior of every wheel in the same *track*, the wheels whose treads overlap across the body
+     (|y_i − y_j| < the wheel width: FL CL RL, FR CR RR), because in straight driving the
+     centre and rear wheels roll over the ground the front wheel rolled over. Each wheel's
+     μ̂ is then max(the track's most recent breakaway, the ratios it has held since): a
+     friction map along each track held forward (zero-order hold) from the last point a wheel
+     broke away at. The front wheel leads, so what its followers learn is the ground *behind*
+     it: the prior says "the ground ahead is like the ground just behind". It is an assumption
+     of ground that changes slowly along the track (over the 1.5 m from the front to the rear
+     axle), not a measurement; no source is claimed for it beyond the breakaway method above.
+     Wrong where μ changes along the track before a follower breaks away there, and where the
+     tracks part (off-tracking in a turn, l²/(2R) = 1.5²/(2R) m between front and rear, below
+     the 0.15 m tread for turn radii above 7.5 m). A shared breakaway only lowers a prior (it
+     is capped at the nominal), and never below what the wheel itself proves afterwards, so
+     where it is wrong it under-uses a wheel until that wheel holds more.
 
    What it can observe: μ_long,i at a breakaway, and a lower bound otherwise; only as well as
    λ̂ and n̂ are estimated (their error enters ρ one for one). What it cannot: μ below a ratio
@@ -36,6 +51,15 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
    wheel's tractive ratio in the cost (5.27)/(5.46), in the physical Ln and in ``minimax`` /
    ``bounded`` / ``ratio-nlp`` is scaled by its own μ_i. Lateral entries: the axle's f times
    the mean of its two wheels' μ_used/μ_nominal.
+   A guard (``AdaptConfig.peak_guard``, beyond the thesis): the thesis' fighting projection
+   (5.34)-(5.41) kills the forces whose contribution to the demand is below ε; at a zero
+   crossing of the longitudinal demand it usually kills five of six and falls back to τa = 0
+   (Remark 5.5), but on a step where two wheels' contributions pass ε it kills four and keeps
+   those two pushing against each other (split-mu, ``estimated``, 5.33 s: FL −9.8 N m, RR
+   +9.8 N m at a demand of 0.012 N, FL at 0.85 of its true μ for one control step). With
+   per-wheel friction in use the allocation is therefore kept only if its largest
+   utilisation is not above that of τa = 0 (the pinv, always admissible); else τa = 0.
+   ``nominal`` friction never takes the guard (today's optimum, bit for bit).
 
 3. **Fault-tolerant distribution** (:func:`allocate_tolerant`): a wheel whose motor is known
    or detected to be dead or locked has its τ7 row fixed at 0, i.e. its column removed from
@@ -46,22 +70,32 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
    (the tracking itself needs that wheel) the status is ``rank``; if the allocation, with the
    friction used, needs a tractive ratio above 1 it is ``friction``: events, not errors.
 
-4. **A fault detector** (:func:`detector_update`) from the wheel-dynamics residual: the spin
-   balance Jwy ω̇_i = τ_i − Rw F_i says which delivered torques the measured wheel
-   acceleration ω̇_i (a finite difference of the wheel rate over a control period) and the
-   tractive force F_i allow. Without a torque sensor F_i's magnitude is not known well enough
-   to be a bound (on a bouncing wheel the true load spikes to 15× n̂), but Coulomb friction
-   opposes the slip: a spinning wheel (slip > 0) has F ≥ 0, so its delivered torque is at least
-   Jwy ω̇; a skidding one (slip < 0) has F ≤ 0, so at most Jwy ω̇. The residual is the
-   commanded torque's distance from that half-line: r_i = max(0, Jwy ω̇_i − τ_i) spinning,
-   max(0, τ_i − Jwy ω̇_i) skidding, 0 rolling (a rolling wheel's F can be anything the ground
-   gives: no information). With a delivered-torque reading on the measurement
-   (``Measurement.wheel_torque``, when the plant has one) the implied torque is that reading,
-   and r_i = |τ_cmd − τ_meas| in every state. r_i > ``det_threshold`` for ``det_confirm``
-   control steps in a row latches the fault. A locked wheel skids while commanded forward:
-   r = τ_cmd (and at the instant of locking r ≈ Jwy ω/h). A dead wheel that rolls without slip
-   is consistent with every command: without a torque reading it is not observable
-   (docs/results.md reports this); nor is a torque limit on a rolling wheel.
+4. **A fault detector** (:func:`detector_update`), two residuals; r_i = the larger; r_i >
+   ``det_threshold`` for ``det_confirm`` control steps in a row latches the fault.
+
+   * the **motor residual** r_act,i = |sat(τ_cmd,i) − τ_meas,i|: the commanded torque (clipped
+     at the motors' known limit ``tau_limit``) against the delivered one of the same hold, as
+     the current sensor reads it (``Measurement.wheel_torque``; with a sensing delay of d
+     control periods the command of d periods earlier). It depends on no ground, slip or
+     force estimate, so a slipping, airborne or sinking wheel is not a fault; it sees a
+     ``dead`` motor (τ_meas = 0) and a ``torque_limit`` (|τ_meas| = the limit) whenever the
+     command is above the threshold, rolling or not, and in this plant a ``locked`` wheel (the
+     motor delivers nothing, sil/plants/faults.py).
+   * the **wheel-dynamics residual** for a wheel that is held (a seized gearbox behind a motor
+     that still draws the commanded current, which r_act cannot see): the spin balance Jwy
+     dω_abs/dt = τ − Rw F_i with ω_abs the inertial spin (the relative rate plus the chassis'
+     rate about the axle, from the gyro, so that a pitching chassis does not spin the wheel),
+     τ the delivered torque (τ_meas, else the command). It is used only where the sign of F is
+     certain on any ground: a *deep skid*, the rim turning at less than half the wheel's
+     ground speed (slip velocity beyond ``slip_threshold``), where Coulomb friction and the
+     Bekker–Wong shear both drag the rim toward rolling, so sgn(v)(τ − Jwy ω̇_abs) = sgn(v) Rw
+     F ≤ 0; r_dyn,i = max(0, sgn(v)(τ − Jwy ω̇_abs)). A locked wheel under a forward torque
+     skids with ω̇ = 0: r_dyn = τ. A rolling or spinning wheel gives no dynamics residual (a
+     rolling wheel's F can be anything the ground gives; near zero slip soil resists with
+     F > 0 even while skidding slightly, so the shallow skid is left out).
+
+   Without a torque reading (``tau_meas`` None) only r_dyn runs, with the commanded torque: a
+   dead wheel that rolls without slip is then not observable, nor is a torque limit.
 """
 
 from __future__ import annotations
@@ -77,7 +111,7 @@ from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
 
 __all__ = ["FRICTION_MODES", "FAULT_MODES", "FAULT_KINDS", "WheelFault", "AdaptConfig", "AdaptState",
            "adapt_initial_state", "wheel_slip", "friction_update", "friction_used", "friction_diag",
-           "detector_update", "reduce_problem", "allocate_tolerant", "adapt_step", "remember", "drive_rate", "STATUS_CODES"]
+           "detector_update", "inertial_spin", "reduce_problem", "allocate_tolerant", "adapt_step", "remember", "drive_rate", "STATUS_CODES"]
 
 FRICTION_MODES = ("nominal", "estimated", "true")
 FAULT_MODES = ("ignored", "known", "detected")
@@ -116,6 +150,15 @@ class AdaptConfig:
         range in the shipped runs (a margin for the finite difference of ω across a change of
         slip state within a hold, not fitted to any run).
     det_confirm : control steps above it in a row that latch a fault (3: 30 ms at 100 Hz).
+    share_track : a breakaway is the prior of the wheels in the same track (module docstring,
+        item 1); False: each wheel learns only from its own breakaways (the first method).
+    wheel_width : [m] tread width, the overlap that makes two wheels one track.
+    tau_limit : [N m] the wheel motors' peak torque the controller clips to (None: none).
+    delay_steps : control periods by which the measurement lags (``sensing.delay_s``): the
+        motor residual compares the reading with the command of that many periods earlier.
+    peak_guard : with ``friction`` estimated or true and no fault, an allocation whose largest
+        utilisation (with the friction used) is above that of τa = 0 falls back to τa = 0
+        (Decision.fallback "peak-guard", module docstring item 2).
     """
 
     friction: str = "nominal"
@@ -132,6 +175,11 @@ class AdaptConfig:
     slip_confirm: int = 3
     det_threshold: float = 2.0
     det_confirm: int = 3
+    share_track: bool = True
+    wheel_width: float = 0.15
+    tau_limit: float | None = None
+    delay_steps: int = 0
+    peak_guard: bool = True
 
     def __post_init__(self) -> None:
         if self.friction not in FRICTION_MODES:
@@ -151,20 +199,30 @@ class AdaptConfig:
     def from_params(cls, params, dt: float, **kw) -> "AdaptConfig":
         g = params.geometry
         return cls(mu_nominal=tuple(params.friction.mu_long), wheel_xy=tuple(map(tuple, g.wheel_xy().tolist())),
-                   Rw=g.Rw, Jwy=params.inertia.Jwy, dt=dt, **kw)
+                   Rw=g.Rw, Jwy=params.inertia.Jwy, dt=dt, wheel_width=g.wheel_width, **kw)
+
+    def tracks(self) -> tuple:
+        """(6,) tuples: the wheels in each wheel's track (treads overlapping across the body;
+        the wheel itself only without ``share_track``)."""
+        if not self.share_track:
+            return tuple((i,) for i in range(6))
+        y = [p[1] for p in self.wheel_xy]
+        return tuple(tuple(j for j in range(6) if abs(y[j] - y[i]) < self.wheel_width) for i in range(6))
 
 
 class AdaptState(NamedTuple):
     """Per-wheel state (tuples of 6, FL..RR) of the estimates and the detector."""
 
     mu_lo: tuple = (0.0,) * 6  # proved lower bound of μ
-    mu_brk: tuple = (math.nan,) * 6  # μ at the last breakaway (NaN: none yet)
+    mu_brk: tuple = (math.nan,) * 6  # μ at the last breakaway in the wheel's track (NaN: none yet)
+    brk_own: tuple = (False,) * 6  # that breakaway was the wheel's own
     slip_n: tuple = (0,) * 6  # holds of slip in a row
     rho_onset: tuple = (math.nan,) * 6  # ratio of the hold in which the current slip began
     lam: tuple = (math.nan,) * 6  # λ̂ long of the last step [N]
     n: tuple = (math.nan,) * 6  # n̂ of the last step [N]
     tau: tuple = (math.nan,) * 6  # commanded wheel torque of the last step [N m]
-    omega: tuple = (math.nan,) * 6  # wheel rate at the last step [rad/s]
+    omega: tuple = (math.nan,) * 6  # inertial wheel spin at the last step [rad/s] (relative rate + chassis rate about the axle)
+    tau_hist: tuple = ()  # commanded wheel torques of the last delay_steps + 1 steps, oldest first
     det_n: tuple = (0,) * 6  # steps of residual above the threshold in a row
     det_t: tuple = (math.nan,) * 6  # time the detector latched a fault [s] (NaN: none)
 
@@ -196,7 +254,9 @@ def friction_update(cfg: AdaptConfig, st: AdaptState, slip: tuple) -> tuple[Adap
     """One update of μ̂ from the last step's λ̂, n̂ (in ``st``) and the slip measured after its hold.
     Returns (state, μ̂ (6,), confidence (6,))."""
     thr = cfg.slip_threshold
-    lo, brk, sn, ons = list(st.mu_lo), list(st.mu_brk), list(st.slip_n), list(st.rho_onset)
+    lo, brk, own = list(st.mu_lo), list(st.mu_brk), list(st.brk_own)
+    sn, ons = list(st.slip_n), list(st.rho_onset)
+    tracks = cfg.tracks()
     for i in range(6):
         lam, n = st.lam[i], st.n[i]
         if not (math.isfinite(lam) and math.isfinite(n)):
@@ -204,26 +264,25 @@ def friction_update(cfg: AdaptConfig, st: AdaptState, slip: tuple) -> tuple[Adap
         rho = abs(lam) / max(n, cfg.n_floor)
         if abs(slip[i]) <= thr:
             sn[i] = 0
-            lo[i] = max(lo[i], rho)
-            if math.isfinite(brk[i]) and rho > brk[i]:
-                brk[i] = rho  # held more than the last breakaway without slipping
+            lo[i] = max(lo[i], rho)  # held without slip: μ_i ≥ ρ_i
         else:
             if sn[i] == 0:
                 ons[i] = rho
             sn[i] += 1
-            if sn[i] == cfg.slip_confirm:
-                brk[i] = ons[i]
-                lo[i] = min(lo[i], ons[i])
+            if sn[i] == cfg.slip_confirm:  # breakaway at the onset's ratio: the prior of its track
+                for j in tracks[i]:
+                    # another wheel's breakaway can only lower a prior (never above the nominal)
+                    b = ons[i] if j == i else min(ons[i], cfg.mu_nominal[j])
+                    brk[j] = b
+                    own[j] = j == i
+                    lo[j] = min(lo[j], b)  # proofs from before it are of other ground
     mu, conf = [], []
     for i in range(6):
-        if math.isfinite(brk[i]):
-            mu.append(brk[i])
-            conf.append(1.0)
-        else:
-            m = max(cfg.mu_nominal[i], lo[i])
-            mu.append(m)
-            conf.append(lo[i] / m if m > 0 else 0.0)
-    return st._replace(mu_lo=tuple(lo), mu_brk=tuple(brk), slip_n=tuple(sn), rho_onset=tuple(ons)), tuple(mu), tuple(conf)
+        m = max(brk[i], lo[i]) if math.isfinite(brk[i]) else max(cfg.mu_nominal[i], lo[i])
+        mu.append(m)
+        conf.append(1.0 if (own[i] and math.isfinite(brk[i])) else (lo[i] / m if m > 0 else 0.0))
+    return st._replace(mu_lo=tuple(lo), mu_brk=tuple(brk), brk_own=tuple(own), slip_n=tuple(sn),
+                       rho_onset=tuple(ons)), tuple(mu), tuple(conf)
 
 
 def friction_used(cfg: AdaptConfig, mu_hat: tuple) -> tuple:
@@ -247,27 +306,32 @@ def friction_diag(f_nominal: np.ndarray, mu_nominal: tuple, mu_used: tuple) -> n
 
 
 def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, slip: tuple,
-                    tau_meas: tuple | None = None) -> tuple[AdaptState, tuple]:
-    """One step of the wheel-dynamics residual detector (module docstring, item 4). Uses the
-    last step's commanded torque, λ̂ and n̂ (in ``st``) and the wheel rates now. Returns
-    (state, residual (6,) [N m]); ``state.det_t`` holds the latch times."""
+                    tau_meas: tuple | None = None, tau_cmd: tuple | None = None) -> tuple[AdaptState, tuple]:
+    """One step of the fault detector (module docstring, item 4): the motor residual
+    |sat(τ_cmd) − τ_meas| when ``tau_meas`` (the delivered torques) is given, and the
+    wheel-dynamics residual of a deeply skidding wheel. ``omega``: the inertial wheel spins now
+    (the last step's are in ``st``); ``tau_cmd``: the commands the reading belongs to (default
+    the last step's, ``st.tau``; None entries skip the motor residual). Returns (state,
+    residual (6,) [N m]); ``state.det_t`` holds the latch times."""
     res, dn, dt_ = [], list(st.det_n), list(st.det_t)
-    J, h = cfg.Jwy, cfg.dt
+    J, h, Rw, thr = cfg.Jwy, cfg.dt, cfg.Rw, cfg.slip_threshold
+    lim = cfg.tau_limit
+    cmd = st.tau if tau_cmd is None else tau_cmd
     for i in range(6):
         tau, w0 = st.tau[i], st.omega[i]
-        if not (math.isfinite(tau) and math.isfinite(w0)):
-            res.append(0.0)
-            continue
-        if tau_meas is not None:
-            r = abs(tau - tau_meas[i])
-        else:
-            jw = J * (omega[i] - w0) / h  # Jwy ω̇ over the hold
-            if slip[i] > cfg.slip_threshold:  # spinning: F ≥ 0, τ ≥ Jwy ω̇
-                r = max(0.0, jw - tau)
-            elif slip[i] < -cfg.slip_threshold:  # skidding: F ≤ 0, τ ≤ Jwy ω̇
-                r = max(0.0, tau - jw)
-            else:
-                r = 0.0
+        r = 0.0
+        if tau_meas is not None and cmd is not None and math.isfinite(cmd[i]):
+            c = cmd[i] if lim is None else min(lim, max(-lim, cmd[i]))
+            r = abs(c - tau_meas[i])  # the motor residual
+        if math.isfinite(tau) and math.isfinite(w0):
+            td = (cmd[i] if cmd is not None else tau) if tau_meas is None else tau_meas[i]  # delivered over the hold
+            if tau_meas is None and lim is not None:
+                td = min(lim, max(-lim, td))
+            v = Rw * omega[i] - slip[i]  # the wheel's ground speed along its heading [m/s]
+            if math.isfinite(td) and abs(slip[i]) > thr and abs(v) > thr and math.copysign(1.0, v) * Rw * omega[i] < 0.5 * abs(v):
+                # deep skid: the ground drags the rim toward rolling, sgn(v) Rw F ≤ 0
+                jw = J * (omega[i] - w0) / h  # Jwy ω̇_abs over the hold
+                r = max(r, math.copysign(1.0, v) * (td - jw))
         res.append(r)
         if r > cfg.det_threshold:
             dn[i] += 1
@@ -276,6 +340,20 @@ def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, sl
         else:
             dn[i] = 0
     return st._replace(det_n=tuple(dn), det_t=tuple(dt_)), tuple(res)
+
+
+def inertial_spin(meas) -> tuple:
+    """(6,) [rad/s] each wheel's spin in inertial space about its axle: the measured rate
+    relative to the chassis plus the chassis' angular rate (the body-frame gyro) about the
+    axle, the body y axis turned by the steering δ for the front wheels."""
+    om = [float(x) for x in meas.wheel_rate]
+    gx, gy = float(meas.gyro[0]), float(meas.gyro[1])
+    d0, d1 = (float(x) for x in meas.steer_angle)
+    out = []
+    for i in range(6):
+        d = d0 if i == 0 else d1 if i == 1 else 0.0
+        out.append(om[i] + gy * math.cos(d) - gx * math.sin(d))
+    return tuple(out)
 
 
 def reduce_problem(P: AllocationProblem, rows: list[int], values: list[float], tol: float = 1e-9):
@@ -339,12 +417,15 @@ def adapt_step(cfg: AdaptConfig, st: AdaptState, P: AllocationProblem, allocator
     step's λ̂, n̂ and torques back through :func:`remember` once they are known."""
     t = float(meas.t)
     slip = wheel_slip(cfg, meas)
-    omega = tuple(float(x) for x in meas.wheel_rate)
+    omega = inertial_spin(meas)
     st, mu_hat, conf = friction_update(cfg, st, slip)
-    tau_meas = getattr(meas, "wheel_torque", None)
-    tau_meas = None if tau_meas is None else tuple(float(x) for x in tau_meas)
     if cfg.faults == "detected":
-        st, resid = detector_update(cfg, st, t, omega, slip, tau_meas)
+        tau_meas = getattr(meas, "wheel_torque", None)
+        tau_meas = None if tau_meas is None else tuple(float(x) for x in tau_meas)
+        hist = (*st.tau_hist, st.tau)[-(cfg.delay_steps + 1):]  # the reading is of the command d periods back
+        st = st._replace(tau_hist=hist)
+        cmd = hist[0] if len(hist) == cfg.delay_steps + 1 else (math.nan,) * 6
+        st, resid = detector_update(cfg, st, t, omega, slip, tau_meas, cmd)
     else:
         resid = (0.0,) * 6
     removed, limits = [], {}
@@ -360,6 +441,12 @@ def adapt_step(cfg: AdaptConfig, st: AdaptState, P: AllocationProblem, allocator
     mu_used = friction_used(cfg, mu_hat)
     Pu = P._replace(f_diag=friction_diag(P.f_diag, cfg.mu_nominal, mu_used)) if cfg.friction != "nominal" else P
     ta, dec, status = allocate_tolerant(Pu, allocator, opt, tuple(removed), limits)
+    if cfg.friction != "nominal" and cfg.peak_guard and not removed and not limits and allocator != "pinv":
+        # the optimum's purpose is lower ratios: a null-space move that leaves the largest one
+        # (with the friction used) above that of τa = 0, always admissible (Prop. 6.1), is not taken
+        z = np.zeros(P.dim)
+        if float(np.max(utilisation(Pu, ta, opt.n_floor))) > float(np.max(utilisation(Pu, z, opt.n_floor))) * (1.0 + 1e-9) + 1e-12:
+            ta, dec = z, dec._replace(fallback="peak-guard")
     if status == "ok" and float(np.max(utilisation(Pu, ta, opt.n_floor))) > 1.0:
         status = "friction"  # the remaining wheels cannot carry the demand with the friction used
     flags = [0.0] * 6

@@ -177,6 +177,93 @@ def test_friction_estimate_lower_bound_then_breakaway():
     assert math.isclose(mu[0], 0.32) and conf[0] == 1.0 and mu[1] == 0.6
 
 
+def test_a_breakaway_is_the_prior_of_its_track_only():
+    """CL breaks away at ρ = 0.3: FL and RL (the port track: treads overlapping across the body)
+    take 0.3 as their prior, with the confidence only of what they proved themselves; the
+    starboard track keeps the nominal; without ``share_track`` only CL learns (the first
+    method). FL then holding 0.4 without slip raises its own μ̂ to 0.4 (its proof wins), and a
+    breakaway above the nominal is not passed on (a shared prior only lowers)."""
+    for share in (False, True):  # the shared state of the last pass is used below
+        cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="estimated", share_track=share)
+        assert cfg.tracks()[0] == ((0, 2, 4) if share else (0,)) and cfg.tracks()[3] == ((1, 3, 5) if share else (3,))
+        st = ad.remember(ad.adapt_initial_state(), [40.0] * 6, [200.0] * 6, [8.0] * 6)  # ρ = 0.2 held
+        st, mu, conf = ad.friction_update(cfg, st, (0.0,) * 6)
+        st = ad.remember(st, [40.0, 40.0, 60.0, 40.0, 40.0, 40.0], [200.0] * 6, [8.0] * 6)  # CL at 0.3
+        for _ in range(cfg.slip_confirm):
+            st, mu, conf = ad.friction_update(cfg, st, (0.0, 0.0, 0.1, 0.0, 0.0, 0.0))
+        assert math.isclose(mu[2], 0.3) and conf[2] == 1.0
+        assert mu[1] == mu[3] == mu[5] == 0.6
+        if share:
+            assert math.isclose(mu[0], 0.3) and math.isclose(mu[4], 0.3)
+            assert math.isclose(conf[0], 0.2 / 0.3) and math.isclose(conf[4], 0.2 / 0.3)
+        else:
+            assert mu[0] == mu[4] == 0.6
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="estimated")
+    st = ad.remember(st, [80.0] + [40.0] * 5, [200.0] * 6, [8.0] * 6)  # FL holds 0.4
+    st, mu, _ = ad.friction_update(cfg, st, (0.0,) * 6)
+    assert math.isclose(mu[0], 0.4) and math.isclose(mu[4], 0.3)
+    st = ad.remember(ad.adapt_initial_state(), [40.0, 40.0, 160.0, 40.0, 40.0, 40.0], [200.0] * 6, [8.0] * 6)
+    for _ in range(cfg.slip_confirm):  # CL breaks away at 0.8, above the nominal
+        st, mu, _ = ad.friction_update(cfg, st, (0.0, 0.0, 0.1, 0.0, 0.0, 0.0))
+    assert math.isclose(mu[2], 0.8) and mu[0] == mu[4] == 0.6
+
+
+def test_motor_residual_is_blind_to_slip_and_sees_dead_and_limited_motors():
+    """With the delivered torque read (a current sensor) a healthy wheel gives r = 0 whatever
+    it does on the ground: rolling, spinning up, skidding, airborne at 60 rad/s under a
+    pitching chassis, or commanded above the motors' limit (the controller clips to it).
+    A dead motor (reads 0) and a torque-limited one (reads its limit) are latched after
+    ``det_confirm`` steps, rolling without slip."""
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected", tau_limit=60.0)
+    h, J = cfg.dt, cfg.Jwy
+    tau = (8.0, 8.0, 30.0, -20.0, 49.5, 80.0)
+    w0 = (5.0, 5.0, 10.0, 3.0, 60.0, 5.0)
+    w1 = (5.0, 5.0 + 0.5, 10.0 + h * 20.0 / J, 3.0 - 0.3, 60.0 + h * 53.5 / J, 5.0)
+    slip = (0.0, 0.0, 2.0, -0.4, 11.0, 0.0)  # rolling, rolling, spinning, braking skid, airborne, rolling
+    meas = (8.0, 8.0, 30.0, -20.0, 49.5, 60.0)
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=w0), [0.0] * 6, [200.0] * 6, list(tau))
+    for k in range(2 * cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st._replace(omega=w0), 1.0 + 0.01 * k, w1, slip, tau_meas=meas)
+    assert max(res) <= 1e-12 and not any(math.isfinite(x) for x in st.det_t), res
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(5.0,) * 6), [0.0] * 6, [200.0] * 6, [8.0] * 6)
+    for k in range(cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st, 1.0 + 0.01 * k, (5.0,) * 6, (0.0,) * 6,
+                                     tau_meas=(0.0, 8.0, 3.0, 8.0, 8.0, 8.0))  # FL dead, CL limited to 3 N m
+        assert (k < cfg.det_confirm - 1) == (not math.isfinite(st.det_t[0]))
+    assert res[0] == 8.0 and res[2] == 5.0 and math.isfinite(st.det_t[2])
+    assert [math.isfinite(x) for x in st.det_t] == [True, False, True, False, False, False]
+
+
+def test_wheel_dynamics_residual_sees_a_held_wheel_only_in_a_deep_skid():
+    """A seized gearbox behind a motor that still draws its current: the reading equals the
+    command (motor residual 0) but the wheel stands while the rover moves (slip −1 m/s, ω̇ = 0),
+    which the spin balance forbids under a forward torque (the ground drags the rim forward):
+    r = τ. A shallow skid (rim at 0.98 of the ground speed, as a driven wheel in soil near zero
+    slip) is left out: there F can still resist."""
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected")
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(0.0, 4.9) + (5.0,) * 4), [0.0] * 6, [200.0] * 6, [6.0] * 6)
+    om = (0.0, 4.9) + (5.0,) * 4
+    slip = (-1.0, -0.02 - 1e-3) + (0.0,) * 4
+    for k in range(cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st._replace(omega=om), 1.0 + 0.01 * k, om, slip, tau_meas=(6.0,) * 6)
+    assert math.isclose(res[0], 6.0) and res[1] == 0.0 and math.isfinite(st.det_t[0])
+    assert not any(math.isfinite(x) for x in st.det_t[1:])
+
+
+def test_inertial_spin_takes_out_the_chassis_rate():
+    """The wheel's inertial spin is the joint rate plus the chassis' rate about the axle (body y,
+    turned by the steering for FL/FR): a chassis pitching at 2 rad/s with the joints reading
+    −2 rad/s has wheels that do not turn in space."""
+    from rovertrac.measurement import Measurement
+
+    d = 0.3
+    m = Measurement(t=0.0, base_xy=np.zeros(2), yaw=0.0, base_vel_xy=np.zeros(2), yaw_rate=0.0,
+                    wheel_angle=np.zeros(6), wheel_rate=np.full(6, -2.0), steer_angle=np.array([d, 0.0]),
+                    steer_rate=np.zeros(2), gyro=np.array([0.0, 2.0, 0.0]))
+    w = ad.inertial_spin(m)
+    assert all(abs(x) < 1e-15 for x in w[1:]) and math.isclose(w[0], -2.0 + 2.0 * math.cos(d))
+
+
 def test_detector_flags_a_wheel_that_skids_under_a_forward_torque():
     cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected")
     st = ad.remember(ad.adapt_initial_state()._replace(omega=(0.0,) + (5.0,) * 5), [20.0] * 6, [200.0] * 6, [6.0] * 6)

@@ -124,7 +124,9 @@ def adapt_config(scenario: Any) -> Any:
     mu_true = tuple(scenario.true_friction()[0]) if c.friction == "true" else None
     return adaptive.AdaptConfig.from_params(scenario.params, 1.0 / scenario.spec.sim.control_rate_hz,
                                             friction=c.friction, faults=c.faults, known=known, mu_true=mu_true,
-                                            slip_threshold=scenario.spec.output.slip_threshold_mps)
+                                            slip_threshold=scenario.spec.output.slip_threshold_mps,
+                                            tau_limit=c.torque_limit_Nm,
+                                            delay_steps=int(round(scenario.spec.sensing.delay_s * scenario.spec.sim.control_rate_hz)))
 
 
 def plant_params(scenario: Any) -> RoverParams:
