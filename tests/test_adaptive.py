@@ -61,6 +61,42 @@ def test_removed_wheel_is_zero_and_tracking_untouched(method, delta):
             assert np.max(np.abs(Br @ (tau - tau_par))) <= 1e-9
 
 
+@pytest.mark.parametrize("delta", [0.0, 0.15])
+def test_friction_aware_step_never_raises_the_peak_above_pinv(delta):
+    """With per-wheel friction in use (split μ: port 0.3, the nominal 0.6) the adaptive step's
+    allocation never has a larger peak utilisation, with the friction used, than τa = 0 (the
+    guard against the fighting projection's one-step fighting pair at a zero crossing of the
+    demand), stays in ker Br1 and ker Br2, and where the guard is not taken equals the
+    allocator's own answer on the rescaled problem."""
+    from rovertrac.measurement import Measurement
+
+    rng = np.random.default_rng(11)
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="true", mu_true=(0.3, 0.6) * 3)
+    taken = 0
+    for k in range(40):
+        q1, q2, eta, tau_par, Br2 = _state(rng, delta)
+        if k % 4 == 0:  # demands near zero, where the projection may keep a fighting pair
+            tau_par = tau_par * 1e-3
+        P = allocation_problem(P5, CFG, q2, eta, tau_par)
+        meas = Measurement(t=1.0, base_xy=np.zeros(2), yaw=0.0, base_vel_xy=np.zeros(2), yaw_rate=0.0,
+                           wheel_angle=np.zeros(6), wheel_rate=np.zeros(6), steer_angle=np.array([delta, 0.0]),
+                           steer_rate=np.zeros(2))
+        ta, dec, _, extra = ad.adapt_step(cfg, ad.adapt_initial_state(), P, "optimal", OPT, meas)
+        Pu = P._replace(f_diag=ad.friction_diag(P.f_diag, cfg.mu_nominal, cfg.mu_true))
+        z = np.zeros(P.dim)
+        assert di.peak_utilisation(Pu, ta, OPT.n_floor) <= di.peak_utilisation(Pu, z, OPT.n_floor) * (1 + 1e-9) + 1e-12
+        Br1 = q1m.q1_dynamics(P5, q1, eta, 7).Br
+        for Br in (Br1, Br2):
+            assert np.max(np.abs(Br @ (P.tau(ta) - tau_par))) <= 1e-9
+        if dec.fallback == "peak-guard":
+            taken += 1
+            assert np.all(ta == 0.0)
+        else:
+            x, _ = di.allocate(Pu, "optimal", OPT)
+            assert np.array_equal(ta, x)
+    assert taken < 40  # the guard is an exception, not the rule
+
+
 def test_two_removed_wheels_and_a_limit():
     """Two dead wheels and a torque limit on a third: rows 0, the limit held, null space kept."""
     rng = np.random.default_rng(3)
@@ -477,3 +513,62 @@ def test_split_mu_estimated_learns_the_low_friction_and_keeps_the_null_space():
     assert learned, mu
     assert all(abs(mu[w] - 0.3) <= 0.05 for w in learned), mu
     assert all(mu[w] >= 0.6 for w in ("FR", "CR", "RR")), mu
+
+
+def _fault_free_shipped():
+    """(scenario file, variant) of every shipped scenario with the traction stage (7 inputs) and
+    no plant fault, on rigid ground (soil scenarios: docs/results.md [AD4], their set-down on
+    soil costs about 100 s per run here)."""
+    import glob
+
+    out = []
+    for path in sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml"))):
+        import yaml
+
+        doc = yaml.safe_load(open(path, encoding="utf-8"))
+        if "soil" in (doc.get("terrain") or {}) or "rig" in doc:
+            continue
+        for v in list(doc.get("variants") or {}) or [None]:
+            try:
+                sc = load_scenario(path, variant=v, sets=["controller.faults=detected"])
+            except ScenarioError:  # 8 inputs (Ch. 4): no traction stage, the setting is refused
+                continue
+            if not sc.spec.disturbances.faults:
+                out.append((os.path.basename(path), v))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("contact", ["steered", "tread"])
+def test_detector_quiet_past_the_friction_limit(contact):
+    """accel-ramp ratio-nlp, whole (13 s), past the friction limit: the wheels spin, the rover
+    leaves its path and the chassis tumbles (the first detector latched on all six wheels at
+    10.76 s there). A slipping or airborne wheel is not a failed motor: no alarm, with either
+    wheel contact (the default may change from ``steered`` to ``tread``)."""
+    from sil.run.loop import run
+
+    sc = load_scenario(os.path.join(ROOT, "scenarios", "accel-ramp.yaml"), variant="ratio-nlp",
+                       sets=["controller.faults=detected", f"terrain.wheel_contact={contact}"])
+    res = run(sc, None, recording=False, progress=False)
+    assert res.summary["traction"]["slip_events"], "the run must pass the friction limit"
+    assert res.summary["adaptive"]["false_alarms"] == [], res.summary["adaptive"]["false_alarms"]
+
+
+@pytest.mark.slow
+def test_detector_quiet_on_every_shipped_fault_free_scenario():
+    """Every shipped fault-free 7-input scenario and variant on rigid ground, the first 1.5 s
+    (the set-down, the truth filter filling, the start of each trajectory), with the detector
+    on: no alarm. (Whole runs: docs/results.md [AD4].)"""
+    from sil.run.loop import run
+
+    cases = _fault_free_shipped()
+    assert len(cases) >= 20, cases
+    bad = {}
+    for name, v in cases:
+        sc = load_scenario(os.path.join(ROOT, "scenarios", name), variant=v,
+                           sets=["controller.faults=detected", "sim.duration_s=1.5"])
+        res = run(sc, None, recording=False, progress=False)
+        fa = res.summary["adaptive"]["false_alarms"]
+        if fa or res.status != "ok":
+            bad[f"{name}:{v}"] = (res.status, fa)
+    assert not bad, bad

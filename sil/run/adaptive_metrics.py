@@ -16,7 +16,7 @@ __all__ = ["adaptive_summary", "COLUMNS"]
 
 COLUMNS = ("t", "e_norm", *(f"ctrl.det_flag.{w}" for w in WHEELS), *(f"ctrl.mu_hat.{w}" for w in WHEELS),
            *(f"ctrl.mu_conf.{w}" for w in WHEELS), *(f"util.{w}.long" for w in WHEELS), *(f"mu.{w}.long" for w in WHEELS),
-           "ctrl.ft_status", "ctrl.null_residual")
+           "ctrl.ft_status", "ctrl.null_residual", *(f"truth.slip.{w}.long" for w in WHEELS))
 
 
 def _chunks(cols: Mapping[str, np.ndarray], rows: int = 65536):
@@ -52,8 +52,11 @@ def adaptive_summary(scenario: Any, cols: Mapping[str, np.ndarray], fault_events
       friction the allocator used); ``null_residual_max``: max |Br2 W τa| of the adaptive steps;
     * ``friction``: final μ̂ and confidence per wheel, the true μ, and the peak longitudinal
       utilisation against the true μ (|F| / (μ N) of the contact truth, derived ``util.<W>.long``)
-      over the run and after learning (after the end of the last wheel's first slip event); both
-      leave out the rows before ``output.truth_filter_s`` (the truth ring filling after the drop).
+      over the run and after learning (after the end of the last wheel's first slip: its first
+      slip event, or its first run of rows with |truth slip| above ``output.slip_threshold_mps``,
+      pauses shorter than ``output.slip_min_duration_s`` included, if that ends later: a slip
+      shorter than an event, which μ̂ may learn from, counts as learning); both leave out the rows before ``output.truth_filter_s`` (the truth ring
+      filling after the drop).
     """
     has = set(cols)
     det = "ctrl.det_flag.FL" in has and getattr(scenario.spec.controller, "faults", None) == "detected"
@@ -69,6 +72,33 @@ def adaptive_summary(scenario: Any, cols: Mapping[str, np.ndarray], fault_events
             first_end[ev["wheel"]] = float(ev["t_end_s"])
     # rows before the truth ring has filled (the first physics steps after the drop) are left out
     t0 = max(float(scenario.spec.output.truth_filter_s), 1.0 / scenario.spec.sim.control_rate_hz)
+    # each wheel's first run of slipping rows (truth), whatever its length: one pass of the chunks
+    thr = float(scenario.spec.output.slip_threshold_mps)
+    gap = float(scenario.spec.output.slip_min_duration_s)  # a pause shorter than this does not end it
+    run_end: dict[str, float] = {}
+    lastslip: dict[str, float | None] = {w: None for w in WHEELS}  # last slipping row of the first run
+    after: dict[str, float | None] = {w: None for w in WHEELS}  # the row after it
+    for ch in _chunks(cols):
+        t = ch["t"]
+        for w in WHEELS:
+            k = f"truth.slip.{w}.long"
+            if k not in ch or w in run_end or not t.size:
+                continue
+            sl = (np.abs(ch[k]) > thr) & (t >= t0)
+            for j in range(t.size):
+                if sl[j]:
+                    lastslip[w], after[w] = float(t[j]), None
+                elif lastslip[w] is not None:
+                    if after[w] is None:
+                        after[w] = float(t[j])
+                    if t[j] - lastslip[w] >= gap:
+                        run_end[w] = after[w]
+                        break
+    for w in WHEELS:  # a first run still open at the end of the data
+        if w not in run_end and lastslip[w] is not None:
+            run_end[w] = after[w] if after[w] is not None else lastslip[w]
+    for w, te in run_end.items():
+        first_end[w] = max(first_end.get(w, 0.0), te)
     t_learn = max(max(first_end.values(), default=0.0), t0)
     det_t = {w: None for w in WHEELS}
     e_max = e_sq = None
