@@ -57,9 +57,10 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
    (Remark 5.5), but on a step where two wheels' contributions pass ε it kills four and keeps
    those two pushing against each other (split-mu, ``estimated``, 5.33 s: FL −9.8 N m, RR
    +9.8 N m at a demand of 0.012 N, FL at 0.85 of its true μ for one control step). With
-   per-wheel friction in use the allocation is therefore kept only if its largest
-   utilisation is not above that of τa = 0 (the pinv, always admissible); else τa = 0.
-   ``nominal`` friction never takes the guard (today's optimum, bit for bit).
+   per-wheel friction in use, a straight-stage allocation of the optimum in which a wheel's
+   longitudinal force opposes the demand h1 (the stage's own assumption Ξf = sign(h1) I,
+   (5.28)) with a utilisation above the largest of τa = 0 (the pinv, always admissible) is
+   replaced by τa = 0. ``nominal`` friction never takes the guard (today's optimum, bit for bit).
 
 3. **Fault-tolerant distribution** (:func:`allocate_tolerant`): a wheel whose motor is known
    or detected to be dead or locked has its τ7 row fixed at 0, i.e. its column removed from
@@ -156,9 +157,9 @@ class AdaptConfig:
     tau_limit : [N m] the wheel motors' peak torque the controller clips to (None: none).
     delay_steps : control periods by which the measurement lags (``sensing.delay_s``): the
         motor residual compares the reading with the command of that many periods earlier.
-    peak_guard : with ``friction`` estimated or true and no fault, an allocation whose largest
-        utilisation (with the friction used) is above that of τa = 0 falls back to τa = 0
-        (Decision.fallback "peak-guard", module docstring item 2).
+    peak_guard : with ``friction`` estimated or true and no fault, a straight-stage optimum with
+        a wheel pushing against the demand above the largest utilisation of τa = 0 falls back
+        to τa = 0 (Decision.fallback "peak-guard", module docstring item 2).
     """
 
     friction: str = "nominal"
@@ -441,11 +442,15 @@ def adapt_step(cfg: AdaptConfig, st: AdaptState, P: AllocationProblem, allocator
     mu_used = friction_used(cfg, mu_hat)
     Pu = P._replace(f_diag=friction_diag(P.f_diag, cfg.mu_nominal, mu_used)) if cfg.friction != "nominal" else P
     ta, dec, status = allocate_tolerant(Pu, allocator, opt, tuple(removed), limits)
-    if cfg.friction != "nominal" and cfg.peak_guard and not removed and not limits and allocator != "pinv":
-        # the optimum's purpose is lower ratios: a null-space move that leaves the largest one
-        # (with the friction used) above that of τa = 0, always admissible (Prop. 6.1), is not taken
+    if (cfg.friction != "nominal" and cfg.peak_guard and not removed and not limits and allocator == "optimal"
+            and dec.mode == "straight" and dec.fallback is None):
+        # the straight stage assumes every longitudinal force has the demand's sign (Ξf = sign(h1) I,
+        # (5.28)); a wheel pushed against it above the largest utilisation of τa = 0 (always
+        # admissible, Prop. 6.1) is a fighting pair the ε test (5.36) let through: τa = 0
         z = np.zeros(P.dim)
-        if float(np.max(utilisation(Pu, ta, opt.n_floor))) > float(np.max(utilisation(Pu, z, opt.n_floor))) * (1.0 + 1e-9) + 1e-12:
+        u, u0 = utilisation(Pu, ta, opt.n_floor), float(np.max(utilisation(Pu, z, opt.n_floor)))
+        lam, h1 = Pu.lam(ta), float(P.h[0])
+        if any(lam[2 + i] * h1 < 0.0 and u[2 + i] > u0 * (1.0 + 1e-9) + 1e-12 for i in range(6)):
             ta, dec = z, dec._replace(fallback="peak-guard")
     if status == "ok" and float(np.max(utilisation(Pu, ta, opt.n_floor))) > 1.0:
         status = "friction"  # the remaining wheels cannot carry the demand with the friction used

@@ -62,17 +62,15 @@ def test_removed_wheel_is_zero_and_tracking_untouched(method, delta):
 
 
 @pytest.mark.parametrize("delta", [0.0, 0.15])
-def test_friction_aware_step_never_raises_the_peak_above_pinv(delta):
-    """With per-wheel friction in use (split μ: port 0.3, the nominal 0.6) the adaptive step's
-    allocation never has a larger peak utilisation, with the friction used, than τa = 0 (the
-    guard against the fighting projection's one-step fighting pair at a zero crossing of the
-    demand), stays in ker Br1 and ker Br2, and where the guard is not taken equals the
-    allocator's own answer on the rescaled problem."""
+def test_friction_aware_step_takes_the_guard_only_against_a_fighting_wheel(delta):
+    """With per-wheel friction in use (split μ: port 0.3, the nominal 0.6) the adaptive step
+    equals the optimum on the rescaled problem, except where the straight stage leaves a wheel
+    pushing against the demand h1 above the largest utilisation of τa = 0: there it is τa = 0
+    (``peak-guard``). Either way the step stays in ker Br1 and ker Br2 (Prop. 6.1)."""
     from rovertrac.measurement import Measurement
 
     rng = np.random.default_rng(11)
     cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="true", mu_true=(0.3, 0.6) * 3)
-    taken = 0
     for k in range(40):
         q1, q2, eta, tau_par, Br2 = _state(rng, delta)
         if k % 4 == 0:  # demands near zero, where the projection may keep a fighting pair
@@ -83,18 +81,16 @@ def test_friction_aware_step_never_raises_the_peak_above_pinv(delta):
                            steer_rate=np.zeros(2))
         ta, dec, _, extra = ad.adapt_step(cfg, ad.adapt_initial_state(), P, "optimal", OPT, meas)
         Pu = P._replace(f_diag=ad.friction_diag(P.f_diag, cfg.mu_nominal, cfg.mu_true))
-        z = np.zeros(P.dim)
-        assert di.peak_utilisation(Pu, ta, OPT.n_floor) <= di.peak_utilisation(Pu, z, OPT.n_floor) * (1 + 1e-9) + 1e-12
+        x, dx = di.allocate(Pu, "optimal", OPT)
+        u, u0 = di.utilisation(Pu, x, OPT.n_floor), di.peak_utilisation(Pu, np.zeros(P.dim), OPT.n_floor)
+        lam = Pu.lam(x)
+        fights = dx.mode == "straight" and dx.fallback is None and any(
+            lam[2 + i] * P.h[0] < 0 and u[2 + i] > u0 * (1 + 1e-9) + 1e-12 for i in range(6))
+        assert (dec.fallback == "peak-guard") == fights
+        assert np.array_equal(ta, np.zeros(P.dim) if fights else x)
         Br1 = q1m.q1_dynamics(P5, q1, eta, 7).Br
         for Br in (Br1, Br2):
             assert np.max(np.abs(Br @ (P.tau(ta) - tau_par))) <= 1e-9
-        if dec.fallback == "peak-guard":
-            taken += 1
-            assert np.all(ta == 0.0)
-        else:
-            x, _ = di.allocate(Pu, "optimal", OPT)
-            assert np.array_equal(ta, x)
-    assert taken < 40  # the guard is an exception, not the rule
 
 
 def test_two_removed_wheels_and_a_limit():
