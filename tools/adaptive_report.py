@@ -1,11 +1,12 @@
 """Tables of the adaptive-allocation results (docs/results.md) from run folders.
 
     python tools/adaptive_report.py [--after T] RUN_DIR [RUN_DIR ...]
-    python tools/adaptive_report.py --campaign SWEEP_DIR [--figure OUT.png [--ref E]]
+    python tools/adaptive_report.py --campaign SWEEP_DIR [--after T] [--figure OUT.png [--ref E]]
 
 ``--campaign``: one row per run of a campaign folder (``rovertrac sweep``), labelled by its
 grid point (a fault: wheel and kind; a friction list: the port wheels' μ) and variant.
-``--figure``: the campaign's figure: for faults, \\|e\\| max after the fault per wheel and kind,
+``--after T`` [s]: also the peak longitudinal utilisation of every run after T (one window for
+all variants, e.g. the end of the estimated run's learning). ``--figure``: the campaign's figure: for faults, \\|e\\| max after the fault per wheel and kind,
 tolerant against ignored (``--ref E``: lines at the fault-free E [m] and 2 E); for split friction, the peak longitudinal utilisation after learning
 and the slip events against the port wheels' μ, one line per variant.
 
@@ -82,7 +83,7 @@ def _label(axes: dict) -> str:
     return "; ".join(out)
 
 
-CAMPAIGN_HEAD = ("| grid point | variant | status | first slip [s] | slip events | slip time [s] | peak long. util. after learning "
+CAMPAIGN_HEAD = ("| grid point | variant | status | first slip [s] | slip events | slip time [s] | peak long. util. after learning / after T "
                  "| \\|e\\| max after settle [m] | \\|e\\| max after fault [m] | slips after fault (healthy) | null-space residual |\n|"
                  + " --- |" * 11)
 
@@ -117,7 +118,23 @@ def fault_pivot(d: str) -> str:
     return "\n".join(rows)
 
 
-def campaign(d: str) -> str:
+def _peak_after(d: str, t0: float | None) -> float | None:
+    """The largest |F| / (μ N) (contact truth, ``util.<W>.long``) of a run after ``t0`` [s]."""
+    if t0 is None:
+        return None
+    import numpy as np
+
+    from sil.data.tables import read_timeseries
+
+    c = read_timeseries(d)
+    t = np.asarray(c["t"], float)
+    u = [np.asarray(c[k], float)[t > t0] for k in c if k.startswith("util.") and k.endswith(".long")]
+    u = np.concatenate(u) if u else np.zeros(0)
+    u = u[np.isfinite(u)]
+    return float(u.max()) if u.size else None
+
+
+def campaign(d: str, after: float | None = None) -> str:
     sw = json.load(open(os.path.join(d, "sweep.json"), encoding="utf-8"))
     if next(iter(sw["runs"][0]["axes"])) == "disturbances.faults":
         return fault_pivot(d)
@@ -134,8 +151,9 @@ def campaign(d: str) -> str:
         st = s.get("status", "ok")
         if st != "ok" and str(s.get("reason", "")).startswith("t="):
             st = f"{st} at {s['reason'][2:].split(' s')[0]} s"
+        pa = _peak_after(os.path.dirname(f), after)
         rows.append(f"| {_label(r['axes'])} | {r['variant']} | {st} | {_f(tr['first_slip_t_s'], '{:.2f}')} | {len(tr['slip_events'])} "
-                    f"| {slip_t:.2f} | {_f(fr.get('utilization_long_peak_after_learning'))} | {_f(tk['output_error_max_after_settle_m'])} "
+                    f"| {slip_t:.2f} | {_f(fr.get('utilization_long_peak_after_learning'))} / {_f(pa)} | {_f(tk['output_error_max_after_settle_m'])} "
                     f"| {_f(af.get('output_error_max_m'))} | {_f(af.get('slip_events_healthy_wheels'), '{}')} "
                     f"| {_f((s.get('distribution') or {}).get('nullspace_residual_max'))} |")
     return "\n".join(rows)
@@ -211,7 +229,12 @@ def campaign_figure(d: str, path: str, ref: float | None = None) -> None:
 if __name__ == "__main__":
     args = sys.argv[1:]
     if args[:1] == ["--campaign"]:
-        print(campaign(args[1]))
+        t_after = None
+        if "--after" in args:
+            k = args.index("--after")
+            t_after = float(args[k + 1])
+            args = args[:k] + args[k + 2:]
+        print(campaign(args[1], t_after))
         if args[2:3] == ["--figure"]:
             campaign_figure(args[1], args[3], float(args[5]) if args[4:5] == ["--ref"] else None)
         sys.exit(0)
