@@ -168,7 +168,7 @@ def _campaign_runs(d: str) -> list[tuple[dict, dict | None]]:
     return out
 
 
-def campaign_figure(d: str, path: str, ref: float | None = None) -> None:
+def campaign_figure(d: str, path: str, ref: float | None = None, after: float | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -210,12 +210,16 @@ def campaign_figure(d: str, path: str, ref: float | None = None) -> None:
         for var in variants:
             pts = sorted((r["axes"][axis][0], s) for r, s in runs if r["variant"] == var and s is not None)
             mu = [p for p, _ in pts]
-            pk = [((s.get("adaptive") or {}).get("friction") or {}).get("utilization_long_peak_after_learning") for _, s in pts]
+            if after is not None:  # one window for every variant
+                ids = {json.dumps(r["axes"][axis][0]): r["run_id"] for r, _ in runs if r["variant"] == var}
+                pk = [_peak_after(os.path.join(d, "runs", ids[json.dumps(p)]), after) for p in mu]
+            else:
+                pk = [((s.get("adaptive") or {}).get("friction") or {}).get("utilization_long_peak_after_learning") for _, s in pts]
             ev = [len(s["traction"]["slip_events"]) for _, s in pts]
             ls = "--" if var.startswith("minimax") else "-"
             axs[0].plot(mu, [float("nan") if v is None else v for v in pk], ls, marker="o", label=var)
             axs[1].plot(mu, ev, ls, marker="o", label=var)
-        axs[0].set_ylabel("peak |F|/(μ N) after learning (true μ)")
+        axs[0].set_ylabel("peak |F|/(μ N) (true μ), " + (f"t > {after:g} s" if after is not None else "after learning"))
         axs[1].set_ylabel("slip events")
         axs[1].set_yscale("symlog", linthresh=1)
         for ax in axs:
@@ -236,7 +240,7 @@ if __name__ == "__main__":
             args = args[:k] + args[k + 2:]
         print(campaign(args[1], t_after))
         if args[2:3] == ["--figure"]:
-            campaign_figure(args[1], args[3], float(args[5]) if args[4:5] == ["--ref"] else None)
+            campaign_figure(args[1], args[3], float(args[5]) if args[4:5] == ["--ref"] else None, t_after)
         sys.exit(0)
     after = None
     if args[:1] == ["--after"]:
