@@ -34,9 +34,9 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
      axle), not a measurement; no source is claimed for it beyond the breakaway method above.
      Wrong where μ changes along the track before a follower breaks away there, and where the
      tracks part (off-tracking in a turn, l²/(2R) = 1.5²/(2R) m between front and rear, below
-     the 0.15 m tread for turn radii above 7.5 m). A shared breakaway only lowers a prior (it
-     is capped at the nominal), and never below what the wheel itself proves afterwards, so
-     where it is wrong it under-uses a wheel until that wheel holds more.
+     the 0.15 m tread for turn radii above 7.5 m). A shared breakaway is capped at the nominal
+     (it never lifts a prior above it) and never holds a wheel below what it proves afterwards,
+     so where it is wrong it under-uses a wheel until that wheel holds more.
 
    What it can observe: μ_long,i at a breakaway, and a lower bound otherwise; only as well as
    λ̂ and n̂ are estimated (their error enters ρ one for one). What it cannot: μ below a ratio
@@ -272,7 +272,7 @@ def friction_update(cfg: AdaptConfig, st: AdaptState, slip: tuple) -> tuple[Adap
             sn[i] += 1
             if sn[i] == cfg.slip_confirm:  # breakaway at the onset's ratio: the prior of its track
                 for j in tracks[i]:
-                    # another wheel's breakaway can only lower a prior (never above the nominal)
+                    # another wheel's breakaway is capped at the nominal
                     b = ons[i] if j == i else min(ons[i], cfg.mu_nominal[j])
                     brk[j] = b
                     own[j] = j == i

@@ -214,7 +214,7 @@ def test_a_breakaway_is_the_prior_of_its_track_only():
     take 0.3 as their prior, with the confidence only of what they proved themselves; the
     starboard track keeps the nominal; without ``share_track`` only CL learns (the first
     method). FL then holding 0.4 without slip raises its own μ̂ to 0.4 (its proof wins), and a
-    breakaway above the nominal is not passed on (a shared prior only lowers)."""
+    breakaway above the nominal is passed on capped at the nominal."""
     for share in (False, True):  # the shared state of the last pass is used below
         cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="estimated", share_track=share)
         assert cfg.tracks()[0] == ((0, 2, 4) if share else (0,)) and cfg.tracks()[3] == ((1, 3, 5) if share else (3,))
