@@ -307,12 +307,14 @@ def friction_diag(f_nominal: np.ndarray, mu_nominal: tuple, mu_used: tuple) -> n
 
 
 def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, slip: tuple,
-                    tau_meas: tuple | None = None, tau_cmd: tuple | None = None) -> tuple[AdaptState, tuple]:
+                    tau_meas: tuple | None = None, tau_cmd: tuple | None = None,
+                    rim: tuple | None = None) -> tuple[AdaptState, tuple]:
     """One step of the fault detector (module docstring, item 4): the motor residual
     |sat(τ_cmd) − τ_meas| when ``tau_meas`` (the delivered torques) is given, and the
     wheel-dynamics residual of a deeply skidding wheel. ``omega``: the inertial wheel spins now
     (the last step's are in ``st``); ``tau_cmd``: the commands the reading belongs to (default
-    the last step's, ``st.tau``; None entries skip the motor residual). Returns (state,
+    the last step's, ``st.tau``; None entries skip the motor residual); ``rim``: the rim speeds
+    Rw ω_i of the joint rates that ``slip`` was taken with (default Rw ``omega``). Returns (state,
     residual (6,) [N m]); ``state.det_t`` holds the latch times."""
     res, dn, dt_ = [], list(st.det_n), list(st.det_t)
     J, h, Rw, thr = cfg.Jwy, cfg.dt, cfg.Rw, cfg.slip_threshold
@@ -328,8 +330,9 @@ def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, sl
             td = (cmd[i] if cmd is not None else tau) if tau_meas is None else tau_meas[i]  # delivered over the hold
             if tau_meas is None and lim is not None:
                 td = min(lim, max(-lim, td))
-            v = Rw * omega[i] - slip[i]  # the wheel's ground speed along its heading [m/s]
-            if math.isfinite(td) and abs(slip[i]) > thr and abs(v) > thr and math.copysign(1.0, v) * Rw * omega[i] < 0.5 * abs(v):
+            rs = Rw * omega[i] if rim is None else rim[i]  # rim speed of the slip's definition [m/s]
+            v = rs - slip[i]  # the wheel's ground speed along its heading [m/s]
+            if math.isfinite(td) and abs(slip[i]) > thr and abs(v) > thr and math.copysign(1.0, v) * rs < 0.5 * abs(v):
                 # deep skid: the ground drags the rim toward rolling, sgn(v) Rw F ≤ 0
                 jw = J * (omega[i] - w0) / h  # Jwy ω̇_abs over the hold
                 r = max(r, math.copysign(1.0, v) * (td - jw))
@@ -426,7 +429,8 @@ def adapt_step(cfg: AdaptConfig, st: AdaptState, P: AllocationProblem, allocator
         hist = (*st.tau_hist, st.tau)[-(cfg.delay_steps + 1):]  # the reading is of the command d periods back
         st = st._replace(tau_hist=hist)
         cmd = hist[0] if len(hist) == cfg.delay_steps + 1 else (math.nan,) * 6
-        st, resid = detector_update(cfg, st, t, omega, slip, tau_meas, cmd)
+        rim = tuple(cfg.Rw * float(x) for x in meas.wheel_rate)
+        st, resid = detector_update(cfg, st, t, omega, slip, tau_meas, cmd, rim)
     else:
         resid = (0.0,) * 6
     removed, limits = [], {}
