@@ -87,13 +87,16 @@ ker Br2 ⊆ ker Br1, so the tracking is untouched) in three ways:
      dω_abs/dt = τ − Rw F_i with ω_abs the inertial spin (the relative rate plus the chassis'
      rate about the axle, from the gyro, so that a pitching chassis does not spin the wheel),
      τ the delivered torque (τ_meas, else the command). It is used only where the sign of F is
-     certain on any ground: a *deep skid*, the rim turning at less than half the wheel's
-     ground speed (slip velocity beyond ``slip_threshold``), where Coulomb friction and the
-     Bekker–Wong shear both drag the rim toward rolling, so sgn(v)(τ − Jwy ω̇_abs) = sgn(v) Rw
-     F ≤ 0; r_dyn,i = max(0, sgn(v)(τ − Jwy ω̇_abs)). A locked wheel under a forward torque
-     skids with ω̇ = 0: r_dyn = τ. A rolling or spinning wheel gives no dynamics residual (a
-     rolling wheel's F can be anything the ground gives; near zero slip soil resists with
-     F > 0 even while skidding slightly, so the shallow skid is left out).
+     certain on any ground and the fault's signature is: a *held wheel*, its joint's rim speed
+     Rw ω_i within ``slip_threshold`` of 0 while the ground moves past it (slip and ground
+     speed beyond the threshold), where Coulomb friction and the Bekker–Wong shear both drag
+     the rim toward rolling, so sgn(v)(τ − Jwy ω̇_abs) = sgn(v) Rw F ≤ 0; r_dyn,i = max(0,
+     sgn(v)(τ − Jwy ω̇_abs)). A locked wheel under a forward torque skids with ω̇ = 0: r_dyn =
+     τ. Any other wheel gives no dynamics residual (a rolling wheel's F can be anything the
+     ground gives; near zero slip soil resists with F > 0 even while skidding slightly; and a
+     first version that took every skid with the rim below half the ground speed latched a
+     healthy wheel in the last steps of a diverging run, lunar-soil-straight's optimum, where a
+     runaway torque of 1e6 N m spun the chassis and the measured body velocity was garbage).
 
    Without a torque reading (``tau_meas`` None) only r_dyn runs, with the commanded torque: a
    dead wheel that rolls without slip is then not observable, nor is a torque limit.
@@ -311,7 +314,7 @@ def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, sl
                     rim: tuple | None = None) -> tuple[AdaptState, tuple]:
     """One step of the fault detector (module docstring, item 4): the motor residual
     |sat(τ_cmd) − τ_meas| when ``tau_meas`` (the delivered torques) is given, and the
-    wheel-dynamics residual of a deeply skidding wheel. ``omega``: the inertial wheel spins now
+    wheel-dynamics residual of a held wheel. ``omega``: the inertial wheel spins now
     (the last step's are in ``st``); ``tau_cmd``: the commands the reading belongs to (default
     the last step's, ``st.tau``; None entries skip the motor residual); ``rim``: the rim speeds
     Rw ω_i of the joint rates that ``slip`` was taken with (default Rw ``omega``). Returns (state,
@@ -332,8 +335,9 @@ def detector_update(cfg: AdaptConfig, st: AdaptState, t: float, omega: tuple, sl
                 td = min(lim, max(-lim, td))
             rs = Rw * omega[i] if rim is None else rim[i]  # rim speed of the slip's definition [m/s]
             v = rs - slip[i]  # the wheel's ground speed along its heading [m/s]
-            if math.isfinite(td) and abs(slip[i]) > thr and abs(v) > thr and math.copysign(1.0, v) * rs < 0.5 * abs(v):
-                # deep skid: the ground drags the rim toward rolling, sgn(v) Rw F ≤ 0
+            if math.isfinite(td) and abs(slip[i]) > thr and abs(v) > thr and abs(rs) <= thr:
+                # a held wheel (its joint does not turn) with the ground moving past it: the
+                # ground drags the rim toward rolling, sgn(v) Rw F ≤ 0
                 jw = J * (omega[i] - w0) / h  # Jwy ω̇_abs over the hold
                 r = max(r, math.copysign(1.0, v) * (td - jw))
         res.append(r)

@@ -266,12 +266,13 @@ def test_motor_residual_is_blind_to_slip_and_sees_dead_and_limited_motors():
     assert [math.isfinite(x) for x in st.det_t] == [True, False, True, False, False, False]
 
 
-def test_wheel_dynamics_residual_sees_a_held_wheel_only_in_a_deep_skid():
+def test_wheel_dynamics_residual_sees_a_held_wheel_only():
     """A seized gearbox behind a motor that still draws its current: the reading equals the
     command (motor residual 0) but the wheel stands while the rover moves (slip −1 m/s, ω̇ = 0),
     which the spin balance forbids under a forward torque (the ground drags the rim forward):
     r = τ. A shallow skid (rim at 0.98 of the ground speed, as a driven wheel in soil near zero
-    slip) is left out: there F can still resist."""
+    slip) is left out: there F can still resist; so is a wheel spun against the measured travel
+    (a runaway torque spinning the chassis, the body velocity garbage)."""
     cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected")
     st = ad.remember(ad.adapt_initial_state()._replace(omega=(0.0, 4.9) + (5.0,) * 4), [0.0] * 6, [200.0] * 6, [6.0] * 6)
     om = (0.0, 4.9) + (5.0,) * 4
@@ -280,6 +281,11 @@ def test_wheel_dynamics_residual_sees_a_held_wheel_only_in_a_deep_skid():
         st, res = ad.detector_update(cfg, st._replace(omega=om), 1.0 + 0.01 * k, om, slip, tau_meas=(6.0,) * 6)
     assert math.isclose(res[0], 6.0) and res[1] == 0.0 and math.isfinite(st.det_t[0])
     assert not any(math.isfinite(x) for x in st.det_t[1:])
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(480.0,) * 6), [0.0] * 6, [200.0] * 6, [5e5] * 6)
+    for k in range(cfg.det_confirm):  # rim 96 m/s, the body "moving" backward at 16 m/s, ω̇ = 5500 rad/s²
+        st, res = ad.detector_update(cfg, st._replace(omega=(480.0,) * 6), 1.0 + 0.01 * k, (535.0,) * 6, (112.0,) * 6,
+                                     tau_meas=(5e5,) * 6)
+    assert max(res) == 0.0 and not any(math.isfinite(x) for x in st.det_t)
 
 
 def test_inertial_spin_takes_out_the_chassis_rate():
