@@ -61,6 +61,38 @@ def test_removed_wheel_is_zero_and_tracking_untouched(method, delta):
             assert np.max(np.abs(Br @ (tau - tau_par))) <= 1e-9
 
 
+@pytest.mark.parametrize("delta", [0.0, 0.15])
+def test_friction_aware_step_takes_the_guard_only_against_a_fighting_wheel(delta):
+    """With per-wheel friction in use (split μ: port 0.3, the nominal 0.6) the adaptive step
+    equals the optimum on the rescaled problem, except where the straight stage leaves a wheel
+    pushing against the demand h1 above the largest utilisation of τa = 0: there it is τa = 0
+    (``peak-guard``). Either way the step stays in ker Br1 and ker Br2 (Prop. 6.1)."""
+    from rovertrac.measurement import Measurement
+
+    rng = np.random.default_rng(11)
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="true", mu_true=(0.3, 0.6) * 3)
+    for k in range(40):
+        q1, q2, eta, tau_par, Br2 = _state(rng, delta)
+        if k % 4 == 0:  # demands near zero, where the projection may keep a fighting pair
+            tau_par = tau_par * 1e-3
+        P = allocation_problem(P5, CFG, q2, eta, tau_par)
+        meas = Measurement(t=1.0, base_xy=np.zeros(2), yaw=0.0, base_vel_xy=np.zeros(2), yaw_rate=0.0,
+                           wheel_angle=np.zeros(6), wheel_rate=np.zeros(6), steer_angle=np.array([delta, 0.0]),
+                           steer_rate=np.zeros(2))
+        ta, dec, _, extra = ad.adapt_step(cfg, ad.adapt_initial_state(), P, "optimal", OPT, meas)
+        Pu = P._replace(f_diag=ad.friction_diag(P.f_diag, cfg.mu_nominal, cfg.mu_true))
+        x, dx = di.allocate(Pu, "optimal", OPT)
+        u, u0 = di.utilisation(Pu, x, OPT.n_floor), di.peak_utilisation(Pu, np.zeros(P.dim), OPT.n_floor)
+        lam = Pu.lam(x)
+        fights = dx.mode == "straight" and dx.fallback is None and any(
+            lam[2 + i] * P.h[0] < 0 and u[2 + i] > u0 * (1 + 1e-9) + 1e-12 for i in range(6))
+        assert (dec.fallback == "peak-guard") == fights
+        assert np.array_equal(ta, np.zeros(P.dim) if fights else x)
+        Br1 = q1m.q1_dynamics(P5, q1, eta, 7).Br
+        for Br in (Br1, Br2):
+            assert np.max(np.abs(Br @ (P.tau(ta) - tau_par))) <= 1e-9
+
+
 def test_two_removed_wheels_and_a_limit():
     """Two dead wheels and a torque limit on a third: rows 0, the limit held, null space kept."""
     rng = np.random.default_rng(3)
@@ -175,6 +207,99 @@ def test_friction_estimate_lower_bound_then_breakaway():
         if k < cfg.slip_confirm - 1:
             assert mu[0] == 0.6
     assert math.isclose(mu[0], 0.32) and conf[0] == 1.0 and mu[1] == 0.6
+
+
+def test_a_breakaway_is_the_prior_of_its_track_only():
+    """CL breaks away at ρ = 0.3: FL and RL (the port track: treads overlapping across the body)
+    take 0.3 as their prior, with the confidence only of what they proved themselves; the
+    starboard track keeps the nominal; without ``share_track`` only CL learns (the first
+    method). FL then holding 0.4 without slip raises its own μ̂ to 0.4 (its proof wins), and a
+    breakaway above the nominal is passed on capped at the nominal."""
+    for share in (False, True):  # the shared state of the last pass is used below
+        cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="estimated", share_track=share)
+        assert cfg.tracks()[0] == ((0, 2, 4) if share else (0,)) and cfg.tracks()[3] == ((1, 3, 5) if share else (3,))
+        st = ad.remember(ad.adapt_initial_state(), [40.0] * 6, [200.0] * 6, [8.0] * 6)  # ρ = 0.2 held
+        st, mu, conf = ad.friction_update(cfg, st, (0.0,) * 6)
+        st = ad.remember(st, [40.0, 40.0, 60.0, 40.0, 40.0, 40.0], [200.0] * 6, [8.0] * 6)  # CL at 0.3
+        for _ in range(cfg.slip_confirm):
+            st, mu, conf = ad.friction_update(cfg, st, (0.0, 0.0, 0.1, 0.0, 0.0, 0.0))
+        assert math.isclose(mu[2], 0.3) and conf[2] == 1.0
+        assert mu[1] == mu[3] == mu[5] == 0.6
+        if share:
+            assert math.isclose(mu[0], 0.3) and math.isclose(mu[4], 0.3)
+            assert math.isclose(conf[0], 0.2 / 0.3) and math.isclose(conf[4], 0.2 / 0.3)
+        else:
+            assert mu[0] == mu[4] == 0.6
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, friction="estimated")
+    st = ad.remember(st, [80.0] + [40.0] * 5, [200.0] * 6, [8.0] * 6)  # FL holds 0.4
+    st, mu, _ = ad.friction_update(cfg, st, (0.0,) * 6)
+    assert math.isclose(mu[0], 0.4) and math.isclose(mu[4], 0.3)
+    st = ad.remember(ad.adapt_initial_state(), [40.0, 40.0, 160.0, 40.0, 40.0, 40.0], [200.0] * 6, [8.0] * 6)
+    for _ in range(cfg.slip_confirm):  # CL breaks away at 0.8, above the nominal
+        st, mu, _ = ad.friction_update(cfg, st, (0.0, 0.0, 0.1, 0.0, 0.0, 0.0))
+    assert math.isclose(mu[2], 0.8) and mu[0] == mu[4] == 0.6
+
+
+def test_motor_residual_is_blind_to_slip_and_sees_dead_and_limited_motors():
+    """With the delivered torque read (a current sensor) a healthy wheel gives r = 0 whatever
+    it does on the ground: rolling, spinning up, skidding, airborne at 60 rad/s under a
+    pitching chassis, or commanded above the motors' limit (the controller clips to it).
+    A dead motor (reads 0) and a torque-limited one (reads its limit) are latched after
+    ``det_confirm`` steps, rolling without slip."""
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected", tau_limit=60.0)
+    h, J = cfg.dt, cfg.Jwy
+    tau = (8.0, 8.0, 30.0, -20.0, 49.5, 80.0)
+    w0 = (5.0, 5.0, 10.0, 3.0, 60.0, 5.0)
+    w1 = (5.0, 5.0 + 0.5, 10.0 + h * 20.0 / J, 3.0 - 0.3, 60.0 + h * 53.5 / J, 5.0)
+    slip = (0.0, 0.0, 2.0, -0.4, 11.0, 0.0)  # rolling, rolling, spinning, braking skid, airborne, rolling
+    meas = (8.0, 8.0, 30.0, -20.0, 49.5, 60.0)
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=w0), [0.0] * 6, [200.0] * 6, list(tau))
+    for k in range(2 * cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st._replace(omega=w0), 1.0 + 0.01 * k, w1, slip, tau_meas=meas)
+    assert max(res) <= 1e-12 and not any(math.isfinite(x) for x in st.det_t), res
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(5.0,) * 6), [0.0] * 6, [200.0] * 6, [8.0] * 6)
+    for k in range(cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st, 1.0 + 0.01 * k, (5.0,) * 6, (0.0,) * 6,
+                                     tau_meas=(0.0, 8.0, 3.0, 8.0, 8.0, 8.0))  # FL dead, CL limited to 3 N m
+        assert (k < cfg.det_confirm - 1) == (not math.isfinite(st.det_t[0]))
+    assert res[0] == 8.0 and res[2] == 5.0 and math.isfinite(st.det_t[2])
+    assert [math.isfinite(x) for x in st.det_t] == [True, False, True, False, False, False]
+
+
+def test_wheel_dynamics_residual_sees_a_held_wheel_only():
+    """A seized gearbox behind a motor that still draws its current: the reading equals the
+    command (motor residual 0) but the wheel stands while the rover moves (slip −1 m/s, ω̇ = 0),
+    which the spin balance forbids under a forward torque (the ground drags the rim forward):
+    r = τ. A shallow skid (rim at 0.98 of the ground speed, as a driven wheel in soil near zero
+    slip) is left out: there F can still resist; so is a wheel spun against the measured travel
+    (a runaway torque spinning the chassis, the body velocity garbage)."""
+    cfg = ad.AdaptConfig.from_params(P5, 0.01, faults="detected")
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(0.0, 4.9) + (5.0,) * 4), [0.0] * 6, [200.0] * 6, [6.0] * 6)
+    om = (0.0, 4.9) + (5.0,) * 4
+    slip = (-1.0, -0.02 - 1e-3) + (0.0,) * 4
+    for k in range(cfg.det_confirm):
+        st, res = ad.detector_update(cfg, st._replace(omega=om), 1.0 + 0.01 * k, om, slip, tau_meas=(6.0,) * 6)
+    assert math.isclose(res[0], 6.0) and res[1] == 0.0 and math.isfinite(st.det_t[0])
+    assert not any(math.isfinite(x) for x in st.det_t[1:])
+    st = ad.remember(ad.adapt_initial_state()._replace(omega=(480.0,) * 6), [0.0] * 6, [200.0] * 6, [5e5] * 6)
+    for k in range(cfg.det_confirm):  # rim 96 m/s, the body "moving" backward at 16 m/s, ω̇ = 5500 rad/s²
+        st, res = ad.detector_update(cfg, st._replace(omega=(480.0,) * 6), 1.0 + 0.01 * k, (535.0,) * 6, (112.0,) * 6,
+                                     tau_meas=(5e5,) * 6)
+    assert max(res) == 0.0 and not any(math.isfinite(x) for x in st.det_t)
+
+
+def test_inertial_spin_takes_out_the_chassis_rate():
+    """The wheel's inertial spin is the joint rate plus the chassis' rate about the axle (body y,
+    turned by the steering for FL/FR): a chassis pitching at 2 rad/s with the joints reading
+    −2 rad/s has wheels that do not turn in space."""
+    from rovertrac.measurement import Measurement
+
+    d = 0.3
+    m = Measurement(t=0.0, base_xy=np.zeros(2), yaw=0.0, base_vel_xy=np.zeros(2), yaw_rate=0.0,
+                    wheel_angle=np.zeros(6), wheel_rate=np.full(6, -2.0), steer_angle=np.array([d, 0.0]),
+                    steer_rate=np.zeros(2), gyro=np.array([0.0, 2.0, 0.0]))
+    w = ad.inertial_spin(m)
+    assert all(abs(x) < 1e-15 for x in w[1:]) and math.isclose(w[0], -2.0 + 2.0 * math.cos(d))
 
 
 def test_detector_flags_a_wheel_that_skids_under_a_forward_torque():
@@ -390,3 +515,62 @@ def test_split_mu_estimated_learns_the_low_friction_and_keeps_the_null_space():
     assert learned, mu
     assert all(abs(mu[w] - 0.3) <= 0.05 for w in learned), mu
     assert all(mu[w] >= 0.6 for w in ("FR", "CR", "RR")), mu
+
+
+def _fault_free_shipped():
+    """(scenario file, variant) of every shipped scenario with the traction stage (7 inputs) and
+    no plant fault, on rigid ground (soil scenarios: docs/results.md [AD4], their set-down on
+    soil costs about 100 s per run here)."""
+    import glob
+
+    out = []
+    for path in sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml"))):
+        import yaml
+
+        doc = yaml.safe_load(open(path, encoding="utf-8"))
+        if "soil" in (doc.get("terrain") or {}) or "rig" in doc:
+            continue
+        for v in list(doc.get("variants") or {}) or [None]:
+            try:
+                sc = load_scenario(path, variant=v, sets=["controller.faults=detected"])
+            except ScenarioError:  # 8 inputs (Ch. 4): no traction stage, the setting is refused
+                continue
+            if not sc.spec.disturbances.faults:
+                out.append((os.path.basename(path), v))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("contact", ["steered", "tread"])
+def test_detector_quiet_past_the_friction_limit(contact):
+    """accel-ramp ratio-nlp, whole (13 s), past the friction limit: the wheels spin, the rover
+    leaves its path and the chassis tumbles (the first detector latched on all six wheels at
+    10.76 s there). A slipping or airborne wheel is not a failed motor: no alarm, with either
+    wheel contact (the default may change from ``steered`` to ``tread``)."""
+    from sil.run.loop import run
+
+    sc = load_scenario(os.path.join(ROOT, "scenarios", "accel-ramp.yaml"), variant="ratio-nlp",
+                       sets=["controller.faults=detected", f"terrain.wheel_contact={contact}"])
+    res = run(sc, None, recording=False, progress=False)
+    assert res.summary["traction"]["slip_events"], "the run must pass the friction limit"
+    assert res.summary["adaptive"]["false_alarms"] == [], res.summary["adaptive"]["false_alarms"]
+
+
+@pytest.mark.slow
+def test_detector_quiet_on_every_shipped_fault_free_scenario():
+    """Every shipped fault-free 7-input scenario and variant on rigid ground, the first 1.5 s
+    (the set-down, the truth filter filling, the start of each trajectory), with the detector
+    on: no alarm. (Whole runs: docs/results.md [AD4].)"""
+    from sil.run.loop import run
+
+    cases = _fault_free_shipped()
+    assert len(cases) >= 20, cases
+    bad = {}
+    for name, v in cases:
+        sc = load_scenario(os.path.join(ROOT, "scenarios", name), variant=v,
+                           sets=["controller.faults=detected", "sim.duration_s=1.5"])
+        res = run(sc, None, recording=False, progress=False)
+        fa = res.summary["adaptive"]["false_alarms"]
+        if fa or res.status != "ok":
+            bad[f"{name}:{v}"] = (res.status, fa)
+    assert not bad, bad
