@@ -43,3 +43,9 @@ def pytest_collection_modifyitems(config, items):
                         and defs[-1].baseid)  # baseid "": pytest's and plugins' own fixtures
         if shared:
             item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}::{shared[0]}"))
+    if hasattr(config, "workerinput"):  # a pytest-xdist worker: the long tests first
+        # loadgroup hands out the groups (largest first), then single tests in collection order,
+        # one at a time as a worker frees up; a long test dealt last leaves the other worker idle
+        # to the end, so the tests marked slow come first (stable: the order is the same on both
+        # workers, as xdist requires). Without xdist the order is pytest's own.
+        items.sort(key=lambda it: it.get_closest_marker("slow") is None)

@@ -70,8 +70,9 @@ def test_run_writes_three_files_and_exits_0(tmp_path, fakes, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["scenario"] == "cli-test" and s["variant"] is None
     assert "cli-test: ok" in capsys.readouterr().out
-    assert cli.main(["run", str(p), "--out", str(out), "--no-recording", "--quiet", "--force"]) == 0
+    assert cli.main(["run", str(p), "--out", str(out), "--no-recording", "--no-figures", "--quiet", "--force"]) == 0
     assert not (out / "recording.rrd").exists()  # no stale recording next to a new summary
+    assert not (out / "figures").exists()  # nor stale figures
 
 
 def test_injected_nan_exits_3_with_complete_files(tmp_path, fakes):
@@ -124,18 +125,32 @@ def test_model_export_writes_mjcf(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: os.path.basename(p))
-def test_shipped_scenarios_run_to_ok(tmp_path, path):
-    """Every shipped scenario, every variant, 0.3 s with the real pieces."""
-    r = _cli("compare", path, "--out", str(tmp_path / "c"), "--set", "sim.duration_s=0.3", "--quiet")
-    assert r.returncode == 0, r.stderr[-2000:] + r.stdout[-2000:]
-    cmp = json.loads((tmp_path / "c" / "comparison.json").read_text())
+def test_shipped_scenarios_run_to_ok(tmp_path, path, capsys):
+    """Every shipped scenario, every variant, 0.3 s with the real pieces: ``compare`` with its
+    recording and figures, in this process with the variants one after the other (``--workers 1``:
+    no CLI process and no pool to start per scenario; the pool gives the same outputs,
+    tests/test_sweep.py::test_compare_in_parallel_gives_the_serial_outputs; the CLI process runs
+    ``compare`` in tests/test_readme_commands.py)."""
+    from sil.scenario import load_raw
+
+    out = tmp_path / "c"
+    code = cli.main(["compare", path, "--out", str(out), "--set", "sim.duration_s=0.3", "--quiet", "--workers", "1"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err[-2000:] + cap.out[-2000:]
+    cmp = json.loads((out / "comparison.json").read_text())
+    assert cmp["variants"] and not cmp["not_run"]
     assert all(s["status"] == "ok" for s in cmp["summaries"].values())
+    rover = "rig" not in load_raw(path)  # the single-wheel rig has no recording and none of these figures
+    assert "figures: not written" not in cap.err, cap.err[-2000:]
+    assert (out / "figures" / "tracking_error.png").is_file() == rover and (out / "recording.rrd").is_file() == rover
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["thesis-ch5-case1", "thesis-ch6-observer"])
 def test_same_scenario_and_seed_give_identical_summaries(tmp_path, name):
-    """Real pieces (twin / ideal plant): two runs of one scenario and seed agree exactly, wall time aside."""
+    """Real pieces (twin / ideal plant): two runs of one scenario and seed, each in its own CLI
+    process, agree exactly, wall time aside (``--no-figures``: the figures are drawn from the
+    files after the summary is written, so they cannot change it)."""
     from sil.run.metrics import EXCLUDED_FROM_DETERMINISM
 
     path = os.path.join(ROOT, "scenarios", f"{name}.yaml")
@@ -143,7 +158,7 @@ def test_same_scenario_and_seed_give_identical_summaries(tmp_path, name):
     for k in range(2):
         d = tmp_path / f"r{k}"
         r = _cli("run", path, "--out", str(d), "--set", "sim.duration_s=0.5", "--set", "sensing.noise.wheel_rate_radps=0.01",
-                 "--no-recording", "--quiet")
+                 "--no-recording", "--no-figures", "--quiet")
         assert r.returncode == 0, r.stderr[-2000:]
         s = json.loads((d / "summary.json").read_text())
         for a, b in EXCLUDED_FROM_DETERMINISM:

@@ -129,7 +129,8 @@ def test_two_runs_into_one_folder_one_refused_one_complete(tmp_path):
 def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tmp_path):
     d = tmp_path / "cmp"
     case = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
-    args = _cli("compare", case, "--out", str(d), "--quiet", "--no-recording", duration=0.3)
+    # --workers 1: the folder's claim and --force are what is tested, not the pool (two fewer worker start-ups a compare)
+    args = _cli("compare", case, "--out", str(d), "--quiet", "--no-recording", "--workers", "1", duration=0.3)
     assert subprocess.run(args, cwd=tmp_path, env=ENV, capture_output=True, timeout=300).returncode == 0
     (d / "comparison.md").write_text("old comparison")
     (d / "gone").mkdir()

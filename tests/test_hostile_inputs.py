@@ -332,10 +332,12 @@ def _message(fn):
     return msg, dt, (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024.0
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def good_validate_cpu_s(tmp_path_factory):
     """CPU seconds of ``python -m sil.cli validate`` on a good scenario (the ideal-plant base of the
-    corpus), interpreter start-up included: the median of three runs, measured as the cases are."""
+    corpus), interpreter start-up included: the median of three runs, measured as the cases are.
+    Once per process (each pytest-xdist worker measures its own; module scope measured it again
+    each time a worker came back to this module between other modules' tests)."""
     d = str(tmp_path_factory.mktemp("good"))
     path = _write(d, "good.yaml", IDEAL)
     runs = [_cli_measured(["validate", path], d) for _ in range(3)]

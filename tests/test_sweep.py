@@ -357,7 +357,7 @@ def test_compare_in_parallel_gives_the_serial_outputs(tmp_path):
     for w in ("1", "2"):
         out = tmp_path / f"cmp{w}"
         assert cli.main(["compare", ACCEL_RAMP, "--set", "sim.duration_s=0.5", "--out", str(out), "--quiet",
-                         "--workers", w]) == 0
+                         "--workers", w, "--no-figures"]) == 0  # the figures are drawn from these files afterwards
         outs[w] = out
     names = ["pinv", "optimal", "ratio-nlp", "minimax", "bounded"]
     for n in names:

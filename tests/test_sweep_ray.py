@@ -65,7 +65,9 @@ def ray_head():
         assert head.returncode == 0, log
         yield {"address": f"127.0.0.1:{port}", "env": env, "sid": sid}
     finally:
-        for sig, wait_s in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+        # the GCS server and the autoscaler's monitor do not exit on SIGTERM (they were still up 15 s after it,
+        # the raylet took 10 s): what outlives 2 s is killed (the temp dir of this head is removed below)
+        for sig, wait_s in ((signal.SIGTERM, 2.0), (signal.SIGKILL, 5.0)):
             pids = _session_pids(sid)
             if not pids:
                 break
