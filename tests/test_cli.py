@@ -39,17 +39,20 @@ def _cli(*args, cwd=None):
 
 
 @pytest.mark.parametrize("case", sorted(BROKEN))
-def test_broken_scenarios_exit_2_with_one_line(tmp_path, case):
+def test_broken_scenarios_exit_2_with_one_line(tmp_path, case, capsys):
+    """In this process (``cli.main``, what the console script calls; an exception would fail the
+    test): the CLI process itself, exit code and stderr, is checked on 13 hostile inputs by
+    tests/test_hostile_inputs.py::test_cli_contract."""
     body, expect = BROKEN[case]
     p = tmp_path / f"{case}.yaml"
     p.write_text("name: broken\nplant: ideal\n" + body)
     for cmd in (["validate"], ["run", "--out", str(tmp_path / "out")]):
-        r = _cli(*cmd, str(p))
-        assert r.returncode == 2, (cmd, r.stderr)
-        lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1, r.stderr
+        code = cli.main([*cmd, str(p)])
+        err = capsys.readouterr().err
+        assert code == 2, (cmd, err)
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
         assert lines[0].startswith(expect), lines[0]
-        assert "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists()
 
 

@@ -47,9 +47,12 @@ def _wait_for(path, proc, timeout=120.0):
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_signal_mid_run_writes_everything_and_exits_128_plus_signum(tmp_path, signum):
+    """The run's files are whole after the signal; the figures, drawn from those files once the
+    run has ended, are drawn (and checked) after SIGINT only (about half of each test's CPU)."""
     d = str(tmp_path / "r")
-    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=600.0), cwd=tmp_path, env=ENV,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    figures = signum == signal.SIGINT
+    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", *([] if figures else ["--no-figures"]), duration=600.0),
+                         cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     part = os.path.join(d, "timeseries.parts", "part-000000.arrows")
     _wait_for(part, p)
     while os.path.getsize(part) < 10_000:  # in the loop, after the first flush
@@ -61,6 +64,7 @@ def test_signal_mid_run_writes_everything_and_exits_128_plus_signum(tmp_path, si
     s = _complete(d)
     assert s["status"] == "interrupted" and signal.Signals(signum).name in s["reason"]
     assert "Traceback" not in err
+    assert os.path.isfile(os.path.join(d, "figures", "tracking_error.png")) == figures and "figures: not written" not in err
 
 
 @pytest.mark.parametrize("delay_s", [0.05, 0.4, 1.0])
@@ -116,7 +120,7 @@ def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path)
 
 def test_two_runs_into_one_folder_one_refused_one_complete(tmp_path):
     d = str(tmp_path / "r")
-    procs = [subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", duration=3.0), cwd=tmp_path, env=ENV,
+    procs = [subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", "--no-figures", duration=3.0), cwd=tmp_path, env=ENV,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     res = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
     codes = sorted(c for c, _ in res)
