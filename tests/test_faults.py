@@ -135,7 +135,9 @@ def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tm
     case = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
     # --workers 1: the folder's claim and --force are what is tested, not the pool (two fewer worker start-ups a compare)
     args = _cli("compare", case, "--out", str(d), "--quiet", "--no-recording", "--workers", "1", duration=0.3)
-    assert subprocess.run(args, cwd=tmp_path, env=ENV, capture_output=True, timeout=300).returncode == 0
+    # the earlier comparison without figures: the listing below shows that --force's run drew its own
+    assert subprocess.run(args + ["--no-figures"], cwd=tmp_path, env=ENV, capture_output=True, timeout=300).returncode == 0
+    assert "figures" not in os.listdir(d)
     (d / "comparison.md").write_text("old comparison")
     (d / "gone").mkdir()
     (d / "gone" / "summary.json").write_text("{}")  # a variant folder of an older comparison
