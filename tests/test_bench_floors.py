@@ -25,7 +25,8 @@ def test_floors_of_a_short_run_are_positive_and_the_timers_are_removed():
     assert all(v > 0 for v in fl.values())
     by_call = out["rerun_sdk_by_call_ms"]
     assert set(bench_sil.SDK_DATA_CALLS) <= set(by_call) <= set(bench_sil.SDK_CALLS)
-    assert "save" not in by_call  # the file sink opens before the first control step
+    # (``save`` may be timed: the file sink opens in a thread beside the first control steps,
+    # sil.run.outputs; it is not one of SDK_DATA_CALLS, so not in the floor)
     assert abs(out["floor_sum_ms"] - sum(fl.values())) < 0.2  # each entry rounded to 0.1 ms
     assert out["rows"] == 101 and out["columns"] > 250  # 1 s at 100 Hz: 101 rows
     # the budget is 5/95 of the rest of the loop

@@ -248,7 +248,8 @@ def floors(duration_s: float = 20.0, reps: int = 5, keep: list | None = None,
     * ``rerun_data``: the time spent inside the Rerun SDK's calls that carry the time series
       to the file (``SDK_DATA_CALLS``: the record batches, one per send, and the final flush
       and close, which wait for the SDK's encoder thread), from the first control step on (the
-      file sink and the static scene are opened before the loop, outside the fraction).
+      file sink and the static scene are opened in a thread beside the first steps,
+      ``sil.run.outputs``; their ``save`` and static ``log`` calls are not in the floor).
       ``rerun_sdk_by_call_ms`` lists every SDK call's time; the blueprint and the static
       ``log`` calls are choices of content and are not in the floor.
 
