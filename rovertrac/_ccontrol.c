@@ -12,6 +12,10 @@
  *   thesis optimum    rovertrac/distribution_fast.py allocate_optimal_fast, _fight,
  *                                                    _cholesky_solve, tau_a_of_delta
  *   controller        rovertrac/controller.py        Controller._step_reference
+ *   sensor estimators rovertrac/force_sensing.py     sensing_update, rate_filter (F1),
+ *                                                    suspension_force (S1)-(S2),
+ *                                                    wheel_dynamics_force (W1), wheel_estimates,
+ *                                                    _wmean, corrected_parts, balance_lateral
  *
  * Equations are cited as in the Python; the comments there explain them. Whatever this core
  * does not decide the way the reference does it refuses with a nonzero code and the Python
@@ -19,7 +23,13 @@
  * root of a negative number (where Python raises), the structural check of the optimum
  * (distribution_fast fact 2) failing. Built with -ffp-contract=off so that every product and
  * sum is rounded as in Python; sin, cos, atan2 are the same libm calls as Python's math module
- * and sqrt is correctly rounded in both: the two paths give the same bits.
+ * and sqrt is correctly rounded in both: the two paths give the same bits. A Python float's
+ * ``x ** 2`` is CPython's float_pow, i.e. libm's pow(|x|, 2.0): py_sq calls that same pow
+ * through a pointer the compiler cannot fold into x * x; numpy's ``array ** 2`` is np.square, a
+ * product, and is written as one. Python's sum() of floats is reproduced by py_sum (plain
+ * left-to-right addition from 0.0 up to CPython 3.11, Neumaier's compensated sum from 3.12).
+ * The constant parts of the sensor estimators (exp of (F1), the noise gain, every hypot) are
+ * computed once in Python (rovertrac.ccontrol._constants) with the reference's own expressions.
  *
  * The three tables below name the entries of the constant, input and auxiliary-output arrays;
  * rovertrac/ccontrol.py reads the names (rc_names) and refuses the library if its own tuples
@@ -39,7 +49,28 @@
     X(PA0) X(PA1) X(PA2) X(PA3) X(PA4) X(PA5) X(PB0) X(PB1) X(PB2) X(PB3) X(PB4) X(PB5) \
     X(FD0) X(FD1) X(FD2) X(FD3) X(FD4) X(FD5) X(FD6) X(FD7) X(UPS0) X(UPS1) X(UPSILON) \
     X(OBSERVER) X(KO) X(PD_SV_TOL) X(OPTIMAL) \
-    X(STEER_THRESHOLD) X(EPS_FIGHT) X(SVD_RTOL) X(SVD_ATOL) X(N_FLOOR) X(LN_LAT) X(KILL_RTOL) X(DN_RTOL)
+    X(STEER_THRESHOLD) X(EPS_FIGHT) X(SVD_RTOL) X(SVD_ATOL) X(N_FLOOR) X(LN_LAT) X(KILL_RTOL) X(DN_RTOL) \
+    X(SENSOR) X(PYSUM_NEUMAIER) X(A_F1) X(TAU_MAX) X(S_JWY) X(S_RW) X(S_MW) X(S_TILT) \
+    X(WX0) X(WX1) X(WX2) X(WX3) X(WX4) X(WX5) X(WY0) X(WY1) X(WY2) X(WY3) X(WY4) X(WY5) \
+    X(KS0) X(KS1) X(KS2) X(KS3) X(KS4) X(KS5) X(CS0) X(CS1) X(CS2) X(CS3) X(CS4) X(CS5) \
+    X(VS0) X(VS1) X(VS2) X(VS3) X(VS4) X(VS5) X(SGT0) X(SGT1) X(SGT2) X(SGT3) X(SGT4) X(SGT5) \
+    X(SM_NORMAL) X(SM_LONG) X(SM_LAT) X(SM2) X(CCSG) X(MTSA2)
+
+/* the sensor estimators' inputs (rovertrac.force_sensing; read only when SENSOR != 0): the
+ * measurement's wheel-level channels, then the SensingState the step starts from */
+#define SINPUTS(X) \
+    X(WR0) X(WR1) X(WR2) X(WR3) X(WR4) X(WR5) X(SU0) X(SU1) X(SU2) X(SU3) X(SU4) X(SU5) \
+    X(SR0) X(SR1) X(SR2) X(SR3) X(SR4) X(SR5) X(AC0) X(AC1) X(AC2) X(GY0) X(GY1) X(GY2) \
+    X(WT0) X(WT1) X(WT2) X(WT3) X(WT4) X(WT5) X(SSTARTED) \
+    X(PW0) X(PW1) X(PW2) X(PW3) X(PW4) X(PW5) X(PWD0) X(PWD1) X(PWD2) X(PWD3) X(PWD4) X(PWD5) \
+    X(PSR0) X(PSR1) X(PSR2) X(PSR3) X(PSR4) X(PSR5) X(PSDD0) X(PSDD1) X(PSDD2) X(PSDD3) X(PSDD4) X(PSDD5) \
+    X(PG0) X(PG1) X(PG2) X(PGD0) X(PGD1) X(PGD2)
+
+/* their outputs: the new filtered derivatives (F1) and the σ of the records (NaN: the model's) */
+#define SAUX(X) \
+    X(WD0) X(WD1) X(WD2) X(WD3) X(WD4) X(WD5) X(SDD0) X(SDD1) X(SDD2) X(SDD3) X(SDD4) X(SDD5) \
+    X(GD0) X(GD1) X(GD2) \
+    X(SN0) X(SN1) X(SN2) X(SN3) X(SN4) X(SN5) X(SL0) X(SL1) X(SL2) X(SL3) X(SL4) X(SL5) X(SL6) X(SL7)
 
 #define INPUTS(X) \
     X(YAW) X(WA0) X(WA1) X(WA2) X(WA3) X(WA4) X(WA5) X(DP) X(E0) X(E1) X(XB) X(YB) X(ROLL) X(PITCH) \
@@ -64,6 +95,8 @@
 #define ENUM_K(n) K_##n,
 #define ENUM_I(n) I_##n,
 #define ENUM_A(n) A_##n,
+#define ENUM_SI(n) SI_##n,
+#define ENUM_SA(n) SA_##n,
 #define ENUM_F(n, w) F_##n,
 #define NAME(n) #n ","
 #define NAMEW(n, w) #n ":" #w ","
@@ -71,11 +104,18 @@ enum { CONSTANTS(ENUM_K) N_K };
 enum { INPUTS(ENUM_I) N_I };
 enum { AUX(ENUM_A) N_A };
 enum { FIELDS(ENUM_F) N_F };
+enum { SINPUTS(ENUM_SI) N_SI };
+enum { SAUX(ENUM_SA) N_SA };
 
-static const char *const NAMES[4] = {CONSTANTS(NAME), INPUTS(NAME), AUX(NAME), FIELDS(NAMEW)};
+static const char *const NAMES[6] = {CONSTANTS(NAME), INPUTS(NAME), AUX(NAME), FIELDS(NAMEW), SINPUTS(NAME),
+                                     SAUX(NAME)};
 
-/* The comma-separated names of table i (0 constants, 1 inputs, 2 aux, 3 record fields as name:width). */
-const char *rc_names(int i) { return (i >= 0 && i < 4) ? NAMES[i] : ""; }
+/* The comma-separated names of table i (0 constants, 1 inputs, 2 aux, 3 record fields as name:width,
+ * 4 sensor inputs, 5 sensor outputs). */
+const char *rc_names(int i) { return (i >= 0 && i < 6) ? NAMES[i] : ""; }
+
+/* estimator forms (SENSOR): the model's (attitude, thesis-flat) or rovertrac.force_sensing's */
+enum { FORM_MODEL, FORM_WHEEL_DYNAMICS, FORM_SUSPENSION, FORM_FUSED };
 
 /* return codes */
 #define RC_OK 0
@@ -99,6 +139,51 @@ static inline double sq(guard_t *g, double a) {
     return sqrt(a);
 }
 static inline double sgn1(double x) { return x >= 0.0 ? 1.0 : -1.0; }
+
+/* libm's pow, called through a pointer so that the compiler cannot fold pow(x, 2.0) into x * x */
+static double (*volatile libm_pow)(double, double) = pow;
+
+/* A Python float's x ** 2 (CPython float_pow): 0.0 for x == 0, else libm pow(|x|, 2.0) (an even
+ * power: no sign); an overflow raises OverflowError there (flagged here). */
+static inline double py_sq(guard_t *g, double x) {
+    if (x == 0.0) return 0.0;
+    double r = libm_pow(fabs(x), 2.0);
+    if (isinf(r)) g->bad = 1;
+    return r;
+}
+
+/* Python's sum() of n >= 1 floats (the start 0 is an int: the first term is 0.0 + x[0]): plain
+ * left-to-right addition in CPython <= 3.11; from 3.12 Neumaier's compensated sum (bltinmodule.c
+ * builtin_sum_impl: t = s + x; c += |s| >= |x| ? (s - t) + x : (x - t) + s; at the end s + c when
+ * c is nonzero and finite). */
+static double py_sum(int neumaier, const double *x, int n) {
+    double s = 0.0 + x[0];
+    if (!neumaier) {
+        for (int i = 1; i < n; i++) s += x[i];
+        return s;
+    }
+    double c = 0.0;
+    for (int i = 1; i < n; i++) {
+        double t = s + x[i];
+        if (fabs(s) >= fabs(x[i])) c += (s - t) + x[i];
+        else c += (x[i] - t) + s;
+        s = t;
+    }
+    if (c != 0.0 && isfinite(c)) s += c;
+    return s;
+}
+
+/* py_sum for the tests (tests/test_ccontrol_fused.py compares it with sum() and its 3.12 form) */
+double rc_pysum(int neumaier, const double *x, int n) { return n > 0 ? py_sum(neumaier, x, n) : 0.0; }
+
+/* _wmean: the weighted least-squares mean of a (σ sa) and b (σ sb); either σ <= 0: that one, exact */
+static inline void wmean(guard_t *g, double a, double sa, double b, double sb, double *m, double *s) {
+    if (sa <= 0.0) { *m = a; *s = 0.0; return; }
+    if (sb <= 0.0) { *m = b; *s = 0.0; return; }
+    double wa = dv(g, 1.0, sa * sa), wb = dv(g, 1.0, sb * sb);
+    *m = dv(g, wa * a + wb * b, wa + wb);
+    *s = dv(g, 1.0, sq(g, wa + wb));
+}
 
 static inline double dot6(const double *a, const double *b) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
@@ -589,13 +674,124 @@ static int allocate_optimal(const double *k, const parts_t *fp, double delta_p, 
 
 static inline double floor_at(double nf, double x) { return nf > x ? nf : x; }
 
+/* The sensor estimators (rovertrac.force_sensing; traction_step's `sensor` branch): the filters
+ * (F1) advanced by the measurement, (S1)-(S2) and (W1) with their σ (wheel_estimates), then
+ * corrected_parts: λ0 / n0 of the force parts replaced, before the allocator, by the form's
+ * estimates (wheel-dynamics: (W1) longitudinal; suspension: (S1) normal; fused: both as weighted
+ * means with the model's, and the lateral balance). Wheel arrays FL..RR; so (the outputs): the
+ * new derivatives and the σ of the records (NaN where the estimate is the model's). */
+static void sensor_estimates(const double *k, const kin_t *s, parts_t *fp, const double *si, double *so,
+                             guard_t *g) {
+    int form = (int)k[K_SENSOR];
+    double dt = k[K_DT], a = k[K_A_F1];
+    /* sensing_update: (F1) on wheel rate, suspension rate and gyro; zeros before the first sample */
+    double wd[6], sdd[6], gd[3];
+    if (si[SI_SSTARTED] != 0.0) {
+        for (int j = 0; j < 6; j++) {
+            wd[j] = a * si[SI_PWD0 + j] + (1.0 - a) * (si[SI_WR0 + j] - si[SI_PW0 + j]) / dt;    /* (F1) */
+            sdd[j] = a * si[SI_PSDD0 + j] + (1.0 - a) * (si[SI_SR0 + j] - si[SI_PSR0 + j]) / dt; /* (F1) */
+        }
+        for (int j = 0; j < 3; j++) gd[j] = a * si[SI_PGD0 + j] + (1.0 - a) * (si[SI_GY0 + j] - si[SI_PG0 + j]) / dt;
+    } else {
+        for (int j = 0; j < 6; j++) wd[j] = sdd[j] = 0.0;
+        for (int j = 0; j < 3; j++) gd[j] = 0.0;
+    }
+    /* wheel_estimates: (S1)-(S2) and (W1) at the delivered torque, with σ */
+    double Jwy = k[K_S_JWY], Rw = k[K_S_RW], mw = k[K_S_MW];
+    double wx = si[SI_GY0], wy = si[SI_GY1], wz = si[SI_GY2], ax = gd[0], ay = gd[1];
+    double Fz[6], sig_n[6], lmeas[6];
+    for (int j = 0; j < 6; j++) {
+        double x = k[K_WX0 + j], y = k[K_WY0 + j];
+        double fz = si[SI_AC2] + (ax * y - ay * x) + wz * (wx * x + wy * y); /* (S2) */
+        Fz[j] = k[K_KS0 + j] * si[SI_SU0 + j] + k[K_CS0 + j] * si[SI_SR0 + j] + mw * (fz + sdd[j]); /* (S1) */
+        double tf = k[K_S_TILT] * Fz[j];
+        sig_n[j] = sq(g, k[K_VS0 + j] + tf * tf); /* σ_s: the sensor noise through (S1), the tilt term */
+        lmeas[j] = (si[SI_WT0 + j] - Jwy * wd[j]) / Rw; /* (W1) at the measured torque */
+    }
+    /* corrected_parts */
+    double sn[6], sl[8];
+    for (int j = 0; j < 6; j++) sn[j] = NAN;
+    for (int j = 0; j < 8; j++) sl[j] = NAN;
+    double tm = k[K_TAU_MAX], tw[6];
+    for (int j = 0; j < 6; j++) { /* τ∥ FL..RR, clipped to what the motors will deliver (min(tm, max(−tm, x))) */
+        double x = fp->tau[T7[j]];
+        x = x > -tm ? x : -tm;
+        tw[j] = x < tm ? x : tm;
+    }
+    if (form == FORM_WHEEL_DYNAMICS || form == FORM_FUSED) {
+        for (int j = 0; j < 6; j++) {
+            double Ft = (tw[j] - Jwy * wd[j]) / Rw; /* (W1) at the torque of the estimate */
+            if (form == FORM_FUSED) {
+                wmean(g, Ft, k[K_SGT0 + j], fp->lam0[2 + j], k[K_SM_LONG], &fp->lam0[2 + j], &sl[2 + j]);
+            } else {
+                fp->lam0[2 + j] = Ft;
+                sl[2 + j] = k[K_SGT0 + j];
+            }
+        }
+    }
+    static const int NW[6] = {4, 5, 0, 1, 2, 3}; /* wheel j's index in n (5.72) */
+    if (form == FORM_SUSPENSION || form == FORM_FUSED) {
+        for (int j = 0; j < 6; j++) {
+            int i = NW[j];
+            if (form == FORM_FUSED) {
+                wmean(g, Fz[j], sig_n[j], fp->n0[i], k[K_SM_NORMAL], &fp->n0[i], &sn[j]);
+            } else {
+                fp->n0[i] = Fz[j];
+                sn[j] = sig_n[j];
+            }
+        }
+    }
+    if (form == FORM_FUSED) {
+        /* balance_lateral: the planar balance with the measured ground wrench m_t f_b and yaw
+         * moment M_o = m33 ψ̈ + (rx f_y − ry f_x), the axle forces from (W1) at the measured torque */
+        double L = k[K_L], c = k[K_C], mt = k[K_MT], rx = k[K_RX], ry = k[K_RY], m33 = k[K_M33];
+        double sp = s->sp, cp = s->cp, ss = s->ss, cs = s->cs;
+        double fx = si[SI_AC0], fy = si[SI_AC1];
+        double Fby = mt * fy;
+        double Mo = m33 * gd[2] + rx * fy - ry * fx;
+        double lFL = lmeas[0], lFR = lmeas[1], lCL = lmeas[2], lCR = lmeas[3], lRL = lmeas[4], lRR = lmeas[5];
+        double aFL = L * sp - c * cp, aFR = L * ss + c * cs;
+        double den = L * cp + c * sp;
+        double lF = dv(g, Mo - aFL * lFL - aFR * lFR - c * (-lCL + lCR - lRL + lRR), den);
+        double lC = Fby - cp * lF - sp * lFL - ss * lFR;
+        const double *sg = k + K_SGT0;
+        /* σF, σC: SM2 = σ_M², CCSG = c² Σ σ_long,rear/centre² (constants) */
+        double sF = dv(g, sq(g, k[K_SM2] + py_sq(g, aFL * sg[0]) + py_sq(g, aFR * sg[1]) + k[K_CCSG]), fabs(den));
+        double sC = sq(g, k[K_MTSA2] + py_sq(g, cp * sF) + py_sq(g, sp * sg[0]) + py_sq(g, ss * sg[1]));
+        /* the model's ∂λ_lat/∂τ times (the estimate's torque − the delivered one) */
+        double tF[6], tC[6];
+        for (int j = 0; j < 6; j++) {
+            double dtau = tw[j] - si[SI_WT0 + j];
+            tF[j] = fp->gF[T7[j]] * dtau;
+            tC[j] = fp->gC[T7[j]] * dtau;
+        }
+        int nm = k[K_PYSUM_NEUMAIER] != 0.0;
+        lF += py_sum(nm, tF, 6);
+        lC += py_sum(nm, tC, 6);
+        wmean(g, lF, sF, fp->lam0[0], k[K_SM_LAT], &fp->lam0[0], &sl[0]);
+        wmean(g, lC, sC, fp->lam0[1], k[K_SM_LAT], &fp->lam0[1], &sl[1]);
+    }
+    memcpy(so + SA_WD0, wd, sizeof wd);
+    memcpy(so + SA_SDD0, sdd, sizeof sdd);
+    memcpy(so + SA_GD0, gd, sizeof gd);
+    memcpy(so + SA_SN0, sn, sizeof sn);
+    memcpy(so + SA_SL0, sl, sizeof sl);
+}
+
 /* One control step (Controller._step_reference with the traction hook, 7 inputs, θ = yaw).
  * k: constants, off: record offsets (N_F, into rec), in: inputs, rec: the controller record
- * then the traction record, aux: N_A outputs. Returns RC_OK or the reason to use the reference. */
-int rc_step(const double *k, const int *off, const double *in, double *rec, double *aux) {
+ * then the traction record, aux: N_A outputs; si, so: the sensor estimators' N_SI inputs and
+ * N_SA outputs (read and written only when SENSOR != 0). Returns RC_OK or the reason to use
+ * the reference. */
+int rc_step(const double *k, const int *off, const double *in, double *rec, double *aux, const double *si,
+            double *so) {
     guard_t g = {0};
+    int sensor = k[K_SENSOR] != 0.0;
     for (int i = 0; i < N_I; i++)
         if (!isfinite(in[i])) return RC_NUMERIC;
+    if (sensor)
+        for (int i = 0; i < N_SI; i++)
+            if (!isfinite(si[i])) return RC_NUMERIC;
     double dt = k[K_DT];
     /* Q1 state with ψ1, ψ2 shifted so that (3.41) gives the yaw */
     double psi1 = in[I_WA2], psi2 = in[I_WA3];
@@ -683,6 +879,8 @@ int rc_step(const double *k, const int *off, const double *in, double *rec, doub
     }
     parts_t fp;
     force_parts(k, &s, tp, varpi, gb, &fp, &g);
+    double sout[N_SA];
+    if (sensor) sensor_estimates(k, &s, &fp, si, sout, &g); /* λ0 / n0 of the sensor estimators */
     double t7[7], lam[8], n[6], ta[5] = {0, 0, 0, 0, 0}, tn[7] = {0, 0, 0, 0, 0, 0, 0};
     alloc_t al;
     memset(&al, 0, sizeof al);
@@ -778,6 +976,11 @@ int rc_step(const double *k, const int *off, const double *in, double *rec, doub
         if (!isfinite(rec[i])) return RC_NUMERIC;
     for (int i = 0; i < A_MODE; i++)
         if (!isfinite(A[i])) return RC_NUMERIC;
+    if (sensor) {
+        for (int i = 0; i < N_SA; i++) /* the σ are NaN only where the model's estimate stands */
+            if (!isfinite(sout[i]) && !(i >= SA_SN0 && isnan(sout[i]))) return RC_NUMERIC;
+        memcpy(so, sout, sizeof sout);
+    }
     memcpy(aux, A, sizeof A);
     return RC_OK;
 }

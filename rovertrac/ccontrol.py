@@ -41,6 +41,7 @@ import functools
 import math
 import operator
 import os
+import sys
 import threading
 
 import numpy as np
@@ -50,6 +51,7 @@ from rovertrac.control_law import _SQRT2, LawState
 from rovertrac.distribution import KILL_PIVOT_RTOL, Decision
 from rovertrac.distribution_fast import _DN_RTOL, _LAT_LN
 from rovertrac.estimation import com_position
+from rovertrac.force_sensing import SENSOR_ESTIMATORS, SensingState, filter_noise_gain
 from rovertrac.model.kinematics import KernelConstants
 from rovertrac.observer import ObserverState
 from rovertrac.traction_hook import TRACTION_RECORD, TractionState, traction_record
@@ -68,6 +70,17 @@ _INPUTS = ("YAW", "WA0", "WA1", "WA2", "WA3", "WA4", "WA5", "DP", "E0", "E1", "X
 _AUX = ("NIA0", "NIA1", "NIB0", "NIB1", "SAT", "NZ0", "NZ1", "NF0", "NF1", "VARPI", "GUARD", "PEAK",
         "GB0", "GB1", "GB2", "DH0", "DH1", "MODE", "FALLBACK", "RANKS", "RANK", "ITER", "COST", "NKILLED",
         "KILLED0", "KILLED1", "KILLED2", "KILLED3", "KILLED4", "KILLED5")
+# the sensor estimators' inputs and outputs (rovertrac.force_sensing; the estimators wheel-dynamics,
+# suspension, fused): the wheel-level channels and the SensingState in, the new (F1) derivatives and σ out
+_W6 = tuple(range(6))
+_SINPUTS = (*(f"WR{i}" for i in _W6), *(f"SU{i}" for i in _W6), *(f"SR{i}" for i in _W6), "AC0", "AC1", "AC2",
+            "GY0", "GY1", "GY2", *(f"WT{i}" for i in _W6), "SSTARTED", *(f"PW{i}" for i in _W6),
+            *(f"PWD{i}" for i in _W6), *(f"PSR{i}" for i in _W6), *(f"PSDD{i}" for i in _W6), "PG0", "PG1", "PG2",
+            "PGD0", "PGD1", "PGD2")
+_SAUX = (*(f"WD{i}" for i in _W6), *(f"SDD{i}" for i in _W6), "GD0", "GD1", "GD2", *(f"SN{i}" for i in _W6),
+         *(f"SL{i}" for i in range(8)))
+_SENSOR_FORMS = {"wheel-dynamics": 1.0, "suspension": 2.0, "fused": 3.0}  # FORM_* of _ccontrol.c
+_Z6, _Z3 = (0.0,) * 6, (0.0,) * 3
 _MODES = ("pinv", "straight", "curve")
 _FALLBACKS = (None, "over-constrained", "kill-rank-deficient", "no-convergence", "lateral-fighting")
 _PINV = Decision("pinv", "pinv")  # what the pinv allocator decides (τa = 0)
@@ -117,7 +130,10 @@ def _lib():
     lib.rc_names.restype = ctypes.c_char_p
     lib.rc_names.argtypes = [ctypes.c_int]
     lib.rc_step.restype = ctypes.c_int
-    if tuple(_names(lib, 1)) != _INPUTS or tuple(_names(lib, 2)) != _AUX:
+    lib.rc_pysum.restype = ctypes.c_double
+    lib.rc_pysum.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    if (tuple(_names(lib, 1)) != _INPUTS or tuple(_names(lib, 2)) != _AUX or tuple(_names(lib, 4)) != _SINPUTS
+            or tuple(_names(lib, 5)) != _SAUX):
         return None, f"{os.path.basename(_SRC)} and rovertrac/ccontrol.py disagree on the input/output tables", None
     return lib, None, where
 
@@ -135,7 +151,7 @@ def _constants(ctrl) -> dict[str, float]:
          "C_RW": p.geometry.c / p.geometry.Rw, "SQRT2": _SQRT2,
          "ORS": 1.0 if law.kind == "ors" else 0.0, "EPS1": law.eps1, "EPS2": law.eps2, "BETA0": law.beta0,
          "KAPPA": law.kappa, "DT": float(cfg.dt), "LIM": math.inf if lim is None else float(lim),
-         "ATTITUDE": 1.0 if tc.estimator_form == "attitude" else 0.0, "GU": p.inertia.gu,
+         "ATTITUDE": 0.0 if tc.estimator_form == "thesis-flat" else 1.0, "GU": p.inertia.gu,  # as traction_step
          "ZR": p.geometry.zcm * p.inertia.mr / kc.mt,  # (S4), as TractionEstimator.force_parts
          "UPS0": float(tc.ups_t[0]), "UPS1": float(tc.ups_t[1]), "UPSILON": tc.upsilon,
          "OBSERVER": 1.0 if tc.observer else 0.0, "KO": tc.Ko, "PD_SV_TOL": tc.pd_sv_tol,
@@ -149,7 +165,44 @@ def _constants(ctrl) -> dict[str, float]:
     for i in range(6):
         v[f"KL{i}"], v[f"PA{i}"], v[f"PB{i}"] = float(est.nfm.k[i]), float(Pi[i, 1]), float(Pi[i, 2])
     v.update({f"FD{i}": float(x) for i, x in enumerate(tc.f_diag)})
+    v.update(_sensor_constants(ctrl))
     return {k: float(x) for k, x in v.items()}
+
+
+def _sensor_constants(ctrl) -> dict[str, float]:
+    """The constants of the sensor estimators (rovertrac.force_sensing) in ``_ccontrol.c``: what
+    the reference recomputes every step from the options alone, evaluated here once with the
+    reference's own expressions (so the C core needs no exp and no hypot): a of (F1), the
+    state-independent part of (S1)'s variance, (W1)'s σ and the constant terms of
+    balance_lateral's σ. Zeros-and-ones where the estimator is the model's (SENSOR = 0)."""
+    p, tc = ctrl.params, ctrl._tcfg
+    c, mt, rx, ry, m33 = (tc.estimator._c[i] for i in (2, 7, 8, 9, 10))  # balance_lateral's est._c
+    opts = tc.sensing
+    dt, T = float(ctrl.config.dt), opts.T_s
+    s, m = p.suspension, p.inertia
+    xy = p.geometry.wheel_xy()
+    # force_sensing.rate_filter, filter_noise_gain
+    a = math.exp(-dt / T) if T > 0 else 0.0
+    gain = filter_noise_gain(dt, T)
+    # wheel_estimates: var_s but its last term (σ_tilt F_z)², added in C (numpy's ** 2 is a product)
+    arm = np.hypot(xy[:, 0], xy[:, 1])
+    var0 = ((s.stiffness6() * opts.sigma_suspension) ** 2 + (s.damping6() * opts.sigma_suspension_rate) ** 2
+            + (m.mw * opts.sigma_suspension_rate * gain) ** 2 + (m.mw * opts.sigma_accel) ** 2
+            + (m.mw * arm * opts.sigma_gyro * gain) ** 2)
+    sig_t = np.full(6, math.hypot(opts.sigma_wheel_torque, m.Jwy * opts.sigma_wheel_rate * gain) / p.geometry.Rw)
+    # balance_lateral: σ_M² and c² Σ σ_long² of the centre and rear wheels, (m_t σ_a)²
+    sg = [float(x) for x in sig_t]
+    sM = math.hypot(m33 * opts.sigma_gyro * gain, math.hypot(rx, ry) * opts.sigma_accel)
+    v = {"SENSOR": _SENSOR_FORMS.get(tc.estimator_form, 0.0),
+         "PYSUM_NEUMAIER": 1.0 if sys.version_info >= (3, 12) else 0.0,  # what sum() of floats does (py_sum)
+         "A_F1": a, "TAU_MAX": float(tc.options.tau_max), "S_JWY": m.Jwy, "S_RW": p.geometry.Rw, "S_MW": m.mw,
+         "S_TILT": opts.sigma_tilt, "SM_NORMAL": opts.sigma_model_normal, "SM_LONG": opts.sigma_model_long,
+         "SM_LAT": opts.sigma_model_lat, "SM2": sM ** 2, "CCSG": c * c * sum(x * x for x in sg[2:]),
+         "MTSA2": (mt * opts.sigma_accel) ** 2}
+    for i in range(6):
+        v.update({f"WX{i}": xy[i, 0], f"WY{i}": xy[i, 1], f"KS{i}": s.stiffness6()[i], f"CS{i}": s.damping6()[i],
+                  f"VS{i}": var0[i], f"SGT{i}": sig_t[i]})
+    return v
 
 
 def core_for(ctrl, state_cls, output_cls):
@@ -169,8 +222,8 @@ def core_for(ctrl, state_cls, output_cls):
         why = f"allocator {tc.allocator!r} (structured={tc.structured}) runs in Python"
     elif tc.observer and tc.observer_form != "lagged-input":
         why = f"observer_form {tc.observer_form!r} runs in Python"
-    elif tc.estimator_form not in ("attitude", "thesis-flat"):
-        why = f"estimator {tc.estimator_form!r} (rovertrac.force_sensing) runs in Python"
+    elif tc.estimator_form not in ("attitude", "thesis-flat", *SENSOR_ESTIMATORS):
+        why = f"estimator {tc.estimator_form!r} runs in Python"
     elif tc.adapt is not None:
         why = "the adaptive allocation (controller.friction / controller.faults, rovertrac.adaptive) runs in Python"
     if why is not None:
@@ -209,6 +262,12 @@ class CCore:
         self._aux_np = np.zeros(len(_AUX))
         self._in = ctypes.c_void_p(self._in_np.ctypes.data)
         self._aux = ctypes.c_void_p(self._aux_np.ctypes.data)
+        # the sensor estimators' buffers (rovertrac.force_sensing), used when the form is one of them
+        self._sensor = ctrl._tcfg.estimator_form in SENSOR_ESTIMATORS
+        self._sin_np = np.zeros(len(_SINPUTS))
+        self._saux_np = np.zeros(len(_SAUX))
+        self._sin = ctypes.c_void_p(self._sin_np.ctypes.data)
+        self._saux = ctypes.c_void_p(self._saux_np.ctypes.data)
         self._buf = np.zeros(rl.size + tl.size)
         self._pbuf = ctypes.c_void_p(self._buf.ctypes.data)
         self._rec, self._trec = self._buf[:rl.size], self._buf[rl.size:]
@@ -229,15 +288,30 @@ class CCore:
         ob = ts.obs
         (z0, z1), (f0, f1) = ob.e2_dot, ob.u_filt
         t = meas.t
+        sensor, sens, sigma = self._sensor, ts.sens, None
+        if sensor:  # the wheel-level channels and the filters' state (force_sensing.sensing_update)
+            wr, sr, gy = meas.wheel_rate.tolist(), meas.suspension_rate.tolist(), meas.gyro.tolist()
+            go = sens is not None and sens.started
+            sens_in = (*wr, *meas.suspension.tolist(), *sr, *meas.accel.tolist(), *gy, *meas.wheel_torque.tolist(),
+                       *((1.0, *sens.w, *sens.w_dot, *sens.sr, *sens.s_dd, *sens.g, *sens.g_dot) if go else
+                         (0.0, *_Z6, *_Z6, *_Z6, *_Z6, *_Z3, *_Z3)))
         with self._lock:
             self._in_np[:] = (meas.yaw, *meas.wheel_angle.tolist(), meas.steer_angle.item(0), meas.wheel_rate.item(0),
                               meas.steer_rate.item(0), *meas.base_xy.tolist(), *meas.roll_pitch.tolist(), *self._sample6(t),
                               *ls.int_e, *ls.int2_e, z0, z1, f0, f1, 1.0 if ob.started else 0.0)
-            if self._fn(self._k, self._off, self._in, self._pbuf, self._aux):
+            if sensor:
+                self._sin_np[:] = sens_in
+            if self._fn(self._k, self._off, self._in, self._pbuf, self._aux, self._sin, self._saux):
                 return None
             rb, tb = self._rec.copy(), self._trec.copy()
             (na1, na2, nb1, nb2, sat, nz0, nz1, nf0, nf1, varpi, guard, peak, g0, g1, g2, dh0, dh1,
              mode, fb, ranks, rank, it, cost, nk, *kill) = self._aux_np.tolist()
+            if sensor:
+                so = self._saux_np.tolist()
+        if sensor:  # the next SensingState and the σ of the record (traction_step's sensor branch)
+            sens = SensingState(True, tuple(wr), tuple(so[0:6]), tuple(sr), tuple(so[6:12]), tuple(gy),
+                                tuple(so[12:15]))
+            sigma = (so[15:21], so[21:29])
         rb.setflags(write=False)
         tb.setflags(write=False)
         views = dict(zip(self._rnames, self._rviews(rb)))
@@ -249,10 +323,13 @@ class CCore:
                            int(it), cost)
         else:
             dec = _PINV
-        trec = traction_record(dict(zip(self._tnames, self._tviews(tb))), tb.item(self._t7_steer), varpi, guard != 0.0, peak,
-                               (g0, g1, g2), dec)
+        tviews = dict(zip(self._tnames, self._tviews(tb)))
+        if sigma is None:
+            trec = traction_record(tviews, tb.item(self._t7_steer), varpi, guard != 0.0, peak, (g0, g1, g2), dec)
+        else:
+            trec = traction_record(tviews, tb.item(self._t7_steer), varpi, guard != 0.0, peak, (g0, g1, g2), dec, sigma)
         rec = {"traction": trec, "t": t, **views, "saturated": sat}
         law = ls if sat else LawState((na1, na2), (nb1, nb2))
         obs = ObserverState((nz0, nz1), True, (nf0, nf1)) if self._observer else ob
-        nxt = self._State(law=law, traction=TractionState(obs, (dh0, dh1), varpi, ts.steps + 1), k=state.k + 1)
+        nxt = self._State(law=law, traction=TractionState(obs, (dh0, dh1), varpi, ts.steps + 1, sens), k=state.k + 1)
         return nxt, self._Output(tau_wheels=views["tau_wheels"], tau_steer=views["tau_steer"], record=rec)

@@ -128,14 +128,21 @@ def _run(estimator: str, sets=(), duration=3.0, scenario="thesis-ch5-case1.yaml"
     return sc, run(sc, None, progress=False)
 
 
-def test_c_core_refuses_the_sensor_estimators_and_the_model_ones_are_unchanged():
+def test_c_core_runs_the_sensor_estimators_unless_compiled_is_off():
+    """The C core covers the sensor estimators (tests/test_ccontrol_fused.py compares it with
+    this module's reference); ``controller.compiled=false`` still runs the Python step."""
+    from rovertrac import ccontrol
     from sil.scenario import adapters, load_scenario
 
     for est in ("wheel-dynamics", "suspension", "fused"):
-        sc = load_scenario(os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
-                           sets=[f"controller.estimator={est}"])
-        ctrl = adapters.build_controller(sc)
-        assert not ctrl.compiled and "force_sensing" in ctrl.compiled_reason
+        for compiled in ("true", "false"):
+            sc = load_scenario(os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
+                               sets=[f"controller.estimator={est}", f"controller.compiled={compiled}"])
+            ctrl = adapters.build_controller(sc)
+            if compiled == "false":
+                assert not ctrl.compiled and "compiled is False" in ctrl.compiled_reason
+            elif ccontrol.unavailable_reason() is None:
+                assert ctrl.compiled, ctrl.compiled_reason
 
 
 @pytest.fixture(scope="module")
