@@ -3,15 +3,27 @@
 :meth:`rovertrac.controller.Controller.step` runs, per step, the chain
 
     state kernel (3.34)-(3.47) → tracking law (4.14)-(4.46) → linearisation (3.23), (3.12), (5.8)
-    → observer (6.3)-(6.10) → estimates (5.14)-(5.24), (S1)-(S4) → pinv or the thesis optimum
-    (§5.3, distribution_fast) → ratios (5.16) → saturation and anti-windup
+    → observer (6.3)-(6.10) → estimates (5.14)-(5.24), (S1)-(S4) → [sensor estimators]
+    → pinv or the thesis optimum (§5.3, distribution_fast) → ratios (5.16) → saturation and anti-windup
+
+where [sensor estimators] is :mod:`rovertrac.force_sensing` for ``controller.estimator``
+``wheel-dynamics``, ``suspension`` or ``fused``: the filters (F1) (their SensingState is carried
+through the call like the observer's and the law's states), (S1)-(S2) and (W1) with their σ, the
+weighted means and :func:`~rovertrac.force_sensing.balance_lateral`, replacing λ0 / n0 before the
+allocator exactly as :func:`~rovertrac.force_sensing.corrected_parts` does; the σ columns of the
+traction record (``n_sigma``, ``lambda_sigma``) come out of the same call. What those estimators
+compute from the options alone (exp of (F1), its noise gain, the hypot of the σ) is evaluated
+once here with the reference's expressions (:func:`_sensor_constants`).
 
 ``_ccontrol.c`` is a transcription of the Python reference of that chain (it cites the same
 equations), with the same order of operations, built with ``-ffp-contract=off`` (no fused
 multiply-add): every operation rounds as in Python and sin, cos, atan2, sqrt are the same libm
 calls, so the two give the same bits (tests/test_ccontrol.py checks that on random states and
 closed loops, and allows 1e-12 of the step's largest magnitude only for a libm whose elementary
-functions differ from the ones CPython calls).
+functions differ from the ones CPython calls). A Python float's ``x ** 2`` (balance_lateral's σ)
+is CPython's float_pow, i.e. libm's pow, and the C calls that same pow; Python's ``sum()`` is
+transcribed for both its forms (plain up to 3.11, compensated from 3.12;
+tests/test_ccontrol_fused.py).
 The C call writes the step's two records straight into a buffer laid out by the existing
 :class:`~rovertrac.record_layout.RecordLayout`\\ s (the controller's ``record_layout(7)`` and
 :data:`~rovertrac.traction_hook.TRACTION_RECORD`); the Python side copies them into one fresh
@@ -22,8 +34,10 @@ Where the core does not apply, the Python reference runs (:meth:`Controller._ste
 
 * per controller (:func:`core_for` says why): ``ControllerConfig.compiled`` False, 8 inputs,
   ``fast=False``, ``theta_source="wheels"``, an allocator other than pinv/optimal,
-  ``structured=False``, the printed observer form, ``ROVERTRAC_NO_C`` set, no C compiler
-  (``$CC``, cc, gcc) or a failed build (:func:`unavailable_reason`);
+  ``structured=False``, the printed observer form, the adaptive allocation (``TractionConfig.adapt``:
+  ``controller.friction`` / ``controller.faults``, :mod:`rovertrac.adaptive`), ``ROVERTRAC_NO_C``
+  set, no C compiler (``$CC``, cc, gcc) or a failed build (:func:`unavailable_reason`). Every
+  ``controller.estimator`` runs in C (attitude, thesis-flat and the sensor estimators);
 * per step (the C call returns a nonzero code): a non-finite input or result, a division by
   zero or the square root of a negative number (where Python raises), or the structural check
   of the optimum failing (:func:`rovertrac.distribution_fast.allocate_optimal_fast` returns
@@ -31,7 +45,8 @@ Where the core does not apply, the Python reference runs (:meth:`Controller._ste
 
 The shared object is the extension built at install time (``setup.py``), or, in a source tree
 that was never built, compiled at first use and cached (:mod:`rovertrac._cbuild`, the developer
-fallback; the twin's C step uses the same helper); :func:`origin` says which. tests/test_ccontrol.py compares both paths entry by entry.
+fallback; the twin's C step uses the same helper); :func:`origin` says which. tests/test_ccontrol.py and
+tests/test_ccontrol_fused.py compare both paths entry by entry.
 """
 
 from __future__ import annotations

@@ -135,11 +135,11 @@ class ControllerConfig:
         slope terms (S1)-(S4) of :mod:`rovertrac.estimation`, beyond the thesis) or
         "thesis-flat" (the thesis' level ground). Equal on level ground with zcm = 0.
         "wheel-dynamics", "suspension", "fused": the wheel-level estimators of
-        :mod:`rovertrac.force_sensing` (on the attitude model; they run in Python, the C core
-        refuses them).
+        :mod:`rovertrac.force_sensing` (on the attitude model; the C core runs them too,
+        tests/test_ccontrol_fused.py).
     compiled : run the numeric part of the step in the C core (:mod:`rovertrac.ccontrol`) where
-        it applies (7 inputs, pinv or optimal, θ from the yaw; a C compiler; ``ROVERTRAC_NO_C``
-        not set), else and per step wherever the core refuses, the Python reference; the same
+        it applies (7 inputs, pinv or optimal, θ from the yaw, no adaptive allocation; a C
+        compiler; ``ROVERTRAC_NO_C`` not set), else and per step wherever the core refuses, the Python reference; the same
         numbers (tests/test_ccontrol.py). ``Controller.compiled_reason`` says why not.
     """
 

@@ -7,7 +7,7 @@
                             "ors_ratio_nlp": {...}, "ors_minimax": {...}, "ors_pinv": {...},
                             "ors_optimal_observer_matrix": {...}, "ors_pinv_python": {...},
                             "ors_optimal_python": {...}, "ors_optimal_observer_python": {...},
-                            "ors_optimal_fused": {...} (controller.estimator "fused", Python step)},
+                            "ors_optimal_fused": {...} (controller.estimator "fused", C core)},
      "traction_step_us": {... the traction hook alone, same keys but *_python ...},
      "allocator_cost_ratio": {"ratio_nlp_over_optimal": median time ratio, "minimax_over_optimal": ...,
                               "structured_over_matrix": ors_optimal_observer / ..._matrix,
@@ -102,7 +102,7 @@ def run(quick: bool = False) -> dict:
         "ors_optimal_observer_matrix": ("optimal", True, False, True),
         "ors_ratio_nlp": ("ratio-nlp", False, True, True),
         "ors_minimax": ("minimax", False, True, True),
-        # the wheel-level fused estimator (rovertrac.force_sensing): Python step (the C core refuses it)
+        # the wheel-level fused estimator (rovertrac.force_sensing) on the C core (sensor_estimates of _ccontrol.c)
         "ors_optimal_fused": ("optimal", False, True, True, "fused"),
     }
     slow = {"ors_ratio_nlp", "ors_minimax"}
