@@ -189,7 +189,8 @@ def _sensor_constants(ctrl) -> dict[str, float]:
     the reference recomputes every step from the options alone, evaluated here once with the
     reference's own expressions (so the C core needs no exp and no hypot): a of (F1), the
     state-independent part of (S1)'s variance, (W1)'s σ and the constant terms of
-    balance_lateral's σ. Zeros-and-ones where the estimator is the model's (SENSOR = 0)."""
+    balance_lateral's σ. Computed for every controller; the C core reads them only when SENSOR
+    (the form: 0 the model's, 1 wheel-dynamics, 2 suspension, 3 fused) is nonzero."""
     p, tc = ctrl.params, ctrl._tcfg
     c, mt, rx, ry, m33 = (tc.estimator._c[i] for i in (2, 7, 8, 9, 10))  # balance_lateral's est._c
     opts = tc.sensing

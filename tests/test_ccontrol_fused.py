@@ -279,6 +279,18 @@ def test_core_for_refuses_what_it_should_with_fused(setup, kw, why):
     assert not ctrl.compiled and why in ctrl.compiled_reason
 
 
+def test_no_c_runs_the_reference_for_fused(setup, monkeypatch):
+    """ROVERTRAC_NO_C=1: a fused controller has no core and Controller.step is the reference."""
+    from rovertrac import _cbuild
+
+    p, traj = setup
+    monkeypatch.setenv(_cbuild.ENV_NO_C, "1")
+    ctrl = _controller(p, traj, "fused", "noisy", distribution="optimal")
+    assert not ctrl.compiled and _cbuild.ENV_NO_C in ctrl.compiled_reason
+    st, meas = random_sensor_input(np.random.default_rng(4))
+    assert_same(ctrl.step(st, meas), ctrl._step_reference(st, meas), 0.0)
+
+
 def test_core_for_accepts_the_sensor_estimators_and_refuses_the_adaptive_allocation():
     """The shipped scenario adapter: fused, wheel-dynamics, suspension get the C core; with the
     adaptive allocation (controller.friction) the core still refuses (rovertrac.adaptive is Python)."""
