@@ -173,6 +173,13 @@ static double py_sum(int neumaier, const double *x, int n) {
     return s;
 }
 
+/* py_sq for the tests (tests/test_ccontrol_fused.py compares it with Python's x ** 2); NaN where Python raises */
+double rc_pysq(double x) {
+    guard_t g = {0};
+    double r = py_sq(&g, x);
+    return g.bad ? NAN : r;
+}
+
 /* py_sum for the tests (tests/test_ccontrol_fused.py compares it with sum() and its 3.12 form) */
 double rc_pysum(int neumaier, const double *x, int n) { return n > 0 ? py_sum(neumaier, x, n) : 0.0; }
 

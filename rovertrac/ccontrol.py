@@ -145,6 +145,8 @@ def _lib():
     lib.rc_names.restype = ctypes.c_char_p
     lib.rc_names.argtypes = [ctypes.c_int]
     lib.rc_step.restype = ctypes.c_int
+    lib.rc_pysq.restype = ctypes.c_double
+    lib.rc_pysq.argtypes = [ctypes.c_double]
     lib.rc_pysum.restype = ctypes.c_double
     lib.rc_pysum.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
     if (tuple(_names(lib, 1)) != _INPUTS or tuple(_names(lib, 2)) != _AUX or tuple(_names(lib, 4)) != _SINPUTS

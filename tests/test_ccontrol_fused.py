@@ -232,6 +232,24 @@ def test_rough_terrain_fused_on_the_twin_c_against_python_every_parquet_column_b
     assert (np.nanmax(s) > 0) == noisy  # the noisy run's weighted means, the noise-free run's exact (W1)
 
 
+def test_py_sq_is_pythons_float_power():
+    """py_sq of _ccontrol.c (balance_lateral's σ terms) is CPython's ``x ** 2`` bit for bit,
+    including where libm's pow(x, 2) is not the correctly rounded product x * x (about 1 in
+    1200 uniform draws with this glibc; a transcription with x * x would differ there)."""
+    lib, _ = ccontrol.load()
+    rng = np.random.default_rng(11)
+    xs = [0.0, -0.0, 1.0, -1.0, 3.0, 1e-200, -1e-160, 1e150, *rng.uniform(-1e3, 1e3, 300_000).tolist(),
+          *(rng.normal(0, 1, 100_000) * 10.0 ** rng.integers(-30, 30, 100_000)).tolist()]
+    product_differs = 0
+    for x in xs:
+        want = x ** 2
+        got = lib.rc_pysq(x)
+        assert got == want and math.copysign(1, got) == math.copysign(1, want), x
+        product_differs += want != x * x
+    assert product_differs > 0  # pow, not the product, is what CPython's ** 2 calls
+    assert math.isnan(lib.rc_pysq(1e200))  # Python raises OverflowError: the core refuses
+
+
 def _sum312(xs):
     """CPython 3.12's sum() of floats (Neumaier), transcribed from bltinmodule.c builtin_sum_impl."""
     s, c = 0.0 + xs[0], 0.0
