@@ -24,6 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from sil.safety import rundir
+from sil.safety.heap import trim_heap
 
 __all__ = ["write_parquet", "read_parquet", "read_timeseries", "timeseries_rows", "Timeseries",
            "iter_chunks", "reduce_minmax", "MinMaxBuckets", "FIGURE_POINTS", "PartWriter", "merge_parts", "remove_parts", "dump_json", "load_json"]
@@ -234,7 +235,9 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
                 rows += held
     if remove:
         remove_parts(run_dir)
+    trim_heap()
     return rows
+
 
 
 def remove_parts(run_dir: str) -> None:

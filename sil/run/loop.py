@@ -50,6 +50,7 @@ from sil.scenario import adapters
 from sil.run import metrics, rig
 from sil.safety import rundir, signals
 from sil.data.tables import Timeseries, dump_json
+from sil.safety.heap import trim_heap
 from sil.run.outputs import RunWriter
 from sil.data.recorder import Recorder
 from sil.scenario import Scenario
@@ -441,6 +442,7 @@ def _close_outputs(s: _Setup, r: _Steps) -> tuple[dict[str, Any], Mapping[str, n
                                     plant=s.plant, delay_steps=s.channel.delay_steps,
                                     fault_events=None if s.wheel_faults is None else s.wheel_faults.events())
     finally:  # the recording is closed in any case; with the slip events once they are known
+        trim_heap()  # what the metrics' row-group reads freed (sil.safety.heap)
         if writer is not None:
             writer.close(events=((summary or {}).get("traction") or {}).get("slip_events") or [], cols=cols,
                          adaptive=(summary or {}).get("adaptive"))

@@ -19,6 +19,7 @@ import numpy as np
 
 from sil.data.tables import PartWriter, _concat_chunks, dump_json, merge_parts, write_parquet
 from sil.safety import rundir
+from sil.safety.heap import trim_heap
 from sil.scenario import Scenario
 from sil.view.recording import RrdWriter, write_rrd
 
@@ -122,6 +123,7 @@ class RunWriter:
             self.rrd.log_soil(float(cols["t"][-1]))
         self.rrd.flush()
         self._sent += len(cols["t"])
+        trim_heap()  # the SDK's encoders free what they held for this send (sil.safety.heap)
 
     def discard(self) -> None:
         """Close the part stream and the recording without completing them (a run stopped before
