@@ -91,3 +91,99 @@ def test_row_and_layout_widths_name_every_column():
             starts = sorted((sl.start, sl.stop) for sl in lay.slices.values())
             assert starts[0][0] == 0 and starts[-1][1] == lay.size
             assert all(a[1] == b[0] for a, b in zip(starts, starts[1:]))  # contiguous, no overlap
+
+
+def _check_last_reference(rec: Recorder, max_error_m: float) -> str:
+    """Recorder.check_last as it was written before its shortcuts (issue 22): every value looked at."""
+    import math
+    i = rec.n - 1
+    f = rec._num["truth.force"][i].tolist()
+    del f[2::3]
+    if not (all(map(math.isfinite, f)) and all(map(math.isfinite, rec._num["truth.base"][i].tolist()))):
+        return "non-finite plant state or contact force"
+    e = rec._num.get("ctrl.e")
+    if e is not None:
+        en = float(np.hypot(e[i, 0], e[i, 1])) if e.shape[1] >= 2 else float(abs(e[i, 0]))
+        if not math.isfinite(en):
+            return "non-finite output error"
+        if en > max_error_m:
+            return f"output error {en:.3g} m exceeds sim.max_error_m = {max_error_m:g} m"
+    return ""
+
+
+def _perturbed(k: int, out, truth):
+    """Steps whose Record or truth does not fit the compiled layout (the one-concatenation
+    step of the fast path must fall back to entry by entry and still equal the reference), and
+    from step 30 on a Record without one entry (a new plan, compiled mid-chunk)."""
+    import dataclasses
+    import types
+    rec = out.record
+    if not isinstance(rec, dict) or not isinstance(rec.get("traction"), dict):
+        if k % 10 == 3:
+            truth = dataclasses.replace(truth, in_contact=[bool(x) for x in truth.in_contact])
+        return out, truth
+    rec = dict(rec)
+    tr = rec["traction"] = dict(rec["traction"])
+    if k >= 30:
+        del tr["g_body"]
+    elif k % 10 == 1:
+        tr["g_body"] = np.array([1.0, 2.0])  # another width than compiled
+    if k % 10 == 3:
+        tr["n_sigma"] = [float(x) for x in np.ravel(tr["n_sigma"])]  # a list, not an array
+        truth = dataclasses.replace(truth, in_contact=[bool(x) for x in truth.in_contact])
+    return types.SimpleNamespace(record=rec), truth
+
+
+@pytest.mark.parametrize("name,variant", [("thesis-ch5-case1", "optimal"), ("thesis-ch4-figure8", "ors")])
+def test_chunk_fallback_and_check_last_equal_reference(name, variant):
+    """The chunk the loop hands to the writer (Recorder.take, its columns built later) equals the
+    reference's columns; steps that do not fit the compiled layout (a Record entry of another
+    width, a list for an array, a field that is no view of its layout buffer, a list of contact
+    flags) are stored as the reference stores them; check_last gives the reference's answer at
+    every step, for limits below, at and above the error, and with non-finite values injected."""
+    sc = load_scenario(os.path.join(ROOT, "scenarios", f"{name}.yaml"), variant=variant, sets=["sim.duration_s=0.6"])
+    traj = adapters.build_trajectory(sc.spec, sc.params)
+    ctrl = adapters.build_controller(sc, traj)
+    plant = adapters.build_plant(sc)
+    plant.reset(adapters.initial_qhat(sc, traj))
+    k_phys = sc.spec.sim.physics_per_control
+    cap = 17
+    fast, ref = Recorder(cap, sc), Recorder(cap, sc, reference=True)
+    meas = plant.sensors()
+    state = ctrl.initial_state(meas)
+    hold = getattr(plant, "hold_truth", None)
+    chunks = wide_steps = 0
+    for k in range(sc.spec.sim.control_steps):
+        state, out = ctrl.step(state, meas)
+        tw, ts = np.asarray(out.tau_wheels, float), np.asarray(out.tau_steer, float)
+        t = plant.t
+        for _ in range(k_phys):
+            plant.step(tw, ts)
+        truth = hold(k_phys) if callable(hold) else plant.truth()
+        out_k, truth_k = _perturbed(k, out, truth)
+        wide_steps += fast._wide is not None and k % 10 not in (1, 3)
+        for r in (fast, ref):
+            r.append(meas, out_k, truth_k, tw, ts, t=t)
+        if k % 13 == 7:  # non-finite truth and output error in the row check_last reads
+            for r in (fast, ref):
+                r._num["truth.force"][r.n - 1, 3 * (k % 6)] = (np.nan, np.inf, -np.inf)[k % 3]
+                if "ctrl.e" in r._num and k % 2:
+                    r._num["ctrl.e"][r.n - 1, 1] = np.nan
+        e = fast._num.get("ctrl.e")
+        en = float(np.hypot(*e[fast.n - 1, :2])) if e is not None and e.shape[1] >= 2 else 0.0
+        for lim in (0.0, 0.5 * en, en, 1.0101 * en, 2.0 * en, 1e9, float("nan")):
+            assert fast.check_last(lim) == _check_last_reference(ref, lim), (k, lim)
+        if fast.full:
+            a, b = fast.take().columns(), ref.columns(derived=False)
+            assert list(a) == list(b)
+            for c in a:
+                assert _same(a[c], b[c]), f"{name}:{variant} chunk {chunks}: column {c} differs"
+            _compare(fast, ref, f"{name}:{variant} chunk {chunks}")
+            fast.clear()
+            ref.clear()
+            chunks += 1
+        meas = plant.sensors()
+    _compare(fast, ref, f"{name}:{variant} last chunk")
+    assert chunks >= 2
+    assert wide_steps > 10  # the one-concatenation step was taken where the step fits
+    assert fast._wide_paths and all(len(p) == 3 for p in fast._wide_paths)

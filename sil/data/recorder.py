@@ -27,7 +27,7 @@ from sil.data.derived import derive, normal_source
 from sil.plants.truth import SOIL_COLUMNS
 from sil.scenario import Scenario
 
-__all__ = ["Recorder", "CTRL_LABELS", "STEER", "ROW", "RECORD_LAYOUTS"]
+__all__ = ["Recorder", "Chunk", "CTRL_LABELS", "STEER", "ROW", "RECORD_LAYOUTS"]
 
 AX3 = ("long", "lat", "normal")
 AX2 = ("long", "lat")
@@ -107,6 +107,42 @@ def _row_parts(t: float, meas: Any, truth: Any, tau_wheels: np.ndarray, tau_stee
     return dict(zip(ROW.names, ((t,), (yaw,), (yaw_rate,), *rest)))
 
 
+_concat = np.concatenate
+_ROW_TAIL = slice(3, ROW.size)  # the row after its three leading scalars (t, yaw, yaw rate)
+_CHECK = slice(ROW.slices["truth.base"].start, ROW.slices["truth.force"].stop)  # check_last's values
+if ROW.slices["truth.base"].stop != ROW.slices["truth.force"].start:  # pragma: no cover (ROW's order)
+    raise RuntimeError("check_last reads truth.base and truth.force as one slice of ROW")
+_CHECK_NORMALS = slice(ROW.slices["truth.force"].start - _CHECK.start + 2, None, 3)  # in that slice
+
+
+class Chunk:
+    """A recorder's rows as handed to the writer (:meth:`Recorder.take`): each column group
+    copied once, transposed, so that :meth:`columns` (on the writer thread) splits them into
+    the columns of :meth:`Recorder.columns` without copying again."""
+
+    __slots__ = ("n", "_parts", "_txt")
+
+    def __init__(self, n: int, parts: list[tuple[str, tuple[str, ...], np.ndarray]],
+                 txt: list[tuple[str, list[str]]]) -> None:
+        self.n = n
+        self._parts = parts  # (group name, labels, (width, n) C-contiguous copy)
+        self._txt = txt  # (column name, values)
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The columns of :meth:`Recorder.columns` with ``derived=False`` (the same names, order
+        and values; each a contiguous 1-D row of its group's copy)."""
+        out: dict[str, np.ndarray] = {}
+        for name, lab, arr in self._parts:
+            if name == "t":
+                out["t"] = arr[0]
+                continue
+            for j, l in enumerate(lab):
+                out[f"{name}.{l}" if l else name] = arr[j]
+        for name, col in self._txt:
+            out[name] = np.array(col, dtype=object)
+        return out
+
+
 class Recorder:
     """Preallocated per-control-step buffers: a bounded chunk of rows.
 
@@ -153,6 +189,10 @@ class Recorder:
         self._entries: list[tuple[np.ndarray | None, list | None, tuple, str | None]] = []  # the other entries
         self._scalars: tuple[np.ndarray, tuple] | None = None  # (buffer, (parent path, getter) ...): _group_scalars
         self._scalar_entries: list[tuple] = []  # the same entries one by one (a step where one does not fit)
+        self._wide: np.ndarray | None = None  # the chunk buffer of a compiled plan (_compile)
+        self._wide_tail = slice(3, ROW.size)
+        self._wide_paths: tuple[tuple[tuple, bool, tuple], ...] = ()  # (path, a layout's buffer?, shape)
+        self._wide_entries: list[tuple] = []  # the wide entries, for a step written entry by entry
         self._vis3: tuple[np.ndarray, np.ndarray] | None = None  # (n, 3) / (n, 4) row views of vis.pos / vis.quat
         self._normal_src: str | None = None  # decided by the first chunk (sil.data.derived.normal_source)
 
@@ -164,11 +204,12 @@ class Recorder:
         """Forget the rows (after they were written): every buffer back to NaN (text: empty), so a
         row an entry does not write stays NaN as in a run held whole. The columns and the
         compiled plan stay."""
-        self._row.fill(np.nan)
-        for buf, _ in self._blocks:
-            buf.fill(np.nan)
-        for buf in self._num.values():
-            buf.fill(np.nan)
+        filled: set[int] = set()
+        for buf in (self._row, *(b for b, _ in self._blocks), *self._num.values()):
+            base = buf if buf.base is None else buf.base  # a column group's view: its buffer, once
+            if id(base) not in filled:
+                filled.add(id(base))
+                base.fill(np.nan)
         for col in self._txt.values():
             col[:] = [""] * self.capacity
         self.n = 0
@@ -194,11 +235,30 @@ class Recorder:
                 self._store("ctrl." + name, val, i, name)
             self.n = i + 1
             return
-        self._row[i] = np.concatenate(_row_values(t, meas, truth, tau_wheels, tau_steer), axis=None)
-        if type(rec) is dict or isinstance(rec, Mapping):
+        mapping = type(rec) is dict or isinstance(rec, Mapping)
+        if mapping:
             sig = adapters.record_signature(rec)
+            if sig == self._sig and self._wide is not None and self._append_wide(t, meas, truth, tau_wheels,
+                                                                              tau_steer, rec, i):
+                self._append_fast(rec, i, wide=True)  # the rest: the scalars and the text
+                self.n = i + 1
+                return
+        try:  # the row: its three scalars, then one concatenation of the 1-D (or raveled) parts into it
+            r = self._row[i]
+            r[0], r[1], r[2] = t, meas.yaw, meas.yaw_rate
+            _concat((meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle, meas.accel, meas.suspension,
+                     meas.suspension_rate, meas.wheel_torque, truth.base_pose, truth.force_wheel.ravel(),
+                     truth.force_wheel_filtered.ravel(), truth.slip_vel.ravel(), truth.in_contact, tau_wheels,
+                     tau_steer), out=r[_ROW_TAIL])
+        except (AttributeError, TypeError, ValueError):  # a part that is not such an array: as the reference
+            try:
+                self._row[i] = np.concatenate(_row_values(t, meas, truth, tau_wheels, tau_steer), axis=None)
+            except BaseException:
+                self._row[i] = np.nan
+                raise
+        if mapping:
             if sig != self._sig:  # a new plan: its first step entry by entry, then the layout blocks
-                self._sig, self._compiled = sig, False
+                self._sig, self._compiled, self._wide = sig, False, None
                 self._plan = [("ctrl." + name, path, kind, name) for name, path, kind in adapters.record_plan(rec)]
             if self._compiled:
                 self._append_fast(rec, i)
@@ -214,10 +274,37 @@ class Recorder:
                 self._store("ctrl." + name, val, i, name)
         self.n = i + 1
 
-    def _append_fast(self, rec: Mapping[str, Any], i: int) -> None:
+    def _append_wide(self, t: float, meas: Any, truth: Any, tau_wheels: np.ndarray, tau_steer: np.ndarray,
+                     rec: Mapping[str, Any], i: int) -> bool:
+        """One step's fixed-layout numbers in one concatenation into row ``i`` of the chunk buffer
+        (:meth:`_compile`): the parts of :data:`ROW`, the layout buffers, the 1-D array entries;
+        False (nothing to keep written) if one is missing or is not of its compiled shape (the
+        step then goes the entry-by-entry way of :meth:`_append_fast`)."""
+        parts = [meas.base_xy, meas.base_vel_xy, meas.wheel_rate, meas.steer_angle, meas.accel, meas.suspension,
+                 meas.suspension_rate, meas.wheel_torque, truth.base_pose, truth.force_wheel.ravel(),
+                 truth.force_wheel_filtered.ravel(), truth.slip_vel.ravel(), truth.in_contact, tau_wheels, tau_steer]
+        try:
+            for path, block, shape in self._wide_paths:
+                v = rec
+                for p in path:
+                    v = v[p]
+                if block:
+                    v = v.base
+                if v.shape != shape:
+                    return False
+                parts.append(v)
+            r = self._wide[i]
+            _concat(parts, out=r[self._wide_tail])
+            r[0], r[1], r[2] = t, meas.yaw, meas.yaw_rate
+        except (KeyError, IndexError, TypeError, ValueError, AttributeError):
+            return False
+        return True
+
+    def _append_fast(self, rec: Mapping[str, Any], i: int, wide: bool = False) -> None:
         """One row of a compiled plan: one copy per layout buffer, then the other entries one by
-        one; an entry whose value is missing or does not fit leaves its row NaN (text: empty)."""
-        for buf, path in self._blocks:
+        one; an entry whose value is missing or does not fit leaves its row NaN (text: empty).
+        ``wide``: the layout buffers and the array entries are written (:meth:`_append_wide`)."""
+        for buf, path in () if wide else self._blocks:
             try:
                 v = rec
                 for p in path:
@@ -238,6 +325,8 @@ class Recorder:
             except (KeyError, IndexError, TypeError, ValueError, AttributeError):
                 self._store_each(rec, i, self._scalar_entries)
         self._store_each(rec, i, self._entries)
+        if not wide:
+            self._store_each(rec, i, self._wide_entries)
 
     def _store_each(self, rec: Mapping[str, Any], i: int, entries: Sequence[tuple]) -> None:
         conv = adapters.convert
@@ -246,8 +335,14 @@ class Recorder:
                 v = rec
                 for p in path:
                     v = v[p]
-                if kind is not None:
-                    v = conv(v, kind)
+                if kind is not None:  # text: a str as it is, an empty list of wheels as ""; else convert()
+                    tv = type(v)
+                    if tv is str and kind == "str":
+                        pass
+                    elif tv is list and not v and kind == "killed":
+                        v = ""
+                    else:
+                        v = conv(v, kind)
                 if buf is not None:
                     buf[i] = v
                 else:
@@ -258,33 +353,78 @@ class Recorder:
     def _compile(self, rec: Mapping[str, Any], i: int) -> None:
         """After the first step of a plan (its values stored entry by entry): the plan's numeric
         entries that are fields of a declared layout found in ``rec`` (:data:`RECORD_LAYOUTS`,
-        :func:`_layout_of`) become views of one (capacity, layout.size) buffer at the field's
-        slice; the others stay entries read one by one."""
-        self._blocks, covered = [], set()
+        :func:`_layout_of`) become views of one (capacity, layout.size) block at the field's
+        slice; the numeric scalars one buffer (:meth:`_group_scalars`); the other numeric
+        entries whose value is a 1-D array of their width (the "wide" entries) views of their
+        own columns; the rest stay entries read one by one. The loop's row (:data:`ROW`), the
+        blocks and the wide entries are the columns of one (capacity, width) chunk buffer, so
+        that a step writes them with one concatenation (:meth:`_append_wide`)."""
+        found = []  # (parent path, layout, node)
         for parent, layouts in RECORD_LAYOUTS:
             try:
                 node = adapters.fetch(rec, parent)
             except (KeyError, IndexError, TypeError):
                 continue
             layout = _layout_of(node, layouts) if isinstance(node, Mapping) else None
-            if layout is None:
-                continue
-            buf = np.full((self.capacity, layout.size), np.nan)
-            buf[i] = node[layout.names[0]].base
+            if layout is not None:
+                found.append((parent, layout, node))
+        covered: dict[str, tuple[int, slice]] = {}  # entry -> (its block, its slice there)
+        for b, (parent, layout, _) in enumerate(found):
             for key, path, kind, _ in self._plan:
                 if kind != "num" or path[:-1] != parent or path[-1] not in layout.slices or key not in self._num:
                     continue
-                view = buf[:, layout.slices[path[-1]]]
-                if view.shape[1] != self._num[key].shape[1]:
+                sl = layout.slices[path[-1]]
+                if sl.stop - sl.start != self._num[key].shape[1]:
                     continue
-                view[:i] = self._num[key][:i]  # rows written before this plan
-                self._num[key] = view
-                covered.add(key)
-            self._blocks.append((buf, (*parent, layout.names[0])))
+                covered[key] = (b, sl)
         self._entries = [(self._num.get(key), self._txt.get(key), path, None if kind == "num" else kind)
                          for key, path, kind, _ in self._plan
                          if key not in covered and (key in self._num or key in self._txt)]
         self._group_scalars(rec, i)
+        wide_entries = []
+        for e in self._entries:
+            buf, _, path, kind = e
+            if kind is not None or buf is None:
+                continue
+            try:
+                v = adapters.fetch(rec, path)
+            except (KeyError, IndexError, TypeError):
+                continue
+            if isinstance(v, np.ndarray) and v.ndim == 1 and v.shape[0] == buf.shape[1] and v.dtype.kind in "fiub":
+                wide_entries.append(e)
+        self._entries = [e for e in self._entries if not any(e is w for w in wide_entries)]
+        # the chunk buffer: ROW, the blocks, the wide entries (the rows written so far copied in)
+        width = ROW.size + sum(layout.size for _, layout, _ in found) + sum(e[0].shape[1] for e in wide_entries)
+        wide = np.full((self.capacity, width), np.nan)
+        wide[:, :ROW.size] = self._row
+        self._row = wide[:, :ROW.size]
+        for name in ROW.names:
+            self._num[name] = self._row[:, ROW.slices[name]]
+        o = ROW.size
+        self._blocks, paths = [], []
+        for b, (parent, layout, node) in enumerate(found):
+            buf = wide[:, o:o + layout.size]
+            o += layout.size
+            buf[i] = node[layout.names[0]].base
+            for key, (bb, sl) in covered.items():
+                if bb == b:
+                    view = buf[:, sl]
+                    view[:i] = self._num[key][:i]  # rows written before this plan
+                    self._num[key] = view
+            path = (*parent, layout.names[0])
+            self._blocks.append((buf, path))
+            paths.append((path, True, (layout.size,)))
+        key_of = {id(buf): k for k, buf in self._num.items()}
+        self._wide_entries = []
+        for buf, txt, path, kind in wide_entries:
+            w = buf.shape[1]
+            view = wide[:, o:o + w]
+            o += w
+            view[:i + 1] = buf[:i + 1]  # rows written before (this step's included)
+            self._num[key_of[id(buf)]] = view
+            self._wide_entries.append((view, txt, path, kind))
+            paths.append((path, False, (w,)))
+        self._wide, self._wide_tail, self._wide_paths = wide, slice(3, width), tuple(paths)
         self._compiled = True
 
     def _group_scalars(self, rec: Mapping[str, Any], i: int) -> None:
@@ -365,13 +505,17 @@ class Recorder:
         i = self.n - 1
         num = self._num
         isfinite = math.isfinite
-        f = num["truth.force"][i].tolist()  # [long, lat, normal] wheel by wheel
+        v = self._row[i, _CHECK].tolist()  # truth.base, then truth.force [long, lat, normal] wheel by wheel
         # a planar plant reports NaN normal forces by design: check the tractive components
-        del f[2::3]
-        if not (all(map(isfinite, f)) and all(map(isfinite, num["truth.base"][i].tolist()))):
+        del v[_CHECK_NORMALS]
+        if not isfinite(sum(v)) and not all(map(isfinite, v)):  # a finite sum: all finite (else look at each)
             return "non-finite plant state or contact force"
         e = num.get("ctrl.e")
         if e is not None:
+            if e.shape[1] >= 2:
+                e0, e1 = e[i, :2].tolist()
+                if abs(e0) + abs(e1) < 0.99 * max_error_m:  # finite and below the limit (hypot <= |e0| + |e1|)
+                    return ""
             en = float(np.hypot(e[i, 0], e[i, 1])) if e.shape[1] >= 2 else float(abs(e[i, 0]))
             if not math.isfinite(en):
                 return "non-finite output error"
@@ -382,20 +526,19 @@ class Recorder:
     def columns(self, derived: bool = True) -> dict[str, np.ndarray]:
         """All columns (rows 0..n-1) as 1-D arrays (copies), plus the derived ones (:func:`derive`;
         ``derived=False``: without them, for :meth:`add_derived` later, e.g. on a writer thread)."""
-        n = self.n
-        out: dict[str, np.ndarray] = {}
-        for name, buf in self._num.items():
-            lab = self._lab[name]
-            if name == "t":
-                out["t"] = buf[:n, 0].copy()
-                continue
-            for j, l in enumerate(lab):
-                out[f"{name}.{l}" if l else name] = buf[:n, j].copy()
-        for name, col in self._txt.items():
-            out[name] = np.array(col[:n], dtype=object)
+        out = self.take().columns()
         if derived:
             self.add_derived(out)
         return out
+
+    def take(self) -> Chunk:
+        """The rows 0..n-1 as a :class:`Chunk` (one transposed copy per column group, the text
+        copied): what a flush hands to the writer thread, which builds the columns; the
+        recorder can be :meth:`clear`-ed at once."""
+        n = self.n
+        lab = self._lab
+        return Chunk(n, [(name, lab[name], buf[:n].T.copy()) for name, buf in self._num.items()],
+                     [(name, col[:n]) for name, col in self._txt.items()])
 
     def add_derived(self, out: dict[str, np.ndarray]) -> None:
         """Add the thesis-named and the derived columns to one chunk's ``out`` (of

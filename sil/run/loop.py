@@ -393,8 +393,9 @@ def _step_until_end(s: _Setup) -> _Steps:
                 if writer is not None and recorder.full:  # a few simulated seconds: to disk, start a new chunk
                     f0 = perf()
                     with signals.held():  # a signal waits until the chunk is whole on disk
-                        writer.write(recorder.columns(derived=False), derive=recorder.add_derived)
+                        chunk = recorder.take()  # the rows copied: the recorder starts over before the hand-over
                         recorder.clear()
+                        writer.write(chunk, derive=recorder.add_derived)  # its columns built on the writer thread
                     t_flush += perf() - f0
                 if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
                     r.status, r.reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s "
@@ -428,7 +429,7 @@ def _close_outputs(s: _Setup, r: _Steps) -> tuple[dict[str, Any], Mapping[str, n
     if writer is None:
         cols: Mapping[str, np.ndarray] = recorder.columns()
     else:
-        writer.write(recorder.columns(derived=False), last=True, derive=recorder.add_derived)
+        writer.write(recorder.take(), last=True, derive=recorder.add_derived)
         try:
             writer.close_data()
             cols = Timeseries(folder.path)

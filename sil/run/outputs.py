@@ -17,6 +17,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from sil.data.recorder import Chunk
 from sil.data.tables import PartWriter, _concat_chunks, dump_json, merge_parts, write_parquet
 from sil.safety import rundir
 from sil.scenario import Scenario
@@ -39,7 +40,8 @@ class RunWriter:
 
     The writing runs on one writer thread, in the order the chunks came (issue 22: the loop hands
     a chunk over and steps on while pyarrow and the Rerun SDK, which release the GIL, write it):
-    every chunk is derived there (``derive``, if given), written to its part file and, as above,
+    every chunk's columns are built there (from a recorder's :class:`~sil.data.recorder.Chunk`:
+    the loop thread only copies its column groups), derived there (``derive``, if given), written to its part file and, as above,
     to the recording. The recording is opened by a thread of its own (the SDK's import and
     set-up, about 0.6 s of CPU, off the start-up and overlapping the first steps); its first send
     waits for it. At most :data:`MAX_QUEUED` chunks wait; an error of either thread is raised by
@@ -95,14 +97,19 @@ class RunWriter:
             f, self._opening = self._opening, None
             f.result()
 
-    def write(self, cols: Mapping[str, np.ndarray], *, last: bool = False,
+    def write(self, cols: Mapping[str, np.ndarray] | Chunk, *, last: bool = False,
               derive: Callable[[dict[str, np.ndarray]], None] | None = None) -> None:
-        """One chunk of consecutive rows (with the derived columns, or without them and ``derive``
-        adding them in place on the writer thread); ``last`` for the final one."""
-        self.row0 += len(cols["t"])
+        """One chunk of consecutive rows: its columns (with the derived ones, or without them and
+        ``derive`` adding them in place on the writer thread) or a recorder's
+        :class:`~sil.data.recorder.Chunk` (its columns built on the writer thread, then derived);
+        ``last`` for the final one."""
+        self.row0 += cols.n if isinstance(cols, Chunk) else len(cols["t"])
         self._submit(self._write, cols, last, derive)
 
-    def _write(self, cols: dict[str, np.ndarray], last: bool, derive: Callable[[dict[str, np.ndarray]], None] | None) -> None:
+    def _write(self, cols: dict[str, np.ndarray] | Chunk, last: bool,
+               derive: Callable[[dict[str, np.ndarray]], None] | None) -> None:
+        if isinstance(cols, Chunk):
+            cols = cols.columns()
         if derive is not None:
             derive(cols)
         self.parts.write(cols)
