@@ -130,6 +130,10 @@ def _perturbed(k: int, out, truth):
         tr["g_body"] = np.array([1.0, 2.0])  # another width than compiled
     if k % 10 == 3:
         tr["n_sigma"] = [float(x) for x in np.ravel(tr["n_sigma"])]  # a list, not an array
+        if isinstance(tr.get("decision"), dict):  # wheel names that are not all text
+            tr["decision"] = dict(tr["decision"], killed=["FL", 3, None])
+    elif k % 10 == 7:
+        tr["varpi_hat"] = None  # a scalar that is no number
         truth = dataclasses.replace(truth, in_contact=[bool(x) for x in truth.in_contact])
     return types.SimpleNamespace(record=rec), truth
 
@@ -161,7 +165,7 @@ def test_chunk_fallback_and_check_last_equal_reference(name, variant):
             plant.step(tw, ts)
         truth = hold(k_phys) if callable(hold) else plant.truth()
         out_k, truth_k = _perturbed(k, out, truth)
-        wide_steps += fast._wide is not None and k % 10 not in (1, 3)
+        wide_steps += fast._wide is not None and k % 10 not in (1, 3, 7)
         for r in (fast, ref):
             r.append(meas, out_k, truth_k, tw, ts, t=t)
         if k % 13 == 7:  # non-finite truth and output error in the row check_last reads

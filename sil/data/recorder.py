@@ -335,12 +335,15 @@ class Recorder:
                 v = rec
                 for p in path:
                     v = v[p]
-                if kind is not None:  # text: a str as it is, an empty list of wheels as ""; else convert()
+                if kind is not None:  # text: a str as it is, a list of wheel names joined; else convert()
                     tv = type(v)
                     if tv is str and kind == "str":
                         pass
-                    elif tv is list and not v and kind == "killed":
-                        v = ""
+                    elif tv is list and kind == "killed":
+                        try:
+                            v = "+".join(v)  # the names are str: convert()'s "+".join(str(x) for x in v)
+                        except TypeError:
+                            v = conv(v, kind)
                     else:
                         v = conv(v, kind)
                 if buf is not None:
