@@ -178,6 +178,8 @@ def run(quick: bool = False) -> dict:
 BREAKDOWN = (
     ("per-step appends (Recorder.append)", "sil.data.recorder", "Recorder.append"),
     ("chunk columns (Recorder.columns)", "sil.data.recorder", "Recorder.columns"),
+    ("chunk copies at a flush (Recorder.take)", "sil.data.recorder", "Recorder.take"),
+    ("chunk columns on the writer thread (Chunk.columns)", "sil.data.recorder", "Chunk.columns"),
     ("part files, per flush (PartWriter.write)", "sil.data.tables", "PartWriter.write"),
     ("recording sends (RunLogger.send)", "sil.view.recording", "RunLogger.send"),
     ("Parquet merge (merge_parts)", "sil.run.outputs", "merge_parts"),
@@ -206,8 +208,11 @@ def breakdown(duration_s: float = 20.0) -> dict:
         owner = modules[mod]
         *path, name = attr.split(".")
         for part in path:
-            owner = getattr(owner, part)
-        f = getattr(owner, name)
+            owner = getattr(owner, part, None)
+        f = getattr(owner, name, None)
+        if f is None:  # not in the measured tree (e.g. Recorder.take before issue 22's chunks)
+            spent.pop(label)
+            continue
 
         def timed(*a, _f=f, _label=label, **kw):
             t0 = time.perf_counter()
