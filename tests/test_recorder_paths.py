@@ -191,3 +191,64 @@ def test_chunk_fallback_and_check_last_equal_reference(name, variant):
     assert chunks >= 2
     assert wide_steps > 10  # the one-concatenation step was taken where the step fits
     assert fast._wide_paths and all(len(p) == 3 for p in fast._wide_paths)
+
+
+def test_take_clear_restore_gives_the_rows_back():
+    """A chunk taken and the recorder cleared, then the hand-over failing: restore() puts the
+    rows back, column by column as they were (the loop writes them at the close)."""
+    sc = load_scenario(os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
+                       sets=["sim.duration_s=0.2"])
+    traj = adapters.build_trajectory(sc.spec, sc.params)
+    ctrl = adapters.build_controller(sc, traj)
+    plant = adapters.build_plant(sc)
+    plant.reset(adapters.initial_qhat(sc, traj))
+    k = sc.spec.sim.physics_per_control
+    rec = Recorder(40, sc)
+    meas = plant.sensors()
+    state = ctrl.initial_state(meas)
+    for _ in range(11):
+        state, out = ctrl.step(state, meas)
+        tw, ts = np.asarray(out.tau_wheels, float), np.asarray(out.tau_steer, float)
+        t = plant.t
+        for _ in range(k):
+            plant.step(tw, ts)
+        rec.append(meas, out, plant.hold_truth(k), tw, ts, t=t)
+        rec.append_visual(*plant.visual_poses())
+        meas = plant.sensors()
+    before = rec.columns(derived=False)
+    chunk = rec.take()
+    rec.clear()
+    assert rec.n == 0
+    rec.restore(chunk)
+    after = rec.columns(derived=False)
+    assert list(after) == list(before) and rec.n == 11
+    for c in before:
+        assert _same(after[c], before[c]), c
+
+
+def test_failed_hand_over_keeps_its_rows(tmp_path, monkeypatch):
+    """A hand-over to the writer that raises (the writer thread's error) leaves the chunk's rows
+    in the recorder (Recorder.restore): the close writes them, the time series has no gap."""
+    import pyarrow.parquet as pq
+
+    from sil.run import loop, outputs
+
+    calls = []
+    real = outputs.RunWriter.write
+
+    def write(self, cols, **kw):
+        calls.append(kw.get("last", False))
+        if len(calls) == 2:
+            raise RuntimeError("the writer failed")
+        return real(self, cols, **kw)
+
+    monkeypatch.setattr(outputs.RunWriter, "write", write)
+    sc = load_scenario(os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml"), variant="optimal",
+                       sets=["sim.duration_s=0.6"])
+    with pytest.raises(RuntimeError, match="the writer failed"):
+        loop.run(sc, str(tmp_path / "run"), recording=False, progress=False, flush_s=0.2)
+    assert calls == [False, False, True]
+    t = pq.read_table(str(tmp_path / "run" / "timeseries.parquet"), columns=["t"]).column("t").to_numpy()
+    dt = 1.0 / sc.spec.sim.control_rate_hz
+    assert len(t) == 2 * round(0.2 / dt)  # the first chunk and the one whose hand-over failed
+    assert np.allclose(np.diff(t), dt)

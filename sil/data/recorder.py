@@ -543,6 +543,15 @@ class Recorder:
         return Chunk(n, [(name, lab[name], buf[:n].T.copy()) for name, buf in self._num.items()],
                      [(name, col[:n]) for name, col in self._txt.items()])
 
+    def restore(self, chunk: Chunk) -> None:
+        """Put the rows of a :meth:`take` back after :meth:`clear` (a hand-over to the writer
+        that failed: the rows stay the recorder's, as if never taken)."""
+        for name, _, arr in chunk._parts:
+            self._num[name][:chunk.n] = arr.T
+        for name, col in chunk._txt:
+            self._txt[name][:chunk.n] = col
+        self.n = chunk.n
+
     def add_derived(self, out: dict[str, np.ndarray]) -> None:
         """Add the thesis-named and the derived columns to one chunk's ``out`` (of
         :meth:`columns` with ``derived=False``), in place; chunks in their order (the first

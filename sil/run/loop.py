@@ -395,7 +395,11 @@ def _step_until_end(s: _Setup) -> _Steps:
                     with signals.held():  # a signal waits until the chunk is whole on disk
                         chunk = recorder.take()  # the rows copied: the recorder starts over before the hand-over
                         recorder.clear()
-                        writer.write(chunk, derive=recorder.add_derived)  # its columns built on the writer thread
+                        try:
+                            writer.write(chunk, derive=recorder.add_derived)  # its columns built on the writer thread
+                        except BaseException:  # the writer's error: the rows stay the recorder's (written at the close)
+                            recorder.restore(chunk)
+                            raise
                     t_flush += perf() - f0
                 if not plant.t > t_before + 0.5 * k_phys * sim.dt_s:  # MuJoCo resets itself when unstable
                     r.status, r.reason = "diverged", (f"t={t_before:.4f} s: the plant's time went from {t_before:.4f} s "
