@@ -147,16 +147,21 @@ class Recorder:
     """Preallocated per-control-step buffers: a bounded chunk of rows.
 
     A run written to a folder keeps ``capacity`` rows (a few simulated seconds), hands them to
-    the writer with :meth:`columns` when :attr:`full` and starts over with :meth:`clear`; a run
+    the writer with :meth:`take` (a :class:`Chunk`: each column group copied once; its columns
+    are built where it is written) when :attr:`full` and starts over with :meth:`clear`; a run
     held in memory has room for every step.
 
-    The loop's part of a row (:data:`ROW`) is one buffer filled by one assignment per step. The
-    controller's Record is read by the plan of :func:`sil.scenario.adapters.record_plan` (its names and
-    conversions); the entries that are fields of a declared record layout (:data:`RECORD_LAYOUTS`:
-    the controller's and the traction hook's :class:`~rovertrac.record_layout.RecordLayout`) are
-    views of one buffer per layout, filled by one assignment of the step's layout buffer, and the
-    other entries are read one by one. ``reference=True`` reads everything entry by entry instead,
-    the Record through :func:`sil.scenario.adapters.record_groups`: the reference the fast path is tested
+    The loop's part of a row (:data:`ROW`) is one buffer. The controller's Record is read by the
+    plan of :func:`sil.scenario.adapters.record_plan` (its names and conversions); the entries
+    that are fields of a declared record layout (:data:`RECORD_LAYOUTS`: the controller's and the
+    traction hook's :class:`~rovertrac.record_layout.RecordLayout`) are views of one block per
+    layout, filled from the step's layout buffer; the numeric scalars are one buffer filled by
+    one assignment; the text is read entry by entry. Once a plan is compiled (its first step
+    read entry by entry), :data:`ROW`, the blocks and the Record's 1-D array entries are the
+    columns of one chunk buffer and a step writes them with one concatenation into its row
+    (:meth:`_append_wide`); a step whose values do not fit the compiled shapes is read the
+    entry-by-entry way. ``reference=True`` reads everything entry by entry instead, the Record
+    through :func:`sil.scenario.adapters.record_groups`: the reference the fast path is tested
     against (tests/test_recorder_paths.py).
 
     Parameters
