@@ -118,6 +118,30 @@ def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path)
     assert r.returncode == 0 and "killed-recovered" in r.stdout
 
 
+def test_a_run_killed_right_after_its_first_flush_leaves_a_recording(tmp_path):
+    """The recording opens in a thread beside the first steps; its file exists by the first flush,
+    so a run SIGKILLed as soon as its first rows are on disk still leaves a recording, which
+    `summarize` closes (before the first chunk waited for the opening, the file appeared only at
+    ~20 s of simulated time here and such a run had no recording)."""
+    d = str(tmp_path / "r")
+    p = subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", "--no-figures", duration=40.0), cwd=tmp_path,
+                         env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    parts = os.path.join(d, "timeseries.parts")
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and p.poll() is None:
+        if os.path.isdir(parts) and any(os.path.getsize(os.path.join(parts, n)) > 0 for n in os.listdir(parts)):
+            p.kill()
+            break
+        time.sleep(0.005)
+    p.communicate(timeout=60)
+    assert p.returncode == -signal.SIGKILL
+    assert "recording.rrd.partial" in os.listdir(d)
+    r = subprocess.run([sys.executable, "-m", "sil.cli", "summarize", d], cwd=tmp_path, env=ENV, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(d)) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
+
+
 def test_two_runs_into_one_folder_one_refused_one_complete(tmp_path):
     d = str(tmp_path / "r")
     procs = [subprocess.Popen(_cli("run", SCEN, "--out", d, "--quiet", "--no-figures", duration=3.0), cwd=tmp_path, env=ENV,

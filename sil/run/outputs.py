@@ -105,6 +105,11 @@ class RunWriter:
         :class:`~sil.data.recorder.Chunk` (its columns built on the writer thread, then derived);
         ``last`` for the final one."""
         self.row0 += cols.n if isinstance(cols, Chunk) else len(cols["t"])
+        # the recording is opened in a thread beside the first steps, which hold the GIL: waited for
+        # here, at the first chunk, so that its file exists from the first flush on (a run killed
+        # later leaves a recording for `rovertrac summarize` to close; left to itself the opening
+        # finished only at ~20 s of simulated time on the ideal plant)
+        self._opened()
         self._submit(self._write, cols, last, derive)
 
     def _write(self, cols: dict[str, np.ndarray] | Chunk, last: bool,
