@@ -77,12 +77,62 @@ def _runs_in(tmp_path, cmds: list[str]) -> None:
         assert "Traceback" not in r.stderr, cmd
 
 
+READS_A_FOLDER = ("plot", "summarize", "export")  # verbs whose first argument is a folder an earlier command wrote
+
+
+def _writes(cmd: str) -> str | None:
+    """The folder a ``run``/``compare`` command writes (``--out``, or compare's default)."""
+    argv = shlex.split(cmd)
+    if argv[1] not in ("run", "compare"):
+        return None
+    if "--out" in argv:
+        return argv[argv.index("--out") + 1]
+    if argv[1] == "compare":
+        return f"runs/{os.path.splitext(os.path.basename(argv[2]))[0]}-compare"
+    return None
+
+
+def command_groups() -> list[list[str]]:
+    """Every command but the campaigns, in README order, grouped so that a command reading a folder
+    (``plot``, ``summarize``, ``export``) runs after the one that wrote it, in one scratch folder;
+    the groups read nothing of each other, so pytest-xdist can run them side by side."""
+    groups: list[list[str]] = []
+    by_folder: dict[str, list[str]] = {}
+    for cmd in (c for c in readme_commands() if not _is_sweep(c)):
+        argv = shlex.split(cmd)
+        if argv[0] == "rovertrac" and argv[1] in READS_A_FOLDER:
+            by_folder[argv[2]].append(cmd)  # KeyError: the README reads a folder before writing it
+            continue
+        g = [cmd]
+        groups.append(g)
+        out = _writes(cmd)
+        if out is not None:
+            by_folder[out] = g
+    return groups
+
+
+def test_command_groups_hold_every_command_once_in_readme_order():
+    groups = command_groups()
+    flat = [c for g in groups for c in g]
+    cmds = [c for c in readme_commands() if not _is_sweep(c)]
+    assert sorted(flat) == sorted(cmds)
+    for g in groups:  # each group in README order
+        assert [cmds.index(c) for c in g] == sorted(cmds.index(c) for c in g)
+    assert any(len(g) > 1 for g in groups)  # the README does read back what it wrote
+
+
 @pytest.mark.slow
-def test_every_readme_command_runs(tmp_path):
-    """Every command but the campaigns, in README order (``plot`` reads what ``compare`` wrote)."""
-    _runs_in(tmp_path, [c for c in readme_commands() if not _is_sweep(c)])
-    assert (tmp_path / "runs" / "thesis-ch5-case1-compare" / "figures" / "tracking_error.png").is_file()
-    assert (tmp_path / "rough.xml").is_file()
+@pytest.mark.parametrize("cmds", command_groups(), ids=lambda g: "python-c" if shlex.split(g[0])[1] == "-c" else
+                         "-".join(os.path.basename(a).removesuffix(".yaml") for a in shlex.split(g[0])[1:3]))
+def test_every_readme_command_runs(tmp_path, cmds):
+    """Every command but the campaigns, each group in README order (``plot`` reads what ``compare`` wrote)."""
+    _runs_in(tmp_path, cmds)
+    for cmd in cmds:
+        argv = shlex.split(cmd)
+        if argv[1:3] == ["plot", "runs/thesis-ch5-case1-compare"]:
+            assert (tmp_path / "runs" / "thesis-ch5-case1-compare" / "figures" / "tracking_error.png").is_file()
+        if argv[1:3] == ["model", "export"]:
+            assert (tmp_path / argv[4]).is_file()
 
 
 @pytest.mark.slow
