@@ -106,12 +106,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from rovertrac.distribution import AllocationProblem, Decision, allocate, utilisation
-from rovertrac.wheels import TAU7_OF_WHEEL, WHEELS
+from rovertrac.wheels import TAU7_OF_WHEEL
 
 __all__ = ["FRICTION_MODES", "FAULT_MODES", "FAULT_KINDS", "WheelFault", "AdaptConfig", "AdaptState",
            "adapt_initial_state", "wheel_slip", "friction_update", "friction_used", "friction_diag",

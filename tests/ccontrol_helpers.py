@@ -1,4 +1,6 @@
-"""Helpers of tests/test_ccontrol.py: random controller inputs and an entry-by-entry comparison."""
+"""Helpers of the C-core tests (tests/test_ccontrol*.py, tests/test_controller_core_setting.py): the
+shared case-1 setup, random controller inputs, an entry-by-entry comparison, and Parquet tables
+compared bit for bit."""
 
 from __future__ import annotations
 
@@ -11,7 +13,31 @@ from rovertrac.control_law import LawState
 from rovertrac.controller import ControllerState
 from rovertrac.measurement import Measurement
 from rovertrac.observer import ObserverState
+from rovertrac.params import builtin
 from rovertrac.traction_hook import TractionState
+from rovertrac.trajectory import build_trajectory, thesis_qhat0
+
+
+def case_setup():
+    """(params, trajectory): the thesis-ch5 rover on a 21 s constant-acceleration drive with a 0.2 rad
+    steering trapezoid at 0.1 s (straight and turning states both)."""
+    p = builtin("thesis-ch5")
+    traj = build_trajectory(p, [{"kind": "const_accel", "duration_s": 21.0, "accel_mps2": 0.3}],
+                            [{"kind": "trapezoid", "t_start_s": 0.1, "rise_s": 0.1, "hold_s": 0.2, "fall_s": 0.1,
+                              "angle_rad": 0.2}], t_end_s=21.0, qhat0=thesis_qhat0(p), dt_s=0.01)
+    return p, traj
+
+
+def assert_tables_bit_identical(a, b) -> None:
+    """Two pyarrow tables with the same columns: float columns equal as bit patterns (NaN included),
+    the others equal."""
+    assert a.column_names == b.column_names and a.num_rows == b.num_rows
+    for name in a.column_names:
+        x, y = a[name].to_numpy(zero_copy_only=False), b[name].to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":
+            assert np.array_equal(x.view(np.int64), y.view(np.int64)), name  # bit patterns, NaN included
+        else:
+            assert np.array_equal(x, y), name
 
 
 def random_input(rng: np.random.Generator, straight: bool = False) -> tuple[ControllerState, Measurement]:

@@ -19,10 +19,9 @@ import pytest
 
 from rovertrac import _cbuild, ccontrol
 from rovertrac.controller import Controller, ControllerConfig
-from rovertrac.params import builtin
-from rovertrac.trajectory import build_trajectory, thesis_qhat0
+from rovertrac.trajectory import thesis_qhat0
 from sil.plants.ideal import IdealPlant, IdealUncertainty
-from tests.ccontrol_helpers import assert_same, random_input
+from tests.ccontrol_helpers import assert_same, case_setup, random_input
 
 RTOL = 1e-12  # module docstring
 
@@ -43,11 +42,7 @@ CONFIGS = {  # the paths the core covers
 
 @pytest.fixture(scope="module")
 def setup():
-    p = builtin("thesis-ch5")
-    traj = build_trajectory(p, [{"kind": "const_accel", "duration_s": 21.0, "accel_mps2": 0.3}],
-                            [{"kind": "trapezoid", "t_start_s": 0.1, "rise_s": 0.1, "hold_s": 0.2, "fall_s": 0.1,
-                              "angle_rad": 0.2}], t_end_s=21.0, qhat0=thesis_qhat0(p), dt_s=0.01)
-    return p, traj
+    return case_setup()
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))

@@ -24,9 +24,8 @@ import pytest
 from rovertrac import ccontrol
 from rovertrac.controller import Controller, ControllerConfig
 from rovertrac.force_sensing import SensingOptions, SensingState
-from rovertrac.params import builtin
-from rovertrac.trajectory import build_trajectory, thesis_qhat0
-from tests.ccontrol_helpers import assert_same, random_input
+from rovertrac.trajectory import thesis_qhat0
+from tests.ccontrol_helpers import assert_same, assert_tables_bit_identical, case_setup, random_input
 
 RTOL = 1e-12
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -55,11 +54,7 @@ FORMS = ("fused", "wheel-dynamics", "suspension")
 
 @pytest.fixture(scope="module")
 def setup():
-    p = builtin("thesis-ch5")
-    traj = build_trajectory(p, [{"kind": "const_accel", "duration_s": 21.0, "accel_mps2": 0.3}],
-                            [{"kind": "trapezoid", "t_start_s": 0.1, "rise_s": 0.1, "hold_s": 0.2, "fall_s": 0.1,
-                              "angle_rad": 0.2}], t_end_s=21.0, qhat0=thesis_qhat0(p), dt_s=0.01)
-    return p, traj
+    return case_setup()
 
 
 def _controller(p, traj, form, sensing, **cfg):
@@ -222,12 +217,7 @@ def test_rough_terrain_fused_on_the_twin_c_against_python_every_parquet_column_b
     assert a.column_names == b.column_names and a.num_rows == b.num_rows > 100
     sig = [c for c in a.column_names if "sigma" in c]
     assert len(sig) == 14, sig
-    for name in a.column_names:
-        x, y = a[name].to_numpy(zero_copy_only=False), b[name].to_numpy(zero_copy_only=False)
-        if x.dtype.kind == "f":
-            assert np.array_equal(x.view(np.int64), y.view(np.int64)), name  # bit patterns, NaN included
-        else:
-            assert np.array_equal(x, y), name
+    assert_tables_bit_identical(a, b)
     s = np.asarray(a["ctrl.lambda_sigma.long_FL"].to_numpy(zero_copy_only=False))
     assert (np.nanmax(s) > 0) == noisy  # the noisy run's weighted means, the noise-free run's exact (W1)
 

@@ -6,13 +6,13 @@ from __future__ import annotations
 import json
 import os
 
-import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
 from rovertrac import ccontrol
 from sil.run.loop import run
 from sil.scenario import ScenarioError, load_scenario
+from tests.ccontrol_helpers import assert_tables_bit_identical
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CASE1 = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
@@ -34,12 +34,7 @@ def test_compiled_false_runs_python_and_gives_the_same_bits(tmp_path, variant):
         out[compiled] = pq.read_table(d / "timeseries.parquet")
     a, b = out[True], out[False]
     assert a.column_names == b.column_names and a.num_rows == b.num_rows == 301
-    for name in a.column_names:
-        x, y = a[name].to_numpy(zero_copy_only=False), b[name].to_numpy(zero_copy_only=False)
-        if x.dtype.kind == "f":
-            assert np.array_equal(x.view(np.int64), y.view(np.int64)), name  # bit patterns, NaN included
-        else:
-            assert np.array_equal(x, y), name
+    assert_tables_bit_identical(a, b)
 
 
 def test_compiled_must_be_a_boolean():

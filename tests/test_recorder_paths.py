@@ -44,28 +44,41 @@ def _compare(fast: Recorder, ref: Recorder, where: str) -> None:
         assert _same(a[k], b[k]), f"{where}: column {k} differs"
 
 
-@pytest.mark.parametrize("name,variant,sets,blocks", CASES)
-def test_fast_path_equals_reference(name, variant, sets, blocks):
+def _closed_loop(name: str, variant: str, sets=()):
+    """(scenario, steps): a 0.6 s closed loop of a shipped scenario, each step
+    (k, meas, out, truth, tau_wheels, tau_steer, t) with the measurement the controller saw."""
     sc = load_scenario(os.path.join(ROOT, "scenarios", f"{name}.yaml"), variant=variant,
                        sets=["sim.duration_s=0.6", *sets])
     traj = adapters.build_trajectory(sc.spec, sc.params)
     ctrl = adapters.build_controller(sc, traj)
     plant = adapters.build_plant(sc)
     plant.reset(adapters.initial_qhat(sc, traj))
-    k = sc.spec.sim.physics_per_control
+    k_phys = sc.spec.sim.physics_per_control
+    hold = getattr(plant, "hold_truth", None)
+
+    def steps():
+        meas = plant.sensors()
+        state = ctrl.initial_state(meas)
+        for k in range(sc.spec.sim.control_steps):
+            state, out = ctrl.step(state, meas)
+            tw, ts = np.asarray(out.tau_wheels, float), np.asarray(out.tau_steer, float)
+            t = plant.t
+            for _ in range(k_phys):
+                plant.step(tw, ts)
+            truth = hold(k_phys) if callable(hold) else plant.truth()
+            yield k, meas, out, truth, tw, ts, t
+            meas = plant.sensors()
+
+    return sc, steps()
+
+
+@pytest.mark.parametrize("name,variant,sets,blocks", CASES)
+def test_fast_path_equals_reference(name, variant, sets, blocks):
+    sc, steps = _closed_loop(name, variant, sets)
     cap = 23  # chunks end mid-run: clear() and the rows after it are compared too
     fast, ref = Recorder(cap, sc), Recorder(cap, sc, reference=True)
-    meas = plant.sensors()
-    state = ctrl.initial_state(meas)
-    hold = getattr(plant, "hold_truth", None)
     chunks = 0
-    for i in range(sc.spec.sim.control_steps):
-        state, out = ctrl.step(state, meas)
-        tw, ts = np.asarray(out.tau_wheels, float), np.asarray(out.tau_steer, float)
-        t = plant.t
-        for _ in range(k):
-            plant.step(tw, ts)
-        truth = hold(k) if callable(hold) else plant.truth()
+    for _, meas, out, truth, tw, ts, t in steps:
         for r in (fast, ref):
             r.append(meas, out, truth, tw, ts, t=t)
         if fast.full:
@@ -73,7 +86,6 @@ def test_fast_path_equals_reference(name, variant, sets, blocks):
             fast.clear()
             ref.clear()
             chunks += 1
-        meas = plant.sensors()
     _compare(fast, ref, f"{name}:{variant} last chunk")
     assert chunks >= 2
     # the fast path did use the declared layouts (one block per layout in the Record)
@@ -145,25 +157,11 @@ def test_chunk_fallback_and_check_last_equal_reference(name, variant):
     width, a list for an array, a field that is no view of its layout buffer, a list of contact
     flags) are stored as the reference stores them; check_last gives the reference's answer at
     every step, for limits below, at and above the error, and with non-finite values injected."""
-    sc = load_scenario(os.path.join(ROOT, "scenarios", f"{name}.yaml"), variant=variant, sets=["sim.duration_s=0.6"])
-    traj = adapters.build_trajectory(sc.spec, sc.params)
-    ctrl = adapters.build_controller(sc, traj)
-    plant = adapters.build_plant(sc)
-    plant.reset(adapters.initial_qhat(sc, traj))
-    k_phys = sc.spec.sim.physics_per_control
+    sc, steps = _closed_loop(name, variant)
     cap = 17
     fast, ref = Recorder(cap, sc), Recorder(cap, sc, reference=True)
-    meas = plant.sensors()
-    state = ctrl.initial_state(meas)
-    hold = getattr(plant, "hold_truth", None)
     chunks = wide_steps = 0
-    for k in range(sc.spec.sim.control_steps):
-        state, out = ctrl.step(state, meas)
-        tw, ts = np.asarray(out.tau_wheels, float), np.asarray(out.tau_steer, float)
-        t = plant.t
-        for _ in range(k_phys):
-            plant.step(tw, ts)
-        truth = hold(k_phys) if callable(hold) else plant.truth()
+    for k, meas, out, truth, tw, ts, t in steps:
         out_k, truth_k = _perturbed(k, out, truth)
         wide_steps += fast._wide is not None and k % 10 not in (1, 3, 7)
         for r in (fast, ref):
@@ -186,7 +184,6 @@ def test_chunk_fallback_and_check_last_equal_reference(name, variant):
             fast.clear()
             ref.clear()
             chunks += 1
-        meas = plant.sensors()
     _compare(fast, ref, f"{name}:{variant} last chunk")
     assert chunks >= 2
     assert wide_steps > 10  # the one-concatenation step was taken where the step fits

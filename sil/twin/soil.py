@@ -42,10 +42,8 @@ from rovertrac.terramechanics import PRESETS, V_EPS, SoilParams, node_angles, pl
 
 __all__ = ["SoilPatch", "SoilSettings", "SoilGrid", "SoilContact", "SOIL_COLUMNS"]
 
-# recorded per wheel when the soil is on (docs/outputs.md): name, meaning
 PRESS_BEHIND_CELLS = 1.5  # a wheel presses the cells this many cells and more behind its bottom point
 PRESS_DZ = 1e-4  # [m] a wheel presses its footprint again once it sank this much deeper (or moved cell/4)
-SOIL_COLUMNS = ("sinkage", "rut_depth", "soil_slip", "soil_torque", "motion_resistance")
 
 
 @dataclass(frozen=True)
