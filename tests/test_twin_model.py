@@ -222,7 +222,7 @@ def test_heightfield_loads_carry_the_weight(tmp_path, terrain):
 
 
 def test_ground_height_matches_the_procedural_terrain_and_reset_starts_above_it():
-    spec = TwinTerrain(kind="heightfield", seed=4, flat_radius_m=0.0, amplitude_m=0.08)
+    spec = TwinTerrain(kind="heightfield", seed=4, flat_radius_m=0.0, amplitude_m=0.08, settle_s=0.0)  # the drop
     tw = Twin(settings=TwinSettings(terrain=spec, initial_qhat=(3.0, -2.0) + (0.0,) * 9))
     h = mjcf.procedural_heights(4, 65, 0.25, 0.08, 0.0)
     # grid node (row 40, col 52) lies at x = -8 + 52 * 0.25, y = -8 + 40 * 0.25
@@ -234,6 +234,36 @@ def test_ground_height_matches_the_procedural_terrain_and_reset_starts_above_it(
         tw.step(Z6, Z2)
     assert all(int(w.number) == 0 for w in d.warning)
     assert tw.truth().force_wheel_filtered[:, 2].sum() > 0.9 * 840 * 1.632 * 0.9
+
+
+def _start_on_rough_ground(settle_s: float) -> tuple[Twin, np.ndarray]:
+    """A twin reset on seed 4's rough ground (no flat disc) off the origin, yawed and steered, and
+    the per-wheel normal force [N] of its first physics step with free wheels and no steering torque."""
+    spec = TwinTerrain(kind="heightfield", seed=4, flat_radius_m=0.0, amplitude_m=0.08, settle_s=settle_s)
+    q = np.zeros(11)
+    q[0:3] = 3.0, -2.0, 0.4  # x, y [m], yaw [rad]
+    q[10] = 0.1  # δp [rad]
+    tw = Twin(settings=TwinSettings(terrain=spec, initial_qhat=tuple(q)))
+    tw.step(Z6, Z2)
+    return tw, tw.truth().force_wheel[:, 2]
+
+
+def test_the_default_heightfield_start_is_at_rest_on_the_ground():
+    # terrain.settle_s (default 1 s): the rover is set down with the brakes on before t = 0, so the
+    # run starts with every wheel loaded, the weight carried and the body at rest, at the start
+    # pose and steering angle; settle_s = 0 keeps the lifted start, whose first step is free fall.
+    tw, n = _start_on_rough_ground(1.0)
+    m_g = tw.params.inertia.m_total * tw.params.inertia.gu
+    assert tw.t == pytest.approx(tw.dt)  # the clock restarted at 0
+    assert np.all(n > 0.3 * m_g / 6), n
+    assert n.sum() == pytest.approx(m_g, rel=0.03)  # normals tilt with the ground: a few per cent
+    s = tw.sensors()
+    assert np.hypot(*s.base_vel_xy) < 2e-3 and abs(s.yaw_rate) < 2e-3
+    assert np.allclose(s.base_xy, [3.0, -2.0], atol=5e-3) and s.yaw == pytest.approx(0.4, abs=2e-3)
+    assert s.steer_angle[0] == pytest.approx(0.1, abs=2e-3)
+    assert np.all(np.abs(s.wheel_rate) < 0.02)
+    _, n_drop = _start_on_rough_ground(0.0)
+    assert n_drop.sum() < 0.5 * m_g  # the lifted start: in the air
 
 
 @pytest.mark.parametrize("zcm", [0.0, 0.4])

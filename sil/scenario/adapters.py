@@ -181,7 +181,7 @@ def twin_settings(scenario: Any) -> Any:
         if path is not None and not os.path.isabs(path) and scenario.source:
             path = os.path.join(os.path.dirname(os.path.abspath(scenario.source)), path)
         kw.update(hfield_path=path, seed=h.seed, size_m=h.size_m, cell_m=h.cell_m, amplitude_m=h.amplitude_m,
-                  flat_radius_m=h.flat_radius_m)
+                  flat_radius_m=h.flat_radius_m, settle_s=h.settle_s)
     rl = spec.disturbances.rear_lateral
     force = 0.0
     if rl.mode == "force":

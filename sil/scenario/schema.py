@@ -118,6 +118,7 @@ class HeightfieldSpec(_Model):
     cell_m: float = Field(0.25, gt=0.0)  # [m] procedural cell size (>= 0.2 with cylinder wheels)
     amplitude_m: float = Field(0.05, ge=0.0, le=MAX_AMPLITUDE_M)  # [m] peak-to-peak height
     flat_radius_m: float = Field(2.0, ge=0.0)  # [m] flat disc around the start (procedural)
+    settle_s: float = Field(1.0, ge=0.0, le=60.0)  # [s] set down at rest, wheels braked, before t = 0 (0: dropped)
 
     @field_validator("file")
     @classmethod

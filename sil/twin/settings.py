@@ -208,17 +208,19 @@ class TwinTerrain:
     amplitude_m: float = 0.05  # [m] peak-to-peak height (procedural and PNG)
     flat_radius_m: float = 2.0  # [m] flat disc around the origin (procedural)
     wheel_collision: Literal["cylinder", "capsule"] = "cylinder"
+    settle_s: float = 1.0  # [s] heightfield: set down at rest (wheels braked) before t = 0 (Twin._set_down); 0: dropped
 
     def __post_init__(self) -> None:
         _chk(self.kind in ("flat", "incline", "heightfield"), "terrain.kind", f"must be flat, incline or heightfield, got {self.kind!r}")
         _chk(self.wheel_collision in ("cylinder", "capsule"), "terrain.wheel_collision", f"must be cylinder or capsule, got {self.wheel_collision!r}")
-        for n in ("incline_deg", "incline_heading_deg", "size_m", "cell_m", "amplitude_m", "flat_radius_m"):
+        for n in ("incline_deg", "incline_heading_deg", "size_m", "cell_m", "amplitude_m", "flat_radius_m", "settle_s"):
             _chk(_fin(getattr(self, n)), f"terrain.{n}", f"must be a finite number, got {getattr(self, n)!r}")
         _chk(0.0 <= self.incline_deg < 60.0, "terrain.incline_deg", "must be in [0, 60)")
         _chk(self.size_m > 0, "terrain.size_m", "must be > 0")
         _chk(self.cell_m > 0, "terrain.cell_m", "must be > 0")
         _chk(self.amplitude_m >= 0, "terrain.amplitude_m", "must be >= 0")
         _chk(self.flat_radius_m >= 0, "terrain.flat_radius_m", "must be >= 0")
+        _chk(0.0 <= self.settle_s <= 60.0, "terrain.settle_s", "must be in [0, 60]")
         _chk(isinstance(self.seed, int) and not isinstance(self.seed, bool), "terrain.seed", "must be an int")
         if self.hfield_path is not None:
             _chk(str(self.hfield_path).lower().endswith((".png", ".npy")), "terrain.hfield_path", "must be a .png or .npy file")

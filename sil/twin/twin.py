@@ -30,7 +30,8 @@ ROLLING_OMEGA0 = 0.01  # [rad/s] tanh smoothing of the rolling-resistance sign
 # integrator takes joint damping implicitly, so any value is stable: with a 100 N contact
 # force the held wheel creeps at 100 * 0.2 / 1e6 = 2e-5 rad/s
 LOCK_DAMPING = 1e6
-SETTLE_BRAKE_NMS = 200.0  # [N m s/rad] parking brake while the rover is set down on soil (Twin._settle_on_soil)
+SETTLE_BRAKE_NMS = 200.0  # [N m s/rad] parking brake while the rover is set down on soil or a heightfield (Twin._braked_steps)
+SETTLE_STEER_NM_PER_RAD = 5000.0  # [N m/rad] steering held at its start angle during the heightfield set-down
 
 # slices of the truth readout block (cstep.READOUT)
 _FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
@@ -271,6 +272,8 @@ class Twin:
         self._truth_cache = None
         if self.soil is not None:
             self._settle_on_soil()
+        elif not self._flat and self.settings.terrain.settle_s > 0:
+            self._set_down()
         self._forward()
         self._truth_t = float(d.time)
         if self._per_step_truth:
@@ -546,29 +549,51 @@ class Twin:
         mujoco.mj_fwdConstraint(m, d)
         mujoco.mj_sensorAcc(m, d)
 
+    def _braked_steps(self, settle_s: float, hold_steer: bool = False) -> float:
+        """``settle_s`` of physics with the parking brakes on (wheel torque −SETTLE_BRAKE_NMS ω, a
+        spin-rate damper that also holds the rover on a slope); ``hold_steer``: the port steering
+        held at its start angle by a stiff PD (SETTLE_STEER_NM_PER_RAD, SETTLE_BRAKE_NMS), else no
+        steering torque. Returns the clock before the steps."""
+        t0 = float(self._d.time)
+        ts = np.zeros(2)
+        q, v = int(self._steer_q[0]), int(self._steer_v[0])
+        d0 = float(self._qpos[q])
+        for _ in range(int(round(settle_s / self.dt))):
+            if hold_steer:
+                ts[0] = -SETTLE_STEER_NM_PER_RAD * (float(self._qpos[q]) - d0) - SETTLE_BRAKE_NMS * float(self._qvel[v])
+            self._step_one(-SETTLE_BRAKE_NMS * self._qvel[self._spin_v], ts)
+        return t0
+
+    def _restart_clock(self, t0: float) -> None:
+        """Back to the reset time ``t0`` after a set-down, with the truth filter and the last force empty."""
+        self._d.time = t0
+        self._ring[:] = 0.0
+        self._ring_sum[:] = 0.0
+        self._ring_state[:] = 0
+        self._force_last[:] = 0.0
+
+    def _set_down(self) -> None:
+        """Set the rover down at rest on the heightfield before t = 0 (``terrain.settle_s`` of braked
+        physics, then the clock restarts at the reset time). Without it the run starts with the
+        drop from the lifted start pose: every wheel in the air for about 30 ms, then a landing whose
+        bounce lasts about 0.5 s (docs/results.md, "Rest start on the heightfield")."""
+        self._restart_clock(self._braked_steps(self.settings.terrain.settle_s, hold_steer=True))
+
     def _settle_on_soil(self) -> None:
         """Set the rover down on the soil before t = 0: ``soil.settle_s`` of physics with the
-        wheels braked (torque −SETTLE_BRAKE_NMS ω) on memoryless soil (Bekker as a nonlinear elastic ground, so the drop leaves no
+        wheels braked (:meth:`_braked_steps`) on memoryless soil (Bekker as a nonlinear elastic ground, so the drop leaves no
         rut of its overshoot), then the resting wheels press their ruts and the clock restarts at
         the reset time (docs/scenarios.md, ``terrain.soil.settle_s``)."""
         d, soil = self._d, self.soil
         soil.reset()
-        t0 = float(d.time)
-        n = int(round(soil.settings.settle_s / self.dt))
         soil.memory = False
-        zero2 = np.zeros(2)
-        for _ in range(n):  # parking brakes: a spin-rate damper on every wheel (holds it on a slope)
-            self._step_one(-SETTLE_BRAKE_NMS * self._qvel[self._spin_v], zero2)
+        t0 = self._braked_steps(soil.settings.settle_s)
         soil.memory = True
         mujoco.mj_kinematics(self._m, d)
         mujoco.mj_comPos(self._m, d)
         mujoco.mj_comVel(self._m, d)
         soil.compute(d)  # presses the resting footprints
-        d.time = t0
-        self._ring[:] = 0.0
-        self._ring_sum[:] = 0.0
-        self._ring_state[:] = 0
-        self._force_last[:] = 0.0
+        self._restart_clock(t0)
 
     def _refit_ackermann(self) -> None:
         # The equality holds δs = Σ a_k δp^k; refit the quartic to fA (3.34) on a small window
