@@ -155,3 +155,30 @@ def test_the_run_table_holds_ids_not_scenarios():
     assert isinstance(pl.runs, S.RunTable) and not hasattr(pl.runs[0], "scenario")
     assert [r.index for r in pl.runs] == list(range(5)) and pl.runs[-1].index == 4 and len(pl.runs[1:3]) == 2
     assert pl.runs[3].axes["terrain.friction.mu_long"] == S.draw(spec, 3)["terrain.friction.mu_long"]
+
+
+def test_sweep_json_is_written_run_by_run_and_reads_as_the_whole_document(tmp_path):
+    # write_campaign streams the run table from the plan's RunTable (memory flat in the number of
+    # runs); the file is byte for byte what one json.dumps of the whole document gives
+    import json
+
+    from sil.campaign.sweep import write_campaign
+    from sil.data.tables import dump_json, dump_json_streamed
+
+    spec = _spec(random={"terrain.friction.mu_long": {"dist": "uniform", "low": 0.3, "high": 0.9}}, samples=4)
+    pl = plan(spec, RAMP)
+    write_campaign(pl, str(tmp_path / "c"), "k.yaml")
+    doc = {"name": pl.name, "sweep_file": "k.yaml", "scenario": pl.scenario_path, "version": pl.version,
+           "sweep": pl.spec.model_dump(mode="json"), "axes": pl.spec.axes,
+           "runs": [{"index": r.index, "run_id": r.run_id, "variant": r.variant, "point": r.point,
+                     "grid_point": r.grid_point, "sample": r.sample, "axes": r.axes, "sets": list(r.sets)}
+                    for r in pl.runs]}
+    dump_json(str(tmp_path / "whole.json"), doc)
+    streamed = (tmp_path / "c" / "sweep.json").read_bytes()
+    assert streamed == (tmp_path / "whole.json").read_bytes()
+    assert json.loads(streamed)["runs"][3]["index"] == 3
+    for items in ([], [{"x": math.nan, "é": [1, {"b": 2.5}]}], [1, "two", None, [], {}]):
+        obj = {"z": 1, "a": {"k": [1, 2]}, "m": "text"}
+        dump_json(str(tmp_path / "w.json"), {**obj, "list": items})
+        dump_json_streamed(str(tmp_path / "s.json"), obj, "list", iter(items))
+        assert (tmp_path / "s.json").read_bytes() == (tmp_path / "w.json").read_bytes(), items

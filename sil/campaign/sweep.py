@@ -211,20 +211,20 @@ def _hms(s: float) -> str:
 # ---- campaign ------------------------------------------------------------------------------
 
 def write_campaign(pl: Plan, out_dir: str, sweep_file: str | None) -> None:
-    """``DIR/sweep.json``: what the report needs to rebuild everything from the folder."""
-    from sil.data.tables import dump_json
+    """``DIR/sweep.json``: what the report needs to rebuild everything from the folder. The run
+    table is written one run at a time from the plan's :class:`RunTable` (memory flat in the
+    number of runs)."""
+    from sil.data.tables import dump_json_streamed
 
     os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
     doc = {
         "name": pl.name, "sweep_file": sweep_file, "scenario": pl.scenario_path, "version": pl.version,
         "sweep": pl.spec.model_dump(mode="json"), "axes": pl.spec.axes,
-        "runs": [{"index": r.index, "run_id": r.run_id, "variant": r.variant, "point": r.point,
-                  "grid_point": r.grid_point, "sample": r.sample, "axes": r.axes, "sets": list(r.sets)}
-                 for r in pl.runs],
     }
-    tmp = os.path.join(out_dir, "sweep.json.tmp")
-    dump_json(tmp, doc)
-    os.replace(tmp, os.path.join(out_dir, "sweep.json"))
+    runs = ({"index": r.index, "run_id": r.run_id, "variant": r.variant, "point": r.point,
+             "grid_point": r.grid_point, "sample": r.sample, "axes": r.axes, "sets": list(r.sets)}
+            for r in pl.runs)
+    dump_json_streamed(os.path.join(out_dir, "sweep.json"), doc, "runs", runs)
 
 
 class CampaignResult:

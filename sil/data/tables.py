@@ -508,6 +508,25 @@ def dump_json(path: str, obj: Any) -> None:
     rundir.write_atomic(path, text.encode("utf-8"))
 
 
+def dump_json_streamed(path: str, obj: Mapping[str, Any], key: str, items: Iterator[Any] | Sequence[Any]) -> None:
+    """:func:`dump_json` of ``{**obj, key: list(items)}``, byte for byte, with the list written one
+    item at a time: memory does not grow with the number of items (a campaign's run table)."""
+    mark = "rovertrac-streamed-list-" + os.urandom(8).hex()
+    text = json.dumps(_clean({**obj, key: mark}), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    head, sep, tail = text.partition(json.dumps(mark))
+    if not sep:  # the mark is a plain string: json.dumps writes it as it is
+        raise ValueError(f"cannot place {key!r} in the document")
+    with _atomic_file(path) as fh:
+        fh.write(head.encode("utf-8"))
+        first = True
+        for item in items:
+            body = json.dumps(_clean(item), indent=2, sort_keys=True, allow_nan=False).replace("\n", "\n    ")
+            fh.write((("[\n    " if first else ",\n    ") + body).encode("utf-8"))
+            first = False
+        fh.write(("[]" if first else "\n  ]").encode("utf-8"))
+        fh.write(tail.encode("utf-8"))
+
+
 def load_json(path: str) -> Any:
     """A JSON file of ours (a symlink is not followed)."""
     fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
