@@ -73,12 +73,19 @@ def layout():
     return loop, metrics, tables, recorder, load_scenario, adapters
 
 
+def fresh_run() -> None:
+    """Forget the trajectories ``build_trajectory`` keeps by their inputs (where the tree has that
+    memo), so that every benchmark run integrates its own, as a user's single run does."""
+    getattr(layout()[5], "_trajectory_memo", {}).clear()
+
+
 def _once(duration_s: float, recording: bool) -> dict[str, float]:
     loop, _, _, _, load_scenario, _ = layout()
 
     sc = load_scenario(SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
     timers: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as d:
+        fresh_run()
         t0 = time.perf_counter()
         res = loop.run(sc, d, recording=recording, progress=False, timers=timers)
         total = time.perf_counter() - t0
@@ -320,6 +327,7 @@ def floors(duration_s: float = 20.0, reps: int = 5, keep: list | None = None,
                 started.clear()
                 spent.update(dict.fromkeys(spent, 0.0))
                 Recorder.append = first_append
+                fresh_run()
                 res = loop.run(sc, os.path.join(d, f"run{k}"), recording=True, progress=False, timers=timers)
                 if res.status != "ok":
                     raise RuntimeError(f"benchmark run ended {res.status}: {res.reason}")

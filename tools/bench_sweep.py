@@ -55,6 +55,9 @@ def _one_run_wall(duration_s: float) -> float:
     from sil.scenario import load_scenario
 
     sc = load_scenario(CASE1, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
+    from sil.scenario import adapters
+
+    adapters._trajectory_memo.clear()  # a user's single run integrates its trajectory
     t0 = time.perf_counter()
     run(sc, None, recording=False, progress=False)
     return time.perf_counter() - t0

@@ -14,7 +14,9 @@ on the contracts of docs/architecture.md:
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
+from collections import OrderedDict
 from typing import Any, Iterator, Mapping
 
 import numpy as np
@@ -39,23 +41,41 @@ class TrajectoryBuildError(ValueError):
         super().__init__(f"{path}: {reason}")
 
 
+TRAJECTORY_MEMO_SIZE = 2  # trajectories kept by build_trajectory, by their inputs (a campaign's runs share one)
+_trajectory_memo: "OrderedDict[tuple, Any]" = OrderedDict()
+
+
 def build_trajectory(spec: Any, params: RoverParams, grid_dt_s: float | None = None, *, check_only: bool = False) -> Any:
     """:func:`rovertrac.trajectory.build_trajectory` for ``spec.trajectory`` over ``sim.duration_s``
     (``check_only``: :func:`rovertrac.trajectory.check_trajectory`, the same checks, None).
+
+    A trajectory is a pure function of its inputs (parameters, segments, length, grid, start
+    speed) and is only sampled, so the last :data:`TRAJECTORY_MEMO_SIZE` built are kept and given
+    again for the same inputs: the runs of a Monte Carlo campaign over seeds or friction in one
+    worker integrate it once (on case 1's 8 s runs the integration is a third of a run).
 
     Raises :class:`TrajectoryBuildError` whose ``path`` is ``trajectory.<key>`` (the
     TrajectoryError message starts with the segment and key, e.g. ``speed_segments[0]``).
     """
     tr = spec.trajectory
+    speed = [s.model_dump(exclude_none=True) for s in tr.speed_segments]
+    steer = [s.model_dump(exclude_none=True) for s in tr.steer_segments]
+    dt = tr.grid_dt_s if grid_dt_s is None else grid_dt_s
+    key = None
+    if not check_only:
+        key = (params, json.dumps([speed, steer], sort_keys=True), repr(spec.sim.duration_s), repr(dt), repr(tr.v0_mps))
+        hit = _trajectory_memo.get(key)
+        if hit is not None:
+            _trajectory_memo.move_to_end(key)
+            return hit
     try:
-        return (traj.check_trajectory if check_only else traj.build_trajectory)(
-            params,
-            [s.model_dump(exclude_none=True) for s in tr.speed_segments],
-            [s.model_dump(exclude_none=True) for s in tr.steer_segments],
-            t_end_s=spec.sim.duration_s,
-            dt_s=tr.grid_dt_s if grid_dt_s is None else grid_dt_s,
-            v0_mps=tr.v0_mps,
-        )
+        out = (traj.check_trajectory if check_only else traj.build_trajectory)(
+            params, speed, steer, t_end_s=spec.sim.duration_s, dt_s=dt, v0_mps=tr.v0_mps)
+        if key is not None:
+            _trajectory_memo[key] = out
+            while len(_trajectory_memo) > TRAJECTORY_MEMO_SIZE:
+                _trajectory_memo.popitem(last=False)
+        return out
     except traj.TrajectoryError as e:
         msg = " ".join(str(e).split())
         key, sep, why = msg.partition(": ")
