@@ -247,3 +247,25 @@ def test_q1_column_labels_agree_with_the_model_and_the_controller():
     for n_inputs in (7, 8):
         assert dict(record_layout(n_inputs).fields)["q"] == Q_NAMES
     assert CTRL_LABELS["q"] == Q_NAMES
+
+
+def test_nullspace_residual_is_the_row_by_row_product_bit_for_bit():
+    """The stacked null-space residual equals |Nᵀ Jᵀ B̂ τ| of one row at a time (the reference),
+    bit for bit, for 7 and 8 inputs, with non-finite rows (NaN) and on strided rows."""
+    from metrics_reference import nullspace_residual as row_by_row
+
+    from rovertrac.params import builtin
+    from sil.run.metrics import nullspace_residual
+
+    p = builtin("thesis-ch5")
+    rng = np.random.default_rng(5)
+    for s in (7, 8):
+        q = rng.normal(size=(600, 7)) * [10, 10, 100, 100, 100, 100, 0.5]
+        tau = rng.normal(size=(600, s)) * 30
+        q[rng.integers(0, 600, 10), rng.integers(0, 7, 10)] = np.nan
+        tau[rng.integers(0, 600, 10), rng.integers(0, s, 10)] = np.inf
+        for rows in (slice(None), slice(1, None, 3)):
+            want = row_by_row(p, q[rows], tau[rows])
+            assert np.isnan(want).any()
+            assert np.array_equal(nullspace_residual(p, q[rows], tau[rows]), want, equal_nan=True)
+    assert nullspace_residual(p, np.zeros((0, 7)), np.zeros((0, 7))).shape == (0,)

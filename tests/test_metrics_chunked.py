@@ -126,3 +126,27 @@ def test_a_folder_from_before_the_psi_s_rename_gives_the_same_residual(tmp_path)
     want = metrics.summarize(sc, new, **kw)["distribution"]
     assert want["residual_rows"] > 0 and want["nullspace_residual_max"] is not None
     assert metrics.summarize(sc, old, **kw)["distribution"] == want
+
+
+def test_a_file_of_one_row_group_is_read_once_and_of_several_at_each_pass(ramp_run, tmp_path, monkeypatch):
+    """The metrics' two passes read a file of one row group once (the second pass takes the first's
+    chunks, the same arrays) and a file of several row groups at each pass; the summary is the same."""
+    import pyarrow.parquet as pq
+
+    sc, out = ramp_run
+    ts = Timeseries(out)
+    assert ts._file.num_row_groups == 1
+    reads = []
+    real = pq.ParquetFile.read_row_group
+    monkeypatch.setattr(pq.ParquetFile, "read_row_group", lambda self, g, **kw: reads.append(g) or real(self, g, **kw))
+    src = metrics._Source(ts, 500)
+    first, second = list(src), list(src)
+    assert reads == [0] and len(first) == 3 and all(a is b for a, b in zip(first, second))
+    one = metrics.summarize(sc, ts, status="ok", reason="", wall_s=1.0, chunk_rows=500)
+    split = tmp_path / "split"  # the same rows in row groups of 500
+    split.mkdir()
+    pq.write_table(pq.read_table(ts.path), str(split / "timeseries.parquet"), row_group_size=500)
+    reads.clear()
+    several = metrics.summarize(sc, Timeseries(str(split)), status="ok", reason="", wall_s=1.0, chunk_rows=500)
+    assert reads == [0, 1, 2, 0, 1, 2]
+    assert several == one

@@ -154,3 +154,14 @@ def test_q1_velocity_is_the_null_basis_times_eta():
         q = np.concatenate([rng.uniform(-5, 5, 2), rng.uniform(-20, 20, 4), rng.uniform(-0.7, 0.7, 1)])
         eta = rng.uniform(-8, 8, 2)
         np.testing.assert_allclose(q1_velocity(p, q.tolist(), eta), null_basis(p, q) @ eta, rtol=1e-14, atol=1e-14)
+
+
+def test_stacked_rows_equal_the_matrices_row_by_row():
+    """null_basis_rows / inclusion_jacobian_rows equal null_basis / inclusion_jacobian of each row, bit for bit."""
+    rng = np.random.default_rng(12)
+    for p in PARAMS:
+        q = np.concatenate([rng.uniform(-5, 5, (300, 2)), rng.uniform(-20, 20, (300, 4)),
+                            rng.uniform(-0.7, 0.7, (300, 1))], axis=1)
+        assert np.array_equal(tr.null_basis_rows(p, q), np.stack([tr.null_basis(p, r) for r in q]))
+        assert np.array_equal(tr.inclusion_jacobian_rows(p, q), np.stack([tr.inclusion_jacobian(p, r) for r in q]))
+    assert tr.null_basis_rows(p, np.zeros((0, 7))).shape == (0, 7, 2)

@@ -37,11 +37,13 @@ __all__ = [
     "q1_velocity",
     "inclusion",
     "inclusion_jacobian",
+    "inclusion_jacobian_rows",
     "inclusion_jacobian_dot",
     "constraint_matrix_hat_dot",
     "constraint_matrix_q1",
     "constraint_matrix_q1_dot",
     "null_basis",
+    "null_basis_rows",
     "null_basis_dot",
     "null_basis_hat",
     "null_basis_hat_dot",
@@ -73,16 +75,32 @@ def inclusion(p: RoverParams, q: np.ndarray) -> np.ndarray:
     return np.array([q[0], q[1], theta_of(p, q), q[2], fa, q[3], q[4], q[3], q[4], q[5], q[6]])  # (3.42)
 
 
+_J_ONES = ((0, 0), (1, 1), (3, 2), (5, 3), (6, 4), (7, 3), (8, 4), (9, 5), (10, 6))  # the unit entries of J (3.43)
+
+
 def inclusion_jacobian(p: RoverParams, q: np.ndarray) -> np.ndarray:
     """J = ∂ιQ/∂q (11x7) (3.43)."""
     g = p.geometry
     _, dfa, _ = ackermann(p, float(q[Q_DELTA_P]))
     J = np.zeros((11, NQ))
-    for r, col in ((0, 0), (1, 1), (3, 2), (5, 3), (6, 4), (7, 3), (8, 4), (9, 5), (10, 6)):
+    for r, col in _J_ONES:
         J[r, col] = 1.0  # (3.43)
     J[2, 3] = -g.Rw / (2.0 * g.c)  # J3,4 (3.43)
     J[2, 4] = g.Rw / (2.0 * g.c)  # J3,5 = -J3,4 (3.43)
     J[4, 6] = dfa  # J5,7 = dfA/dδp (3.43)
+    return J
+
+
+def inclusion_jacobian_rows(p: RoverParams, q_rows: np.ndarray) -> np.ndarray:
+    """J (3.43) of each row of ``q_rows`` (n, 7), stacked (n, 11, 7): the same values as
+    :func:`inclusion_jacobian` row by row (fA' from the same scalar :func:`ackermann`)."""
+    g = p.geometry
+    J = np.zeros((len(q_rows), 11, NQ))
+    for r, col in _J_ONES:
+        J[:, r, col] = 1.0  # (3.43)
+    J[:, 2, 3] = -g.Rw / (2.0 * g.c)  # J3,4 (3.43)
+    J[:, 2, 4] = g.Rw / (2.0 * g.c)  # J3,5 = -J3,4 (3.43)
+    J[:, 4, 6] = [ackermann(p, dp)[1] for dp in np.asarray(q_rows, float)[:, Q_DELTA_P].tolist()]  # J5,7 = dfA/dδp
     return J
 
 
@@ -134,6 +152,17 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
     N[0:5, 0] = (vx, vy, n41, c1, c2)  # (3.45): ẋb, ẏb, ψ̇s, ψ̇1, ψ̇2 per ψ̇p
     N[5, 0] = 1.0
     N[6, 1] = 1.0
+    return N
+
+
+def null_basis_rows(p: RoverParams, q_rows: np.ndarray) -> np.ndarray:
+    """N (3.45) of each row of ``q_rows`` (n, 7), stacked (n, 7, 2): the same values as
+    :func:`null_basis` row by row (the same scalar :func:`drive_column`)."""
+    q_rows = np.asarray(q_rows, float)
+    N = np.zeros((len(q_rows), NQ, 2))
+    N[:, 0:5, 0] = np.reshape([drive_column(p, theta_of(p, q), q[Q_DELTA_P])[0] for q in q_rows.tolist()], (-1, 5))  # (3.45)
+    N[:, 5, 0] = 1.0
+    N[:, 6, 1] = 1.0
     return N
 
 

@@ -57,7 +57,9 @@ def _atomic_file(path: str) -> Iterator[Any]:
     rundir.unlink_quiet(tmp)
     fd = rundir.create_exclusive(tmp)
     try:
-        with os.fdopen(fd, "wb") as fh:
+        # a 1 MB buffer: pyarrow's Parquet writer hands over many small buffers (one write each
+        # with the default 8 KB: ~10 ms of a 20 s case-1 file's 30 ms)
+        with os.fdopen(fd, "wb", buffering=1 << 20) as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
@@ -184,7 +186,7 @@ def _schema(schemas: Sequence[pa.Schema]) -> pa.Schema:
 
 def _conform(table: pa.Table, schema: pa.Schema, columns: Sequence[str] | None = None) -> pa.Table:
     """``table`` with ``schema``'s columns (a column missing from it: NaN, text "")."""
-    names = [f.name for f in schema] if columns is None else list(columns)
+    names = schema.names if columns is None else list(columns)
     have = table.schema.names
     if have == names:
         return table

@@ -40,7 +40,7 @@ import math
 import numpy as np
 
 from rovertrac.model.full import input_matrix
-from rovertrac.model.tracking import Q_NAMES, inclusion_jacobian, null_basis
+from rovertrac.model.tracking import Q_NAMES, inclusion_jacobian_rows, null_basis_rows
 from rovertrac.params import RoverParams
 from rovertrac.wheels import WHEELS
 from sil.scenario.adapters import force_filter_description
@@ -142,13 +142,17 @@ def _needed(names: Any) -> list[str]:
 class _Source:
     """The columns of a run as consecutive chunks of at most ``rows`` rows (a run folder's
     ``timeseries.parquet`` read one row group at a time, or slices of in-memory arrays);
-    iterable more than once."""
+    iterable more than once. A file of one row group (a case-1 run shorter than 36 s) is read
+    and decoded once: the second pass takes the chunks of the first (as much memory as reading
+    that row group holds)."""
 
     def __init__(self, cols: Mapping[str, np.ndarray], rows: int) -> None:
         self.cols, self.rows = cols, max(3, int(rows))
         self.path = getattr(cols, "path", None) if hasattr(cols, "num_rows") else None
         self.names = _needed(list(cols))
         self.has = set(self.names)
+        self._pf = None  # the file, opened at the first pass
+        self._kept: list[dict[str, np.ndarray]] | None = None  # the chunks of a file of one row group
         if self.path is not None:
             self.n = int(cols.num_rows)
         else:
@@ -157,6 +161,9 @@ class _Source:
     def __iter__(self):
         if not self.n:
             return
+        if self._kept is not None:
+            yield from self._kept
+            return
         if self.path is not None:
             import pyarrow.parquet as pq
 
@@ -164,14 +171,21 @@ class _Source:
 
             # one row group at a time (split to `rows`), without pre-buffering: with it, with
             # iter_batches or with several row groups per read, pyarrow's resident memory grows
-            # with the rows read
-            pf = pq.ParquetFile(self.path, pre_buffer=False)
+            # with the rows read; the file's metadata read once for both passes
+            if self._pf is None:
+                self._pf = pq.ParquetFile(self.path, pre_buffer=False)
+            pf = self._pf
+            kept: list[dict[str, np.ndarray]] | None = [] if pf.num_row_groups == 1 else None
             for g in range(pf.num_row_groups):
                 table = pf.read_row_group(g, columns=self.names, use_threads=False)
                 for a in range(0, table.num_rows, self.rows):
                     part = table.slice(a, self.rows)
-                    yield {name: _to_numpy(part.column(name)) for name in part.column_names}
+                    ch = {name: _to_numpy(part.column(name)) for name in part.column_names}
+                    if kept is not None:
+                        kept.append(ch)
+                    yield ch
                 del table
+            self._kept = kept
         else:
             arrays = {k: self.cols[k] for k in self.names}
             for a in range(0, self.n, self.rows):
@@ -932,15 +946,18 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
 def nullspace_residual(params: RoverParams, q_rows: np.ndarray, tau_null_rows: np.ndarray) -> np.ndarray:
     """|Br1(q) W τa| [N m] per row: the part of the allocator's torque that reaches the tracking
     dynamics on Q1 (3.8). Zero by Prop. 6.1 (ker Br2 ⊆ ker Br1). ``q_rows`` (n, 7) Q1
-    coordinates, ``tau_null_rows`` (n, s) thesis order, s = 7 or 8."""
+    coordinates, ``tau_null_rows`` (n, s) thesis order, s = 7 or 8; NaN where a row is not finite.
+
+    The rows' matrices are stacked and multiplied in one ``matmul`` each, which runs the same
+    BLAS product per row as ``Nᵀ Jᵀ B̂ τ`` of one row does (the same values, bit for bit)."""
     q_rows = np.asarray(q_rows, float)
     tn = np.asarray(tau_null_rows, float)
     B_hat = input_matrix(tn.shape[1])
     out = np.full(len(q_rows), np.nan)
-    for i, (q, t) in enumerate(zip(q_rows, tn)):
-        if np.all(np.isfinite(q)) and np.all(np.isfinite(t)):
-            Br = null_basis(params, q).T @ inclusion_jacobian(params, q).T @ B_hat  # (3.8)
-            out[i] = float(np.max(np.abs(Br @ t)))
+    ok = np.flatnonzero(np.isfinite(q_rows).all(axis=1) & np.isfinite(tn).all(axis=1))
+    if ok.size:
+        q = q_rows[ok]
+        NT, JT = np.swapaxes(null_basis_rows(params, q), 1, 2), np.swapaxes(inclusion_jacobian_rows(params, q), 1, 2)
+        Br = NT @ JT @ B_hat  # (3.8), (n, 2, s)
+        out[ok] = np.max(np.abs(Br @ tn[ok][:, :, None]), axis=(1, 2))
     return out
-
-
