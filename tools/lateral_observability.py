@@ -22,6 +22,10 @@ part (I - P) Y, which has zero net force and zero moment. It prints:
   wheel-rate and torque differences, the yaw rate, the lateral acceleration and the steering angle:
   an optimistic bound (fitted to the very rows it scores) on what these sensors could add.
 
+Assumption: the axle forces are the only lateral forces on the rover besides inertia and gravity,
+so a scenario with an applied force (``disturbances.rear_lateral``, e.g. ``thesis-ch6-observer``,
+whose rear wheels carry no lateral friction) is outside what this split means.
+
 Approximation: the truth's lateral axis is the axle projected on the ground plane, taken here as
 the body's y axis (steering |delta| <= 0.05 rad and ground tilt ~0.01 rad on the shipped
 heightfields: a few per cent). Rows: t >= --from-s, every wheel in contact (``truth.contact``), and
