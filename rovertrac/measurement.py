@@ -56,6 +56,33 @@ class Measurement:
         object.__setattr__(self, "yaw", float(self.yaw))
         object.__setattr__(self, "yaw_rate", float(self.yaw_rate))
 
+    @classmethod
+    def of_arrays(cls, t: float, yaw: float, yaw_rate: float, base_xy, base_vel_xy, wheel_angle, wheel_rate,
+                  steer_angle, steer_rate, gyro, accel, roll_pitch, suspension, suspension_rate,
+                  wheel_torque) -> "Measurement":
+        """The same Measurement as the constructor with these fields (a plant's per-step readout):
+        the twelve arrays copied into one read-only float64 buffer in one concatenation and
+        given as its views, instead of one copy, reshape and flag call each. Arrays of another
+        size, or parts that are not arrays, go through the constructor (its checks and errors)."""
+        parts = (base_xy, base_vel_xy, wheel_angle, wheel_rate, steer_angle, steer_rate, gyro, accel, roll_pitch,
+                 suspension, suspension_rate, wheel_torque)
+        try:
+            buf = np.concatenate(parts, axis=None, dtype=float) if tuple(map(len, parts)) == _SIZES else None
+        except (TypeError, ValueError):
+            buf = None
+        if buf is None or buf.size != _N_ARRAYS:
+            return cls(t=t, base_xy=base_xy, yaw=yaw, base_vel_xy=base_vel_xy, yaw_rate=yaw_rate,
+                       wheel_angle=wheel_angle, wheel_rate=wheel_rate, steer_angle=steer_angle, steer_rate=steer_rate,
+                       gyro=gyro, accel=accel, roll_pitch=roll_pitch, suspension=suspension,
+                       suspension_rate=suspension_rate, wheel_torque=wheel_torque)
+        buf.setflags(write=False)
+        o = object.__new__(cls)
+        d = o.__dict__
+        d["t"], d["yaw"], d["yaw_rate"] = float(t), float(yaw), float(yaw_rate)
+        for name, a, b in _SLICES:
+            d[name] = buf[a:b]
+        return o
+
     def qhat(self) -> np.ndarray:
         """q̂ (3.32) = [xb yb θ ψs δs ψ1 ψ2 ψ3 ψ4 ψp δp] from the measured values."""
         w = self.wheel_angle
@@ -76,3 +103,12 @@ class Measurement:
         return cls(t=t, base_xy=q[:2], yaw=q[2], base_vel_xy=qd[:2], yaw_rate=qd[2],
                    wheel_angle=q[order], wheel_rate=qd[order], steer_angle=q[[10, 4]],
                    steer_rate=qd[[10, 4]], **extra)
+
+
+# the array fields in order, their sizes and their slices of of_arrays' buffer
+_ARRAY_FIELDS = (("base_xy", 2), ("base_vel_xy", 2), ("wheel_angle", 6), ("wheel_rate", 6), ("steer_angle", 2),
+                 ("steer_rate", 2), ("gyro", 3), ("accel", 3), ("roll_pitch", 2), ("suspension", 6),
+                 ("suspension_rate", 6), ("wheel_torque", 6))
+_SIZES = tuple(n for _, n in _ARRAY_FIELDS)
+_N_ARRAYS = sum(_SIZES)
+_SLICES = tuple((name, sum(_SIZES[:k]), sum(_SIZES[:k + 1])) for k, (name, _) in enumerate(_ARRAY_FIELDS))

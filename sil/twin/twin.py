@@ -402,7 +402,7 @@ class Twin:
                 s = getattr(nz, k)
                 if s > 0:
                     vals[k] = vals[k] + float(self._rng.normal(0.0, s))
-        return Measurement(t=self.t, **vals)
+        return Measurement.of_arrays(self.t, **vals)
 
     def truth(self) -> Truth:
         """Per-wheel contact truth of the last step (see class docstring for the time stamp)."""
