@@ -54,7 +54,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
-import operator
 import os
 import sys
 import threading
@@ -69,6 +68,7 @@ from rovertrac.estimation import com_position
 from rovertrac.force_sensing import SENSOR_ESTIMATORS, SensingState, filter_noise_gain
 from rovertrac.model.kinematics import KernelConstants
 from rovertrac.observer import ObserverState
+from rovertrac.record_layout import LazyRecord
 from rovertrac.traction_hook import TRACTION_RECORD, TractionState, traction_record
 from rovertrac.wheels import WHEELS
 
@@ -289,9 +289,8 @@ class CCore:
         self._buf = np.zeros(rl.size + tl.size)
         self._pbuf = ctypes.c_void_p(self._buf.ctypes.data)
         self._rec, self._trec = self._buf[:rl.size], self._buf[rl.size:]
-        # the record's views of a step's buffers in one C-level pass each (operator.itemgetter)
-        self._rnames, self._rviews = tuple(rl.slices), operator.itemgetter(*rl.slices.values())
-        self._tnames, self._tviews = tuple(tl.slices), operator.itemgetter(*tl.slices.values())
+        # the Record of a step: the controller's keys in order, its buffer's entries views made when read
+        self._rlazy, self._rorder = ctrl._rec_lazy, ctrl._rec_order
         self._t7_steer = tl.slices["tau7"].start + 6
         self._fn = lib.rc_step
         self._lock = threading.Lock()  # one scratch buffer per controller
@@ -332,22 +331,22 @@ class CCore:
             sigma = (so[15:21], so[21:29])
         rb.setflags(write=False)
         tb.setflags(write=False)
-        views = dict(zip(self._rnames, self._rviews(rb)))
         if self._optimal:
             rank = int(rank)
-            dec = Decision("optimal", _MODES[int(mode)], tuple([WHEELS[int(j)] for j in kill[:int(nk)]]),
+            nk, ranks = int(nk), int(ranks)
+            dec = Decision("optimal", _MODES[int(mode)], tuple([WHEELS[int(j)] for j in kill[:nk]]) if nk else (),
                            _FALLBACKS[int(fb)],
-                           ({}, {"Qf": 5}, {"Ql": rank}, {"Ql": rank, "Qfl_cols": 5 - rank, "Qfl": 5 - rank})[int(ranks)],
+                           {"Qf": 5} if ranks == 1 else {"Ql": rank} if ranks == 2 else
+                           {"Ql": rank, "Qfl_cols": 5 - rank, "Qfl": 5 - rank} if ranks == 3 else {},
                            int(it), cost)
         else:
             dec = _PINV
-        tviews = dict(zip(self._tnames, self._tviews(tb)))
         if sigma is None:
-            trec = traction_record(tviews, tb.item(self._t7_steer), varpi, guard != 0.0, peak, (g0, g1, g2), dec)
+            trec = traction_record(tb, tb.item(self._t7_steer), varpi, guard != 0.0, peak, (g0, g1, g2), dec)
         else:
-            trec = traction_record(tviews, tb.item(self._t7_steer), varpi, guard != 0.0, peak, (g0, g1, g2), dec, sigma)
-        rec = {"traction": trec, "t": t, **views, "saturated": sat}
+            trec = traction_record(tb, tb.item(self._t7_steer), varpi, guard != 0.0, peak, (g0, g1, g2), dec, sigma)
+        rec = LazyRecord.of({"traction": trec, "t": t, "saturated": sat}, rb, self._rlazy, self._rorder)
         law = ls if sat else LawState((na1, na2), (nb1, nb2))
         obs = ObserverState((nz0, nz1), True, (nf0, nf1)) if self._observer else ob
         nxt = self._State(law=law, traction=TractionState(obs, (dh0, dh1), varpi, ts.steps + 1, sens), k=state.k + 1)
-        return nxt, self._Output(tau_wheels=views["tau_wheels"], tau_steer=views["tau_steer"], record=rec)
+        return nxt, self._Output(tau_wheels=rec["tau_wheels"], tau_steer=rec["tau_steer"], record=rec)

@@ -62,7 +62,7 @@ from rovertrac.model.kinematics import KernelConstants, spins_at_yaw, yaw_of_spi
 from rovertrac.model.output import decoupling_matrix, look_ahead
 from rovertrac.model.tracking import q1_state_from_measurement
 from rovertrac.params import RoverParams
-from rovertrac.record_layout import RecordLayout
+from rovertrac.record_layout import LazyRecord, RecordLayout
 from rovertrac.control_law import LawState, TrackingLaw
 from rovertrac.wheels import TAU7_OF_WHEEL, TAU8_OF_WHEEL, WHEELS
 
@@ -234,7 +234,12 @@ class Controller:
                  and (est.p is self.params or KernelConstants.from_params(est.p) == self._lin.kernel.const))
         object.__setattr__(self, "_share", bool(share))
         object.__setattr__(self, "_kernel", self._lin.kernel)
-        object.__setattr__(self, "record_layout", record_layout(cfg.n_inputs))
+        rl = record_layout(cfg.n_inputs)
+        object.__setattr__(self, "record_layout", rl)
+        # the Record's keys in order; the buffer's entries are views made when read (LazyRecord)
+        object.__setattr__(self, "_rec_lazy", rl.lazy_spec())
+        object.__setattr__(self, "_rec_order", (*(("traction",) if self._traction is not None else ()), "t",
+                                                *rl.names, "saturated"))
         g = self.params.geometry
         object.__setattr__(self, "_theta", (g.c / g.Rw, g.Rw / (2.0 * g.c)))
         object.__setattr__(self, "_sample6", _sampler(self.trajectory))
@@ -319,7 +324,7 @@ class Controller:
             mu0, mu1, uf0, uf1, w0, w1 = (*lt.mu.tolist(), *lt.u_f.tolist(), *lt.w.tolist())
             tau_par = lt.tau_par.tolist()
         ns = cfg.n_inputs
-        rec: dict[str, Any] = {}
+        rec: dict[str, Any] = {}  # the Record's values that are not the buffer's
         tnext = state.traction
         if self._traction is not None:
             tau7, trec, tnext = self._traction.traction_step(self.params, self._tcfg, state.traction, meas,
@@ -342,7 +347,7 @@ class Controller:
             wheels = [min(lim, max(-lim, x)) for x in wheels]
             lnext, sat = state.law, 1.0
         # One fresh read-only buffer per step in the order of record_layout; the Record's arrays view it.
-        buf, views = self.record_layout.pack({
+        buf = self.record_layout.buffer({
             "q": (xb, yb, wa[1], psi1, psi2, wa[0], dp), "eta": (e0, e1), "y": (y0, y1),
             "y_dot": (s.ydot_x, s.ydot_y), "y_d": (yd0, yd1), "yd_dot": (yv_d0, yv_d1), "yd_ddot": (ya_d0, ya_d1),
             "e": ee, "e_dot": ed, "v": (v0, v1), "u": (u0, u1), "w": (w0, w1), "mu": (mu0, mu1), "u_f": (uf0, uf1),
@@ -350,7 +355,7 @@ class Controller:
             "tau_null": [a - b for a, b in zip(tau, tau_par)],  # W τa
             "tau": tau, "v_eq": (ve0, ve1), "v_s": (vs0, vs1)})
         rec["t"] = meas.t
-        rec.update(views)
         rec["saturated"] = sat
+        rec = LazyRecord.of(rec, buf, self._rec_lazy, self._rec_order)
         return (ControllerState(law=lnext, traction=tnext, k=state.k + 1),
-                ControlOutput(tau_wheels=views["tau_wheels"], tau_steer=views["tau_steer"], record=rec))
+                ControlOutput(tau_wheels=rec["tau_wheels"], tau_steer=rec["tau_steer"], record=rec))

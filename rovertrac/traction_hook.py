@@ -53,7 +53,7 @@ from rovertrac.measurement import Measurement
 from rovertrac.observer import (ObserverState, disturbance_magnitude, observer_initial_state, observer_step,
                                 observer_step_filtered_scalar)
 from rovertrac.params import RoverParams
-from rovertrac.record_layout import RecordLayout
+from rovertrac.record_layout import LazyRecord, RecordLayout
 from rovertrac.wheels import LN_MATRIX, N_OF_WHEEL, TAU7_OF_WHEEL, WHEELS
 
 ESTIMATOR_FORMS = ESTIMATORS  # "attitude", "thesis-flat" and the sensor estimators of rovertrac.force_sensing
@@ -205,6 +205,15 @@ TRACTION_RECORD = RecordLayout((
 ))
 
 
+# the traction record's entries in order; the buffer's views made when read (traction_record)
+_TREC_ORDER = ("tau7", "tau_par7", "tau_null", "tau_a", "tau_wheels", "tau_steer_p", "lambda_hat", "lambda_wheels",
+               "n_hat", "n_hat_thesis", "h", "d_hat", "varpi_hat", "pd_guard", "ratios", "ratios_wheels", "n_sigma",
+               "lambda_sigma", "peak_ratio", "g_body", "decision", "mode", "killed", "fallback", "ranks")
+_TREC_LAZY = TRACTION_RECORD.lazy_spec({"lambda_wheels": (6, 2), "ratios_wheels": (6, 2)})
+if not set(TRACTION_RECORD.names) <= set(_TREC_ORDER):  # pragma: no cover (the declarations above)
+    raise RuntimeError("_TREC_ORDER misses an entry of TRACTION_RECORD")
+
+
 def ratios_to_wheels(ratios: np.ndarray) -> np.ndarray:
     """(6, 2) [long, lat] per wheel FL..RR from the 8 tractive ratios (lateral ratio of the axle)."""
     r = np.asarray(ratios, float)
@@ -240,25 +249,21 @@ def allocation_problem(params: RoverParams, cfg: TractionConfig, q: np.ndarray, 
     return _stacked_problem(cfg, est, s, tau_par, float(varpi), g_body)[0]
 
 
-def traction_record(e: dict, tau_steer_p: float, varpi: float, guard: bool, peak: float, g_body, dec: Decision,
-                    sigma: tuple = (_NAN6, _NAN8)) -> dict:
-    """The record of one traction step (module docstring) from the views ``e`` of its
-    :data:`TRACTION_RECORD` buffer, the port steering torque [N m], ϖ̂ [N], the guard of
-    Remark 6.2, the peak ratio, gravity in body axes (3,) [m/s²] and the allocator's decision."""
-    return {
-        "tau7": e["tau7"], "tau_par7": e["tau_par7"], "tau_null": e["tau_null"], "tau_a": e["tau_a"],
-        "tau_wheels": e["tau_wheels"], "tau_steer_p": tau_steer_p,
-        "lambda_hat": e["lambda_hat"], "lambda_wheels": e["lambda_wheels"].reshape(6, 2),
-        "n_hat": e["n_hat"], "n_hat_thesis": e["n_hat_thesis"],
-        "h": e["h"], "d_hat": e["d_hat"], "varpi_hat": varpi, "pd_guard": guard,
-        "ratios": e["ratios"], "ratios_wheels": e["ratios_wheels"].reshape(6, 2),
+def traction_record(buf: np.ndarray, tau_steer_p: float, varpi: float, guard: bool, peak: float, g_body,
+                    dec: Decision, sigma: tuple = (_NAN6, _NAN8)) -> dict:
+    """The record of one traction step (module docstring) from its read-only
+    :data:`TRACTION_RECORD` buffer ``buf``, the port steering torque [N m], ϖ̂ [N], the guard of
+    Remark 6.2, the peak ratio, gravity in body axes (3,) [m/s²] and the allocator's decision.
+    The buffer's entries are its views, made when first read (:class:`~rovertrac.record_layout.LazyRecord`)."""
+    return LazyRecord.of({
+        "tau_steer_p": tau_steer_p, "varpi_hat": varpi, "pd_guard": guard,
         # σ [N] of the sensor estimates (NaN: the model's, one shared read-only array each)
         "n_sigma": _NAN6_RO if sigma[0] is _NAN6 else np.array(sigma[0]),
         "lambda_sigma": _NAN8_RO if sigma[1] is _NAN8 else np.array(sigma[1]),
         "peak_ratio": peak, "g_body": np.array(g_body),
         "decision": dec.as_dict(), "mode": dec.mode, "killed": list(dec.killed), "fallback": dec.fallback,
         "ranks": dict(dec.ranks or {}),
-    }
+    }, buf, _TREC_LAZY, _TREC_ORDER)
 
 
 def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionState, meas: Measurement,
@@ -381,7 +386,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
     lF, lC = lam[0], lam[1]
     rF, rC = ratios[0], ratios[1]
     # one fresh read-only buffer in TRACTION_RECORD's order; the record's arrays are views into it
-    _, e = TRACTION_RECORD.pack({
+    tbuf = TRACTION_RECORD.buffer({
         "tau7": t7, "tau_par7": tp, "tau_null": tn, "tau_a": ta, "tau_wheels": _in_wheel_order_tau7(t7),
         "lambda_hat": lam,
         # per wheel [long, lat]: the axle's lateral λ halved on each wheel (Assumption 5.8), none at the rear
@@ -391,7 +396,7 @@ def traction_step(params: RoverParams, cfg: TractionConfig, tstate: TractionStat
         # per wheel [long, lat]: the axle's lateral ratio on both of its wheels
         "ratios_wheels": (ratios[2], rF, ratios[3], rF, ratios[4], rC, ratios[5], rC, ratios[6], 0.0, ratios[7], 0.0),
     })
-    trec = traction_record(e, t7[6], float(varpi), bool(guard), peak,
+    trec = traction_record(tbuf, t7[6], float(varpi), bool(guard), peak,
                            g_body if g_body is not None else (0.0, 0.0, -params.inertia.gu), dec, (sig_n, sig_l))
     new_adapt = None
     if aextra is not None:

@@ -21,7 +21,7 @@ difference is at most ``R * max(|a|, |b|)`` (for a change that is known to move 
 where it is used). For every entry that differs, the maximum absolute and relative difference
 and the number of differing values are printed.
 
-Left out: the wall-clock entries of the summary (``sim.wall_s``, ``sim.realtime_factor``, any key
+Left out: the wall-clock entries of the summary (``sim.wall_s``, ``sim.realtime_factor``, the rig's ``wall_s``, any key
 ending in ``_wall_s``; more with ``--ignore KEY``) and ``manifest.json`` (times, command line,
 version). ``--rename OLD=NEW`` compares A's column or summary key OLD with B's NEW (a column
 renamed between the two versions; repeatable).
@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-WALL_CLOCK = ("sim.wall_s", "sim.realtime_factor")
+WALL_CLOCK = ("sim.wall_s", "sim.realtime_factor", "wall_s")  # wall_s: the single-wheel rig's summary
 
 
 def _flatten(d, prefix=""):

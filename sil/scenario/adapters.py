@@ -410,7 +410,7 @@ def thesis_columns(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 def record_signature(record: Any) -> Any:
     """Cheap signature of a mapping Record (its key counts): the plan is rebuilt when it changes."""
     tr = record.get("traction")
-    if type(tr) is dict:
+    if isinstance(tr, dict):  # a dict or a LazyRecord (rovertrac.record_layout)
         dec = tr.get("decision")
         return (len(record), len(tr), len(dec) if type(dec) is dict else -1)
     return (len(record), -1, -1)
