@@ -87,6 +87,17 @@ class LazyRecord(dict):
         r._buf, r._lazy, r._order = buf, lazy, order
         return r
 
+    @property
+    def buffer(self) -> np.ndarray | None:
+        """The step's buffer, whose views the layout entries are, while the record is unchanged
+        (None after a change: an entry may then be another array)."""
+        return self._buf if self._lazy else None
+
+    @property
+    def key_order(self) -> tuple | None:
+        """Every key in order while the record is unchanged (None after a change)."""
+        return self._order if self._lazy else None
+
     def __missing__(self, key):
         spec = self._lazy.get(key) if self._lazy else None
         if spec is None:

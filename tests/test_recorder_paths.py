@@ -125,14 +125,23 @@ def _check_last_reference(rec: Recorder, max_error_m: float) -> str:
 
 def _perturbed(k: int, out, truth):
     """Steps whose Record or truth does not fit the compiled layout (the one-concatenation
-    step of the fast path must fall back to entry by entry and still equal the reference), and
-    from step 30 on a Record without one entry (a new plan, compiled mid-chunk)."""
+    step of the fast path must fall back to entry by entry and still equal the reference): among
+    them the controller's LazyRecord changed in place (its buffer no longer its entries'), between
+    steps that pass it as it is; and from step 30 on a Record without one entry (a new plan,
+    compiled mid-chunk)."""
     import dataclasses
     import types
     rec = out.record
     if not isinstance(rec, dict) or not isinstance(rec.get("traction"), dict):
         if k % 10 == 3:
             truth = dataclasses.replace(truth, in_contact=[bool(x) for x in truth.in_contact])
+        return out, truth
+    if k < 30 and k % 10 in (0, 2, 4, 6, 8):  # the controller's own Record (a LazyRecord, read as it is)
+        return out, truth
+    if k < 30 and k % 10 in (5, 9):  # a LazyRecord changed in place: an entry that is no view of its buffer
+        part = rec if k % 10 == 5 else rec["traction"]
+        key = "e" if k % 10 == 5 else "tau7"  # an entry after the first, the first
+        part[key] = np.asarray(part[key]) + 1.0
         return out, truth
     rec = dict(rec)
     tr = rec["traction"] = dict(rec["traction"])
@@ -163,7 +172,7 @@ def test_chunk_fallback_and_check_last_equal_reference(name, variant):
     chunks = wide_steps = 0
     for k, meas, out, truth, tw, ts, t in steps:
         out_k, truth_k = _perturbed(k, out, truth)
-        wide_steps += fast._wide is not None and k % 10 not in (1, 3, 7)
+        wide_steps += fast._wide is not None and (k >= 30 or k % 10 not in (1, 3, 5, 7, 9))
         for r in (fast, ref):
             r.append(meas, out_k, truth_k, tw, ts, t=t)
         if k % 13 == 7:  # non-finite truth and output error in the row check_last reads

@@ -143,6 +143,16 @@ class Chunk:
         return out
 
 
+def _layout_buffer(node: Any, first: str) -> np.ndarray | None:
+    """The buffer whose views a node's layout entries are: an unchanged LazyRecord's own
+    (:attr:`~rovertrac.record_layout.LazyRecord.buffer`), a plain dict's first entry's base;
+    None for a changed LazyRecord (an entry may be another array: stored one by one)."""
+    b = getattr(node, "buffer", None)
+    if b is not None:
+        return b
+    return node[first].base if type(node) is dict else None
+
+
 class Recorder:
     """Preallocated per-control-step buffers: a bounded chunk of rows.
 
@@ -181,6 +191,7 @@ class Recorder:
         self.visual_names: tuple[str, ...] = ()
         self.n = 0
         self._num: dict[str, np.ndarray] = {}
+        self._block_entries: list[list[tuple]] = []  # per block: its entries, stored one by one when it is no one buffer
         self._lab: dict[str, tuple[str, ...]] = {}
         self._txt: dict[str, list[str]] = {}
         self._row = np.full((self.capacity, ROW.size), np.nan)  # ROW's column groups are views of it
@@ -240,7 +251,7 @@ class Recorder:
                 self._store("ctrl." + name, val, i, name)
             self.n = i + 1
             return
-        mapping = type(rec) is dict or isinstance(rec, Mapping)
+        mapping = isinstance(rec, dict) or isinstance(rec, Mapping)  # a dict, a LazyRecord first (typing's check is slow)
         if mapping:
             sig = adapters.record_signature(rec)
             if sig == self._sig and self._wide is not None and self._append_wide(t, meas, truth, tau_wheels,
@@ -291,10 +302,13 @@ class Recorder:
         try:
             for path, block, shape in self._wide_paths:
                 v = rec
-                for p in path:
-                    v = v[p]
-                if block:
-                    v = v.base
+                if block:  # a layout's buffer (_layout_buffer)
+                    for p in path[:-1]:
+                        v = v[p]
+                    v = _layout_buffer(v, path[-1])
+                else:
+                    for p in path:
+                        v = v[p]
                 if v.shape != shape:
                     return False
                 parts.append(v)
@@ -309,12 +323,16 @@ class Recorder:
         """One row of a compiled plan: one copy per layout buffer, then the other entries one by
         one; an entry whose value is missing or does not fit leaves its row NaN (text: empty).
         ``wide``: the layout buffers and the array entries are written (:meth:`_append_wide`)."""
-        for buf, path in () if wide else self._blocks:
+        for b, (buf, path) in enumerate(() if wide else self._blocks):
             try:
                 v = rec
-                for p in path:
+                for p in path[:-1]:
                     v = v[p]
-                buf[i] = v.base
+                base = _layout_buffer(v, path[-1])
+                if base is None:  # no longer one buffer: its entries one by one
+                    self._store_each(rec, i, self._block_entries[b])
+                    continue
+                buf[i] = base
             except (KeyError, IndexError, TypeError, ValueError, AttributeError):
                 continue
         if self._scalars is not None:  # the numeric scalars: one row assignment (:meth:`_group_scalars`)
@@ -409,7 +427,8 @@ class Recorder:
         for name in ROW.names:
             self._num[name] = self._row[:, ROW.slices[name]]
         o = ROW.size
-        self._blocks, paths = [], []
+        self._blocks, self._block_entries, paths = [], [], []
+        path_of = {key: path for key, path, _, _ in self._plan}
         for b, (parent, layout, node) in enumerate(found):
             buf = wide[:, o:o + layout.size]
             o += layout.size
@@ -421,6 +440,8 @@ class Recorder:
                     self._num[key] = view
             path = (*parent, layout.names[0])
             self._blocks.append((buf, path))
+            self._block_entries.append([(self._num[key], None, path_of[key], None)
+                                        for key, (bb, _) in covered.items() if bb == b])
             paths.append((path, True, (layout.size,)))
         key_of = {id(buf): k for k, buf in self._num.items()}
         self._wide_entries = []
