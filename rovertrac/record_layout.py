@@ -77,26 +77,26 @@ class LazyRecord(dict):
     (issue 22's control-step ratio).
     """
 
-    __slots__ = ("_buf", "_lazy", "_order")
+    __slots__ = ("_buf", "_lazy", "_order", "_changed")
 
     @classmethod
     def of(cls, eager: dict, buf: np.ndarray, lazy: dict, order: tuple) -> "LazyRecord":
         """The record of ``order`` with the ``eager`` values and, for each key of ``lazy``
         (``{key: (slice, shape or None)}``), the view ``buf[slice]`` (reshaped to ``shape``)."""
         r = cls(eager)
-        r._buf, r._lazy, r._order = buf, lazy, order
+        r._buf, r._lazy, r._order, r._changed = buf, lazy, order, False
         return r
 
     @property
     def buffer(self) -> np.ndarray | None:
         """The step's buffer, whose views the layout entries are, while the record is unchanged
-        (None after a change: an entry may then be another array)."""
-        return self._buf if self._lazy else None
+        (None after a change: an entry may then be another array; reads change nothing)."""
+        return None if self._changed else self._buf
 
     @property
     def key_order(self) -> tuple | None:
         """Every key in order while the record is unchanged (None after a change)."""
-        return self._order if self._lazy else None
+        return None if self._changed else self._order
 
     def __missing__(self, key):
         spec = self._lazy.get(key) if self._lazy else None
@@ -183,33 +183,41 @@ class LazyRecord(dict):
     # changes: every view first, then the dict's own
     def __setitem__(self, key, value) -> None:
         self._full()
+        self._changed = True
         dict.__setitem__(self, key, value)
 
     def __delitem__(self, key) -> None:
         self._full()
+        self._changed = True
         dict.__delitem__(self, key)
 
     def __ior__(self, other):
         self._full()
+        self._changed = True
         dict.update(self, other)
         return self
 
     def update(self, *args, **kwargs) -> None:
         self._full()
+        self._changed = True
         dict.update(self, *args, **kwargs)
 
     def setdefault(self, key, default=None):
         self._full()
+        self._changed = True
         return dict.setdefault(self, key, default)
 
     def pop(self, key, *default):
         self._full()
+        self._changed = True
         return dict.pop(self, key, *default)
 
     def popitem(self):
         self._full()
+        self._changed = True
         return dict.popitem(self)
 
     def clear(self) -> None:
         self._full()
+        self._changed = True
         dict.clear(self)

@@ -15,6 +15,8 @@ import os
 import numpy as np
 import pytest
 
+from rovertrac.controller import record_layout as controller_record_layout
+
 from sil.scenario import adapters
 from sil.data.recorder import RECORD_LAYOUTS, ROW, Recorder
 from sil.scenario import load_scenario
@@ -159,6 +161,27 @@ def _perturbed(k: int, out, truth):
     return types.SimpleNamespace(record=rec), truth
 
 
+def _non_finite(k: int, out, truth):
+    """The step with a non-finite contact force and, for odd k, a NaN output error y: a new
+    Truth and, for the controller's LazyRecord, a new one on a copy of its buffer."""
+    import dataclasses
+    import types
+    from rovertrac.record_layout import LazyRecord
+    f = np.array(truth.force_wheel, dtype=float)
+    f.flat[3 * (k % 6)] = (np.nan, np.inf, -np.inf)[k % 3]
+    truth = dataclasses.replace(truth, force_wheel=f)
+    rec = out.record
+    if k % 2 and isinstance(rec, LazyRecord) and rec.buffer is not None:
+        layout = controller_record_layout(7 if rec.buffer.size == controller_record_layout(7).size else 8)
+        buf = rec.buffer.copy()
+        buf[layout.slices["e"].start + 1] = np.nan
+        buf.setflags(write=False)
+        lazy = layout.lazy_spec()
+        rec = LazyRecord.of({key: rec[key] for key in rec.key_order if key not in lazy}, buf, lazy, rec.key_order)
+        out = types.SimpleNamespace(record=rec)
+    return out, truth
+
+
 @pytest.mark.parametrize("name,variant", [("thesis-ch5-case1", "optimal"), ("thesis-ch4-figure8", "ors")])
 def test_chunk_fallback_and_check_last_equal_reference(name, variant):
     """The chunk the loop hands to the writer (Recorder.take, its columns built later) equals the
@@ -172,10 +195,12 @@ def test_chunk_fallback_and_check_last_equal_reference(name, variant):
     chunks = wide_steps = 0
     for k, meas, out, truth, tw, ts, t in steps:
         out_k, truth_k = _perturbed(k, out, truth)
+        if k % 13 == 7:  # a non-finite contact force and output error in the step itself
+            out_k, truth_k = _non_finite(k, out_k, truth_k)
         wide_steps += fast._wide is not None and (k >= 30 or k % 10 not in (1, 3, 5, 7, 9))
         for r in (fast, ref):
             r.append(meas, out_k, truth_k, tw, ts, t=t)
-        if k % 13 == 7:  # non-finite truth and output error in the row check_last reads
+        if k % 13 == 11:  # non-finite truth and output error written into the row check_last reads
             for r in (fast, ref):
                 r._num["truth.force"][r.n - 1, 3 * (k % 6)] = (np.nan, np.inf, -np.inf)[k % 3]
                 if "ctrl.e" in r._num and k % 2:
