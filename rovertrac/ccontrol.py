@@ -348,5 +348,5 @@ class CCore:
         rec = LazyRecord.of({"traction": trec, "t": t, "saturated": sat}, rb, self._rlazy, self._rorder)
         law = ls if sat else LawState((na1, na2), (nb1, nb2))
         obs = ObserverState((nz0, nz1), True, (nf0, nf1)) if self._observer else ob
-        nxt = self._State(law=law, traction=TractionState(obs, (dh0, dh1), varpi, ts.steps + 1, sens), k=state.k + 1)
-        return nxt, self._Output(tau_wheels=rec["tau_wheels"], tau_steer=rec["tau_steer"], record=rec)
+        nxt = self._State._of(law, TractionState(obs, (dh0, dh1), varpi, ts.steps + 1, sens), state.k + 1)
+        return nxt, self._Output._of(rec["tau_wheels"], rec["tau_steer"], rec)

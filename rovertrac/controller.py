@@ -185,6 +185,16 @@ class ControllerState:
     traction: Any = None
     k: int = 0
 
+    @classmethod
+    def _of(cls, law: LawState, traction: Any, k: int) -> "ControllerState":
+        """The same state as ``ControllerState(law, traction, k)``, its fields stored directly
+        (the C core's per-step constructor; the frozen ``__init__`` sets each through
+        ``object.__setattr__``)."""
+        o = _new(cls)
+        d = o.__dict__
+        d["law"], d["traction"], d["k"] = law, traction, k
+        return o
+
 
 @dataclass(frozen=True)
 class ControlOutput:
@@ -193,6 +203,17 @@ class ControlOutput:
     tau_wheels: np.ndarray  # (6,) [N m] FL FR CL CR RL RR
     tau_steer: np.ndarray  # (2,) [N m] [FL, FR]
     record: dict = field(default_factory=dict)
+
+    @classmethod
+    def _of(cls, tau_wheels: np.ndarray, tau_steer: np.ndarray, record: dict) -> "ControlOutput":
+        """The same output as ``ControlOutput(tau_wheels, tau_steer, record)`` (as ControllerState._of)."""
+        o = _new(cls)
+        d = o.__dict__
+        d["tau_wheels"], d["tau_steer"], d["record"] = tau_wheels, tau_steer, record
+        return o
+
+
+_new = object.__new__
 
 
 @dataclass(frozen=True, eq=False)

@@ -77,26 +77,20 @@ class LazyRecord(dict):
     (issue 22's control-step ratio).
     """
 
-    __slots__ = ("_buf", "_lazy", "_order", "_changed")
+    # ``buffer``: the step's buffer, whose views the layout entries are, while the record is
+    # unchanged; ``key_order``: every key in order, while unchanged. Both None after a change (an
+    # entry may then be another array); reads change nothing. Plain slots, not properties: the
+    # recorder reads them at every step.
+    __slots__ = ("_buf", "_lazy", "_order", "buffer", "key_order")
 
     @classmethod
     def of(cls, eager: dict, buf: np.ndarray, lazy: dict, order: tuple) -> "LazyRecord":
         """The record of ``order`` with the ``eager`` values and, for each key of ``lazy``
         (``{key: (slice, shape or None)}``), the view ``buf[slice]`` (reshaped to ``shape``)."""
         r = cls(eager)
-        r._buf, r._lazy, r._order, r._changed = buf, lazy, order, False
+        r._buf, r._lazy, r._order = buf, lazy, order
+        r.buffer, r.key_order = buf, order
         return r
-
-    @property
-    def buffer(self) -> np.ndarray | None:
-        """The step's buffer, whose views the layout entries are, while the record is unchanged
-        (None after a change: an entry may then be another array; reads change nothing)."""
-        return None if self._changed else self._buf
-
-    @property
-    def key_order(self) -> tuple | None:
-        """Every key in order while the record is unchanged (None after a change)."""
-        return None if self._changed else self._order
 
     def __missing__(self, key):
         spec = self._lazy.get(key) if self._lazy else None
@@ -183,41 +177,41 @@ class LazyRecord(dict):
     # changes: every view first, then the dict's own
     def __setitem__(self, key, value) -> None:
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         dict.__setitem__(self, key, value)
 
     def __delitem__(self, key) -> None:
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         dict.__delitem__(self, key)
 
     def __ior__(self, other):
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         dict.update(self, other)
         return self
 
     def update(self, *args, **kwargs) -> None:
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         dict.update(self, *args, **kwargs)
 
     def setdefault(self, key, default=None):
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         return dict.setdefault(self, key, default)
 
     def pop(self, key, *default):
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         return dict.pop(self, key, *default)
 
     def popitem(self):
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         return dict.popitem(self)
 
     def clear(self) -> None:
         self._full()
-        self._changed = True
+        self.buffer = self.key_order = None
         dict.clear(self)

@@ -139,3 +139,22 @@ def test_the_controller_record_reads_as_before_and_makes_the_views_it_is_asked_f
         assert list(tr)[:8] == ["tau7", "tau_par7", "tau_null", "tau_a", "tau_wheels", "tau_steer_p", "lambda_hat",
                                 "lambda_wheels"]
         assert np.array_equal(rec["tau"], tr["tau7"]) and rec["q"].base is rec["tau"].base
+
+
+def test_the_c_cores_state_and_output_constructors_give_the_dataclasses_own():
+    """ControllerState._of and ControlOutput._of (the C core's per-step constructors) build the
+    same frozen objects as their __init__: same type, same fields, still frozen."""
+    import dataclasses
+
+    from rovertrac.control_law import LawState
+    from rovertrac.controller import ControllerState, ControlOutput
+
+    law, tw, ts = LawState((1.0, 2.0), (3.0, 4.0)), np.arange(6.0), np.zeros(2)
+    a, b = ControllerState._of(law, "tr", 7), ControllerState(law=law, traction="tr", k=7)
+    assert type(a) is ControllerState and a == b and vars(a) == vars(b)
+    o, p = ControlOutput._of(tw, ts, {"x": 1}), ControlOutput(tau_wheels=tw, tau_steer=ts, record={"x": 1})
+    assert type(o) is ControlOutput and list(vars(o)) == list(vars(p))
+    assert all(vars(o)[k] is vars(p)[k] or vars(o)[k] == vars(p)[k] for k in vars(p))
+    for obj, name in ((a, "k"), (o, "record")):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(obj, name, None)
