@@ -72,16 +72,15 @@ class LazyRecord(dict):
     same object. The first change (``rec[k] = v``, ``update``, ``del``, ``pop`` ...) makes every
     view first, in order, and the record is an ordinary dict from then on.
 
-    A consumer that copies a step's buffer (``rec[name].base``, ``sil.data.recorder``) makes one
-    view, not one per entry: the per-step cost of the record is that of its eager entries
-    (issue 22's control-step ratio).
+    A consumer that copies a step's buffer reads ``buffer`` (``sil.data.recorder``) and makes no
+    view: the per-step cost of the record is that of its eager entries (issue 22's control-step
+    ratio).
     """
 
     # ``buffer``: the step's buffer, whose views the layout entries are, while the record is
-    # unchanged; ``key_order``: every key in order, while unchanged. Both None after a change (an
-    # entry may then be another array); reads change nothing. Plain slots, not properties: the
-    # recorder reads them at every step.
-    __slots__ = ("_buf", "_lazy", "_order", "buffer", "key_order")
+    # unchanged; None after a change (an entry may then be another array); reads change nothing.
+    # A plain slot, not a property: the recorder reads it at every step.
+    __slots__ = ("_buf", "_lazy", "_order", "buffer")
 
     @classmethod
     def of(cls, eager: dict, buf: np.ndarray, lazy: dict, order: tuple) -> "LazyRecord":
@@ -89,7 +88,7 @@ class LazyRecord(dict):
         (``{key: (slice, shape or None)}``), the view ``buf[slice]`` (reshaped to ``shape``)."""
         r = cls(eager)
         r._buf, r._lazy, r._order = buf, lazy, order
-        r.buffer, r.key_order = buf, order
+        r.buffer = buf
         return r
 
     def __missing__(self, key):
@@ -108,6 +107,11 @@ class LazyRecord(dict):
             self._lazy = None
             dict.clear(self)
             dict.update(self, items)
+
+    def _change(self) -> None:
+        """Before a change: every view made, and ``buffer`` no longer stands for the entries."""
+        self._full()
+        self.buffer = None
 
     # reads that see every entry
     def __contains__(self, key) -> bool:
@@ -176,42 +180,34 @@ class LazyRecord(dict):
 
     # changes: every view first, then the dict's own
     def __setitem__(self, key, value) -> None:
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         dict.__setitem__(self, key, value)
 
     def __delitem__(self, key) -> None:
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         dict.__delitem__(self, key)
 
     def __ior__(self, other):
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         dict.update(self, other)
         return self
 
     def update(self, *args, **kwargs) -> None:
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         dict.update(self, *args, **kwargs)
 
     def setdefault(self, key, default=None):
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         return dict.setdefault(self, key, default)
 
     def pop(self, key, *default):
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         return dict.pop(self, key, *default)
 
     def popitem(self):
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         return dict.popitem(self)
 
     def clear(self) -> None:
-        self._full()
-        self.buffer = self.key_order = None
+        self._change()
         dict.clear(self)

@@ -55,11 +55,11 @@ def test_a_view_is_made_only_when_read_and_is_read_only_on_the_buffer():
     with pytest.raises(KeyError):
         rec["nope"]
     assert rec["a"].tolist() == [0.0, 1.5]
-    assert rec.buffer is buf and rec.key_order == ORDER
+    assert rec.buffer is buf
     list(rec.items())  # a read of every entry changes nothing
-    assert rec.buffer is buf and rec.key_order == ORDER
+    assert rec.buffer is buf
     rec["mid"] = 4.0  # a change: an entry may now be another array
-    assert rec.buffer is None and rec.key_order is None and rec["w"] is w
+    assert rec.buffer is None and rec["w"] is w
 
 
 @pytest.mark.parametrize("change", ["set", "set_existing", "del", "pop", "update", "setdefault", "ior", "clear",

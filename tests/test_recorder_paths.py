@@ -177,7 +177,8 @@ def _non_finite(k: int, out, truth):
         buf[layout.slices["e"].start + 1] = np.nan
         buf.setflags(write=False)
         lazy = layout.lazy_spec()
-        rec = LazyRecord.of({key: rec[key] for key in rec.key_order if key not in lazy}, buf, lazy, rec.key_order)
+        order = tuple(rec)
+        rec = LazyRecord.of({key: rec[key] for key in order if key not in lazy}, buf, lazy, order)
         out = types.SimpleNamespace(record=rec)
     return out, truth
 

@@ -302,11 +302,10 @@ class Recorder:
         try:
             for path, block, shape in self._wide_paths:
                 v = rec
-                if block:  # a layout's buffer (as _layout_buffer)
+                if block:  # a layout's buffer
                     for p in path[:-1]:
                         v = v[p]
-                    b = getattr(v, "buffer", None)
-                    v = b if b is not None else v[path[-1]].base if type(v) is dict else None
+                    v = _layout_buffer(v, path[-1])
                 else:
                     for p in path:
                         v = v[p]

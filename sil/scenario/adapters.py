@@ -409,13 +409,6 @@ def thesis_columns(cols: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def record_signature(record: Any) -> Any:
     """Cheap signature of a mapping Record (its key counts): the plan is rebuilt when it changes."""
-    keys = getattr(record, "key_order", None)  # an unchanged LazyRecord (rovertrac.record_layout): its declared keys
-    if keys is not None:
-        tr = dict.get(record, "traction")  # eager in the controller's Record
-        tkeys = getattr(tr, "key_order", None)
-        if tkeys is not None:
-            dec = dict.get(tr, "decision")
-            return (len(keys), len(tkeys), len(dec) if type(dec) is dict else -1)
     tr = record.get("traction")
     if isinstance(tr, dict):  # a dict or a LazyRecord
         dec = tr.get("decision")
