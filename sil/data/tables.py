@@ -27,13 +27,24 @@ from sil.safety import rundir
 from sil.safety.heap import trim_heap
 
 __all__ = ["write_parquet", "read_parquet", "read_timeseries", "timeseries_rows", "Timeseries",
-           "iter_chunks", "reduce_minmax", "MinMaxBuckets", "FIGURE_POINTS", "PartWriter", "merge_parts", "remove_parts", "dump_json", "load_json"]
+           "iter_chunks", "reduce_minmax", "MinMaxBuckets", "FIGURE_POINTS", "PartWriter", "ConcatChunks", "merge_parts", "remove_parts", "dump_json", "load_json"]
 
 _PARQUET = dict(compression="zstd", use_dictionary=False, write_statistics=False)
 # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
-# Target size of a row group of the merged file. It bounds the merge's buffer; pyarrow keeps
-# ~0.25 MB of metadata per row group of ~300 columns until the file is closed (docs/outputs.md, Memory).
+# Size of a row group of the merged file: at least _ROW_GROUP_BYTES, and for a long run the size S that
+# makes the merge's buffer (S) and the file's metadata, which every reader holds whole ((T / S) row groups
+# of _GROUP_META_BYTES_PER_COLUMN per column, ~0.29 MB for 338 columns), cost the same: S = sqrt(T x meta)
+# for T bytes of data, their least sum (docs/outputs.md, Memory). 8 MB up to ~220 MB of data (~800 s of
+# case 1), ~17 MB for 3600 s.
 _ROW_GROUP_BYTES = 8 * 1024 * 1024
+_GROUP_META_BYTES_PER_COLUMN = 870  # pyarrow's FileMetaData per column chunk (measured: 33 MB for 113 x 338)
+
+
+def _row_group_rows(data_bytes: int, ncols: int) -> int:
+    """Rows per row group for ``data_bytes`` of ``ncols`` float64 columns (see _ROW_GROUP_BYTES)."""
+    meta = _GROUP_META_BYTES_PER_COLUMN * max(1, ncols)
+    size = max(_ROW_GROUP_BYTES, int(math.sqrt(max(0, data_bytes) * meta)))
+    return max(256, size // (8 * max(1, ncols)))
 
 
 def _table(cols: Mapping[str, np.ndarray]) -> pa.Table:
@@ -217,7 +228,7 @@ def merge_parts(run_dir: str, *, remove: bool = True) -> int:
         rows = 0
     else:
         schema = _schema(schemas)
-        group = max(256, _ROW_GROUP_BYTES // (8 * max(1, len(schema))))
+        group = _row_group_rows(sum(os.path.getsize(p) for p in paths), len(schema))
         rows = 0
         with _atomic_file(out) as fh, pq.ParquetWriter(fh, schema, **_PARQUET) as w:
             buf: list[pa.Table] = []
@@ -309,6 +320,13 @@ class Timeseries(Mapping[str, np.ndarray]):
         self._names = list(self._file.schema_arrow.names)
         self._set = set(self._names)
         self.num_rows = self._file.metadata.num_rows
+
+    def row_group_reader(self) -> pq.ParquetFile:
+        """The file opened again for reading row group by row group, without pre-buffering (with
+        it pyarrow's resident memory grows with the rows read), sharing this object's metadata:
+        for a long run that is tens of MB, which a second parse would hold twice (docs/outputs.md,
+        Memory)."""
+        return pq.ParquetFile(self.path, metadata=self._file.metadata, pre_buffer=False)
 
     def __getitem__(self, key: str) -> np.ndarray:
         if key not in self._set:
@@ -490,17 +508,53 @@ def reduce_minmax(path: str, columns: Sequence[str], points: int = FIGURE_POINTS
 
 
 
-def _concat_chunks(chunks: Sequence[Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """Consecutive chunks as one (a column missing from a chunk: NaN, text "", there)."""
-    if len(chunks) == 1:
-        return dict(chunks[0])
-    names = list(dict.fromkeys(k for c in chunks for k in c))
-    out = {}
-    for k in names:
-        like = next(c[k] for c in chunks if k in c)
-        out[k] = np.concatenate([c[k] if k in c else (np.full(len(c["t"]), "", dtype=object) if like.dtype == object
-                                                      else np.full(len(c["t"]), np.nan)) for c in chunks])
-    return out
+def _filled(c: Mapping[str, np.ndarray], k: str, like: np.ndarray) -> np.ndarray:
+    """Column ``k`` of chunk ``c``, or its rows of NaN (text: "") where the chunk has no such column."""
+    if k in c:
+        return c[k]
+    return np.full(len(c["t"]), "", dtype=object) if like.dtype == object else np.full(len(c["t"]), np.nan)
+
+
+def _concat_column(chunks: Sequence[Mapping[str, np.ndarray]], k: str) -> np.ndarray:
+    like = next(c[k] for c in chunks if k in c)
+    return np.concatenate([_filled(c, k, like) for c in chunks])
+
+
+class ConcatChunks(Mapping[str, np.ndarray]):
+    """Consecutive chunks as one mapping (a column missing from a chunk: NaN, text "", there), a
+    column concatenated only when it is asked for: a reader of a few columns of many chunks (the
+    recording's send) holds no copy of the others. :meth:`last_rows` is the last row of every
+    column without concatenating any."""
+
+    def __init__(self, chunks: Sequence[Mapping[str, np.ndarray]]) -> None:
+        self._chunks = list(chunks)
+        self._names = list(dict.fromkeys(k for c in self._chunks for k in c))
+        self._set = set(self._names)
+        self._got: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        v = self._got.get(key)
+        if v is None:
+            if key not in self._set:
+                raise KeyError(key)
+            v = self._got[key] = (self._chunks[0][key] if len(self._chunks) == 1
+                                  else _concat_column(self._chunks, key))
+        return v
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._set
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def last_rows(self) -> dict[str, np.ndarray]:
+        """``{k: self[k][-1:]}`` for every column, from the last chunk."""
+        last = self._chunks[-1]
+        return {k: (last[k] if k in last else _filled(last, k, next(c[k] for c in self._chunks if k in c)))[-1:]
+                for k in self._names}
 
 
 def dump_json(path: str, obj: Any) -> None:

@@ -28,7 +28,8 @@ def _chunks(cols: Mapping[str, np.ndarray], rows: int = 65536):
 
         from sil.data.tables import _to_numpy
 
-        pf = pq.ParquetFile(path, pre_buffer=False)
+        shared = getattr(cols, "row_group_reader", None)  # with a Timeseries' metadata, else opened here
+        pf = shared() if shared is not None else pq.ParquetFile(path, pre_buffer=False)
         for g in range(pf.num_row_groups):
             table = pf.read_row_group(g, columns=names, use_threads=False)
             yield {k: np.asarray(_to_numpy(table.column(k)), float) for k in names}

@@ -172,8 +172,9 @@ class _Source:
             # one row group at a time (split to `rows`), without pre-buffering: with it, with
             # iter_batches or with several row groups per read, pyarrow's resident memory grows
             # with the rows read; the file's metadata read once for both passes
-            if self._pf is None:
-                self._pf = pq.ParquetFile(self.path, pre_buffer=False)
+            if self._pf is None:  # with a Timeseries' metadata, else the file opened here
+                shared = getattr(self.cols, "row_group_reader", None)
+                self._pf = shared() if shared is not None else pq.ParquetFile(self.path, pre_buffer=False)
             pf = self._pf
             kept: list[dict[str, np.ndarray]] | None = [] if pf.num_row_groups == 1 else None
             for g in range(pf.num_row_groups):
@@ -881,7 +882,9 @@ def summarize(scenario: Scenario, cols: Mapping[str, np.ndarray], *, status: str
     the figures that need the slip rows (estimation, slip time, acceleration before the first
     slip). Memory does not grow with the run's length. Sums are accumulated chunk by chunk, so
     the RMS and mean figures may differ from one sum over the whole run in the last bits
-    (relative ~1e-15); maxima, minima, counts and event times are the same."""
+    (relative ~1e-15; up to ~2e-12 where a figure is a small difference of large sums, e.g. an
+    RMS of the dynamic part; a file's chunks follow its row groups, which grow with a run beyond
+    ~800 s of case 1); maxima, minima, counts and event times are the same."""
     spec = scenario.spec
     out_spec = spec.output
     src = _Source(cols, chunk_rows)

@@ -18,26 +18,36 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from sil.data.recorder import Chunk
-from sil.data.tables import PartWriter, _concat_chunks, dump_json, merge_parts, write_parquet
+from sil.data.tables import ConcatChunks, PartWriter, dump_json, merge_parts, write_parquet
 from sil.safety import rundir
 from sil.safety.heap import trim_heap
 from sil.scenario import Scenario
 from sil.view.recording import RrdWriter, write_rrd
 
-__all__ = ["RunWriter", "write_outputs", "RECORDING_EVERY"]
+__all__ = ["RunWriter", "write_outputs", "send_every", "RECORDING_EVERY", "RECORDING_EVERY_MAX"]
 
-RECORDING_EVERY = 10  # chunks of the time series per send of the recording (Rerun's cost and memory are per send)
+RECORDING_EVERY = 10  # chunks of the time series per send of the recording at first, growing with the run to
+RECORDING_EVERY_MAX = 40  # this: a quarter of the chunks sent so far (so a killed run's recording keeps at least
+# about 80 % of the rows sent to disk). Rerun's cost and memory are per send: each send is one Rerun chunk per
+# entity, and the file's footer keeps a manifest row per chunk until the close (docs/outputs.md, Memory)
 MAX_QUEUED = 1  # chunks with the writer thread at most (a hand-over waits for the one before): a SIGKILL
 # loses at most this chunk besides the one in the recorder (tests/test_faults.py: the data to t_p - 5 s survive)
+
+
+def send_every(sent_chunks: int, first: int = RECORDING_EVERY, most: int = RECORDING_EVERY_MAX) -> int:
+    """Chunks per send of the recording once ``sent_chunks`` are in it: ``first``, then a quarter
+    of those sent, at most ``most``. So the sends of a long run are few (Rerun's cost is per send)
+    and the chunks not yet sent are at most ``first`` or a quarter of those sent (capped)."""
+    return min(max(first, most), max(first, sent_chunks // 4))
 
 
 class RunWriter:
     """Streams one run into its (claimed) folder: part files and, if ``recording``, the Rerun
     recording; :meth:`close` merges the parts and closes the recording.
 
-    Each chunk goes to its part file; the recording gets the chunks ``recording_every`` at a
-    time (one send of their rows, flushed), and whatever is left at the last chunk or at
-    :meth:`close`.
+    Each chunk goes to its part file; the recording gets the chunks :func:`send_every` at a
+    time (``recording_every``, growing with the run up to ``recording_every_max``; one send of
+    their rows, flushed), and whatever is left at the last chunk or at :meth:`close`.
 
     The writing runs on one writer thread, in the order the chunks came (issue 22: the loop hands
     a chunk over and steps on while pyarrow and the Rerun SDK, which release the GIL, write it):
@@ -52,13 +62,15 @@ class RunWriter:
     """
 
     def __init__(self, run_dir: str, scenario: Scenario, *, recording: bool, plant: Any = None,
-                 recording_every: int = RECORDING_EVERY) -> None:
+                 recording_every: int = RECORDING_EVERY, recording_every_max: int = RECORDING_EVERY_MAX) -> None:
         self.run_dir = run_dir
         self.parts = PartWriter(os.path.join(run_dir, rundir.PARTS))
         self.recording = bool(recording)
         self.rrd: RrdWriter | None = None
         self.logger = None
         self.recording_every = max(1, int(recording_every))
+        self.recording_every_max = max(self.recording_every, int(recording_every_max))
+        self._sent_chunks = 0  # chunks in the recording
         self.row0 = 0
         self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
         self._sent = 0  # rows in the recording
@@ -121,14 +133,19 @@ class RunWriter:
         self.parts.write(cols)
         if self.recording:
             self._pending.append(cols)
-            if last or len(self._pending) >= self.recording_every:
+            if last or len(self._pending) >= self.send_every():
                 self._send_pending(last=last)
+
+    def send_every(self) -> int:
+        """Chunks per send of the recording now (:func:`send_every`)."""
+        return send_every(self._sent_chunks, self.recording_every, self.recording_every_max)
 
     def _send_pending(self, *, last: bool) -> None:
         self._opened()
         if not self._pending or self.logger is None:
             return
-        cols = _concat_chunks(self._pending)
+        cols = ConcatChunks(self._pending)  # the columns the recording reads, concatenated as it reads them
+        self._sent_chunks += len(self._pending)
         self._pending = []
         self.logger.send(cols, self._sent, last=last)
         if self.rrd.soil and len(cols["t"]):  # the soil surface as it is now (every few seconds)
@@ -183,6 +200,7 @@ class RunWriter:
                         self.rrd.log_fault_events(None, adaptive)
                 finally:
                     self.rrd.close()
+                    trim_heap()  # the footer the SDK built for the close, freed (sil.safety.heap)
 
 
 def write_outputs(out_dir: str, scenario: Scenario, cols: Mapping[str, np.ndarray], summary: Mapping[str, Any],

@@ -6,7 +6,7 @@ resident memory grew by about 60 MB in its loop, most of it free but kept, a sta
 with 60 entities x 361 sends of 4000 rows: 151 -> 312 MB, 229 MB after ``malloc_trim``), and
 the Parquet merge frees its row-group buffers and the writer's footer metadata at the end.
 :func:`trim_heap` calls ``malloc_trim(0)``, which returns every free page to the OS; it is
-called after each recording send (every ``RECORDING_EVERY`` chunks, on the writer thread), at the
+called after each recording send (every ``send_every`` chunks, on the writer thread) and its close, at the
 end of the merge and after the metrics (docs/outputs.md, Memory). It changes no output. On a
 C library without ``malloc_trim`` (not glibc) it does nothing.
 """

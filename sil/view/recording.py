@@ -814,7 +814,9 @@ class RunLogger:
                 path = self._paths.setdefault(lab, (_Path(), colr, radius))[0]
                 path.add(np.stack([cols[cx], cols[cy], np.zeros(n)], axis=1))
         self._send_rows(cols, rows, row0, spin_new=True)
-        self._tail = ({k: v[n - 1:] for k, v in cols.items()}, row0 + n - 1, bool(rows.size and rows[-1] == n - 1))
+        last = getattr(cols, "last_rows", None)  # sil.data.tables.ConcatChunks: without concatenating every column
+        self._tail = (last() if last is not None else {k: v[n - 1:] for k, v in cols.items()}, row0 + n - 1,
+                      bool(rows.size and rows[-1] == n - 1))
 
     def _last_pose(self, cols: Mapping[str, np.ndarray]) -> None:
         if "truth.base.yaw" not in cols:
