@@ -6,8 +6,24 @@ from __future__ import annotations
 import ast
 import os
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGES = ("rovertrac", "sil")
+_NODES: dict[tuple[str, str], list[ast.AST]] = {}
+
+# on one pytest-xdist worker: the files are parsed once for the whole module, not once per worker
+pytestmark = pytest.mark.xdist_group("import_graph")
+
+
+def _nodes(path: str) -> list[ast.AST]:
+    """Every node of the file's syntax tree (``ast.walk`` order); parsed once per process and
+    file content (the tests here read the same files, a changed file is parsed again)."""
+    with open(path, encoding="utf-8") as fh:
+        key = (path, fh.read())
+    if key not in _NODES:
+        _NODES[key] = list(ast.walk(ast.parse(key[1])))
+    return _NODES[key]
 
 
 def _modules() -> dict[str, str]:
@@ -26,7 +42,7 @@ def _edges(mods: dict[str, str]) -> dict[str, set[str]]:
     g: dict[str, set[str]] = {m: set() for m in mods}
     for m, path in mods.items():
         pkg = m if path.endswith("__init__.py") else m.rpartition(".")[0]
-        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+        for node in _nodes(path):
             names: list[str] = []
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -121,7 +137,7 @@ def test_sil_sub_packages_import_only_downwards():
 def _imports(path: str) -> set[str]:
     """The top-level names of every module a file imports, at module level or inside functions."""
     out = set()
-    for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+    for node in _nodes(path):
         if isinstance(node, ast.Import):
             out |= {a.name.split(".")[0] for a in node.names}
         elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
@@ -130,9 +146,8 @@ def _imports(path: str) -> set[str]:
 
 
 def _uses_importlib(path: str) -> bool:
-    tree = ast.parse(open(path, encoding="utf-8").read())
     return "importlib" in _imports(path) or any(
-        isinstance(n, ast.Name) and n.id == "__import__" for n in ast.walk(tree))
+        isinstance(n, ast.Name) and n.id == "__import__" for n in _nodes(path))
 
 
 def _tools() -> dict[str, str]:
