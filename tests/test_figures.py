@@ -47,7 +47,7 @@ def test_compare_writes_figures_and_plot_rebuilds_them(compared):
     assert sorted(os.listdir(compared / "a" / "figures")) == made
 
 
-def test_no_figures_and_bad_folder(tmp_path, compared, capsys):
+def test_no_figures_and_bad_folder(tmp_path, capsys):
     assert cli.main(["plot", str(tmp_path / "nothing")]) == 2
     (tmp_path / "empty").mkdir()
     assert cli.main(["plot", str(tmp_path / "empty")]) == 2
