@@ -106,7 +106,8 @@ def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tmp_path
 
 
 def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=8.0, samples=1)  # 4 runs of a few seconds each (killed 0.5 s into one)
+    # 4 runs of about a second each (4 s of simulated time on the ideal plant), one killed 0.5 s into it
+    path = tiny_sweep(tmp_path, duration_s=4.0, samples=1)
     local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
     _local_reference(path, local)
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
@@ -115,9 +116,11 @@ def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp
 
     def task_worker():
         for pid in _session_pids(ray_head["sid"]):
-            if _cmdline(pid).startswith("ray::rovertrac-run-"):  # a worker inside one of our tasks
+            title = _cmdline(pid)
+            if title.startswith("ray::rovertrac-run-"):  # a worker inside one of our tasks
                 time.sleep(0.5)  # well inside the run
-                return pid
+                if _cmdline(pid) == title:  # still inside that task (Ray retitles a worker that finished it)
+                    return pid
         return None
 
     killed, out, err = kill_a_worker(proc, task_worker, poll_s=0.05)
