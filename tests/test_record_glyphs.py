@@ -54,7 +54,10 @@ def test_recorded_labels_use_drawable_glyphs(tmp_path):
     from sil.cli import main
 
     out = tmp_path / "cmp"
-    rc = main(["compare", str(Path(__file__).parents[1] / "scenarios" / "thesis-ch5-case1.yaml"), "--set", "sim.duration_s=0.3", "--out", str(out)])
+    # the recording only: the figures of this comparison are checked by tests/test_cli.py::test_shipped_scenarios_run_to_ok,
+    # and the variants run in this process (the head writes the recording from their files either way)
+    rc = main(["compare", str(Path(__file__).parents[1] / "scenarios" / "thesis-ch5-case1.yaml"), "--set", "sim.duration_s=0.3",
+               "--out", str(out), "--no-figures", "--workers", "1"])
     assert rc == 0
     texts = []
     for ch in RrdReader(str(out / "recording.rrd")).stream():
