@@ -30,6 +30,13 @@ import sys
 # no command renders with MuJoCo: without this its import loads GLFW's library and its bindings
 # (about 0.1 s of start-up, issue 22); a MUJOCO_GL the user set is kept
 os.environ.setdefault("MUJOCO_GL", "disable")
+# pyarrow and the Rerun SDK each allocate through a bundled mimalloc, which by default keeps
+# freed pages for a while and, in a process that then allocates little, keeps them all: at 0 it
+# returns them at its next call. The command's peak memory drops by 20-50 MB and stops growing
+# with the run's length (case 1, 60 / 600 / 3600 s: 244 / 265 / 289 MB against 263-282 / 282-305 /
+# 329-343 MB; no time measured beside the noise; docs/outputs.md, Memory). Read by each allocator
+# when it is first used, so set before pyarrow or rerun is imported; a value the user set is kept.
+os.environ.setdefault("MIMALLOC_PURGE_DELAY", "0")
 from typing import Any, Mapping, Sequence
 
 from sil.safety import signals

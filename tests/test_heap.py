@@ -1,7 +1,11 @@
-"""sil.safety.heap.trim_heap hands freed heap pages back to the OS (glibc), and nothing else."""
+"""sil.safety.heap.trim_heap hands freed heap pages back to the OS (glibc), and nothing else; the CLI
+has the allocators pyarrow and the Rerun SDK bundle (mimalloc) hand theirs back too."""
 
 import ctypes.util
+import os
 import platform
+import subprocess
+import sys
 
 import pytest
 
@@ -39,3 +43,37 @@ def test_trim_is_harmless_to_call_often():
     for _ in range(3):
         heap.trim_heap()
     assert heap._MALLOC_TRIM is not None
+
+
+_MIMALLOC_CHILD = r"""
+import os, sys, time
+import sil.cli  # noqa: F401  (sets the bundled allocators' purge delay, unless the environment has one)
+import pyarrow as pa
+def rss():
+    with open("/proc/self/status") as fh:
+        return next(int(l.split()[1]) for l in fh if l.startswith("VmRSS")) / 1024.0
+r0 = rss()
+bufs = [pa.allocate_buffer(48_000) for _ in range(4000)]  # ~190 MB through pyarrow's mimalloc
+for b in bufs:
+    memoryview(b).cast("B")[::4096]
+del bufs, b
+for _ in range(2):  # mimalloc purges on its own calls
+    x = [pa.allocate_buffer(100) for _ in range(10)]
+    time.sleep(0.05)
+print(rss() - r0, os.environ["MIMALLOC_PURGE_DELAY"])
+"""
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads VmRSS from /proc")
+def test_the_cli_process_returns_what_pyarrow_freed_and_keeps_a_users_allocator_setting():
+    """The CLI sets MIMALLOC_PURGE_DELAY=0 for the mimalloc pyarrow and the Rerun SDK bundle: of
+    ~190 MB allocated and freed through pyarrow almost nothing stays resident; with a user's own
+    delay (kept) most of it does."""
+    env = {k: v for k, v in os.environ.items() if k != "MIMALLOC_PURGE_DELAY"}
+    ours = subprocess.run([sys.executable, "-c", _MIMALLOC_CHILD], env=env, capture_output=True, text=True, check=True)
+    kept, delay = ours.stdout.split()
+    assert delay == "0" and float(kept) < 30.0, ours.stdout
+    users = subprocess.run([sys.executable, "-c", _MIMALLOC_CHILD], env={**env, "MIMALLOC_PURGE_DELAY": "60000"},
+                           capture_output=True, text=True, check=True)
+    kept, delay = users.stdout.split()
+    assert delay == "60000" and float(kept) > 100.0, users.stdout

@@ -136,17 +136,31 @@ def test_a_file_of_one_row_group_is_read_once_and_of_several_at_each_pass(ramp_r
     sc, out = ramp_run
     ts = Timeseries(out)
     assert ts._file.num_row_groups == 1
-    reads = []
+    reads, asked = [], []
     real = pq.ParquetFile.read_row_group
-    monkeypatch.setattr(pq.ParquetFile, "read_row_group", lambda self, g, **kw: reads.append(g) or real(self, g, **kw))
+
+    def counted(self, g, **kw):
+        reads.append(g)
+        asked.append(list(kw["columns"]))
+        return real(self, g, **kw)
+
+    monkeypatch.setattr(pq.ParquetFile, "read_row_group", counted)
     src = metrics._Source(ts, 500)
     first, second = list(src), list(src)
-    assert reads == [0] and len(first) == 3 and all(a is b for a, b in zip(first, second))
+    # a row group is read in reads of a few columns each (pyarrow's decoding buffers stay small),
+    # which together ask for every needed column once
+    assert all(len(c) <= metrics._READ_COLUMNS for c in asked) and sorted(sum(asked, [])) == sorted(src.names)
+    assert _groups(reads) == [0] and len(first) == 3 and all(a is b for a, b in zip(first, second))
     one = metrics.summarize(sc, ts, status="ok", reason="", wall_s=1.0, chunk_rows=500)
     split = tmp_path / "split"  # the same rows in row groups of 500
     split.mkdir()
     pq.write_table(pq.read_table(ts.path), str(split / "timeseries.parquet"), row_group_size=500)
     reads.clear()
     several = metrics.summarize(sc, Timeseries(str(split)), status="ok", reason="", wall_s=1.0, chunk_rows=500)
-    assert reads == [0, 1, 2, 0, 1, 2]
+    assert _groups(reads) == [0, 1, 2, 0, 1, 2]
     assert several == one
+
+
+def _groups(reads: list[int]) -> list[int]:
+    """The row groups in the order read, each run of reads of one group counted once."""
+    return [g for i, g in enumerate(reads) if i == 0 or reads[i - 1] != g]

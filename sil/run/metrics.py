@@ -119,6 +119,7 @@ PHASES = ("all", "straight", "turning", "slip")
 # starboard front wheel angle of Q1, was written as ctrl.q.theta)
 OLD_COLUMN = {"ctrl.q.psi_s": "ctrl.q.theta"}
 
+_READ_COLUMNS = 25  # columns per read of a row group (the metrics' pass at 3600 s of case 1: +30 MB against +46 for all ~150 at once)
 CHUNK_ROWS = 4096  # rows per chunk of the metrics pass at most (~5 MB of the ~150 columns it reads); a file: its row groups
 
 
@@ -178,14 +179,18 @@ class _Source:
             pf = self._pf
             kept: list[dict[str, np.ndarray]] | None = [] if pf.num_row_groups == 1 else None
             for g in range(pf.num_row_groups):
-                table = pf.read_row_group(g, columns=self.names, use_threads=False)
-                for a in range(0, table.num_rows, self.rows):
-                    part = table.slice(a, self.rows)
-                    ch = {name: _to_numpy(part.column(name)) for name in part.column_names}
+                group: dict[str, np.ndarray] = {}
+                for a in range(0, len(self.names), _READ_COLUMNS):  # pyarrow's decoding buffers: a few columns' worth
+                    table = pf.read_row_group(g, columns=self.names[a:a + _READ_COLUMNS], use_threads=False)
+                    group.update((name, _to_numpy(table.column(name))) for name in table.column_names)
+                    del table
+                n = len(next(iter(group.values()))) if group else 0
+                for a in range(0, n, self.rows):
+                    ch = {name: v[a:a + self.rows] for name, v in group.items()}
                     if kept is not None:
                         kept.append(ch)
                     yield ch
-                del table
+                del group
             self._kept = kept
         else:
             arrays = {k: self.cols[k] for k in self.names}
