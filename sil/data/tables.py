@@ -308,7 +308,24 @@ def timeseries_rows(run_dir: str) -> tuple[int, float | None]:
     return (rows, last) if rows else (0, None)
 
 
-class Timeseries(Mapping[str, np.ndarray]):
+class _Columns(Mapping[str, np.ndarray]):
+    """A mapping over a fixed, ordered list of column names (``_names``, and ``_set`` of them),
+    whose values a subclass's ``__getitem__`` produces when asked for."""
+
+    _names: list[str]
+    _set: set[str]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._set
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+class Timeseries(_Columns):
     """The columns of a complete run's ``timeseries.parquet``, each read from the file when asked
     for (a column dict for :func:`sil.run.metrics.summarize` whose memory does not grow with the
     run's length beyond the columns in use)."""
@@ -332,15 +349,6 @@ class Timeseries(Mapping[str, np.ndarray]):
         if key not in self._set:
             raise KeyError(key)
         return _to_numpy(self._file.read(columns=[key]).column(key))
-
-    def __contains__(self, key: object) -> bool:
-        return key in self._set
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._names)
-
-    def __len__(self) -> int:
-        return len(self._names)
 
     def __reduce__(self) -> tuple:  # sent to another process as the folder it reads (pool workers)
         return (Timeseries, (self.run_dir,))
@@ -520,7 +528,7 @@ def _concat_column(chunks: Sequence[Mapping[str, np.ndarray]], k: str) -> np.nda
     return np.concatenate([_filled(c, k, like) for c in chunks])
 
 
-class ConcatChunks(Mapping[str, np.ndarray]):
+class ConcatChunks(_Columns):
     """Consecutive chunks as one mapping (a column missing from a chunk: NaN, text "", there), a
     column concatenated only when it is asked for: a reader of a few columns of many chunks (the
     recording's send) holds no copy of the others. :meth:`last_rows` is the last row of every
@@ -540,15 +548,6 @@ class ConcatChunks(Mapping[str, np.ndarray]):
             v = self._got[key] = (self._chunks[0][key] if len(self._chunks) == 1
                                   else _concat_column(self._chunks, key))
         return v
-
-    def __contains__(self, key: object) -> bool:
-        return key in self._set
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._names)
-
-    def __len__(self) -> int:
-        return len(self._names)
 
     def last_rows(self) -> dict[str, np.ndarray]:
         """``{k: self[k][-1:]}`` for every column, from the last chunk."""
