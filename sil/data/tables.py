@@ -27,7 +27,7 @@ from sil.safety import rundir
 from sil.safety.heap import trim_heap
 
 __all__ = ["write_parquet", "read_parquet", "read_timeseries", "timeseries_rows", "Timeseries",
-           "iter_chunks", "reduce_minmax", "MinMaxBuckets", "FIGURE_POINTS", "PartWriter", "ConcatChunks", "merge_parts", "remove_parts", "dump_json", "load_json"]
+           "iter_chunks", "reduce_minmax", "MinMaxBuckets", "FIGURE_POINTS", "PartWriter", "ConcatChunks", "row_group_file", "merge_parts", "remove_parts", "dump_json", "load_json"]
 
 _PARQUET = dict(compression="zstd", use_dictionary=False, write_statistics=False)
 # float columns of a simulation rarely repeat: dictionaries and statistics only cost time here
@@ -397,6 +397,14 @@ class Timeseries(_Columns):
             for k in names:
                 parts[k].append(_to_numpy(table.column(k))[sel])
         return {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in parts.items()}
+
+
+def row_group_file(cols: Any, path: str) -> pq.ParquetFile:
+    """``path`` opened for reading row group by row group, without pre-buffering: through the
+    Timeseries ``cols`` when it is one (its metadata shared), else on its own."""
+    if isinstance(cols, Timeseries):
+        return cols.row_group_reader()
+    return pq.ParquetFile(path, pre_buffer=False)
 
 
 def iter_chunks(run_dir: str, rows: int) -> Iterator[dict[str, np.ndarray]]:

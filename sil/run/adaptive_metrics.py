@@ -24,12 +24,9 @@ def _chunks(cols: Mapping[str, np.ndarray], rows: int = 65536):
     names = [k for k in COLUMNS if k in cols]
     path = getattr(cols, "path", None) if hasattr(cols, "num_rows") else None
     if path is not None:
-        import pyarrow.parquet as pq
+        from sil.data.tables import _to_numpy, row_group_file
 
-        from sil.data.tables import _to_numpy
-
-        shared = getattr(cols, "row_group_reader", None)  # with a Timeseries' metadata, else opened here
-        pf = shared() if shared is not None else pq.ParquetFile(path, pre_buffer=False)
+        pf = row_group_file(cols, path)
         for g in range(pf.num_row_groups):
             table = pf.read_row_group(g, columns=names, use_threads=False)
             yield {k: np.asarray(_to_numpy(table.column(k)), float) for k in names}

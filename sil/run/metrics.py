@@ -166,16 +166,13 @@ class _Source:
             yield from self._kept
             return
         if self.path is not None:
-            import pyarrow.parquet as pq
-
-            from sil.data.tables import _to_numpy
+            from sil.data.tables import _to_numpy, row_group_file
 
             # one row group at a time (split to `rows`), without pre-buffering: with it, with
             # iter_batches or with several row groups per read, pyarrow's resident memory grows
             # with the rows read; the file's metadata read once for both passes
-            if self._pf is None:  # with a Timeseries' metadata, else the file opened here
-                shared = getattr(self.cols, "row_group_reader", None)
-                self._pf = shared() if shared is not None else pq.ParquetFile(self.path, pre_buffer=False)
+            if self._pf is None:
+                self._pf = row_group_file(self.cols, self.path)
             pf = self._pf
             kept: list[dict[str, np.ndarray]] | None = [] if pf.num_row_groups == 1 else None
             for g in range(pf.num_row_groups):
@@ -184,8 +181,7 @@ class _Source:
                     table = pf.read_row_group(g, columns=self.names[a:a + _READ_COLUMNS], use_threads=False)
                     group.update((name, _to_numpy(table.column(name))) for name in table.column_names)
                     del table
-                n = len(next(iter(group.values()))) if group else 0
-                for a in range(0, n, self.rows):
+                for a in range(0, pf.metadata.row_group(g).num_rows, self.rows):
                     ch = {name: v[a:a + self.rows] for name, v in group.items()}
                     if kept is not None:
                         kept.append(ch)

@@ -69,7 +69,7 @@ class RunWriter:
         self.rrd: RrdWriter | None = None
         self.logger = None
         self.recording_every = max(1, int(recording_every))
-        self.recording_every_max = max(self.recording_every, int(recording_every_max))
+        self.recording_every_max = int(recording_every_max)  # send_every keeps it >= recording_every
         self._sent_chunks = 0  # chunks in the recording
         self.row0 = 0
         self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
