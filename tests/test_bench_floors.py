@@ -38,7 +38,7 @@ def test_the_ratios_are_the_quotients_of_their_inputs():
 
     import bench_ratios
 
-    r = bench_ratios.sil_ratios(quick=True, duration_s=1.0)
+    r = bench_ratios.sil_ratios(quick=True, duration_s=2.5)  # one chunk (2 s) handed to the writer in the loop
     sob = r["sil_over_bare"]
     i = sob["inputs"]
     want = np.median([x / np.median(i["bare_realtime_factor"]) for x in i["sil_realtime_factor"]])
@@ -48,6 +48,12 @@ def test_the_ratios_are_the_quotients_of_their_inputs():
     frac = np.median(np.array(lf["logging_s"]) / np.array(lf["loop_wall_s"]))
     assert abs(r["per_step_logging_fraction"]["median"] - frac) < 0.01 * frac + 1e-3
     assert all(f <= g for f, g in zip(lf["flush_s"], lf["logging_s"]))  # the flushes are part of the logging
+    # the writer's threads did work during the loop (the recording's opening and the first chunk),
+    # and the fraction beside the ratio adds exactly that CPU to the loop thread's logging
+    assert all(c > 0 for c in lf["writer_thread_cpu_s"])
+    with_w = np.median((np.array(lf["logging_s"]) + lf["writer_thread_cpu_s"]) / np.array(lf["loop_wall_s"]))
+    assert abs(lf["with_writer_thread"]["median"] - with_w) < 0.01 * with_w + 1e-3
+    assert lf["with_writer_thread"]["median"] > r["per_step_logging_fraction"]["median"]
     c = r["close_over_floor"]
     assert abs(c["median"] - np.median(c["inputs"]["close_ms"]) / c["inputs"]["floor_sum_ms"]) < 0.01 * c["median"] + 1e-3
     for name, v in r.items():

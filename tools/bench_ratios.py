@@ -17,7 +17,12 @@ inputs, the aim, and ``median`` / ``p99`` over its samples:
 * ``per_step_logging_fraction`` (aim <= 0.05): the per-step appends and the chunk flushes
   (``timers["logging"]`` of :func:`sil.run.loop.run`) over the loop's wall time (``timers["wall"]``),
   one sample per SIL run. Unlike ``sil_logging_fraction`` it leaves out the once-per-run close,
-  which the next ratio measures against what the libraries need.
+  which the next ratio measures against what the libraries need. The writer thread's share is
+  beside it, not in it: ``inputs.writer_thread_cpu_s`` (``timers["writer_cpu"]``, the CPU of the run
+  writer's threads during the loop: the chunks' columns, part files and recording sends and the
+  recording's opening) and ``inputs.with_writer_thread`` (the fraction with that CPU added to the
+  loop thread's logging). Pinned to one core that CPU is wall time the steps lose, so the ratio
+  alone understates the logging's share there; with a free second core it overlaps the steps.
 * ``close_over_floor`` (aim <= 1.5): the once-per-run close (the last chunk, the Parquet merge,
   the metrics, the recording's close, the JSON: ``timers["writing"]``) over ``floor_sum_ms`` of
   ``tools/bench_sil.py --floors`` (Parquet write, part files, Rerun's data calls) of the same
@@ -125,6 +130,9 @@ def sil_ratios(quick: bool, duration_s: float | None = None) -> dict:
                                 bare_mj_step_us=round(1e6 * statistics.median(bare), 2), dt_s=dt, duration_s=duration),
         "per_step_logging_fraction": _ratio("per_step_logging_fraction", [t["logging"] / t["wall"] for t in keep],
                                             logging_s=[round(t["logging"], 4) for t in keep],
+                                            writer_thread_cpu_s=[round(t.get("writer_cpu", float("nan")), 4) for t in keep],
+                                            with_writer_thread=_dist([(t["logging"] + t.get("writer_cpu", float("nan")))
+                                                                      / t["wall"] for t in keep]),
                                             flush_s=[round(t["flush"], 4) for t in keep],
                                             loop_wall_s=[round(t["wall"], 3) for t in keep]),
         "close_over_floor": _ratio("close_over_floor", [1e3 * t["writing"] / floor_ms for t in keep],

@@ -228,8 +228,11 @@ def run(scenario: Scenario, out_dir: str | None = None, *, recording: bool | Non
     timers : dict or None
         If given, filled with the wall time [s] spent in ``physics`` (plant steps and sensor
         reads), ``truth`` (the plant's truth readout), ``controller``, ``logging`` (buffer
-        appends and the chunk flushes), ``flush`` (the chunk flushes alone), ``writing`` (the final files and the metrics) and
-        ``wall`` (the loop), plus step counts (for ``tools/bench_sil.py``).
+        appends and the chunk flushes on the loop's thread), ``flush`` (the chunk flushes alone), ``writing`` (the final
+        files and the metrics) and ``wall`` (the loop), plus step counts (for ``tools/bench_sil.py``); ``writer_cpu``
+        [s of CPU]: the run folder writer's threads during the loop (the chunks' columns, part files and recording
+        sends, the recording's opening; tasks that ended by the last step), which on one core take their time from
+        the loop's other parts.
 
     Returns
     -------
@@ -290,6 +293,7 @@ class _Steps:
     controller: float = 0.0
     log: float = 0.0
     flush: float = 0.0
+    writer_cpu: float = 0.0  # CPU of the writer's threads in tasks ended by the last step (RunWriter.thread_cpu_s)
 
 
 def _build(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bool | None, progress: bool,
@@ -422,6 +426,7 @@ def _step_until_end(s: _Setup) -> _Steps:
         finally:
             bar.close()
     r.wall = perf() - wall0
+    r.writer_cpu = writer.thread_cpu_s if writer is not None else 0.0
     r.step = i
     r.physics, r.truth, r.controller, r.log, r.flush = t_phys, t_truth, t_ctrl, t_log, t_flush
     return r
@@ -470,7 +475,7 @@ def _timers(s: _Setup, r: _Steps, t_write: float) -> dict[str, float]:
     """The ``timers`` of :func:`run` (wall seconds per part, step counts)."""
     rows = float(s.writer.row0 if s.writer is not None else s.recorder.n)
     return dict(physics=r.physics, truth=r.truth, controller=r.controller, logging=r.log + r.flush, flush=r.flush,
-                writing=t_write, wall=r.wall, control_steps=rows,
+                writer_cpu=r.writer_cpu, writing=t_write, wall=r.wall, control_steps=rows,
                 physics_steps=float(max(rows - 1, 0) * s.scenario.spec.sim.physics_per_control))
 
 

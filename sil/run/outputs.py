@@ -11,6 +11,7 @@ merged into ``timeseries.parquet`` and the recording is closed (footer) and rena
 from __future__ import annotations
 
 import os
+import time
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Callable, Mapping, Sequence
@@ -74,6 +75,10 @@ class RunWriter:
         self.row0 = 0
         self._pending: list[Mapping[str, np.ndarray]] = []  # chunks on disk, not yet in the recording
         self._sent = 0  # rows in the recording
+        # CPU seconds of this writer's threads (the chunks' columns, part files and sends; the
+        # recording's opening), each task's counted when it ends: on one core they share the
+        # loop's wall time with the steps (tools/bench_ratios.py, per_step_logging_fraction)
+        self.thread_cpu_s = 0.0
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rovertrac-writer")
         self._tasks: deque[Future] = deque()
         # a soil run's recording draws the rut grid as it is at the send: that send must not
@@ -101,8 +106,12 @@ class RunWriter:
 
     def _open_recording(self, path: str, scenario: Scenario, plant: Any) -> None:
         # signals are not held: only the main thread is ever interrupted by one
-        self.rrd = RrdWriter(path, scenario, [None], plant=plant, hold_signals=False)
-        self.logger = self.rrd.run(None)
+        c0 = time.thread_time()
+        try:
+            self.rrd = RrdWriter(path, scenario, [None], plant=plant, hold_signals=False)
+            self.logger = self.rrd.run(None)
+        finally:
+            self.thread_cpu_s += time.thread_time() - c0
 
     def _opened(self) -> None:
         """The recording is open (its opening's error raised here)."""
@@ -126,6 +135,14 @@ class RunWriter:
 
     def _write(self, cols: dict[str, np.ndarray] | Chunk, last: bool,
                derive: Callable[[dict[str, np.ndarray]], None] | None) -> None:
+        c0 = time.thread_time()
+        try:
+            self._write_chunk(cols, last, derive)
+        finally:
+            self.thread_cpu_s += time.thread_time() - c0
+
+    def _write_chunk(self, cols: dict[str, np.ndarray] | Chunk, last: bool,
+                     derive: Callable[[dict[str, np.ndarray]], None] | None) -> None:
         if isinstance(cols, Chunk):
             cols = cols.columns()
         if derive is not None:
