@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -83,24 +84,30 @@ def test_signal_at_start_up_leaves_nothing_or_a_whole_folder(tmp_path, delay_s):
 
 
 def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path):
-    """Killed right after the progress line of a random decile of a 20 s run (simulated time
-    t_p, 8-18 s): at least t_p - 5 s of data can be read, `validate` and `view` name the folder
-    incomplete, and `summarize` completes it (killed-recovered)."""
+    """Killed at a random moment after the first progress line of a 20 s run from 8 s of
+    simulated time on (t_p, a lower bound of where the run was): at least t_p - 5 s of data can
+    be read, `validate` and `view` name the folder incomplete, and `summarize` completes it
+    (killed-recovered).
+
+    The bar is redrawn at most every 0.5 s of wall time, so which deciles get a line depends on
+    the machine's speed (a line for one fixed decile was missed by a fast run): the kill follows
+    the first line at t >= 8 s after a random 0-0.2 s, while the run goes on."""
     d = str(tmp_path / "r")
     rng = random.Random()
-    decile = rng.randint(4, 9)  # t_p >= 8 s: at least 3 s of data required, a flush every 2 s
     p = subprocess.Popen(_cli("run", SCEN, "--out", d, duration=20.0), cwd=tmp_path, env=ENV,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t_p = None
     for line in p.stderr:
-        if f": {10 * decile}% (t=" in line:
-            t_p = float(line.split("(t=")[1].split(" s")[0])
+        m = re.search(r": \d+% \(t=([0-9.]+) s", line)
+        if m and float(m.group(1)) >= 8.0:  # t_p >= 8 s: at least 3 s of data required, a flush every 2 s
+            t_p = float(m.group(1))
+            time.sleep(rng.uniform(0.0, 0.2))
             p.kill()
             break
     p.communicate(timeout=60)
     assert t_p is not None and p.returncode == -signal.SIGKILL
     cols = read_timeseries(d)
-    assert cols["t"][-1] >= t_p - 5.0, (decile, t_p, cols["t"][-1])
+    assert cols["t"][-1] >= t_p - 5.0, (t_p, cols["t"][-1])
     for cmd in ("validate", "view"):
         r = subprocess.run([sys.executable, "-m", "sil.cli", cmd, d], cwd=tmp_path, env=ENV, capture_output=True,
                            text=True, timeout=120)

@@ -86,6 +86,28 @@ def test_streamed_files_equal_the_in_memory_columns(tmp_path, flush_s):
     assert sorted(os.listdir(tmp_path / "r")) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
 
 
+@pytest.mark.parametrize("flush_s, sizes", [(0.65, [65, 66]), (0.5, [50, 50, 31]), (0.05, [5] * 25 + [6])])
+def test_a_chunk_full_at_the_last_step_but_one_takes_the_last_row(tmp_path, monkeypatch, flush_s, sizes):
+    """1.3 s at 100 Hz is 131 rows: in chunks of 65 the last row joins the second chunk (66 rows), not
+    a part file and a recording send of its own at the close; chunks that do not end there are as
+    they were. The files are those of the run held in memory (the test above, chunks of 5)."""
+    from sil.data.recorder import Chunk
+    from sil.run.outputs import RunWriter
+
+    seen = []
+    write = RunWriter.write
+
+    def spy(self, cols, **kw):
+        seen.append(cols.n if isinstance(cols, Chunk) else len(cols["t"]))
+        return write(self, cols, **kw)
+
+    monkeypatch.setattr(RunWriter, "write", spy)
+    sc = scenario()
+    res = _run(sc, str(tmp_path / "r"), flush_s=flush_s)
+    assert seen == sizes and sum(seen) == sc.spec.sim.control_steps + 1
+    assert res.summary["status"] == "ok" and len(read_timeseries(str(tmp_path / "r"))["t"]) == sum(sizes)
+
+
 def test_an_earlier_run_is_refused_and_kept(tmp_path):
     sc = scenario()
     out = str(tmp_path / "r")

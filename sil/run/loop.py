@@ -270,6 +270,7 @@ class _Setup:
     record_on: bool
     channel: SensorChannel
     recorder: Recorder
+    chunk: int  # rows per flush of a run folder's time series
     bar: Progress
     fault_step: int | None
     wheel_faults: FaultSchedule | None  # disturbances.faults (None without faults)
@@ -313,12 +314,15 @@ def _build(scenario: Scenario, folder: rundir.RunFolder | None, *, recording: bo
     channel = SensorChannel(scenario)
     chunk = max(1, int(round(flush_s * sim.control_rate_hz)))
     n_rows = sim.control_steps + 1
-    recorder = Recorder(n_rows if folder is None else min(n_rows, chunk), scenario)
+    # a run folder's recorder holds a chunk and one row more: the chunk full at the last step but
+    # one waits for the last row (the final chunk chunk + 1 rows, not a part file and a recording
+    # send of one row at the close; _step_until_end)
+    recorder = Recorder(n_rows if folder is None else min(n_rows, chunk + 1), scenario)
     name = label or (f"{scenario.name}:{scenario.variant}" if scenario.variant else scenario.name)
     want_visual = record_on if visual is None else visual
     visual_fn = getattr(plant, "visual_poses", None)
     s = _Setup(scenario=scenario, folder=folder, trajectory=trajectory, controller=controller, plant=plant,
-               record_on=record_on, channel=channel, recorder=recorder,
+               record_on=record_on, channel=channel, recorder=recorder, chunk=chunk,
                bar=Progress(sim.duration_s, name, enabled=progress and sim.duration_s >= 5.0),
                fault_step=(int(round(sim.inject_nan_at_s * sim.control_rate_hz))
                            if sim.inject_nan_at_s is not None else None),
@@ -342,7 +346,7 @@ def _step_until_end(s: _Setup) -> _Steps:
     sim = s.scenario.spec.sim
     n_ctrl, k_phys = sim.control_steps, sim.physics_per_control
     plant, controller, channel, recorder, writer = s.plant, s.controller, s.channel, s.recorder, s.writer
-    visual_fn, fault_step, bar, wheel_faults = s.visual_fn, s.fault_step, s.bar, s.wheel_faults
+    visual_fn, fault_step, bar, wheel_faults, chunk_rows = s.visual_fn, s.fault_step, s.bar, s.wheel_faults, s.chunk
     t_phys = t_ctrl = t_log = t_truth = t_flush = 0.0
     perf = time.perf_counter
     r = _Steps()
@@ -395,7 +399,8 @@ def _step_until_end(s: _Setup) -> _Steps:
                     break
                 if i == n_ctrl:
                     break
-                if writer is not None and recorder.full:  # a few simulated seconds: to disk, start a new chunk
+                if writer is not None and recorder.n >= chunk_rows and i != n_ctrl - 1:  # a few simulated seconds: to disk,
+                    # start a new chunk (a chunk full at the last step but one takes the last row too)
                     f0 = perf()
                     with signals.held():  # a signal waits until the chunk is whole on disk
                         chunk = recorder.take()  # the rows copied: the recorder starts over before the hand-over
