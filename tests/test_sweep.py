@@ -178,19 +178,7 @@ def test_shipped_sweeps_resolve_and_meet_the_issue_sizes():
 
 # ---- running, resume, interruption ---------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory):
-    """The tiny sweep run with 1 worker and with 2 workers (each folder used read-only afterwards)."""
-    d = tmp_path_factory.mktemp("tiny")
-    path = tiny_sweep(d)
-    spec, scen = load_sweep(path)
-    pl = plan(spec, scen)
-    out1, out2 = str(d / "w1"), str(d / "w2")
-    r1 = run_campaign(pl, out1, workers=1, progress=False)
-    r2 = run_campaign(pl, out2, workers=2, progress=False)
-    build_report(out1, figures=False)
-    build_report(out2, figures=True)
-    return {"plan": pl, "path": path, "out1": out1, "out2": out2, "r1": r1, "r2": r2}
+# tiny_runs (tests/conftest.py): the tiny sweep with 1 and with 2 workers, shared with tests/test_sweep_ray.py
 
 
 def test_worker_count_does_not_change_any_result(tiny_runs):
@@ -252,7 +240,10 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
 
 
 def test_ctrl_c_at_half_way_leaves_a_resumable_folder(tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=2.5)  # 8 runs of about 0.3-0.6 s each on the ideal plant (polled every 0.05 s)
+    # 8 runs of 1 s on the ideal plant, about 0.25-0.4 s of wall time each (the run's set-up, the
+    # trajectory, is a third of it): polled every 0.05 s, the Ctrl-C after the 4th lands inside the 5th
+    # with more than a second of runs still to go, as it did with the 2.5 s runs before
+    path = tiny_sweep(tmp_path)
     out = str(tmp_path / "out")
     spec, scen = load_sweep(path)
     ids = [r.run_id for r in plan(spec, scen).runs]
@@ -383,12 +374,10 @@ def test_ray_address_without_a_head_is_bad_input(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith(f"--address: no Ray head reachable at 127.0.0.1:{port}")
 
 
-def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=3.0, samples=1)  # 4 runs
-    spec, scen = load_sweep(path)
-    pl = plan(spec, scen)
-    ref = str(tmp_path / "ref")
-    run_campaign(pl, ref, workers=2, progress=False)
+def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path, killable_runs):
+    # 4 runs of 3 s (tests/conftest.py; their reference, run on the pool, is shared with the Ray
+    # killed-worker test)
+    path, pl, ref = killable_runs["path"], killable_runs["plan"], killable_runs["ref"]
     out = str(tmp_path / "out")
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--out", out, "--workers", "2",
                              "--no-figures", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -19,10 +19,9 @@ import time
 
 import pytest
 
-from sil.campaign.sweep import FINAL, run_campaign, run_status
-from sil.campaign.report import build_report
+from sil.campaign.sweep import FINAL, run_status
 from sil.campaign.spec import load_sweep, plan
-from sweep_helpers import ROOT, kill_a_worker, processes, summaries_bytes, table_without_wall, tables_equal, tiny_sweep
+from sweep_helpers import ROOT, kill_a_worker, processes, summaries_bytes, table_without_wall, tables_equal
 
 # one xdist worker runs this module (and the other Ray test, tests/test_sweep.py): one head at a time
 pytestmark = pytest.mark.xdist_group("ray")
@@ -85,17 +84,10 @@ def ray_head():
         assert not _session_pids(sid), "Ray processes left behind"
 
 
-def _local_reference(path: str, out: str) -> None:
-    spec, scen = load_sweep(path)
-    res = run_campaign(plan(spec, scen), out, workers=2, progress=False)
-    assert set(res.status.values()) == {"ok"}
-    build_report(out, figures=False)
-
-
-def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tmp_path):
-    path = tiny_sweep(tmp_path)
-    local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
-    _local_reference(path, local)
+def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tiny_runs, tmp_path):
+    # the local pool's results: the tiny sweep run with 2 workers (tests/conftest.py, shared with tests/test_sweep.py)
+    path, local, remote = tiny_runs["path"], tiny_runs["out2"], str(tmp_path / "ray")
+    assert set(tiny_runs["r2"].status.values()) == {"ok"}
     r = subprocess.run([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
                         ray_head["address"], "--out", remote, "--no-figures", "--quiet"], cwd=ROOT,
                        env=ray_head["env"], capture_output=True, text=True, timeout=300)
@@ -105,11 +97,13 @@ def test_ray_cluster_gives_the_local_pool_results_bit_for_bit(ray_head, tmp_path
     assert tables_equal(table_without_wall(remote), table_without_wall(local))
 
 
-def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, tmp_path):
-    # 4 runs of about a second each (4 s of simulated time on the ideal plant), one killed 0.5 s into it
-    path = tiny_sweep(tmp_path, duration_s=4.0, samples=1)
-    local, remote = str(tmp_path / "local"), str(tmp_path / "ray")
-    _local_reference(path, local)
+def test_a_killed_ray_worker_is_retried_and_the_campaign_completes(ray_head, killable_runs, tmp_path):
+    # 4 runs of about a second each (3 s of simulated time on the ideal plant; 4 s before the reference
+    # was shared with the pool's killed-worker test, which ran 3 s), one killed 0.5 s into it (the
+    # killer checks that the worker is still inside that run then); the local pool's results of the
+    # same runs: tests/conftest.py
+    path, local, remote = killable_runs["path"], killable_runs["ref"], str(tmp_path / "ray")
+    assert set(killable_runs["res"].status.values()) == {"ok"}
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--engine", "ray", "--address",
                              ray_head["address"], "--out", remote, "--no-figures", "--quiet"], cwd=ROOT,
                             env=ray_head["env"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
