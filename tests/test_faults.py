@@ -1,5 +1,11 @@
 """Fault injection through the command line (subprocesses): signals at start-up and mid-run,
-SIGKILL at a random time, two runs into one folder, comparisons into an earlier one."""
+SIGKILL at a random time, two runs into one folder, comparisons into an earlier one.
+
+The process that is signalled, killed or refused is a CLI process; the commands that only prepare
+a folder or read back what a killed process left (``validate``, ``summarize``, the comparison
+refused against) run in this process through ``cli.main`` (what the console script calls: the
+same exit code and stderr, without a process start-up of about a second each; the CLI process's
+own contract on bad input is tests/test_hostile_inputs.py::test_cli_contract)."""
 
 from __future__ import annotations
 
@@ -23,6 +29,16 @@ ENV = {**os.environ, "PYTHONPATH": ROOT}
 
 def _cli(*args, duration=0.6):
     return [sys.executable, "-m", "sil.cli", *args, "--set", f"sim.duration_s={duration}"]
+
+
+def _cli_here(capsys, *args):
+    """``rovertrac ARGS`` in this process: (exit code, stdout, stderr)."""
+    from sil import cli
+
+    capsys.readouterr()
+    code = cli.main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def _complete(d):
@@ -82,7 +98,7 @@ def test_signal_at_start_up_leaves_nothing_or_a_whole_folder(tmp_path, delay_s):
     assert "Traceback" not in err
 
 
-def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path):
+def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path, capsys):
     """Killed right after the progress line of a random decile of a 20 s run (simulated time
     t_p, 8-18 s): at least t_p - 5 s of data can be read, `validate` and `view` name the folder
     incomplete, and `summarize` completes it (killed-recovered)."""
@@ -101,24 +117,25 @@ def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path)
     assert t_p is not None and p.returncode == -signal.SIGKILL
     cols = read_timeseries(d)
     assert cols["t"][-1] >= t_p - 5.0, (decile, t_p, cols["t"][-1])
-    for cmd in ("validate", "view"):
-        r = subprocess.run([sys.executable, "-m", "sil.cli", cmd, d], cwd=tmp_path, env=ENV, capture_output=True,
-                           text=True, timeout=120)
-        assert r.returncode == 2 and r.stderr.startswith(f"{d}: incomplete run: no summary.json, ")
-        assert len(r.stderr.strip().splitlines()) == 1
-    r = subprocess.run([sys.executable, "-m", "sil.cli", "summarize", d], cwd=tmp_path, env=ENV, capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
+    code, _, err = _cli_here(capsys, "validate", d)
+    assert code == 2 and err.startswith(f"{d}: incomplete run: no summary.json, ")
+    assert len(err.strip().splitlines()) == 1
+    # `view` in a CLI process (in this one, a folder it failed to refuse would start a viewer)
+    r = subprocess.run([sys.executable, "-m", "sil.cli", "view", d], cwd=tmp_path, env=ENV, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.startswith(f"{d}: incomplete run: no summary.json, ")
+    assert len(r.stderr.strip().splitlines()) == 1
+    code, _, err = _cli_here(capsys, "summarize", d)
+    assert code == 0, err
     s = _complete(d)
     assert s["status"] == "killed-recovered" and s["sim"]["steps"] == len(cols["t"])
     assert s["sim"]["duration_s"] == pytest.approx(cols["t"][-1])
     assert sorted(os.listdir(d)) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
-    r = subprocess.run([sys.executable, "-m", "sil.cli", "validate", d], cwd=tmp_path, env=ENV, capture_output=True,
-                       text=True, timeout=120)
-    assert r.returncode == 0 and "killed-recovered" in r.stdout
+    code, out, _ = _cli_here(capsys, "validate", d)
+    assert code == 0 and "killed-recovered" in out
 
 
-def test_a_run_killed_right_after_its_first_flush_leaves_a_recording(tmp_path):
+def test_a_run_killed_right_after_its_first_flush_leaves_a_recording(tmp_path, capsys):
     """The recording opens in a thread beside the first steps; its file exists by the first flush,
     so a run SIGKILLed as soon as its first rows are on disk still leaves a recording, which
     `summarize` closes (before the first chunk waited for the opening, the file appeared only at
@@ -136,9 +153,8 @@ def test_a_run_killed_right_after_its_first_flush_leaves_a_recording(tmp_path):
     p.communicate(timeout=60)
     assert p.returncode == -signal.SIGKILL
     assert "recording.rrd.partial" in os.listdir(d)
-    r = subprocess.run([sys.executable, "-m", "sil.cli", "summarize", d], cwd=tmp_path, env=ENV, capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
+    code, _, err = _cli_here(capsys, "summarize", d)
+    assert code == 0, err
     assert sorted(os.listdir(d)) == ["manifest.json", "recording.rrd", "summary.json", "timeseries.parquet"]
 
 
@@ -154,13 +170,13 @@ def test_two_runs_into_one_folder_one_refused_one_complete(tmp_path):
     assert _complete(d)["status"] == "ok"
 
 
-def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tmp_path):
+def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tmp_path, capsys):
     d = tmp_path / "cmp"
     case = os.path.join(ROOT, "scenarios", "thesis-ch5-case1.yaml")
     # --workers 1: the folder's claim and --force are what is tested, not the pool (two fewer worker start-ups a compare)
     args = _cli("compare", case, "--out", str(d), "--quiet", "--no-recording", "--workers", "1", duration=0.3)
-    # the earlier comparison without figures: the listing below shows that --force's run drew its own
-    assert subprocess.run(args + ["--no-figures"], cwd=tmp_path, env=ENV, capture_output=True, timeout=300).returncode == 0
+    # the earlier comparison (in this process) without figures: the listing below shows that --force's run drew its own
+    assert _cli_here(capsys, *args[3:], "--no-figures")[0] == 0
     assert "figures" not in os.listdir(d)
     (d / "comparison.md").write_text("old comparison")
     (d / "gone").mkdir()
@@ -168,15 +184,14 @@ def test_compare_refuses_an_earlier_comparison_and_force_leaves_nothing_stale(tm
     r = subprocess.run(args, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "earlier run" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert (d / "comparison.md").read_text() == "old comparison"
-    r = subprocess.run(args + ["--force"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
+    code, _, err = _cli_here(capsys, *args[3:], "--force")
+    assert code == 0, err
     assert sorted(os.listdir(d)) == ["comparison.json", "comparison.md", "figures", "manifest.json", "optimal", "pinv"]
     assert "old comparison" not in (d / "comparison.md").read_text()
     for v in ("optimal", "pinv"):
         assert _complete(str(d / v))["status"] == "ok"
-    r = subprocess.run([sys.executable, "-m", "sil.cli", "validate", str(d)], cwd=tmp_path, env=ENV,
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and "complete comparison" in r.stdout
+    code, out, _ = _cli_here(capsys, "validate", str(d))
+    assert code == 0 and "complete comparison" in out
     r = subprocess.run(_cli("run", case, "--variant", "pinv", "--out", str(d / "optimal"), "--quiet", duration=0.3),
                        cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "earlier run" in r.stderr  # a variant folder is a run: not overwritten
