@@ -62,14 +62,17 @@ def test_a_command_group_alone_prints_its_help(args):
         assert "export" in r.stdout
 
 
-def test_run_without_variant_says_it_runs_the_base(tmp_path):
+def test_run_without_variant_says_it_runs_the_base(tmp_path, capsys):
+    # in this process (cli.main, what the console script calls): the message is the command's, not the process's
     p = tmp_path / "v.yaml"
     p.write_text("name: v\nplant: ideal\nsim: {duration_s: 0.05}\nvariants:\n  a: {}\n  b: {}\n")
-    r = _cli("run", str(p), "--out", str(tmp_path / "o"), "--quiet", "--no-recording", "--no-figures")
-    assert r.returncode == 0, r.stderr
-    assert "running the base scenario" in r.stderr and "a, b" in r.stderr
-    r = _cli("run", str(p), "--variant", "a", "--out", str(tmp_path / "o2"), "--quiet", "--no-recording", "--no-figures")
-    assert r.returncode == 0 and "base scenario" not in r.stderr
+    code = cli.main(["run", str(p), "--out", str(tmp_path / "o"), "--quiet", "--no-recording", "--no-figures"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "running the base scenario" in err and "a, b" in err
+    code = cli.main(["run", str(p), "--variant", "a", "--out", str(tmp_path / "o2"), "--quiet", "--no-recording",
+                     "--no-figures"])
+    assert code == 0 and "base scenario" not in capsys.readouterr().err
 
 
 def test_has_display():
