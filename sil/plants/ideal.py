@@ -296,6 +296,7 @@ class IdealPlant:
         self.t = 0.0
         self._tau8 = np.zeros(8)
         self.steps = 0
+        self._now_key = None
         self._step_forces: deque[np.ndarray] = deque(maxlen=4096)  # (6, 3) forces of each step since the last hold_truth()
 
     @property
@@ -352,6 +353,20 @@ class IdealPlant:
         qdd = N @ eta_dot + nu  # (3.7)
         return qd, eta_dot, qdd, M, h, Q
 
+    def _now(self):
+        """(``_accel`` at the current state and held torque, λ̂ there): the sensors, the truth, the
+        multipliers and the DAE residual of one state all need them; computed once per state (the
+        key is the state's bytes, so a state set from outside is seen), the same numbers."""
+        key = (self.t, self._q.tobytes(), self._eta.tobytes(), self._tau8.tobytes(), id(self.params),
+               id(self.uncertainty))
+        if self._now_key != key:
+            acc = self._accel(self.t, self._q, self._eta, self._tau8)
+            _, _, qdd, M, h, Q = acc
+            A = full.constraint_matrix(self.params, self._q)
+            self._now_val = (acc, A, np.linalg.solve(A @ A.T, A @ (M @ qdd + h - Q)))  # (3.2)
+            self._now_key = key
+        return self._now_val
+
     def step(self, tau_wheels: np.ndarray, tau_steer: np.ndarray) -> None:
         """Advance one RK4 step of dt with the torques held. tau_wheels (6,) FL..RR [N m];
         tau_steer (2,) [FL, FR] [N m] (FR ignored with 7 inputs)."""
@@ -377,7 +392,8 @@ class IdealPlant:
     def sensors(self) -> Measurement:
         """A perfect Measurement of the current state (gyro = [0, 0, θ̇]; accel = specific
         force in the body frame, planar acceleration plus gu up)."""
-        qd, _, qdd, *_ = self._accel(self.t, self._q, self._eta, self._tau8)
+        (qd, _, qdd, *_), _, _ = self._now()
+        qd = qd.copy()  # handed out in the Measurement
         th = self._q[2]
         c, s = math.cos(th), math.sin(th)
         acc_body = np.array([c * qdd[0] + s * qdd[1], -s * qdd[0] + c * qdd[1], self.params.inertia.gu])
@@ -405,15 +421,12 @@ class IdealPlant:
 
     def multipliers(self) -> np.ndarray:
         """λ̂ (9,) in Â row order at the current state and held torque (see module docstring)."""
-        _, _, qdd, M, h, Q = self._accel(self.t, self._q, self._eta, self._tau8)
-        A = full.constraint_matrix(self.params, self._q)
-        return np.linalg.solve(A @ A.T, A @ (M @ qdd + h - Q))  # (3.2)
+        return self._now()[2].copy()  # (3.2)
 
     def dae_residual(self) -> np.ndarray:
         """M̂t q̂̈ + h − B̂ τ − Q_ext − Âᵀ λ̂ (11,) [N, N m]: zero for the exact solution (3.2)."""
-        _, _, qdd, M, h, Q = self._accel(self.t, self._q, self._eta, self._tau8)
-        A = full.constraint_matrix(self.params, self._q)
-        return M @ qdd + h - Q - A.T @ self.multipliers()
+        (_, _, qdd, M, h, Q), A, lam = self._now()
+        return M @ qdd + h - Q - A.T @ lam
 
     def _wheel_forces(self, lam: np.ndarray, thd: float) -> np.ndarray:
         """(6, 3) wheel forces [long, lat, normal] from the multipliers λ̂ (9,) (module docstring)."""
