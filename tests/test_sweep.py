@@ -218,7 +218,9 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
     out = str(tmp_path / "copy")
     shutil.copytree(tiny_runs["out1"], out)
     pl = tiny_runs["plan"]
-    again = run_campaign(pl, out, workers=2, progress=False)
+    # one worker: what is skipped and what is redone is the campaign's bookkeeping, the same for any
+    # pool (test_worker_count_does_not_change_any_result); one worker start-up fewer each call
+    again = run_campaign(pl, out, workers=1, progress=False)
     assert again.executed == [] and len(again.skipped) == 8
     # a lost run (no folder), one cut short (summary status interrupted), one half written (no summary)
     ids = [r.run_id for r in pl.runs]
@@ -231,7 +233,7 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
         json.dump(d, fh)
     os.remove(os.path.join(out, "runs", ids[6], "summary.json"))
     keep = os.stat(os.path.join(out, "runs", ids[0], "summary.json")).st_mtime_ns
-    res = run_campaign(pl, out, workers=2, progress=False)
+    res = run_campaign(pl, out, workers=1, progress=False)
     assert sorted(res.executed) == sorted([ids[1], ids[4], ids[6]])
     assert all(run_status(os.path.join(out, "runs", i)) in FINAL for i in ids)
     assert os.stat(os.path.join(out, "runs", ids[0], "summary.json")).st_mtime_ns == keep
@@ -290,7 +292,7 @@ def test_run_sweep_api_returns_the_table(tmp_path):
     from sil.campaign.sweep import run_sweep
 
     spec, scen = load_sweep(tiny_sweep(tmp_path, samples=1))
-    t = run_sweep(spec, scenario_path=scen, workers=2)
+    t = run_sweep(spec, scenario_path=scen, workers=1)  # the table it returns is tested; the pool's size is not
     assert t.num_rows == 4 and set(t.column("status").to_pylist()) == {"ok"}
 
 
