@@ -99,17 +99,20 @@ def test_signal_at_start_up_leaves_nothing_or_a_whole_folder(tmp_path, delay_s):
 
 
 def test_sigkill_at_a_random_time_leaves_the_data_up_to_the_last_flush(tmp_path, capsys):
-    """Killed right after the progress line of a random decile of a 20 s run (simulated time
-    t_p, 8-18 s): at least t_p - 5 s of data can be read, `validate` and `view` name the folder
-    incomplete, and `summarize` completes it (killed-recovered)."""
+    """Killed right after the first progress line at or past a random decile of a 20 s run
+    (simulated time t_p >= 8 s): at least t_p - 5 s of data can be read, `validate` and `view`
+    name the folder incomplete, and `summarize` completes it (killed-recovered)."""
     d = str(tmp_path / "r")
     rng = random.Random()
-    decile = rng.randint(4, 9)  # t_p >= 8 s: at least 3 s of data required, a flush every 2 s
+    # t_p >= 8 s: at least 3 s of data required, a flush every 2 s. The lines come at most every
+    # 0.5 s of wall time: above x4 real time (the ideal plant here) some deciles have none, so the
+    # kill is at the first line at or past the decile, 80 % at most (4 s of the run still to go).
+    decile = rng.randint(4, 8)
     p = subprocess.Popen(_cli("run", SCEN, "--out", d, duration=20.0), cwd=tmp_path, env=ENV,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t_p = None
     for line in p.stderr:
-        if f": {10 * decile}% (t=" in line:
+        if "% (t=" in line and int(line.split("% (t=")[0].rsplit(" ", 1)[1]) >= 10 * decile:
             t_p = float(line.split("(t=")[1].split(" s")[0])
             p.kill()
             break
