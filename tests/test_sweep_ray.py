@@ -65,8 +65,9 @@ def ray_head():
         yield {"address": f"127.0.0.1:{port}", "env": env, "sid": sid}
     finally:
         # the GCS server and the autoscaler's monitor do not exit on SIGTERM (they were still up 15 s after it,
-        # the raylet took 10 s): what outlives 2 s is killed (the temp dir of this head is removed below)
-        for sig, wait_s in ((signal.SIGTERM, 2.0), (signal.SIGKILL, 5.0)):
+        # the raylet took 10 s): what outlives 0.5 s is killed (the temp dir of this head is removed below;
+        # the grace was 2 s, which those three always used up and the workers do not need)
+        for sig, wait_s in ((signal.SIGTERM, 0.5), (signal.SIGKILL, 5.0)):
             pids = _session_pids(sid)
             if not pids:
                 break
