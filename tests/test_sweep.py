@@ -178,19 +178,7 @@ def test_shipped_sweeps_resolve_and_meet_the_issue_sizes():
 
 # ---- running, resume, interruption ---------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory):
-    """The tiny sweep run with 1 worker and with 2 workers (each folder used read-only afterwards)."""
-    d = tmp_path_factory.mktemp("tiny")
-    path = tiny_sweep(d)
-    spec, scen = load_sweep(path)
-    pl = plan(spec, scen)
-    out1, out2 = str(d / "w1"), str(d / "w2")
-    r1 = run_campaign(pl, out1, workers=1, progress=False)
-    r2 = run_campaign(pl, out2, workers=2, progress=False)
-    build_report(out1, figures=False)
-    build_report(out2, figures=True)
-    return {"plan": pl, "path": path, "out1": out1, "out2": out2, "r1": r1, "r2": r2}
+# tiny_runs (tests/conftest.py): the tiny sweep with 1 and with 2 workers, shared with tests/test_sweep_ray.py
 
 
 def test_worker_count_does_not_change_any_result(tiny_runs):
@@ -230,7 +218,9 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
     out = str(tmp_path / "copy")
     shutil.copytree(tiny_runs["out1"], out)
     pl = tiny_runs["plan"]
-    again = run_campaign(pl, out, workers=2, progress=False)
+    # one worker: what is skipped and what is redone is the campaign's bookkeeping, the same for any
+    # pool (test_worker_count_does_not_change_any_result); one worker start-up fewer each call
+    again = run_campaign(pl, out, workers=1, progress=False)
     assert again.executed == [] and len(again.skipped) == 8
     # a lost run (no folder), one cut short (summary status interrupted), one half written (no summary)
     ids = [r.run_id for r in pl.runs]
@@ -243,7 +233,7 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
         json.dump(d, fh)
     os.remove(os.path.join(out, "runs", ids[6], "summary.json"))
     keep = os.stat(os.path.join(out, "runs", ids[0], "summary.json")).st_mtime_ns
-    res = run_campaign(pl, out, workers=2, progress=False)
+    res = run_campaign(pl, out, workers=1, progress=False)
     assert sorted(res.executed) == sorted([ids[1], ids[4], ids[6]])
     assert all(run_status(os.path.join(out, "runs", i)) in FINAL for i in ids)
     assert os.stat(os.path.join(out, "runs", ids[0], "summary.json")).st_mtime_ns == keep
@@ -252,7 +242,10 @@ def test_second_invocation_runs_nothing_and_lost_runs_are_redone(tiny_runs, tmp_
 
 
 def test_ctrl_c_at_half_way_leaves_a_resumable_folder(tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=2.5)  # 8 runs of about 0.3-0.6 s each on the ideal plant (polled every 0.05 s)
+    # 8 runs of 1 s on the ideal plant, about 0.25-0.4 s of wall time each (the run's set-up, the
+    # trajectory, is a third of it): polled every 0.05 s, the Ctrl-C after the 4th lands inside the 5th
+    # with more than a second of runs still to go, as it did with the 2.5 s runs before
+    path = tiny_sweep(tmp_path)
     out = str(tmp_path / "out")
     spec, scen = load_sweep(path)
     ids = [r.run_id for r in plan(spec, scen).runs]
@@ -299,7 +292,7 @@ def test_run_sweep_api_returns_the_table(tmp_path):
     from sil.campaign.sweep import run_sweep
 
     spec, scen = load_sweep(tiny_sweep(tmp_path, samples=1))
-    t = run_sweep(spec, scenario_path=scen, workers=2)
+    t = run_sweep(spec, scenario_path=scen, workers=1)  # the table it returns is tested; the pool's size is not
     assert t.num_rows == 4 and set(t.column("status").to_pylist()) == {"ok"}
 
 
@@ -383,12 +376,10 @@ def test_ray_address_without_a_head_is_bad_input(tmp_path):
     assert r.returncode == 2 and r.stderr.startswith(f"--address: no Ray head reachable at 127.0.0.1:{port}")
 
 
-def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path):
-    path = tiny_sweep(tmp_path, duration_s=3.0, samples=1)  # 4 runs
-    spec, scen = load_sweep(path)
-    pl = plan(spec, scen)
-    ref = str(tmp_path / "ref")
-    run_campaign(pl, ref, workers=2, progress=False)
+def test_a_killed_pool_worker_is_replaced_and_its_run_redone(tmp_path, killable_runs):
+    # 4 runs of 3 s (tests/conftest.py; their reference, run on the pool, is shared with the Ray
+    # killed-worker test)
+    path, pl, ref = killable_runs["path"], killable_runs["plan"], killable_runs["ref"]
     out = str(tmp_path / "out")
     proc = subprocess.Popen([sys.executable, "-m", "sil.cli", "sweep", path, "--out", out, "--workers", "2",
                              "--no-figures", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
