@@ -66,6 +66,8 @@ def assert_same(a, b, rtol: float, path: str = "") -> int:
     if isinstance(b, np.ndarray):
         assert a.shape == b.shape and a.dtype == b.dtype, path
         assert a.flags.writeable == b.flags.writeable, path
+        if a.dtype != object and a.tobytes() == b.tobytes():  # the same bits, NaN too: within any tolerance,
+            return 0  # no value differs (the check below would pass; it costs ~0.1 ms an entry)
         scale = max(1.0, float(np.max(np.abs(b)))) if b.size and np.all(np.isfinite(b)) else 1.0
         np.testing.assert_allclose(a, b, rtol=0.0, atol=rtol * scale, err_msg=path)
         return int(np.count_nonzero((a != b) & ~(np.isnan(a) & np.isnan(b))))  # NaN where both are: the same (σ of a model estimate)
