@@ -77,7 +77,9 @@ class RunWriter:
         self._sent = 0  # rows in the recording
         # CPU seconds of this writer's threads (the chunks' columns, part files and sends; the
         # recording's opening), each task's counted when it ends: on one core they share the
-        # loop's wall time with the steps (tools/bench_ratios.py, per_step_logging_fraction)
+        # loop's wall time with the steps (tools/bench_ratios.py, per_step_logging_fraction); a writer
+        # that writes in line (a recorded soil run, below) counts the loop thread's CPU of its writes,
+        # which the loop's flush time holds too
         self.thread_cpu_s = 0.0
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rovertrac-writer")
         self._tasks: deque[Future] = deque()
