@@ -296,7 +296,8 @@ class IdealPlant:
         self.t = 0.0
         self._tau8 = np.zeros(8)
         self.steps = 0
-        self._now_key = None
+        self._now_key = None  # the state of _now_val (_now): computed again when the state changes
+        self._now_val = None
         self._step_forces: deque[np.ndarray] = deque(maxlen=4096)  # (6, 3) forces of each step since the last hold_truth()
 
     @property
