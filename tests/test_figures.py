@@ -96,6 +96,21 @@ def test_one_colour_per_variant_and_legend_outside_every_axes(maker):
     plt.close(fig)
 
 
+@pytest.mark.parametrize("scale", [1e-4, 1e-2])
+def test_the_tracking_error_label_stays_on_the_figure(scale):
+    """A linear |e| axis of tenths of a millimetre (case 1's optimum over 600 s) writes its ticks
+    under an offset, so that the axis label stays inside the figure's left edge."""
+    plt = figures._plt()
+    t = np.linspace(0.0, 20.0, 400)
+    runs = [figures.RunData("v", {"t": t, "e_norm": scale * (1.5 + 0.1 * np.sin(t))}, [])]
+    fig = figures._tracking_error(plt, runs, figures._colors(1), "x")
+    fig.canvas.draw()
+    (ax,) = fig.axes
+    assert ax.get_yscale() == "linear"
+    assert ax.yaxis.label.get_window_extent(fig.canvas.get_renderer()).x0 >= 0.0
+    plt.close(fig)
+
+
 def test_the_start_does_not_squash_the_axes():
     plt = figures._plt()
     runs = _synthetic_runs(1)

@@ -278,6 +278,9 @@ def _tracking_error(plt: Any, runs: Sequence[RunData], colors: Sequence[Any], ti
     else:
         _ylim(ax, series)
         ax.set_ylim(bottom=0)
+        # tenths of a millimetre as "1.6" under a "1e-4" offset: matplotlib's default writes 0.00016 in
+        # full below 1e-5 only, and such labels pushed |e| [m] off the figure's left edge
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("|e| [m]")
     if slips:
