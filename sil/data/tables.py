@@ -494,7 +494,8 @@ def reduce_minmax(path: str, columns: Sequence[str], points: int = FIGURE_POINTS
     column or less at :data:`FIGURE_POINTS`) from where it occurred.
     """
     pf = pq.ParquetFile(path, pre_buffer=False)
-    names = [c for c in dict.fromkeys(["t", *columns]) if c in pf.schema_arrow.names]
+    have = set(pf.schema_arrow.names)  # once: each call builds the schema anew (~0.5 ms)
+    names = [c for c in dict.fromkeys(["t", *columns]) if c in have]
     n = pf.metadata.num_rows
     if n <= points:
         t = pf.read(columns=names, use_threads=False)
