@@ -59,3 +59,19 @@ def test_the_ratios_are_the_quotients_of_their_inputs():
     for name, v in r.items():
         op, aim = bench_ratios.AIMS[name]
         assert v["met"] == (v["median"] >= aim if op == ">=" else v["median"] <= aim)
+
+
+def test_the_budget_splits_the_whole_control_step():
+    """``tools/bench_ratios.py --budget``: the loop's parts and the close add up to the SIL's step
+    (the ``rest`` is the wall the timers leave), the replayed hold and sensors are part of the
+    loop's physics, and the two ratios are the quotients they name."""
+    import bench_ratios
+
+    b = bench_ratios.budget(duration_s=1.0, reps=1)
+    s = b["sil_us"]
+    parts = s["physics"] + s["truth"] + s["controller"] + s["logging"] + s["rest"] + s["close"]
+    assert abs(parts - s["total"]) < 0.5, b  # each rounded to 0.1 µs
+    assert min(s.values()) > 0 and b["physics_per_control"] == 5, b
+    assert b["twin_us"]["hold"] > 0 and b["twin_us"]["sensors"] > 0 and b["bare_us"]["parked"] > 0, b
+    assert abs(b["sil_over_bare"] - b["bare_us"]["parked"] / s["total"]) < 2e-3, b
+    assert abs(b["bound_sil_over_bare"] - b["bare_us"]["parked"] / b["twin_us"]["hold"]) < 5e-3 * b["bound_sil_over_bare"], b

@@ -32,7 +32,8 @@ The three SIL runs are those of ``bench_sil.floors`` (the SDK calls it times cos
 against seconds). ``quick``: 5 s runs, shorter passes. ``python tools/bench_ratios.py [--quick]
 [--tree DIR]`` prints the JSON; ``--tree DIR`` measures another checkout (e.g. the parent
 commit's) with this script, in a fresh process. Pin to one core for steadier numbers:
-``taskset -c 0 python tools/bench_ratios.py``.
+``taskset -c 0 python tools/bench_ratios.py``. ``--budget`` prints where one control step of the
+``sil_over_bare`` run goes against the bare steps of its denominator (:func:`budget`).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -169,6 +171,97 @@ def control_ratio(quick: bool) -> dict:
         compiled_reason=ctrl.compiled_reason)}
 
 
+def budget(duration_s: float = 20.0, reps: int = 3) -> dict:
+    """``--budget``: where one control step of ``sil_over_bare``'s SIL run goes, in µs, against the
+    bare ``mj_step`` of its denominator (each figure the median of ``reps`` rounds, one process).
+
+    * ``sil_us``: the loop's timers of :func:`sil.run.loop.run` (case 1, optimum, recording,
+      ``duration_s``) over its control steps: ``physics`` (the twin's hold, its ``sensors()`` and
+      the pose the recording draws), ``truth``, ``controller`` (with the desired trajectory),
+      ``logging``, ``rest`` (the loop's wall less those: checks, the measurement channel, the
+      progress bar) and ``close`` (the once-per-run close, spread over the steps).
+    * ``twin_us``: the same run's commanded torques replayed open loop on a new twin with
+      ``Twin.step_hold`` (the C hold: the contact override, the per-step truth record), and its
+      ``sensors()``, each timed alone.
+    * ``bare_us``: ``physics_per_control`` bare ``mj_step``s of the parked model
+      (:func:`_bare_model`, as ``sil_over_bare`` times them) and of the replayed torques.
+
+    ``bound_sil_over_bare`` is what ``sil_over_bare`` would read if everything but the C hold
+    cost nothing: the hold's share of the floor that the Python around it leaves.
+    """
+    import mujoco
+    import pyarrow.parquet as pq
+
+    import bench_sil
+    from rovertrac.wheels import WHEELS
+
+    loop, _, _, _, load_scenario, adapters = bench_sil.layout()
+    sc = load_scenario(bench_sil.SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
+    k = sc.spec.sim.physics_per_control
+    m, d, dt = _bare_model()
+    rows: dict[str, list[float]] = {}
+
+    def put(key: str, v: float) -> None:
+        rows.setdefault(key, []).append(v)
+
+    perf = time.perf_counter
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(reps + 1):  # the first round warms the imports, the C builds and the SDK
+            bench_sil.fresh_run()
+            tm: dict[str, float] = {}
+            out = os.path.join(tmp, f"r{r}")
+            loop.run(sc, out, recording=True, progress=False, timers=tm)
+            n = int(tm["control_steps"])
+            tab = pq.read_table(os.path.join(out, "timeseries.parquet"),
+                                columns=[f"cmd.tau_wheels.{w}" for w in WHEELS] + ["cmd.tau_steer.FL", "cmd.tau_steer.FR"])
+            U = np.column_stack([tab.column(i).to_numpy() for i in range(tab.num_columns)])
+            plant = adapters.build_plant(sc)
+            m2 = plant.model
+            d2 = mujoco.MjData(m2)
+            d2.qpos[:], d2.qvel[:] = plant.data.qpos, plant.data.qvel
+            mujoco.mj_forward(m2, d2)
+            tw, ts = np.empty(6), np.empty(2)
+            hold = sens = bare_driven = 0.0
+            for u in U[:-1]:
+                tw[:], ts[:] = u[:6], u[6:]
+                t0 = perf()
+                plant.step_hold(tw, ts, k)
+                t1 = perf()
+                plant.sensors()
+                t2 = perf()
+                plant.hold_truth(k)
+                d2.ctrl[:6] = tw
+                d2.ctrl[6:] = ts[: m2.nu - 6]
+                t3 = perf()
+                for _ in range(k):
+                    mujoco.mj_step(m2, d2)
+                bare_driven += perf() - t3
+                hold += t1 - t0
+                sens += t2 - t1
+            if r == 0:
+                continue
+            steps = len(U) - 1
+            bare = _mj_wall(m, d, steps * k) * k
+            timed = tm["physics"] + tm["truth"] + tm["controller"] + tm["logging"]
+            for key, v in (("physics", tm["physics"]), ("truth", tm["truth"]), ("controller", tm["controller"]),
+                           ("logging", tm["logging"]), ("rest", tm["wall"] - timed), ("close", tm["writing"])):
+                put("sil_us." + key, 1e6 * v / n)
+            put("sil_us.total", 1e6 * (tm["wall"] + tm["writing"]) / n)
+            put("twin_us.hold", 1e6 * hold / steps)
+            put("twin_us.sensors", 1e6 * sens / steps)
+            put("bare_us.parked", 1e6 * bare)
+            put("bare_us.driven", 1e6 * bare_driven / steps)
+    med = {key: round(statistics.median(v), 1) for key, v in rows.items()}
+    out: dict = {"duration_s": duration_s, "physics_per_control": k, "reps": reps}
+    for key, v in med.items():
+        area, name = key.split(".")
+        out.setdefault(area, {})[name] = v
+    out["twin_hold_over_bare"] = round(med["twin_us.hold"] / med["bare_us.parked"], 2)
+    out["sil_over_bare"] = round(med["bare_us.parked"] / med["sil_us.total"], 3)
+    out["bound_sil_over_bare"] = round(med["bare_us.parked"] / med["twin_us.hold"], 3)
+    return out
+
+
 def run(quick: bool = False) -> dict:
     out = {"ratios": {**control_ratio(quick), **sil_ratios(quick)}}
     import sil
@@ -183,7 +276,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--tree", help="measure this checkout's sil/ and rovertrac/ (in a fresh process)")
+    ap.add_argument("--budget", action="store_true", help="where a control step goes against bare mj_step (budget())")
     a = ap.parse_args(argv)
+    if a.budget:
+        print(json.dumps(budget(5.0 if a.quick else 20.0, 1 if a.quick else 3), indent=2, sort_keys=True))
+        return 0
     if a.tree:
         env = dict(os.environ, ROVERTRAC_BENCH_TREE=os.path.abspath(a.tree), PYTHONPATH=os.path.abspath(a.tree))
         return subprocess.run([sys.executable, os.path.abspath(__file__), *(["--quick"] if a.quick else [])],
