@@ -233,3 +233,56 @@ def test_printed_inertia_variant_is_442_with_lagrange_forces():
         np.testing.assert_allclose(dM @ qdd + dh, dmom - 0.5 * grad, atol=1e-5 * (1 + np.abs(dmom).max()))
     with pytest.raises(ValueError, match="inertia_model"):
         IdealUncertainty(inertia_model="other")
+
+
+class _Fresh(IdealPlant):
+    """The ideal plant without its per-state memos: every term computed anew where it is used."""
+
+    def _state_now(self):
+        A = full.constraint_matrix(self.params, self._q)
+        return self._terms(self.t, self._q, self._eta), A, A @ A.T
+
+    def _now(self):
+        terms, A, AAt = self._state_now()
+        acc = self._accel(self.t, self._q, self._eta, self._tau8, terms)
+        _, _, qdd, M, h, Q = acc
+        return acc, A, np.linalg.solve(AAt, A @ (M @ qdd + h - Q))
+
+
+def test_the_state_memos_change_no_number_and_see_a_state_set_from_outside():
+    """A state's torque-free terms are computed once (its readouts and the step that starts from
+    it share them): with every uncertainty on, the measurements, multipliers, DAE residual and
+    states of 300 steps, each read before and after its torque changes, are those of the plant
+    that computes everything anew, bit for bit; and a state written in place from outside (the
+    same arrays) is read anew."""
+    rng = np.random.default_rng(7)
+    q0 = np.zeros(11)
+    q0[10] = 0.2
+    plants = [cls(P4, dt=5e-3, n_inputs=8, uncertainty=IdealUncertainty.all(), qhat0=q0, eta0=[4.0, 0.1])
+              for cls in (IdealPlant, _Fresh)]
+
+    def read(pl):
+        m = pl.sensors()
+        return [m.base_xy, m.base_vel_xy, m.accel, m.gyro, m.wheel_rate, m.suspension, pl.multipliers(),
+                pl.dae_residual(), pl.qhat, pl.eta]
+
+    for _ in range(300):
+        tw, ts = rng.normal(0.0, 20.0, 6), rng.normal(0.0, 5.0, 2)
+        got = []
+        for pl in plants:
+            a = read(pl)
+            pl.step(tw, ts)
+            got.append(a + read(pl))
+        for x, y in zip(*got):
+            np.testing.assert_array_equal(x, y)
+    memo, fresh = plants
+    for arr, k, f in (("_eta", 0, 1.01), ("_q", 2, 1.1)):  # in place: the same arrays, another state
+        before = memo.multipliers()
+        for pl in plants:
+            getattr(pl, arr)[k] *= f
+        assert not np.array_equal(memo.multipliers(), before), arr
+        np.testing.assert_array_equal(memo.multipliers(), fresh.multipliers())
+        np.testing.assert_array_equal(memo.sensors().accel, fresh.sensors().accel)
+        memo.step(np.ones(6), np.zeros(2))
+        fresh.step(np.ones(6), np.zeros(2))
+        np.testing.assert_array_equal(memo.qhat, fresh.qhat)

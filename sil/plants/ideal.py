@@ -298,6 +298,8 @@ class IdealPlant:
         self.steps = 0
         self._now_key = None  # the state of _now_val (_now): computed again when the state changes
         self._now_val = None
+        self._terms_key = None  # the state of _terms_val (_state_now)
+        self._terms_val = None
         self._step_forces: deque[np.ndarray] = deque(maxlen=4096)  # (6, 3) forces of each step since the last hold_truth()
 
     @property
@@ -330,8 +332,9 @@ class IdealPlant:
         """The kernel's terms at yaw q̂[2], δp = q̂[10] and η (rovertrac.model.kinematics)."""
         return self._kernel(float(qh[2]), float(qh[10]), float(eta[0]), float(eta[1]))
 
-    def _accel(self, t: float, qh: np.ndarray, eta: np.ndarray, tau8: np.ndarray):
-        """(q̂̇, η̇, q̂̈, M̂t, h, Q) at a state."""
+    def _terms(self, t: float, qh: np.ndarray, eta: np.ndarray):
+        """The torque-free terms of :meth:`_accel` at a state: (N̂, Ṅ̂ η, q̂̇, M̂t, h, Q_ext or None,
+        N̂ᵀ M̂t, N̂ᵀ M̂t N̂); the arrays are not written afterwards (shared by the memo of :meth:`_now`)."""
         p = self.params
         s = self._state(qh, eta)
         N, nu = s.null_hat(), s.null_hat_dot_eta()  # (3.36), (3.7)
@@ -339,20 +342,37 @@ class IdealPlant:
         M = full.mass_matrix(p, s.th)
         h = np.zeros(11)
         h[0], h[1] = s.cq_x, s.cq_y  # Ĉ q̂̇ (Appendix A, corrected sign): only the base rows
-        Q = self._B @ tau8
+        Qx = None
         if self.uncertainty.any:
             dM, dh, Qx = uncertain_terms(p, self.uncertainty, t, qh, qd)
             M = M + dM
             h = h + dh
-            Q = Q + Qx
         NtM = N.T @ M
-        Mr = NtM @ N
+        return N, nu, qd, M, h, Qx, NtM, NtM @ N
+
+    def _accel(self, t: float, qh: np.ndarray, eta: np.ndarray, tau8: np.ndarray, terms=None):
+        """(q̂̇, η̇, q̂̈, M̂t, h, Q) at a state (``terms``: its :meth:`_terms`, if already computed)."""
+        N, nu, qd, M, h, Qx, NtM, Mr = self._terms(t, qh, eta) if terms is None else terms
+        Q = self._B @ tau8
+        if Qx is not None:
+            Q = Q + Qx
         rhs = N.T @ (Q - h) - NtM @ nu
         a, b, c, d = Mr[0, 0], Mr[0, 1], Mr[1, 0], Mr[1, 1]
         det = a * d - b * c
         eta_dot = np.array([(d * rhs[0] - b * rhs[1]) / det, (-c * rhs[0] + a * rhs[1]) / det])  # (3.8) / (4.2)
         qdd = N @ eta_dot + nu  # (3.7)
         return qd, eta_dot, qdd, M, h, Q
+
+    def _state_now(self):
+        """(:meth:`_terms`, Â, Â Âᵀ) at the current state, computed once per state: the step that
+        starts from it and the readouts of it (at the held torque, :meth:`_now`) share them. The key
+        is the state's bytes (a state set from outside is seen); the same numbers as without it."""
+        key = (self.t, self._q.tobytes(), self._eta.tobytes(), id(self.params), id(self.uncertainty))
+        if self._terms_key != key:
+            A = full.constraint_matrix(self.params, self._q)
+            self._terms_val = (self._terms(self.t, self._q, self._eta), A, A @ A.T)
+            self._terms_key = key
+        return self._terms_val
 
     def _now(self):
         """(``_accel`` at the current state and held torque, λ̂ there): the sensors, the truth, the
@@ -361,10 +381,10 @@ class IdealPlant:
         key = (self.t, self._q.tobytes(), self._eta.tobytes(), self._tau8.tobytes(), id(self.params),
                id(self.uncertainty))
         if self._now_key != key:
-            acc = self._accel(self.t, self._q, self._eta, self._tau8)
+            terms, A, AAt = self._state_now()
+            acc = self._accel(self.t, self._q, self._eta, self._tau8, terms)
             _, _, qdd, M, h, Q = acc
-            A = full.constraint_matrix(self.params, self._q)
-            self._now_val = (acc, A, np.linalg.solve(A @ A.T, A @ (M @ qdd + h - Q)))  # (3.2)
+            self._now_val = (acc, A, np.linalg.solve(AAt, A @ (M @ qdd + h - Q)))  # (3.2)
             self._now_key = key
         return self._now_val
 
@@ -375,9 +395,9 @@ class IdealPlant:
         self._tau8 = tau8
         dt, t, q, e = self.dt, self.t, self._q, self._eta
         f = self._accel
-        k1q, k1e, qdd1, M1, h1, Q1 = f(t, q, e, tau8)
-        A = full.constraint_matrix(self.params, q)
-        lam = np.linalg.solve(A @ A.T, A @ (M1 @ qdd1 + h1 - Q1))  # (3.2) at the step's start state and torque
+        terms, A, AAt = self._state_now()  # the start state's torque-free terms (the sensors' of it, if read)
+        k1q, k1e, qdd1, M1, h1, Q1 = f(t, q, e, tau8, terms)
+        lam = np.linalg.solve(AAt, A @ (M1 @ qdd1 + h1 - Q1))  # (3.2) at the step's start state and torque
         self._step_forces.append(self._wheel_forces(lam, float(k1q[2])))
         k2q, k2e, *_ = f(t + dt / 2, q + dt / 2 * k1q, e + dt / 2 * k1e, tau8)
         k3q, k3e, *_ = f(t + dt / 2, q + dt / 2 * k2q, e + dt / 2 * k2e, tau8)
