@@ -75,6 +75,15 @@ class Measurement:
                        wheel_angle=wheel_angle, wheel_rate=wheel_rate, steer_angle=steer_angle, steer_rate=steer_rate,
                        gyro=gyro, accel=accel, roll_pitch=roll_pitch, suspension=suspension,
                        suspension_rate=suspension_rate, wheel_torque=wheel_torque)
+        return cls.of_buffer(t, yaw, yaw_rate, buf)
+
+    @classmethod
+    def of_buffer(cls, t: float, yaw: float, yaw_rate: float, buf: np.ndarray) -> "Measurement":
+        """The Measurement whose twelve arrays are the slices :data:`ARRAY_SLICES` of ``buf``, a new
+        (:data:`N_ARRAY_VALUES`,) float64 array the caller hands over (made read-only here): what
+        :meth:`of_arrays` builds, for a plant that gathers its readout into that layout itself."""
+        if buf.dtype != np.float64 or buf.shape != (_N_ARRAYS,):
+            raise ValueError(f"buf must be a ({_N_ARRAYS},) float64 array, got {buf.dtype} {buf.shape}")
         buf.setflags(write=False)
         o = object.__new__(cls)
         d = o.__dict__
@@ -112,3 +121,5 @@ _ARRAY_FIELDS = (("base_xy", 2), ("base_vel_xy", 2), ("wheel_angle", 6), ("wheel
 _SIZES = tuple(n for _, n in _ARRAY_FIELDS)
 _N_ARRAYS = sum(_SIZES)
 _SLICES = tuple((name, sum(_SIZES[:k]), sum(_SIZES[:k + 1])) for k, (name, _) in enumerate(_ARRAY_FIELDS))
+N_ARRAY_VALUES = _N_ARRAYS  # the layout of Measurement.of_buffer: field -> slice of its buffer
+ARRAY_SLICES = {name: slice(a, b) for name, a, b in _SLICES}

@@ -280,3 +280,42 @@ def test_static_loads_case2_and_independent_of_cog_height(zcm):
         ref = np.array([152.3, 152.3, 228.5, 228.5, 304.7, 304.7])
     assert np.allclose(ref, [152.3, 152.3, 228.5, 228.5, 304.7, 304.7], atol=0.1)
     assert np.all(np.abs(n - ref) <= 0.02 * ref), (n, ref)
+
+
+def test_the_sensors_gather_is_the_field_by_field_readout():
+    """``Twin.sensors`` gathers the Measurement's arrays in one ``take``: the same numbers as
+    reading each field from MuJoCo's arrays (``Twin._sensors_reference``), bit for bit, over random
+    torques on a heightfield; with noise, the same draws in the same order as adding them field by
+    field (the order the noise was added in before the gather: its runs stay the same runs)."""
+    import copy
+
+    from rovertrac.measurement import ARRAY_SLICES
+    from sil.twin import SensorNoise
+
+    noise = SensorNoise(base_xy=0.01, yaw=0.002, base_vel_xy=0.02, yaw_rate=0.003, wheel_angle=0.001,
+                        wheel_rate=0.05, steer_angle=0.001, steer_rate=0.01, gyro=0.004, accel=0.05)
+    p = builtin("thesis-ch5")
+    terrain = TwinTerrain(kind="heightfield")
+    quiet = Twin(p, TwinSettings(seed=3, terrain=terrain))
+    noisy = Twin(p, TwinSettings(seed=3, terrain=terrain, noise=noise))
+    rng = np.random.default_rng(0)
+    arrays = list(ARRAY_SLICES)
+    for _ in range(40):
+        tw, ts = rng.normal(0.0, 15.0, 6), np.array([rng.normal(0.0, 3.0), 0.0])
+        for tw_ in (quiet, noisy):
+            tw_.step_hold(tw, ts, 5)
+        got, ref = quiet.sensors(), quiet._sensors_reference()
+        for k in arrays:
+            np.testing.assert_array_equal(getattr(got, k), getattr(ref, k), err_msg=k)
+            assert not getattr(got, k).flags.writeable
+        assert (got.t, got.yaw, got.yaw_rate) == (ref.t, ref.yaw, ref.yaw_rate)
+        draws = copy.deepcopy(noisy._rng)  # the noise, added field by field as before the gather
+        want = {k: getattr(got, k) for k in arrays}
+        for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
+            want[k] = want[k] + draws.normal(0.0, getattr(noise, k), np.shape(want[k]))
+        yaw, yaw_rate = got.yaw + float(draws.normal(0.0, noise.yaw)), got.yaw_rate + float(draws.normal(0.0, noise.yaw_rate))
+        n = noisy.sensors()
+        for k in arrays:
+            np.testing.assert_array_equal(getattr(n, k), want[k], err_msg=k)
+        assert (n.yaw, n.yaw_rate) == (yaw, yaw_rate)
+    assert abs(quiet.sensors().suspension).max() > 0 and abs(quiet.sensors().wheel_torque).max() > 0

@@ -9,7 +9,7 @@ from collections import deque
 import mujoco
 import numpy as np
 
-from rovertrac.measurement import Measurement
+from rovertrac.measurement import ARRAY_SLICES, N_ARRAY_VALUES, Measurement
 from rovertrac.model.full import ackermann, ackermann_terms
 from rovertrac.params import ParameterError, RoverParams, builtin
 from rovertrac.wheels import WHEELS
@@ -40,6 +40,10 @@ _FORCE, _FILT, _SLIP, _AXES, _POSE, _SUSP, _STEER, _FIRST, _MEAN = (
 _MASK = READOUT_SLICES["contact_mask"][0].start
 _S6, _S2 = (6,), (2,)
 _POOL_N = 4  # readout blocks the C path cycles through (Twin._free_block)
+
+
+_ROLL_PITCH = ARRAY_SLICES["roll_pitch"]  # of the Measurement's buffer (Twin.sensors)
+_SUSPENSION = ARRAY_SLICES["suspension"]
 
 
 def yaw_of_quat(qw: float, qx: float, qy: float, qz: float) -> float:
@@ -198,6 +202,8 @@ class Twin:
         self._qpos = self._d.qpos
         self._qvel = self._d.qvel
         self._sensordata = self._d.sensordata
+        self._actuator_force = self._d.actuator_force
+        self._gather = self._measurement_gather()
         self._nu = int(self._m.nu)
         self._port_only = self.settings.steer_actuation == "port"
         self._noise_on = self.settings.noise.any()
@@ -383,26 +389,54 @@ class Twin:
         r01, r11, r21 = 2.0 * (qx * qy - qw * qz), 1.0 - 2.0 * (qx * qx + qz * qz), 2.0 * (qy * qz + qw * qx)
         r00, r10, r20 = 1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy + qw * qz), 2.0 * (qx * qz - qw * qy)
         gbx, gby, gbz = r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz, r02 * gx + r12 * gy + r22 * gz
-        roll_pitch = (math.atan2(-gby, -gbz), math.asin(max(-1.0, min(1.0, gbx))))
-        vals = dict(base_xy=qpos[0:2], yaw=yaw, base_vel_xy=qvel[0:2], yaw_rate=yaw_rate,
-                    wheel_angle=qpos[self._spin_q], wheel_rate=qvel[self._spin_v],
-                    steer_angle=qpos[self._steer_q], steer_rate=qvel[self._steer_v],
-                    gyro=sd[self._sens_gyro], accel=sd[self._sens_acc], roll_pitch=roll_pitch,
-                    # the slide's position is up (compression) from its springref; the drives'
-                    # actuator force of the step just taken is the delivered torque (after the limit)
-                    suspension=qpos[self._susp_q] - self._susp_ref, suspension_rate=qvel[self._susp_v],
-                    wheel_torque=self._d.actuator_force[:6])
-        nz = self.settings.noise
+        # the arrays of the Measurement in one gather from qpos | qvel | sensordata | actuator_force
+        # (_measurement_gather): positions, rates, the IMU, the slides' compression from their
+        # springref (up is positive) and the drives' actuator force of the step just taken (the
+        # delivered torque, after the limit)
+        buf = np.concatenate((qpos, qvel, sd, self._actuator_force)).take(self._gather)
+        buf[_ROLL_PITCH] = math.atan2(-gby, -gbz), math.asin(max(-1.0, min(1.0, gbx)))
+        buf[_SUSPENSION] -= self._susp_ref
         if self._noise_on:
+            nz = self.settings.noise
             for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
                 s = getattr(nz, k)
                 if s > 0:
-                    vals[k] = vals[k] + self._rng.normal(0.0, s, np.shape(vals[k]))
+                    sl = ARRAY_SLICES[k]
+                    buf[sl] = buf[sl] + self._rng.normal(0.0, s, sl.stop - sl.start)
             for k in ("yaw", "yaw_rate"):
                 s = getattr(nz, k)
                 if s > 0:
-                    vals[k] = vals[k] + float(self._rng.normal(0.0, s))
-        return Measurement.of_arrays(self.t, **vals)
+                    if k == "yaw":
+                        yaw = yaw + float(self._rng.normal(0.0, s))
+                    else:
+                        yaw_rate = yaw_rate + float(self._rng.normal(0.0, s))
+        return Measurement.of_buffer(self.t, yaw, yaw_rate, buf)
+
+    def _measurement_gather(self) -> np.ndarray:
+        """(N_ARRAY_VALUES,) indices into qpos | qvel | sensordata | actuator_force of each value of
+        the Measurement's buffer (rovertrac.measurement.ARRAY_SLICES; roll and pitch are computed)."""
+        nq, nv, ns = self._qpos.size, self._qvel.size, self._sensordata.size
+        v, s, a = nq, nq + nv, nq + nv + ns  # where qvel, sensordata and actuator_force start
+        src = {"base_xy": [0, 1], "base_vel_xy": [v, v + 1], "wheel_angle": self._spin_q, "wheel_rate": v + self._spin_v,
+               "steer_angle": self._steer_q, "steer_rate": v + self._steer_v,
+               "gyro": s + np.arange(self._sens_gyro.start, self._sens_gyro.stop),
+               "accel": s + np.arange(self._sens_acc.start, self._sens_acc.stop), "roll_pitch": [0, 0],
+               "suspension": self._susp_q, "suspension_rate": v + self._susp_v, "wheel_torque": a + np.arange(6)}
+        idx = np.empty(N_ARRAY_VALUES, dtype=np.intp)
+        for k, sl in ARRAY_SLICES.items():
+            idx[sl] = src[k]
+        return idx
+
+    def _sensors_reference(self) -> "Measurement":
+        """:meth:`sensors` field by field (noise off): the reference of its gather (tests/test_twin_model.py)."""
+        qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
+        m = self.sensors()  # yaw, yaw rate and attitude are the same scalar code in both
+        return Measurement.of_arrays(self.t, m.yaw, m.yaw_rate, base_xy=qpos[0:2], base_vel_xy=qvel[0:2],
+                                     wheel_angle=qpos[self._spin_q], wheel_rate=qvel[self._spin_v],
+                                     steer_angle=qpos[self._steer_q], steer_rate=qvel[self._steer_v],
+                                     gyro=sd[self._sens_gyro], accel=sd[self._sens_acc], roll_pitch=m.roll_pitch,
+                                     suspension=qpos[self._susp_q] - self._susp_ref, suspension_rate=qvel[self._susp_v],
+                                     wheel_torque=self._d.actuator_force[:6])
 
     def truth(self) -> Truth:
         """Per-wheel contact truth of the last step (see class docstring for the time stamp)."""
