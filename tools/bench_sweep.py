@@ -29,6 +29,10 @@ warm-up campaign (workers started and the project imported); overhead per run =
 (T_ray - T_in_process) / 16: scheduling, the scratch folder, returning and writing the files.
 Aim: <= 0.5 s.
 
+``--timeline`` (:func:`timeline`): the issue's 8 runs of 8 s, end to end through the CLI on 1 and 2
+workers and by phases in this process (the pool's start, the runs, one run): how much of the
+campaign a second worker can split.
+
 Numbers taken on a machine shared with other jobs are noisy; the two speed-up campaigns run back
 to back so that they see the same load as far as possible.
 """
@@ -153,6 +157,81 @@ def plan_ms_per_run(samples: int) -> dict:
             "sweep_plan": {"runs": n, "wall_s": wall, "cpu_s": cpu, "cpu_ms_per_run": 1e3 * cpu / n}}
 
 
+def _timed_run(task: dict) -> tuple[float, float, str]:
+    """A pool task: :func:`sil.campaign.sweep.execute_run` with its start and end (``time.time``)."""
+    from sil.campaign.sweep import execute_run
+
+    t0 = time.time()
+    out = execute_run(task)
+    return t0, time.time(), out["status"]
+
+
+def timeline(runs: int = 8, duration_s: float = 8.0, rounds: int = 2) -> dict:
+    """``--timeline``: the issue's campaign (``runs`` runs of ``duration_s`` of case 1, optimum, one
+    per ``sim.seed``) on 1 and on 2 workers, alternating, ``rounds`` times:
+
+    * ``cli_s``: ``rovertrac sweep FILE --workers W --quiet`` end to end in a new process (what the
+      issue's 1.7x aim times: start-up, the plan, the runs, the report with its figures, the exit);
+    * in this process: ``pool_to_first_run_s`` (the pool's start until a worker begins its first
+      run: the spawn and the imports, overlapping the plan), ``runs_s`` (the first run's start to
+      the last run's end) and ``run_s`` (the mean of one run inside a worker).
+
+    ``runs_speedup`` is ``runs_s`` on 1 worker over 2 workers, ``cli_speedup`` the same for
+    ``cli_s``; ``fixed_s`` = ``cli_s`` - ``runs_s`` (medians) is what a second worker cannot split.
+    """
+    import statistics
+    import subprocess
+
+    import yaml
+
+    from sil.campaign.spec import load_sweep, plan
+    from sil.campaign.sweep import local_pool
+
+    tmp = tempfile.mkdtemp(prefix="rovertrac-bench-timeline-")
+    try:
+        path = os.path.join(tmp, "timeline.yaml")
+        with open(path, "w", encoding="utf-8") as fh:
+            yaml.safe_dump({"name": "timeline", "scenario": CASE1, "variants": ["optimal"],
+                            "grid": {"sim.seed": list(range(1, runs + 1))}, "set": {"sim.duration_s": duration_s}}, fh)
+        got: dict[int, dict[str, list[float]]] = {1: {}, 2: {}}
+
+        def put(w: int, k: str, v: float) -> None:
+            got[w].setdefault(k, []).append(v)
+
+        env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        for r in range(rounds):
+            for w in (1, 2):
+                out = os.path.join(tmp, f"cli-{r}-{w}")
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "sil.cli", "sweep", path, "--workers", str(w), "--out", out,
+                                "--quiet"], check=True, env=env, stdout=subprocess.DEVNULL)
+                put(w, "cli_s", time.perf_counter() - t0)
+                t0 = time.time()
+                with local_pool(w) as pool:
+                    spec, scen = load_sweep(path)
+                    pl = plan(spec, scen)
+                    tasks = [{"run_id": x.run_id, "raw": pl.raw, "variant": x.variant, "sets": list(x.sets),
+                              "source": pl.scenario_path, "out_dir": os.path.join(tmp, f"api-{r}-{w}", x.run_id),
+                              "recording": False, "return_files": False} for x in pl.runs]
+                    res = pool.run_all(_timed_run, tasks)
+                times = [v for ok, v in res if ok and v[2] == "ok"]
+                if len(times) != len(tasks):
+                    raise RuntimeError(f"timeline runs did not end ok: {res}")
+                put(w, "pool_to_first_run_s", min(a for a, _, _ in times) - t0)
+                put(w, "runs_s", max(b for _, b, _ in times) - min(a for a, _, _ in times))
+                put(w, "run_s", statistics.mean(b - a for a, b, _ in times))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    med = {w: {k: round(statistics.median(v), 3) for k, v in d.items()} for w, d in got.items()}
+    for w in med:
+        med[w]["fixed_s"] = round(med[w]["cli_s"] - med[w]["runs_s"], 3)
+    return {"runs": runs, "duration_s": duration_s, "rounds": rounds,
+            "workers_1": {**med[1], "cli_s_all": [round(x, 2) for x in got[1]["cli_s"]]},
+            "workers_2": {**med[2], "cli_s_all": [round(x, 2) for x in got[2]["cli_s"]]},
+            "runs_speedup": round(med[1]["runs_s"] / med[2]["runs_s"], 2),
+            "cli_speedup": round(med[1]["cli_s"] / med[2]["cli_s"], 2)}
+
+
 def run(quick: bool = False) -> dict:
     """Benchmark the sweep engines; see the module docstring."""
     out = plan_ms_per_run(250 if quick else 2500)
@@ -162,7 +241,9 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == "__main__":
-    if "--plan-only" in sys.argv:
+    if "--timeline" in sys.argv:
+        print(json.dumps(timeline(rounds=1 if "--quick" in sys.argv else 2), indent=2, sort_keys=True))
+    elif "--plan-only" in sys.argv:
         print(json.dumps(plan_ms_per_run(250 if "--quick" in sys.argv else 2500), indent=2, sort_keys=True))
     else:
         print(json.dumps(run(quick="--quick" in sys.argv), indent=2, sort_keys=True))
