@@ -281,11 +281,12 @@ def _ro(a: np.ndarray) -> np.ndarray:
 class _Profile:
     """η(t) of the profiles (3.45): the forward speed and steering segments on the geometry."""
 
-    __slots__ = ("params", "g", "sp", "sp_starts", "st", "delta0")
+    __slots__ = ("params", "g", "sp", "sp_starts", "st", "st_corners", "delta0")
 
     def __init__(self, params: RoverParams, sp: list[_SpeedSeg], st: list[_SteerSeg], delta0: float) -> None:
         self.params, self.g = params, params.geometry
         self.sp, self.sp_starts, self.st, self.delta0 = sp, [s.t0 for s in sp], st, delta0
+        self.st_corners = [(s, s.corners()) for s in st]  # each segment's corners, once (the same sums)
 
     def speed(self, t: float, mid: float) -> tuple[float, float, str]:
         s = self.sp[bisect.bisect_right(self.sp_starts, mid) - 1]
@@ -294,8 +295,7 @@ class _Profile:
 
     def steer(self, t: float, mid: float) -> tuple[float, float, float, str]:
         d, dd, ddd, where = self.delta0, 0.0, 0.0, ""
-        for s in self.st:
-            c = s.corners()
+        for s, c in self.st_corners:
             piece = 0 if mid < c[0] else 1 if mid < c[1] else 2 if mid < c[2] else 3 if mid < c[3] else 4
             a, b, cc = s.eval(t, piece)
             d += a
