@@ -334,7 +334,7 @@ class IdealPlant:
 
     def _terms(self, t: float, qh: np.ndarray, eta: np.ndarray):
         """The torque-free terms of :meth:`_accel` at a state: (N̂, Ṅ̂ η, q̂̇, M̂t, h, Q_ext or None,
-        N̂ᵀ M̂t, N̂ᵀ M̂t N̂); the arrays are not written afterwards (shared by the memo of :meth:`_now`)."""
+        N̂ᵀ M̂t, N̂ᵀ M̂t N̂); the arrays are not written afterwards (shared through :meth:`_state_now`)."""
         p = self.params
         s = self._state(qh, eta)
         N, nu = s.null_hat(), s.null_hat_dot_eta()  # (3.36), (3.7)
@@ -363,11 +363,15 @@ class IdealPlant:
         qdd = N @ eta_dot + nu  # (3.7)
         return qd, eta_dot, qdd, M, h, Q
 
+    def _state_key(self) -> tuple:
+        """The current state as the memos key it: time, q̂ and η by their bytes, the parameter set."""
+        return (self.t, self._q.tobytes(), self._eta.tobytes(), id(self.params), id(self.uncertainty))
+
     def _state_now(self):
         """(:meth:`_terms`, Â, Â Âᵀ) at the current state, computed once per state: the step that
         starts from it and the readouts of it (at the held torque, :meth:`_now`) share them. The key
         is the state's bytes (a state set from outside is seen); the same numbers as without it."""
-        key = (self.t, self._q.tobytes(), self._eta.tobytes(), id(self.params), id(self.uncertainty))
+        key = self._state_key()
         if self._terms_key != key:
             A = full.constraint_matrix(self.params, self._q)
             self._terms_val = (self._terms(self.t, self._q, self._eta), A, A @ A.T)
@@ -378,8 +382,7 @@ class IdealPlant:
         """(``_accel`` at the current state and held torque, λ̂ there): the sensors, the truth, the
         multipliers and the DAE residual of one state all need them; computed once per state (the
         key is the state's bytes, so a state set from outside is seen), the same numbers."""
-        key = (self.t, self._q.tobytes(), self._eta.tobytes(), self._tau8.tobytes(), id(self.params),
-               id(self.uncertainty))
+        key = (self._state_key(), self._tau8.tobytes())
         if self._now_key != key:
             terms, A, AAt = self._state_now()
             acc = self._accel(self.t, self._q, self._eta, self._tau8, terms)

@@ -403,13 +403,10 @@ class Twin:
                 if s > 0:
                     sl = ARRAY_SLICES[k]
                     buf[sl] = buf[sl] + self._rng.normal(0.0, s, sl.stop - sl.start)
-            for k in ("yaw", "yaw_rate"):
-                s = getattr(nz, k)
-                if s > 0:
-                    if k == "yaw":
-                        yaw = yaw + float(self._rng.normal(0.0, s))
-                    else:
-                        yaw_rate = yaw_rate + float(self._rng.normal(0.0, s))
+            if nz.yaw > 0:  # after the arrays, yaw before yaw rate: the draws of every earlier run
+                yaw = yaw + float(self._rng.normal(0.0, nz.yaw))
+            if nz.yaw_rate > 0:
+                yaw_rate = yaw_rate + float(self._rng.normal(0.0, nz.yaw_rate))
         return Measurement.of_buffer(self.t, yaw, yaw_rate, buf)
 
     def _measurement_gather(self) -> np.ndarray:
