@@ -644,5 +644,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _fail(f"unknown command {args.cmd!r}")
 
 
+def console() -> int:
+    """The ``rovertrac`` console script and ``python -m sil.cli``: :func:`main`, then, before the
+    interpreter exits, every object it tracks moved to the collector's permanent generation
+    (``gc.freeze``), so that the exit's last collections do not walk all the command's objects
+    (the imported libraries' included). The exit is otherwise the usual one: the non-daemon
+    threads joined, the ``atexit`` handlers (the Rerun SDK's among them) run, the standard
+    streams flushed, the modules torn down; every file a command writes is closed before it
+    returns. Measured (issue 22, ``tools/bench_startup.py --exit``): about 0.1 s off a short
+    ``rovertrac run`` without figures and about 0.2 s off one with them. :func:`main` itself,
+    which the tests call in their own process, does not freeze anything."""
+    import gc
+
+    rc = main()
+    gc.freeze()
+    return rc
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(console())

@@ -66,3 +66,36 @@ def test_a_run_imports_neither_matplotlib_ray_nor_a_mesh_library(tmp_path, recor
     import rerun
 
     assert man["versions"]["rerun-sdk"] == rerun.__version__
+
+
+_EXIT_PROBE = """
+import atexit, gc, json, sys
+out = sys.argv[1]
+def note():  # an exit handler registered before the command: it still runs, after the freeze
+    with open(out, "w") as fh:
+        json.dump({"frozen": gc.get_freeze_count()}, fh)
+atexit.register(note)
+sys.argv = ["rovertrac", *sys.argv[2:]]
+from sil.cli import console
+raise SystemExit(console())
+"""
+
+
+def test_the_console_exit_freezes_the_collector_and_keeps_the_exit_handlers_and_the_output(tmp_path):
+    """The console script (:func:`sil.cli.console`, also ``python -m sil.cli``) freezes the
+    collector before the interpreter's exit (issue 22: about 0.2 s off a run's exit,
+    ``tools/bench_startup.py --exit``); the exit is otherwise the usual one: the exit handlers run
+    and a piped stdout is whole, the same text as :func:`sil.cli.main` prints in process."""
+    import tomllib
+
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as fh:
+        assert tomllib.load(fh)["project"]["scripts"]["rovertrac"] == "sil.cli:console"
+    note = tmp_path / "note.json"
+    r = subprocess.run([sys.executable, "-c", _EXIT_PROBE, str(note), "validate", CASE1], cwd=ROOT,
+                       env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(note.read_text())["frozen"] > 10_000  # the command's objects, the libraries' among them
+    plain = subprocess.run([sys.executable, "-c", "import sys; from sil.cli import main; raise SystemExit(main(sys.argv[1:]))",
+                            "validate", CASE1], cwd=ROOT,
+                           env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True, text=True, timeout=300)
+    assert plain.returncode == 0 and r.stdout == plain.stdout and r.stdout.strip()

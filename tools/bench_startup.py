@@ -24,6 +24,13 @@ warm-up run, ``PYTHONDONTWRITEBYTECODE`` dropped for the child), as it is for an
 once-used tree; with ``PYTHONDONTWRITEBYTECODE=1`` in the environment every run would otherwise
 compile the tree's ~60 modules from source, about 0.4 s that no user pays. ``--no-bytecode``
 measures that way (``bytecode_cached`` says which).
+
+``--exit`` (:func:`exit_cost`; not a key of ``tools/bench.py``): the other end of a command, the
+wall time from :func:`sil.cli.main`'s return to the end of the process, of ``rovertrac run`` of case
+1 for 0.5 s (recording and figures on; ``--no-figures`` and other arguments are passed on), with the
+console script's exit (:func:`sil.cli.console`: ``gc.freeze`` before the interpreter's exit) and
+with the plain one, alternating in ``runs`` pairs of fresh processes; ``saved_s`` is the difference of
+the medians.
 """
 
 from __future__ import annotations
@@ -114,6 +121,58 @@ def startup(runs: int = 9, cwd: str = ROOT, extra: list[str] | None = None, byte
             "command": f"rovertrac run {SCENARIO} --set sim.duration_s=0.1 --out TMP --quiet"}
 
 
+_EXIT_CHILD = r"""
+import gc, os, sys, time
+fd, freeze = int(sys.argv[1]), sys.argv[2] == "1"
+from sil.cli import main
+sys.argv = ["rovertrac", *sys.argv[3:]]
+rc = main()
+if freeze:  # what sil.cli.console does after main
+    gc.freeze()
+os.write(fd, repr(time.time()).encode())
+os.close(fd)
+raise SystemExit(rc)
+"""
+
+
+def exit_once(out_dir: str, freeze: bool, cwd: str = ROOT, extra: list[str] | None = None,
+              pycache: str | None = None) -> float:
+    """Wall seconds from ``main``'s return to the end of one fresh ``rovertrac run`` process."""
+    r, w = os.pipe()
+    cmd = [sys.executable, "-c", _EXIT_CHILD, str(w), "1" if freeze else "0", "run", SCENARIO, "--set",
+           "sim.duration_s=0.5", "--out", out_dir, "--quiet", "--force", *(extra or [])]
+    env = dict(os.environ, PYTHONPATH=cwd)
+    if pycache is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = pycache
+    p = subprocess.Popen(cmd, cwd=cwd, env=env, pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    os.close(w)
+    with os.fdopen(r, "rb") as fh:
+        mark = fh.read()
+    _, err = p.communicate(timeout=300)
+    t_end = time.time()
+    if p.returncode != 0 or not mark:
+        raise RuntimeError(f"exit run failed ({p.returncode}): {err.decode()[-2000:]}")
+    return t_end - float(mark)
+
+
+def exit_cost(runs: int = 9, cwd: str = ROOT, extra: list[str] | None = None) -> dict:
+    """``--exit``: see the module docstring."""
+    got: dict[bool, list[float]] = {True: [], False: []}
+    with tempfile.TemporaryDirectory() as d:
+        cache = os.path.join(d, "pycache")
+        startup_once(os.path.join(d, "warm"), cwd, extra, cache)
+        for i in range(runs):
+            for freeze in (True, False):
+                got[freeze].append(exit_once(os.path.join(d, f"e{i}-{int(freeze)}"), freeze, cwd, extra, cache))
+    out = {("console" if f else "plain"): {"median": round(statistics.median(v), 3), "p99": round(_p99(v), 3),
+                                             "samples": [round(x, 3) for x in v]} for f, v in got.items()}
+    out["saved_s"] = round(out["plain"]["median"] - out["console"]["median"], 3)
+    out["runs"] = runs
+    out["command"] = f"rovertrac run {SCENARIO} --set sim.duration_s=0.5 --out TMP --quiet " + " ".join(extra or [])
+    return out
+
+
 def run(quick: bool = False) -> dict:
     return {"startup_s": startup(3 if quick else 9)}
 
@@ -126,5 +185,9 @@ if __name__ == "__main__":
     ap.add_argument("--tree", default=ROOT, help="the source tree to measure (default: this one)")
     ap.add_argument("--no-bytecode", action="store_true",
                     help="keep PYTHONDONTWRITEBYTECODE as the environment has it (every run compiles the tree's modules)")
+    ap.add_argument("--exit", action="store_true", help="time the exit instead (main's return to the process's end)")
     a, extra = ap.parse_known_args()
+    if a.exit:
+        print(json.dumps({"exit_s": exit_cost(a.runs, a.tree, extra)}, indent=2))
+        raise SystemExit(0)
     print(json.dumps({"startup_s": startup(a.runs, a.tree, extra, bytecode=not a.no_bytecode)}, indent=2))

@@ -178,7 +178,15 @@ def timeline(runs: int = 8, duration_s: float = 8.0, rounds: int = 2) -> dict:
 
     ``runs_speedup`` is ``runs_s`` on 1 worker over 2 workers, ``cli_speedup`` the same for
     ``cli_s``; ``fixed_s`` = ``cli_s`` - ``runs_s`` (medians) is what a second worker cannot split.
+
+    ``cli_cpu_s``: the CPU time (user + system) of the ``rovertrac sweep`` process and of its
+    workers (``RUSAGE_CHILDREN``: the CLI waits for its workers, this process for the CLI).
+    Whatever the schedule, the 2-worker campaign takes at least its CPU time over the cores it may
+    use (``cores``, this process's CPU affinity), so ``cpu_bound_speedup`` = ``cli_s`` on 1 worker
+    over (``cli_cpu_s`` on 2 workers / ``cores``) is the most a second worker can give this
+    campaign on this machine (medians).
     """
+    import resource
     import statistics
     import subprocess
 
@@ -202,10 +210,13 @@ def timeline(runs: int = 8, duration_s: float = 8.0, rounds: int = 2) -> dict:
         for r in range(rounds):
             for w in (1, 2):
                 out = os.path.join(tmp, f"cli-{r}-{w}")
+                ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 t0 = time.perf_counter()
                 subprocess.run([sys.executable, "-m", "sil.cli", "sweep", path, "--workers", str(w), "--out", out,
                                 "--quiet"], check=True, env=env, stdout=subprocess.DEVNULL)
                 put(w, "cli_s", time.perf_counter() - t0)
+                ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                put(w, "cli_cpu_s", (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime))
                 t0 = time.time()
                 with local_pool(w) as pool:
                     spec, scen = load_sweep(path)
@@ -225,7 +236,9 @@ def timeline(runs: int = 8, duration_s: float = 8.0, rounds: int = 2) -> dict:
     med = {w: {k: round(statistics.median(v), 3) for k, v in d.items()} for w, d in got.items()}
     for w in med:
         med[w]["fixed_s"] = round(med[w]["cli_s"] - med[w]["runs_s"], 3)
-    return {"runs": runs, "duration_s": duration_s, "rounds": rounds,
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return {"runs": runs, "duration_s": duration_s, "rounds": rounds, "cores": cores,
+            "cpu_bound_speedup": round(med[1]["cli_s"] / (med[2]["cli_cpu_s"] / min(2, cores)), 2),
             "workers_1": {**med[1], "cli_s_all": [round(x, 2) for x in got[1]["cli_s"]]},
             "workers_2": {**med[2], "cli_s_all": [round(x, 2) for x in got[2]["cli_s"]]},
             "runs_speedup": round(med[1]["runs_s"] / med[2]["runs_s"], 2),

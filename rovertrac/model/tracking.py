@@ -93,15 +93,26 @@ def inclusion_jacobian(p: RoverParams, q: np.ndarray) -> np.ndarray:
 
 def inclusion_jacobian_rows(p: RoverParams, q_rows: np.ndarray) -> np.ndarray:
     """J (3.43) of each row of ``q_rows`` (n, 7), stacked (n, 11, 7): the same values as
-    :func:`inclusion_jacobian` row by row (fA' from the same scalar :func:`ackermann`)."""
+    :func:`inclusion_jacobian` row by row, bit for bit (fA' by :func:`ackermann`'s operations on
+    the whole column)."""
     g = p.geometry
     J = np.zeros((len(q_rows), 11, NQ))
     for r, col in _J_ONES:
         J[:, r, col] = 1.0  # (3.43)
     J[:, 2, 3] = -g.Rw / (2.0 * g.c)  # J3,4 (3.43)
     J[:, 2, 4] = g.Rw / (2.0 * g.c)  # J3,5 = -J3,4 (3.43)
-    J[:, 4, 6] = [ackermann(p, dp)[1] for dp in np.asarray(q_rows, float)[:, Q_DELTA_P].tolist()]  # J5,7 = dfA/dδp
+    dp = np.asarray(q_rows, float)[:, Q_DELTA_P]
+    k = 2.0 * g.c / g.L
+    sp, cp = _each(math.sin, dp), _each(math.cos, dp)
+    J[:, 4, 6] = 1.0 / (1.0 + k * (2.0 * sp * cp) + k * k * sp * sp)  # J5,7 = dfA/dδp = 1/D (3.34), as ackermann_terms
     return J
+
+
+def _each(f, x: np.ndarray) -> np.ndarray:
+    """``f`` (a ``math`` function) of each element of the 1-D ``x``: the scalar functions the
+    one-row paths call, so that the stacked rows keep their values bit for bit (numpy's own
+    ``sin``/``cos`` may differ from libm's in the last bit)."""
+    return np.fromiter(map(f, x.tolist()), float, len(x))
 
 
 def inclusion_jacobian_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
@@ -157,10 +168,25 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
 
 def null_basis_rows(p: RoverParams, q_rows: np.ndarray) -> np.ndarray:
     """N (3.45) of each row of ``q_rows`` (n, 7), stacked (n, 7, 2): the same values as
-    :func:`null_basis` row by row (the same scalar :func:`drive_column`)."""
+    :func:`null_basis` row by row, bit for bit (:func:`drive_column`'s operations on whole
+    columns, with the same ``math`` functions: tests/test_model_tracking.py)."""
     q_rows = np.asarray(q_rows, float)
+    g = p.geometry
+    L, c = g.L, g.c
+    k = 2.0 * c / L
+    dp = q_rows[:, Q_DELTA_P]
+    th = g.Rw / (2.0 * c) * (q_rows[:, Q_PSI_2] - q_rows[:, Q_PSI_1])  # θ (3.41), as theta_of
+    # drive_column's values, element by element in its order of operations
+    sp, cp = _each(math.sin, dp), _each(math.cos, dp)
+    ds = np.fromiter(map(math.atan2, sp.tolist(), (cp + k * sp).tolist()), float, len(dp))  # δs = fA(δp) (3.34)
+    ss, cs = _each(math.sin, ds), _each(math.cos, ds)
+    a = g.Rw / L * (L * cp + c * sp)  # drive_speed (3.36)
     N = np.zeros((len(q_rows), NQ, 2))
-    N[:, 0:5, 0] = np.reshape([drive_column(p, theta_of(p, q), q[Q_DELTA_P])[0] for q in q_rows.tolist()], (-1, 5))  # (3.45)
+    N[:, 0, 0] = a * _each(math.cos, th)  # (3.45): ẋb, ẏb, ψ̇s, ψ̇1, ψ̇2 per ψ̇p
+    N[:, 1, 0] = a * _each(math.sin, th)
+    N[:, 2, 0] = sp * (k * cs + ss) + cp * cs  # N̂4,1 (3.36), as fr_spin_ratio
+    N[:, 3, 0] = cp
+    N[:, 4, 0] = 2.0 * c / L * sp + cp
     N[:, 5, 0] = 1.0
     N[:, 6, 1] = 1.0
     return N
