@@ -75,3 +75,11 @@ def test_the_budget_splits_the_whole_control_step():
     assert b["twin_us"]["hold"] > 0 and b["twin_us"]["sensors"] > 0 and b["bare_us"]["parked"] > 0, b
     assert abs(b["sil_over_bare"] - b["bare_us"]["parked"] / s["total"]) < 2e-3, b
     assert abs(b["bound_sil_over_bare"] - b["bare_us"]["parked"] / b["twin_us"]["hold"]) < 5e-3 * b["bound_sil_over_bare"], b
+    # the close by parts: they add up to it, the merge inside the data's part, the blueprint inside
+    # the recording's, each part run (the close of a recorded run does all of them)
+    c = b["close_ms"]
+    assert abs(c["data"] + c["metrics"] + c["recording"] + c["files"] - c["all"]) < 0.3, b
+    assert 0 < c["merge"] < c["data"] and 0 < c["blueprint"] < c["recording"] and c["metrics"] > 0 and c["files"] > 0, b
+    assert abs(c["all"] - 1e-3 * s["close"] * (1.0 / 0.01 + 1)) < 0.05 * c["all"], b  # the same close, per run
+    assert b["close_bound_over_floor"] == round((b["close_floor_ms"] + c["metrics"] + c["blueprint"] + c["files"])
+                                                / b["close_floor_ms"], 2), b

@@ -45,6 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Any, Callable
 
 import numpy as np
 
@@ -188,69 +189,56 @@ def budget(duration_s: float = 20.0, reps: int = 3) -> dict:
 
     ``bound_sil_over_bare`` is what ``sil_over_bare`` would read if everything but the C hold
     cost nothing: the hold's share of the floor that the Python around it leaves.
-    """
-    import mujoco
-    import pyarrow.parquet as pq
 
+    * ``close_ms``: the close of those runs by parts (ms a run): ``data`` (``RunWriter.close_data``:
+      the writer thread's last chunk and the recording's sends it still holds, then ``merge``, the
+      Parquet merge), ``metrics`` (``summarize``), ``recording`` (``RunWriter.close``: the static
+      scene, ``blueprint`` the ranged blueprint, the SDK's flush and close), ``files`` (the rest: the
+      manifest and ``summary.json``, fsynced); ``all`` the whole close.
+    * ``close_floor_ms``: ``floor_sum_ms`` of ``tools/bench_sil.py --floors`` (the Parquet write, the
+      part files, the recording's data in the SDK). ``close_bound_over_floor`` is what
+      ``close_over_floor`` would read if the merge and the recording's data cost no more than their
+      floors: (floor + metrics + blueprint + files) / floor, the work of these outputs that the
+      floors leave out.
+    """
     import bench_sil
-    from rovertrac.wheels import WHEELS
+    from sil.run import metrics as run_metrics
+    from sil.run import outputs as run_outputs
+    from sil.view.recording import RrdWriter
 
     loop, _, _, _, load_scenario, adapters = bench_sil.layout()
     sc = load_scenario(bench_sil.SCENARIO, variant="optimal", sets=[f"sim.duration_s={duration_s}"])
     k = sc.spec.sim.physics_per_control
-    m, d, dt = _bare_model()
+    m, d, _ = _bare_model()
     rows: dict[str, list[float]] = {}
 
     def put(key: str, v: float) -> None:
         rows.setdefault(key, []).append(v)
 
     perf = time.perf_counter
-    with tempfile.TemporaryDirectory() as tmp:
-        for r in range(reps + 1):  # the first round warms the imports, the C builds and the SDK
-            bench_sil.fresh_run()
-            tm: dict[str, float] = {}
-            out = os.path.join(tmp, f"r{r}")
-            loop.run(sc, out, recording=True, progress=False, timers=tm)
-            n = int(tm["control_steps"])
-            tab = pq.read_table(os.path.join(out, "timeseries.parquet"),
-                                columns=[f"cmd.tau_wheels.{w}" for w in WHEELS] + ["cmd.tau_steer.FL", "cmd.tau_steer.FR"])
-            U = np.column_stack([tab.column(i).to_numpy() for i in range(tab.num_columns)])
-            plant = adapters.build_plant(sc)
-            m2 = plant.model
-            d2 = mujoco.MjData(m2)
-            d2.qpos[:], d2.qvel[:] = plant.data.qpos, plant.data.qvel
-            mujoco.mj_forward(m2, d2)
-            tw, ts = np.empty(6), np.empty(2)
-            hold = sens = bare_driven = 0.0
-            for u in U[:-1]:
-                tw[:], ts[:] = u[:6], u[6:]
-                t0 = perf()
-                plant.step_hold(tw, ts, k)
-                t1 = perf()
-                plant.sensors()
-                t2 = perf()
-                plant.hold_truth(k)
-                d2.ctrl[:6] = tw
-                d2.ctrl[6:] = ts[: m2.nu - 6]
-                t3 = perf()
-                for _ in range(k):
-                    mujoco.mj_step(m2, d2)
-                bare_driven += perf() - t3
-                hold += t1 - t0
-                sens += t2 - t1
-            if r == 0:
-                continue
-            steps = len(U) - 1
-            bare = _mj_wall(m, d, steps * k) * k
-            timed = tm["physics"] + tm["truth"] + tm["controller"] + tm["logging"]
-            for key, v in (("physics", tm["physics"]), ("truth", tm["truth"]), ("controller", tm["controller"]),
-                           ("logging", tm["logging"]), ("rest", tm["wall"] - timed), ("close", tm["writing"])):
-                put("sil_us." + key, 1e6 * v / n)
-            put("sil_us.total", 1e6 * (tm["wall"] + tm["writing"]) / n)
-            put("twin_us.hold", 1e6 * hold / steps)
-            put("twin_us.sensors", 1e6 * sens / steps)
-            put("bare_us.parked", 1e6 * bare)
-            put("bare_us.driven", 1e6 * bare_driven / steps)
+    spent: dict[str, float] = {}  # seconds in each part of the close of the run under way
+    undo = []
+    for owner, name, part in ((run_outputs.RunWriter, "close_data", "data"), (run_outputs, "merge_parts", "merge"),
+                              (run_metrics, "summarize", "metrics"), (run_outputs.RunWriter, "close", "recording"),
+                              (RrdWriter, "_send_ranged_blueprint", "blueprint")):
+        f = getattr(owner, name)
+
+        def timed(*a, _f=f, _part=part, **kw):
+            t0 = perf()
+            try:
+                return _f(*a, **kw)
+            finally:
+                spent[_part] = spent.get(_part, 0.0) + perf() - t0
+
+        setattr(owner, name, timed)
+        undo.append((owner, name, f))
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            _budget_runs(loop, adapters, sc, k, m, d, tmp, reps, put, spent)
+    finally:
+        for owner, name, f in undo:
+            setattr(owner, name, f)
+    floor = bench_sil.floors(duration_s, reps=3)["floor_sum_ms"]
     med = {key: round(statistics.median(v), 1) for key, v in rows.items()}
     out: dict = {"duration_s": duration_s, "physics_per_control": k, "reps": reps}
     for key, v in med.items():
@@ -259,7 +247,74 @@ def budget(duration_s: float = 20.0, reps: int = 3) -> dict:
     out["twin_hold_over_bare"] = round(med["twin_us.hold"] / med["bare_us.parked"], 2)
     out["sil_over_bare"] = round(med["bare_us.parked"] / med["sil_us.total"], 3)
     out["bound_sil_over_bare"] = round(med["bare_us.parked"] / med["twin_us.hold"], 3)
+    c = out["close_ms"]
+    out["close_floor_ms"] = floor
+    out["close_bound_over_floor"] = round((floor + c["metrics"] + c["blueprint"] + c["files"]) / floor, 2)
     return out
+
+
+def _budget_runs(loop: Any, adapters: Any, sc: Any, k: int, m: Any, d: Any, tmp: str, reps: int,
+                 put: Callable[[str, float], None], spent: dict[str, float]) -> None:
+    """The runs of :func:`budget` (the first of ``reps + 1`` warms up), each replayed on a new twin."""
+    import mujoco
+    import pyarrow.parquet as pq
+
+    import bench_sil
+    from rovertrac.wheels import WHEELS
+
+    perf = time.perf_counter
+    for r in range(reps + 1):  # the first round warms the imports, the C builds and the SDK
+        bench_sil.fresh_run()
+        tm: dict[str, float] = {}
+        out = os.path.join(tmp, f"r{r}")
+        spent.clear()
+        loop.run(sc, out, recording=True, progress=False, timers=tm)
+        close = dict(spent)
+        n = int(tm["control_steps"])
+        tab = pq.read_table(os.path.join(out, "timeseries.parquet"),
+                            columns=[f"cmd.tau_wheels.{w}" for w in WHEELS] + ["cmd.tau_steer.FL", "cmd.tau_steer.FR"])
+        U = np.column_stack([tab.column(i).to_numpy() for i in range(tab.num_columns)])
+        plant = adapters.build_plant(sc)
+        m2 = plant.model
+        d2 = mujoco.MjData(m2)
+        d2.qpos[:], d2.qvel[:] = plant.data.qpos, plant.data.qvel
+        mujoco.mj_forward(m2, d2)
+        tw, ts = np.empty(6), np.empty(2)
+        hold = sens = bare_driven = 0.0
+        for u in U[:-1]:
+            tw[:], ts[:] = u[:6], u[6:]
+            t0 = perf()
+            plant.step_hold(tw, ts, k)
+            t1 = perf()
+            plant.sensors()
+            t2 = perf()
+            plant.hold_truth(k)
+            d2.ctrl[:6] = tw
+            d2.ctrl[6:] = ts[: m2.nu - 6]
+            t3 = perf()
+            for _ in range(k):
+                mujoco.mj_step(m2, d2)
+            bare_driven += perf() - t3
+            hold += t1 - t0
+            sens += t2 - t1
+        if r == 0:
+            continue
+        steps = len(U) - 1
+        bare = _mj_wall(m, d, steps * k) * k
+        timed = tm["physics"] + tm["truth"] + tm["controller"] + tm["logging"]
+        for key, v in (("physics", tm["physics"]), ("truth", tm["truth"]), ("controller", tm["controller"]),
+                       ("logging", tm["logging"]), ("rest", tm["wall"] - timed), ("close", tm["writing"])):
+            put("sil_us." + key, 1e6 * v / n)
+        put("sil_us.total", 1e6 * (tm["wall"] + tm["writing"]) / n)
+        put("twin_us.hold", 1e6 * hold / steps)
+        put("twin_us.sensors", 1e6 * sens / steps)
+        put("bare_us.parked", 1e6 * bare)
+        put("bare_us.driven", 1e6 * bare_driven / steps)
+        for part in ("data", "merge", "metrics", "recording", "blueprint"):
+            put("close_ms." + part, 1e3 * close.get(part, 0.0))
+        put("close_ms.files", 1e3 * (tm["writing"] - close.get("data", 0.0) - close.get("metrics", 0.0)
+                                     - close.get("recording", 0.0)))
+        put("close_ms.all", 1e3 * tm["writing"])
 
 
 def run(quick: bool = False) -> dict:

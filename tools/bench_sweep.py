@@ -31,7 +31,8 @@ Aim: <= 0.5 s.
 
 ``--timeline`` (:func:`timeline`): the issue's 8 runs of 8 s, end to end through the CLI on 1 and 2
 workers and by phases in this process (the pool's start, the runs, one run): how much of the
-campaign a second worker can split.
+campaign a second worker can split, and the CPU time that bounds it. ``--duration-s S`` sets the
+runs' simulated length (e.g. 40: runs as long in wall time as the issue's 8 s runs were then).
 
 Numbers taken on a machine shared with other jobs are noisy; the two speed-up campaigns run back
 to back so that they see the same load as far as possible.
@@ -254,8 +255,9 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == "__main__":
-    if "--timeline" in sys.argv:
-        print(json.dumps(timeline(rounds=1 if "--quick" in sys.argv else 2), indent=2, sort_keys=True))
+    if "--timeline" in sys.argv:  # [--duration-s S]: the runs' simulated length (default 8 s, the issue's)
+        dur = float(sys.argv[sys.argv.index("--duration-s") + 1]) if "--duration-s" in sys.argv else 8.0
+        print(json.dumps(timeline(duration_s=dur, rounds=1 if "--quick" in sys.argv else 2), indent=2, sort_keys=True))
     elif "--plan-only" in sys.argv:
         print(json.dumps(plan_ms_per_run(250 if "--quick" in sys.argv else 2500), indent=2, sort_keys=True))
     else:
