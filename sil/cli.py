@@ -23,6 +23,7 @@ interrupted by Ctrl-C (SIGINT), 128 + the signal number for SIGTERM (143) and SI
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import subprocess
 import sys
@@ -246,8 +247,13 @@ def _figures(folder: str) -> None:
     """figures/*.png of a run or compare folder; a failure to plot never fails the run."""
     from sil.view.figures import write_figures
 
+    _report_figures(folder, lambda: write_figures(folder))
+
+
+def _report_figures(folder: str, draw: Any) -> None:
+    """``draw()`` (the paths of the figures written) and its line; a failure never fails the run."""
     try:
-        paths = write_figures(folder)
+        paths = draw()
     except Exception as e:  # the run's own files are written; say why the figures are not
         sys.stderr.write(f"figures: not written ({type(e).__name__}: {' '.join(str(e).split())})\n")
         return
@@ -356,69 +362,82 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if workers < 1:
         top.release(remove_if_unused=True)
         return _fail(f"--workers: must be >= 1, got {workers}")
-    try:
+    pool = figures_job = None  # the variants' pool and the figures its workers draw (the parallel path)
+    with contextlib.ExitStack() as stack:  # the variants' pool, open until its workers have drawn the figures
         try:
-            for d in dirs.values():
-                rundir.check_free(d, force=args.force)
-            man = rundir.manifest(first, kind="compare", extra={"variants": list(names), "variant": None})
-            dump_json(top.file(rundir.MANIFEST), man)
-            if workers > 1 and len(scenarios) > 1:  # same outputs, variants in parallel (sil.campaign.sweep's pool)
-                from sil.scenario.adapters import build_plant
-                from sil.campaign.sweep import run_variants
+            try:
+                for d in dirs.values():
+                    rundir.check_free(d, force=args.force)
+                man = rundir.manifest(first, kind="compare", extra={"variants": list(names), "variant": None})
+                dump_json(top.file(rundir.MANIFEST), man)
+                if workers > 1 and len(scenarios) > 1:  # same outputs, variants in parallel (sil.campaign.sweep's pool)
+                    from sil.scenario.adapters import build_plant
+                    from sil.campaign.sweep import run_variants, variant_pool
 
-                results, died = run_variants(raw, args.scenario, args.sets, dirs, workers, visual=not args.no_recording)
-                for n, r in results.items():
-                    summaries[n] = r["summary"]
-                    done.append(n)
-                    print(_one_line(r["summary"]))
-                    worst = max(worst, _status_code(r["status"]))
-                for n, why in died.items():  # killed, out of memory: that variant only
-                    sys.stderr.write(f"{n}: {why}; its folder {dirs[n]} is incomplete (rovertrac summarize recovers it)\n")
-                    worst = max(worst, EXIT_FAILED)
-                plant = build_plant(first) if not args.no_recording else None  # for the meshes of the recording
+                    pool = stack.enter_context(variant_pool(min(workers, len(scenarios))))
+                    results, died = run_variants(raw, args.scenario, args.sets, dirs, workers, visual=not args.no_recording,
+                                                 pool=pool)
+                    for n, r in results.items():
+                        summaries[n] = r["summary"]
+                        done.append(n)
+                        print(_one_line(r["summary"]))
+                        worst = max(worst, _status_code(r["status"]))
+                    for n, why in died.items():  # killed, out of memory: that variant only
+                        sys.stderr.write(f"{n}: {why}; its folder {dirs[n]} is incomplete (rovertrac summarize recovers it)\n")
+                        worst = max(worst, EXIT_FAILED)
+                    plant = build_plant(first) if not args.no_recording else None  # for the meshes of the recording
+                else:
+                    for n, sc in scenarios.items():
+                        res = run(sc, dirs[n], recording=False, progress=not args.quiet, visual=not args.no_recording,
+                                  force=args.force)
+                        plant = plant or res.plant
+                        summaries[n] = res.summary
+                        done.append(n)
+                        print(_one_line(res.summary))
+                        worst = max(worst, _status_code(res.status, res.signum))
+                        if res.status == "interrupted":
+                            break
+            except KeyboardInterrupt as e:  # between two variants
+                worst = max(worst, signals.exit_code(getattr(e, "signum", None)))
+            except (rundir.RunFolderError, ParameterError) as e:
+                if not done:
+                    return _fail(e)
+                sys.stderr.write(" ".join(str(e).split()) + "\n")
+                worst = max(worst, EXIT_INPUT)
+            not_run = [n for n in names if n not in summaries]
+            table, data = comparison_table(summaries, names)
+            stopped = [n for n in not_run if n not in died]
+            note = (f"**Interrupted**: not run: {', '.join(stopped)} (their columns are `-`).\n\n" if stopped else "")
+            note += "".join(f"**Incomplete**: {n}: {why} (its columns are `-`).\n\n" for n, why in died.items())
+            with signals.held(raise_after=False):  # the comparison files are written whole
+                md = f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{note}{table}"
+                rundir.write_atomic(top.file("comparison.md"), md.encode("utf-8"))
+                dump_json(top.file("comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
+                                                        "metrics": data, "summaries": summaries})
+                if pool is not None and done and not args.no_figures:
+                    from sil.campaign.sweep import start_figures
+
+                    # the pool's idle workers draw the figures (in comparison.json's order of the
+                    # variants) while this process writes the recording
+                    figures_job = start_figures(pool, out)
+                if not args.no_recording and done and first.spec.rig is None:  # replayed from each variant's file, one chunk at a time (the rig has no recording)
+                    rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz)))
+                    write_rrd(top.file(rundir.RECORDING), first, [(n, iter_chunks(dirs[n], rows)) for n in done], plant=plant,
+                              events=[(summaries[n].get("traction") or {}).get("slip_events") or [] for n in done],
+                              event_columns=[Timeseries(dirs[n]) for n in done])
+                man.update(status="ok" if worst == EXIT_OK else "incomplete" if len(done) < len(names) else "done",
+                           ended_utc=rundir.now_utc(), variants_done=done)
+                dump_json(top.file(rundir.MANIFEST), man)
+        finally:
+            top.release()
+        if not args.no_figures and done:
+            if figures_job is not None:
+                _report_figures(out, figures_job.wait)
             else:
-                for n, sc in scenarios.items():
-                    res = run(sc, dirs[n], recording=False, progress=not args.quiet, visual=not args.no_recording,
-                              force=args.force)
-                    plant = plant or res.plant
-                    summaries[n] = res.summary
-                    done.append(n)
-                    print(_one_line(res.summary))
-                    worst = max(worst, _status_code(res.status, res.signum))
-                    if res.status == "interrupted":
-                        break
-        except KeyboardInterrupt as e:  # between two variants
-            worst = max(worst, signals.exit_code(getattr(e, "signum", None)))
-        except (rundir.RunFolderError, ParameterError) as e:
-            if not done:
-                return _fail(e)
-            sys.stderr.write(" ".join(str(e).split()) + "\n")
-            worst = max(worst, EXIT_INPUT)
-        not_run = [n for n in names if n not in summaries]
-        table, data = comparison_table(summaries, names)
-        stopped = [n for n in not_run if n not in died]
-        note = (f"**Interrupted**: not run: {', '.join(stopped)} (their columns are `-`).\n\n" if stopped else "")
-        note += "".join(f"**Incomplete**: {n}: {why} (its columns are `-`).\n\n" for n, why in died.items())
-        with signals.held(raise_after=False):  # the comparison files are written whole
-            md = f"# {first.name}: variants compared\n\n{first.spec.description.strip()}\n\n{note}{table}"
-            rundir.write_atomic(top.file("comparison.md"), md.encode("utf-8"))
-            dump_json(top.file("comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
-                                                    "metrics": data, "summaries": summaries})
-            if not args.no_recording and done and first.spec.rig is None:  # replayed from each variant's file, one chunk at a time (the rig has no recording)
-                rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz)))
-                write_rrd(top.file(rundir.RECORDING), first, [(n, iter_chunks(dirs[n], rows)) for n in done], plant=plant,
-                          events=[(summaries[n].get("traction") or {}).get("slip_events") or [] for n in done],
-                          event_columns=[Timeseries(dirs[n]) for n in done])
-            man.update(status="ok" if worst == EXIT_OK else "incomplete" if len(done) < len(names) else "done",
-                       ended_utc=rundir.now_utc(), variants_done=done)
-            dump_json(top.file(rundir.MANIFEST), man)
-    finally:
-        top.release()
-    if not args.no_figures and done:
-        _figures(out)
-    print(table, end="")
-    print(f"outputs: {out}")
-    return worst
+                _figures(out)
+        print(table, end="")
+        print(f"outputs: {out}")
+        return worst
 
 
 def _run_folder_line(path: str) -> tuple[int, str]:

@@ -343,15 +343,32 @@ def test_report_of_a_known_table(tmp_path):
     assert "| missing | 1 |" in md and "| diverged | 1 |" in md and "| ok | 7 |" in md
 
 
-def test_compare_in_parallel_gives_the_serial_outputs(tmp_path):
+def test_compare_in_parallel_gives_the_serial_outputs(tmp_path, monkeypatch):
+    """``compare --workers 2`` writes what one process writes; its figures are drawn by the pool's
+    workers while the head writes the recording (the head's own drawing is disabled here), the
+    same bytes as ``plot`` draws in this process, with the variants in the scenario's order
+    (comparison.json's), not the folders' alphabetical one."""
     from sil import cli
+    from sil.view import figures
+
+    def not_here(*a, **kw):
+        raise AssertionError("the figures were drawn in the head")
 
     outs = {}
     for w in ("1", "2"):
         out = tmp_path / f"cmp{w}"
-        assert cli.main(["compare", ACCEL_RAMP, "--set", "sim.duration_s=0.5", "--out", str(out), "--quiet",
-                         "--workers", w, "--no-figures"]) == 0  # the figures are drawn from these files afterwards
+        with monkeypatch.context() as m:
+            if w == "2":
+                m.setattr(figures, "write_figures", not_here)
+            assert cli.main(["compare", ACCEL_RAMP, "--set", "sim.duration_s=0.5", "--out", str(out), "--quiet",
+                             "--workers", w] + (["--no-figures"] if w == "1" else [])) == 0
         outs[w] = out
+    drawn = {name: (outs["2"] / "figures" / name).read_bytes() for name in os.listdir(outs["2"] / "figures")}
+    assert "tracking_error.png" in drawn and "tractive_ratios.png" in drawn, sorted(drawn)
+    for name in drawn:
+        os.remove(outs["2"] / "figures" / name)
+    assert cli.main(["plot", str(outs["2"])]) == 0
+    assert {name: (outs["2"] / "figures" / name).read_bytes() for name in os.listdir(outs["2"] / "figures")} == drawn
     names = ["pinv", "optimal", "ratio-nlp", "minimax", "bounded"]
     for n in names:
         assert summary_without_wall(str(outs["1"] / n / "summary.json")) == \

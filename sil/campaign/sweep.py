@@ -464,17 +464,27 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
     return {"status": res.status, "reason": res.reason, "summary": res.summary, "columns": res.columns}
 
 
+@contextlib.contextmanager
+def variant_pool(workers: int):
+    """The ``spawn`` pool of ``rovertrac compare`` (:func:`run_variants`, then :func:`start_figures`):
+    ``workers`` processes with one BLAS/OpenMP thread each; on Ctrl-C the tasks in flight get the
+    loop's time to write their files."""
+    with _one_thread_per_worker(), WorkerPool(workers, initializer=_worker_init) as pool:
+        yield pool
+
+
 def run_variants(raw: dict[str, Any], source: str, sets: Sequence[str], out_dirs: dict[str, str], workers: int,
-                 visual: bool) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
-    """Run the variants ``out_dirs`` names on a ``spawn`` pool of ``workers`` processes.
+                 visual: bool, pool: WorkerPool | None = None) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+    """Run the variants ``out_dirs`` names on a ``spawn`` pool of ``workers`` processes (``pool``: a
+    running :func:`variant_pool` to use instead, e.g. to draw the figures next).
 
     Returns (results by variant name, in the given order; {variant: why} for those whose worker
     died, their folders left incomplete). Other exceptions of a run are raised here, as in-process.
     """
     tasks = [{"raw": raw, "variant": n, "sets": list(sets), "source": source, "out_dir": d, "visual": visual}
              for n, d in out_dirs.items()]
-    with _one_thread_per_worker(), WorkerPool(min(workers, len(tasks)), initializer=_worker_init) as pool:
-        outs = pool.run_all(run_variant, tasks)
+    with (contextlib.nullcontext(pool) if pool is not None else variant_pool(min(workers, len(tasks)))) as p:
+        outs = p.run_all(run_variant, tasks)
     results, died = {}, {}
     for name, (ok, value) in zip(out_dirs, outs):
         if ok:
@@ -484,3 +494,49 @@ def run_variants(raw: dict[str, Any], source: str, sets: Sequence[str], out_dirs
         else:
             raise value
     return results, died
+
+
+def draw_figures(task: dict[str, Any]) -> list[str]:
+    """A pool worker's share of a folder's figures (:func:`sil.view.figures.write_figures` of
+    ``task["names"]``); the paths written."""
+    from sil.view.figures import write_figures
+
+    return write_figures(task["folder"], names=task["names"])
+
+
+class FigureJob:
+    """The figures of a run or compare folder, drawn by the idle workers of a pool while the
+    caller goes on (:func:`start_figures`); :meth:`wait` collects them."""
+
+    def __init__(self, pool: WorkerPool, folder: str) -> None:
+        from sil.view.figures import FIGURES
+
+        self.pool = pool
+        n = max(1, min(pool.free, len(FIGURES)))
+        self.shares = [FIGURES[i::n] for i in range(n)]  # round robin: each worker some of the costly ones
+        for i, names in enumerate(self.shares):
+            pool.submit(draw_figures, {"folder": folder, "names": names}, tag=("figures", i))
+
+    def wait(self) -> list[str]:
+        """The paths written, in :data:`~sil.view.figures.FIGURES` order; the first failure (a
+        worker's exception, or :class:`WorkerDied`) is raised after every share has ended."""
+        from sil.view.figures import FIGURES
+
+        paths: list[str] = []
+        error: BaseException | None = None
+        while self.pool.busy:
+            for _, ok, value in self.pool.wait(None):
+                if ok:
+                    paths += value
+                elif error is None:
+                    error = value
+        if error is not None:
+            raise error
+        order = {name: k for k, name in enumerate(FIGURES)}
+        return sorted(paths, key=lambda p: order.get(os.path.basename(p), len(order)))
+
+
+def start_figures(pool: WorkerPool, folder: str) -> FigureJob:
+    """Start drawing ``folder``'s figures on ``pool``'s free workers (all of them should be
+    idle): ``rovertrac compare`` writes its comparison files and its recording meanwhile."""
+    return FigureJob(pool, folder)

@@ -451,13 +451,18 @@ def _friction_estimates(plt: Any, runs: Sequence[RunData], colors: Sequence[Any]
     return fig
 
 
-def write_figures(folder: str, out_dir: str | None = None, points: int | None = None) -> list[str]:
+def write_figures(folder: str, out_dir: str | None = None, points: int | None = None,
+                  names: Sequence[str] = FIGURES) -> list[str]:
     """Write the figures of a run or compare folder to ``out_dir`` (default ``folder/figures``),
-    each series of at most ``points`` points (:func:`read_columns`).
+    each series of at most ``points`` points (:func:`read_columns`); ``names``: only these of
+    :data:`FIGURES` (e.g. a pool worker's share, ``sil.campaign.sweep.start_figures``).
 
     Returns the paths written (a figure whose data the runs lack, e.g. normal forces of an
     8-input controller on the ideal plant, is left out).
     """
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise ValueError(f"unknown figures {unknown} (expected some of {list(FIGURES)})")
     runs = load_runs(folder, points)
     plt = _plt()
     out_dir = out_dir or os.path.join(folder, "figures")
@@ -476,7 +481,7 @@ def write_figures(folder: str, out_dir: str | None = None, points: int | None = 
         "soil_slip.png": lambda: _soil(plt, runs, colors, title, "slip"),
     }
     paths = []
-    for name in FIGURES:
+    for name in (n for n in FIGURES if n in names):
         fig = makers[name]()
         path = os.path.join(out_dir, name)
         if fig is None:
