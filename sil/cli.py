@@ -336,6 +336,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from sil.run.loop import FLUSH_S, run, run_pair_dir
     from sil.data.tables import Timeseries, dump_json, iter_chunks
     from sil.view.recording import write_rrd
+    from sil.run.outputs import RECORDING_EVERY
     from sil.scenario import ScenarioError, load_raw, resolve, variant_names
     from sil.scenario.load import _with_variant_sets
     from rovertrac.params import ParameterError
@@ -421,7 +422,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
                     # variants) while this process writes the recording
                     figures_job = start_figures(pool, out)
                 if not args.no_recording and done and first.spec.rig is None:  # replayed from each variant's file, one chunk at a time (the rig has no recording)
-                    rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz)))
+                    # sends of RECORDING_EVERY chunks, as a run's own recording starts (Rerun's cost is per
+                    # send: 2000-row sends of case 1 write its 90 s compare in about 0.7 s against 1.9 s)
+                    rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz))) * RECORDING_EVERY
                     write_rrd(top.file(rundir.RECORDING), first, [(n, iter_chunks(dirs[n], rows)) for n in done], plant=plant,
                               events=[(summaries[n].get("traction") or {}).get("slip_events") or [] for n in done],
                               event_columns=[Timeseries(dirs[n]) for n in done])

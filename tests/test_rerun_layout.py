@@ -82,6 +82,9 @@ def test_ranges_from_the_streamed_rows_equal_those_of_the_whole_run():
         assert s.stride == stride and len(got["t"]) <= cap
         for k, v in got.items():
             assert np.array_equal(v, cols[k][::stride])
+    s = rerun_log._RowSample(500)  # the whole run in one chunk: the same rows as chunk by chunk
+    s.add(cols, names)
+    assert s.stride == 4 and all(np.array_equal(v, cols[k][::4]) for k, v in s.columns().items())
     whole = rerun_log._view_ranges(None, [(None, cols)])
     s = rerun_log._RowSample()
     for r0 in range(0, n, 200):

@@ -726,7 +726,7 @@ class _RowSample:
                     part[c] = v[keep]
         self.parts.append(part)
         self.n += len(keep)
-        if self.n > self.cap:
+        while self.n > self.cap:  # (more than once for a chunk of many rows: the same rows as chunk by chunk)
             whole = self.columns()
             self.parts = [{c: v[::2] for c, v in whole.items()}]
             self.stride *= 2
