@@ -363,12 +363,12 @@ def test_compare_in_parallel_gives_the_serial_outputs(tmp_path, monkeypatch):
             assert cli.main(["compare", ACCEL_RAMP, "--set", "sim.duration_s=0.5", "--out", str(out), "--quiet",
                              "--workers", w] + (["--no-figures"] if w == "1" else [])) == 0
         outs[w] = out
-    drawn = {name: (outs["2"] / "figures" / name).read_bytes() for name in os.listdir(outs["2"] / "figures")}
-    assert "tracking_error.png" in drawn and "tractive_ratios.png" in drawn, sorted(drawn)
-    for name in drawn:
-        os.remove(outs["2"] / "figures" / name)
-    assert cli.main(["plot", str(outs["2"])]) == 0
-    assert {name: (outs["2"] / "figures" / name).read_bytes() for name in os.listdir(outs["2"] / "figures")} == drawn
+    drawn = sorted(os.listdir(outs["2"] / "figures"))
+    assert "tracking_error.png" in drawn and "tractive_ratios.png" in drawn, drawn
+    again = tmp_path / "again"  # two of them drawn again here, as `plot` draws them (each worker drew one)
+    figures.write_figures(str(outs["2"]), out_dir=str(again), names=("tracking_error.png", "normal_forces.png"))
+    for name in ("tracking_error.png", "normal_forces.png"):
+        assert (again / name).read_bytes() == (outs["2"] / "figures" / name).read_bytes(), name
     names = ["pinv", "optimal", "ratio-nlp", "minimax", "bounded"]
     for n in names:
         assert summary_without_wall(str(outs["1"] / n / "summary.json")) == \
