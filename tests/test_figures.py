@@ -26,7 +26,7 @@ def compared(tmp_path, fakes):
     p = tmp_path / "s.yaml"
     p.write_text(GOOD)
     out = tmp_path / "cmp"
-    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-recording"]) == 0
+    assert cli.main(["compare", str(p), "--out", str(out), "--quiet", "--no-recording", "--workers", "1"]) == 0  # the fakes live in this process
     return out
 
 
