@@ -38,7 +38,7 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 # 329-343 MB; no time measured beside the noise; docs/outputs.md, Memory). Read by each allocator
 # when it is first used, so set before pyarrow or rerun is imported; a value the user set is kept.
 os.environ.setdefault("MIMALLOC_PURGE_DELAY", "0")
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from sil.safety import signals
 
@@ -250,7 +250,7 @@ def _figures(folder: str) -> None:
     _report_figures(folder, lambda: write_figures(folder))
 
 
-def _report_figures(folder: str, draw: Any) -> None:
+def _report_figures(folder: str, draw: Callable[[], list[str]]) -> None:
     """``draw()`` (the paths of the figures written) and its line; a failure never fails the run."""
     try:
         paths = draw()
@@ -416,12 +416,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
                 dump_json(top.file("comparison.json"), {"scenario": first.name, "variants": names, "not_run": not_run,
                                                         "metrics": data, "summaries": summaries})
                 if pool is not None and done and not args.no_figures:
-                    from sil.campaign.sweep import start_figures
+                    from sil.campaign.sweep import FigureJob
 
                     # the pool's idle workers draw the figures (in comparison.json's order of the
                     # variants) while this process writes the recording
-                    figures_job = start_figures(pool, out)
-                if not args.no_recording and done and first.spec.rig is None:  # replayed from each variant's file, one chunk at a time (the rig has no recording)
+                    figures_job = FigureJob(pool, out)
+                if not args.no_recording and done and first.spec.rig is None:  # replayed from each variant's file (the rig has no recording)
                     # sends of RECORDING_EVERY chunks, as a run's own recording starts (Rerun's cost is per
                     # send: 2000-row sends of case 1 write its 90 s compare in about 0.7 s against 1.9 s)
                     rows = max(1, int(round(FLUSH_S * first.spec.sim.control_rate_hz))) * RECORDING_EVERY

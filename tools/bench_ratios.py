@@ -215,29 +215,12 @@ def budget(duration_s: float = 20.0, reps: int = 3) -> dict:
     def put(key: str, v: float) -> None:
         rows.setdefault(key, []).append(v)
 
-    perf = time.perf_counter
     spent: dict[str, float] = {}  # seconds in each part of the close of the run under way
-    undo = []
-    for owner, name, part in ((run_outputs.RunWriter, "close_data", "data"), (run_outputs, "merge_parts", "merge"),
-                              (run_metrics, "summarize", "metrics"), (run_outputs.RunWriter, "close", "recording"),
-                              (RrdWriter, "_send_ranged_blueprint", "blueprint")):
-        f = getattr(owner, name)
-
-        def timed(*a, _f=f, _part=part, **kw):
-            t0 = perf()
-            try:
-                return _f(*a, **kw)
-            finally:
-                spent[_part] = spent.get(_part, 0.0) + perf() - t0
-
-        setattr(owner, name, timed)
-        undo.append((owner, name, f))
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            _budget_runs(loop, adapters, sc, k, m, d, tmp, reps, put, spent)
-    finally:
-        for owner, name, f in undo:
-            setattr(owner, name, f)
+    parts = (("data", run_outputs.RunWriter, "close_data"), ("merge", run_outputs, "merge_parts"),
+             ("metrics", run_metrics, "summarize"), ("recording", run_outputs.RunWriter, "close"),
+             ("blueprint", RrdWriter, "_send_ranged_blueprint"))
+    with bench_sil.timed_calls(parts, spent), tempfile.TemporaryDirectory() as tmp:
+        _budget_runs(loop, adapters, sc, k, m, d, tmp, reps, put, spent)
     floor = bench_sil.floors(duration_s, reps=3)["floor_sum_ms"]
     med = {key: round(statistics.median(v), 1) for key, v in rows.items()}
     out: dict = {"duration_s": duration_s, "physics_per_control": k, "reps": reps}

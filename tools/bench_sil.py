@@ -40,6 +40,7 @@ part files, the metrics' read-back, the Rerun SDK's share), beside the time the 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import statistics
@@ -47,7 +48,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Callable
+from typing import Any, Callable, Sequence
 
 # the tree measured: this checkout, or ROVERTRAC_BENCH_TREE (another checkout, e.g. the parent
 # commit's, for tools/bench_ratios.py --tree; its sil/ may predate the sub-packages: layout())
@@ -198,10 +199,34 @@ BREAKDOWN = (
 )
 
 
-def breakdown(duration_s: float = 20.0) -> dict:
-    """``--breakdown`` (module docstring)."""
+@contextlib.contextmanager
+def timed_calls(targets: Sequence[tuple[str, Any, str]], spent: dict[str, float]):
+    """While the block runs, each ``(key, owner, name)`` of ``targets`` has ``owner.name`` wrapped
+    to add its wall time to ``spent[key]``; the originals are put back afterwards."""
     import functools
 
+    undo = []
+    try:
+        for key, owner, name in targets:
+            f = getattr(owner, name)
+
+            def timed(*a, _f=f, _key=key, **kw):
+                t0 = time.perf_counter()
+                try:
+                    return _f(*a, **kw)
+                finally:
+                    spent[_key] = spent.get(_key, 0.0) + time.perf_counter() - t0
+
+            setattr(owner, name, functools.wraps(f)(timed))
+            undo.append((owner, name, f))
+        yield spent
+    finally:
+        for owner, name, f in reversed(undo):
+            setattr(owner, name, f)
+
+
+def breakdown(duration_s: float = 20.0) -> dict:
+    """``--breakdown`` (module docstring)."""
     from sil.data import recorder, tables
     from sil.run import loop, metrics, outputs
     from sil.view import recording
@@ -209,32 +234,19 @@ def breakdown(duration_s: float = 20.0) -> dict:
     modules = {"sil.run.loop": loop, "sil.run.metrics": metrics, "sil.run.outputs": outputs, "sil.data.recorder": recorder,
                "sil.data.tables": tables, "sil.view.recording": recording}
     spent = {label: 0.0 for label, _, _ in BREAKDOWN}
-    undo = []
+    targets = []
     _once(0.2, True)
     for label, mod, attr in BREAKDOWN:
         owner = modules[mod]
         *path, name = attr.split(".")
         for part in path:
             owner = getattr(owner, part, None)
-        f = getattr(owner, name, None)
-        if f is None:  # not in the measured tree (e.g. Recorder.take before issue 22's chunks)
+        if getattr(owner, name, None) is None:  # not in the measured tree (e.g. Recorder.take before issue 22's chunks)
             spent.pop(label)
             continue
-
-        def timed(*a, _f=f, _label=label, **kw):
-            t0 = time.perf_counter()
-            try:
-                return _f(*a, **kw)
-            finally:
-                spent[_label] += time.perf_counter() - t0
-
-        setattr(owner, name, functools.wraps(f)(timed))
-        undo.append((owner, name, f))
-    try:
+        targets.append((label, owner, name))
+    with timed_calls(targets, spent):
         one = _once(duration_s, True)
-    finally:
-        for owner, name, f in reversed(undo):
-            setattr(owner, name, f)
     return {"sil_logging_breakdown_ms": {k: round(1e3 * v, 1) for k, v in spent.items()},
             "sil_logging_fraction": one["logging_fraction"], "duration_s": duration_s}
 

@@ -80,26 +80,33 @@ raise SystemExit(main())
 """
 
 
-def startup_once(out_dir: str, cwd: str = ROOT, extra: list[str] | None = None,
-                 pycache: str | None = None) -> tuple[float, float]:
-    """(wall seconds from starting the process to its first physics step, the CPU seconds the
-    process used by then) of one fresh process."""
+def _child(code: str, args: list[str], cwd: str, pycache: str | None, what: str) -> tuple[bytes, float]:
+    """Run ``python -c code FD *args`` in ``cwd`` (the tree on PYTHONPATH; its bytecode in
+    ``pycache`` if given): (what the child wrote to the pipe FD, ``time.time()`` at its end)."""
     r, w = os.pipe()
-    cmd = [sys.executable, "-c", _CHILD, str(w), "run", SCENARIO, "--set", "sim.duration_s=0.1",
-           "--out", out_dir, "--quiet", "--force", *(extra or [])]
     env = dict(os.environ, PYTHONPATH=cwd)
     if pycache is not None:  # the tree's bytecode cached (in pycache), as any installed or used tree has it
         env.pop("PYTHONDONTWRITEBYTECODE", None)
         env["PYTHONPYCACHEPREFIX"] = pycache
-    t0 = time.time()
-    p = subprocess.Popen(cmd, cwd=cwd, env=env, pass_fds=(w,), stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE)
+    p = subprocess.Popen([sys.executable, "-c", code, str(w), *args], cwd=cwd, env=env, pass_fds=(w,),
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     os.close(w)
     with os.fdopen(r, "rb") as fh:
         mark = fh.read()
     _, err = p.communicate(timeout=300)
+    t_end = time.time()
     if p.returncode != 0 or not mark:
-        raise RuntimeError(f"start-up run failed ({p.returncode}): {err.decode()[-2000:]}")
+        raise RuntimeError(f"{what} run failed ({p.returncode}): {err.decode()[-2000:]}")
+    return mark, t_end
+
+
+def startup_once(out_dir: str, cwd: str = ROOT, extra: list[str] | None = None,
+                 pycache: str | None = None) -> tuple[float, float]:
+    """(wall seconds from starting the process to its first physics step, the CPU seconds the
+    process used by then) of one fresh process."""
+    t0 = time.time()
+    mark, _ = _child(_CHILD, ["run", SCENARIO, "--set", "sim.duration_s=0.1", "--out", out_dir, "--quiet", "--force",
+                              *(extra or [])], cwd, pycache, "start-up")
     t_mark, cpu = mark.split()
     return float(t_mark) - t0, float(cpu)
 
@@ -138,21 +145,8 @@ raise SystemExit(rc)
 def exit_once(out_dir: str, freeze: bool, cwd: str = ROOT, extra: list[str] | None = None,
               pycache: str | None = None) -> float:
     """Wall seconds from ``main``'s return to the end of one fresh ``rovertrac run`` process."""
-    r, w = os.pipe()
-    cmd = [sys.executable, "-c", _EXIT_CHILD, str(w), "1" if freeze else "0", "run", SCENARIO, "--set",
-           "sim.duration_s=0.5", "--out", out_dir, "--quiet", "--force", *(extra or [])]
-    env = dict(os.environ, PYTHONPATH=cwd)
-    if pycache is not None:
-        env.pop("PYTHONDONTWRITEBYTECODE", None)
-        env["PYTHONPYCACHEPREFIX"] = pycache
-    p = subprocess.Popen(cmd, cwd=cwd, env=env, pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    os.close(w)
-    with os.fdopen(r, "rb") as fh:
-        mark = fh.read()
-    _, err = p.communicate(timeout=300)
-    t_end = time.time()
-    if p.returncode != 0 or not mark:
-        raise RuntimeError(f"exit run failed ({p.returncode}): {err.decode()[-2000:]}")
+    mark, t_end = _child(_EXIT_CHILD, ["1" if freeze else "0", "run", SCENARIO, "--set", "sim.duration_s=0.5", "--out",
+                                       out_dir, "--quiet", "--force", *(extra or [])], cwd, pycache, "exit")
     return t_end - float(mark)
 
 

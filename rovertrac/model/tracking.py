@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rovertrac.measurement import Measurement
-from rovertrac.model.full import ackermann, constraint_matrix, input_matrix
-from rovertrac.model.kinematics import drive_column, spins_at_yaw, yaw_of_spins
+from rovertrac.model.full import ackermann, ackermann_terms, constraint_matrix, input_matrix
+from rovertrac.model.kinematics import drive_column, drive_speed, fr_spin_ratio, spins_at_yaw, yaw_of_spins
 from rovertrac.model.reduction import Coordinates, ReducedModel, reduced_terms
 from rovertrac.params import RoverParams
 
@@ -93,26 +93,32 @@ def inclusion_jacobian(p: RoverParams, q: np.ndarray) -> np.ndarray:
 
 def inclusion_jacobian_rows(p: RoverParams, q_rows: np.ndarray) -> np.ndarray:
     """J (3.43) of each row of ``q_rows`` (n, 7), stacked (n, 11, 7): the same values as
-    :func:`inclusion_jacobian` row by row, bit for bit (fA' by :func:`ackermann`'s operations on
-    the whole column)."""
+    :func:`inclusion_jacobian` row by row, bit for bit (fA' from the same scalar
+    :func:`ackermann_terms`, :func:`_ackermann_columns`)."""
     g = p.geometry
     J = np.zeros((len(q_rows), 11, NQ))
     for r, col in _J_ONES:
         J[:, r, col] = 1.0  # (3.43)
     J[:, 2, 3] = -g.Rw / (2.0 * g.c)  # J3,4 (3.43)
     J[:, 2, 4] = g.Rw / (2.0 * g.c)  # J3,5 = -J3,4 (3.43)
-    dp = np.asarray(q_rows, float)[:, Q_DELTA_P]
-    k = 2.0 * g.c / g.L
-    sp, cp = _each(math.sin, dp), _each(math.cos, dp)
-    J[:, 4, 6] = 1.0 / (1.0 + k * (2.0 * sp * cp) + k * k * sp * sp)  # J5,7 = dfA/dδp = 1/D (3.34), as ackermann_terms
+    J[:, 4, 6] = _ackermann_columns(p, np.asarray(q_rows, float)[:, Q_DELTA_P])[3]  # J5,7 = dfA/dδp
     return J
 
 
-def _each(f, x: np.ndarray) -> np.ndarray:
-    """``f`` (a ``math`` function) of each element of the 1-D ``x``: the scalar functions the
-    one-row paths call, so that the stacked rows keep their values bit for bit (numpy's own
-    ``sin``/``cos`` may differ from libm's in the last bit)."""
-    return np.fromiter(map(f, x.tolist()), float, len(x))
+def _ackermann_columns(p: RoverParams, dp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(sin δp, cos δp, fA, fA') of each δp of the 1-D ``dp`` (3.34): ``math``'s sin and cos and the
+    scalar :func:`ackermann_terms`, as the one-row paths compute them (numpy's own sin and cos may
+    differ from libm's in the last bit)."""
+    k = 2.0 * p.geometry.c / p.geometry.L
+    sp, cp = _sin_cos(dp)
+    fa_dfa = np.array([ackermann_terms(k, s, c)[:2] for s, c in zip(sp.tolist(), cp.tolist())], float).reshape(-1, 2)
+    return sp, cp, fa_dfa[:, 0], fa_dfa[:, 1]
+
+
+def _sin_cos(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``math.sin`` and ``math.cos`` of each element of the 1-D ``x`` (those of the one-row paths)."""
+    xs = x.tolist()
+    return np.array([math.sin(v) for v in xs], float), np.array([math.cos(v) for v in xs], float)
 
 
 def inclusion_jacobian_dot(p: RoverParams, q: np.ndarray, q_dot: np.ndarray) -> np.ndarray:
@@ -168,25 +174,25 @@ def null_basis(p: RoverParams, q: np.ndarray) -> np.ndarray:
 
 def null_basis_rows(p: RoverParams, q_rows: np.ndarray) -> np.ndarray:
     """N (3.45) of each row of ``q_rows`` (n, 7), stacked (n, 7, 2): the same values as
-    :func:`null_basis` row by row, bit for bit (:func:`drive_column`'s operations on whole
-    columns, with the same ``math`` functions: tests/test_model_tracking.py)."""
+    :func:`null_basis` row by row, bit for bit (tests/test_model_tracking.py): the column of
+    :func:`drive_column` from the same helpers, on whole columns (:func:`drive_speed`,
+    :func:`fr_spin_ratio` and :func:`yaw_of_spins` are arithmetic only; the sines and fA as
+    :func:`_ackermann_columns` gives them)."""
     q_rows = np.asarray(q_rows, float)
     g = p.geometry
     L, c = g.L, g.c
     k = 2.0 * c / L
-    dp = q_rows[:, Q_DELTA_P]
-    th = g.Rw / (2.0 * c) * (q_rows[:, Q_PSI_2] - q_rows[:, Q_PSI_1])  # θ (3.41), as theta_of
-    # drive_column's values, element by element in its order of operations
-    sp, cp = _each(math.sin, dp), _each(math.cos, dp)
-    ds = np.fromiter(map(math.atan2, sp.tolist(), (cp + k * sp).tolist()), float, len(dp))  # δs = fA(δp) (3.34)
-    ss, cs = _each(math.sin, ds), _each(math.cos, ds)
-    a = g.Rw / L * (L * cp + c * sp)  # drive_speed (3.36)
+    sp, cp, ds, dfa = _ackermann_columns(p, q_rows[:, Q_DELTA_P])
+    th = yaw_of_spins(g.Rw / (2.0 * c), q_rows[:, Q_PSI_1], q_rows[:, Q_PSI_2])  # θ (3.41), as theta_of
+    a = drive_speed(g.Rw / L, L, c, sp, cp)[0]  # (3.36)
+    ss, cs = _sin_cos(ds)
+    st, ct = _sin_cos(th)
     N = np.zeros((len(q_rows), NQ, 2))
-    N[:, 0, 0] = a * _each(math.cos, th)  # (3.45): ẋb, ẏb, ψ̇s, ψ̇1, ψ̇2 per ψ̇p
-    N[:, 1, 0] = a * _each(math.sin, th)
-    N[:, 2, 0] = sp * (k * cs + ss) + cp * cs  # N̂4,1 (3.36), as fr_spin_ratio
+    N[:, 0, 0] = a * ct  # (3.45): ẋb, ẏb, ψ̇s, ψ̇1, ψ̇2 per ψ̇p
+    N[:, 1, 0] = a * st
+    N[:, 2, 0] = fr_spin_ratio(k, sp, cp, ss, cs, dfa)[0]  # N̂4,1 (3.36)
     N[:, 3, 0] = cp
-    N[:, 4, 0] = 2.0 * c / L * sp + cp
+    N[:, 4, 0] = k * sp + cp  # 2c/L sin δp + cos δp, as drive_column
     N[:, 5, 0] = 1.0
     N[:, 6, 1] = 1.0
     return N

@@ -466,7 +466,7 @@ def run_variant(task: dict[str, Any]) -> dict[str, Any]:
 
 @contextlib.contextmanager
 def variant_pool(workers: int):
-    """The ``spawn`` pool of ``rovertrac compare`` (:func:`run_variants`, then :func:`start_figures`):
+    """The ``spawn`` pool of ``rovertrac compare`` (:func:`run_variants`, then :class:`FigureJob`):
     ``workers`` processes with one BLAS/OpenMP thread each; on Ctrl-C the tasks in flight get the
     loop's time to write their files."""
     with _one_thread_per_worker(), WorkerPool(workers, initializer=_worker_init) as pool:
@@ -505,8 +505,9 @@ def draw_figures(task: dict[str, Any]) -> list[str]:
 
 
 class FigureJob:
-    """The figures of a run or compare folder, drawn by the idle workers of a pool while the
-    caller goes on (:func:`start_figures`); :meth:`wait` collects them."""
+    """The figures of a run or compare folder, drawn by a pool's free workers (all of them should
+    be idle) while the caller goes on (``rovertrac compare`` writes its recording meanwhile);
+    :meth:`wait` collects them."""
 
     def __init__(self, pool: WorkerPool, folder: str) -> None:
         from sil.view.figures import FIGURES
@@ -534,9 +535,3 @@ class FigureJob:
             raise error
         order = {name: k for k, name in enumerate(FIGURES)}
         return sorted(paths, key=lambda p: order.get(os.path.basename(p), len(order)))
-
-
-def start_figures(pool: WorkerPool, folder: str) -> FigureJob:
-    """Start drawing ``folder``'s figures on ``pool``'s free workers (all of them should be
-    idle): ``rovertrac compare`` writes its comparison files and its recording meanwhile."""
-    return FigureJob(pool, folder)

@@ -43,6 +43,7 @@ _POOL_N = 4  # readout blocks the C path cycles through (Twin._free_block)
 
 
 _ROLL_PITCH = ARRAY_SLICES["roll_pitch"]  # of the Measurement's buffer (Twin.sensors)
+_NOISY_ARRAYS = ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel")
 _SUSPENSION = ARRAY_SLICES["suspension"]
 
 
@@ -207,6 +208,8 @@ class Twin:
         self._nu = int(self._m.nu)
         self._port_only = self.settings.steer_actuation == "port"
         self._noise_on = self.settings.noise.any()
+        nz = self.settings.noise  # the arrays' noise, in the order of its draws: (slice of the buffer, σ)
+        self._array_noise = tuple((ARRAY_SLICES[k], getattr(nz, k)) for k in _NOISY_ARRAYS if getattr(nz, k) > 0)
         self._delay_n = self.settings.delay_steps
         self._steer_fl_q = int(self._steer_q[0])
         self._ext_force = np.zeros((6, 3))  # [N] wheel axes [long, lat, normal]
@@ -398,11 +401,8 @@ class Twin:
         buf[_SUSPENSION] -= self._susp_ref
         if self._noise_on:
             nz = self.settings.noise
-            for k in ("base_xy", "base_vel_xy", "wheel_angle", "wheel_rate", "steer_angle", "steer_rate", "gyro", "accel"):
-                s = getattr(nz, k)
-                if s > 0:
-                    sl = ARRAY_SLICES[k]
-                    buf[sl] = buf[sl] + self._rng.normal(0.0, s, sl.stop - sl.start)
+            for sl, s in self._array_noise:
+                buf[sl] = buf[sl] + self._rng.normal(0.0, s, sl.stop - sl.start)
             if nz.yaw > 0:  # after the arrays, yaw before yaw rate: the draws of every earlier run
                 yaw = yaw + float(self._rng.normal(0.0, nz.yaw))
             if nz.yaw_rate > 0:

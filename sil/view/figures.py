@@ -455,7 +455,7 @@ def write_figures(folder: str, out_dir: str | None = None, points: int | None = 
                   names: Sequence[str] = FIGURES) -> list[str]:
     """Write the figures of a run or compare folder to ``out_dir`` (default ``folder/figures``),
     each series of at most ``points`` points (:func:`read_columns`); ``names``: only these of
-    :data:`FIGURES` (e.g. a pool worker's share, ``sil.campaign.sweep.start_figures``).
+    :data:`FIGURES` (e.g. a pool worker's share, ``sil.campaign.sweep.FigureJob``).
 
     Returns the paths written (a figure whose data the runs lack, e.g. normal forces of an
     8-input controller on the ideal plant, is left out).
