@@ -991,3 +991,327 @@ int rc_step(const double *k, const int *off, const double *in, double *rec, doub
     memcpy(aux, A, sizeof A);
     return RC_OK;
 }
+
+/* ---- the desired trajectory's block integration (rovertrac/trajectory.py) -------------------
+ *
+ * A transcription of _Profile.checked / eta_at, _rk4, _build_block, _quintic, _record and the
+ * profile checks of _checked_grid, with rovertrac/model: theta_of, drive_column (q1_velocity),
+ * look_ahead, decoupling_matrix, decoupling_matrix_dot, drift_w, in the same order of operations.
+ * numpy's 2x2 matrix-vector product (F @ η) rounds as its BLAS does; MATMUL_FMA says how: 1 for
+ * fma(F00, e0, F01 e1) per row (this machine's OpenBLAS), 0 for F00 e0 + F01 e1; rovertrac.trajectory
+ * probes numpy and passes the one that reproduces it (or runs the Python reference). Anything the
+ * reference would raise on (a failed profile check, a division by zero, sin or cos of a non-finite
+ * number) or a non-finite result returns nonzero: the reference then runs and decides.
+ *
+ * prof: RW L C LA DELTA0 NSP NST MATMUL_FMA, then NSP speed segments of 6 (kind: 0 const_accel,
+ * 1 hold, 2 sin_growing, 3 sin2_speed; t0 v0 a g w), then NST steering trapezoids of 9 (t0 tr th
+ * tf r and the four corners). */
+
+enum { TP_RW, TP_L, TP_C, TP_LA, TP_DELTA0, TP_NSP, TP_NST, TP_FMA, TP_N };
+
+typedef struct {
+    double Rw, L, c, l, r, k, rw2c, d0;
+    int nsp, nst, fma;
+    const double *sp, *st;
+    int bad;
+} tprof_t;
+
+static void tprof(const double *prof, tprof_t *P) {
+    P->Rw = prof[TP_RW];
+    P->L = prof[TP_L];
+    P->c = prof[TP_C];
+    P->l = prof[TP_LA];
+    P->r = P->Rw / P->L;              /* Rw/L */
+    P->k = 2.0 * P->c / P->L;         /* 2c/L */
+    P->rw2c = P->Rw / (2.0 * P->c);   /* Rw/(2c) (3.41) */
+    P->d0 = prof[TP_DELTA0];
+    P->nsp = (int)prof[TP_NSP];
+    P->nst = (int)prof[TP_NST];
+    P->fma = prof[TP_FMA] != 0.0;
+    P->sp = prof + TP_N;
+    P->st = prof + TP_N + 6 * P->nsp;
+    P->bad = 0;
+}
+
+/* math.sin / math.cos raise on an infinite argument; division by zero raises */
+static inline double tsin(tprof_t *P, double x) { if (!isfinite(x)) P->bad = 1; return sin(x); }
+static inline double tcos(tprof_t *P, double x) { if (!isfinite(x)) P->bad = 1; return cos(x); }
+static inline double tdiv(tprof_t *P, double a, double b) { if (b == 0.0) { P->bad = 1; return 0.0; } return a / b; }
+
+/* numpy's (2x2) @ (2,) as this process's numpy rounds it (MATMUL_FMA) */
+static inline void matvec2(int f, const double *F, double e0, double e1, double *o) {
+    if (f) {
+        o[0] = fma(F[0], e0, F[1] * e1);
+        o[1] = fma(F[2], e0, F[3] * e1);
+    } else {
+        o[0] = F[0] * e0 + F[1] * e1;
+        o[1] = F[2] * e0 + F[3] * e1;
+    }
+}
+
+void rc_matvec2(int f, const double *F, const double *e, double *o) { matvec2(f, F, e[0], e[1], o); }
+
+/* _Profile.checked: (v, a, δp, δ̇p, δ̈p, av, ∂av/∂δp) at t with the segments active at mid;
+ * returns 0 where the reference raises a TrajectoryError (backward speed, steering out of range) */
+static int tchecked(tprof_t *P, double t, double mid, double *o) {
+    /* speed: the segment of bisect_right(starts, mid) - 1 (index -1: the last, as Python's) */
+    int i = -1;
+    for (int j = 0; j < P->nsp; j++)
+        if (P->sp[6 * j + 1] <= mid) i = j; else break;
+    if (i < 0) i = P->nsp - 1;
+    const double *s = P->sp + 6 * i;
+    int kind = (int)s[0];
+    double t0 = s[1], v0 = s[2], sa = s[3], g = s[4], w = s[5];
+    double tau = t - t0, v, a;
+    if (kind == 0) { /* const_accel */
+        v = v0 + sa * tau;
+        a = sa;
+    } else if (kind == 1) { /* hold */
+        v = v0;
+        a = 0.0;
+    } else if (kind == 2) { /* sin_growing: ∫ g τ sin(wτ) dτ */
+        double sn = tsin(P, w * tau), cs = tcos(P, w * tau);
+        v = v0 + tdiv(P, g * (sn - w * tau * cs), w * w);
+        a = g * tau * sn;
+    } else { /* sin2_speed */
+        double sn = tsin(P, w * tau), cs = tcos(P, w * tau);
+        v = v0 + g * tau * sn * sn;
+        a = g * (sn * sn + 2.0 * w * tau * sn * cs);
+    }
+    /* steering: the trapezoids' pieces at mid, evaluated at t */
+    double d = P->d0, dd = 0.0, ddd = 0.0;
+    for (int j = 0; j < P->nst; j++) {
+        const double *q = P->st + 9 * j;
+        double s0 = q[0], tr = q[1], th = q[2], tf = q[3], r = q[4];
+        int piece = mid < q[5] ? 0 : mid < q[6] ? 1 : mid < q[7] ? 2 : mid < q[8] ? 3 : 4;
+        double pa, pb, pc;
+        if (piece == 0) {
+            pa = 0.0; pb = 0.0; pc = 0.0;
+        } else if (piece == 1) {
+            double u = t - s0;
+            pa = tdiv(P, 0.5 * r * u * u, tr); pb = tdiv(P, r * u, tr); pc = tdiv(P, r, tr);
+        } else if (piece == 2) {
+            double u = t - s0 - tr;
+            pa = 0.5 * r * tr + r * u; pb = r; pc = 0.0;
+        } else if (piece == 3) {
+            double u = t - s0 - tr - th;
+            pa = 0.5 * r * tr + r * th + r * u - tdiv(P, 0.5 * r * u * u, tf);
+            pb = r - tdiv(P, r * u, tf);
+            pc = tdiv(P, -r, tf);
+        } else {
+            pa = r * (th + 0.5 * (tr + tf)); pb = 0.0; pc = 0.0;
+        }
+        d += pa;
+        dd += pb;
+        ddd += pc;
+    }
+    if (v < -1e-9) return 0;
+    double sd = tsin(P, d), cd = tcos(P, d);
+    double av = P->r * (P->L * cd + P->c * sd), dav = P->r * (-P->L * sd + P->c * cd); /* drive_speed (3.36) */
+    if (fabs(d) >= 0.5 * M_PI || av <= 1e-3 * P->Rw) return 0;
+    o[0] = v; o[1] = a; o[2] = d; o[3] = dd; o[4] = ddd; o[5] = av; o[6] = dav;
+    return 1;
+}
+
+/* _Profile.eta_at: η, η̇ at t (segments at mid) and the speed; 0 where checked fails */
+static int teta(tprof_t *P, double t, double mid, double *eta, double *etad, double *v) {
+    double o[7];
+    if (!tchecked(P, t, mid, o)) return 0;
+    double dav = o[6] * o[3]; /* d(av)/dt */
+    eta[0] = tdiv(P, o[0], o[5]);
+    eta[1] = o[3];
+    etad[0] = tdiv(P, o[1] * o[5] - o[0] * dav, o[5] * o[5]);
+    etad[1] = o[4];
+    if (v) *v = o[0];
+    return 1;
+}
+
+static inline double tmid_right(const double *tn, int n, int k) {
+    double t = tn[k];
+    return k < n - 1 ? 0.5 * (t + tn[k + 1]) : 0.5 * (tn[k - 1] + t);
+}
+
+/* q1_velocity: q̇ = N(q) η (3.45) through drive_column and fr_spin_ratio_at */
+static void tq1v(tprof_t *P, const double *x, const double *e, double *o) {
+    double th = P->rw2c * (x[4] - x[3]); /* θ (3.41) */
+    double dp = x[6];
+    double sp = tsin(P, dp), cp = tcos(P, dp), st = tsin(P, th), ct = tcos(P, th);
+    double a = P->r * (P->L * cp + P->c * sp); /* drive_speed (3.36) */
+    double k = P->k;
+    double ds = atan2(sp, cp + k * sp); /* ackermann_terms (3.34) */
+    double D = 1.0 + k * (2.0 * sp * cp) + k * k * sp * sp;
+    if (D == 0.0 || D * D == 0.0) P->bad = 1;
+    double ss = tsin(P, ds), cs = tcos(P, ds);
+    double n41 = sp * (k * cs + ss) + cp * cs; /* N̂4,1 (3.36) */
+    double e0 = e[0], e1 = e[1];
+    o[0] = a * ct * e0;
+    o[1] = a * st * e0;
+    o[2] = n41 * e0;
+    o[3] = cp * e0;
+    o[4] = (2.0 * P->c / P->L * sp + cp) * e0;
+    o[5] = e0;
+    o[6] = e1;
+}
+
+/* _rk4: q at node k+1 from q at node k (η(t_k) = eta_r); left: η̇ at t_k+1 from the left */
+static int trk4(tprof_t *P, const double *tn, int k, const double *q, const double *eta_r, double *qo,
+                double *left) {
+    double t = tn[k], t1 = tn[k + 1];
+    double h = t1 - t, tm = t + 0.5 * h;
+    double em[2], emd[2], e1[2];
+    if (!teta(P, tm, tm, em, emd, 0) || !teta(P, t1, tm, e1, left, 0)) return 0;
+    double k1[7], k2[7], k3[7], k4[7], x[7];
+    tq1v(P, q, eta_r, k1);
+    for (int i = 0; i < 7; i++) x[i] = q[i] + 0.5 * h * k1[i];
+    tq1v(P, x, em, k2);
+    for (int i = 0; i < 7; i++) x[i] = q[i] + 0.5 * h * k2[i];
+    tq1v(P, x, em, k3);
+    for (int i = 0; i < 7; i++) x[i] = q[i] + h * k3[i];
+    tq1v(P, x, e1, k4);
+    for (int i = 0; i < 7; i++) qo[i] = q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    return 1;
+}
+
+/* decoupling_matrix F (3.47) and drift_w w = Ḟ η (3.20) at q */
+static void tF(tprof_t *P, const double *q, const double *eta, double *F, double *w) {
+    double L = P->L, l = P->l, r = P->r;
+    double th = P->rw2c * (q[4] - q[3]), dp = q[6];
+    double a = th + dp, s = tsin(P, dp);
+    F[0] = r * (L * tcos(P, a) - l * tsin(P, a) * s); /* (3.47) */
+    F[1] = -l * tsin(P, a);
+    F[2] = r * (L * tsin(P, a) + l * tcos(P, a) * s);
+    F[3] = l * tcos(P, a);
+    double cd = tcos(P, dp), e0 = eta[0], dpd = eta[1];
+    double ad = r * s * e0 + dpd; /* θ̇ + δ̇p */
+    double sa = tsin(P, a), ca = tcos(P, a), Fd[4];
+    Fd[0] = r * (-L * sa * ad - l * (ca * ad * s + sa * cd * dpd));
+    Fd[1] = -l * ca * ad;
+    Fd[2] = r * (L * ca * ad + l * (-sa * ad * s + ca * cd * dpd));
+    Fd[3] = -l * sa * ad;
+    matvec2(P->fma, Fd, e0, dpd, w); /* (3.20) */
+}
+
+/* look_ahead y(q) (3.46) */
+static void tlook(tprof_t *P, const double *q, double *y) {
+    double L = P->L, c = P->c, l = P->l;
+    double th = P->rw2c * (q[4] - q[3]), dp = q[6];
+    y[0] = q[0] + L * tcos(P, th) - c * tsin(P, th) + l * tcos(P, dp + th); /* (3.46) */
+    y[1] = q[1] + L * tsin(P, th) + c * tcos(P, th) + l * tsin(P, dp + th);
+}
+
+/* _quintic: c0..c5 in s = (t - t0)/h of the quintic Hermite */
+static void tquintic(double h, double p0, double v0, double a0, double p1, double v1, double a1, double *c) {
+    v0 = v0 * h; v1 = v1 * h; a0 = a0 * h * h; a1 = a1 * h * h;
+    double c0 = p0, c1 = v0, c2 = 0.5 * a0;
+    double d = p1 - c0 - c1 - c2, e = v1 - c1 - 2.0 * c2, f = a1 - 2.0 * c2;
+    c[0] = c0; c[1] = c1; c[2] = c2;
+    c[3] = 10.0 * d - 4.0 * e + 0.5 * f;
+    c[4] = -15.0 * d + 7.0 * e - f;
+    c[5] = 6.0 * d - 3.0 * e + 0.5 * f;
+}
+
+/* _record: t0, 1/h, the position, velocity and acceleration coefficients (32 numbers) */
+static void trecord(tprof_t *P, double t0, double h, const double *cx, const double *cy, double *o) {
+    double ih = tdiv(P, 1.0, h);
+    int n = 0;
+    o[n++] = t0;
+    o[n++] = ih;
+    for (int j = 0; j < 6; j++) o[n++] = cx[j];
+    for (int j = 0; j < 6; j++) o[n++] = cy[j];
+    for (int m = 0; m < 2; m++) {
+        const double *c = m ? cy : cx;
+        for (int j = 1; j < 6; j++) o[n++] = (double)j * c[j] * ih;
+    }
+    for (int m = 0; m < 2; m++) {
+        const double *c = m ? cy : cx;
+        for (int j = 2; j < 6; j++) o[n++] = (double)(j * (j - 1)) * c[j] * ih * ih;
+    }
+}
+
+#define TRAJ_RECORD 32
+
+/* _build_block: nodes k0..k1 of the grid tn (n nodes) from q (7) at node k0, left (2) the η̇ there
+ * from the left (has_left 0: none, t = 0). Writes Q (m x 7), ETA (m x 2), V (m), Y, YD, YDD (m x 2,
+ * YDD the right limits), coef ((m - 1) x 32) with m = k1 - k0 + 1, and q, left at node k1 (left
+ * unchanged for m = 1). Returns 0, or 1 for the reference to decide. */
+int rc_traj_block(const double *prof, const double *tn, int n, int k0, int k1, double *q, double *left, int has_left,
+                  double *Q, double *ETA, double *V, double *Y, double *YD, double *YDD, double *coef) {
+    tprof_t P;
+    tprof(prof, &P);
+    int m = k1 - k0 + 1;
+    if (k0 < 0 || k1 >= n || m < 1) return 1;
+    double cq[7], lf[2], F[4], w[2], etad[2], ydl[4]; /* ydl: YDD left limits of the current and next node */
+    memcpy(cq, q, sizeof cq);
+    lf[0] = left[0];
+    lf[1] = left[1];
+    int hl = has_left != 0;
+    double prev_y[2] = {0}, prev_yd[2] = {0}, prev_ydd[2] = {0};
+    for (int i = 0; i < m; i++) {
+        int k = k0 + i;
+        double *eta = ETA + 2 * i;
+        if (!teta(&P, tn[k], tmid_right(tn, n, k), eta, etad, V + i)) return 1;
+        memcpy(Q + 7 * i, cq, sizeof cq);
+        tF(&P, cq, eta, F, w);
+        double *y = Y + 2 * i, *yd = YD + 2 * i, *ydd = YDD + 2 * i, fe[2];
+        tlook(&P, cq, y);
+        matvec2(P.fma, F, eta[0], eta[1], yd); /* (3.21) */
+        matvec2(P.fma, F, etad[0], etad[1], fe);
+        ydd[0] = fe[0] + w[0]; /* (3.22) */
+        ydd[1] = fe[1] + w[1];
+        if (hl) {
+            matvec2(P.fma, F, lf[0], lf[1], fe); /* (3.22), left limit */
+            ydl[0] = fe[0] + w[0];
+            ydl[1] = fe[1] + w[1];
+        } else {
+            ydl[0] = ydd[0];
+            ydl[1] = ydd[1];
+        }
+        if (i > 0) { /* the interval i-1 .. i */
+            double h = tn[k] - tn[k - 1], cx[6], cy[6];
+            tquintic(h, prev_y[0], prev_yd[0], prev_ydd[0], y[0], yd[0], ydl[0], cx);
+            tquintic(h, prev_y[1], prev_yd[1], prev_ydd[1], y[1], yd[1], ydl[1], cy);
+            trecord(&P, tn[k - 1], h, cx, cy, coef + TRAJ_RECORD * (i - 1));
+        }
+        prev_y[0] = y[0]; prev_y[1] = y[1];
+        prev_yd[0] = yd[0]; prev_yd[1] = yd[1];
+        prev_ydd[0] = ydd[0]; prev_ydd[1] = ydd[1];
+        if (i == m - 1) break;
+        double nq[7];
+        if (!trk4(&P, tn, k, cq, eta, nq, lf)) return 1;
+        memcpy(cq, nq, sizeof cq);
+        hl = 1;
+        if (P.bad) return 1;
+    }
+    if (P.bad) return 1;
+    for (int i = 0; i < 7 * m; i++)
+        if (!isfinite(Q[i])) return 1;
+    for (int i = 0; i < 2 * m; i++)
+        if (!isfinite(ETA[i]) || !isfinite(Y[i]) || !isfinite(YD[i]) || !isfinite(YDD[i])) return 1;
+    for (int i = 0; i < TRAJ_RECORD * (m - 1); i++)
+        if (!isfinite(coef[i])) return 1;
+    memcpy(q, cq, sizeof cq);
+    if (m > 1) {
+        left[0] = lf[0];
+        left[1] = lf[1];
+    }
+    return 0;
+}
+
+/* _checked_grid's profile checks: node k's right limit, then the RK4 midpoint and end of interval k,
+ * for every node of tn (n nodes). Returns 0 when every check passes with finite numbers, else 1
+ * (the reference then runs the checks and raises the same error). */
+int rc_traj_check(const double *prof, const double *tn, int n) {
+    tprof_t P;
+    tprof(prof, &P);
+    double o[7];
+    for (int k = 0; k < n; k++) {
+        double t = tn[k];
+        if (!tchecked(&P, t, tmid_right(tn, n, k), o)) return 1;
+        if (k < n - 1) {
+            double t1 = tn[k + 1], tm = t + 0.5 * (t1 - t);
+            if (!tchecked(&P, tm, tm, o) || !tchecked(&P, t1, tm, o)) return 1;
+        }
+        if (P.bad) return 1;
+    }
+    return P.bad;
+}

@@ -281,12 +281,27 @@ def _ro(a: np.ndarray) -> np.ndarray:
 class _Profile:
     """η(t) of the profiles (3.45): the forward speed and steering segments on the geometry."""
 
-    __slots__ = ("params", "g", "sp", "sp_starts", "st", "st_corners", "delta0")
+    __slots__ = ("params", "g", "sp", "sp_starts", "st", "st_corners", "delta0", "_cprof")
 
     def __init__(self, params: RoverParams, sp: list[_SpeedSeg], st: list[_SteerSeg], delta0: float) -> None:
         self.params, self.g = params, params.geometry
         self.sp, self.sp_starts, self.st, self.delta0 = sp, [s.t0 for s in sp], st, delta0
         self.st_corners = [(s, s.corners()) for s in st]  # each segment's corners, once (the same sums)
+        self._cprof: np.ndarray | None = None
+
+    def c_layout(self, fma: int) -> np.ndarray:
+        """The profile as ``rc_traj_block`` of ``_ccontrol.c`` reads it (``prof``): the geometry,
+        δp(0), the segments' numbers and the trapezoids' corners as this profile holds them."""
+        if self._cprof is None or self._cprof[7] != fma:
+            g = self.g
+            kinds = {k: float(i) for i, k in enumerate(SPEED_KINDS)}
+            vals = [g.Rw, g.L, g.c, g.l, self.delta0, float(len(self.sp)), float(len(self.st)), float(fma)]
+            for s in self.sp:
+                vals += [kinds[s.kind], s.t0, s.v0, s.a, s.g, s.w]
+            for s, c in self.st_corners:
+                vals += [s.t0, s.tr, s.th, s.tf, s.r, *c]
+            self._cprof = np.array(vals, dtype=float)
+        return self._cprof
 
     def speed(self, t: float, mid: float) -> tuple[float, float, str]:
         s = self.sp[bisect.bisect_right(self.sp_starts, mid) - 1]
@@ -348,6 +363,77 @@ def _rk4(p: _Profile, tn: np.ndarray, k: int, q: np.ndarray, eta_r: np.ndarray) 
     return np.array([a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]), left
 
 
+# ---- the C core of the integration (rc_traj_block, rc_traj_check of rovertrac/_ccontrol.c) -----------
+
+
+def _c_core() -> tuple[Any, int] | None:
+    """(the controller's C library, numpy's matmul rounding) when the C integration reproduces the
+    reference here, else None: ``ROVERTRAC_NO_C``, no C core (:func:`rovertrac.ccontrol.load`), or a
+    numpy whose 2x2 matrix-vector product rounds neither way ``_ccontrol.c`` knows."""
+    from rovertrac import ccontrol  # the shared object is the controller core's (imported when first needed)
+
+    lib = ccontrol.load()[0]
+    if lib is None:
+        return None
+    fma = _matmul_rounding(lib)
+    return None if fma is None else (lib, fma)
+
+
+_MATMUL: dict[int, int | None] = {}
+
+
+def _matmul_rounding(lib: Any) -> int | None:
+    """How this numpy rounds ``F @ e`` for a (2, 2) F and a (2,) e (the reference's (3.21), (3.22) and
+    drift_w): 1 as fma(F00, e0, F01 e1) per row (OpenBLAS with FMA kernels), 0 as F00 e0 + F01 e1,
+    None as neither; probed once on 64 random products (about a quarter of them tell the two apart)."""
+    key = id(lib)
+    if key not in _MATMUL:
+        import ctypes
+
+        lib.rc_matvec2.restype = None
+        lib.rc_matvec2.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        lib.rc_traj_block.restype = ctypes.c_int
+        lib.rc_traj_block.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                                      ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, *[ctypes.c_void_p] * 7]
+        lib.rc_traj_check.restype = ctypes.c_int
+        lib.rc_traj_check.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        rng = np.random.default_rng(20261224)
+        found = None
+        probes = [(np.ascontiguousarray(rng.normal(size=(2, 2)) * 10.0 ** rng.uniform(-3, 3, (2, 2))),
+                   rng.normal(size=2) * 10.0 ** rng.uniform(-3, 3, 2)) for _ in range(64)]
+        o = np.empty(2)
+        for mode in (1, 0):
+            ok = True
+            for F, e in probes:
+                lib.rc_matvec2(mode, F.ctypes.data, e.ctypes.data, o.ctypes.data)
+                if not np.array_equal(o, F @ e):
+                    ok = False
+                    break
+            if ok:
+                found = mode
+                break
+        _MATMUL[key] = found
+    return _MATMUL[key]
+
+
+def _c_block(core: tuple[Any, int], p: "_Profile", tn: np.ndarray, k0: int, k1: int, q: np.ndarray,
+             left: np.ndarray | None) -> tuple["_Block", np.ndarray, np.ndarray] | None:
+    """:func:`_build_block` by ``rc_traj_block`` (the same numbers), or None where the reference decides."""
+    lib, fma = core
+    m = k1 - k0 + 1
+    prof = p.c_layout(fma)
+    tn = np.ascontiguousarray(tn, dtype=float)
+    qq = np.array(q, dtype=float)
+    lf = np.zeros(2) if left is None else np.array(left, dtype=float)
+    Q, ETA, V, Y, YD, YDD = np.empty((m, NQ)), np.empty((m, 2)), np.empty(m), np.empty((m, 2)), np.empty((m, 2)), np.empty((m, 2))
+    coef = np.empty((max(m - 1, 0), 32))
+    if lib.rc_traj_block(prof.ctypes.data, tn.ctypes.data, tn.size, k0, k1, qq.ctypes.data, lf.ctypes.data,
+                         0 if left is None else 1, Q.ctypes.data, ETA.ctypes.data, V.ctypes.data, Y.ctypes.data,
+                         YD.ctypes.data, YDD.ctypes.data, coef.ctypes.data):
+        return None
+    return _Block(tn[k0:k1].tolist(), list(map(tuple, coef.tolist())), Q, ETA, V, Y, YD, YDD), qq, (lf if m > 1 else left)
+
+
 def _mid_right(tn: np.ndarray, k: int) -> float:
     """The time whose segments give node k's right limits (the last node takes its left limit;
     η is continuous, speed and steering rate are; only η̇ jumps at the corners)."""
@@ -365,9 +451,15 @@ class _Block:
         self.nodes, self.coef, self.Q, self.eta, self.speed, self.y, self.yd, self.ydd = nodes, coef, Q, eta, speed, y, yd, ydd
 
 
-def _build_block(p: _Profile, tn: np.ndarray, k0: int, k1: int, q: np.ndarray, left: np.ndarray | None) -> tuple[_Block, np.ndarray, np.ndarray]:
+def _build_block(p: _Profile, tn: np.ndarray, k0: int, k1: int, q: np.ndarray, left: np.ndarray | None,
+                 core: tuple[Any, int] | None = None) -> tuple[_Block, np.ndarray, np.ndarray]:
     """Integrate nodes k0..k1 from q at node k0 (``left``: η̇ there from the left, None at t = 0).
-    Returns the block and (q, left) at node k1 (the start of the next block)."""
+    Returns the block and (q, left) at node k1 (the start of the next block). ``core``
+    (:func:`_c_core`): by ``rc_traj_block``, which gives the same numbers, where it can."""
+    if core is not None:
+        out = _c_block(core, p, tn, k0, k1, q, left)
+        if out is not None:
+            return out
     params = p.params
     m = k1 - k0 + 1
     Q = np.empty((m, NQ))
@@ -425,8 +517,9 @@ class DesiredTrajectory:
     y_d, yd_dot : (n, 2) [m], [m/s]; yd_ddot : (n, 2) [m/s²] (right limits at corners).
     """
 
-    def __init__(self, profile: _Profile, tn: np.ndarray, t_end: float, q0: np.ndarray) -> None:
+    def __init__(self, profile: _Profile, tn: np.ndarray, t_end: float, q0: np.ndarray, compiled: bool = True) -> None:
         self._p = profile
+        self._core = _c_core() if compiled else None
         self.t = _ro(tn)
         self.t_end = t_end
         self._hi = t_end * (1.0 + 1e-12) + 1e-9
@@ -438,6 +531,16 @@ class DesiredTrajectory:
         self._full: dict[str, np.ndarray] = {}
         b = self._block(0)
         self._cur = (-math.inf, self._starts[1] if self._nb > 1 else math.inf, b.nodes, b.coef)
+
+    def __getstate__(self) -> dict:  # the C library is the process's own: a copy finds its own
+        d = dict(self.__dict__)
+        d["_core"] = d["_core"] is not None
+        return d
+
+    def __setstate__(self, d: dict) -> None:
+        d = dict(d)
+        d["_core"] = _c_core() if d["_core"] else None
+        self.__dict__.update(d)
 
     # ---- blocks
 
@@ -452,10 +555,14 @@ class DesiredTrajectory:
             jj = len(self._ckpt) - 1
             k0, k1 = self._range(jj)
             q, left = self._ckpt[jj]
-            for k in range(k0, k1):
-                q, left = _rk4(p, tn, k, q, p.eta_at(float(tn[k]), _mid_right(tn, k))[0])
+            out = None if self._core is None else _c_block(self._core, p, tn, k0, k1, q, left)
+            if out is not None:
+                q, left = out[1], out[2]
+            else:
+                for k in range(k0, k1):
+                    q, left = _rk4(p, tn, k, q, p.eta_at(float(tn[k]), _mid_right(tn, k))[0])
             self._ckpt.append((q, left))
-        b, q1, left1 = _build_block(p, tn, *self._range(j), *self._ckpt[j])
+        b, q1, left1 = _build_block(p, tn, *self._range(j), *self._ckpt[j], core=self._core)
         if len(self._ckpt) == j + 1 and j + 1 < self._nb:
             self._ckpt.append((q1, left1))
         return b
@@ -608,6 +715,8 @@ def build_trajectory(
     qhat0: np.ndarray | None = None,
     dt_s: float = 0.01,
     v0_mps: float = 0.0,
+    *,
+    compiled: bool = True,
 ) -> DesiredTrajectory:
     """Integrate the profiles through the Q1 kinematics (3.45) into a desired trajectory.
 
@@ -623,13 +732,19 @@ def build_trajectory(
     qhat0 : (11,) initial desired q̂ satisfying (3.34), (3.41) (default :func:`thesis_qhat0`).
     dt_s : [s] grid step of the RK4 integration (segment corners are added as nodes).
     v0_mps : [m/s] speed at t = 0, >= 0.
+    compiled : integrate and check with the C core of ``_ccontrol.c`` (``rc_traj_block``,
+        ``rc_traj_check``) where it reproduces this module's arithmetic bit for bit (the default; see
+        :func:`_c_core`), else with the Python reference here. The two give the same numbers and
+        the same errors (tests/test_trajectory_c.py).
 
     Raises
     ------
     TrajectoryError : bad segment, backward speed (Assumption 3.8), or a steering angle at which
         the body cannot move forward (``L cos δp + c sin δp <= 0``).
     """
-    return DesiredTrajectory(*_checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps))
+    core = _c_core() if compiled else None
+    return DesiredTrajectory(*_checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps,
+                                            core=core), compiled=core is not None)
 
 
 def check_trajectory(*args: Any, **kwargs: Any) -> None:
@@ -639,8 +754,10 @@ def check_trajectory(*args: Any, **kwargs: Any) -> None:
     _checked_grid(*args, **kwargs)
 
 
-def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, dt_s=0.01, v0_mps=0.0):
-    """(profile, grid nodes, t_end, q0) of :func:`build_trajectory`, every profile check done."""
+def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, dt_s=0.01, v0_mps=0.0, *, compiled=True,
+                  core=False):
+    """(profile, grid nodes, t_end, q0) of :func:`build_trajectory`, every profile check done
+    (``core``: :func:`_c_core`'s answer if the caller has it; ``compiled`` False: the Python checks)."""
     t_end = _num({"t_end_s": t_end_s}, "t_end_s", "build_trajectory", 0.0, strict=True)
     dt = _num({"dt_s": dt_s}, "dt_s", "build_trajectory", 0.0, strict=True)
     v0 = _num({"v0_mps": v0_mps}, "v0_mps", "build_trajectory")
@@ -666,8 +783,12 @@ def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, d
     del nodes
     n = tn.size
     # the profiles at every time the integration evaluates them, in its order: node k's right
-    # limit, then the RK4 midpoint and end of interval k
-    for k in range(n):
+    # limit, then the RK4 midpoint and end of interval k (in C where every check passes there with
+    # the same numbers; else here, which raises the reference's error)
+    if core is False:
+        core = _c_core() if compiled else None
+    passed = core is not None and core[0].rc_traj_check(p.c_layout(core[1]).ctypes.data, tn.ctypes.data, n) == 0
+    for k in range(0 if passed else n):
         t = float(tn[k])
         p.checked(t, _mid_right(tn, k))
         if k < n - 1:
