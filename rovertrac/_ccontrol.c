@@ -17,6 +17,9 @@
  *                                                    wheel_dynamics_force (W1), wheel_estimates,
  *                                                    _wmean, corrected_parts, balance_lateral
  *
+ * and, in the same shared object, the desired trajectory's integration (rc_traj_block,
+ * rc_traj_check at the end of this file: rovertrac/trajectory.py _build_block, _checked_grid).
+ *
  * Equations are cited as in the Python; the comments there explain them. Whatever this core
  * does not decide the way the reference does it refuses with a nonzero code and the Python
  * reference runs instead: a non-finite input or result, a division by zero or the square

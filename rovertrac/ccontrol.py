@@ -43,6 +43,10 @@ Where the core does not apply, the Python reference runs (:meth:`Controller._ste
   of the optimum failing (:func:`rovertrac.distribution_fast.allocate_optimal_fast` returns
   None and the matrix problem decides).
 
+The same shared object holds the desired trajectory's integration (``rc_traj_block``,
+``rc_traj_check``), which :mod:`rovertrac.trajectory` loads through :func:`load` when it first builds
+a trajectory.
+
 The shared object is the extension built at install time (``setup.py``), or, in a source tree
 that was never built, compiled at first use and cached (:mod:`rovertrac._cbuild`, the developer
 fallback; the twin's C step uses the same helper); :func:`origin` says which. tests/test_ccontrol.py and

@@ -385,7 +385,7 @@ _MATMUL: dict[int, int | None] = {}
 def _matmul_rounding(lib: Any) -> int | None:
     """How this numpy rounds ``F @ e`` for a (2, 2) F and a (2,) e (the reference's (3.21), (3.22) and
     drift_w): 1 as fma(F00, e0, F01 e1) per row (OpenBLAS with FMA kernels), 0 as F00 e0 + F01 e1,
-    None as neither; probed once on 64 random products (about a quarter of them tell the two apart)."""
+    None as neither; probed once on 64 fixed products (:func:`_probe`; about a third of them tell the two apart)."""
     key = id(lib)
     if key not in _MATMUL:
         import ctypes
@@ -397,10 +397,8 @@ def _matmul_rounding(lib: Any) -> int | None:
                                       ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, *[ctypes.c_void_p] * 7]
         lib.rc_traj_check.restype = ctypes.c_int
         lib.rc_traj_check.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-        rng = np.random.default_rng(20261224)
-        found = None
-        probes = [(np.ascontiguousarray(rng.normal(size=(2, 2)) * 10.0 ** rng.uniform(-3, 3, (2, 2))),
-                   rng.normal(size=2) * 10.0 ** rng.uniform(-3, 3, 2)) for _ in range(64)]
+        probes = [(np.array([[_probe(i, 0), _probe(i, 1)], [_probe(i, 2), _probe(i, 3)]]),
+                   np.array([_probe(i, 4), _probe(i, 5)])) for i in range(64)]
         o = np.empty(2)
         for mode in (1, 0):
             ok = True
@@ -414,6 +412,12 @@ def _matmul_rounding(lib: Any) -> int | None:
                 break
         _MATMUL[key] = found
     return _MATMUL[key]
+
+
+def _probe(i: int, j: int) -> float:
+    """The j-th number of probe i of :func:`_matmul_rounding`: signs and magnitudes over six decades,
+    from math alone (numpy.random costs 8 ms of start-up)."""
+    return math.sin(1.0 + 2.718281828 * i + 1.414213562 * j * (i + 1)) * 10.0 ** ((7 * i + 3 * j) % 7 - 3)
 
 
 def _c_block(core: tuple[Any, int], p: "_Profile", tn: np.ndarray, k0: int, k1: int, q: np.ndarray,

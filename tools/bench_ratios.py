@@ -33,7 +33,8 @@ against seconds). ``quick``: 5 s runs, shorter passes. ``python tools/bench_rati
 [--tree DIR]`` prints the JSON; ``--tree DIR`` measures another checkout (e.g. the parent
 commit's) with this script, in a fresh process. Pin to one core for steadier numbers:
 ``taskset -c 0 python tools/bench_ratios.py``. ``--budget`` prints where one control step of the
-``sil_over_bare`` run goes against the bare steps of its denominator (:func:`budget`).
+``sil_over_bare`` run goes against the bare steps of its denominator (:func:`budget`; with
+``--tree DIR`` that of the other tree).
 """
 
 from __future__ import annotations
@@ -316,13 +317,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tree", help="measure this checkout's sil/ and rovertrac/ (in a fresh process)")
     ap.add_argument("--budget", action="store_true", help="where a control step goes against bare mj_step (budget())")
     a = ap.parse_args(argv)
+    if a.tree:  # --budget too: both measure the other tree's code
+        env = dict(os.environ, ROVERTRAC_BENCH_TREE=os.path.abspath(a.tree), PYTHONPATH=os.path.abspath(a.tree))
+        return subprocess.run([sys.executable, os.path.abspath(__file__), *(["--quick"] if a.quick else []),
+                               *(["--budget"] if a.budget else [])], env=env, cwd=os.path.abspath(a.tree)).returncode
     if a.budget:
         print(json.dumps(budget(5.0 if a.quick else 20.0, 1 if a.quick else 3), indent=2, sort_keys=True))
         return 0
-    if a.tree:
-        env = dict(os.environ, ROVERTRAC_BENCH_TREE=os.path.abspath(a.tree), PYTHONPATH=os.path.abspath(a.tree))
-        return subprocess.run([sys.executable, os.path.abspath(__file__), *(["--quick"] if a.quick else [])],
-                              env=env, cwd=os.path.abspath(a.tree)).returncode
     print(json.dumps(run(a.quick), indent=2, sort_keys=True))
     return 0
 
