@@ -522,7 +522,8 @@ class Twin:
     def visual_poses(self) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
         """(names, pos (7, 3) [m], quat_wxyz (7, 4)) of chassis + FL..RR wheels (last kinematics pass)."""
         ids = self._visual_ids
-        return self._visual_names, self._d.xpos[ids], self._d.xquat[ids]  # fancy indexing copies
+        d = self._d
+        return self._visual_names, d.xpos.take(ids, axis=0), d.xquat.take(ids, axis=0)  # copies (take: 0.9 µs, [ids] 2.8)
 
     def set_wheel_forces(self, force_wheel: np.ndarray) -> None:
         """Constant external force (6, 3) [N] per wheel in wheel axes [long, lat, normal], applied at the
