@@ -1012,6 +1012,8 @@ int rc_step(const double *k, const int *off, const double *in, double *rec, doub
 
 enum { TP_RW, TP_L, TP_C, TP_LA, TP_DELTA0, TP_NSP, TP_NST, TP_FMA, TP_N };
 
+static const double TRAJ_PI = 3.141592653589793; /* math.pi, the same double (M_PI is not C99) */
+
 typedef struct {
     double Rw, L, c, l, r, k, rw2c, d0;
     int nsp, nst, fma;
@@ -1111,7 +1113,7 @@ static int tchecked(tprof_t *P, double t, double mid, double *o) {
     if (v < -1e-9) return 0;
     double sd = tsin(P, d), cd = tcos(P, d);
     double av = P->r * (P->L * cd + P->c * sd), dav = P->r * (-P->L * sd + P->c * cd); /* drive_speed (3.36) */
-    if (fabs(d) >= 0.5 * M_PI || av <= 1e-3 * P->Rw) return 0;
+    if (fabs(d) >= 0.5 * TRAJ_PI || av <= 1e-3 * P->Rw) return 0;
     o[0] = v; o[1] = a; o[2] = d; o[3] = dd; o[4] = ddd; o[5] = av; o[6] = dav;
     return 1;
 }

@@ -400,6 +400,7 @@ def _matmul_rounding(lib: Any) -> int | None:
         probes = [(np.array([[_probe(i, 0), _probe(i, 1)], [_probe(i, 2), _probe(i, 3)]]),
                    np.array([_probe(i, 4), _probe(i, 5)])) for i in range(64)]
         o = np.empty(2)
+        found = None
         for mode in (1, 0):
             ok = True
             for F, e in probes:

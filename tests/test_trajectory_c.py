@@ -161,3 +161,32 @@ def test_a_pickled_trajectory_finds_its_own_core():
     assert copy._core is not None and copy.sample_scalars(11.5) == tr.sample_scalars(11.5)  # its second block
     off = pickle.loads(pickle.dumps(tj.build_trajectory(builtin("thesis-ch5"), [], [], t_end_s=1.0, compiled=False)))
     assert off._core is None
+
+
+class _OtherRounding:
+    """The C library with ``rc_matvec2`` one unit in the last place off: a numpy whose 2x2 products
+    round neither way the C core knows."""
+
+    def __init__(self, lib):
+        import ctypes
+
+        self._lib, self._ctypes = lib, ctypes
+
+        def matvec(mode, F, e, o):
+            lib.rc_matvec2(mode, F, e, o)
+            out = np.ctypeslib.as_array((ctypes.c_double * 2).from_address(o))
+            out[:] = np.nextafter(out, np.inf)
+
+        self.rc_matvec2 = matvec
+
+    def __getattr__(self, name):
+        return getattr(self._lib, name)
+
+
+def test_a_numpy_that_rounds_neither_way_runs_the_reference(monkeypatch):
+    lib, _ = _core_or_skip()
+    odd = _OtherRounding(lib)
+    monkeypatch.setattr(ccontrol, "load", lambda: (odd, None))
+    assert tj._matmul_rounding(odd) is None and tj._c_core() is None
+    tr = tj.build_trajectory(builtin("thesis-ch5"), [{"kind": "hold", "duration_s": 2.0}], [], t_end_s=2.0, v0_mps=0.2)
+    assert tr._core is None
