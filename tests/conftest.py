@@ -10,6 +10,24 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def pytest_configure(config):
+    """Once, in the process that starts the session (not in an xdist worker): the project's
+    bytecode compiled into its ``__pycache__`` folders, where every later process reads it. With
+    ``PYTHONDONTWRITEBYTECODE`` set (this sandbox and many CI images set it) no process writes it,
+    so each of the suite's CLI processes, pool workers and xdist workers compiled rovertrac/, sil/
+    and tools/ from source again (0.2-0.4 s of CPU each, measured). compileall writes the files
+    whatever that variable says; the bytecode is what any import would have compiled."""
+    if hasattr(config, "workerinput") or not sys.dont_write_bytecode:
+        return
+    import compileall
+
+    for name in ("rovertrac", "sil", "tools"):
+        compileall.compile_dir(os.path.join(ROOT, name), quiet=1, workers=1)
+
+
 @pytest.fixture
 def fakes(monkeypatch):
     """``sil.scenario.adapters`` builds the straight-line test plant and the ramp controller (jerk 0.2
