@@ -379,6 +379,16 @@ def _c_core() -> tuple[Any, int] | None:
     return None if fma is None else (lib, fma)
 
 
+def compiled_reason() -> str | None:
+    """Why a trajectory built now would integrate in Python (None: in C, :func:`_c_core`)."""
+    from rovertrac import ccontrol
+
+    lib, why = ccontrol.load()
+    if lib is None:
+        return why
+    return None if _matmul_rounding(lib) is not None else "numpy's 2x2 products round neither way the C core knows"
+
+
 _MATMUL: dict[int, int | None] = {}
 
 

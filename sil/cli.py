@@ -52,16 +52,20 @@ from rovertrac import __version__ as VERSION  # noqa: E402  (the one place: rove
 
 def version_text() -> str:
     """``rovertrac --version``: the package, the MuJoCo it runs with, and which C cores are active
-    (where from: the extension built at install time or the developer fallback's first-use compile)."""
+    (where from: the extension built at install time or the developer fallback's first-use compile;
+    the desired trajectory integrates in the controller core's shared object)."""
     import mujoco
 
-    from rovertrac import ccontrol
+    from rovertrac import ccontrol, trajectory
     from sil.twin import cstep
 
     lib, why = ccontrol.load()
     ctrl = f"C ({ccontrol.origin()})" if lib is not None else f"Python ({why})"
     twin = f"C ({cstep.origin()})" if cstep.load() is not None else f"Python ({cstep.unavailable_reason()})"
-    return f"rovertrac {VERSION}\nmujoco {mujoco.__version__}\ncontroller core: {ctrl}\ntwin step: {twin}"
+    why = trajectory.compiled_reason()
+    traj = "C (in the controller core's object)" if why is None else f"Python ({why})"
+    return (f"rovertrac {VERSION}\nmujoco {mujoco.__version__}\ncontroller core: {ctrl}\ntwin step: {twin}\n"
+            f"desired trajectory: {traj}")
 
 
 class _Version(argparse.Action):

@@ -39,8 +39,10 @@ def test_version_from_one_place_with_mujoco_and_the_cores():
     lines = r.stdout.splitlines()
     assert lines[:2] == [f"rovertrac {rovertrac.__version__}", f"mujoco {mujoco.__version__}"]
     assert lines[2].startswith("controller core: ") and lines[3].startswith("twin step: ")
+    assert lines[4].startswith("desired trajectory: ")
     off = _cli("--version", env={"ROVERTRAC_NO_C": "1"}).stdout.splitlines()
-    assert off[2:] == ["controller core: Python (ROVERTRAC_NO_C is set)", "twin step: Python (ROVERTRAC_NO_C is set)"]
+    assert off[2:] == ["controller core: Python (ROVERTRAC_NO_C is set)", "twin step: Python (ROVERTRAC_NO_C is set)",
+                       "desired trajectory: Python (ROVERTRAC_NO_C is set)"]
 
 
 def test_help_lists_every_command_and_the_exit_codes():

@@ -145,8 +145,9 @@ def test_no_c_switch_and_the_matmul_probe(monkeypatch):
     o = np.empty(2)
     lib.rc_matvec2(fma, F.ctypes.data, e.ctypes.data, o.ctypes.data)
     assert np.array_equal(o, F @ e)  # the probed rounding is numpy's on a product it did not see
+    assert tj.compiled_reason() is None
     monkeypatch.setenv("ROVERTRAC_NO_C", "1")
-    assert tj._c_core() is None
+    assert tj._c_core() is None and tj.compiled_reason() == "ROVERTRAC_NO_C is set"
     tr = tj.build_trajectory(builtin("thesis-ch5"), [{"kind": "hold", "duration_s": 2.0}], [], t_end_s=2.0, v0_mps=0.2)
     assert tr._core is None and math.isfinite(tr.sample_scalars(1.0)[0])
 
@@ -188,5 +189,6 @@ def test_a_numpy_that_rounds_neither_way_runs_the_reference(monkeypatch):
     odd = _OtherRounding(lib)
     monkeypatch.setattr(ccontrol, "load", lambda: (odd, None))
     assert tj._matmul_rounding(odd) is None and tj._c_core() is None
+    assert tj.compiled_reason() == "numpy's 2x2 products round neither way the C core knows"  # rovertrac --version
     tr = tj.build_trajectory(builtin("thesis-ch5"), [{"kind": "hold", "duration_s": 2.0}], [], t_end_s=2.0, v0_mps=0.2)
     assert tr._core is None
