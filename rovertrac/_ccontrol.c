@@ -1181,14 +1181,14 @@ static int trk4(tprof_t *P, const double *tn, int k, const double *q, const doub
 static void tF(tprof_t *P, const double *q, const double *eta, double *F, double *w) {
     double L = P->L, l = P->l, r = P->r;
     double th = P->rw2c * (q[4] - q[3]), dp = q[6];
-    double a = th + dp, s = tsin(P, dp);
-    F[0] = r * (L * tcos(P, a) - l * tsin(P, a) * s); /* (3.47) */
-    F[1] = -l * tsin(P, a);
-    F[2] = r * (L * tsin(P, a) + l * tcos(P, a) * s);
-    F[3] = l * tcos(P, a);
+    double a = th + dp, s = tsin(P, dp), sa = tsin(P, a), ca = tcos(P, a); /* one sin, cos each: the same values */
+    F[0] = r * (L * ca - l * sa * s); /* (3.47) */
+    F[1] = -l * sa;
+    F[2] = r * (L * sa + l * ca * s);
+    F[3] = l * ca;
     double cd = tcos(P, dp), e0 = eta[0], dpd = eta[1];
     double ad = r * s * e0 + dpd; /* θ̇ + δ̇p */
-    double sa = tsin(P, a), ca = tcos(P, a), Fd[4];
+    double Fd[4];
     Fd[0] = r * (-L * sa * ad - l * (ca * ad * s + sa * cd * dpd));
     Fd[1] = -l * ca * ad;
     Fd[2] = r * (L * ca * ad + l * (-sa * ad * s + ca * cd * dpd));
@@ -1200,8 +1200,9 @@ static void tF(tprof_t *P, const double *q, const double *eta, double *F, double
 static void tlook(tprof_t *P, const double *q, double *y) {
     double L = P->L, c = P->c, l = P->l;
     double th = P->rw2c * (q[4] - q[3]), dp = q[6];
-    y[0] = q[0] + L * tcos(P, th) - c * tsin(P, th) + l * tcos(P, dp + th); /* (3.46) */
-    y[1] = q[1] + L * tsin(P, th) + c * tcos(P, th) + l * tsin(P, dp + th);
+    double st = tsin(P, th), ct = tcos(P, th), sa = tsin(P, dp + th), ca = tcos(P, dp + th);
+    y[0] = q[0] + L * ct - c * st + l * ca; /* (3.46) */
+    y[1] = q[1] + L * st + c * ct + l * sa;
 }
 
 /* _quintic: c0..c5 in s = (t - t0)/h of the quintic Hermite */

@@ -153,6 +153,14 @@ def _lib():
     lib.rc_pysq.argtypes = [ctypes.c_double]
     lib.rc_pysum.restype = ctypes.c_double
     lib.rc_pysum.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    # the desired trajectory's integration (rovertrac.trajectory), in the same object
+    ptr = ctypes.c_void_p
+    lib.rc_matvec2.restype = None
+    lib.rc_matvec2.argtypes = [ctypes.c_int, ptr, ptr, ptr]
+    lib.rc_traj_block.restype = ctypes.c_int
+    lib.rc_traj_block.argtypes = [ptr, ptr, ctypes.c_int, ctypes.c_int, ctypes.c_int, ptr, ptr, ctypes.c_int, *[ptr] * 7]
+    lib.rc_traj_check.restype = ctypes.c_int
+    lib.rc_traj_check.argtypes = [ptr, ptr, ctypes.c_int]
     if (tuple(_names(lib, 1)) != _INPUTS or tuple(_names(lib, 2)) != _AUX or tuple(_names(lib, 4)) != _SINPUTS
             or tuple(_names(lib, 5)) != _SAUX):
         return None, f"{os.path.basename(_SRC)} and rovertrac/ccontrol.py disagree on the input/output tables", None

@@ -368,25 +368,28 @@ def _rk4(p: _Profile, tn: np.ndarray, k: int, q: np.ndarray, eta_r: np.ndarray) 
 
 def _c_core() -> tuple[Any, int] | None:
     """(the controller's C library, numpy's matmul rounding) when the C integration reproduces the
-    reference here, else None: ``ROVERTRAC_NO_C``, no C core (:func:`rovertrac.ccontrol.load`), or a
-    numpy whose 2x2 matrix-vector product rounds neither way ``_ccontrol.c`` knows."""
-    from rovertrac import ccontrol  # the shared object is the controller core's (imported when first needed)
-
-    lib = ccontrol.load()[0]
-    if lib is None:
-        return None
-    fma = _matmul_rounding(lib)
-    return None if fma is None else (lib, fma)
+    reference here, else None (:func:`compiled_reason` says why)."""
+    return _core_and_reason()[0]
 
 
 def compiled_reason() -> str | None:
-    """Why a trajectory built now would integrate in Python (None: in C, :func:`_c_core`)."""
-    from rovertrac import ccontrol
+    """Why a trajectory built now would integrate in Python (None: in C)."""
+    return _core_and_reason()[1]
+
+
+def _core_and_reason() -> tuple[tuple[Any, int] | None, str | None]:
+    """(:func:`_c_core`, :func:`compiled_reason`): ``ROVERTRAC_NO_C``, no C core
+    (:func:`rovertrac.ccontrol.load`), or a numpy whose 2x2 matrix-vector product rounds neither
+    way ``_ccontrol.c`` knows."""
+    from rovertrac import ccontrol  # the shared object is the controller core's (imported when first needed)
 
     lib, why = ccontrol.load()
     if lib is None:
-        return why
-    return None if _matmul_rounding(lib) is not None else "numpy's 2x2 products round neither way the C core knows"
+        return None, why
+    fma = _matmul_rounding(lib)
+    if fma is None:
+        return None, "numpy's 2x2 products round neither way the C core knows"
+    return (lib, fma), None
 
 
 _MATMUL: dict[int, int | None] = {}
@@ -398,15 +401,6 @@ def _matmul_rounding(lib: Any) -> int | None:
     None as neither; probed once on 64 fixed products (:func:`_probe`; about a third of them tell the two apart)."""
     key = id(lib)
     if key not in _MATMUL:
-        import ctypes
-
-        lib.rc_matvec2.restype = None
-        lib.rc_matvec2.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        lib.rc_traj_block.restype = ctypes.c_int
-        lib.rc_traj_block.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int,
-                                      ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, *[ctypes.c_void_p] * 7]
-        lib.rc_traj_check.restype = ctypes.c_int
-        lib.rc_traj_check.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
         probes = [(np.array([[_probe(i, 0), _probe(i, 1)], [_probe(i, 2), _probe(i, 3)]]),
                    np.array([_probe(i, 4), _probe(i, 5)])) for i in range(64)]
         o = np.empty(2)
@@ -532,9 +526,10 @@ class DesiredTrajectory:
     y_d, yd_dot : (n, 2) [m], [m/s]; yd_ddot : (n, 2) [m/s²] (right limits at corners).
     """
 
-    def __init__(self, profile: _Profile, tn: np.ndarray, t_end: float, q0: np.ndarray, compiled: bool = True) -> None:
+    def __init__(self, profile: _Profile, tn: np.ndarray, t_end: float, q0: np.ndarray,
+                 core: tuple[Any, int] | None = None) -> None:
         self._p = profile
-        self._core = _c_core() if compiled else None
+        self._core = core  # _c_core() of build_trajectory, or None: the Python blocks
         self.t = _ro(tn)
         self.t_end = t_end
         self._hi = t_end * (1.0 + 1e-12) + 1e-9
@@ -759,20 +754,19 @@ def build_trajectory(
     """
     core = _c_core() if compiled else None
     return DesiredTrajectory(*_checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0, dt_s, v0_mps,
-                                            core=core), compiled=core is not None)
+                                            core=core), core=core)
 
 
-def check_trajectory(*args: Any, **kwargs: Any) -> None:
+def check_trajectory(*args: Any, compiled: bool = True, **kwargs: Any) -> None:
     """The checks of :func:`build_trajectory` on its arguments (the same
     :class:`TrajectoryError`), without integrating the first block (a scenario's validation:
     the run builds its own trajectory)."""
-    _checked_grid(*args, **kwargs)
+    _checked_grid(*args, core=_c_core() if compiled else None, **kwargs)
 
 
-def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, dt_s=0.01, v0_mps=0.0, *, compiled=True,
-                  core=False):
+def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, dt_s=0.01, v0_mps=0.0, *, core=None):
     """(profile, grid nodes, t_end, q0) of :func:`build_trajectory`, every profile check done
-    (``core``: :func:`_c_core`'s answer if the caller has it; ``compiled`` False: the Python checks)."""
+    (``core``: :func:`_c_core`, in C where it passes; None: in Python)."""
     t_end = _num({"t_end_s": t_end_s}, "t_end_s", "build_trajectory", 0.0, strict=True)
     dt = _num({"dt_s": dt_s}, "dt_s", "build_trajectory", 0.0, strict=True)
     v0 = _num({"v0_mps": v0_mps}, "v0_mps", "build_trajectory")
@@ -800,8 +794,6 @@ def _checked_grid(params, speed_segments, steer_segments, t_end_s, qhat0=None, d
     # the profiles at every time the integration evaluates them, in its order: node k's right
     # limit, then the RK4 midpoint and end of interval k (in C where every check passes there with
     # the same numbers; else here, which raises the reference's error)
-    if core is False:
-        core = _c_core() if compiled else None
     passed = core is not None and core[0].rc_traj_check(p.c_layout(core[1]).ctypes.data, tn.ctypes.data, n) == 0
     for k in range(0 if passed else n):
         t = float(tn[k])

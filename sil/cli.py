@@ -62,8 +62,8 @@ def version_text() -> str:
     lib, why = ccontrol.load()
     ctrl = f"C ({ccontrol.origin()})" if lib is not None else f"Python ({why})"
     twin = f"C ({cstep.origin()})" if cstep.load() is not None else f"Python ({cstep.unavailable_reason()})"
-    why = trajectory.compiled_reason()
-    traj = "C (in the controller core's object)" if why is None else f"Python ({why})"
+    traj_why = trajectory.compiled_reason()
+    traj = "C (in the controller core's object)" if traj_why is None else f"Python ({traj_why})"
     return (f"rovertrac {VERSION}\nmujoco {mujoco.__version__}\ncontroller core: {ctrl}\ntwin step: {twin}\n"
             f"desired trajectory: {traj}")
 
