@@ -125,6 +125,50 @@ def test_slip_events_marked_on_their_wheel_only():
     plt = figures._plt()
     runs = _synthetic_runs(2)
     fig = figures._ratios(plt, runs, figures._colors(2), "x")
-    spans = {ax.get_title(loc="left"): len(ax.patches) for ax in fig.axes}
-    assert spans.pop("front left (FL)") == 1 and not any(spans.values())
+    spans = {ax.get_title(loc="left"): _slip_spans(ax) for ax in fig.axes}
+    assert len(spans.pop("front left (FL)")) == 1 and not any(spans.values())
+    plt.close(fig)
+
+
+def _slip_spans(ax) -> list[tuple[float, float]]:
+    """The (start, end) [s] of the hatched slip spans drawn on ``ax``."""
+    from matplotlib.collections import PolyCollection
+
+    return [(float(p.vertices[:, 0].min()), float(p.vertices[:, 0].max()))
+            for c in ax.collections if isinstance(c, PolyCollection) and c.get_hatch() == figures._SLIP_HATCH
+            for p in c.get_paths()]
+
+
+def _axvspan_reference(ax, events, wheel, color) -> None:
+    """The drawing that figures._shade_slips replaced: one axvspan and one marker per event."""
+    for ev in events:
+        if wheel is None or ev.get("wheel") == wheel:
+            a, b = float(ev["t_start_s"]), float(ev["t_end_s"])
+            ax.axvspan(a, max(b, a + 1e-3), facecolor="none", edgecolor=color, hatch=figures._SLIP_HATCH, alpha=0.45, lw=0)
+            ax.plot([a], [1.0], marker="v", color=color, ms=6, transform=ax.get_xaxis_transform(), clip_on=False, zorder=5)
+
+
+def test_slip_spans_are_the_pixels_of_one_axvspan_per_event():
+    """The slip events of a wheel (one shorter than a millisecond, one ending past the data, one
+    of another wheel) as one hatched collection: the spans are the events', the x limits reach
+    the last end as axvspan's do, and the figure is the same image as one axvspan and one start
+    marker per event."""
+    plt = figures._plt()
+    events = [{"wheel": "FL", "t_start_s": 0.2, "t_end_s": 0.35}, {"wheel": "FL", "t_start_s": 0.5, "t_end_s": 0.5},
+              {"wheel": "FR", "t_start_s": 0.6, "t_end_s": 0.7}, {"wheel": "FL", "t_start_s": 0.9, "t_end_s": 1.3}]
+    images = []
+    for draw in (figures._shade_slips, _axvspan_reference):
+        fig, ax = plt.subplots(figsize=(4.0, 2.0))
+        ax.plot([0.0, 1.0], [0.0, 1.0])  # the data end at 1 s, the last event at 1.3 s
+        assert draw(ax, events, "FL", "C1") in (True, None)
+        fig.canvas.draw()
+        if draw is figures._shade_slips:
+            assert _slip_spans(ax) == [(0.2, 0.35), (0.5, 0.501), (0.9, 1.3)]
+            assert not ax.patches
+        assert ax.get_xlim()[1] > 1.3
+        images.append(np.asarray(fig.canvas.buffer_rgba()).copy())
+        plt.close(fig)
+    assert images[0].shape == images[1].shape and np.array_equal(images[0], images[1])
+    fig, ax = plt.subplots()
+    assert figures._shade_slips(ax, events, "CL", "C1") is False and not ax.collections and not ax.lines
     plt.close(fig)

@@ -185,17 +185,26 @@ _SLIP_HATCH = "////"
 
 
 def _shade_slips(ax: Any, events: Sequence[dict[str, Any]], wheel: str | None, color: Any) -> bool:
-    """Hatch the slip events (of ``wheel``, or all) and mark their starts; True if any."""
-    any_ = False
-    for ev in events:
-        if wheel is not None and ev.get("wheel") != wheel:
-            continue
-        a, b = float(ev["t_start_s"]), float(ev["t_end_s"])
-        # hatched, so that the event reads apart from the (filled) error bands of overlaid variants
-        ax.axvspan(a, max(b, a + 1e-3), facecolor="none", edgecolor=color, hatch=_SLIP_HATCH, alpha=0.45, lw=0)
-        ax.plot([a], [1.0], marker="v", color=color, ms=6, transform=ax.get_xaxis_transform(), clip_on=False, zorder=5)
-        any_ = True
-    return any_
+    """Hatch the slip events (of ``wheel``, or all) and mark their starts; True if any.
+
+    One hatched collection of every span and one line of every start marker per call (drawn as
+    one ``axvspan`` and one marker per event would be, the same pixels): a figure of a run with
+    hundreds of events spent about a fifth of its drawing time adding the artists one by one."""
+    from matplotlib.collections import PolyCollection
+
+    spans = [(float(ev["t_start_s"]), float(ev["t_end_s"])) for ev in events if wheel is None or ev.get("wheel") == wheel]
+    if not spans:
+        return False
+    tx = ax.get_xaxis_transform()  # x in data, y in axes coordinates (0 to 1), as axvspan
+    # hatched, so that the event reads apart from the (filled) error bands of overlaid variants
+    ends = [(a, max(b, a + 1e-3)) for a, b in spans]
+    ax.add_collection(PolyCollection([[(a, 0.0), (a, 1.0), (e, 1.0), (e, 0.0)] for a, e in ends], facecolors="none",
+                                     edgecolors=[color], hatch=_SLIP_HATCH, alpha=0.45, linewidths=0, transform=tx),
+                      autolim=False)
+    ax.update_datalim([(x, 0.0) for span in ends for x in span], updatex=True, updatey=False)  # x limits, as axvspan's
+    ax.plot([a for a, _ in spans], [1.0] * len(spans), ls="none", marker="v", color=color, ms=6, transform=tx,
+            clip_on=False, zorder=5)
+    return True
 
 
 def _mark_faults(ax: Any, run: "RunData", wheel: str | None, color: Any) -> bool:
