@@ -99,3 +99,31 @@ def test_interrupted_compare_marks_the_variants_never_run(tmp_path, fakes, monke
     cmp = json.loads((out / "comparison.json").read_text())
     assert cmp["variants"] == ["slow", "fast", "third"] and cmp["not_run"] == ["fast", "third"]
     assert list(cmp["summaries"]) == ["slow"]
+
+
+def test_a_campaign_report_groups_its_runs_by_grid_point_in_one_pass():
+    """sweep.md's per-point tables and the figures against the axis take each grid point's runs
+    from one pass over the run table (sil.campaign.report._rows_by_point): the same rows, in run
+    order, as filtering the whole table once per point and variant (which took runs x points:
+    11.6 s against 1.5 s for the table of 20 000 runs at 2 000 points)."""
+    import random
+
+    from sil.campaign import report
+
+    rnd = random.Random(7)
+    n = 500
+    cols = {"variant": [rnd.choice(["pinv", "optimal", "minimax"]) for _ in range(n)],
+            "axis.terrain.friction.mu_long": [rnd.choice([0.1, 0.2, 0.30000000000000004, 1, 1.0]) for _ in range(n)],
+            "status": [rnd.choice(["ok", "diverged", "error", "lost", "interrupted"]) for _ in range(n)]}
+    ax = cols["axis.terrain.friction.mu_long"]
+    for results in (False, True):
+        got = report._rows_by_point(cols, "terrain.friction.mu_long", results=results)
+        want = {}
+        for v in dict.fromkeys(cols["variant"]):
+            for x in sorted(set(ax)):
+                rows = [i for i in range(n) if cols["variant"][i] == v and ax[i] == x
+                        and (not results or cols["status"][i] in report._RESULT)]
+                if rows:
+                    want[(v, x)] = rows
+        assert got == want
+        assert sum(map(len, got.values())) == (n if not results else sum(s in report._RESULT for s in cols["status"]))

@@ -248,9 +248,20 @@ def _variants(cols: Mapping[str, list[Any]]) -> list[str]:
     return seen
 
 
-def _values(cols: Mapping[str, list[Any]], metric: str, variant: str, where: Any = None) -> list[float]:
-    return [cols[metric][i] for i in range(len(cols["variant"]))
-            if cols["variant"][i] == variant and cols["status"][i] in _RESULT and (where is None or where(i))]
+def _values(cols: Mapping[str, list[Any]], metric: str, variant: str) -> list[float]:
+    """The ``metric`` of every run of ``variant`` with a result (status ``ok`` or ``diverged``), in run order."""
+    return [val for v, st, val in zip(cols["variant"], cols["status"], cols[metric]) if v == variant and st in _RESULT]
+
+
+def _rows_by_point(cols: Mapping[str, list[Any]], axis: str, results: bool = False) -> dict[tuple[Any, Any], list[int]]:
+    """(variant, value of ``axis``) -> the rows of that grid point, in run order (only those with a
+    result, status ``ok`` or ``diverged``, if ``results``): one pass over the runs, so that a
+    report's per-point tables and figures take time linear in the runs, not runs x points."""
+    out: dict[tuple[Any, Any], list[int]] = {}
+    for i, (v, x, st) in enumerate(zip(cols["variant"], cols[f"axis.{axis}"], cols["status"])):
+        if not results or st in _RESULT:
+            out.setdefault((v, x), []).append(i)
+    return out
 
 
 def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: list[str], axis: str | None,
@@ -281,13 +292,14 @@ def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: l
               "it diverged) and a finite value; std is the sample standard deviation "
               "(ddof 1), quantiles by linear interpolation, and the 95 % confidence interval of the mean is "
               "t-based: mean ± t(0.975, n − 1) · std / √n.", ""]
+    at = _rows_by_point(cols, axis, results=sw["samples"] > 1) if axis is not None else {}
     for m in metrics:
         unit = table.schema.field(m).metadata.get(b"unit", b"").decode()
         lines += [f"### `{m}`" + (f" [{unit}]" if unit else ""), ""]
         lines.append(_stats_table([(v, stats(_values(cols, m, v))) for v in _variants(cols)], "variant"))
         if axis is not None and sw["samples"] > 1:
             xs = sorted(set(cols[f"axis.{axis}"]))
-            rows = [(f"{v}, {axis} = {_g(x)}", stats(_values(cols, m, v, lambda i, x=x: cols[f'axis.{axis}'][i] == x)))
+            rows = [(f"{v}, {axis} = {_g(x)}", stats([cols[m][i] for i in at.get((v, x), ())]))
                     for v in _variants(cols) for x in xs]
             lines.append(_stats_table(rows, "variant, point"))
         elif axis is not None:
@@ -298,8 +310,8 @@ def _markdown(camp: Mapping[str, Any], cols: Mapping[str, list[Any]], metrics: l
             for x in xs:
                 cells = []
                 for v in vs:
-                    got = [cols[m][i] for i in range(n) if cols["variant"][i] == v and cols[f"axis.{axis}"][i] == x]
-                    st = [cols["status"][i] for i in range(n) if cols["variant"][i] == v and cols[f"axis.{axis}"][i] == x]
+                    rows_vx = at.get((v, x), ())
+                    got, st = [cols[m][i] for i in rows_vx], [cols["status"][i] for i in rows_vx]
                     cells.append(", ".join(_g(g) + ("" if s == "ok" else f" ({s})") for g, s in zip(got, st)) or "-")
                 lines.append(f"| {_g(x)} | " + " | ".join(cells) + " |")
             lines.append("")
@@ -337,7 +349,7 @@ def write_figures(out_dir: str, camp: Mapping[str, Any], cols: Mapping[str, list
             os.remove(os.path.join(fig_dir, old))
     names: list[str] = []
     variants = _variants(cols)
-    n = len(cols["run_id"])
+    at = _rows_by_point(cols, axis, results=True) if axis is not None else {}
     for m in metrics:
         if axis is not None:
             fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=110)
@@ -345,8 +357,7 @@ def write_figures(out_dir: str, camp: Mapping[str, Any], cols: Mapping[str, list
             for v in variants:
                 med, lo, hi, xv = [], [], [], []
                 for x in xs:
-                    vals = [cols[m][i] for i in range(n) if cols["variant"][i] == v and cols[f"axis.{axis}"][i] == x
-                            and cols["status"][i] in _RESULT and math.isfinite(cols[m][i])]
+                    vals = [cols[m][i] for i in at.get((v, x), ()) if math.isfinite(cols[m][i])]
                     if vals:
                         q = np.quantile(vals, [0.05, 0.5, 0.95])
                         xv.append(x)
