@@ -1153,7 +1153,7 @@ static void tq1v(tprof_t *P, const double *x, const double *e, double *o) {
     o[1] = a * st * e0;
     o[2] = n41 * e0;
     o[3] = cp * e0;
-    o[4] = (2.0 * P->c / P->L * sp + cp) * e0;
+    o[4] = (k * sp + cp) * e0; /* 2c/L sin δp + cos δp, as drive_column (k = 2c/L, the same double) */
     o[5] = e0;
     o[6] = e1;
 }
