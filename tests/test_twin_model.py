@@ -319,3 +319,48 @@ def test_the_sensors_gather_is_the_field_by_field_readout():
             np.testing.assert_array_equal(getattr(n, k), want[k], err_msg=k)
         assert (n.yaw, n.yaw_rate) == (yaw, yaw_rate)
     assert abs(quiet.sensors().suspension).max() > 0 and abs(quiet.sensors().wheel_torque).max() > 0
+
+
+@pytest.mark.parametrize("terrain", [TwinTerrain(kind="heightfield"),
+                                     TwinTerrain(kind="incline", incline_deg=12.0, incline_heading_deg=70.0)],
+                         ids=["heightfield", "incline"])
+def test_the_c_sensors_are_the_python_sensors_bit_for_bit(terrain):
+    """``rt_sensors`` (the C path of ``Twin.sensors``) computes what ``Twin._sensors_py`` does, bit for
+    bit: the gathered arrays, the suspension less its springref, roll and pitch against the
+    model's gravity (rotated on the incline), the raw yaw and the yaw rate; over random torques
+    and steering that roll, pitch and turn the rover, and at states set by hand where the clamp
+    of the attitude and the atan2 quadrants matter (a quaternion turned past +/- pi, gravity
+    along a body axis, a NaN)."""
+    from rovertrac.measurement import ARRAY_SLICES
+    from sil.twin import cstep
+
+    if cstep.load() is None:
+        pytest.skip(f"no C step: {cstep.unavailable_reason()}")
+    tw = Twin(builtin("thesis-ch5"), TwinSettings(seed=3, terrain=terrain))
+    assert tw._csens is not None
+    rng = np.random.default_rng(1)
+    n = len(tw._csens_head)
+
+    def same():
+        tw._csens.read()
+        buf, yaw, yaw_rate = tw._sensors_py()
+        c = tw._csens.buf
+        np.testing.assert_array_equal(c[:n], buf)  # NaN where NaN
+        np.testing.assert_array_equal(c[n:], [yaw, yaw_rate])
+        return buf, yaw
+
+    roll_pitch, yaws = [], []
+    for _ in range(60):
+        tw.step_hold(rng.normal(0.0, 25.0, 6), np.array([rng.normal(0.0, 5.0), 0.0]), 5)
+        buf, yaw = same()
+        roll_pitch.append(buf[ARRAY_SLICES["roll_pitch"]])
+        yaws.append(yaw)
+    rp = np.array(roll_pitch)
+    assert np.count_nonzero(rp) == rp.size and np.count_nonzero(yaws) == len(yaws)  # every term was computed
+    d = tw.data
+    for q in ([0.0, 0.0, 0.0, 1.0], [-0.01, 0.0, 0.0, 1.0], [0.70710678, 0.70710678, 0.0, 0.0],
+              [0.70710678, 0.0, 0.70710678, 0.0], [0.5, -0.5, 0.5, -0.5], [float("nan"), 0.0, 0.0, 1.0]):
+        d.qpos[3:7] = q
+        d.qvel[3:6] = rng.normal(0.0, 1.0, 3)
+        same()
+

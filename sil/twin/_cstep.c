@@ -770,3 +770,41 @@ typedef struct {
 int rt_hold_ctx(const rt_ctx_t* c, int nstep) { return rt_hold(c->m, c->d, c->o, c->trec, c->h, nstep); }
 
 int rt_readout_ctx(const rt_ctx_t* c, int nhold) { return rt_readout(c->m, c->d, c->o, c->t, nhold, c->out); }
+
+/* ---- the sensors' readout (Twin.sensors without the noise) -------------------------------- */
+
+/* Where each value of the Measurement's buffer comes from (Twin._measurement_gather). */
+typedef struct {
+  const int* idx;          /* (n) indices into qpos | qvel | sensordata | actuator_force */
+  const double* susp_ref;  /* (6) springref of each suspension slide [m] */
+  int n;                   /* values of the buffer: rovertrac.measurement.N_ARRAY_VALUES */
+  int roll_pitch;          /* offset of roll and pitch in the buffer (computed, not gathered) */
+  int susp;                /* offset of the six suspension compressions */
+  double g[3];             /* unit vector of the model's gravity (world frame) */
+} rt_sens_t;
+
+/* out[0..n): the Measurement's buffer (layout rovertrac.measurement.ARRAY_SLICES); out[n]: the yaw
+   of the free joint's quaternion in (-pi, pi] (before Twin.sensors makes it continuous), out[n + 1]:
+   the yaw rate. The same operations in the same order as Twin._sensors_py (its reference). */
+void rt_sensors(const mjModel* m, const mjData* d, const rt_sens_t* s, double* out) {
+  const int nq = m->nq, nv = m->nv, ns = m->nsensordata;
+  for (int k = 0; k < s->n; k++) {
+    int j = s->idx[k];
+    out[k] = j < nq ? d->qpos[j] : j < nq + nv ? d->qvel[j - nq]
+           : j < nq + nv + ns ? d->sensordata[j - nq - nv] : d->actuator_force[j - nq - nv - ns];
+  }
+  const double qw = d->qpos[3], qx = d->qpos[4], qy = d->qpos[5], qz = d->qpos[6];
+  const double wx = d->qvel[3], wy = d->qvel[4], wz = d->qvel[5];
+  out[s->n] = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));  /* yaw_of_quat */
+  out[s->n + 1] = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz;
+  const double gx = s->g[0], gy = s->g[1], gz = s->g[2];
+  const double r02 = 2.0 * (qx * qz + qw * qy), r12 = 2.0 * (qy * qz - qw * qx), r22 = 1.0 - 2.0 * (qx * qx + qy * qy);
+  const double r01 = 2.0 * (qx * qy - qw * qz), r11 = 1.0 - 2.0 * (qx * qx + qz * qz), r21 = 2.0 * (qy * qz + qw * qx);
+  const double r00 = 1.0 - 2.0 * (qy * qy + qz * qz), r10 = 2.0 * (qx * qy + qw * qz), r20 = 2.0 * (qx * qz - qw * qy);
+  const double gbx = r00 * gx + r10 * gy + r20 * gz, gby = r01 * gx + r11 * gy + r21 * gz, gbz = r02 * gx + r12 * gy + r22 * gz;
+  double c = gbx < 1.0 ? gbx : 1.0;  /* max(-1.0, min(1.0, gbx)) of Python, NaN included */
+  c = c > -1.0 ? c : -1.0;
+  out[s->roll_pitch] = atan2(-gby, -gbz);
+  out[s->roll_pitch + 1] = asin(c);
+  for (int w = 0; w < 6; w++) out[s->susp + w] = out[s->susp + w] - s->susp_ref[w];
+}

@@ -15,6 +15,9 @@ Per call: ``rt_hold`` runs a control hold (up to ``n`` physics steps with the to
 recording every step's wheel forces into the truth ring, stopping where the Ackermann quartic is
 due for a refit); ``rt_readout`` writes the truth of the last step and of the last hold into one
 block laid out as :data:`READOUT`. ``Twin._py_readout`` is the numpy reference of that block.
+``rt_sensors`` (:class:`CSensors`) writes the controller's measurement (``Twin.sensors`` before its
+noise) in the buffer layout of ``rovertrac.measurement.ARRAY_SLICES``; ``Twin._sensors_py`` is its
+reference.
 
 ``_cstep.c`` inlines MuJoCo's ``mj_step1`` (the fused step), which is MuJoCo-internal and may
 change between releases. The C path is therefore used only with the MuJoCo versions it has been
@@ -35,7 +38,7 @@ import numpy as np
 
 from rovertrac import _cbuild
 
-__all__ = ["load", "COverride", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason",
+__all__ = ["load", "COverride", "CSensors", "TESTED_MUJOCO", "READOUT", "READOUT_SLICES", "READOUT_SIZE", "unavailable_reason",
            "origin"]
 
 # MuJoCo releases whose mj_step1 the fused C step reproduces bitwise (tests/test_twin_friction.py);
@@ -82,6 +85,11 @@ class _Truth(ctypes.Structure):
 class _Hold(ctypes.Structure):
     _fields_ = [("u", ctypes.c_void_p), ("ack", ctypes.c_void_p), ("t_start", ctypes.c_void_p), ("lim", ctypes.c_double),
                 ("nu", ctypes.c_int), ("steer_fl", ctypes.c_int)]
+
+
+class _Sens(ctypes.Structure):  # rt_sens_t
+    _fields_ = [("idx", ctypes.c_void_p), ("susp_ref", ctypes.c_void_p), ("n", ctypes.c_int), ("roll_pitch", ctypes.c_int),
+                ("susp", ctypes.c_int), ("g", ctypes.c_double * 3)]
 
 
 class _Ctx(ctypes.Structure):
@@ -173,6 +181,8 @@ def _lib():
         for fn in (lib.rt_hold_ctx, lib.rt_readout_ctx):
             fn.restype = ctypes.c_int
             fn.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.rt_sensors.restype = None
+        lib.rt_sensors.argtypes = [ctypes.c_void_p] * 4
         lib.rt_soil_compute.restype = None
         lib.rt_soil_compute.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.rt_soil_apply.restype = ctypes.c_int
@@ -259,6 +269,30 @@ class COverride:
 
     def apply(self) -> int:
         return self._lib.rt_override(self._pm, self._pd, self._ps)
+
+
+class CSensors:
+    """The C twin of ``Twin._sensors_py`` (``rt_sensors``) for one (model, data) pair: each call writes
+    :attr:`buf`, the Measurement's buffer (``n`` values gathered from ``qpos | qvel | sensordata |
+    actuator_force`` by ``idx``, roll and pitch at ``roll_pitch``, the suspension at ``susp`` less
+    ``susp_ref``), then the yaw of the free joint in (-pi, pi] and the yaw rate."""
+
+    def __init__(self, lib, m: mujoco.MjModel, d: mujoco.MjData, idx: np.ndarray, susp_ref: np.ndarray,
+                 g_unit: tuple[float, float, float], roll_pitch: int, susp: int) -> None:
+        n = len(idx)
+        if int(np.max(idx)) >= m.nq + m.nv + m.nsensordata + m.nu or int(np.min(idx)) < 0:
+            raise ValueError("a sensor index is outside qpos | qvel | sensordata | actuator_force")
+        self._keep = (np.ascontiguousarray(idx, dtype=np.int32), np.ascontiguousarray(susp_ref, dtype=float).reshape(6))
+        self._s = _Sens(self._keep[0].ctypes.data, self._keep[1].ctypes.data, n, int(roll_pitch), int(susp),
+                        (ctypes.c_double * 3)(*g_unit))
+        self.buf = np.zeros(n + 2)
+        self._m, self._d = m, d  # the pointers below stay valid while these live
+        self._args = (m._address, d._address, ctypes.addressof(self._s), self.buf.ctypes.data)
+        self._fn = lib.rt_sensors
+
+    def read(self) -> None:
+        """Fill :attr:`buf` from the data's current state."""
+        self._fn(*self._args)
 
 
 def soil_row(soil) -> list[float]:

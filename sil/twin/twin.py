@@ -85,8 +85,8 @@ class Twin:
     settings : :class:`~sil.twin.settings.TwinSettings`.
     backend : ``"auto"`` (C override step if it compiles, else Python), ``"c"`` or ``"python"``
         (the reference; same states to 1e-9, tests/test_twin_friction.py::test_c_and_python_paths_agree).
-        On the C path a whole control hold (:meth:`step_hold`) is one call of ``rt_hold`` and each
-        truth one call of ``rt_readout``; with a control delay or external wheel forces the hold
+        On the C path a whole control hold (:meth:`step_hold`) is one call of ``rt_hold``, each
+        truth one call of ``rt_readout`` and each :meth:`sensors` one call of ``rt_sensors``; with a control delay or external wheel forces the hold
         runs one physics step at a time.
 
     Besides the plant contract (``reset``, ``step``, ``step_hold``, ``sensors``, ``truth``, ``hold_truth``,
@@ -218,6 +218,13 @@ class Twin:
         if self.settings.rear_lateral_force_N:
             self._ext_force[4:, 1] = self.settings.rear_lateral_force_N
         self._damping0 = np.array(self._m.dof_damping[self._spin_v])
+        self._csens = None  # the C readout of sensors() (rt_sensors), with the C step
+        if self._c is not None:
+            from sil.twin import cstep
+
+            self._csens = cstep.CSensors(cstep.load(), self._m, self._d, self._gather, self._susp_ref, self._g_unit,
+                                         _ROLL_PITCH.start, _SUSPENSION.start)
+            self._csens_head, self._csens_tail = self._csens.buf[:N_ARRAY_VALUES], self._csens.buf[N_ARRAY_VALUES:]
         self.reset()
 
     def lock_wheel(self, i: int) -> None:
@@ -375,12 +382,32 @@ class Twin:
 
     def sensors(self) -> "Measurement":
         """The controller's only view of the rover (noise per ``settings.noise``)."""
-        qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
-        qw, qx, qy, qz = qpos[3:7].tolist()
-        yaw = yaw_of_quat(qw, qx, qy, qz)
+        cs = self._csens
+        if cs is not None:  # the C readout (rt_sensors) of what _sensors_py computes, bit for bit
+            cs.read()
+            buf = self._csens_head.copy()
+            yaw, yaw_rate = self._csens_tail.tolist()
+        else:
+            buf, yaw, yaw_rate = self._sensors_py()
         if self._yaw_prev is not None:  # continuous yaw (no wrap at +/- pi)
             yaw += 2.0 * math.pi * round((self._yaw_prev - yaw) / (2.0 * math.pi))
         self._yaw_prev = yaw
+        if self._noise_on:
+            nz = self.settings.noise
+            for sl, s in self._array_noise:
+                buf[sl] = buf[sl] + self._rng.normal(0.0, s, sl.stop - sl.start)
+            if nz.yaw > 0:  # after the arrays, yaw before yaw rate: the draws of every earlier run
+                yaw = yaw + float(self._rng.normal(0.0, nz.yaw))
+            if nz.yaw_rate > 0:
+                yaw_rate = yaw_rate + float(self._rng.normal(0.0, nz.yaw_rate))
+        return Measurement.of_buffer(self.t, yaw, yaw_rate, buf)
+
+    def _sensors_py(self) -> tuple[np.ndarray, float, float]:
+        """(the Measurement's buffer, yaw in (-pi, pi], yaw rate) without noise: the reference of
+        ``rt_sensors`` (the C path of :meth:`sensors`, tests/test_twin_model.py)."""
+        qpos, qvel, sd = self._qpos, self._qvel, self._sensordata
+        qw, qx, qy, qz = qpos[3:7].tolist()
+        yaw = yaw_of_quat(qw, qx, qy, qz)
         wx, wy, wz = qvel[3:6].tolist()  # body-frame angular velocity of the free joint
         # world z component: third row of R(quat) times ω_body
         yaw_rate = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz
@@ -399,15 +426,7 @@ class Twin:
         buf = np.concatenate((qpos, qvel, sd, self._actuator_force)).take(self._gather)
         buf[_ROLL_PITCH] = math.atan2(-gby, -gbz), math.asin(max(-1.0, min(1.0, gbx)))
         buf[_SUSPENSION] -= self._susp_ref
-        if self._noise_on:
-            nz = self.settings.noise
-            for sl, s in self._array_noise:
-                buf[sl] = buf[sl] + self._rng.normal(0.0, s, sl.stop - sl.start)
-            if nz.yaw > 0:  # after the arrays, yaw before yaw rate: the draws of every earlier run
-                yaw = yaw + float(self._rng.normal(0.0, nz.yaw))
-            if nz.yaw_rate > 0:
-                yaw_rate = yaw_rate + float(self._rng.normal(0.0, nz.yaw_rate))
-        return Measurement.of_buffer(self.t, yaw, yaw_rate, buf)
+        return buf, yaw, yaw_rate
 
     def _measurement_gather(self) -> np.ndarray:
         """(N_ARRAY_VALUES,) indices into qpos | qvel | sensordata | actuator_force of each value of
