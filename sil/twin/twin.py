@@ -86,8 +86,8 @@ class Twin:
     backend : ``"auto"`` (C override step if it compiles, else Python), ``"c"`` or ``"python"``
         (the reference; same states to 1e-9, tests/test_twin_friction.py::test_c_and_python_paths_agree).
         On the C path a whole control hold (:meth:`step_hold`) is one call of ``rt_hold``, each
-        truth one call of ``rt_readout`` and each :meth:`sensors` one call of ``rt_sensors``; with a control delay or external wheel forces the hold
-        runs one physics step at a time.
+        truth one call of ``rt_readout`` and each :meth:`sensors` one call of ``rt_sensors``; with
+        a control delay or external wheel forces the hold runs one physics step at a time.
 
     Besides the plant contract (``reset``, ``step``, ``step_hold``, ``sensors``, ``truth``, ``hold_truth``,
     ``t``, ``dt``) the twin
