@@ -795,12 +795,13 @@ void rt_sensors(const mjModel* m, const mjData* d, const rt_sens_t* s, double* o
   }
   const double qw = d->qpos[3], qx = d->qpos[4], qy = d->qpos[5], qz = d->qpos[6];
   const double wx = d->qvel[3], wy = d->qvel[4], wz = d->qvel[5];
-  out[s->n] = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));  /* yaw_of_quat */
-  out[s->n + 1] = 2.0 * (qx * qz - qw * qy) * wx + 2.0 * (qy * qz + qw * qx) * wy + (1.0 - 2.0 * (qx * qx + qy * qy)) * wz;
-  const double gx = s->g[0], gy = s->g[1], gz = s->g[2];
+  /* R(quat) of the free joint, row by column (the reference's expressions: the same doubles) */
   const double r02 = 2.0 * (qx * qz + qw * qy), r12 = 2.0 * (qy * qz - qw * qx), r22 = 1.0 - 2.0 * (qx * qx + qy * qy);
   const double r01 = 2.0 * (qx * qy - qw * qz), r11 = 1.0 - 2.0 * (qx * qx + qz * qz), r21 = 2.0 * (qy * qz + qw * qx);
   const double r00 = 1.0 - 2.0 * (qy * qy + qz * qz), r10 = 2.0 * (qx * qy + qw * qz), r20 = 2.0 * (qx * qz - qw * qy);
+  out[s->n] = atan2(r10, r00);                       /* yaw_of_quat */
+  out[s->n + 1] = r20 * wx + r21 * wy + r22 * wz;    /* world z of ω_body: R's third row */
+  const double gx = s->g[0], gy = s->g[1], gz = s->g[2];
   const double gbx = r00 * gx + r10 * gy + r20 * gz, gby = r01 * gx + r11 * gy + r21 * gz, gbz = r02 * gx + r12 * gy + r22 * gz;
   double c = gbx < 1.0 ? gbx : 1.0;  /* max(-1.0, min(1.0, gbx)) of Python, NaN included */
   c = c > -1.0 ? c : -1.0;
